@@ -1,0 +1,58 @@
+# One-command entry points. Every target installs what it needs, idempotently:
+# Debian packages (only the missing ones), the pinned virtual environment
+# (only when the pins change) and the Release build of plugins/ (incremental).
+#
+#   make run    run the workflow on config.yaml (the embedded synthetic scene)
+#   make test   run every test (pytest + ctest)
+#   make build  set up and build the native plugins only
+
+SHELL := /bin/bash
+CORES ?= 2
+VENV ?= .venv
+PYTHON_BASE ?= python3
+BUILD_DIR ?= plugins/build
+CONFIG ?= config.yaml
+SNAKEMAKE_ARGS ?=
+
+PY := $(VENV)/bin/python
+ENVS := workflow/envs
+APT_STAMP := $(VENV)/.debian-packages
+VENV_STAMP := $(VENV)/.requirements
+
+.PHONY: run test test-python test-native build setup clean help
+
+help:
+	@sed -n '1,8p' Makefile
+
+setup: $(VENV_STAMP) build
+
+# Installs only what dpkg does not already report as installed.
+$(APT_STAMP): $(ENVS)/debian-packages.txt
+	@bash $(ENVS)/install-debian-packages.sh $(ENVS)/debian-packages.txt
+	@mkdir -p $(VENV) && touch $@
+
+$(VENV_STAMP): $(APT_STAMP) $(ENVS)/requirements.txt $(ENVS)/constraints.txt
+	@test -x $(PY) || $(PYTHON_BASE) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check \
+		-r $(ENVS)/requirements.txt -c $(ENVS)/constraints.txt
+	@touch $@
+
+build: $(APT_STAMP)
+	@test -f $(BUILD_DIR)/CMakeCache.txt || \
+		cmake -S plugins -B $(BUILD_DIR) -DCMAKE_BUILD_TYPE=Release
+	cmake --build $(BUILD_DIR) -j $(CORES)
+
+run: setup
+	$(VENV)/bin/snakemake --cores $(CORES) --configfile $(CONFIG) \
+		--keep-going --printshellcmds $(SNAKEMAKE_ARGS)
+
+test: test-native test-python
+
+test-native: build
+	ctest --test-dir $(BUILD_DIR) --output-on-failure -j $(CORES)
+
+test-python: setup
+	$(PY) -m pytest tests -ra
+
+clean:
+	rm -rf $(BUILD_DIR) .snakemake results logs benchmarks

@@ -1,0 +1,100 @@
+# Config validation, scene resolution and every input function.
+import re
+import sys
+from pathlib import Path
+
+from snakemake.exceptions import WorkflowError
+from snakemake.utils import validate
+
+sys.path.insert(0, os.path.join(workflow.basedir, "workflow", "scripts"))
+from config_check import config_errors
+
+SCHEMA = os.path.join(workflow.basedir, "schemas", "config.schema.yaml")
+PLUGIN_BIN = os.path.join(workflow.basedir, "plugins", "build", "bin")
+
+_config_errors = config_errors(config, SCHEMA)
+if _config_errors:
+    raise WorkflowError("\n".join(_config_errors))
+validate(config, SCHEMA)  # fills in the schema's defaults
+
+SCENES = sorted(config["scenes"])
+
+
+def scenes_where(predicate):
+    """Alternation regex of the scenes for which predicate(scene_config) holds
+    (a regex that matches nothing when there are none)."""
+    names = [s for s in SCENES if predicate(config["scenes"][s])]
+    return "|".join(re.escape(s) for s in names) if names else "(?!x)x"
+
+
+SYNTHETIC_SCENES = scenes_where(lambda s: "synthetic" in s)
+SFM_SCENES = scenes_where(lambda s: "colmap_model" not in s)
+IMPORTED_SCENES = scenes_where(lambda s: "colmap_model" in s)
+
+
+wildcard_constraints:
+    scene="|".join(re.escape(s) for s in SCENES),
+
+
+def synthetic_root(scene):
+    return f"results/{scene}/data"
+
+
+def scene_sources(scene):
+    """Resolved data paths of a scene (str or None), relative to the working
+    directory. A synthetic scene's paths point at what render_synthetic writes."""
+    spec = config["scenes"][scene]
+    if "synthetic" in spec:
+        root = synthetic_root(scene)
+        sources = {
+            "images": f"{root}/images",
+            "queries": f"{root}/queries" if spec["synthetic"]["num_queries"] > 0 else None,
+            "intrinsics": f"{root}/gt/intrinsics.txt",
+            "reference_poses": f"{root}/gt/poses.txt",
+            "ground_truth": f"{root}/gt/poses.txt",
+        }
+    else:
+        sources = {key: spec.get(key) for key in ("images", "queries", "intrinsics", "reference_poses", "ground_truth")}
+    sources["colmap_model"] = spec.get("colmap_model")
+    sources["database"] = spec.get("database")
+    return sources
+
+
+def has_queries(scene):
+    return scene_sources(scene)["queries"] is not None
+
+
+def existing_inputs(scene, keys):
+    """The scene's data paths that exist (or that a rule produces), as named
+    inputs; missing ones are reported by the stage itself so that a bad scene
+    fails alone instead of stopping the whole DAG."""
+    sources = scene_sources(scene)
+    synthetic = "synthetic" in config["scenes"][scene]
+    return {
+        key: sources[key]
+        for key in keys
+        if sources.get(key) and (synthetic or os.path.exists(sources[key]))
+    }
+
+
+def sfm_inputs(wildcards):
+    return existing_inputs(wildcards.scene, ["images", "queries", "intrinsics", "reference_poses"])
+
+
+def query_inputs(wildcards):
+    return existing_inputs(wildcards.scene, ["images", "queries", "intrinsics"])
+
+
+def import_inputs(wildcards):
+    return existing_inputs(wildcards.scene, ["colmap_model", "database", "reference_poses"])
+
+
+def scene_targets(scene):
+    targets = [f"results/{scene}/sfm/model", f"results/{scene}/scene.h5"]
+    if has_queries(scene):
+        targets.append(f"results/{scene}/queries.h5")
+    return targets
+
+
+def all_targets():
+    return [target for scene in SCENES for target in scene_targets(scene)]

@@ -1,0 +1,56 @@
+"""HDF5 helpers shared by the Python stages (layouts in schemas/*.md)."""
+
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+CAMERA_PARAM_COLUMNS = 12
+SCENE_FORMAT_VERSION = 1
+QUERIES_FORMAT_VERSION = 1
+
+
+class LayoutError(ValueError):
+    """An HDF5 file does not follow its documented layout."""
+
+
+def write_strings(group: h5py.Group, name: str, values) -> None:
+    group.create_dataset(name, data=np.array(list(values), dtype=object), dtype=h5py.string_dtype())
+
+
+def read_strings(group: h5py.Group, name: str) -> list[str]:
+    return [v.decode() if isinstance(v, bytes) else str(v) for v in group[name][()]]
+
+
+def padded_params(params_list) -> tuple[np.ndarray, np.ndarray]:
+    """Camera parameter rows padded with NaN to 12 columns, and their counts."""
+    padded = np.full((len(params_list), CAMERA_PARAM_COLUMNS), np.nan)
+    counts = np.zeros(len(params_list), dtype=np.int32)
+    for row, params in enumerate(params_list):
+        padded[row, : len(params)] = params
+        counts[row] = len(params)
+    return padded, counts
+
+
+def csr_offsets(counts) -> np.ndarray:
+    offsets = np.zeros(len(counts) + 1, dtype=np.int64)
+    np.cumsum(np.asarray(counts, dtype=np.int64), out=offsets[1:])
+    return offsets
+
+
+def open_checked(path: Path, version: int, required: list[str]) -> h5py.File:
+    """Opens an HDF5 file for reading and checks its version and datasets."""
+    try:
+        handle = h5py.File(path, "r")
+    except OSError as err:
+        raise LayoutError(f"{path}: not a readable HDF5 file ({err})") from err
+    found = handle.attrs.get("format_version")
+    if found != version:
+        handle.close()
+        raise LayoutError(f"{path}: format_version is {found}, expected {version}")
+    missing = [name for name in required if name not in handle]
+    if missing:
+        handle.close()
+        raise LayoutError(f"{path}: missing dataset(s) {', '.join(missing)}")
+    return handle

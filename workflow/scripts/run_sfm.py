@@ -1,0 +1,343 @@
+"""Structure-from-motion with pycolmap: SIFT, matching, incremental mapping,
+largest model, optional Sim3 alignment to reference poses.
+
+Outputs a COLMAP binary model folder and the COLMAP database, both written
+atomically. Unreadable or corrupt images are skipped with a warning that
+names the file; a scene without any readable image is an error.
+"""
+
+
+import argparse
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from config_defaults import block_defaults
+from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging
+from text_formats import Camera, FormatError, Pose, read_intrinsics, read_name_list, read_poses
+
+IMAGE_EXTENSIONS = {".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp", ".pgm", ".ppm"}
+
+
+@dataclass(frozen=True)
+class SfmOptions:
+    """Mirrors the `sfm` block of schemas/config.schema.yaml (defaults there)."""
+
+    max_image_size: int
+    max_num_features: int
+    matcher: str
+    sequential_overlap: int
+    vocab_tree_path: str | None
+    min_registered_fraction: float
+    refine_known_intrinsics: bool
+    seed: int
+
+    @classmethod
+    def from_config(cls, block: dict) -> "SfmOptions":
+        return cls(**{**block_defaults("sfm"), **block})
+
+
+def list_images(folder: Path) -> list[str]:
+    """Image files below `folder` as sorted names relative to it."""
+    return sorted(
+        str(path.relative_to(folder))
+        for path in folder.rglob("*")
+        if path.is_file() and path.suffix.lower() in IMAGE_EXTENSIONS and not path.name.startswith(".")
+    )
+
+
+def readable_images(scene: str, folder: Path, names: list[str]) -> list[str]:
+    """Drops images that do not decode, with a warning naming each."""
+    from PIL import Image
+
+    logger = get_logger()
+    good = []
+    for name in names:
+        try:
+            with Image.open(folder / name) as image:
+                image.load()
+            good.append(name)
+        except Exception as err:  # PIL raises many types for corrupt data
+            logger.warning("scene %s: skipping unreadable image %s: %s", scene, folder / name, err)
+    return good
+
+
+def check_image_folder(scene: str, folder: Path | None) -> list[str]:
+    if folder is None:
+        raise StageError(f"scene {scene}: no `images` folder configured")
+    if not folder.is_dir():
+        raise StageError(f"scene {scene}: image folder {folder} does not exist or is not a folder")
+    names = list_images(folder)
+    if not names:
+        raise StageError(
+            f"scene {scene}: image folder {folder} contains no images "
+            f"(looked for {', '.join(sorted(IMAGE_EXTENSIONS))})"
+        )
+    return names
+
+
+def held_out_names(scene: str, queries: Path | None, image_names: list[str]) -> list[str]:
+    """Names listed in a `queries` text file, which must exist among the images."""
+    if queries is None or queries.is_dir():
+        return []
+    if not queries.is_file():
+        raise StageError(f"scene {scene}: queries {queries} is neither a folder nor a list file")
+    try:
+        names = read_name_list(queries)
+    except FormatError as err:
+        raise StageError(f"scene {scene}: {err}") from err
+    missing = sorted(set(names) - set(image_names))
+    if missing:
+        shown = ", ".join(missing[:10]) + (" ..." if len(missing) > 10 else "")
+        raise StageError(
+            f"scene {scene}: query list {queries} names {len(missing)} image(s) not in the image folder: {shown}"
+        )
+    return names
+
+
+def extraction_options(options: SfmOptions, num_threads: int):
+    import pycolmap
+
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.max_image_size = options.max_image_size
+    extraction.sift.max_num_features = options.max_num_features
+    extraction.num_threads = num_threads
+    extraction.use_gpu = False
+    return extraction
+
+
+def extract_features(
+    database: Path, image_dir: Path, names: list[str], options: SfmOptions, num_threads: int, per_image_cameras: bool
+) -> None:
+    import pycolmap
+
+    camera_mode = pycolmap.CameraMode.PER_IMAGE if per_image_cameras else pycolmap.CameraMode.AUTO
+    pycolmap.extract_features(
+        database,
+        image_dir,
+        image_names=names,
+        camera_mode=camera_mode,
+        extraction_options=extraction_options(options, num_threads),
+        device=pycolmap.Device.cpu,
+    )
+
+
+def make_camera(camera: Camera, camera_id: int):
+    import pycolmap
+
+    return pycolmap.Camera(
+        model=camera.model,
+        width=camera.width,
+        height=camera.height,
+        params=list(camera.params),
+        camera_id=camera_id,
+        has_prior_focal_length=True,
+    )
+
+
+def apply_known_intrinsics(scene: str, database: Path, intrinsics: dict[str, Camera], intrinsics_path: Path) -> int:
+    """Replaces the cameras of listed images by the known ones; returns the count."""
+    import pycolmap
+
+    count = 0
+    with pycolmap.Database.open(database) as db:
+        for image in db.read_all_images():
+            known = intrinsics.get(image.name)
+            if known is None:
+                continue
+            guessed = db.read_camera(image.camera_id)
+            if (guessed.width, guessed.height) != (known.width, known.height):
+                raise StageError(
+                    f"scene {scene}: {intrinsics_path} gives {image.name} a size of "
+                    f"{known.width}x{known.height}, but the image is {guessed.width}x{guessed.height}"
+                )
+            db.update_camera(make_camera(known, image.camera_id))
+            count += 1
+    return count
+
+
+def match_features(database: Path, options: SfmOptions, num_threads: int) -> None:
+    import pycolmap
+
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = num_threads
+    matching.use_gpu = False
+    if options.matcher == "exhaustive":
+        pycolmap.match_exhaustive(database, matching_options=matching, device=pycolmap.Device.cpu)
+    elif options.matcher == "sequential":
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = options.sequential_overlap
+        pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+    elif options.matcher == "vocab_tree":
+        if not options.vocab_tree_path or not Path(options.vocab_tree_path).is_file():
+            raise StageError(f"sfm.vocab_tree_path {options.vocab_tree_path!r} is not a file (needed by matcher vocab_tree)")
+        pairing = pycolmap.VocabTreePairingOptions()
+        pairing.vocab_tree_path = options.vocab_tree_path
+        pycolmap.match_vocabtree(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+    else:
+        raise StageError(f"sfm.matcher: unknown matcher {options.matcher!r}")
+
+
+def map_largest_model(scene: str, database: Path, image_dir: Path, work_dir: Path, options: SfmOptions,
+                      num_threads: int, fix_intrinsics: bool, num_images: int):
+    import pycolmap
+
+    pipeline = pycolmap.IncrementalPipelineOptions()
+    pipeline.num_threads = num_threads
+    pipeline.random_seed = options.seed
+    if fix_intrinsics:
+        pipeline.ba_refine_focal_length = False
+        pipeline.ba_refine_principal_point = False
+        pipeline.ba_refine_extra_params = False
+    models = pycolmap.incremental_mapping(database, image_dir, work_dir, options=pipeline)
+    if not models:
+        raise StageError(
+            f"scene {scene}: SfM produced no model from {num_images} images; likely cause: too few "
+            "verified matches (images that do not overlap, lack texture, or are too small); see the log"
+        )
+    best = max(models.values(), key=lambda rec: rec.num_reg_images())
+    return best, len(models)
+
+
+def camera_centers(rec, names: list[str]) -> np.ndarray:
+    by_name = {image.name: image for image in rec.images.values()}
+    return np.array([by_name[name].projection_center() for name in names])
+
+
+def align_to_reference(scene: str, rec, reference: dict[str, Pose], reference_path: Path) -> float:
+    """Sim3-aligns `rec` to the reference camera centres; returns the RMS residual."""
+    import pycolmap
+
+    registered = {image.name for image in rec.images.values() if image.has_pose}
+    common = sorted(registered & set(reference))
+    if len(common) < 3:
+        raise StageError(
+            f"scene {scene}: only {len(common)} registered image(s) have a pose in {reference_path}; "
+            "Sim3 alignment needs at least 3"
+        )
+    src = camera_centers(rec, common)
+    tgt = np.array([reference[name].center() for name in common])
+    tgt_from_src = pycolmap.estimate_sim3d(src, tgt)
+    if tgt_from_src is None:
+        raise StageError(f"scene {scene}: Sim3 alignment to {reference_path} failed (degenerate camera centres?)")
+    rec.transform(tgt_from_src)
+    residual = camera_centers(rec, common) - tgt
+    return float(np.sqrt(np.mean(np.sum(residual**2, axis=1))))
+
+
+def main(
+    scene: str,
+    images: Path,
+    model_out: Path,
+    database_out: Path,
+    options: SfmOptions,
+    queries: Path | None = None,
+    intrinsics: Path | None = None,
+    reference_poses: Path | None = None,
+    num_threads: int = -1,
+) -> None:
+    import pycolmap
+
+    logger = get_logger()
+    start = time.time()
+    pycolmap.set_random_seed(options.seed)
+    all_names = check_image_folder(scene, images)
+    held_out = set(held_out_names(scene, queries, all_names))
+    names = readable_images(scene, images, [n for n in all_names if n not in held_out])
+    if len(names) < 2:
+        raise StageError(f"scene {scene}: {len(names)} readable mapping image(s) in {images}; SfM needs at least 2")
+    logger.info("scene %s: %d mapping images (%d held out as queries)", scene, len(names), len(held_out))
+    try:
+        known = read_intrinsics(intrinsics) if intrinsics else {}
+        reference = read_poses(reference_poses) if reference_poses else {}
+    except FormatError as err:
+        raise StageError(f"scene {scene}: {err}") from err
+    known = {name: cam for name, cam in known.items() if name in set(names)}
+
+    with atomic_output(database_out) as database_tmp:
+        database_tmp.unlink()
+        logger.info("extracting SIFT features from %d images (max size %d px)", len(names), options.max_image_size)
+        extract_features(database_tmp, images, names, options, num_threads, per_image_cameras=bool(known))
+        if known:
+            logger.info("using known intrinsics for %d images from %s", apply_known_intrinsics(scene, database_tmp, known, intrinsics), intrinsics)
+        logger.info("matching features (%s)", options.matcher)
+        match_features(database_tmp, options, num_threads)
+        with pycolmap.Database.open(database_tmp) as db:
+            logger.info("%d verified image pairs", db.num_verified_image_pairs())
+
+        fix_intrinsics = bool(known) and len(known) == len(names) and not options.refine_known_intrinsics
+        with atomic_output(model_out, is_dir=True) as model_tmp:
+            mapping_dir = model_tmp / "mapping"
+            mapping_dir.mkdir()
+            logger.info("incremental mapping%s", " with fixed intrinsics" if fix_intrinsics else "")
+            rec, num_models = map_largest_model(scene, database_tmp, images, mapping_dir, options, num_threads, fix_intrinsics, len(names))
+            fraction = rec.num_reg_images() / len(names)
+            logger.info(
+                "largest of %d model(s): %d/%d images registered, %d points, mean reprojection error %.3f px",
+                num_models, rec.num_reg_images(), len(names), rec.num_points3D(), rec.compute_mean_reprojection_error(),
+            )
+            if fraction < options.min_registered_fraction:
+                raise StageError(
+                    f"scene {scene}: only {rec.num_reg_images()}/{len(names)} images registered "
+                    f"(sfm.min_registered_fraction = {options.min_registered_fraction})"
+                )
+            if reference:
+                rms = align_to_reference(scene, rec, reference, reference_poses)
+                logger.info("Sim3-aligned to %s: RMS camera-centre residual %.6g", reference_poses, rms)
+            import shutil
+
+            shutil.rmtree(mapping_dir)
+            rec.write(model_tmp)
+    logger.info("scene %s: SfM done in %.1f s", scene, time.time() - start)
+
+
+def _optional_path(value) -> Path | None:
+    return Path(value) if value else None
+
+
+def snakemake_entry(smk) -> None:
+    setup_logging(smk.log[0], capture_native=True)
+    sources = smk.params.sources
+    run_stage(
+        main,
+        scene=smk.wildcards.scene,
+        images=Path(sources["images"]),
+        model_out=Path(smk.output.model),
+        database_out=Path(smk.output.database),
+        options=SfmOptions.from_config(smk.params.options),
+        queries=_optional_path(sources.get("queries")),
+        intrinsics=_optional_path(sources.get("intrinsics")),
+        reference_poses=_optional_path(sources.get("reference_poses")),
+        num_threads=smk.threads,
+    )
+
+
+def cli() -> None:
+    defaults = block_defaults("sfm")
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("images", type=Path, help="folder of mapping photos")
+    parser.add_argument("output", type=Path, help="output folder: writes model/ and database.db")
+    parser.add_argument("--scene", default="scene", help="scene name used in messages")
+    parser.add_argument("--queries", type=Path, help="query folder, or list of image names to hold out")
+    parser.add_argument("--intrinsics", type=Path, help="known cameras: name MODEL width height params...")
+    parser.add_argument("--reference-poses", type=Path, help="poses to Sim3-align the model to")
+    parser.add_argument("--threads", type=int, default=os.cpu_count())
+    for key, value in defaults.items():
+        kind = {bool: lambda s: s.lower() in ("1", "true", "yes"), int: int, float: float}.get(type(value), str)
+        parser.add_argument(f"--{key.replace('_', '-')}", dest=key, type=kind, default=value, help=f"default: {value}")
+    args = parser.parse_args()
+    setup_logging()
+    options = SfmOptions(**{key: getattr(args, key) for key in defaults})
+    run_stage(
+        main, args.scene, args.images, args.output / "model", args.output / "database.db", options,
+        queries=args.queries, intrinsics=args.intrinsics, reference_poses=args.reference_poses, num_threads=args.threads,
+    )
+
+
+if "snakemake" in globals():
+    snakemake_entry(snakemake)  # noqa: F821
+elif __name__ == "__main__":
+    cli()
