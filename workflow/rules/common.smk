@@ -8,6 +8,7 @@ from snakemake.utils import validate
 
 sys.path.insert(0, os.path.join(workflow.basedir, "workflow", "scripts"))
 from config_check import config_errors
+from run_sfm import list_images
 
 SCHEMA = os.path.join(workflow.basedir, "schemas", "config.schema.yaml")
 PLUGIN_BIN = os.path.join(workflow.basedir, "plugins", "build", "bin")
@@ -70,11 +71,17 @@ def existing_inputs(scene, keys):
     fails alone instead of stopping the whole DAG."""
     sources = scene_sources(scene)
     synthetic = "synthetic" in config["scenes"][scene]
-    return {
+    inputs = {
         key: sources[key]
         for key in keys
         if sources.get(key) and (synthetic or os.path.exists(sources[key]))
     }
+    # Photos as files, not their folder: Snakemake does not see a folder's
+    # contents change, but it does see a new or modified file.
+    for key in ("images", "queries"):
+        if not synthetic and key in inputs and os.path.isdir(inputs[key]):
+            inputs[key] = [os.path.join(inputs[key], name) for name in list_images(Path(inputs[key]))]
+    return inputs
 
 
 def sfm_inputs(wildcards):

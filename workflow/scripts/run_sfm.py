@@ -4,11 +4,22 @@ largest model, optional Sim3 alignment to reference poses.
 Outputs a COLMAP binary model folder and the COLMAP database, both written
 atomically. Unreadable or corrupt images are skipped with a warning that
 names the file; a scene without any readable image is an error.
+
+Adding photos: a copy of the last database and model is kept in
+`<model>/../state/` (Snakemake deletes a rule's outputs before rerunning it).
+When the new image set contains the old one and the feature and matching
+settings are unchanged, only the new photos are extracted, only pairs that
+involve them are matched (COLMAP skips pairs already in the database), and
+mapping continues from the previous model. `sfm.full_rebuild: true` forces a
+rebuild from scratch.
 """
 
 
 import argparse
+import hashlib
+import json
 import os
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +44,7 @@ class SfmOptions:
     vocab_tree_path: str | None
     min_registered_fraction: float
     refine_known_intrinsics: bool
+    full_rebuild: bool
     seed: int
 
     @classmethod
@@ -182,7 +194,7 @@ def match_features(database: Path, options: SfmOptions, num_threads: int) -> Non
 
 
 def map_largest_model(scene: str, database: Path, image_dir: Path, work_dir: Path, options: SfmOptions,
-                      num_threads: int, fix_intrinsics: bool, num_images: int):
+                      num_threads: int, fix_intrinsics: bool, num_images: int, previous_model: Path | None = None):
     import pycolmap
 
     pipeline = pycolmap.IncrementalPipelineOptions()
@@ -192,7 +204,9 @@ def map_largest_model(scene: str, database: Path, image_dir: Path, work_dir: Pat
         pipeline.ba_refine_focal_length = False
         pipeline.ba_refine_principal_point = False
         pipeline.ba_refine_extra_params = False
-    models = pycolmap.incremental_mapping(database, image_dir, work_dir, options=pipeline)
+    models = pycolmap.incremental_mapping(
+        database, image_dir, work_dir, options=pipeline, input_path=previous_model or ""
+    )
     if not models:
         raise StageError(
             f"scene {scene}: SfM produced no model from {num_images} images; likely cause: too few "
@@ -228,6 +242,44 @@ def align_to_reference(scene: str, rec, reference: dict[str, Pose], reference_pa
     return float(np.sqrt(np.mean(np.sum(residual**2, axis=1))))
 
 
+STATE_FILE = "state.json"
+
+
+def sfm_fingerprint(options: SfmOptions, intrinsics: Path | None) -> str:
+    """Hash of everything that makes stored features or matches stale."""
+    relevant = {
+        key: getattr(options, key)
+        for key in ("max_image_size", "max_num_features", "matcher", "sequential_overlap", "vocab_tree_path")
+    }
+    relevant["intrinsics"] = hashlib.sha256(intrinsics.read_bytes()).hexdigest() if intrinsics else None
+    return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
+
+
+def previous_state(state_dir: Path, fingerprint: str, names: list[str], full_rebuild: bool) -> tuple[list[str] | None, str]:
+    """The image names of a reusable previous run (or None) and why."""
+    if full_rebuild:
+        return None, "full rebuild requested (sfm.full_rebuild)"
+    try:
+        state = json.loads((state_dir / STATE_FILE).read_text())
+    except (OSError, ValueError):
+        return None, "no previous run"
+    if not (state_dir / "database.db").is_file() or not (state_dir / "model" / "images.bin").is_file():
+        return None, "previous run incomplete"
+    if state.get("fingerprint") != fingerprint:
+        return None, "feature or matching settings changed"
+    removed = sorted(set(state["images"]) - set(names))
+    if removed:
+        return None, f"{len(removed)} image(s) removed since the previous run"
+    return state["images"], "previous run reusable"
+
+
+def save_state(state_dir: Path, database: Path, model: Path, fingerprint: str, names: list[str]) -> None:
+    with atomic_output(state_dir, is_dir=True) as tmp:
+        shutil.copyfile(database, tmp / "database.db")
+        shutil.copytree(model, tmp / "model")
+        (tmp / STATE_FILE).write_text(json.dumps({"fingerprint": fingerprint, "images": names}, indent=1))
+
+
 def main(
     scene: str,
     images: Path,
@@ -257,23 +309,44 @@ def main(
         raise StageError(f"scene {scene}: {err}") from err
     known = {name: cam for name, cam in known.items() if name in set(names)}
 
+    state_dir = model_out.parent / "state"
+    fingerprint = sfm_fingerprint(options, intrinsics)
+    previous, reason = previous_state(state_dir, fingerprint, names, options.full_rebuild)
+    new_names = [n for n in names if previous is None or n not in set(previous)]
+    if previous is None:
+        logger.info("full reconstruction: %s", reason)
+    else:
+        logger.info("continuing the previous model: %d new image(s): %s", len(new_names), ", ".join(new_names) or "none")
+
     with atomic_output(database_out) as database_tmp:
-        database_tmp.unlink()
-        logger.info("extracting SIFT features from %d images (max size %d px)", len(names), options.max_image_size)
-        extract_features(database_tmp, images, names, options, num_threads, per_image_cameras=bool(known))
+        if previous is None:
+            database_tmp.unlink()
+        else:
+            shutil.copyfile(state_dir / "database.db", database_tmp)
+        if new_names:
+            logger.info("extracting SIFT features from %d images (max size %d px)", len(new_names), options.max_image_size)
+            extract_features(database_tmp, images, new_names, options, num_threads, per_image_cameras=bool(known))
         if known:
             logger.info("using known intrinsics for %d images from %s", apply_known_intrinsics(scene, database_tmp, known, intrinsics), intrinsics)
+        with pycolmap.Database.open(database_tmp) as db:
+            pairs_before = db.num_matched_image_pairs()
         logger.info("matching features (%s)", options.matcher)
         match_features(database_tmp, options, num_threads)
         with pycolmap.Database.open(database_tmp) as db:
-            logger.info("%d verified image pairs", db.num_verified_image_pairs())
+            logger.info(
+                "matched %d new image pairs; %d verified pairs in all",
+                db.num_matched_image_pairs() - pairs_before, db.num_verified_image_pairs(),
+            )
 
         fix_intrinsics = bool(known) and len(known) == len(names) and not options.refine_known_intrinsics
         with atomic_output(model_out, is_dir=True) as model_tmp:
             mapping_dir = model_tmp / "mapping"
             mapping_dir.mkdir()
             logger.info("incremental mapping%s", " with fixed intrinsics" if fix_intrinsics else "")
-            rec, num_models = map_largest_model(scene, database_tmp, images, mapping_dir, options, num_threads, fix_intrinsics, len(names))
+            rec, num_models = map_largest_model(
+                scene, database_tmp, images, mapping_dir, options, num_threads, fix_intrinsics, len(names),
+                previous_model=state_dir / "model" if previous is not None else None,
+            )
             fraction = rec.num_reg_images() / len(names)
             logger.info(
                 "largest of %d model(s): %d/%d images registered, %d points, mean reprojection error %.3f px",
@@ -287,10 +360,9 @@ def main(
             if reference:
                 rms = align_to_reference(scene, rec, reference, reference_poses)
                 logger.info("Sim3-aligned to %s: RMS camera-centre residual %.6g", reference_poses, rms)
-            import shutil
-
             shutil.rmtree(mapping_dir)
             rec.write(model_tmp)
+            save_state(state_dir, database_tmp, model_tmp, fingerprint, names)
     logger.info("scene %s: SfM done in %.1f s", scene, time.time() - start)
 
 

@@ -1,0 +1,51 @@
+"""Adding photos to a mapped scene extends the previous model instead of redoing it."""
+
+import re
+import shutil
+
+import pycolmap
+
+from conftest import run_workflow
+from run_sfm import list_images
+
+
+def test_adding_photos_processes_only_new_images(tiny_workflow, tmp_path):
+    data = tiny_workflow / "results" / "tiny" / "data"
+    all_names = list_images(data / "images")
+    first, added = all_names[:-2], all_names[-2:]
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for name in first:
+        shutil.copy(data / "images" / name, photos / name)
+    config = {
+        "scenes": {
+            "grow": {
+                "images": "photos",
+                "intrinsics": str(data / "gt" / "intrinsics.txt"),
+                "reference_poses": str(data / "gt" / "poses.txt"),
+            }
+        },
+        "sfm": {"max_image_size": 640},
+    }
+    target = "results/grow/sfm/model"
+    run_workflow(tmp_path, config, target)
+    log = tmp_path / "logs" / "sfm" / "grow.log"
+    assert "full reconstruction: no previous run" in log.read_text()
+
+    for name in added:
+        shutil.copy(data / "images" / name, photos / name)
+    run_workflow(tmp_path, config, target)
+    text = log.read_text()
+    assert f"continuing the previous model: 2 new image(s): {added[0]}, {added[1]}" in text
+    # COLMAP extracted exactly the two new photos ...
+    assert re.findall(r"Processed file \[\d+/(\d+)\]", text) == ["2", "2"]
+    # ... and matched only the pairs that involve one of them.
+    expected_pairs = len(first) * len(added) + len(added) * (len(added) - 1) // 2
+    assert f"matched {expected_pairs} new image pairs" in text
+    rec = pycolmap.Reconstruction(tmp_path / target)
+    assert rec.num_reg_images() >= len(all_names) - 1
+
+    # A full rebuild can still be asked for.
+    config["sfm"]["full_rebuild"] = True
+    run_workflow(tmp_path, config, target)
+    assert "full reconstruction: full rebuild requested" in log.read_text()

@@ -1,0 +1,29 @@
+"""Plugging in an existing COLMAP model instead of running SfM."""
+
+import h5py
+import pycolmap
+
+from conftest import run_workflow
+
+
+def test_existing_model_is_imported_and_exported(tiny_workflow, tmp_path):
+    tiny = tiny_workflow / "results" / "tiny"
+    text_model = tmp_path / "text-model"
+    text_model.mkdir()
+    pycolmap.Reconstruction(tiny / "sfm" / "model").write_text(text_model)  # text models work too
+    config = {
+        "scenes": {
+            "plugged": {
+                "images": str(tiny / "data" / "images"),
+                "colmap_model": str(text_model),
+                "database": str(tiny / "sfm" / "database.db"),
+            }
+        }
+    }
+    run_workflow(tmp_path, config)
+    with h5py.File(tmp_path / "results" / "plugged" / "scene.h5", "r") as ours, h5py.File(tiny / "scene.h5", "r") as ref:
+        for key in ("num_images", "num_points", "num_observations"):
+            assert ours.attrs[key] == ref.attrs[key]
+        assert (ours["tracks/descriptor"][()] == ref["tracks/descriptor"][()]).all()
+    assert (tmp_path / "logs" / "import_colmap_model" / "plugged.log").is_file()
+    assert not (tmp_path / "logs" / "sfm").exists(), "SfM must not run for a plugged-in model"
