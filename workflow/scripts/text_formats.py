@@ -5,12 +5,12 @@ Intrinsics are `name MODEL width height params...` with COLMAP models.
 """
 
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from stage_io import atomic_output
 
 # Number of parameters of each COLMAP camera model (colmap/sensor/models.h).
 CAMERA_MODEL_NUM_PARAMS = {
@@ -158,16 +158,8 @@ def read_name_list(path: Path) -> list[str]:
 
 def atomic_write_text(path: Path, text: str) -> None:
     """Write via a temporary file in the same folder, then rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_output(path) as tmp:
+        tmp.write_text(text)
 
 
 def format_poses(poses: dict[str, Pose]) -> str:
