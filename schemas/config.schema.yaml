@@ -1,0 +1,418 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: >
+  Configuration of the hybrid-map workflow. Every field has a default here, and
+  this file is the one place defaults live: the Python stages read them from
+  the validated config and the native binaries' own defaults are tested
+  against them (tests/test_defaults.py).
+type: object
+additionalProperties: false
+required: [scenes]
+
+definitions:
+  path:
+    type: string
+    minLength: 1
+
+  synthetic:
+    type: object
+    description: Render a synthetic photo-like scene instead of reading photos.
+    additionalProperties: false
+    properties:
+      num_mapping:
+        type: integer
+        minimum: 3
+        default: 12
+        description: Mapping cameras.
+      num_queries:
+        type: integer
+        minimum: 0
+        default: 4
+        description: Query cameras (placed between mapping cameras).
+      width:
+        type: integer
+        minimum: 64
+        default: 640
+      height:
+        type: integer
+        minimum: 48
+        default: 480
+      num_planes:
+        type: integer
+        minimum: 1
+        maximum: 6
+        default: 3
+        description: Textured planes (ground, facades, ...).
+      focal_factor:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.9
+        description: Focal length as a fraction of the image width.
+      texture_size:
+        type: integer
+        minimum: 256
+        default: 2048
+        description: Texture resolution of each plane (pixels per side).
+      seed:
+        type: integer
+        default: 0
+      jpeg_quality:
+        type: integer
+        minimum: 50
+        maximum: 100
+        default: 95
+
+  scene:
+    type: object
+    additionalProperties: false
+    description: >
+      A scene is photos (`images`), a rendered synthetic scene (`synthetic`), or
+      an existing COLMAP reconstruction (`colmap_model` + `database` + `images`).
+    properties:
+      images:
+        $ref: "#/definitions/path"
+        description: Folder of mapping photos.
+      synthetic:
+        $ref: "#/definitions/synthetic"
+      queries:
+        $ref: "#/definitions/path"
+        description: >
+          Folder of query photos, or a text file listing names inside `images`
+          to hold out as queries (held-out images never enter the map).
+      intrinsics:
+        $ref: "#/definitions/path"
+        description: Known cameras, `name MODEL width height params...`.
+      reference_poses:
+        $ref: "#/definitions/path"
+        description: >
+          Poses `name qw qx qy qz tx ty tz` (cam_from_world) of some mapping
+          images in a reference frame; the SfM model is Sim3-aligned to them.
+      ground_truth:
+        $ref: "#/definitions/path"
+        description: Query poses in the same format, used only for scoring.
+      colmap_model:
+        $ref: "#/definitions/path"
+        description: Existing COLMAP model folder (binary or text); skips SfM.
+      database:
+        $ref: "#/definitions/path"
+        description: COLMAP database matching `colmap_model` (for descriptors).
+    oneOf:
+      - required: [synthetic]
+        not: {anyOf: [{required: [images]}, {required: [colmap_model]}, {required: [database]}]}
+      - required: [images]
+        not: {anyOf: [{required: [synthetic]}, {required: [colmap_model]}, {required: [database]}]}
+      - required: [images, colmap_model, database]
+        not: {required: [synthetic]}
+
+properties:
+  scenes:
+    type: object
+    minProperties: 1
+    propertyNames:
+      pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+    additionalProperties:
+      $ref: "#/definitions/scene"
+    description: Scenes by name; each scene is its own wildcard value.
+
+  sfm:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      max_image_size:
+        type: integer
+        minimum: 64
+        default: 1600
+        description: Images are downscaled so their longer side is at most this (SIFT).
+      max_num_features:
+        type: integer
+        minimum: 100
+        default: 8192
+      matcher:
+        type: string
+        enum: [exhaustive, sequential, vocab_tree]
+        default: exhaustive
+      sequential_overlap:
+        type: integer
+        minimum: 1
+        default: 10
+        description: Neighbours matched per image by the sequential matcher.
+      vocab_tree_path:
+        type: [string, "null"]
+        default: null
+        description: COLMAP vocabulary tree file for the vocab_tree matcher.
+      min_registered_fraction:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.0
+        description: Fail the scene if the largest model registers fewer images than this fraction.
+      refine_known_intrinsics:
+        type: boolean
+        default: false
+        description: Let bundle adjustment refine cameras given in `intrinsics`.
+      full_rebuild:
+        type: boolean
+        default: false
+        description: >
+          Rebuild from scratch even when the previous run's database and model
+          could be extended with the new photos.
+      seed:
+        type: integer
+        default: 0
+        description: Random seed of COLMAP's RANSAC and mapper.
+
+  publish:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: >
+      Publishing of finished maps by workflow/scripts/publish_map.py (and the
+      nightly rebuild): versioned copies under `dir` with a `current` symlink.
+    properties:
+      dir:
+        $ref: "#/definitions/path"
+        default: maps
+        description: >
+          Folder of published maps (`{dir}/{scene}/{version}.h5`, sidecar
+          `{version}.json`, symlink `current`), relative to the working directory.
+      keep:
+        type: integer
+        minimum: 1
+        default: 5
+        description: Published versions kept per scene (the current one is always kept).
+      max_registration_drop:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.05
+        description: >
+          Refuse a map whose registered fraction of the queries (eval.json) is
+          lower than the published map's by more than this.
+      max_recall_drop:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.05
+        description: >
+          Refuse a map whose recall at any threshold of eval.json is lower than
+          the published map's by more than this.
+
+  # The blocks below are filled in by the stages that read them.
+  descriptors:
+    type: object
+    default: {}
+  vocabulary:
+    type: object
+    default: {}
+  compression:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: >
+      Stage `compress` (plugins/tools/compress.cc): which scene points the
+      map keeps under a byte budget (schemas/map_h5.md). Camposeco et al.,
+      CVPR 2019, Section 3, and the baselines it is compared with.
+    properties:
+      method:
+        type: string
+        enum: [hybrid, kcover, kcd, random, none]
+        default: hybrid
+        description: >
+          hybrid: weighted K-cover over image cells with the word-occupancy
+          weight, plus compressed (position + word) points. kcover: Li et al.
+          2010, K-cover over whole images. kcd: Cao & Snavely 2014 style,
+          K-cover weighted by explicit descriptor distances. random: uniformly
+          random full points. none: every point full (uncompressed
+          reference). All but none spend the same byte budget.
+      budget:
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.015
+        description: >
+          Map size as a fraction of the uncompressed map's bytes (every point
+          stored full); ignored by method none.
+      cells_per_image:
+        type: integer
+        minimum: 1
+        default: 4
+        description: >
+          q, equal-area cells per database image (rows x cols, rows the
+          largest divisor of q not above sqrt(q): 4 is 2x2). hybrid only.
+      K:
+        type: integer
+        minimum: 1
+        default: 100
+        description: >
+          Selected points each database image should see; hybrid requires
+          ceil(K / q) per cell, kcover and kcd K per image.
+      beta:
+        type: integer
+        minimum: 1
+        default: 10
+        description: >
+          Selected full points per visual word at which the weight
+          alpha = 1 - |selected in word| / beta reaches zero. hybrid only.
+      full_share:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.75
+        description: >
+          Share of the point budget spent on full points (hybrid); the rest,
+          and whatever full selection leaves unspent, goes to compressed points.
+      kcd_distance:
+        type: number
+        exclusiveMinimum: 0
+        default: 200.0
+        description: >
+          kcd only: L2 distance between uint8 SIFT descriptors (norm ~512) at
+          and above which a candidate is not penalised; the weight is
+          min(1, distance to the nearest selected descriptor / kcd_distance).
+      seed:
+        type: integer
+        minimum: 0
+        default: 0
+        description: Seed of the tie-breaking ranks and of method random.
+  localization:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: >
+      Stage `localize` (plugins/tools/localize.cc): VPS matching (Sattler et
+      al., TPAMI 2017, Sec. 3) against the map's full points, multi-matches
+      against its compressed points, and multi-match RANSAC with co-visibility
+      sampling (Camposeco et al., CVPR 2019, Sec. 4): P3P for known / EXIF
+      cameras, P4Pf for guessed ones, then Ceres refinement. Query word
+      assignment uses vocabulary.trees / checks / seed.
+    properties:
+      mode:
+        type: string
+        enum: [hybrid]
+        default: hybrid
+        description: Localization method.
+      ratio_test:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.7
+        description: tau, Lowe's ratio test on descriptor distances (VPS).
+      max_num_matches:
+        type: integer
+        default: 100
+        description: >
+          N_t, VPS stops after this many matched full points (features are
+          searched in ascending order of search cost); 0 or negative: no limit.
+      accept_single_candidate:
+        type: boolean
+        default: false
+        description: >
+          Accept, untested, the match of a feature whose word holds a single
+          full point (no second neighbour for the ratio test). The paper needs
+          two points per word; accepting lets the cheapest (single-point)
+          words fill N_t with untested matches.
+      max_multi_matches_per_feature:
+        type: integer
+        minimum: 0
+        default: 0
+        description: >
+          A feature whose word holds more compressed points than this gets no
+          multi-matches (too ambiguous to verify); 0: no cap.
+      multi_matches:
+        type: boolean
+        default: true
+        description: >
+          Score pose hypotheses on unique and multi-matches (hybrid); false:
+          unique matches only (the "without modified RANSAC" ablation).
+      inlier_threshold:
+        type: number
+        exclusiveMinimum: 0
+        default: 3.1622776601683795
+        description: RANSAC reprojection error threshold in pixels (sqrt(10), Sattler et al.).
+      confidence:
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.95
+        description: Confidence of the adaptive iteration bound (the log(0.05) of Sattler et al.).
+      min_inlier_ratio:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.2
+        description: >
+          R, the iteration bound assumes an inlier ratio of at least
+          max(R, min_num_inliers / |M|) so hopeless queries stop fast.
+      min_ransac_iterations:
+        type: integer
+        minimum: 0
+        default: 0
+        description: Lower bound on RANSAC iterations.
+      max_ransac_iterations:
+        type: integer
+        minimum: 1
+        default: 10000
+        description: T, hard cap on RANSAC iterations (dropped samples count).
+      covisibility_sampling:
+        type: boolean
+        default: true
+        description: >
+          Co-visibility guided sampling: further sample matches must share an
+          observing database image with the first; false: uniform sampling.
+      max_failed_draws:
+        type: integer
+        minimum: 1
+        default: 10
+        description: F, failed co-visibility draws after which a sample is dropped.
+      min_num_inliers:
+        type: integer
+        minimum: 0
+        default: 12
+        description: Inlier query features needed to register a query.
+      refine:
+        type: boolean
+        default: true
+        description: Ceres refinement of the best pose on its inliers, then recount.
+      refine_loss:
+        type: string
+        enum: [cauchy, huber, trivial]
+        default: cauchy
+        description: Robust loss of the refinement.
+      refine_loss_scale:
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0
+        description: Scale of the robust loss, pixels.
+      refine_max_iterations:
+        type: integer
+        minimum: 1
+        default: 100
+        description: Ceres iterations per refinement.
+      refine_rounds:
+        type: integer
+        minimum: 1
+        default: 2
+        description: Refine / recount rounds, repeated while the inliers grow.
+      p4pf_min_focal:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.2
+        description: P4Pf focal search range, lower end, in units of the guessed focal.
+      p4pf_max_focal:
+        type: number
+        exclusiveMinimum: 0
+        default: 5.0
+        description: P4Pf focal search range, upper end, in units of the guessed focal.
+      p4pf_focal_samples:
+        type: integer
+        minimum: 2
+        default: 32
+        description: Focal samples seeding P4Pf's P3P + Levenberg-Marquardt search.
+      seed:
+        type: integer
+        minimum: 0
+        default: 0
+        description: Base seed of the per-query RANSAC seeds (results do not depend on threads).
+  evaluation:
+    type: object
+    default: {}

@@ -1,0 +1,296 @@
+"""Publishing of maps (workflow/scripts/publish_map.py) on small fake map
+files and fake eval.json: versioning, the atomic switch, retention, refusal
+of a worse map, corrupt detection."""
+
+import datetime
+import json
+import os
+import re
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+import publish_map
+from config_defaults import block_defaults
+from publish_map import PublishOptions, publish, rollback, verify
+from stage_io import StageError
+
+SCRIPT = Path(publish_map.__file__)
+VERSION_RE = re.compile(r"^\d{8}T\d{6}Z-[0-9a-f]{12}$")
+T0 = datetime.datetime(2026, 12, 13, 3, 15, tzinfo=datetime.timezone.utc)
+
+
+def at(minutes: int) -> datetime.datetime:
+    return T0 + datetime.timedelta(minutes=minutes)
+
+
+def fake_map(path: Path, content: bytes) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(content)
+    return path
+
+
+def fake_eval(path: Path, registered: float, recall: dict[str, float] | None = None) -> Path:
+    path.write_text(json.dumps({"registered_fraction": registered, "recall": recall or {"0.25m_2deg": registered}}))
+    return path
+
+
+def options(**overrides) -> PublishOptions:
+    return PublishOptions.from_config(overrides)
+
+
+def current_target(root: Path, scene: str = "s") -> str:
+    return os.readlink(root / "maps" / scene / "current")
+
+
+def test_defaults_come_from_the_schema():
+    expected = {"dir": "maps", "keep": 5, "max_registration_drop": 0.05, "max_recall_drop": 0.05}
+    assert block_defaults("publish") == expected
+    assert options() == PublishOptions("maps", 5, 0.05, 0.05)
+    with pytest.raises(ValueError, match="publish.keep"):
+        options(keep=0)
+    with pytest.raises(ValueError, match="unknown keys"):
+        options(kepe=3)
+
+
+def test_publish_creates_version_sidecar_and_current(tmp_path):
+    source = fake_map(tmp_path / "results/s/map.h5", b"map one")
+    evaluation = fake_eval(tmp_path / "results/s/eval.json", 0.9)
+    result = publish("s", source, evaluation, options(), root=tmp_path, now=T0)
+
+    assert result.published and VERSION_RE.match(result.current)
+    assert result.current.startswith("20261213T031500Z-")
+    directory = tmp_path / "maps" / "s"
+    checksum = publish_map.sha256_of(source)
+    assert result.current.endswith(checksum[:12])
+    assert (directory / f"{result.current}.h5").read_bytes() == b"map one"
+    # A relative symlink: the folder can be moved or served from elsewhere.
+    assert current_target(tmp_path) == f"{result.current}.h5"
+    assert (directory / "current").read_bytes() == b"map one"
+    sidecar = json.loads((directory / f"{result.current}.json").read_text())
+    assert sidecar["sha256"] == checksum
+    assert sidecar["source"] == str(source.resolve())
+    assert sidecar["size_bytes"] == 7
+    assert sidecar["eval"] == {"registered_fraction": 0.9, "recall": {"0.25m_2deg": 0.9}}
+    assert sidecar["previous"] is None
+    assert verify(tmp_path / "maps") == []
+    assert not list(directory.glob(".*.tmp"))
+
+
+def test_same_map_publishes_no_new_version(tmp_path):
+    source = fake_map(tmp_path / "map.h5", b"same")
+    first = publish("s", source, None, options(), root=tmp_path, now=at(0))
+    again = publish("s", source, None, options(), root=tmp_path, now=at(1))
+    assert not again.published and again.reason.startswith("unchanged")
+    assert again.current == first.current
+    assert publish_map.list_versions(tmp_path / "maps" / "s") == [first.current]
+
+
+def test_switch_is_atomic_for_readers(tmp_path):
+    """A reader opening `current` while maps are published sees a whole map,
+    old or new, never a missing or partial file."""
+    contents = [bytes([i]) * 4096 for i in range(12)]
+    source = tmp_path / "map.h5"
+    fake_map(source, contents[0])
+    publish("s", source, None, options(keep=3), root=tmp_path, now=at(0))
+    current = tmp_path / "maps" / "s" / "current"
+    seen, errors, done = set(), [], threading.Event()
+
+    def reader():
+        while not done.is_set():
+            try:
+                data = current.read_bytes()
+            except OSError as err:  # a missing link or a pruned target
+                errors.append(err)
+                continue
+            if data not in contents:
+                errors.append(ValueError(f"partial map of {len(data)} bytes"))
+            seen.add(data[:1])
+
+    thread = threading.Thread(target=reader)
+    thread.start()
+    try:
+        for i, content in enumerate(contents[1:], start=1):
+            fake_map(source, content)
+            assert publish("s", source, None, options(keep=3), root=tmp_path, now=at(i)).published
+    finally:
+        done.set()
+        thread.join()
+    assert errors == []
+    assert current.read_bytes() == contents[-1]
+
+
+def test_failed_switch_keeps_the_old_current(tmp_path, monkeypatch):
+    source = fake_map(tmp_path / "map.h5", b"old")
+    old = publish("s", source, None, options(), root=tmp_path, now=at(0)).current
+    fake_map(source, b"new")
+    real_replace = os.replace
+
+    def failing_replace(src, dst):
+        if Path(dst).name == "current":
+            raise OSError("disk full")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(publish_map.os, "replace", failing_replace)
+    with pytest.raises(OSError, match="disk full"):
+        publish("s", source, None, options(), root=tmp_path, now=at(1))
+    monkeypatch.undo()
+    assert current_target(tmp_path) == f"{old}.h5"
+    assert (tmp_path / "maps" / "s" / "current").read_bytes() == b"old"
+    # The next publish cleans up and switches.
+    assert publish("s", source, None, options(), root=tmp_path, now=at(2)).published
+    assert (tmp_path / "maps" / "s" / "current").read_bytes() == b"new"
+    assert not list((tmp_path / "maps" / "s").glob(".*.tmp"))
+
+
+def test_retention_keeps_the_last_n_versions(tmp_path):
+    source = tmp_path / "map.h5"
+    versions = []
+    for i in range(5):
+        fake_map(source, f"map {i}".encode())
+        versions.append(publish("s", source, None, options(keep=3), root=tmp_path, now=at(i)).current)
+    directory = tmp_path / "maps" / "s"
+    assert publish_map.list_versions(directory) == versions[-3:]
+    assert sorted(p.name for p in directory.glob("*.h5")) == sorted(f"{v}.h5" for v in versions[-3:])
+    assert current_target(tmp_path) == f"{versions[-1]}.h5"
+    assert json.loads((directory / f"{versions[-1]}.json").read_text())["previous"] == versions[-2]
+
+
+@pytest.mark.parametrize(
+    "registered, recall, accepted",
+    [
+        (0.86, {"0.25m_2deg": 0.80}, True),  # within both margins
+        (0.95, {"0.25m_2deg": 0.90}, True),  # better
+        (0.80, {"0.25m_2deg": 0.80}, False),  # registration drop 0.10 > 0.05
+        (0.90, {"0.25m_2deg": 0.70}, False),  # recall drop 0.10 > 0.05
+        (0.90, {}, False),  # a threshold the published map has is missing
+    ],
+)
+def test_worse_map_never_replaces_current(tmp_path, registered, recall, accepted):
+    source = fake_map(tmp_path / "map.h5", b"good")
+    evaluation = fake_eval(tmp_path / "eval.json", 0.9, {"0.25m_2deg": 0.8})
+    good = publish("s", source, evaluation, options(), root=tmp_path, now=at(0)).current
+    fake_map(source, b"candidate")
+    evaluation.write_text(json.dumps({"registered_fraction": registered, "recall": recall}))
+    result = publish("s", source, evaluation, options(), root=tmp_path, now=at(1))
+    assert result.published is accepted
+    if accepted:
+        assert current_target(tmp_path) != f"{good}.h5"
+    else:
+        assert result.reason.startswith("refused")
+        assert result.current == good
+        assert current_target(tmp_path) == f"{good}.h5"
+        assert publish_map.list_versions(tmp_path / "maps" / "s") == [good]
+
+
+def test_margins_are_configurable_and_force_overrides(tmp_path):
+    source = fake_map(tmp_path / "map.h5", b"good")
+    evaluation = fake_eval(tmp_path / "eval.json", 0.9)
+    publish("s", source, evaluation, options(), root=tmp_path, now=at(0))
+    fake_map(source, b"worse")
+    fake_eval(evaluation, 0.75)
+    assert not publish("s", source, evaluation, options(), root=tmp_path, now=at(1)).published
+    loose = options(max_registration_drop=0.2, max_recall_drop=0.2)
+    assert publish("s", source, evaluation, loose, root=tmp_path, now=at(2)).published
+    fake_map(source, b"much worse")
+    fake_eval(evaluation, 0.1)
+    assert publish("s", source, evaluation, options(), root=tmp_path, force=True, now=at(3)).published
+
+
+def test_missing_eval_is_refused_once_figures_were_published(tmp_path):
+    source = fake_map(tmp_path / "map.h5", b"good")
+    publish("s", source, fake_eval(tmp_path / "eval.json", 0.9), options(), root=tmp_path, now=at(0))
+    fake_map(source, b"no eval")
+    result = publish("s", source, tmp_path / "absent.json", options(), root=tmp_path, now=at(1))
+    assert not result.published and "no eval.json" in result.reason
+
+
+def test_bad_inputs_raise(tmp_path):
+    with pytest.raises(StageError, match="no map to publish"):
+        publish("s", tmp_path / "absent.h5", None, options(), root=tmp_path)
+    source = fake_map(tmp_path / "map.h5", b"m")
+    bad = tmp_path / "eval.json"
+    bad.write_text('{"registered_fraction": 1.5}')
+    os.utime(bad, (source.stat().st_mtime + 1,) * 2)
+    with pytest.raises(StageError, match="registered_fraction"):
+        publish("s", source, bad, options(), root=tmp_path)
+    fake_eval(bad, 0.5)
+    os.utime(bad, (source.stat().st_mtime - 10,) * 2)
+    with pytest.raises(StageError, match="stale evaluation"):
+        publish("s", source, bad, options(), root=tmp_path)
+    assert not (tmp_path / "maps" / "s" / "current").exists()
+
+
+def test_corrupt_published_map_is_detected_and_replaced(tmp_path):
+    source = fake_map(tmp_path / "map.h5", b"published map")
+    evaluation = fake_eval(tmp_path / "eval.json", 0.9)
+    version = publish("s", source, evaluation, options(), root=tmp_path, now=at(0)).current
+    published = tmp_path / "maps" / "s" / f"{version}.h5"
+    published.write_bytes(b"published mAp")  # bit rot: same size, other bytes
+
+    problems = verify(tmp_path / "maps")
+    assert len(problems) == 1 and problems[0].version == version
+    assert "checksum mismatch (CURRENT)" in problems[0].message
+    cli = subprocess.run(
+        [sys.executable, str(SCRIPT), "--root", str(tmp_path), "verify"], capture_output=True, text=True
+    )
+    assert cli.returncode == 1 and f"CORRUPT s {version}" in cli.stdout
+
+    # A corrupt current map is replaced even by a map that evaluates worse.
+    fake_map(source, b"rebuilt map")
+    fake_eval(evaluation, 0.5)
+    assert publish("s", source, evaluation, options(), root=tmp_path, now=at(1)).published
+    (tmp_path / "maps" / "s" / f"{version}.h5").unlink()
+    (tmp_path / "maps" / "s" / f"{version}.json").unlink()
+    assert verify(tmp_path / "maps") == []
+
+
+def test_verify_reports_a_dangling_current(tmp_path):
+    source = fake_map(tmp_path / "map.h5", b"m")
+    version = publish("s", source, None, options(), root=tmp_path, now=at(0)).current
+    (tmp_path / "maps" / "s" / f"{version}.h5").unlink()
+    messages = [p.message for p in verify(tmp_path / "maps")]
+    assert any("points at a missing version" in m for m in messages)
+    assert any("is missing" in m for m in messages)
+
+
+def test_cli_publish_list_verify(tmp_path):
+    source = fake_map(tmp_path / "results/s/map.h5", b"cli map")
+    evaluation = fake_eval(tmp_path / "results/s/eval.json", 0.7)
+    config = tmp_path / "config.yaml"
+    config.write_text("scenes: {s: {images: x}}\npublish: {dir: published, keep: 2}\n")
+
+    def cli(*args):
+        return subprocess.run(
+            [sys.executable, str(SCRIPT), "--config", str(config), "--root", str(tmp_path), *args],
+            capture_output=True, text=True,
+        )  # fmt: skip
+
+    run = cli("publish", "--scene", "s", "--map", str(source), "--eval", str(evaluation))
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "published" / "s" / "current").read_bytes() == b"cli map"
+    fake_map(source, b"worse cli map")
+    fake_eval(evaluation, 0.1)
+    refused = cli("publish", "--scene", "s", "--map", str(source), "--eval", str(evaluation))
+    assert refused.returncode == 3 and "refused" in refused.stdout
+    listing = cli("list")
+    assert listing.returncode == 0 and listing.stdout.startswith("* s ") and "registered 0.700" in listing.stdout
+    assert cli("verify").returncode == 0
+
+
+def test_rollback_to_the_previous_version(tmp_path):
+    source = tmp_path / "map.h5"
+    versions = []
+    for i in range(3):
+        fake_map(source, f"map {i}".encode())
+        versions.append(publish("s", source, None, options(), root=tmp_path, now=at(i)).current)
+    assert rollback(tmp_path / "maps", "s") == versions[1]
+    assert current_target(tmp_path) == f"{versions[1]}.h5"
+    assert rollback(tmp_path / "maps", "s", versions[2]) == versions[2]
+    (tmp_path / "maps" / "s" / f"{versions[0]}.h5").write_bytes(b"rotten")
+    with pytest.raises(StageError, match="corrupt"):
+        rollback(tmp_path / "maps", "s", versions[0])
+    assert current_target(tmp_path) == f"{versions[2]}.h5"
