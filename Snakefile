@@ -20,6 +20,10 @@ include: "workflow/rules/synthetic.smk"
 include: "workflow/rules/sfm.smk"
 include: "workflow/rules/export.smk"
 include: "workflow/rules/queries.smk"
+include: "workflow/rules/descriptors.smk"
+include: "workflow/rules/compression.smk"
+include: "workflow/rules/localization.smk"
+include: "workflow/rules/evaluation.smk"
 
 
 rule all:

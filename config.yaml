@@ -12,3 +12,10 @@ scenes:
 sfm:
   max_image_size: 1600
   matcher: exhaustive
+
+vocabulary:
+  size: 500          # ~5K points: about one word per 10 points
+
+compression:
+  method: hybrid
+  budget: 0.1

@@ -200,10 +200,108 @@ properties:
   # The blocks below are filled in by the stages that read them.
   descriptors:
     type: object
+    additionalProperties: false
     default: {}
+    description: >
+      Per-point descriptors (stage average_descriptors, schemas/descriptors_h5.md).
+    properties:
+      mode:
+        type: string
+        enum: [integer_mean, integer_mean_per_word]
+        default: integer_mean
+        description: >
+          integer_mean: one descriptor per point, the mean of its observations'
+          SIFT descriptors rounded to integers (halves up). integer_mean_per_word:
+          one integer mean per visual word its observations fall in (Active
+          Search "int. mean / vw"; uses the vocabulary and vocabulary.trees /
+          checks / seed).
   vocabulary:
     type: object
+    additionalProperties: false
     default: {}
+    description: >
+      Visual vocabulary (stage train_vocabulary, schemas/vocabulary_h5.md) and
+      word assignment (stages assign_words, average_descriptors per-word mode,
+      and query features).
+    properties:
+      path:
+        type: [string, "null"]
+        default: null
+        description: >
+          An existing vocabulary.h5 used by every scene instead of training one
+          (train_vocabulary is then not run).
+      train_scenes:
+        type: array
+        items: {type: string}
+        default: []
+        description: >
+          Train one vocabulary on these scenes (names in `scenes`), shared by
+          every scene. Empty (default): each scene trains its own on its photos.
+      size:
+        type: integer
+        minimum: 1
+        default: 6000
+        description: >
+          Number of visual words. 6000 as the hybrid-compression paper (one
+          generic 6K vocabulary for all scenes); Active Search used 100K for
+          city-scale models. Small scenes need fewer (about one word per 10-50
+          points); a size above the number of training descriptors is an error.
+      max_training_descriptors:
+        type: integer
+        minimum: 1
+        default: 500000
+        description: >
+          Cap on the observation descriptors sampled (uniformly, without
+          replacement, over all training scenes) for k-means. Must be >= size.
+      iterations:
+        type: integer
+        minimum: 1
+        default: 20
+        description: Maximum Lloyd iterations (stops early when no assignment changes).
+      init:
+        type: string
+        enum: [random, kmeans++]
+        default: random
+        description: >
+          k-means initialisation: `size` distinct random training descriptors,
+          or k-means++ (exact, O(training descriptors x size); for small
+          vocabularies).
+      seed:
+        type: integer
+        minimum: 0
+        default: 0
+        description: Seed of sampling, initialisation and the randomized kd-trees.
+      trees:
+        type: integer
+        minimum: 1
+        default: 16
+        description: Randomized kd-trees over the word centres (training and assignment).
+      checks:
+        type: integer
+        minimum: 1
+        default: 768
+        description: >
+          Word centres compared per descriptor when assigning words. 768 finds
+          the exact nearest of 6K words for >= 95% of SIFT-like descriptors;
+          256 about 90% in a third of the time.
+      training_checks:
+        type: integer
+        minimum: 1
+        default: 64
+        description: Word centres compared per descriptor in the k-means assignment step.
+      tree_branching:
+        type: integer
+        minimum: 2
+        default: 10
+        description: Branching factor of the vocabulary tree over the words.
+      tree_levels:
+        type: integer
+        minimum: 1
+        maximum: 6
+        default: 3
+        description: >
+          Coarse levels of the vocabulary tree (tree_branching^l nodes on level
+          l: 10, 100, 1000), used by Active Search's 3D-to-2D matching.
   compression:
     type: object
     additionalProperties: false
@@ -415,4 +513,18 @@ properties:
         description: Base seed of the per-query RANSAC seeds (results do not depend on threads).
   evaluation:
     type: object
+    additionalProperties: false
     default: {}
+    properties:
+      thresholds:
+        type: array
+        description: >
+          Recall thresholds as [position, rotation in degrees] pairs (position
+          in map units: metres for metric maps). The defaults are the
+          visuallocalization.net ones; object-scale scenes want smaller ones.
+        items:
+          type: array
+          items: {type: number, exclusiveMinimum: 0}
+          minItems: 2
+          maxItems: 2
+        default: [[0.25, 2], [0.5, 5], [5, 10]]

@@ -47,8 +47,20 @@ def read_logs(workdir: Path) -> str:
 def tiny_workflow(tmp_path_factory) -> Path:
     """Working directory of one complete run on the tiny synthetic scene."""
     workdir = tmp_path_factory.mktemp("tiny-workflow")
-    run_workflow(workdir, {"scenes": {"tiny": {"synthetic": dict(TINY_SYNTHETIC)}}, "sfm": {"max_image_size": 640}})
+    run_workflow(workdir, tiny_config())
     return workdir
+
+
+def tiny_config(**blocks) -> dict:
+    """Config of the tiny synthetic scene; `blocks` override whole config blocks."""
+    config = {
+        "scenes": {"tiny": {"synthetic": dict(TINY_SYNTHETIC)}},
+        "sfm": {"max_image_size": 640},
+        "vocabulary": {"size": 200},
+        "compression": {"budget": 0.1},
+    }
+    config.update(blocks)
+    return config
 
 
 def requires_shared_data(scene: str):

@@ -1,5 +1,8 @@
 # Config validation, scene resolution and every input function.
+import functools
 import re
+import shlex
+import subprocess
 import sys
 from pathlib import Path
 
@@ -19,6 +22,10 @@ if _config_errors:
 validate(config, SCHEMA)  # fills in the schema's defaults
 
 SCENES = sorted(config["scenes"])
+
+_unknown = sorted(set(config["vocabulary"]["train_scenes"]) - set(SCENES))
+if _unknown:
+    raise WorkflowError(f"config error at vocabulary.train_scenes: unknown scene(s) {', '.join(_unknown)}")
 
 
 def scenes_where(predicate):
@@ -97,11 +104,79 @@ def import_inputs(wildcards):
 
 
 def scene_targets(scene):
-    targets = [f"results/{scene}/sfm/model", f"results/{scene}/scene.h5"]
+    targets = [f"results/{scene}/sfm/model", f"results/{scene}/scene.h5", f"results/{scene}/map.h5"]
     if has_queries(scene):
-        targets.append(f"results/{scene}/queries.h5")
+        targets += [f"results/{scene}/queries.h5", f"results/{scene}/poses.txt"]
+    if has_ground_truth(scene):
+        targets.append(f"results/{scene}/eval.json")
     return targets
 
 
 def all_targets():
     return [target for scene in SCENES for target in scene_targets(scene)]
+
+
+# ---- native plugins -------------------------------------------------------
+
+
+def plugin(tool):
+    """Path of a plugin binary; a clear error when the plugins are not built."""
+    path = os.path.join(PLUGIN_BIN, tool)
+    if not os.access(path, os.X_OK):
+        raise WorkflowError(f"plugin binary {path} not found: build the plugins with `make build`")
+    return path
+
+
+_FLAG_LINE = re.compile(r"^  (--[A-Za-z0-9_-]+)")
+_CONFIG_KEY = re.compile(r"\{config: ([A-Za-z0-9_]+)\.([A-Za-z0-9_]+)\}")
+
+
+@functools.cache
+def plugin_config_flags(tool):
+    """{(block, key): flag} of a plugin, read from its own --help, so that the
+    binary is the one place that says which config keys it takes."""
+    text = subprocess.run([plugin(tool), "--help"], capture_output=True, text=True, check=True).stdout
+    flags, current = {}, None
+    for line in text.splitlines():
+        match = _FLAG_LINE.match(line)
+        if match:
+            current = match.group(1)
+        key = _CONFIG_KEY.search(line)
+        if key and current:
+            flags[(key.group(1), key.group(2))] = current
+    return flags
+
+
+def plugin_flags(tool, overrides=None):
+    """Command-line flags of `tool` for the current config (validated, so
+    every key has its schema default), with per-job `overrides`."""
+    overrides = overrides or {}
+    args = []
+    for (block, key), flag in sorted(plugin_config_flags(tool).items(), key=lambda item: item[1]):
+        value = overrides.get((block, key), config[block].get(key))
+        if value is None:
+            continue
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        args.append(f"{flag}={shlex.quote(text)}")
+    return " ".join(args)
+
+
+# ---- vocabulary, maps, localization ---------------------------------------
+
+
+SHARED_VOCABULARY = "results/_shared/vocabulary.h5"
+
+
+def vocabulary_file(scene):
+    """A given vocabulary file, one shared vocabulary trained on the named
+    scenes, or (default) one per scene trained on its own photos."""
+    vocabulary = config["vocabulary"]
+    if vocabulary.get("path"):
+        return vocabulary["path"]
+    if vocabulary.get("train_scenes"):
+        return SHARED_VOCABULARY
+    return f"results/{scene}/vocabulary.h5"
+
+
+def has_ground_truth(scene):
+    return has_queries(scene) and scene_sources(scene)["ground_truth"] is not None

@@ -1,0 +1,33 @@
+// Query camera: a COLMAP camera model with parameters, mapping pixels to
+// normalised image coordinates (and back) for the pose estimators.
+// Supported models: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV
+// (parameters in COLMAP order). Pixel convention: COLMAP's (centre of the
+// top-left pixel at (0.5, 0.5)); the principal point is in the same frame.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace hybridmap {
+
+struct QueryCamera {
+  std::string model;           // COLMAP model name
+  int width = 0, height = 0;   // pixels
+  std::vector<double> params;  // COLMAP order, exactly NumParams(model) values
+
+  // Number of parameters of a supported model, -1 if unsupported.
+  static int NumParams(const std::string& model);
+  // Throws std::invalid_argument naming the problem (unsupported model, wrong
+  // parameter count, non-finite or non-positive focal, bad size).
+  void Check() const;
+  double MeanFocal() const;  // pixels
+  Eigen::Vector2d PrincipalPoint() const;
+  // Pixels -> normalised (undistorted) coordinates; distortion inverted by
+  // Newton iterations.
+  Eigen::Vector2d ImageToNormalized(const Eigen::Vector2d& pixel) const;
+  Eigen::Vector2d NormalizedToImage(const Eigen::Vector2d& normalized) const;
+};
+
+}  // namespace hybridmap

@@ -1,0 +1,307 @@
+// Estimators, Ceres refinement and the hybrid pose estimation entry point;
+// see hybridmap/estimators/absolute_pose.h.
+#include "hybridmap/estimators/absolute_pose.h"
+
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <stdexcept>
+
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
+#include "hybridmap/ransac/sampler.h"
+#include "hybridmap/solvers/p3p.h"
+
+namespace hybridmap {
+namespace {
+
+constexpr double kBehindCamera = std::numeric_limits<double>::max();
+
+double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+struct ReprojectionCost {
+  ReprojectionCost(const Eigen::Vector2d& x, const Eigen::Vector3d& X, double scale) : x(x), X(X), scale(scale) {}
+  template <typename T>
+  bool operator()(const T* q, const T* t, const T* f, T* r) const {
+    const T Xw[3] = {T(X.x()), T(X.y()), T(X.z())};
+    T p[3];
+    ceres::QuaternionRotatePoint(q, Xw, p);
+    p[0] += t[0];
+    p[1] += t[1];
+    p[2] += t[2];
+    r[0] = T(scale) * (f[0] * p[0] / p[2] - T(x.x()));
+    r[1] = T(scale) * (f[0] * p[1] / p[2] - T(x.y()));
+    return true;
+  }
+  Eigen::Vector2d x;
+  Eigen::Vector3d X;
+  double scale;
+};
+
+}  // namespace
+
+P3PEstimator::P3PEstimator(const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,
+                           double focal_px)
+    : x_(x), points3D_(X), scale_sq_(focal_px * focal_px) {
+  if (x.size() != X.size()) throw std::invalid_argument("P3PEstimator: 2D and 3D sizes differ");
+}
+
+void P3PEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>* models) const {
+  std::vector<Eigen::Vector3d> bearings(3), points(3);
+  for (int i = 0; i < 3; ++i) {
+    bearings[i] = x_[sample[i]].homogeneous().normalized();
+    points[i] = points3D_[sample[i]];
+  }
+  P3P(bearings, points, models);
+}
+
+void P3PEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
+  r->resize(points3D_.size());
+  for (size_t i = 0; i < points3D_.size(); ++i) {
+    const Eigen::Vector3d p = model.Transform(points3D_[i]);
+    (*r)[i] = p.z() > 0.0 ? scale_sq_ * (p.head<2>() / p.z() - x_[i]).squaredNorm() : kBehindCamera;
+  }
+}
+
+P4PfEstimator::P4PfEstimator(const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,
+                             double prior_focal_px, const P4PfOptions& options)
+    : x_(x), points3D_(X), scale_sq_(prior_focal_px * prior_focal_px), options_(options) {
+  if (x.size() != X.size()) throw std::invalid_argument("P4PfEstimator: 2D and 3D sizes differ");
+  options_.Check();
+}
+
+void P4PfEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>* models) const {
+  std::vector<Eigen::Vector2d> x(4);
+  std::vector<Eigen::Vector3d> X(4);
+  for (int i = 0; i < 4; ++i) {
+    x[i] = x_[sample[i]];
+    X[i] = points3D_[sample[i]];
+  }
+  P4Pf(x, X, models, options_);
+}
+
+void P4PfEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
+  r->resize(points3D_.size());
+  for (size_t i = 0; i < points3D_.size(); ++i) {
+    const Eigen::Vector3d p = model.cam_from_world.Transform(points3D_[i]);
+    (*r)[i] = p.z() > 0.0 ? scale_sq_ * (model.focal * p.head<2>() / p.z() - x_[i]).squaredNorm() : kBehindCamera;
+  }
+}
+
+P6PDLTEstimator::P6PDLTEstimator(const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X)
+    : x_(x), points3D_(X) {
+  if (x.size() != X.size()) throw std::invalid_argument("P6PDLTEstimator: 2D and 3D sizes differ");
+}
+
+void P6PDLTEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>* models) const {
+  std::vector<Eigen::Vector2d> x(6);
+  std::vector<Eigen::Vector3d> X(6);
+  for (int i = 0; i < 6; ++i) {
+    x[i] = x_[sample[i]];
+    X[i] = points3D_[sample[i]];
+  }
+  P6PDLT(x, X, models);
+}
+
+void P6PDLTEstimator::Residuals(const M_t& P, std::vector<double>* r) const {
+  r->resize(points3D_.size());
+  for (size_t i = 0; i < points3D_.size(); ++i) {
+    const Eigen::Vector3d p = P * points3D_[i].homogeneous();
+    (*r)[i] = p.z() > 0.0 ? (p.head<2>() / p.z() - x_[i]).squaredNorm() : kBehindCamera;
+  }
+}
+
+void PoseRefinementOptions::Check() const {
+  if (loss != "cauchy" && loss != "huber" && loss != "trivial")
+    throw std::invalid_argument("PoseRefinementOptions: loss must be cauchy, huber or trivial, got '" + loss + "'");
+  if (!(loss_scale > 0.0))
+    throw std::invalid_argument("PoseRefinementOptions: loss_scale must be > 0, got " + std::to_string(loss_scale));
+  if (max_num_iterations < 1)
+    throw std::invalid_argument("PoseRefinementOptions: max_num_iterations must be >= 1, got " +
+                                std::to_string(max_num_iterations));
+  if (max_num_rounds < 1)
+    throw std::invalid_argument("PoseRefinementOptions: max_num_rounds must be >= 1, got " +
+                                std::to_string(max_num_rounds));
+}
+
+bool RefineAbsolutePose(const PoseRefinementOptions& options, const std::vector<Eigen::Vector2d>& points2D,
+                        const std::vector<Eigen::Vector3d>& points3D, double residual_scale, bool refine_focal,
+                        CameraPose* cam_from_world, double* focal) {
+  options.Check();
+  if (points2D.size() != points3D.size()) throw std::invalid_argument("RefineAbsolutePose: sizes differ");
+  const size_t min_points = refine_focal ? 4 : 3;
+  if (points2D.size() < min_points) return false;
+  const Eigen::Quaterniond q0 = cam_from_world->Quaternion();
+  double q[4] = {q0.w(), q0.x(), q0.y(), q0.z()};
+  double t[3] = {cam_from_world->translation.x(), cam_from_world->translation.y(), cam_from_world->translation.z()};
+  double f[1] = {*focal};
+  ceres::Problem::Options problem_options;
+  problem_options.loss_function_ownership = ceres::TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  for (size_t i = 0; i < points2D.size(); ++i) {
+    ceres::LossFunction* loss = nullptr;
+    if (options.loss == "cauchy") loss = new ceres::CauchyLoss(options.loss_scale);
+    if (options.loss == "huber") loss = new ceres::HuberLoss(options.loss_scale);
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 4, 3, 1>(
+                                 new ReprojectionCost(points2D[i], points3D[i], residual_scale)),
+                             loss, q, t, f);
+  }
+  problem.SetManifold(q, new ceres::QuaternionManifold());
+  if (refine_focal) {
+    problem.SetParameterLowerBound(f, 0, 1e-6 * std::abs(*focal));
+  } else {
+    problem.SetParameterBlockConstant(f);
+  }
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::DENSE_QR;
+  solver_options.max_num_iterations = options.max_num_iterations;
+  solver_options.num_threads = 1;
+  solver_options.logging_type = ceres::SILENT;
+  solver_options.minimizer_progress_to_stdout = false;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver_options, &problem, &summary);
+  if (!summary.IsSolutionUsable()) return false;
+  Eigen::Quaterniond qr(q[0], q[1], q[2], q[3]);
+  const Eigen::Vector3d tr(t[0], t[1], t[2]);
+  if (!qr.coeffs().allFinite() || !tr.allFinite() || !std::isfinite(f[0]) || !(f[0] > 0.0)) return false;
+  cam_from_world->rotation = qr.normalized().toRotationMatrix();
+  cam_from_world->translation = tr;
+  *focal = f[0];
+  return true;
+}
+
+void HybridMatches::Check() const {
+  const size_t n = points2D.size();
+  if (points3D.size() != n || feature_index.size() != n)
+    throw std::invalid_argument("HybridMatches: points2D, points3D and feature_index must have equal sizes");
+  if (num_unique > n) throw std::invalid_argument("HybridMatches: num_unique exceeds the number of matches");
+  if (!covis_offsets.empty() && covis_offsets.size() != num_unique + 1)
+    throw std::invalid_argument("HybridMatches: covis_offsets must have num_unique + 1 entries, has " +
+                                std::to_string(covis_offsets.size()));
+}
+
+void AbsolutePoseOptions::Check() const {
+  ransac.Check();
+  refinement.Check();
+  p4pf.Check();
+  if (max_failed_draws < 1)
+    throw std::invalid_argument("AbsolutePoseOptions: max_failed_draws must be >= 1, got " +
+                                std::to_string(max_failed_draws));
+}
+
+namespace {
+
+template <typename Estimator>
+RANSACReport<typename Estimator::M_t, InlierSupport> RunRansac(const AbsolutePoseOptions& options,
+                                                               const HybridMatches& matches,
+                                                               const Estimator& estimator,
+                                                               const MultiMatchSupportMeasurer& measurer) {
+  if (options.covisibility_sampling && !matches.covis_offsets.empty()) {
+    CovisibilitySampler sampler(matches.covis_offsets, matches.covis_images, options.max_failed_draws);
+    RANSAC<Estimator, MultiMatchSupportMeasurer, CovisibilitySampler> ransac(options.ransac, estimator, measurer,
+                                                                             sampler);
+    return ransac.Estimate();
+  }
+  RandomSampler sampler(matches.num_unique);
+  RANSAC<Estimator, MultiMatchSupportMeasurer, RandomSampler> ransac(options.ransac, estimator, measurer, sampler);
+  return ransac.Estimate();
+}
+
+CameraPose& PoseOf(CameraPose& m) { return m; }
+CameraPose& PoseOf(CameraPoseFocal& m) { return m.cam_from_world; }
+double* FocalOf(CameraPose&, double* unit) { return unit; }
+double* FocalOf(CameraPoseFocal& m, double*) { return &m.focal; }
+
+template <typename Estimator>
+void EstimateWith(const AbsolutePoseOptions& options, const HybridMatches& matches,
+                  const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,
+                  const Estimator& estimator, const MultiMatchSupportMeasurer& measurer, double scale,
+                  bool refine_focal, double prior_focal_px, AbsolutePoseResult* result) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto report = RunRansac(options, matches, estimator, measurer);
+  const auto t1 = std::chrono::steady_clock::now();
+  result->ransac_ms = Ms(t0, t1);
+  result->num_trials = report.num_trials;
+  result->num_dropped_samples = report.num_dropped_samples;
+  result->success = report.success;
+  if (!report.success) {
+    result->inlier_mask.assign(x.size(), 0);
+    return;
+  }
+  auto model = report.model;
+  auto support = report.support;
+  auto mask = report.inlier_mask;
+  if (options.refine) {
+    const double max_sq = options.ransac.max_error * options.ransac.max_error;
+    std::vector<double> residuals;
+    std::vector<char> new_mask;
+    for (int round = 0; round < options.refinement.max_num_rounds; ++round) {
+      std::vector<Eigen::Vector2d> xi;
+      std::vector<Eigen::Vector3d> Xi;
+      for (size_t i = 0; i < mask.size(); ++i) {
+        if (!mask[i]) continue;
+        xi.push_back(x[i]);
+        Xi.push_back(X[i]);
+      }
+      auto refined = model;
+      double unit = 1.0;
+      if (!RefineAbsolutePose(options.refinement, xi, Xi, scale, refine_focal, &PoseOf(refined),
+                              FocalOf(refined, &unit))) {
+        break;
+      }
+      estimator.Residuals(refined, &residuals);
+      const auto new_support = measurer.Evaluate(residuals, max_sq, &new_mask);
+      if (new_support.num_inliers < support.num_inliers) break;
+      const bool grew = new_support.num_inliers > support.num_inliers;
+      model = refined;
+      support = new_support;
+      mask = new_mask;
+      if (!grew) break;
+    }
+    result->refinement_ms = Ms(t1, std::chrono::steady_clock::now());
+  }
+  result->cam_from_world = PoseOf(model);
+  double unit = 1.0;
+  result->focal_px = refine_focal ? *FocalOf(model, &unit) * prior_focal_px : prior_focal_px;
+  result->num_inliers = support.num_inliers;
+  result->inlier_mask = mask;
+  result->num_unique_inliers = 0;
+  for (size_t i = 0; i < std::min(matches.num_unique, mask.size()); ++i) result->num_unique_inliers += mask[i];
+}
+
+}  // namespace
+
+AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options, const HybridMatches& matches,
+                                              const QueryCamera& camera, bool focal_known) {
+  options.Check();
+  matches.Check();
+  camera.Check();
+  AbsolutePoseResult result;
+  // Data: all matches (hybrid) or the unique matches only.
+  const size_t n = options.use_multi_matches ? matches.points2D.size() : matches.num_unique;
+  std::vector<Eigen::Vector3d> X(matches.points3D.begin(), matches.points3D.begin() + n);
+  std::vector<int32_t> features(matches.feature_index.begin(), matches.feature_index.begin() + n);
+  std::vector<char> is_unique(n, 0);
+  for (size_t i = 0; i < std::min(n, matches.num_unique); ++i) is_unique[i] = 1;
+  MultiMatchSupportMeasurer measurer(std::move(features), std::move(is_unique));
+  std::vector<Eigen::Vector2d> x(n);
+  const double focal = camera.MeanFocal();
+  if (focal_known) {
+    for (size_t i = 0; i < n; ++i) x[i] = camera.ImageToNormalized(matches.points2D[i]);
+    P3PEstimator estimator(x, X, focal);
+    EstimateWith(options, matches, x, X, estimator, measurer, focal, false, focal, &result);
+  } else {
+    // Unknown focal: the camera's focal is only a prior; distortion ignored.
+    const Eigen::Vector2d pp = camera.PrincipalPoint();
+    for (size_t i = 0; i < n; ++i) x[i] = (matches.points2D[i] - pp) / focal;
+    P4PfEstimator estimator(x, X, focal, options.p4pf);
+    EstimateWith(options, matches, x, X, estimator, measurer, focal, true, focal, &result);
+  }
+  result.inlier_mask.resize(matches.points2D.size(), 0);
+  return result;
+}
+
+}  // namespace hybridmap

@@ -1,0 +1,222 @@
+// Stage `localize`; see hybridmap/localization/localize_stage.h.
+#include "hybridmap/localization/localize_stage.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+#include "hybridmap/localization/query_camera.h"
+#include "hybridmap/util/atomic_file.h"
+#include "hybridmap/util/errors.h"
+#include "hybridmap/util/threading.h"
+
+namespace hybridmap {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Ms(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+WordAssignerOptions SingleThreaded(WordAssignerOptions o) {
+  o.threads = 1;  // parallelism is across queries
+  return o;
+}
+
+std::string CsvField(const std::string& s) {
+  if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"') out += '"';
+    out += c == '\n' || c == '\r' ? ' ' : c;
+  }
+  return out + "\"";
+}
+
+std::string Fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
+}  // namespace
+
+void LocalizationOptions::Check() const {
+  if (mode != "hybrid")
+    throw std::invalid_argument("localization.mode must be 'hybrid' (the only mode implemented), got '" + mode + "'");
+  matching.Check();
+  pose.Check();
+  words.Check();
+  if (min_num_inliers < 0)
+    throw std::invalid_argument("localization.min_num_inliers must be >= 0, got " + std::to_string(min_num_inliers));
+}
+
+uint64_t QuerySeed(uint64_t seed, int64_t index) {
+  uint64_t z = seed + 0x9E3779B97F4A7C15ull * (static_cast<uint64_t>(index) + 1);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabulary,
+                     const LocalizationOptions& options)
+    : map_(map),
+      options_(options),
+      assigner_((options.Check(), vocabulary), SingleThreaded(options.words)),
+      matcher_(map.full_descriptor, map.full_word, map.compressed_word,
+               std::max<int64_t>(1, vocabulary.rows())) {
+  if (map.NumFullPoints() == 0)
+    throw InputError("the map has no full points (nothing to match query descriptors against)");
+  if (map.attributes.vocabulary_num_words != vocabulary.rows())
+    throw InputError("the vocabulary has " + std::to_string(vocabulary.rows()) + " words but the map's words use " +
+                     std::to_string(map.attributes.vocabulary_num_words));
+  options_.pose.ransac.min_num_inliers = options_.min_num_inliers;
+}
+
+QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
+  const auto t0 = Clock::now();
+  QueryResult r;
+  r.name = queries.name[q];
+  r.num_features = queries.NumFeatures(q);
+  auto finish = [&]() {
+    r.ms_total = Ms(t0, Clock::now());
+    return r;
+  };
+  // Camera: problems with it make this query bad, never the run.
+  QueryCamera camera;
+  try {
+    camera.model = queries.camera_model[q];
+    camera.width = queries.width[q];
+    camera.height = queries.height[q];
+    const int np = queries.camera_num_params[q];
+    if (np < 0 || np > kMaxCameraParams) throw std::invalid_argument("camera_num_params " + std::to_string(np));
+    camera.params.assign(queries.camera_params.row(q).data(), queries.camera_params.row(q).data() + np);
+    camera.Check();
+    const std::string& source = queries.camera_source[q];
+    if (source == "known" || source == "exif") {
+      r.focal_known = true;
+    } else if (source == "guessed") {
+      r.focal_known = false;
+    } else {
+      throw std::invalid_argument("camera_source must be known, exif or guessed, got '" + source + "'");
+    }
+  } catch (const std::invalid_argument& e) {
+    r.error = std::string("unusable camera: ") + e.what();
+    return finish();
+  }
+  if (r.num_features == 0) {
+    r.error = "no features";
+    return finish();
+  }
+  // Words.
+  const int64_t begin = queries.feature_offsets[q];
+  const uint8_t* descriptors = queries.descriptor.row(begin).data();
+  const auto t1 = Clock::now();
+  const std::vector<int32_t> words = assigner_.Assign(descriptors, r.num_features);
+  const auto t2 = Clock::now();
+  r.ms_words = Ms(t1, t2);
+  // Matching.
+  const VPSResult matches = matcher_.Match(descriptors, words, options_.matching);
+  HybridMatches hm;
+  const size_t nu = matches.unique.size();
+  const size_t nm = options_.pose.use_multi_matches ? matches.multi.size() : 0;
+  hm.points2D.reserve(nu + nm);
+  hm.points3D.reserve(nu + nm);
+  hm.feature_index.reserve(nu + nm);
+  hm.covis_offsets.reserve(nu + 1);
+  hm.covis_offsets.push_back(0);
+  auto keypoint = [&](int32_t f) {
+    const auto row = queries.keypoint.row(begin + f);
+    return Eigen::Vector2d(row(0), row(1));
+  };
+  for (const UniqueMatch& m : matches.unique) {
+    hm.points2D.push_back(keypoint(m.feature));
+    hm.points3D.push_back(map_.full_xyz.row(m.point).transpose());
+    hm.feature_index.push_back(m.feature);
+    const int64_t a = map_.full_image_offsets[m.point], b = map_.full_image_offsets[m.point + 1];
+    const size_t start = hm.covis_images.size();
+    hm.covis_images.insert(hm.covis_images.end(), map_.full_image_index.begin() + a,
+                           map_.full_image_index.begin() + b);
+    std::sort(hm.covis_images.begin() + start, hm.covis_images.end());
+    hm.covis_offsets.push_back(static_cast<int64_t>(hm.covis_images.size()));
+  }
+  hm.num_unique = nu;
+  for (size_t k = 0; k < nm; ++k) {
+    const MultiMatch& m = matches.multi[k];
+    hm.points2D.push_back(keypoint(m.feature));
+    hm.points3D.push_back(map_.compressed_xyz.row(m.point).transpose());
+    hm.feature_index.push_back(m.feature);
+  }
+  const auto t3 = Clock::now();
+  r.ms_matching = Ms(t2, t3);
+  r.num_unique_matches = static_cast<int64_t>(nu);
+  r.num_multi_matches = static_cast<int64_t>(matches.multi.size());
+  // Pose.
+  AbsolutePoseOptions pose_options = options_.pose;
+  pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
+  const AbsolutePoseResult pose = EstimateAbsolutePoseHybrid(pose_options, hm, camera, r.focal_known);
+  r.ms_ransac = pose.ransac_ms;
+  r.ms_refinement = pose.refinement_ms;
+  r.num_ransac_iterations = static_cast<int64_t>(pose.num_trials);
+  r.num_inliers = static_cast<int64_t>(pose.num_inliers);
+  r.cam_from_world = pose.cam_from_world;
+  r.focal_px = pose.focal_px;
+  r.registered = pose.success && r.num_inliers >= options_.min_num_inliers;
+  return finish();
+}
+
+std::vector<QueryResult> Localizer::LocalizeAll(const QuerySet& queries) const {
+  std::vector<QueryResult> results(queries.size());
+  ParallelFor(0, queries.size(), options_.threads, [&](int64_t begin, int64_t end, int) {
+    for (int64_t q = begin; q < end; ++q) results[q] = Localize(queries, q);
+  });
+  return results;
+}
+
+void WritePoses(const std::string& path, const std::vector<QueryResult>& results) {
+  AtomicOutput out(path);
+  {
+    std::ofstream f(out.temp_path());
+    if (!f) throw OutputError("cannot write '" + out.temp_path() + "'");
+    f << "# name qw qx qy qz tx ty tz (cam_from_world; registered queries only)\n";
+    char buf[512];
+    for (const QueryResult& r : results) {
+      if (!r.registered) continue;
+      const Eigen::Quaterniond q = r.cam_from_world.Quaternion();
+      const Eigen::Vector3d& t = r.cam_from_world.translation;
+      std::snprintf(buf, sizeof(buf), " %.12g %.12g %.12g %.12g %.12g %.12g %.12g\n", q.w(), q.x(), q.y(), q.z(),
+                    t.x(), t.y(), t.z());
+      f << r.name << buf;
+    }
+    f.flush();
+    if (!f) throw OutputError("failed writing '" + out.temp_path() + "'");
+  }
+  out.Commit();
+}
+
+void WriteLocalizationCsv(const std::string& path, const std::vector<QueryResult>& results) {
+  AtomicOutput out(path);
+  {
+    std::ofstream f(out.temp_path());
+    if (!f) throw OutputError("cannot write '" + out.temp_path() + "'");
+    f << "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations,"
+         "ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,focal_px,error\n";
+    for (const QueryResult& r : results) {
+      f << CsvField(r.name) << ',' << (r.registered ? 1 : 0) << ',' << r.num_features << ','
+        << r.num_unique_matches << ',' << r.num_multi_matches << ',' << r.num_inliers << ','
+        << r.num_ransac_iterations << ',' << Fixed(r.ms_words, 3) << ',' << Fixed(r.ms_matching, 3) << ','
+        << Fixed(r.ms_ransac, 3) << ',' << Fixed(r.ms_refinement, 3) << ',' << Fixed(r.ms_total, 3) << ','
+        << (r.registered ? Fixed(r.focal_px, 2) : std::string()) << ',' << CsvField(r.error) << '\n';
+    }
+    f.flush();
+    if (!f) throw OutputError("failed writing '" + out.temp_path() + "'");
+  }
+  out.Commit();
+}
+
+}  // namespace hybridmap

@@ -1,0 +1,96 @@
+// localize: map.h5 + queries.h5 -> poses.txt + localization.csv.
+// Thin entry: parses arguments into LocalizationOptions and calls RunLocalize
+// (hybridmap/localization/localize_stage.h). Defaults are the options
+// structs' in-class defaults, mirrored in schemas/config.schema.yaml
+// (localization block; word assignment under vocabulary).
+#include <cstdio>
+#include <string>
+
+#include "hybridmap/localization/localize_stage.h"
+#include "hybridmap/util/cli.h"
+
+namespace hybridmap {
+namespace {
+
+void RunLocalizeTool(int argc, char** argv) {
+  LocalizeInputs inputs;
+  LocalizeOutputs outputs;
+  LocalizationOptions o;
+  ArgParser args("localize",
+                 "Localizes every query of queries.h5 against a hybrid map (VPS matching, multi-match RANSAC "
+                 "with P3P / P4Pf, Ceres refinement); writes poses.txt and localization.csv.");
+  args.Add("map", &inputs.map, "map.h5 (schemas/map_h5.md)", "", true);
+  args.Add("queries", &inputs.queries, "queries.h5 (schemas/queries_h5.md)", "", true);
+  args.Add("vocabulary", &inputs.vocabulary, "vocabulary.h5; default: the map's vocabulary_path attribute");
+  args.Add("poses", &outputs.poses, "output poses.txt (name qw qx qy qz tx ty tz, cam_from_world)", "", true);
+  args.Add("csv", &outputs.csv, "output localization.csv (one row per query)", "", true);
+  args.Add("mode", &o.mode, "localization method (hybrid)", "localization.mode");
+  args.Add("ratio_test", &o.matching.ratio_test, "tau, Lowe ratio test of VPS matching", "localization.ratio_test");
+  args.Add("max_num_matches", &o.matching.max_num_matches,
+           "N_t, stop VPS matching after this many matched points (<= 0: no limit)", "localization.max_num_matches");
+  args.Add("accept_single_candidate", &o.matching.accept_single_candidate,
+           "accept matches in words with a single full point (no ratio test possible)",
+           "localization.accept_single_candidate");
+  args.Add("max_multi_matches_per_feature", &o.matching.max_multi_matches_per_feature,
+           "features whose word holds more compressed points get no multi-matches (0: no cap)",
+           "localization.max_multi_matches_per_feature");
+  args.Add("multi_matches", &o.pose.use_multi_matches,
+           "score hypotheses on unique and multi-matches (hybrid); false: unique matches only",
+           "localization.multi_matches");
+  args.Add("inlier_threshold", &o.pose.ransac.max_error, "RANSAC inlier threshold, pixels",
+           "localization.inlier_threshold");
+  args.Add("confidence", &o.pose.ransac.confidence, "RANSAC confidence of the adaptive iteration bound",
+           "localization.confidence");
+  args.Add("min_inlier_ratio", &o.pose.ransac.min_inlier_ratio,
+           "R, assumed minimal inlier ratio: iterations bounded with max(R, min_num_inliers / |M|)",
+           "localization.min_inlier_ratio");
+  args.Add("min_ransac_iterations", &o.pose.ransac.min_num_trials, "minimal RANSAC iterations",
+           "localization.min_ransac_iterations");
+  args.Add("max_ransac_iterations", &o.pose.ransac.max_num_trials, "T, hard cap on RANSAC iterations",
+           "localization.max_ransac_iterations");
+  args.Add("covisibility_sampling", &o.pose.covisibility_sampling,
+           "co-visibility guided sampling of the unique matches (false: uniform)",
+           "localization.covisibility_sampling");
+  args.Add("max_failed_draws", &o.pose.max_failed_draws,
+           "F, failed co-visibility draws before a sample is dropped", "localization.max_failed_draws");
+  args.Add("min_num_inliers", &o.min_num_inliers, "inlier query features needed to register a query",
+           "localization.min_num_inliers");
+  args.Add("refine", &o.pose.refine, "Ceres refinement of the best pose on its inliers, then recount",
+           "localization.refine");
+  args.Add("refine_loss", &o.pose.refinement.loss, "robust loss of the refinement: cauchy, huber or trivial",
+           "localization.refine_loss");
+  args.Add("refine_loss_scale", &o.pose.refinement.loss_scale, "scale of the robust loss, pixels",
+           "localization.refine_loss_scale");
+  args.Add("refine_max_iterations", &o.pose.refinement.max_num_iterations, "Ceres iterations per refinement",
+           "localization.refine_max_iterations");
+  args.Add("refine_rounds", &o.pose.refinement.max_num_rounds,
+           "refine / recount rounds (repeated while the inliers grow)", "localization.refine_rounds");
+  args.Add("p4pf_min_focal", &o.pose.p4pf.min_focal,
+           "P4Pf focal search range, lower end, in units of the guessed focal", "localization.p4pf_min_focal");
+  args.Add("p4pf_max_focal", &o.pose.p4pf.max_focal,
+           "P4Pf focal search range, upper end, in units of the guessed focal", "localization.p4pf_max_focal");
+  args.Add("p4pf_focal_samples", &o.pose.p4pf.num_focal_samples, "P4Pf focal samples seeding the P3P + LM search",
+           "localization.p4pf_focal_samples");
+  args.Add("seed", &o.seed, "base seed of the per-query RANSAC seeds", "localization.seed");
+  args.Add("trees", &o.words.trees, "kd-trees of the query word assignment", "vocabulary.trees");
+  args.Add("checks", &o.words.checks, "leaves checked per query descriptor", "vocabulary.checks");
+  args.Add("word_seed", &o.words.seed, "seed of the word-assignment kd-forest", "vocabulary.seed");
+  args.Add("threads", &o.threads, "queries localized in parallel (<= 0: all cores); results do not depend on it");
+  if (!args.Parse(argc, argv)) return;
+  o.matching.multi_matches = o.pose.use_multi_matches;
+  const auto results = RunLocalize(inputs, o, outputs);
+  size_t registered = 0, bad = 0;
+  for (const auto& r : results) {
+    registered += r.registered ? 1 : 0;
+    bad += r.error.empty() ? 0 : 1;
+  }
+  std::fprintf(stderr, "localize: %zu / %zu queries registered (%zu bad queries)\n", registered, results.size(),
+               bad);
+}
+
+}  // namespace
+}  // namespace hybridmap
+
+int main(int argc, char** argv) {
+  return hybridmap::RunTool("localize", [&] { hybridmap::RunLocalizeTool(argc, argv); });
+}

@@ -1,0 +1,25 @@
+# Hybrid scene compression and its baselines -> map.h5 (schemas/map_h5.md).
+
+
+rule compress:
+    input:
+        scene="results/{scene}/scene.h5",
+        descriptors="results/{scene}/descriptors.h5",
+        words="results/{scene}/words.h5",
+        vocabulary=lambda wildcards: vocabulary_file(wildcards.scene),
+    output:
+        map="results/{scene}/map.h5",
+    params:
+        binary=lambda wildcards: plugin("compress"),
+        flags=lambda wildcards: plugin_flags("compress"),
+    log:
+        "logs/compress/{scene}.log",
+    benchmark:
+        "benchmarks/compress/{scene}.tsv"
+    threads: 1
+    resources:
+        mem_mb=8000,
+        runtime=60,
+    shell:
+        "{params.binary} --scene {input.scene} --descriptors {input.descriptors} --words {input.words}"
+        " --vocabulary {input.vocabulary} --output {output.map} {params.flags} > {log} 2>&1"

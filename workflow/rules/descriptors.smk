@@ -1,0 +1,84 @@
+# Native stages: per-point mean descriptors, visual vocabulary, word assignment.
+
+
+def descriptor_inputs(wildcards):
+    inputs = {"scene": f"results/{wildcards.scene}/scene.h5"}
+    if config["descriptors"]["mode"] == "integer_mean_per_word":
+        inputs["vocabulary"] = vocabulary_file(wildcards.scene)
+    return inputs
+
+
+rule average_descriptors:
+    input:
+        unpack(descriptor_inputs),
+    output:
+        descriptors="results/{scene}/descriptors.h5",
+    params:
+        binary=lambda wildcards: plugin("average_descriptors"),
+        flags=lambda wildcards: plugin_flags("average_descriptors"),
+        vocabulary=lambda wildcards, input: f"--vocabulary {input.vocabulary}" if "vocabulary" in input.keys() else "",
+    log:
+        "logs/average_descriptors/{scene}.log",
+    benchmark:
+        "benchmarks/average_descriptors/{scene}.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    shell:
+        "{params.binary} --input {input.scene} --output {output.descriptors} {params.vocabulary}"
+        " {params.flags} --threads {threads} > {log} 2>&1"
+
+
+rule train_vocabulary:
+    input:
+        scenes="results/{scene}/scene.h5",
+    output:
+        vocabulary="results/{scene}/vocabulary.h5",
+    params:
+        binary=lambda wildcards: plugin("train_vocabulary"),
+        flags=lambda wildcards: plugin_flags("train_vocabulary"),
+    log:
+        "logs/train_vocabulary/{scene}.log",
+    benchmark:
+        "benchmarks/train_vocabulary/{scene}.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=8000,
+        runtime=120,
+    shell:
+        "{params.binary} --input {input.scenes} --output {output.vocabulary}"
+        " {params.flags} --threads {threads} > {log} 2>&1"
+
+
+use rule train_vocabulary as train_shared_vocabulary with:
+    input:
+        scenes=[f"results/{scene}/scene.h5" for scene in config["vocabulary"].get("train_scenes", [])],
+    output:
+        vocabulary=SHARED_VOCABULARY,
+    log:
+        "logs/train_vocabulary/_shared.log",
+    benchmark:
+        "benchmarks/train_vocabulary/_shared.tsv"
+
+
+rule assign_words:
+    input:
+        descriptors="results/{scene}/descriptors.h5",
+        vocabulary=lambda wildcards: vocabulary_file(wildcards.scene),
+    output:
+        words="results/{scene}/words.h5",
+    params:
+        binary=lambda wildcards: plugin("assign_words"),
+        flags=lambda wildcards: plugin_flags("assign_words"),
+    log:
+        "logs/assign_words/{scene}.log",
+    benchmark:
+        "benchmarks/assign_words/{scene}.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    shell:
+        "{params.binary} --input {input.descriptors} --vocabulary {input.vocabulary}"
+        " --output {output.words} {params.flags} --threads {threads} > {log} 2>&1"

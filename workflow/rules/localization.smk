@@ -1,0 +1,25 @@
+# Query localization against a map -> poses.txt + localization.csv.
+
+
+rule localize:
+    input:
+        map="results/{scene}/map.h5",
+        queries="results/{scene}/queries.h5",
+        vocabulary=lambda wildcards: vocabulary_file(wildcards.scene),
+    output:
+        poses="results/{scene}/poses.txt",
+        csv="results/{scene}/localization.csv",
+    params:
+        binary=lambda wildcards: plugin("localize"),
+        flags=lambda wildcards: plugin_flags("localize"),
+    log:
+        "logs/localize/{scene}.log",
+    benchmark:
+        "benchmarks/localize/{scene}.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    shell:
+        "{params.binary} --map {input.map} --queries {input.queries} --vocabulary {input.vocabulary}"
+        " --poses {output.poses} --csv {output.csv} {params.flags} --threads {threads} > {log} 2>&1"
