@@ -24,10 +24,11 @@ TINY_SYNTHETIC = {
 }
 
 
-def run_workflow(workdir: Path, config: dict, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+def run_workflow(workdir: Path, config: dict, *args: str, check: bool = True,
+                 config_name: str = "test-config.yaml") -> subprocess.CompletedProcess:
     """Runs the workflow in `workdir` with `config` written as a config file."""
     workdir.mkdir(parents=True, exist_ok=True)
-    config_path = workdir / "test-config.yaml"
+    config_path = workdir / config_name
     config_path.write_text(yaml.safe_dump(config))
     command = [
         sys.executable, "-m", "snakemake", "-s", str(SNAKEFILE), "-d", str(workdir),

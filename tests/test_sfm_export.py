@@ -86,9 +86,7 @@ def test_logs_report_progress(tiny_workflow):
 
 
 def test_second_run_does_nothing(tiny_workflow):
-    from conftest import run_workflow
-    import yaml
+    from conftest import run_workflow, tiny_config
 
-    config = yaml.safe_load((tiny_workflow / "test-config.yaml").read_text())
-    result = run_workflow(tiny_workflow, config, "-n")
+    result = run_workflow(tiny_workflow, tiny_config(), "-n", config_name="rerun-config.yaml")
     assert "Nothing to be done" in result.stdout + result.stderr
