@@ -386,9 +386,85 @@ properties:
     properties:
       mode:
         type: string
-        enum: [hybrid]
+        enum: [hybrid, active_search]
         default: hybrid
-        description: Localization method.
+        description: >
+          Localization method: hybrid (VPS + multi-matches, Camposeco et al.)
+          or active_search (Sattler et al., TPAMI 2017: VPS + 3D-to-2D
+          matching of the 3D neighbours of every 2D-to-3D match, visibility
+          filtering, P3P / 6-point DLT; serves the full points of any map, all
+          points of method none). Both share ratio_test, max_num_matches and
+          the RANSAC / refinement keys.
+      active_search_strategy:
+        type: string
+        enum: [combined, direct, afterwards]
+        default: combined
+        description: >
+          Active Search prioritisation (Sec. 4): combined (features and 3D
+          candidates in one queue ordered by search cost), direct (a match's
+          candidates before 2D-to-3D search resumes) or afterwards (3D-to-2D
+          search only after all features).
+      active_search_num_neighbors:
+        type: integer
+        minimum: 0
+        default: 200
+        description: N_3D, nearest 3D points proposed for 3D-to-2D matching per 2D-to-3D match (0 = VPS only).
+      active_search_ratio_test:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.6
+        description: Ratio test of 3D-to-2D matching (two nearest query features).
+      active_search_level_small:
+        type: integer
+        minimum: 1
+        default: 2
+        description: >
+          Vocabulary-tree level whose nodes group the query features for
+          3D-to-2D matching when the query has fewer than
+          active_search_level_feature_threshold features (2 = 100 nodes with
+          branching 10); clamped to the tree's depth.
+      active_search_level_large:
+        type: integer
+        minimum: 1
+        default: 3
+        description: The same level for queries with at least active_search_level_feature_threshold features.
+      active_search_level_feature_threshold:
+        type: integer
+        minimum: 0
+        default: 5000
+        description: Feature count from which active_search_level_large is used.
+      active_search_point_filter:
+        type: boolean
+        default: true
+        description: >
+          Point filter (Sec. 5): drop a 3D-to-2D candidate that shares no
+          observing image (camera set) with the matched point.
+      active_search_ransac_prefilter:
+        type: boolean
+        default: true
+        description: >
+          RANSAC pre-filter (Sec. 5): keep only the matches in the largest
+          connected component of the matches' visibility subgraph.
+      active_search_camera_sets:
+        type: boolean
+        default: true
+        description: >
+          Both filters on camera sets instead of images: each image with those
+          of its active_search_camera_set_k nearest images whose viewing
+          directions differ by at most active_search_camera_set_max_angle,
+          reduced by greedy set cover.
+      active_search_camera_set_k:
+        type: integer
+        minimum: 0
+        default: 10
+        description: k, nearest images (camera centres) clustered with each image.
+      active_search_camera_set_max_angle:
+        type: number
+        minimum: 0
+        maximum: 180
+        default: 60.0
+        description: Maximal difference of viewing directions inside a camera set, degrees.
       ratio_test:
         type: number
         exclusiveMinimum: 0
@@ -528,3 +604,101 @@ properties:
           minItems: 2
           maxItems: 2
         default: [[0.25, 2], [0.5, 5], [5, 10]]
+  sweep:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: >
+      Compression sweeps, reference rows, ablation and plots (workflow/rules/sweep.smk).
+      Runs when `methods` is not empty, for every scene with queries and
+      ground truth: each method at each budget gets its own map, localization
+      and evaluation under results/{scene}/sweep/{method}/{budget}/, and
+      results/sweep/ gets the table (CSV + Markdown) and the plots.
+    properties:
+      methods:
+        type: array
+        items: {type: string, enum: [hybrid, kcover, kcd, random]}
+        uniqueItems: true
+        default: []
+        description: Compression methods swept; empty (default) runs no sweep.
+      budgets:
+        type: array
+        items: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+        uniqueItems: true
+        default: [0.005, 0.01, 0.015, 0.03, 0.05]
+        description: >
+          Budgets as compression.budget: a fraction of the uncompressed map's
+          bytes including its fixed part (image table, metadata), exactly as
+          `compress` counts them, so equal budgets are equal bytes. A budget
+          below a map's fixed bytes is refused by `compress` and shows as
+          `failed` in the table (see budget_basis).
+      budget_basis:
+        type: string
+        enum: [map, points]
+        default: map
+        description: >
+          map: a budget is a fraction of the whole uncompressed map, fixed bytes
+          included (compression.budget, as `compress` counts it). points: a
+          fraction of the uncompressed map's point bytes (the paper's "1.5% of
+          the points"); the map then holds the fixed bytes plus that share,
+          passed to `compress` as (fixed + b (U - fixed)) / U using the
+          method-none map's fixed and uncompressed bytes. Maps of all methods
+          at one budget still have equal bytes.
+      references:
+        type: boolean
+        default: true
+        description: >
+          Also run the reference rows on the uncompressed (method none) map:
+          results/{scene}/reference/active_search/ (native localizer in
+          `reference_mode`) and results/{scene}/reference/exhaustive/
+          (workflow/scripts/localize_exhaustive.py).
+      reference_mode:
+        type: [string, "null"]
+        default: null
+        description: >
+          localization.mode of the uncompressed reference row; null: active_search
+          when `localize --help` lists it, else hybrid (VPS on the uncompressed map).
+      ablation_budget:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.015
+        description: >
+          Budget of the hybrid ablation (grid cells on / off x multi-match RANSAC
+          on / off, Table 1 of Camposeco et al.) under results/{scene}/ablation/;
+          null: no ablation.
+      picture_budget:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.015
+        description: >
+          Budget of the hybrid map drawn top-down (all scene points, full points
+          red, compressed points green, cameras); null: no picture.
+      exhaustive:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Options of the exhaustive baseline (localize_exhaustive.py ExhaustiveOptions).
+        properties:
+          ratio:
+            type: number
+            exclusiveMinimum: 0
+            maximum: 1
+            default: 0.8
+            description: Lowe's ratio test (hloc's value for SIFT).
+          max_error_px:
+            type: number
+            exclusiveMinimum: 0
+            default: 12.0
+            description: RANSAC reprojection threshold, pixels (COLMAP's default).
+          min_inliers:
+            type: integer
+            minimum: 0
+            default: 12
+            description: Inliers needed to register a query.
+          seed:
+            type: integer
+            minimum: 0
+            default: 0
+            description: RANSAC seed.

@@ -180,3 +180,96 @@ def vocabulary_file(scene):
 
 def has_ground_truth(scene):
     return has_queries(scene) and scene_sources(scene)["ground_truth"] is not None
+
+
+# ---- sweeps, reference rows, ablation (workflow/rules/sweep.smk) ----------
+
+
+def budget_label(budget):
+    """A budget as it appears in paths: 0.015 -> "0.015" (shortest %g form)."""
+    return f"{float(budget):g}"
+
+
+@functools.cache
+def reference_mode():
+    """localization.mode of the uncompressed reference row: sweep.reference_mode,
+    or active_search when the localize binary lists it, else hybrid (VPS)."""
+    if config["sweep"].get("reference_mode"):
+        return config["sweep"]["reference_mode"]
+    text = subprocess.run([plugin("localize"), "--help"], capture_output=True, text=True, check=True).stdout
+    return "active_search" if "active_search" in text else "hybrid"
+
+
+def variant_overrides(wildcards):
+    """plugin_flags overrides of a sweep or ablation variant, from its wildcards."""
+    names = wildcards.keys()
+    overrides = {
+        ("compression", "method"): wildcards.method if "method" in names else "hybrid",
+        ("compression", "budget"): float(wildcards.budget),
+    }
+    if "grid" in names and wildcards.grid == "nogrid":
+        overrides[("compression", "cells_per_image")] = 1
+    if "ransac" in names:
+        overrides[("localization", "multi_matches")] = wildcards.ransac == "mr"
+    return overrides
+
+
+def sweep_scenes():
+    """Scenes the sweep runs on: with queries and ground truth, when sweep.methods is set."""
+    if not config["sweep"]["methods"]:
+        return []
+    return [scene for scene in SCENES if has_ground_truth(scene)]
+
+
+def sweep_eval_files(scene):
+    """Every eval.json the sweep table of `scene` reads."""
+    sweep = config["sweep"]
+    files = []
+    if scene in sweep_scenes():
+        files += [
+            f"results/{scene}/sweep/{method}/{budget_label(budget)}/eval.json"
+            for method in sweep["methods"]
+            for budget in sweep["budgets"]
+        ]
+        if sweep["references"]:
+            files += [f"results/{scene}/reference/{ref}/eval.json" for ref in ("active_search", "exhaustive")]
+        if sweep["ablation_budget"] is not None:
+            b = budget_label(sweep["ablation_budget"])
+            files += [
+                f"results/{scene}/ablation/{b}/{grid}/{ransac}/eval.json"
+                for grid in ("grid", "nogrid")
+                for ransac in ("mr", "nomr")
+            ]
+    return files
+
+
+def sweep_targets():
+    """Table, plots and map pictures of the sweep (nothing when it is not configured)."""
+    scenes = sweep_scenes()
+    if not scenes:
+        return []
+    sweep = config["sweep"]
+    targets = []
+    for scene in scenes:
+        targets += [f"results/sweep/{scene}/table.{ext}" for ext in ("csv", "md", "html")]
+        targets += [f"results/sweep/{scene}/registered_vs_size.png", f"results/sweep/{scene}/position_error_vs_size.png"]
+        if sweep["ablation_budget"] is not None:
+            targets.append(f"results/sweep/{scene}/ablation.png")
+        if sweep["picture_budget"] is not None:
+            targets.append(f"results/sweep/{scene}/map.png")
+    return targets
+
+
+def sweep_compress_inputs(wildcards):
+    """Inputs of a sweep / ablation map; with sweep.budget_basis `points` also
+    the method-none map, whose fixed and uncompressed bytes convert the budget."""
+    scene = wildcards.scene
+    inputs = {
+        "scene": f"results/{scene}/scene.h5",
+        "descriptors": f"results/{scene}/descriptors.h5",
+        "words": f"results/{scene}/words.h5",
+        "vocabulary": vocabulary_file(scene),
+    }
+    if config["sweep"]["budget_basis"] == "points":
+        inputs["reference"] = f"results/{scene}/reference/map.h5"
+    return inputs
