@@ -24,6 +24,7 @@ include: "workflow/rules/descriptors.smk"
 include: "workflow/rules/compression.smk"
 include: "workflow/rules/localization.smk"
 include: "workflow/rules/evaluation.smk"
+include: "workflow/rules/sweep.smk"
 
 
 rule all:

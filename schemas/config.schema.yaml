@@ -279,11 +279,13 @@ properties:
       checks:
         type: integer
         minimum: 1
-        default: 768
+        default: 1024
         description: >
-          Word centres compared per descriptor when assigning words. 768 finds
-          the exact nearest of 6K words for >= 95% of SIFT-like descriptors;
-          256 about 90% in a third of the time.
+          Word centres compared per descriptor when assigning words (a value
+          >= vocabulary.size means an exact linear scan). 1024 finds the exact
+          nearest of 6K words for ~96% of SIFT-like synthetic descriptors in
+          the unit test, 256 about 90% in a quarter of the time; see
+          tests/benchmarks/bench_descriptors.py for the speed on 1.9M points.
       training_checks:
         type: integer
         minimum: 1
@@ -382,8 +384,18 @@ properties:
       against its compressed points, and multi-match RANSAC with co-visibility
       sampling (Camposeco et al., CVPR 2019, Sec. 4): P3P for known / EXIF
       cameras, P4Pf for guessed ones, then Ceres refinement. Query word
-      assignment uses vocabulary.trees / checks / seed.
+      assignment uses the map's kd-forest (vocabulary.trees / seed) with its
+      own search effort (query_checks).
     properties:
+      query_checks:
+        type: integer
+        minimum: 1
+        default: 64
+        description: >
+          Word centres compared per query descriptor. The map's words use
+          vocabulary.checks (near-exact, once per map); a query must be fast,
+          and a query feature put in a neighbouring word only loses its match
+          (Active Search visits 10 leaves of a 100K vocabulary).
       mode:
         type: string
         enum: [hybrid, active_search]

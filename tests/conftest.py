@@ -57,8 +57,10 @@ def tiny_config(**blocks) -> dict:
     config = {
         "scenes": {"tiny": {"synthetic": dict(TINY_SYNTHETIC)}},
         "sfm": {"max_image_size": 640},
-        "vocabulary": {"size": 200},
-        "compression": {"budget": 0.1},
+        # ~2.5K points: one word per 25 points, and enough full points that
+        # most words hold two (VPS's ratio test needs a second candidate).
+        "vocabulary": {"size": 100},
+        "compression": {"budget": 0.2},
     }
     config.update(blocks)
     return config

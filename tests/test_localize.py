@@ -5,6 +5,7 @@ import json
 
 import pytest
 
+from conftest import tiny_config
 from text_formats import read_poses
 
 
@@ -37,6 +38,6 @@ def test_map_within_budget(tiny):
     result = json.loads((tiny / "eval.json").read_text())
     bytes_ = result["map_bytes"]
     assert bytes_["method"] == "hybrid"
-    assert bytes_["total"] <= 0.1 * bytes_["uncompressed"]
+    assert bytes_["total"] <= tiny_config()["compression"]["budget"] * bytes_["uncompressed"]
     assert bytes_["file"] <= bytes_["total"]
     assert bytes_["num_full_points"] > 0 and bytes_["num_compressed_points"] > 0

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <iostream>
 #include <map>
+#include <cmath>
 #include <sstream>
 #include <stdexcept>
 
@@ -30,10 +31,24 @@ double ParseDouble(const std::string& name, const std::string& text) {
 }
 
 std::string FormatDouble(double v) {
-  std::ostringstream s;
-  s.precision(17);
-  s << v;
-  std::string out = s.str();
+  // Shortest representation that reads back as the same double, in fixed
+  // notation where that is exact: YAML 1.1 reads "2e+02" as a string.
+  const auto shortest = [v](bool fixed) {
+    std::string out;
+    for (int precision = fixed ? 0 : 1; precision <= 17; ++precision) {
+      std::ostringstream s;
+      if (fixed) s << std::fixed;
+      s.precision(precision);
+      s << v;
+      out = s.str();
+      if (std::stod(out) == v) break;
+    }
+    return out;
+  };
+  std::string out = shortest(false);
+  if (out.find('e') != std::string::npos && std::abs(v) >= 1e-4 && std::abs(v) < 1e15) {
+    out = shortest(true);
+  }
   if (out.find_first_of(".eEn") == std::string::npos) out += ".0";
   return out;
 }

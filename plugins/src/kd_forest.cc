@@ -32,13 +32,11 @@ float SquaredDistance(const float* a, const float* b, int dim) {
   return sum;
 }
 
-// Squared distance, abandoned (returning a value > bound) once a partial
-// sum over blocks of 32 entries exceeds `bound`.
-inline float SquaredDistanceBounded(const float* a, const float* b, int dim, float bound) {
+float SquaredDistanceBounded(const float* a, const float* b, int dim, float bound) {
   float sum = 0;
   int i = 0;
-  for (; i + 32 <= dim; i += 32) {
-    sum += SquaredDistance(a + i, b + i, 32);
+  for (; i + 16 <= dim; i += 16) {
+    sum += SquaredDistance(a + i, b + i, 16);
     if (sum > bound) return sum;
   }
   if (i < dim) sum += SquaredDistance(a + i, b + i, dim - i);

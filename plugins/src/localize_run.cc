@@ -18,8 +18,8 @@ std::vector<QueryResult> RunLocalize(const LocalizeInputs& inputs, const Localiz
   const std::string vocabulary_path = inputs.vocabulary.empty() ? map.attributes.vocabulary_path : inputs.vocabulary;
   if (vocabulary_path.empty())
     throw InputError("map '" + inputs.map + "' names no vocabulary (vocabulary_path); pass --vocabulary");
-  const FloatDescriptorMatrix vocabulary = ReadLocalizationVocabulary(vocabulary_path, map, inputs.map);
-  const Localizer localizer(map, vocabulary, options);
+  const Vocabulary vocabulary = ReadLocalizationVocabularyWithTree(vocabulary_path, map, inputs.map);
+  const Localizer localizer(map, vocabulary.words, options, &vocabulary.tree);
   const std::vector<QueryResult> results = localizer.LocalizeAll(queries);
   WritePoses(outputs.poses, results);
   WriteLocalizationCsv(outputs.csv, results);

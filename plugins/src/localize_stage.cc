@@ -47,9 +47,10 @@ std::string Fixed(double v, int digits) {
 }  // namespace
 
 void LocalizationOptions::Check() const {
-  if (mode != "hybrid")
-    throw std::invalid_argument("localization.mode must be 'hybrid' (the only mode implemented), got '" + mode + "'");
+  if (mode != "hybrid" && mode != "active_search")
+    throw std::invalid_argument("localization.mode must be 'hybrid' or 'active_search', got '" + mode + "'");
   matching.Check();
+  active_search.Check();
   pose.Check();
   words.Check();
   if (min_num_inliers < 0)
@@ -64,7 +65,7 @@ uint64_t QuerySeed(uint64_t seed, int64_t index) {
 }
 
 Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabulary,
-                     const LocalizationOptions& options)
+                     const LocalizationOptions& options, const VocabularyTree* tree)
     : map_(map),
       options_(options),
       assigner_((options.Check(), vocabulary), SingleThreaded(options.words)),
@@ -76,6 +77,12 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
     throw InputError("the vocabulary has " + std::to_string(vocabulary.rows()) + " words but the map's words use " +
                      std::to_string(map.attributes.vocabulary_num_words));
   options_.pose.ransac.min_num_inliers = options_.min_num_inliers;
+  if (options_.mode == "active_search") {
+    if (tree == nullptr || tree->num_levels() < 1)
+      throw std::invalid_argument(
+          "localization.mode active_search needs the vocabulary tree (tree/* of vocabulary.h5) passed to Localizer");
+    active_search_ = std::make_unique<ActiveSearchMatcher>(map_, matcher_, *tree, options_.active_search);
+  }
 }
 
 QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
@@ -120,6 +127,7 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   const std::vector<int32_t> words = assigner_.Assign(descriptors, r.num_features);
   const auto t2 = Clock::now();
   r.ms_words = Ms(t1, t2);
+  if (active_search_) return LocalizeActiveSearch(queries, q, camera, words, t0, t2, r);
   // Matching.
   const VPSResult matches = matcher_.Match(descriptors, words, options_.matching);
   HybridMatches hm;
@@ -168,6 +176,44 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   r.focal_px = pose.focal_px;
   r.registered = pose.success && r.num_inliers >= options_.min_num_inliers;
   return finish();
+}
+
+QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q, const QueryCamera& camera,
+                                             const std::vector<int32_t>& words, Clock::time_point t0,
+                                             Clock::time_point t2, QueryResult r) const {
+  const int64_t begin = queries.feature_offsets[q];
+  const uint8_t* descriptors = queries.descriptor.row(begin).data();
+  const ActiveSearchResult matches = active_search_->Match(descriptors, words, options_.matching);
+  std::vector<Eigen::Vector2d> x;
+  std::vector<Eigen::Vector3d> X;
+  x.reserve(matches.matches.size());
+  X.reserve(matches.matches.size());
+  int64_t num_3d2d = 0;
+  for (const ActiveSearchMatch& m : matches.matches) {
+    const auto row = queries.keypoint.row(begin + m.feature);
+    x.emplace_back(row(0), row(1));
+    X.push_back(map_.full_xyz.row(m.point).transpose());
+    num_3d2d += m.is_2d3d ? 0 : 1;
+  }
+  const auto t3 = Clock::now();
+  r.ms_matching = Ms(t2, t3);
+  r.num_unique_matches = static_cast<int64_t>(matches.matches.size());
+  r.num_multi_matches = num_3d2d;
+  r.num_2d3d_matches = matches.num_2d3d;
+  r.num_3d2d_matches = matches.num_3d2d;
+  r.num_prefiltered = matches.num_prefiltered;
+  AbsolutePoseOptions pose_options = options_.pose;
+  pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
+  const AbsolutePoseResult pose = EstimateAbsolutePoseActiveSearch(pose_options, x, X, camera, r.focal_known);
+  r.ms_ransac = pose.ransac_ms;
+  r.ms_refinement = pose.refinement_ms;
+  r.num_ransac_iterations = static_cast<int64_t>(pose.num_trials);
+  r.num_inliers = static_cast<int64_t>(pose.num_inliers);
+  r.cam_from_world = pose.cam_from_world;
+  r.focal_px = pose.focal_px;
+  r.registered = pose.success && r.num_inliers >= options_.min_num_inliers;
+  r.ms_total = Ms(t0, Clock::now());
+  return r;
 }
 
 std::vector<QueryResult> Localizer::LocalizeAll(const QuerySet& queries) const {

@@ -5,7 +5,7 @@
 
 namespace hybridmap {
 
-FloatDescriptorMatrix ReadLocalizationVocabulary(const std::string& vocabulary_path, const HybridMap& map,
+Vocabulary ReadLocalizationVocabularyWithTree(const std::string& vocabulary_path, const HybridMap& map,
                                                  const std::string& map_path) {
   const std::string& expected = map.attributes.vocabulary_checksum;
   if (!expected.empty()) {
@@ -19,7 +19,12 @@ FloatDescriptorMatrix ReadLocalizationVocabulary(const std::string& vocabulary_p
     throw InputError("vocabulary '" + vocabulary_path + "' has " + std::to_string(vocabulary.size()) +
                      " words but map '" + map_path + "' records vocabulary_num_words = " +
                      std::to_string(map.attributes.vocabulary_num_words));
-  return std::move(vocabulary.words);
+  return vocabulary;
+}
+
+FloatDescriptorMatrix ReadLocalizationVocabulary(const std::string& vocabulary_path, const HybridMap& map,
+                                                 const std::string& map_path) {
+  return std::move(ReadLocalizationVocabularyWithTree(vocabulary_path, map, map_path).words);
 }
 
 }  // namespace hybridmap

@@ -8,6 +8,16 @@
 #include "hybridmap/util/threading.h"
 
 namespace hybridmap {
+namespace {
+
+// With checks >= number of words the priority search would visit the whole
+// forest; an exact linear scan is then faster (measured: a kd-forest check
+// costs ~3 exact word comparisons at 6K words, far more near exhaustion).
+constexpr int64_t kExhaustiveFactor = 1;
+// Checks of the kd-forest search that seeds the exact scan's bound.
+constexpr int kSeedChecks = 16;
+
+}  // namespace
 
 void WordAssignerOptions::Check() const {
   if (trees < 1) {
@@ -40,7 +50,8 @@ std::vector<int32_t> WordAssigner::Assign(const uint8_t* descriptors, int64_t n,
   std::vector<int32_t> words(static_cast<size_t>(n));
   if (dist2 != nullptr) dist2->assign(static_cast<size_t>(n), 0.f);
   const int64_t num_words = forest_->size();
-  const bool exhaustive = options_.checks >= num_words;
+  const bool exhaustive =
+      static_cast<int64_t>(options_.checks) * kExhaustiveFactor >= num_words;
   ParallelFor(0, n, options_.threads, [&](int64_t begin, int64_t end, int) {
     KdForest::Scratch scratch;
     float query[kDescriptorDim];
@@ -49,16 +60,17 @@ std::vector<int32_t> WordAssigner::Assign(const uint8_t* descriptors, int64_t n,
       for (int k = 0; k < kDescriptorDim; ++k) query[k] = d[k];
       float dist = 0;
       if (exhaustive) {
-        // Comparing every word anyway: a linear scan is exact and cheaper
-        // than a priority search that visits the whole forest.
-        dist = std::numeric_limits<float>::infinity();
+        // Exact: a short kd-forest search gives a good first bound, then
+        // every word is compared with early abandoning.
+        int32_t best = forest_->Nearest(query, kSeedChecks, &scratch, &dist);
         for (int64_t w = 0; w < num_words; ++w) {
-          const float d2 = SquaredDistance(query, forest_->point(w), kDescriptorDim);
-          if (d2 < dist) {
+          const float d2 = SquaredDistanceBounded(query, forest_->point(w), kDescriptorDim, dist);
+          if (d2 < dist || (d2 == dist && w < best)) {
             dist = d2;
-            words[i] = static_cast<int32_t>(w);
+            best = static_cast<int32_t>(w);
           }
         }
+        words[i] = best;
       } else {
         words[i] = forest_->Nearest(query, options_.checks, &scratch, &dist);
       }

@@ -21,7 +21,9 @@ TEST(SyntheticScene, GeometryIsConsistent) {
     const int64_t begin = scene.tracks.offsets[p], end = scene.tracks.offsets[p + 1];
     ASSERT_GE(end - begin, o.min_track_length);
     for (int64_t k = begin; k < end; ++k) {
-      if (k > begin) EXPECT_LT(scene.tracks.image_index[k - 1], scene.tracks.image_index[k]);
+      if (k > begin) {
+        EXPECT_LT(scene.tracks.image_index[k - 1], scene.tracks.image_index[k]);
+      }
       const int i = scene.tracks.image_index[k];
       const auto q = scene.images.qvec.row(i);
       const Eigen::Quaterniond rotation(q(0), q(1), q(2), q(3));

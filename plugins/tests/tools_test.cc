@@ -42,7 +42,7 @@ TEST(Tools, PrintDefaults) {
   const Result a = RunBinary("average_descriptors", "--print-defaults", dir);
   EXPECT_EQ(a.code, 0);
   EXPECT_EQ(a.out,
-            "descriptors:\n  mode: integer_mean\nvocabulary:\n  trees: 16\n  checks: 768\n"
+            "descriptors:\n  mode: integer_mean\nvocabulary:\n  trees: 16\n  checks: 1024\n"
             "  seed: 0\n");
   const Result t = RunBinary("train_vocabulary", "--print-defaults", dir);
   EXPECT_EQ(t.code, 0);
@@ -52,7 +52,7 @@ TEST(Tools, PrintDefaults) {
             "  tree_branching: 10\n  tree_levels: 3\n");
   const Result w = RunBinary("assign_words", "--print-defaults", dir);
   EXPECT_EQ(w.code, 0);
-  EXPECT_EQ(w.out, "vocabulary:\n  trees: 16\n  checks: 768\n  seed: 0\n");
+  EXPECT_EQ(w.out, "vocabulary:\n  trees: 16\n  checks: 1024\n  seed: 0\n");
 }
 
 TEST(Tools, HelpAndUsageErrors) {

@@ -21,7 +21,7 @@ int main(int argc, char** argv) {
     parser.Add("trees", &options.assignment.trees,
                "kd-trees for assigning observations to words (per-word mode)", "vocabulary.trees");
     parser.Add("checks", &options.assignment.checks,
-               "leaves visited per descriptor (per-word mode)", "vocabulary.checks");
+               "word centres compared per descriptor (per-word mode; >= words: exact)", "vocabulary.checks");
     parser.Add("seed", &options.assignment.seed, "seed of the kd-tree randomization",
                "vocabulary.seed");
     parser.Add("threads", &options.threads, "worker threads (<= 0: all cores)");

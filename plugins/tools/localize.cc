@@ -18,13 +18,48 @@ void RunLocalizeTool(int argc, char** argv) {
   LocalizationOptions o;
   ArgParser args("localize",
                  "Localizes every query of queries.h5 against a hybrid map (VPS matching, multi-match RANSAC "
-                 "with P3P / P4Pf, Ceres refinement); writes poses.txt and localization.csv.");
+                 "with P3P / P4Pf, Ceres refinement; or Active Search with P3P / P6P-DLT); writes poses.txt "
+                 "and localization.csv.");
   args.Add("map", &inputs.map, "map.h5 (schemas/map_h5.md)", "", true);
   args.Add("queries", &inputs.queries, "queries.h5 (schemas/queries_h5.md)", "", true);
   args.Add("vocabulary", &inputs.vocabulary, "vocabulary.h5; default: the map's vocabulary_path attribute");
   args.Add("poses", &outputs.poses, "output poses.txt (name qw qx qy qz tx ty tz, cam_from_world)", "", true);
   args.Add("csv", &outputs.csv, "output localization.csv (one row per query)", "", true);
-  args.Add("mode", &o.mode, "localization method (hybrid)", "localization.mode");
+  args.Add("mode", &o.mode,
+           "localization method: hybrid (VPS + multi-matches) or active_search (Sattler et al. TPAMI 2017)",
+           "localization.mode");
+  ActiveSearchOptions& as = o.active_search;
+  args.Add("active_search_strategy", &as.strategy,
+           "Active Search prioritisation: combined (one queue), direct or afterwards",
+           "localization.active_search_strategy");
+  args.Add("active_search_num_neighbors", &as.num_neighbors,
+           "N_3D, 3D neighbours proposed for 3D-to-2D matching per 2D-to-3D match",
+           "localization.active_search_num_neighbors");
+  args.Add("active_search_ratio_test", &as.ratio_test, "ratio test of 3D-to-2D matching",
+           "localization.active_search_ratio_test");
+  args.Add("active_search_level_small", &as.level_small,
+           "coarse vocabulary level of 3D-to-2D matching for queries with few features",
+           "localization.active_search_level_small");
+  args.Add("active_search_level_large", &as.level_large,
+           "coarse vocabulary level of 3D-to-2D matching for queries with many features",
+           "localization.active_search_level_large");
+  args.Add("active_search_level_feature_threshold", &as.level_feature_threshold,
+           "queries with at least this many features use level_large",
+           "localization.active_search_level_feature_threshold");
+  args.Add("active_search_point_filter", &as.point_filter,
+           "drop 3D-to-2D candidates sharing no image / camera set with the matched point",
+           "localization.active_search_point_filter");
+  args.Add("active_search_ransac_prefilter", &as.ransac_prefilter,
+           "keep only matches in the largest connected component of their visibility subgraph",
+           "localization.active_search_ransac_prefilter");
+  args.Add("active_search_camera_sets", &as.camera_sets,
+           "visibility filters on camera sets (k nearest images, greedy set cover) instead of images",
+           "localization.active_search_camera_sets");
+  args.Add("active_search_camera_set_k", &as.camera_set_k, "k, nearest images clustered into a camera set",
+           "localization.active_search_camera_set_k");
+  args.Add("active_search_camera_set_max_angle", &as.camera_set_max_angle_deg,
+           "maximal viewing-direction difference inside a camera set, degrees",
+           "localization.active_search_camera_set_max_angle");
   args.Add("ratio_test", &o.matching.ratio_test, "tau, Lowe ratio test of VPS matching", "localization.ratio_test");
   args.Add("max_num_matches", &o.matching.max_num_matches,
            "N_t, stop VPS matching after this many matched points (<= 0: no limit)", "localization.max_num_matches");
@@ -73,7 +108,7 @@ void RunLocalizeTool(int argc, char** argv) {
            "localization.p4pf_focal_samples");
   args.Add("seed", &o.seed, "base seed of the per-query RANSAC seeds", "localization.seed");
   args.Add("trees", &o.words.trees, "kd-trees of the query word assignment", "vocabulary.trees");
-  args.Add("checks", &o.words.checks, "leaves checked per query descriptor", "vocabulary.checks");
+  args.Add("query_checks", &o.words.checks, "word centres compared per query descriptor", "localization.query_checks");
   args.Add("word_seed", &o.words.seed, "seed of the word-assignment kd-forest", "vocabulary.seed");
   args.Add("threads", &o.threads, "queries localized in parallel (<= 0: all cores); results do not depend on it");
   if (!args.Parse(argc, argv)) return;

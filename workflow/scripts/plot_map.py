@@ -71,7 +71,7 @@ def plot_map(scene_path: Path, map_path: Path, picture: Path, status_path: Path 
     project = lambda xyz: np.asarray(xyz, dtype=float).reshape(-1, 3) @ basis  # noqa: E731
     fig, ax = plt.subplots(figsize=(7, 6))
     scene_2d = project(points)
-    ax.scatter(scene_2d[:, 0], scene_2d[:, 1], s=1, c="0.75", alpha=0.4, linewidths=0, label=f"scene ({len(points)})")
+    ax.scatter(scene_2d[:, 0], scene_2d[:, 1], s=1.5, c="0.6", alpha=0.5, linewidths=0, label=f"scene ({len(points)})")
     if len(compressed):
         c2 = project(compressed)
         ax.scatter(c2[:, 0], c2[:, 1], s=3, c="tab:green", linewidths=0, label=f"compressed ({len(compressed)})")

@@ -27,7 +27,9 @@ METHOD_STYLE = {
     "kcover": {"color": "tab:green", "marker": "^"},
     "random": {"color": "tab:gray", "marker": "v"},
 }
-REFERENCE_STYLE = {"active_search": ("k", "*"), "exhaustive": ("tab:purple", "D")}
+# (colour, marker, size): the exhaustive diamond is drawn first and larger so
+# that an active-search star at the same point stays visible on top of it.
+REFERENCE_STYLE = {"exhaustive": ("tab:purple", "D", 13), "active_search": ("k", "*", 10)}
 
 
 def read_table(path: Path) -> list[dict]:
@@ -75,14 +77,15 @@ def plot_versus_size(rows: list[dict], scene: str, column: str, ylabel: str, pat
         if points:
             style = METHOD_STYLE.get(method, {})
             ax.plot([p[0] for p in points], [p[1] for p in points], label=method, **style)
-    for r in rows:
-        if r["kind"] == "reference" and r["status"] == "ok":
-            x, y = _float(r["map_mb"]), _float(r[column])
-            if x is not None and y is not None:
-                key = r["method"].split(" ")[0]
-                color, marker = REFERENCE_STYLE.get(key, ("k", "x"))
-                ax.plot([x], [y], linestyle="none", color=color, marker=marker, markersize=10,
-                        label=f"uncompressed: {r['method']}")
+    references = [r for r in rows if r["kind"] == "reference" and r["status"] == "ok"]
+    order = list(REFERENCE_STYLE)
+    references.sort(key=lambda r: order.index(r["method"].split(" ")[0]) if r["method"].split(" ")[0] in order else 99)
+    for r in references:
+        x, y = _float(r["map_mb"]), _float(r[column])
+        if x is not None and y is not None:
+            color, marker, size = REFERENCE_STYLE.get(r["method"].split(" ")[0], ("k", "x", 10))
+            ax.plot([x], [y], linestyle="none", color=color, marker=marker, markersize=size,
+                    label=f"uncompressed: {r['method']}")
     queries = {r["queries"] for r in rows if r["queries"]}
     if column == "registered" and queries:
         ax.axhline(max(int(q) for q in queries), color="k", linewidth=0.5, linestyle=":")
@@ -113,12 +116,13 @@ def plot_ablation(rows: list[dict], scene: str, path: Path) -> Path:
         left.axhline(max(queries), color="k", linewidth=0.5, linestyle=":")
     left.set_ylabel("registered queries")
     right.bar(labels, [e if e is not None else 0.0 for e in errors], color="tab:blue")
+    known = [e for e in errors if e is not None]
+    right.set_ylim(0, 1.15 * max(known) if known and max(known) > 0 else 1.0)
     for i, (r, e) in enumerate(zip(rows, errors)):
-        if r["status"] != "ok":
-            right.annotate("failed", (i, 0), ha="center", va="bottom", fontsize=8)
-        elif e is None:
-            right.annotate("none registered", (i, 0), ha="center", va="bottom", fontsize=8)
-    right.set_ylabel("median position error")
+        note = "failed" if r["status"] != "ok" else ("none registered" if e is None else "")
+        if note:
+            right.annotate(note, (i, 0), ha="center", va="bottom", fontsize=8, rotation=90)
+    right.set_ylabel("median position error (registered)")
     fig.suptitle(f"{scene}: hybrid ablation at budget {rows[0]['budget']}")
     _save(fig, path)
     return path

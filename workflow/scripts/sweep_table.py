@@ -74,7 +74,8 @@ def table_row(path: Path, result: dict, reference_mode: str = "", basis: str = "
     if row["kind"] == "reference" and row["method"] == "active_search" and reference_mode:
         row["method"] = f"active_search (mode {reference_mode})" if reference_mode != "active_search" else "active_search"
     if result.get("status", "ok") != "ok":
-        row.update(status="failed", reason=f"{result.get('stage', '?')}: {result.get('reason', '')}")
+        stage, reason = result.get("stage", "?"), result.get("reason", "")
+        row.update(status="failed", reason=reason if reason.startswith(f"{stage}:") else f"{stage}: {reason}")
         return row
     row["status"] = "ok"
     row.update(

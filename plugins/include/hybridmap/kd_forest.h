@@ -92,5 +92,8 @@ class KdForest {
 
 // Squared L2 distance of two float vectors (vectorizable).
 float SquaredDistance(const float* a, const float* b, int dim);
+// The same, abandoned once a partial sum (blocks of 16 entries) exceeds
+// `bound`: the result is exact if <= bound, else some value > bound.
+float SquaredDistanceBounded(const float* a, const float* b, int dim, float bound);
 
 }  // namespace hybridmap

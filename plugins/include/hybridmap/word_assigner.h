@@ -20,12 +20,16 @@ namespace hybridmap {
 struct WordAssignerOptions {
   // Randomized kd-trees over the word centres (config vocabulary.trees).
   int trees = 16;
-  // Word centres compared per descriptor (config vocabulary.checks). With
-  // 16 trees, 768 checks find the exact nearest of 6K words for ~95.7% of
-  // SIFT-like synthetic descriptors (word_assigner_test); 256 give ~90% at a
-  // third of the time, 64 ~85%. (Active Search visits 10 leaves of a 100K
-  // vocabulary and accepts the quantization errors.)
-  int checks = 768;
+  // Word centres compared per descriptor (config vocabulary.checks); a value
+  // >= the number of words selects an exact linear scan. With 16 trees and
+  // 6K words, 1024 checks find the exact nearest word for ~96% of SIFT-like
+  // synthetic descriptors when the words are point means
+  // (word_assigner_test; 768: ~95%, 256: ~90%), but only ~79% (768 checks)
+  // with a k-means vocabulary (bench_descriptors; 128 checks: ~48% at 1/5
+  // of the time). Active Search
+  // visits 10 leaves of a 100K vocabulary and accepts quantization errors:
+  // the same quantizer is used for points and queries.
+  int checks = 1024;
   // Seed of the kd-tree randomization (config vocabulary.seed).
   uint64_t seed = 0;
   // Points per kd-tree leaf (KdForestOptions::leaf_size); not a config key.

@@ -6,6 +6,7 @@
 
 #include "hybridmap/map_file.h"
 #include "hybridmap/types.h"
+#include "hybridmap/vocabulary.h"
 
 namespace hybridmap {
 
@@ -15,5 +16,9 @@ namespace hybridmap {
 // vocabulary_num_words. Throws InputError naming both files.
 FloatDescriptorMatrix ReadLocalizationVocabulary(const std::string& vocabulary_path, const HybridMap& map,
                                                  const std::string& map_path);
+// The same checks, returning the whole vocabulary (centres and tree; Active
+// Search needs the tree's coarse levels).
+Vocabulary ReadLocalizationVocabularyWithTree(const std::string& vocabulary_path, const HybridMap& map,
+                                              const std::string& map_path);
 
 }  // namespace hybridmap
