@@ -27,7 +27,7 @@ def test_unchanged_config_plans_nothing(tiny_workflow, base_config):
     assert planned_jobs(tiny_workflow, base_config) == {}
 
 
-@pytest.mark.parametrize("key, value", [("budget", 0.2), ("beta", 5), ("cells_per_image", 9), ("method", "kcover")])
+@pytest.mark.parametrize("key, value", [("budget", 0.3), ("beta", 5), ("cells_per_image", 9), ("method", "kcover")])
 def test_compression_change_reruns_compression_and_dependents_only(tiny_workflow, base_config, key, value):
     base_config["compression"][key] = value
     assert planned_jobs(tiny_workflow, base_config) == {"compress": 1, "localize": 1, "evaluate": 1}
