@@ -1,6 +1,7 @@
 #include "hybridmap/compression.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 #include <sys/wait.h>
 
 #include <algorithm>
@@ -489,8 +490,13 @@ SceneTables MakeTables(const CompressionProblem& problem) {
   return t;
 }
 
+// Unique per test and process: ctest runs test cases in parallel processes.
 std::string TempPath(const std::string& name) {
-  return (std::filesystem::path(::testing::TempDir()) / name).string();
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  const std::string test = info ? std::string(info->test_suite_name()) + "_" + info->name() : "t";
+  return (std::filesystem::path(::testing::TempDir()) /
+          ("compression_test_" + test + "_" + std::to_string(::getpid()) + "_" + name))
+      .string();
 }
 
 class MapFile : public ::testing::TestWithParam<CompressionMethod> {};

@@ -3,6 +3,7 @@
 // others, determinism across thread counts, and the `localize` binary on
 // files (outputs, bad inputs, exit codes).
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdlib>
@@ -256,8 +257,13 @@ TEST(Localizer, RejectsUnusableMaps) {
 
 // ---------------------------------------------------------------- files / CLI
 
+// Unique per test and process: ctest runs test cases in parallel processes.
 std::string Temp(const std::string& name) {
-  return (std::filesystem::path(::testing::TempDir()) / ("localize_test_" + name)).string();
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  const std::string test = info ? std::string(info->test_suite_name()) + "_" + info->name() : "t";
+  return (std::filesystem::path(::testing::TempDir()) /
+          ("localize_test_" + test + "_" + std::to_string(::getpid()) + "_" + name))
+      .string();
 }
 
 std::string ReadText(const std::string& path) {
