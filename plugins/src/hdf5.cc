@@ -336,20 +336,29 @@ std::string AttrWhere(const std::string& name, const std::string& object,
 
 }  // namespace
 
-int64_t File::ReadIntAttribute(const std::string& name, const std::string& object) const {
+Handle File::OpenScalarAttribute(const std::string& name, const std::string& object,
+                                 H5T_class_t class_a, H5T_class_t class_b, const char* expected,
+                                 Handle* type) const {
   if (!HasAttribute(name, object)) {
     throw InputError("'" + path_ + "': missing attribute '" + name + "' of '" + object + "'");
   }
   Handle attr(H5Aopen_by_name(file_.get(), object.c_str(), name.c_str(), H5P_DEFAULT,
                               H5P_DEFAULT),
               H5Aclose);
-  Handle type(H5Aget_type(attr.get()), H5Tclose);
+  *type = Handle(H5Aget_type(attr.get()), H5Tclose);
   Handle space(H5Aget_space(attr.get()), H5Sclose);
-  if (H5Tget_class(type.get()) != H5T_INTEGER ||
-      H5Sget_simple_extent_npoints(space.get()) != 1) {
+  const H5T_class_t cls = H5Tget_class(type->get());
+  if ((cls != class_a && cls != class_b) || H5Sget_simple_extent_npoints(space.get()) != 1) {
     throw InputError(AttrWhere(name, object, path_) + " has dtype " +
-                     DescribeType(type.get()) + ", expected a scalar integer");
+                     DescribeType(type->get()) + ", expected " + expected);
   }
+  return attr;
+}
+
+int64_t File::ReadIntAttribute(const std::string& name, const std::string& object) const {
+  Handle type;
+  const Handle attr =
+      OpenScalarAttribute(name, object, H5T_INTEGER, H5T_INTEGER, "a scalar integer", &type);
   int64_t value = 0;
   if (H5Aread(attr.get(), H5T_NATIVE_INT64, &value) < 0) {
     throw InputError(WithHdf5Detail("cannot read " + AttrWhere(name, object, path_)));
@@ -358,20 +367,9 @@ int64_t File::ReadIntAttribute(const std::string& name, const std::string& objec
 }
 
 double File::ReadDoubleAttribute(const std::string& name, const std::string& object) const {
-  if (!HasAttribute(name, object)) {
-    throw InputError("'" + path_ + "': missing attribute '" + name + "' of '" + object + "'");
-  }
-  Handle attr(H5Aopen_by_name(file_.get(), object.c_str(), name.c_str(), H5P_DEFAULT,
-                              H5P_DEFAULT),
-              H5Aclose);
-  Handle type(H5Aget_type(attr.get()), H5Tclose);
-  Handle space(H5Aget_space(attr.get()), H5Sclose);
-  const H5T_class_t cls = H5Tget_class(type.get());
-  if ((cls != H5T_INTEGER && cls != H5T_FLOAT) ||
-      H5Sget_simple_extent_npoints(space.get()) != 1) {
-    throw InputError(AttrWhere(name, object, path_) + " has dtype " +
-                     DescribeType(type.get()) + ", expected a scalar number");
-  }
+  Handle type;
+  const Handle attr =
+      OpenScalarAttribute(name, object, H5T_INTEGER, H5T_FLOAT, "a scalar number", &type);
   double value = 0;
   if (H5Aread(attr.get(), H5T_NATIVE_DOUBLE, &value) < 0) {
     throw InputError(WithHdf5Detail("cannot read " + AttrWhere(name, object, path_)));
@@ -381,19 +379,9 @@ double File::ReadDoubleAttribute(const std::string& name, const std::string& obj
 
 std::string File::ReadStringAttribute(const std::string& name,
                                       const std::string& object) const {
-  if (!HasAttribute(name, object)) {
-    throw InputError("'" + path_ + "': missing attribute '" + name + "' of '" + object + "'");
-  }
-  Handle attr(H5Aopen_by_name(file_.get(), object.c_str(), name.c_str(), H5P_DEFAULT,
-                              H5P_DEFAULT),
-              H5Aclose);
-  Handle type(H5Aget_type(attr.get()), H5Tclose);
-  Handle space(H5Aget_space(attr.get()), H5Sclose);
-  if (H5Tget_class(type.get()) != H5T_STRING ||
-      H5Sget_simple_extent_npoints(space.get()) != 1) {
-    throw InputError(AttrWhere(name, object, path_) + " has dtype " +
-                     DescribeType(type.get()) + ", expected a scalar string");
-  }
+  Handle type;
+  const Handle attr =
+      OpenScalarAttribute(name, object, H5T_STRING, H5T_STRING, "a scalar string", &type);
   if (H5Tis_variable_str(type.get()) > 0) {
     Handle mem(H5Tcopy(H5T_C_S1), H5Tclose);
     H5Tset_size(mem.get(), H5T_VARIABLE);

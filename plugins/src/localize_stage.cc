@@ -17,6 +17,17 @@
 namespace hybridmap {
 namespace {
 
+// The pose estimate's figures and the registration verdict of a query.
+void RecordPose(const AbsolutePoseResult& pose, int64_t min_num_inliers, QueryResult* r) {
+  r->ms_ransac = pose.ransac_ms;
+  r->ms_refinement = pose.refinement_ms;
+  r->num_ransac_iterations = static_cast<int64_t>(pose.num_trials);
+  r->num_inliers = static_cast<int64_t>(pose.num_inliers);
+  r->cam_from_world = pose.cam_from_world;
+  r->focal_px = pose.focal_px;
+  r->registered = pose.success && r->num_inliers >= min_num_inliers;
+}
+
 using Clock = std::chrono::steady_clock;
 
 double Ms(Clock::time_point a, Clock::time_point b) {
@@ -168,13 +179,7 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   AbsolutePoseOptions pose_options = options_.pose;
   pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
   const AbsolutePoseResult pose = EstimateAbsolutePoseHybrid(pose_options, hm, camera, r.focal_known);
-  r.ms_ransac = pose.ransac_ms;
-  r.ms_refinement = pose.refinement_ms;
-  r.num_ransac_iterations = static_cast<int64_t>(pose.num_trials);
-  r.num_inliers = static_cast<int64_t>(pose.num_inliers);
-  r.cam_from_world = pose.cam_from_world;
-  r.focal_px = pose.focal_px;
-  r.registered = pose.success && r.num_inliers >= options_.min_num_inliers;
+  RecordPose(pose, options_.min_num_inliers, &r);
   return finish();
 }
 
@@ -205,13 +210,7 @@ QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q, 
   AbsolutePoseOptions pose_options = options_.pose;
   pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
   const AbsolutePoseResult pose = EstimateAbsolutePoseActiveSearch(pose_options, x, X, camera, r.focal_known);
-  r.ms_ransac = pose.ransac_ms;
-  r.ms_refinement = pose.refinement_ms;
-  r.num_ransac_iterations = static_cast<int64_t>(pose.num_trials);
-  r.num_inliers = static_cast<int64_t>(pose.num_inliers);
-  r.cam_from_world = pose.cam_from_world;
-  r.focal_px = pose.focal_px;
-  r.registered = pose.success && r.num_inliers >= options_.min_num_inliers;
+  RecordPose(pose, options_.min_num_inliers, &r);
   r.ms_total = Ms(t0, Clock::now());
   return r;
 }

@@ -178,6 +178,11 @@ class File {
   }
 
  private:
+  // Opens a scalar attribute whose type class is `class_a` or `class_b`;
+  // throws InputError naming the file, the attribute and `expected`.
+  Handle OpenScalarAttribute(const std::string& name, const std::string& object,
+                             H5T_class_t class_a, H5T_class_t class_b, const char* expected,
+                             Handle* type) const;
   File(std::string path, Handle file, bool writable)
       : path_(std::move(path)), file_(std::move(file)), writable_(writable) {}
 
