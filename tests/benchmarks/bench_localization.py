@@ -78,7 +78,7 @@ def main() -> None:
         if not (results / "eval.json").is_file():
             # A small scene's budget can be below the map's fixed bytes: compress says so.
             logs = sorted((args.workdir / "logs").glob(f"*/{scene}.log"))
-            errors = [line for log in logs for line in log.read_text().splitlines() if "error" in line.lower()]
+            errors = [line for log in logs for line in log.read_text().splitlines() if "error:" in line]
             print(f"\n{scene}: no result: {errors[-1] if errors else 'see logs'}")
             continue
         evaluation = json.loads((results / "eval.json").read_text())
