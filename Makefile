@@ -5,6 +5,8 @@
 #   make run    run the workflow on config.yaml (the embedded synthetic scene)
 #   make test   run every test (pytest + ctest)
 #   make build  set up and build the native plugins only
+#   make nightly      rebuild every scene and publish the maps (README)
+#   make test-slurm   the pipeline on a local one-node SLURM cluster (root)
 
 SHELL := /bin/bash
 CORES ?= 2
@@ -22,7 +24,7 @@ VENV_STAMP := $(VENV)/.requirements
 .PHONY: run test test-python test-native build setup clean help
 
 help:
-	@sed -n '1,8p' Makefile
+	@sed -n '1,10p' Makefile
 
 setup: $(VENV_STAMP) build
 
