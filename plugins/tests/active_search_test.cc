@@ -14,6 +14,7 @@
 #include "hybridmap/localization/active_search.h"
 #include "hybridmap/localization/localize_stage.h"
 #include "synthetic_pose.h"
+#include "test_map.h"
 
 namespace hybridmap {
 namespace {
@@ -213,21 +214,7 @@ World MakeWorld(const std::vector<double>& moved_fractions) {
     m.full_image_offsets.push_back(static_cast<int64_t>(m.full_image_index.size()));
   }
   m.compressed_xyz.resize(0, 3);
-  m.cameras.model = {"PINHOLE"};
-  m.cameras.width = {640};
-  m.cameras.height = {480};
-  m.cameras.params.setConstant(1, kMaxCameraParams, NAN);
-  m.cameras.params.row(0).head(4) << 800, 800, 320, 240;
-  m.cameras.num_params = {4};
-  for (int i = 0; i < 8; ++i) {
-    m.images.name.push_back("db_" + std::to_string(i) + ".jpg");
-    m.images.camera_index.push_back(0);
-    m.images.image_id.push_back(i + 1);
-  }
-  m.images.qvec.setZero(8, 4);
-  m.images.qvec.col(0).setOnes();
-  m.images.tvec.setZero(8, 3);
-  for (int i = 0; i < 8; ++i) m.images.tvec(i, 0) = i * 0.1;
+  testing::SetTestImageTable(8, 0.1, &m);
   m.attributes.vocabulary_num_words = kWords;
 
   QuerySet& q = w.queries;

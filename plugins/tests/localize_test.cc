@@ -21,6 +21,7 @@
 #include "hybridmap/map_file.h"
 #include "hybridmap/vocabulary.h"
 #include "synthetic_pose.h"
+#include "test_map.h"
 
 namespace hybridmap {
 namespace {
@@ -74,20 +75,7 @@ World MakeWorld(uint64_t seed = 0) {
     m.compressed_xyz.row(i) = problem.points3D[nf + i].transpose();
     m.compressed_word.push_back(word(rng));
   }
-  m.cameras.model = {"PINHOLE"};
-  m.cameras.width = {640};
-  m.cameras.height = {480};
-  m.cameras.params.setConstant(1, kMaxCameraParams, NAN);
-  m.cameras.params.row(0).head(4) << 800, 800, 320, 240;
-  m.cameras.num_params = {4};
-  for (int i = 0; i < 8; ++i) {
-    m.images.name.push_back("db_" + std::to_string(i) + ".jpg");
-    m.images.camera_index.push_back(0);
-    m.images.image_id.push_back(i + 1);
-  }
-  m.images.qvec.setZero(8, 4);
-  m.images.qvec.col(0).setOnes();
-  m.images.tvec.setZero(8, 3);
+  testing::SetTestImageTable(8, 0.0, &m);
   m.attributes.vocabulary_num_words = kWords;
   m.attributes.scene_name = "synthetic";
 
