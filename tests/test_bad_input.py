@@ -104,3 +104,15 @@ def test_each_bad_scene_reports_its_own_error(tmp_path):
     logs = read_logs(tmp_path)
     assert "scene missing: image folder does/not/exist does not exist" in logs
     assert "scene listbad: query list list.txt names 1 image(s) not in the image folder: ghost.jpg" in logs
+
+
+def test_intrinsics_with_wrong_image_size(tmp_path):
+    from text_formats import Camera
+
+    write_noise_images(tmp_path / "images", 2)
+    database = tmp_path / "database.db"
+    options = SfmOptions.from_config({"max_image_size": 160})
+    run_sfm.extract_features(database, tmp_path / "images", ["img_0.jpg", "img_1.jpg"], options, 1, per_image_cameras=True)
+    wrong = {"img_0.jpg": Camera("PINHOLE", 640, 480, (500.0, 500.0, 320.0, 240.0))}
+    with pytest.raises(StageError, match=r"scene s1: .*intrinsics.txt gives img_0.jpg a size of 640x480, but the image is 160x120"):
+        run_sfm.apply_known_intrinsics("s1", database, wrong, tmp_path / "intrinsics.txt")
