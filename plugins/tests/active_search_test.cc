@@ -258,15 +258,7 @@ World MakeWorld(const std::vector<double>& moved_fractions) {
     q.camera_source.push_back(guessed ? "guessed" : "known");
     q.feature_offsets.push_back(static_cast<int64_t>(kps.size()));
   }
-  const int64_t F = static_cast<int64_t>(kps.size());
-  q.keypoint.resize(F, 2);
-  q.descriptor.resize(F, kDescriptorDim);
-  for (int64_t i = 0; i < F; ++i) {
-    q.keypoint.row(i) = kps[i].transpose();
-    std::copy(descs[i].begin(), descs[i].end(), q.descriptor.row(i).data());
-  }
-  q.scale.assign(F, 2.0f);
-  q.orientation.assign(F, 0.0f);
+  testing::SetTestFeatures(kps, descs, &q);
   return w;
 }
 

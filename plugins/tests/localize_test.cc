@@ -137,15 +137,7 @@ World MakeWorld(uint64_t seed = 0) {
   add_query("query_badcamera.jpg", "FOV_WEIRD", {800, 320, 240}, "known");
   add_outliers(150);
   add_query("query_outliers.jpg", "PINHOLE", {800, 800, 320, 240}, "known");
-  const int64_t F = static_cast<int64_t>(kps.size());
-  q.keypoint.resize(F, 2);
-  q.descriptor.resize(F, kDescriptorDim);
-  for (int64_t i = 0; i < F; ++i) {
-    q.keypoint.row(i) = kps[i].transpose();
-    std::copy(descs[i].begin(), descs[i].end(), q.descriptor.row(i).data());
-  }
-  q.scale.assign(F, 2.0f);
-  q.orientation.assign(F, 0.0f);
+  testing::SetTestFeatures(kps, descs, &q);
   return w;
 }
 

@@ -1,9 +1,15 @@
 // Shared by the localizer tests: the image table of a hand-made map.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <string>
+#include <vector>
 
+#include <Eigen/Core>
+
+#include "hybridmap/io/queries_io.h"
 #include "hybridmap/map_file.h"
 
 namespace hybridmap {
@@ -27,6 +33,21 @@ inline void SetTestImageTable(int num_images, double spacing, HybridMap* m) {
   m->images.qvec.col(0).setOnes();
   m->images.tvec.setZero(num_images, 3);
   for (int i = 0; i < num_images; ++i) m->images.tvec(i, 0) = i * spacing;
+}
+
+// Fills the feature arrays of `q` (keypoints, descriptors, fixed scale and
+// orientation) from per-feature lists; offsets are the caller's.
+inline void SetTestFeatures(const std::vector<Eigen::Vector2f>& keypoints,
+                            const std::vector<std::vector<uint8_t>>& descriptors, QuerySet* q) {
+  const int64_t n = static_cast<int64_t>(keypoints.size());
+  q->keypoint.resize(n, 2);
+  q->descriptor.resize(n, kDescriptorDim);
+  for (int64_t i = 0; i < n; ++i) {
+    q->keypoint.row(i) = keypoints[i].transpose();
+    std::copy(descriptors[i].begin(), descriptors[i].end(), q->descriptor.row(i).data());
+  }
+  q->scale.assign(n, 2.0f);
+  q->orientation.assign(n, 0.0f);
 }
 
 }  // namespace testing
