@@ -141,9 +141,7 @@ int32_t KdForest::Build(int32_t* indices, int32_t count, uint64_t* rng_state,
   return id;
 }
 
-int32_t KdForest::Nearest(const float* query, int checks, Scratch* scratch,
-                          float* dist2) const {
-  checks = std::max(checks, 1);
+void KdForest::StartSearch(Scratch* scratch) const {
   if (scratch->visited.size() != static_cast<size_t>(num_points_)) {
     scratch->visited.assign(num_points_, 0);
     scratch->stamp = 0;
@@ -153,61 +151,24 @@ int32_t KdForest::Nearest(const float* query, int checks, Scratch* scratch,
     scratch->stamp = 1;
   }
   scratch->heap.clear();
-  int num_checked = 0;
-  int32_t best = -1;
-  float best_dist = std::numeric_limits<float>::infinity();
-  auto greater = [](const Scratch::Branch& a, const Scratch::Branch& b) {
-    return a.mindist > b.mindist;
-  };
-  for (int32_t root : roots_) {
-    SearchLevel(query, root, 0.f, checks, scratch, &num_checked, &best, &best_dist);
-  }
-  while (!scratch->heap.empty() && num_checked < checks) {
-    std::pop_heap(scratch->heap.begin(), scratch->heap.end(), greater);
-    const Scratch::Branch branch = scratch->heap.back();
-    scratch->heap.pop_back();
-    SearchLevel(query, branch.node, branch.mindist, checks, scratch, &num_checked, &best,
-                &best_dist);
-  }
-  if (dist2 != nullptr) *dist2 = best_dist;
-  return best;
 }
 
-void KdForest::SearchLevel(const float* query, int32_t node_id, float mindist, int checks,
-                           Scratch* scratch, int* num_checked, int32_t* best,
-                           float* best_dist) const {
-  auto greater = [](const Scratch::Branch& a, const Scratch::Branch& b) {
-    return a.mindist > b.mindist;
-  };
-  while (true) {
-    if (mindist > *best_dist) return;
-    const Node& node = nodes_[node_id];
-    if (node.left < 0) {
-      if (*num_checked >= checks && *best >= 0) return;
-      const int32_t* members = leaf_points_.data() + node.index;
-      for (int32_t m = 0; m < node.right; ++m) {
-        const int32_t p = members[m];
-        if (scratch->visited[p] == scratch->stamp) continue;
-        scratch->visited[p] = scratch->stamp;
-        ++*num_checked;
-        const float d = SquaredDistanceBounded(query, point(p), dim_, *best_dist);
-        if (d < *best_dist || *best < 0) {
-          *best_dist = d;
-          *best = p;
-        }
+int32_t KdForest::Nearest(const float* query, int checks, Scratch* scratch,
+                          float* dist2) const {
+  int32_t best = -1;
+  float best_dist = std::numeric_limits<float>::infinity();
+  Search(query, checks, scratch, [&](const int32_t* points, int count) {
+    for (int i = 0; i < count; ++i) {
+      const float d = SquaredDistanceBounded(query, point(points[i]), dim_, best_dist);
+      if (d < best_dist || best < 0) {
+        best_dist = d;
+        best = points[i];
       }
-      return;
     }
-    const float diff = query[node.index] - node.value;
-    const int32_t first = diff < 0 ? node.left : node.right;
-    const int32_t other = diff < 0 ? node.right : node.left;
-    const float other_dist = mindist + diff * diff;
-    if (other_dist < *best_dist) {
-      scratch->heap.push_back(Scratch::Branch{other_dist, other});
-      std::push_heap(scratch->heap.begin(), scratch->heap.end(), greater);
-    }
-    node_id = first;
-  }
+    return best_dist;
+  });
+  if (dist2 != nullptr) *dist2 = best_dist;
+  return best;
 }
 
 }  // namespace hybridmap

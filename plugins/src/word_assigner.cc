@@ -5,19 +5,21 @@
 #include <stdexcept>
 #include <string>
 
+#include "hybridmap/quantized_words.h"
 #include "hybridmap/util/threading.h"
 
 namespace hybridmap {
-namespace {
 
-// With checks >= number of words the priority search would visit the whole
-// forest; an exact linear scan is then faster (measured: a kd-forest check
-// costs ~3 exact word comparisons at 6K words, far more near exhaustion).
-constexpr int64_t kExhaustiveFactor = 1;
-// Checks of the kd-forest search that seeds the exact scan's bound.
-constexpr int kSeedChecks = 16;
-
-}  // namespace
+int ScanWordsPerCheck(ScoreKernel kernel) {
+  switch (kernel) {
+    case ScoreKernel::kAvx512Vnni:
+      return 48;
+    case ScoreKernel::kAvx2:
+      return 24;
+    default:
+      return 12;
+  }
+}
 
 void WordAssignerOptions::Check() const {
   if (trees < 1) {
@@ -37,44 +39,72 @@ WordAssigner::WordAssigner(const FloatDescriptorMatrix& words,
   if (!words.allFinite()) {
     throw std::invalid_argument("WordAssigner: the vocabulary has non-finite centres");
   }
-  KdForestOptions forest_options;
-  forest_options.trees = options.trees;
-  forest_options.seed = options.seed;
-  forest_options.leaf_size = options.leaf_size;
-  forest_ = std::make_unique<KdForest>(words.data(), words.rows(), kDescriptorDim,
-                                       forest_options);
+  quantized_ = std::make_unique<QuantizedWords>(words, options.kernel);
+  if (!exhaustive()) {
+    KdForestOptions forest_options;
+    forest_options.trees = options.trees;
+    forest_options.seed = options.seed;
+    forest_options.leaf_size = options.leaf_size;
+    forest_ = std::make_unique<KdForest>(words.data(), words.rows(), kDescriptorDim,
+                                         forest_options);
+  }
+}
+
+int64_t WordAssigner::num_words() const { return quantized_->size(); }
+
+bool WordAssigner::exhaustive() const {
+  switch (options_.search) {
+    case SearchMethod::kExact:
+      return true;
+    case SearchMethod::kForest:
+      return false;
+    default:
+      return num_words() <= static_cast<int64_t>(options_.checks + options_.trees) *
+                                ScanWordsPerCheck(quantized_->kernel());
+  }
+}
+
+std::string WordAssigner::kernel_name() const { return ScoreKernelName(quantized_->kernel()); }
+
+int32_t WordAssigner::NearestByForest(const ScoreQuery& query, ForestScratch* scratch,
+                                      float* dist2) const {
+  const double x_norm2 = query.norm2;
+  scratch->candidates.clear();
+  scratch->scores.clear();
+  int32_t least = std::numeric_limits<int32_t>::max();
+  forest_->Search(query.xf, options_.checks, &scratch->forest, [&](const int32_t* words, int count) {
+    const size_t offset = scratch->scores.size();
+    scratch->candidates.insert(scratch->candidates.end(), words, words + count);
+    scratch->scores.resize(offset + count);
+    quantized_->ScoreWords(query, words, count, scratch->scores.data() + offset);
+    for (int i = 0; i < count; ++i) least = std::min(least, scratch->scores[offset + i]);
+    // Upper bound of the least true distance so far (band + float margin).
+    return static_cast<float>((static_cast<double>(least) + query.band + QuantizedWords::kScale) /
+                                  QuantizedWords::kScale +
+                              x_norm2) *
+           (1.f + 1e-5f);
+  });
+  return NearestAmongScored(*quantized_, query, scratch->candidates.data(), scratch->scores.data(),
+                            static_cast<int64_t>(scratch->scores.size()), dist2);
 }
 
 std::vector<int32_t> WordAssigner::Assign(const uint8_t* descriptors, int64_t n,
                                           std::vector<float>* dist2) const {
   std::vector<int32_t> words(static_cast<size_t>(n));
   if (dist2 != nullptr) dist2->assign(static_cast<size_t>(n), 0.f);
-  const int64_t num_words = forest_->size();
-  const bool exhaustive =
-      static_cast<int64_t>(options_.checks) * kExhaustiveFactor >= num_words;
   ParallelFor(0, n, options_.threads, [&](int64_t begin, int64_t end, int) {
-    KdForest::Scratch scratch;
-    float query[kDescriptorDim];
+    if (exhaustive()) {
+      std::vector<int32_t> scores;
+      NearestWordsExact(*quantized_, descriptors + begin * kDescriptorDim, end - begin,
+                        words.data() + begin, dist2 != nullptr ? dist2->data() + begin : nullptr,
+                        &scores);
+      return;
+    }
+    ForestScratch scratch;
+    ScoreQuery query;
     for (int64_t i = begin; i < end; ++i) {
-      const uint8_t* d = descriptors + i * kDescriptorDim;
-      for (int k = 0; k < kDescriptorDim; ++k) query[k] = d[k];
-      float dist = 0;
-      if (exhaustive) {
-        // Exact: a short kd-forest search gives a good first bound, then
-        // every word is compared with early abandoning.
-        int32_t best = forest_->Nearest(query, kSeedChecks, &scratch, &dist);
-        for (int64_t w = 0; w < num_words; ++w) {
-          const float d2 = SquaredDistanceBounded(query, forest_->point(w), kDescriptorDim, dist);
-          if (d2 < dist || (d2 == dist && w < best)) {
-            dist = d2;
-            best = static_cast<int32_t>(w);
-          }
-        }
-        words[i] = best;
-      } else {
-        words[i] = forest_->Nearest(query, options_.checks, &scratch, &dist);
-      }
-      if (dist2 != nullptr) (*dist2)[i] = dist;
+      query.Set(descriptors + i * kDescriptorDim);
+      words[i] = NearestByForest(query, &scratch, dist2 != nullptr ? dist2->data() + i : nullptr);
     }
   });
   return words;

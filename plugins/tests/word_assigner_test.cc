@@ -44,41 +44,81 @@ double Agreement(const std::vector<int32_t>& a, const std::vector<int32_t>& b) {
   return static_cast<double>(same) / a.size();
 }
 
-// The acceptance test of the default trees/checks: >= 95% of descriptors
-// get the exact nearest of 6000 words, both for point means (assign_words)
-// and for raw observation descriptors (query features).
+// The acceptance test of the default trees/checks: with the kd-forest, >= 95%
+// of descriptors get the exact nearest of 6000 words, both for point means
+// (assign_words) and for raw observation descriptors (query features). With
+// the default search at 6K words the assigner scans all words: 100%.
 TEST(WordAssigner, DefaultChecksAgreeWithBruteForceOn6KWords) {
   for (const bool raw : {false, true}) {
     const AssignmentProblem problem = MakeProblem(6000, 2000, 11, raw);
     const std::vector<int32_t> exact =
         AssignWordsExact(problem.words, problem.queries.data(), problem.queries.rows(), 2);
-    WordAssignerOptions options;  // defaults
+    WordAssignerOptions options;  // default trees and checks
     options.threads = 2;
-    const WordAssigner assigner(problem.words, options);
-    const double agreement = Agreement(assigner.Assign(problem.queries), exact);
-    std::printf("%s queries: agreement at default trees=%d checks=%d: %.4f\n",
+    options.search = SearchMethod::kForest;
+    const WordAssigner forest(problem.words, options);
+    ASSERT_FALSE(forest.exhaustive());
+    const double agreement = Agreement(forest.Assign(problem.queries), exact);
+    std::printf("%s queries: kd-forest agreement at default trees=%d checks=%d: %.4f\n",
                 raw ? "observation" : "point-mean", options.trees, options.checks, agreement);
     EXPECT_GE(agreement, 0.95) << (raw ? "observation" : "point-mean") << " queries";
+
+    options.search = SearchMethod::kAuto;
+    const WordAssigner by_default(problem.words, options);
+    EXPECT_TRUE(by_default.exhaustive()) << by_default.kernel_name();
+    EXPECT_EQ(by_default.Assign(problem.queries), exact);
   }
 }
 
-TEST(WordAssigner, ExactWhenChecksCoverAllWords) {
+TEST(WordAssigner, AutoSearchFollowsTheCostModel) {
+  const AssignmentProblem problem = MakeProblem(2000, 1, 4);
+  WordAssignerOptions options;
+  options.kernel = ScoreKernel::kPortable;  // 12 words per check
+  options.trees = 4;
+  options.checks = 2000 / 12 - 4;  // (checks + trees) * 12 < 2000
+  EXPECT_FALSE(WordAssigner(problem.words, options).exhaustive());
+  options.checks += 1;
+  EXPECT_TRUE(WordAssigner(problem.words, options).exhaustive());
+  options.search = SearchMethod::kForest;
+  EXPECT_FALSE(WordAssigner(problem.words, options).exhaustive());
+  options.search = SearchMethod::kExact;
+  options.checks = 1;
+  EXPECT_TRUE(WordAssigner(problem.words, options).exhaustive());
+}
+
+TEST(WordAssigner, ExactScanEqualsBruteForceWithDistances) {
   const AssignmentProblem problem = MakeProblem(300, 500, 3);
   WordAssignerOptions options;
-  options.checks = 300;
+  options.search = SearchMethod::kExact;
+  options.threads = 2;
   const WordAssigner assigner(problem.words, options);
-  std::vector<float> d_approx, d_exact;
-  const std::vector<int32_t> approx = assigner.Assign(problem.queries, &d_approx);
+  std::vector<float> d_scan, d_exact;
+  const std::vector<int32_t> scan = assigner.Assign(problem.queries, &d_scan);
   const std::vector<int32_t> exact =
       AssignWordsExact(problem.words, problem.queries.data(), problem.queries.rows(), 1, &d_exact);
-  // Ties aside, the words agree; distances always do.
-  for (size_t i = 0; i < approx.size(); ++i) EXPECT_FLOAT_EQ(d_approx[i], d_exact[i]);
+  EXPECT_EQ(scan, exact);
+  EXPECT_EQ(d_scan, d_exact);
+}
+
+TEST(WordAssigner, ForestReturnsTheBestOfTheWordsItCompared) {
+  // With checks >= words the forest compares every word: exact as well.
+  const AssignmentProblem problem = MakeProblem(300, 500, 8);
+  WordAssignerOptions options;
+  options.search = SearchMethod::kForest;
+  options.checks = 300;
+  std::vector<float> d_forest, d_exact;
+  const std::vector<int32_t> forest = WordAssigner(problem.words, options).Assign(problem.queries, &d_forest);
+  const std::vector<int32_t> exact =
+      AssignWordsExact(problem.words, problem.queries.data(), problem.queries.rows(), 1, &d_exact);
+  EXPECT_EQ(forest, exact);
+  EXPECT_EQ(d_forest, d_exact);
 }
 
 TEST(WordAssigner, DeterministicAndThreadIndependent) {
   const AssignmentProblem problem = MakeProblem(1000, 2000, 5);
   WordAssignerOptions options;
   options.checks = 8;  // approximate: results depend on the trees
+  options.search = SearchMethod::kForest;
   options.threads = 1;
   const std::vector<int32_t> a = WordAssigner(problem.words, options).Assign(problem.queries);
   options.threads = 3;
@@ -94,6 +134,7 @@ TEST(WordAssigner, WordCentresMapToThemselves) {
   const DescriptorMatrix words_u8 = problem.words.cast<uint8_t>();
   WordAssignerOptions options;
   options.checks = 1;
+  options.search = SearchMethod::kForest;
   const std::vector<int32_t> w = WordAssigner(problem.words, options).Assign(words_u8);
   for (int i = 0; i < 500; ++i) {
     // A centre equal to a query is found at the first leaf of its own path.

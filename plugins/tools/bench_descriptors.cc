@@ -13,6 +13,7 @@
 #include <cstdio>
 
 #include "hybridmap/descriptors.h"
+#include "hybridmap/quantized_words.h"
 #include "hybridmap/synthetic_scene.h"
 #include "hybridmap/util/cli.h"
 #include "hybridmap/util/progress.h"
@@ -52,9 +53,13 @@ int main(int argc, char** argv) {
     parser.Add("training-iterations", &training_iterations, "k-means iterations of the bench vocabulary");
     parser.Add("trees", &assign.trees, "kd-trees of the assignment");
     parser.Add("checks", &assign.checks, "checks of the assignment");
+    parser.Add("leaf-size", &assign.leaf_size, "words per kd-tree leaf of the assignment");
+    std::string kernel = "auto";
+    parser.Add("kernel", &kernel, "score kernel: auto, portable, avx2 or avx512-vnni");
     parser.Add("accuracy-sample", &accuracy_sample, "descriptors compared with brute force");
     parser.Add("threads", &threads, "worker threads");
     if (!parser.Parse(argc, argv)) return;
+    assign.kernel = ParseScoreKernel(kernel);
     scene_options.threads = threads;
     scene_options.max_track_length = std::min(scene_options.max_track_length, scene_options.num_images);
     const Progress progress = StderrProgress(program);
@@ -75,8 +80,10 @@ int main(int argc, char** argv) {
                 static_cast<double>(O) / std::max<int64_t>(P, 1), static_cast<long long>(max_len),
                 scene_options.num_appearance_clusters,
                 static_cast<unsigned long long>(scene_options.seed), generate_s);
-    std::printf("settings: threads %d, words %d, assignment trees %d checks %d leaf_size %d\n",
-                threads, num_words, assign.trees, assign.checks, assign.leaf_size);
+    std::printf("settings: threads %d, words %d, assignment trees %d checks %d leaf_size %d "
+                "kernel %s\n",
+                threads, num_words, assign.trees, assign.checks, assign.leaf_size,
+                ScoreKernelName(assign.kernel).c_str());
 
     // 1. averaging
     timer.Restart();
