@@ -281,11 +281,15 @@ properties:
         minimum: 1
         default: 1024
         description: >
-          Word centres compared per descriptor when assigning words (a value
-          >= vocabulary.size means an exact linear scan). 1024 finds the exact
-          nearest of 6K words for ~96% of SIFT-like synthetic descriptors in
-          the unit test, 256 about 90% in a quarter of the time; see
-          tests/benchmarks/bench_descriptors.py for the speed on 1.9M points.
+          Word centres the randomized kd-forest compares per descriptor when
+          assigning words. 1024 finds the exact nearest of 6K words for ~96%
+          of SIFT-like synthetic descriptors in the unit test. Whenever
+          scanning all words costs no more than the forest at this many
+          checks, every word is scanned instead, which is exact: vocabulary
+          size <= (checks + trees) x 48 words with AVX-512 VNNI (24 with
+          AVX2, 12 otherwise), so with the defaults vocabularies up to ~50K
+          words are assigned exactly (plugins/include/hybridmap/word_assigner.h;
+          speed on 1.9M points: tests/benchmarks/bench_descriptors.py).
       training_checks:
         type: integer
         minimum: 1
@@ -393,9 +397,12 @@ properties:
         default: 64
         description: >
           Word centres compared per query descriptor. The map's words use
-          vocabulary.checks (near-exact, once per map); a query must be fast,
-          and a query feature put in a neighbouring word only loses its match
-          (Active Search visits 10 leaves of a 100K vocabulary).
+          vocabulary.checks (exact or near-exact, once per map); a query must
+          be fast, and a query feature put in a neighbouring word only loses
+          its match (Active Search visits 10 leaves of a 100K vocabulary). As
+          for vocabulary.checks, small vocabularies (<= (query_checks +
+          vocabulary.trees) x 48 words with AVX-512 VNNI) are scanned exactly
+          instead, at no extra cost.
       mode:
         type: string
         enum: [hybrid, active_search]

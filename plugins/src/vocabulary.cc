@@ -148,6 +148,13 @@ void Vocabulary::Validate(const std::string& source) const {
   const int64_t K = size();
   if (K < 1) fail("the vocabulary has no words");
   if (!words.allFinite()) fail("words/centre contains NaN or inf");
+  if (words.minCoeff() < 0.f || words.maxCoeff() > 255.f) {
+    Eigen::Index row = 0, col = 0;
+    const float low = words.minCoeff(&row, &col);
+    if (low >= 0.f) words.maxCoeff(&row, &col);
+    fail("words/centre must lie in [0, 255] (the range of uint8 SIFT), found " +
+         std::to_string(words(row, col)) + " in word " + std::to_string(row));
+  }
   if (static_cast<int64_t>(training_count.size()) != K) fail("words/num_training_descriptors has wrong length");
   const int L = tree.num_levels();
   if (tree.branching < 2) fail("tree_branching must be >= 2");

@@ -264,6 +264,19 @@ TEST_F(AverageStageTest, NonFiniteVocabulary) {
                    "integer_mean_per_word");
 }
 
+TEST_F(AverageStageTest, VocabularyOutsideTheSiftRange) {
+  TrainVocabularyOptions vo;
+  vo.size = 10;
+  vo.iterations = 2;
+  const std::string vocabulary_path = dir_.File("vocabulary.h5");
+  RunTrainVocabulary({scene_path_}, vocabulary_path, vo);
+  std::vector<float> centres(10 * 128, 1.f);
+  centres[3 * 128 + 7] = 300.f;
+  testing::ReplaceDataset<float>(vocabulary_path, "words/centre", {10, 128}, centres);
+  ExpectInputError({vocabulary_path, "words/centre", "[0, 255]", "300", "word 3"}, vocabulary_path,
+                   "integer_mean_per_word");
+}
+
 TEST_F(AverageStageTest, InconsistentOffsets) {
   std::vector<int64_t> offsets = scene_.tracks.offsets;
   offsets.back() += 3;

@@ -3,10 +3,12 @@
 //   1. integer-mean averaging of all observation descriptors,
 //   2. a vocabulary (k-means on sampled observations; short, reported apart),
 //   3. assignment of every point's mean descriptor to its word (WordAssigner),
-//   4. agreement of that assignment with brute force on a sample.
+//   4. agreement of that assignment with brute force on a sample, and the
+//      speed of two baselines on that sample: the float brute force and the
+//      kd-forest at the same trees/checks.
 // Prints the data and settings, then as the last line exactly
 //   average_s=<s> assign_s=<s> points=<n> words=<n> peak_mb=<MB>
-// (assign_s includes building the kd-forest; peak_mb is the process's peak
+// (assign_s includes building the search structures; peak_mb is the process's peak
 // resident memory, the scene included).
 #include <sys/resource.h>
 
@@ -21,6 +23,12 @@
 #include "hybridmap/word_assigner.h"
 
 namespace {
+
+double Agreement(const std::vector<int32_t>& a, const std::vector<int32_t>& b) {
+  int64_t same = 0;
+  for (size_t i = 0; i < a.size(); ++i) same += a[i] == b[i];
+  return static_cast<double>(same) / std::max<size_t>(a.size(), 1);
+}
 
 double PeakMb() {
   rusage usage{};
@@ -56,7 +64,8 @@ int main(int argc, char** argv) {
     parser.Add("leaf-size", &assign.leaf_size, "words per kd-tree leaf of the assignment");
     std::string kernel = "auto";
     parser.Add("kernel", &kernel, "score kernel: auto, portable, avx2 or avx512-vnni");
-    parser.Add("accuracy-sample", &accuracy_sample, "descriptors compared with brute force");
+    parser.Add("accuracy-sample", &accuracy_sample,
+               "descriptors compared with brute force and timed for the baselines");
     parser.Add("threads", &threads, "worker threads");
     if (!parser.Parse(argc, argv)) return;
     assign.kernel = ParseScoreKernel(kernel);
@@ -117,9 +126,10 @@ int main(int argc, char** argv) {
     const double build_s = timer.Seconds();
     const std::vector<int32_t> words = assigner.Assign(means.descriptor);
     const double assign_s = timer.Seconds();
-    std::printf("assign: %lld descriptors to %d words in %.3f s (forest build %.3f s, %.1f us "
-                "per descriptor per thread)\n",
-                static_cast<long long>(words.size()), num_words, assign_s, build_s,
+    std::printf("assign: %lld descriptors to %d words in %.3f s by the %s (build %.3f s, "
+                "%.1f us per descriptor per thread)\n",
+                static_cast<long long>(words.size()), num_words, assign_s,
+                assigner.exhaustive() ? "exact scan" : "kd-forest", build_s,
                 1e6 * (assign_s - build_s) * threads / std::max<size_t>(words.size(), 1));
 
     // 4. accuracy on a sample
@@ -132,12 +142,27 @@ int main(int argc, char** argv) {
         sample.row(i) = means.descriptor.row(i * step);
         approx[i] = words[i * step];
       }
+      timer.Restart();
       const std::vector<int32_t> exact = AssignWordsExact(kmeans.centres, sample.data(), n, threads);
-      int64_t same = 0;
-      for (int64_t i = 0; i < n; ++i) same += approx[i] == exact[i];
+      const double brute_us = 1e6 * timer.Seconds() * threads / n;
       std::printf("accuracy: %.2f%% of %lld sampled point descriptors get the brute-force "
                   "nearest word\n",
-                  100.0 * same / n, static_cast<long long>(n));
+                  100.0 * Agreement(approx, exact), static_cast<long long>(n));
+
+      // Baselines on the same sample, same threads: the float brute force
+      // (AssignWordsExact) and the kd-forest forced at the same trees/checks.
+      WordAssignerOptions forest_options = assign;
+      forest_options.search = SearchMethod::kForest;
+      const WordAssigner forest(kmeans.centres, forest_options);
+      timer.Restart();
+      const std::vector<int32_t> by_forest = forest.Assign(sample);
+      const double forest_us = 1e6 * timer.Seconds() * threads / n;
+      std::printf("baselines on the %lld sampled descriptors (us per descriptor per thread): "
+                  "float brute force %.1f (100%% exact), kd-forest trees %d checks %d %.1f "
+                  "(%.2f%% exact); this run's assignment %.1f\n",
+                  static_cast<long long>(n), brute_us, assign.trees, assign.checks, forest_us,
+                  100.0 * Agreement(by_forest, exact),
+                  1e6 * (assign_s - build_s) * threads / std::max<size_t>(words.size(), 1));
     }
     std::printf("average_s=%.3f assign_s=%.3f points=%lld words=%d peak_mb=%.0f\n", average_s,
                 assign_s, static_cast<long long>(P), num_words, PeakMb());

@@ -9,10 +9,12 @@ clustered descriptors), then times
 
   * integer-mean averaging of all observation descriptors (target < 5 s),
   * assignment of every point's mean descriptor to a 6,000-word vocabulary
-    with the default kd-forest settings (target < 30 s on 2 cores),
+    with the default settings (target < 30 s on 2 cores; at 6K words the
+    default is the exact int16 SIMD scan, see plugins/include/hybridmap/word_assigner.h),
 
-and reports the agreement with brute force on a sample and the peak resident
-memory. The tool's output is passed through; its last line is exactly
+and reports the agreement with brute force on a sample, two baselines timed on
+that sample (float brute force; the kd-forest at the same trees/checks) and
+the peak resident memory. The tool's output is passed through; its last line is exactly
 
     average_s=<seconds> assign_s=<seconds> points=<n> words=<n> peak_mb=<MB>
 
@@ -20,8 +22,8 @@ Usage:
     python3 tests/benchmarks/bench_descriptors.py [--bin-dir plugins/build/bin] [--check] [-- tool args]
 
 Tool arguments after `--` are forwarded, e.g. `-- --num-points 100000
---num-images 400` for a quick run or `-- --checks 256` to trade accuracy for
-speed. Exit code: the tool's; with --check, 1 if a target is missed.
+--num-images 400` for a quick run, `-- --kernel avx2` (or `portable`) to
+time another score kernel, or `-- --checks 64` for the kd-forest. Exit code: the tool's; with --check, 1 if a target is missed.
 """
 
 from __future__ import annotations
