@@ -1,9 +1,11 @@
 """Rerun only what changed, asserted from Snakemake's own dry-run plan."""
 
+import os
 import re
+import time
 
 import pytest
-from conftest import run_workflow, tiny_config
+from conftest import ROOT, run_workflow, tiny_config
 
 
 def planned_jobs(workdir, config) -> dict[str, int]:
@@ -48,3 +50,14 @@ def test_vocabulary_change_reruns_from_the_vocabulary_on(tiny_workflow, base_con
     assert planned_jobs(tiny_workflow, base_config) == {
         "train_vocabulary": 1, "assign_words": 1, "compress": 1, "localize": 1, "evaluate": 1,
     }
+
+
+def test_rebuilt_plugin_reruns_its_stage_and_dependents(tiny_workflow, base_config):
+    # Plugin binaries are rule inputs: results made by an older build are redone.
+    binary = ROOT / "plugins" / "build" / "bin" / "localize"
+    before = binary.stat()
+    try:
+        os.utime(binary, (before.st_atime, time.time() + 5))
+        assert planned_jobs(tiny_workflow, base_config) == {"localize": 1, "evaluate": 1}
+    finally:
+        os.utime(binary, ns=(before.st_atime_ns, before.st_mtime_ns))

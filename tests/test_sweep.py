@@ -71,7 +71,11 @@ def test_sweep_config_expands_to_expected_jobs(tmp_path):
     assert "--cells_per_image=1" in nogrid["text"] and "--budget=0.03" in nogrid["text"]
     nomr = next(j for j in by_rule["ablation_localize"] if j["wildcards"]["ransac"] == "nomr")
     assert "--multi_matches=false" in nomr["text"]
-    assert "--method=none" in by_rule["reference_compress"][0]["text"]
+    reference = by_rule["reference_compress"][0]["text"]
+    assert "--method=none" in reference
+    # none ignores the other compression keys; passing them would rebuild the
+    # reference map whenever, e.g., the budget changes
+    assert not re.search(r"--(budget|beta|cells_per_image|K|full_share|kcd_distance|seed)=", reference)
 
 
 @requires_plugins

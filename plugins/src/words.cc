@@ -84,8 +84,11 @@ void RunAssignWords(const std::string& descriptors_path, const std::string& voca
     const WordAssigner assigner(vocabulary.words, options.assignment);
     Timer timer;
     out.word = assigner.Assign(d.descriptor);
-    Report(progress, "assigned " + std::to_string(d.size()) + " descriptors in " +
-                         std::to_string(timer.Seconds()) + " s");
+    Report(progress, "assigned " + std::to_string(d.size()) + " descriptors to " +
+                         std::to_string(vocabulary.size()) + " words in " +
+                         std::to_string(timer.Seconds()) + " s by " +
+                         (assigner.exhaustive() ? "the exact scan" : "the kd-forest") + " (" +
+                         assigner.kernel_name() + " scores)");
   }
   const int L = vocabulary.tree.num_levels();
   out.coarse.resize(out.size(), L);

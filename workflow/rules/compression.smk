@@ -7,10 +7,10 @@ rule compress:
         descriptors="results/{scene}/descriptors.h5",
         words="results/{scene}/words.h5",
         vocabulary=lambda wildcards: vocabulary_file(wildcards.scene),
+        binary=lambda wildcards: plugin("compress"),
     output:
         map="results/{scene}/map.h5",
     params:
-        binary=lambda wildcards: plugin("compress"),
         flags=lambda wildcards: plugin_flags("compress"),
     log:
         "logs/compress/{scene}.log",
@@ -21,5 +21,5 @@ rule compress:
         mem_mb=8000,
         runtime=60,
     shell:
-        "{params.binary} --scene {input.scene} --descriptors {input.descriptors} --words {input.words}"
+        "{input.binary} --scene {input.scene} --descriptors {input.descriptors} --words {input.words}"
         " --vocabulary {input.vocabulary} --output {output.map} {params.flags} > {log} 2>&1"

@@ -11,10 +11,10 @@ def descriptor_inputs(wildcards):
 rule average_descriptors:
     input:
         unpack(descriptor_inputs),
+        binary=lambda wildcards: plugin("average_descriptors"),
     output:
         descriptors="results/{scene}/descriptors.h5",
     params:
-        binary=lambda wildcards: plugin("average_descriptors"),
         flags=lambda wildcards: plugin_flags("average_descriptors"),
         vocabulary=lambda wildcards, input: f"--vocabulary {input.vocabulary}" if "vocabulary" in input.keys() else "",
     log:
@@ -26,17 +26,17 @@ rule average_descriptors:
         mem_mb=4000,
         runtime=30,
     shell:
-        "{params.binary} --input {input.scene} --output {output.descriptors} {params.vocabulary}"
+        "{input.binary} --input {input.scene} --output {output.descriptors} {params.vocabulary}"
         " {params.flags} --threads {threads} > {log} 2>&1"
 
 
 rule train_vocabulary:
     input:
         scenes="results/{scene}/scene.h5",
+        binary=lambda wildcards: plugin("train_vocabulary"),
     output:
         vocabulary="results/{scene}/vocabulary.h5",
     params:
-        binary=lambda wildcards: plugin("train_vocabulary"),
         flags=lambda wildcards: plugin_flags("train_vocabulary"),
     log:
         "logs/train_vocabulary/{scene}.log",
@@ -47,13 +47,14 @@ rule train_vocabulary:
         mem_mb=8000,
         runtime=120,
     shell:
-        "{params.binary} --input {input.scenes} --output {output.vocabulary}"
+        "{input.binary} --input {input.scenes} --output {output.vocabulary}"
         " {params.flags} --threads {threads} > {log} 2>&1"
 
 
 use rule train_vocabulary as train_shared_vocabulary with:
     input:
         scenes=[f"results/{scene}/scene.h5" for scene in config["vocabulary"].get("train_scenes", [])],
+        binary=lambda wildcards: plugin("train_vocabulary"),
     output:
         vocabulary=SHARED_VOCABULARY,
     log:
@@ -66,10 +67,10 @@ rule assign_words:
     input:
         descriptors="results/{scene}/descriptors.h5",
         vocabulary=lambda wildcards: vocabulary_file(wildcards.scene),
+        binary=lambda wildcards: plugin("assign_words"),
     output:
         words="results/{scene}/words.h5",
     params:
-        binary=lambda wildcards: plugin("assign_words"),
         flags=lambda wildcards: plugin_flags("assign_words"),
     log:
         "logs/assign_words/{scene}.log",
@@ -80,5 +81,5 @@ rule assign_words:
         mem_mb=4000,
         runtime=30,
     shell:
-        "{params.binary} --input {input.descriptors} --vocabulary {input.vocabulary}"
+        "{input.binary} --input {input.descriptors} --vocabulary {input.vocabulary}"
         " --output {output.words} {params.flags} --threads {threads} > {log} 2>&1"

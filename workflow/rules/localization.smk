@@ -6,11 +6,11 @@ rule localize:
         map="results/{scene}/map.h5",
         queries="results/{scene}/queries.h5",
         vocabulary=lambda wildcards: vocabulary_file(wildcards.scene),
+        binary=lambda wildcards: plugin("localize"),
     output:
         poses="results/{scene}/poses.txt",
         csv="results/{scene}/localization.csv",
     params:
-        binary=lambda wildcards: plugin("localize"),
         flags=lambda wildcards: plugin_flags("localize"),
     log:
         "logs/localize/{scene}.log",
@@ -21,5 +21,5 @@ rule localize:
         mem_mb=4000,
         runtime=60,
     shell:
-        "{params.binary} --map {input.map} --queries {input.queries} --vocabulary {input.vocabulary}"
+        "{input.binary} --map {input.map} --queries {input.queries} --vocabulary {input.vocabulary}"
         " --poses {output.poses} --csv {output.csv} {params.flags} --threads {threads} > {log} 2>&1"

@@ -36,13 +36,13 @@ rule sweep:
 rule sweep_compress:
     input:
         unpack(sweep_compress_inputs),
+        binary=lambda wildcards: plugin("compress"),
     output:
         map="results/{scene}/sweep/{method}/{budget}/map.h5",
         status="results/{scene}/sweep/{method}/{budget}/compress.json",
     params:
         python=sys.executable,
         script=SWEEP_SCRIPT,
-        binary=lambda wildcards: plugin("compress"),
         flags=lambda wildcards: plugin_flags("compress", variant_overrides(wildcards)),
         basis=lambda wildcards, input: f"--points-basis {input.reference}" if "reference" in input.keys() else "",
     log:
@@ -55,7 +55,7 @@ rule sweep_compress:
         runtime=60,
     shell:
         "{params.python} {params.script} run --stage compress --status {output.status} --log {log}"
-        " --output {output.map} {params.basis} -- {params.binary} --scene {input.scene} --descriptors {input.descriptors}"
+        " --output {output.map} {params.basis} -- {input.binary} --scene {input.scene} --descriptors {input.descriptors}"
         " --words {input.words} --vocabulary {input.vocabulary} --output {output.map} {params.flags}"
 
 
@@ -65,6 +65,7 @@ rule sweep_localize:
         upstream="results/{scene}/sweep/{method}/{budget}/compress.json",
         queries="results/{scene}/queries.h5",
         vocabulary=lambda wildcards: vocabulary_file(wildcards.scene),
+        binary=lambda wildcards: plugin("localize"),
     output:
         poses="results/{scene}/sweep/{method}/{budget}/poses.txt",
         csv="results/{scene}/sweep/{method}/{budget}/localization.csv",
@@ -72,7 +73,6 @@ rule sweep_localize:
     params:
         python=sys.executable,
         script=SWEEP_SCRIPT,
-        binary=lambda wildcards: plugin("localize"),
         flags=lambda wildcards: plugin_flags("localize", variant_overrides(wildcards)),
     log:
         "logs/sweep_localize/{scene}/{method}/{budget}.log",
@@ -85,7 +85,7 @@ rule sweep_localize:
     shell:
         "{params.python} {params.script} run --stage localize --status {output.status} --log {log}"
         " --after {input.upstream} --output {output.poses} --output {output.csv}"
-        " -- {params.binary} --map {input.map} --queries {input.queries} --vocabulary {input.vocabulary}"
+        " -- {input.binary} --map {input.map} --queries {input.queries} --vocabulary {input.vocabulary}"
         " --poses {output.poses} --csv {output.csv} {params.flags} --threads {threads}"
 
 
@@ -124,7 +124,6 @@ use rule sweep_compress as ablation_compress with:
     params:
         python=sys.executable,
         script=SWEEP_SCRIPT,
-        binary=lambda wildcards: plugin("compress"),
         flags=lambda wildcards: plugin_flags("compress", variant_overrides(wildcards)),
         basis=lambda wildcards, input: f"--points-basis {input.reference}" if "reference" in input.keys() else "",
     log:
@@ -139,6 +138,7 @@ use rule sweep_localize as ablation_localize with:
         upstream="results/{scene}/ablation/{budget}/{grid}/compress.json",
         queries="results/{scene}/queries.h5",
         vocabulary=lambda wildcards: vocabulary_file(wildcards.scene),
+        binary=lambda wildcards: plugin("localize"),
     output:
         poses="results/{scene}/ablation/{budget}/{grid}/{ransac}/poses.txt",
         csv="results/{scene}/ablation/{budget}/{grid}/{ransac}/localization.csv",
@@ -169,12 +169,19 @@ use rule sweep_evaluate as ablation_evaluate with:
 # ---- reference rows on the uncompressed map (these fail loudly) ------------
 
 
+def uncompressed_map_flags():
+    """compress flags of the reference map: method none ignores every other
+    compression key, so none is passed (a budget change must not rebuild it)."""
+    overrides = {key: None for key in plugin_config_flags("compress") if key[0] == "compression"}
+    overrides[("compression", "method")] = "none"
+    return plugin_flags("compress", overrides)
+
+
 use rule compress as reference_compress with:
     output:
         map="results/{scene}/reference/map.h5",
     params:
-        binary=lambda wildcards: plugin("compress"),
-        flags=lambda wildcards: plugin_flags("compress", {("compression", "method"): "none"}),
+        flags=lambda wildcards: uncompressed_map_flags(),
     log:
         "logs/reference_compress/{scene}.log",
     benchmark:
@@ -186,11 +193,11 @@ use rule localize as reference_localize with:
         map="results/{scene}/reference/map.h5",
         queries="results/{scene}/queries.h5",
         vocabulary=lambda wildcards: vocabulary_file(wildcards.scene),
+        binary=lambda wildcards: plugin("localize"),
     output:
         poses="results/{scene}/reference/active_search/poses.txt",
         csv="results/{scene}/reference/active_search/localization.csv",
     params:
-        binary=lambda wildcards: plugin("localize"),
         flags=lambda wildcards: plugin_flags("localize", {("localization", "mode"): reference_mode()}),
     log:
         "logs/reference_localize/{scene}.log",
