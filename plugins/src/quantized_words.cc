@@ -162,49 +162,33 @@ HYBRIDMAP_AVX512_VNNI void ScoreWordsAvx512(const int16_t* rows, const int32_t* 
   }
 }
 
-// Q queries x B blocks per pass: each loaded word vector serves Q queries and
-// each broadcast query pair B blocks (Q * B accumulators in registers).
-template <int Q, int B>
-HYBRIDMAP_AVX512_VNNI void ScoreBlocksAvx512(const int16_t* blocks, const int32_t* norms,
-                                             int64_t first_block, const ScoreQuery* queries,
-                                             int32_t* scores, int64_t padded, __m512i* least) {
-  constexpr int64_t kBlockInt16 = kPairs * QuantizedWords::kBlock * 2;
-  __m512i acc[Q][B];
-  for (int q = 0; q < Q; ++q) {
-    for (int b = 0; b < B; ++b) acc[q][b] = _mm512_setzero_si512();
-  }
-  const int16_t* block = blocks + first_block * kBlockInt16;
-  for (int p = 0; p < kPairs; ++p) {
-    __m512i x[Q];
-    for (int q = 0; q < Q; ++q) x[q] = _mm512_set1_epi32(PairAt(queries[q].x, p));
-    for (int b = 0; b < B; ++b) {
-      const __m512i w = _mm512_loadu_si512(block + b * kBlockInt16 + p * 32);
-      for (int q = 0; q < Q; ++q) acc[q][b] = _mm512_dpwssd_epi32(acc[q][b], w, x[q]);
-    }
-  }
-  for (int b = 0; b < B; ++b) {
-    const int64_t word = (first_block + b) * QuantizedWords::kBlock;
-    const __m512i n = _mm512_loadu_si512(norms + word);
-    for (int q = 0; q < Q; ++q) {
-      const __m512i s = _mm512_sub_epi32(n, _mm512_add_epi32(acc[q][b], acc[q][b]));
-      _mm512_storeu_si512(scores + q * padded + word, s);
-      least[q] = _mm512_min_epi32(least[q], s);
-    }
-  }
-}
-
+// Q queries per pass: each loaded word vector serves Q queries (Q
+// independent accumulator chains). Runs at about one vpdpwssd per cycle with
+// Q = 8 (measured: tiles of 4 queries x 2 or 4 blocks are 5-20% slower, 2 x 2
+// twice as slow).
 template <int Q>
 HYBRIDMAP_AVX512_VNNI void ScoreAllAvx512Group(const int16_t* blocks, const int32_t* norms,
                                                int64_t num_blocks, const ScoreQuery* queries,
                                                int32_t* scores, int64_t padded, int32_t* least) {
+  constexpr int64_t kBlockInt16 = kPairs * QuantizedWords::kBlock * 2;
   __m512i least_lanes[Q];
   for (int q = 0; q < Q; ++q) least_lanes[q] = _mm512_set1_epi32(std::numeric_limits<int32_t>::max());
-  int64_t b = 0;
-  for (; b + 4 <= num_blocks; b += 4) {
-    ScoreBlocksAvx512<Q, 4>(blocks, norms, b, queries, scores, padded, least_lanes);
-  }
-  for (; b < num_blocks; ++b) {
-    ScoreBlocksAvx512<Q, 1>(blocks, norms, b, queries, scores, padded, least_lanes);
+  for (int64_t b = 0; b < num_blocks; ++b) {
+    __m512i acc[Q];
+    for (int q = 0; q < Q; ++q) acc[q] = _mm512_setzero_si512();
+    const int16_t* block = blocks + b * kBlockInt16;
+    for (int p = 0; p < kPairs; ++p) {
+      const __m512i w = _mm512_loadu_si512(block + p * 32);
+      for (int q = 0; q < Q; ++q) {
+        acc[q] = _mm512_dpwssd_epi32(acc[q], w, _mm512_set1_epi32(PairAt(queries[q].x, p)));
+      }
+    }
+    const __m512i n = _mm512_loadu_si512(norms + b * QuantizedWords::kBlock);
+    for (int q = 0; q < Q; ++q) {
+      const __m512i s = _mm512_sub_epi32(n, _mm512_add_epi32(acc[q], acc[q]));
+      _mm512_storeu_si512(scores + q * padded + b * QuantizedWords::kBlock, s);
+      least_lanes[q] = _mm512_min_epi32(least_lanes[q], s);
+    }
   }
   for (int q = 0; q < Q; ++q) least[q] = _mm512_reduce_min_epi32(least_lanes[q]);
 }
@@ -213,8 +197,8 @@ void ScoreAllAvx512(const int16_t* blocks, const int32_t* norms, int64_t num_blo
                     const ScoreQuery* queries, int num_queries, int32_t* scores, int32_t* least) {
   const int64_t padded = num_blocks * QuantizedWords::kBlock;
   int q = 0;
-  for (; q + 4 <= num_queries; q += 4) {
-    ScoreAllAvx512Group<4>(blocks, norms, num_blocks, queries + q, scores + q * padded, padded,
+  for (; q + 8 <= num_queries; q += 8) {
+    ScoreAllAvx512Group<8>(blocks, norms, num_blocks, queries + q, scores + q * padded, padded,
                            least + q);
   }
   for (; q < num_queries; ++q) {
@@ -303,14 +287,12 @@ ScoreKernel ParseScoreKernel(const std::string& name) {
 }
 
 void ScoreQuery::Set(const uint8_t* descriptor) {
+  // Separate simple loops: each vectorizes with the baseline instruction set.
+  for (int k = 0; k < kDescriptorDim; ++k) x[k] = descriptor[k];
+  for (int k = 0; k < kDescriptorDim; ++k) xf[k] = descriptor[k];
   int32_t l1 = 0;
-  norm2 = 0;
-  for (int k = 0; k < kDescriptorDim; ++k) {
-    x[k] = descriptor[k];
-    xf[k] = descriptor[k];
-    l1 += descriptor[k];
-    norm2 += static_cast<int32_t>(descriptor[k]) * descriptor[k];
-  }
+  for (int k = 0; k < kDescriptorDim; ++k) l1 += x[k];
+  norm2 = DotPortable(x, x);
   band = 2 * l1 + 1;
 }
 

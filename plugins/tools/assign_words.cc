@@ -18,7 +18,8 @@ int main(int argc, char** argv) {
     parser.Add("vocabulary", &vocabulary, "vocabulary.h5 to read", "", /*required=*/true);
     parser.Add("output", &output, "words.h5 to write", "", /*required=*/true);
     parser.Add("trees", &options.assignment.trees, "randomized kd-trees", "vocabulary.trees");
-    parser.Add("checks", &options.assignment.checks, "word centres compared per descriptor (>= words: exact scan)",
+    parser.Add("checks", &options.assignment.checks, "word centres the kd-forest compares per descriptor; vocabularies of up to "
+               "(checks + trees) x 48 words (AVX-512; 24 AVX2, 12 otherwise) are scanned exactly",
                "vocabulary.checks");
     parser.Add("seed", &options.assignment.seed, "seed of the kd-tree randomization",
                "vocabulary.seed");
