@@ -1,6 +1,13 @@
 #include "hybridmap/quantized_words.h"
 
+// The AVX2 / AVX-512 kernels exist on x86 only; elsewhere every kernel
+// request but kPortable is unsupported.
+#if defined(__x86_64__) || defined(__i386__)
+#define HYBRIDMAP_X86_KERNELS 1
 #include <immintrin.h>
+#else
+#define HYBRIDMAP_X86_KERNELS 0
+#endif
 
 #include <algorithm>
 #include <cmath>
@@ -62,6 +69,7 @@ void CollectAtMostPortable(const int32_t* scores, int64_t n, int32_t threshold,
   }
 }
 
+#if HYBRIDMAP_X86_KERNELS
 // ---------------------------------------------------------------- AVX2
 
 __attribute__((target("avx2"))) int32_t HorizontalSum256(__m256i v) {
@@ -226,6 +234,7 @@ HYBRIDMAP_AVX512_VNNI void CollectAtMostAvx512(const int32_t* scores, int64_t n,
 }
 
 #pragma GCC diagnostic pop
+#endif  // HYBRIDMAP_X86_KERNELS
 
 ScoreKernel ResolveKernel(ScoreKernel kernel) {
   if (kernel != ScoreKernel::kAuto) return kernel;
@@ -257,11 +266,16 @@ bool ScoreKernelSupported(ScoreKernel kernel) {
     case ScoreKernel::kAuto:
     case ScoreKernel::kPortable:
       return true;
+#if HYBRIDMAP_X86_KERNELS
     case ScoreKernel::kAvx2:
       return __builtin_cpu_supports("avx2");
     case ScoreKernel::kAvx512Vnni:
       return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
              __builtin_cpu_supports("avx512vnni");
+#else
+    default:
+      return false;
+#endif
   }
   return false;
 }
@@ -335,18 +349,20 @@ QuantizedWords::QuantizedWords(const FloatDescriptorMatrix& words, ScoreKernel k
 
 void QuantizedWords::ScoreWords(const ScoreQuery& query, const int32_t* words, int count,
                                 int32_t* scores) const {
-  switch (kernel_) {
-    case ScoreKernel::kAvx512Vnni:
-      return ScoreWordsAvx512(rows_.data(), norms_.data(), query, words, count, scores);
-    case ScoreKernel::kAvx2:
-      return ScoreWordsAvx2(rows_.data(), norms_.data(), query, words, count, scores);
-    default:
-      return ScoreWordsPortable(rows_.data(), norms_.data(), query, words, count, scores);
+#if HYBRIDMAP_X86_KERNELS
+  if (kernel_ == ScoreKernel::kAvx512Vnni) {
+    return ScoreWordsAvx512(rows_.data(), norms_.data(), query, words, count, scores);
   }
+  if (kernel_ == ScoreKernel::kAvx2) {
+    return ScoreWordsAvx2(rows_.data(), norms_.data(), query, words, count, scores);
+  }
+#endif
+  ScoreWordsPortable(rows_.data(), norms_.data(), query, words, count, scores);
 }
 
 void QuantizedWords::ScoreAll(const ScoreQuery* queries, int num_queries, int32_t* scores,
                               int32_t* least) const {
+#if HYBRIDMAP_X86_KERNELS
   const int64_t num_blocks = padded_size() / kBlock;
   if (kernel_ == ScoreKernel::kAvx512Vnni) {
     return ScoreAllAvx512(blocks_.data(), norms_.data(), num_blocks, queries, num_queries, scores,
@@ -354,7 +370,9 @@ void QuantizedWords::ScoreAll(const ScoreQuery* queries, int num_queries, int32_
   }
   if (kernel_ == ScoreKernel::kAvx2) {
     ScoreAllAvx2(blocks_.data(), norms_.data(), num_blocks, queries, num_queries, scores);
-  } else {
+  } else
+#endif
+  {
     ScoreAllPortable(rows_.data(), norms_.data(), size(), padded_size(), queries, num_queries,
                      scores);
   }
@@ -366,7 +384,9 @@ void QuantizedWords::ScoreAll(const ScoreQuery* queries, int num_queries, int32_
 
 void QuantizedWords::CollectAtMost(const int32_t* scores, int64_t n, int32_t threshold,
                                    std::vector<int32_t>* words) const {
+#if HYBRIDMAP_X86_KERNELS
   if (kernel_ == ScoreKernel::kAvx512Vnni) return CollectAtMostAvx512(scores, n, threshold, words);
+#endif
   CollectAtMostPortable(scores, n, threshold, words);
 }
 
