@@ -676,7 +676,7 @@ properties:
         default: null
         description: >
           localization.mode of the uncompressed reference row; null: active_search
-          when `localize --help` lists it, else hybrid (VPS on the uncompressed map).
+          (hybrid: VPS on the uncompressed map).
       ablation_budget:
         type: [number, "null"]
         exclusiveMinimum: 0

@@ -226,15 +226,6 @@ void SelectCompressed(const CompressionProblem& problem,
   result->compressed_bytes_used = num_fit * costs.compressed_point_bytes;
 }
 
-int64_t SquaredDistance(const uint8_t* a, const uint8_t* b) {
-  int32_t sum = 0;
-  for (int d = 0; d < kDescriptorDim; ++d) {
-    const int32_t diff = static_cast<int32_t>(a[d]) - static_cast<int32_t>(b[d]);
-    sum += diff * diff;
-  }
-  return sum;
-}
-
 }  // namespace
 
 std::string CompressionMethodName(CompressionMethod method) {
@@ -423,9 +414,9 @@ CompressionResult SelectPoints(const CompressionProblem& problem,
             static_cast<int32_t>(selected_desc.size() / kDescriptorDim);
         int64_t d2 = min_dist2[p];
         for (int32_t s = num_compared[p]; s < num_selected; ++s) {
-          d2 = std::min(d2, SquaredDistance(desc + p * kDescriptorDim,
-                                            selected_desc.data() +
-                                                int64_t{s} * kDescriptorDim));
+          d2 = std::min<int64_t>(
+              d2, DescriptorDistanceSquared(desc + p * kDescriptorDim,
+                                            selected_desc.data() + int64_t{s} * kDescriptorDim));
         }
         min_dist2[p] = d2;
         num_compared[p] = num_selected;

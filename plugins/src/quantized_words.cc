@@ -61,10 +61,10 @@ void ScoreAllPortable(const int16_t* rows, const int32_t* norms, int64_t num_wor
   }
 }
 
-void CollectAtMostPortable(const int32_t* scores, int64_t n, int32_t threshold,
-                           std::vector<int32_t>* out) {
-  out->clear();
-  for (int64_t i = 0; i < n; ++i) {
+// Appends the indices i in [begin, n) with scores[i] <= threshold.
+void AppendAtMost(const int32_t* scores, int64_t begin, int64_t n, int32_t threshold,
+                  std::vector<int32_t>* out) {
+  for (int64_t i = begin; i < n; ++i) {
     if (scores[i] <= threshold) out->push_back(static_cast<int32_t>(i));
   }
 }
@@ -228,9 +228,7 @@ HYBRIDMAP_AVX512_VNNI void CollectAtMostAvx512(const int32_t* scores, int64_t n,
       mask &= mask - 1;
     }
   }
-  for (; i < n; ++i) {
-    if (scores[i] <= threshold) out->push_back(static_cast<int32_t>(i));
-  }
+  AppendAtMost(scores, i, n, threshold, out);
 }
 
 #pragma GCC diagnostic pop
@@ -247,19 +245,23 @@ ScoreKernel ResolveKernel(ScoreKernel kernel) {
 // 8 partial sums of 16 terms; 4e-6 leaves a margin.
 constexpr double kFloatRelativeError = 4e-6;
 
-// Scores within this distance of the least score may hold the word of least
-// float distance (see the header), `least` being the least score.
+}  // namespace
+
+float DistanceUpperBound(const ScoreQuery& query, int32_t least) {
+  return static_cast<float>((static_cast<double>(least) + query.band + QuantizedWords::kScale) /
+                                QuantizedWords::kScale +
+                            query.norm2) *
+         (1.f + 1e-5f);
+}
+
 int32_t CandidateThreshold(const ScoreQuery& query, int32_t least) {
-  const double distance_bound =
-      (static_cast<double>(least) + query.band) / QuantizedWords::kScale + query.norm2;
   const double float_margin =
-      QuantizedWords::kScale * (1.0 + kFloatRelativeError * std::max(distance_bound, 0.0));
+      QuantizedWords::kScale *
+      (1.0 + kFloatRelativeError * std::max(DistanceUpperBound(query, least), 0.f));
   const int64_t threshold =
       static_cast<int64_t>(least) + query.band + static_cast<int64_t>(std::ceil(float_margin));
   return static_cast<int32_t>(std::min<int64_t>(threshold, std::numeric_limits<int32_t>::max()));
 }
-
-}  // namespace
 
 bool ScoreKernelSupported(ScoreKernel kernel) {
   switch (kernel) {
@@ -387,31 +389,21 @@ void QuantizedWords::CollectAtMost(const int32_t* scores, int64_t n, int32_t thr
 #if HYBRIDMAP_X86_KERNELS
   if (kernel_ == ScoreKernel::kAvx512Vnni) return CollectAtMostAvx512(scores, n, threshold, words);
 #endif
-  CollectAtMostPortable(scores, n, threshold, words);
+  words->clear();
+  AppendAtMost(scores, 0, n, threshold, words);
 }
 
 float QuantizedWords::Distance(const ScoreQuery& query, int32_t word) const {
   return SquaredDistance(query.xf, centre(word), kDescriptorDim);
 }
 
-int32_t NearestAmongScored(const QuantizedWords& words, const ScoreQuery& query,
-                           const int32_t* candidates, const int32_t* scores, int64_t count,
-                           float* dist2) {
-  if (count < 1) throw std::invalid_argument("NearestAmongScored: no candidates");
-  const int32_t least = *std::min_element(scores, scores + count);
-  const int32_t threshold = CandidateThreshold(query, least);
+int32_t NearestCandidate(const QuantizedWords& words, const ScoreQuery& query,
+                         const int32_t* candidates, size_t count, float* dist2) {
+  if (count < 1) throw std::invalid_argument("NearestCandidate: no candidates");
+  if (count == 1 && dist2 == nullptr) return candidates[0];
   int32_t best = -1;
   float best_dist = std::numeric_limits<float>::infinity();
-  int64_t within = 0;
-  for (int64_t i = 0; i < count; ++i) {
-    if (scores[i] > threshold) continue;
-    ++within;
-    best = best < 0 ? candidates[i] : best;
-  }
-  if (within == 1 && dist2 == nullptr) return best;
-  best = -1;
-  for (int64_t i = 0; i < count; ++i) {
-    if (scores[i] > threshold) continue;
+  for (size_t i = 0; i < count; ++i) {
     const int32_t w = candidates[i];
     const float d = words.Distance(query, w);
     if (best < 0 || d < best_dist || (d == best_dist && w < best)) {
@@ -436,20 +428,10 @@ void NearestWordsExact(const QuantizedWords& words, const uint8_t* descriptors, 
     for (int q = 0; q < count; ++q) queries[q].Set(descriptors + (begin + q) * kDescriptorDim);
     words.ScoreAll(queries.data(), count, scores->data(), least);
     for (int q = 0; q < count; ++q) {
-      const ScoreQuery& query = queries[q];
       words.CollectAtMost(scores->data() + q * padded, words.size(),
-                          CandidateThreshold(query, least[q]), &candidates);
-      int32_t best = candidates.front();
-      float best_dist = candidates.size() > 1 || dist2 != nullptr ? words.Distance(query, best) : 0.f;
-      for (size_t i = 1; i < candidates.size(); ++i) {  // ascending: ties keep the first
-        const float d = words.Distance(query, candidates[i]);
-        if (d < best_dist) {
-          best_dist = d;
-          best = candidates[i];
-        }
-      }
-      nearest[begin + q] = best;
-      if (dist2 != nullptr) dist2[begin + q] = best_dist;
+                          CandidateThreshold(queries[q], least[q]), &candidates);
+      nearest[begin + q] = NearestCandidate(words, queries[q], candidates.data(), candidates.size(),
+                                            dist2 != nullptr ? dist2 + begin + q : nullptr);
     }
   }
 }

@@ -148,12 +148,12 @@ void Vocabulary::Validate(const std::string& source) const {
   const int64_t K = size();
   if (K < 1) fail("the vocabulary has no words");
   if (!words.allFinite()) fail("words/centre contains NaN or inf");
-  if (words.minCoeff() < 0.f || words.maxCoeff() > 255.f) {
-    Eigen::Index row = 0, col = 0;
-    const float low = words.minCoeff(&row, &col);
-    if (low >= 0.f) words.maxCoeff(&row, &col);
+  Eigen::Index low_row = 0, high_row = 0, col = 0;
+  const float low = words.minCoeff(&low_row, &col), high = words.maxCoeff(&high_row, &col);
+  if (low < 0.f || high > 255.f) {
     fail("words/centre must lie in [0, 255] (the range of uint8 SIFT), found " +
-         std::to_string(words(row, col)) + " in word " + std::to_string(row));
+         std::to_string(low < 0.f ? low : high) + " in word " +
+         std::to_string(low < 0.f ? low_row : high_row));
   }
   if (static_cast<int64_t>(training_count.size()) != K) fail("words/num_training_descriptors has wrong length");
   const int L = tree.num_levels();

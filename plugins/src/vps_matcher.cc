@@ -30,15 +30,6 @@ void BuildInvertedFile(const std::vector<int32_t>& words, int64_t num_words, con
 
 }  // namespace
 
-int32_t DescriptorDistanceSquared(const uint8_t* a, const uint8_t* b) {
-  int32_t d = 0;
-  for (int k = 0; k < kDescriptorDim; ++k) {
-    const int32_t x = static_cast<int32_t>(a[k]) - static_cast<int32_t>(b[k]);
-    d += x * x;
-  }
-  return d;
-}
-
 void VPSOptions::Check() const {
   if (!(ratio_test > 0.0 && ratio_test <= 1.0))
     throw std::invalid_argument("VPSOptions: ratio_test must be in (0, 1], got " + std::to_string(ratio_test));

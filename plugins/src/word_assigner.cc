@@ -35,11 +35,7 @@ WordAssigner::WordAssigner(const FloatDescriptorMatrix& words,
                            const WordAssignerOptions& options)
     : options_(options) {
   options.Check();
-  if (words.rows() < 1) throw std::invalid_argument("WordAssigner: the vocabulary is empty");
-  if (!words.allFinite()) {
-    throw std::invalid_argument("WordAssigner: the vocabulary has non-finite centres");
-  }
-  quantized_ = std::make_unique<QuantizedWords>(words, options.kernel);
+  quantized_ = std::make_unique<QuantizedWords>(words, options.kernel);  // checks the words
   if (!exhaustive()) {
     KdForestOptions forest_options;
     forest_options.trees = options.trees;
@@ -68,7 +64,6 @@ std::string WordAssigner::kernel_name() const { return ScoreKernelName(quantized
 
 int32_t WordAssigner::NearestByForest(const ScoreQuery& query, ForestScratch* scratch,
                                       float* dist2) const {
-  const double x_norm2 = query.norm2;
   scratch->candidates.clear();
   scratch->scores.clear();
   int32_t least = std::numeric_limits<int32_t>::max();
@@ -78,14 +73,15 @@ int32_t WordAssigner::NearestByForest(const ScoreQuery& query, ForestScratch* sc
     scratch->scores.resize(offset + count);
     quantized_->ScoreWords(query, words, count, scratch->scores.data() + offset);
     for (int i = 0; i < count; ++i) least = std::min(least, scratch->scores[offset + i]);
-    // Upper bound of the least true distance so far (band + float margin).
-    return static_cast<float>((static_cast<double>(least) + query.band + QuantizedWords::kScale) /
-                                  QuantizedWords::kScale +
-                              x_norm2) *
-           (1.f + 1e-5f);
+    return DistanceUpperBound(query, least);
   });
-  return NearestAmongScored(*quantized_, query, scratch->candidates.data(), scratch->scores.data(),
-                            static_cast<int64_t>(scratch->scores.size()), dist2);
+  // Keep only the compared words that may be the nearest of them.
+  const int32_t threshold = CandidateThreshold(query, least);
+  size_t kept = 0;
+  for (size_t i = 0; i < scratch->candidates.size(); ++i) {
+    if (scratch->scores[i] <= threshold) scratch->candidates[kept++] = scratch->candidates[i];
+  }
+  return NearestCandidate(*quantized_, query, scratch->candidates.data(), kept, dist2);
 }
 
 std::vector<int32_t> WordAssigner::Assign(const uint8_t* descriptors, int64_t n,

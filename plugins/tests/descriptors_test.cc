@@ -251,28 +251,30 @@ TEST_F(AverageStageTest, WrongFormatVersion) {
   ExpectInputError({scene_path_, "format_version 2", "expected 1"});
 }
 
-TEST_F(AverageStageTest, NonFiniteVocabulary) {
+// A trained 10-word vocabulary whose centres are all 1 except centre value
+// `index` = `value`; returns its path.
+std::string VocabularyWithCentreValue(const testing::TempDir& dir, const std::string& scene_path,
+                                      int index, float value) {
   TrainVocabularyOptions vo;
   vo.size = 10;
   vo.iterations = 2;
-  const std::string vocabulary_path = dir_.File("vocabulary.h5");
-  RunTrainVocabulary({scene_path_}, vocabulary_path, vo);
+  const std::string vocabulary_path = dir.File("vocabulary.h5");
+  RunTrainVocabulary({scene_path}, vocabulary_path, vo);
   std::vector<float> centres(10 * 128, 1.f);
-  centres[5] = std::numeric_limits<float>::quiet_NaN();
+  centres[index] = value;
   testing::ReplaceDataset<float>(vocabulary_path, "words/centre", {10, 128}, centres);
+  return vocabulary_path;
+}
+
+TEST_F(AverageStageTest, NonFiniteVocabulary) {
+  const std::string vocabulary_path =
+      VocabularyWithCentreValue(dir_, scene_path_, 5, std::numeric_limits<float>::quiet_NaN());
   ExpectInputError({vocabulary_path, "words/centre", "non-finite"}, vocabulary_path,
                    "integer_mean_per_word");
 }
 
 TEST_F(AverageStageTest, VocabularyOutsideTheSiftRange) {
-  TrainVocabularyOptions vo;
-  vo.size = 10;
-  vo.iterations = 2;
-  const std::string vocabulary_path = dir_.File("vocabulary.h5");
-  RunTrainVocabulary({scene_path_}, vocabulary_path, vo);
-  std::vector<float> centres(10 * 128, 1.f);
-  centres[3 * 128 + 7] = 300.f;
-  testing::ReplaceDataset<float>(vocabulary_path, "words/centre", {10, 128}, centres);
+  const std::string vocabulary_path = VocabularyWithCentreValue(dir_, scene_path_, 3 * 128 + 7, 300.f);
   ExpectInputError({vocabulary_path, "words/centre", "[0, 255]", "300", "word 3"}, vocabulary_path,
                    "integer_mean_per_word");
 }

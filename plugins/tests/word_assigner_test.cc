@@ -86,32 +86,30 @@ TEST(WordAssigner, AutoSearchFollowsTheCostModel) {
   EXPECT_TRUE(WordAssigner(problem.words, options).exhaustive());
 }
 
+// Words and distances of `options` equal the float brute force.
+void ExpectSameAsBruteForce(const AssignmentProblem& problem, const WordAssignerOptions& options) {
+  std::vector<float> d_assigned, d_exact;
+  const std::vector<int32_t> assigned =
+      WordAssigner(problem.words, options).Assign(problem.queries, &d_assigned);
+  const std::vector<int32_t> exact =
+      AssignWordsExact(problem.words, problem.queries.data(), problem.queries.rows(), 1, &d_exact);
+  EXPECT_EQ(assigned, exact);
+  EXPECT_EQ(d_assigned, d_exact);
+}
+
 TEST(WordAssigner, ExactScanEqualsBruteForceWithDistances) {
-  const AssignmentProblem problem = MakeProblem(300, 500, 3);
   WordAssignerOptions options;
   options.search = SearchMethod::kExact;
   options.threads = 2;
-  const WordAssigner assigner(problem.words, options);
-  std::vector<float> d_scan, d_exact;
-  const std::vector<int32_t> scan = assigner.Assign(problem.queries, &d_scan);
-  const std::vector<int32_t> exact =
-      AssignWordsExact(problem.words, problem.queries.data(), problem.queries.rows(), 1, &d_exact);
-  EXPECT_EQ(scan, exact);
-  EXPECT_EQ(d_scan, d_exact);
+  ExpectSameAsBruteForce(MakeProblem(300, 500, 3), options);
 }
 
 TEST(WordAssigner, ForestReturnsTheBestOfTheWordsItCompared) {
   // With checks >= words the forest compares every word: exact as well.
-  const AssignmentProblem problem = MakeProblem(300, 500, 8);
   WordAssignerOptions options;
   options.search = SearchMethod::kForest;
   options.checks = 300;
-  std::vector<float> d_forest, d_exact;
-  const std::vector<int32_t> forest = WordAssigner(problem.words, options).Assign(problem.queries, &d_forest);
-  const std::vector<int32_t> exact =
-      AssignWordsExact(problem.words, problem.queries.data(), problem.queries.rows(), 1, &d_exact);
-  EXPECT_EQ(forest, exact);
-  EXPECT_EQ(d_forest, d_exact);
+  ExpectSameAsBruteForce(MakeProblem(300, 500, 8), options);
 }
 
 TEST(WordAssigner, DeterministicAndThreadIndependent) {

@@ -190,14 +190,10 @@ def budget_label(budget):
     return f"{float(budget):g}"
 
 
-@functools.cache
 def reference_mode():
-    """localization.mode of the uncompressed reference row: sweep.reference_mode,
-    or active_search when the localize binary lists it, else hybrid (VPS)."""
-    if config["sweep"].get("reference_mode"):
-        return config["sweep"]["reference_mode"]
-    text = subprocess.run([plugin("localize"), "--help"], capture_output=True, text=True, check=True).stdout
-    return "active_search" if "active_search" in text else "hybrid"
+    """localization.mode of the uncompressed reference row (sweep.reference_mode,
+    by default active_search)."""
+    return config["sweep"].get("reference_mode") or "active_search"
 
 
 def variant_overrides(wildcards):

@@ -91,13 +91,17 @@ class QuantizedWords {
   std::vector<int32_t> norms_;   // [ceil(K/16) * 16] round(64 |c|^2), padding huge
 };
 
-// The word of least float distance among `count` >= 1 scored words (word
-// candidates[i] with score scores[i]),
-// comparing in float only the scores within the band of the least one; ties
-// go to the lowest word id. `dist2` (optional) receives its distance.
-int32_t NearestAmongScored(const QuantizedWords& words, const ScoreQuery& query,
-                           const int32_t* candidates, const int32_t* scores, int64_t count,
-                           float* dist2);
+// Upper bound of the float squared distance of the query's nearest word when
+// the least score found is `least` (band and float rounding included).
+float DistanceUpperBound(const ScoreQuery& query, int32_t least);
+// Scores above this may be dropped when `least` is the least score: the word
+// of least float distance scores at most this (see above).
+int32_t CandidateThreshold(const ScoreQuery& query, int32_t least);
+// The word of least float distance among `count` >= 1 candidate words; ties go
+// to the lowest id. `dist2` (optional) receives its distance; without it a
+// single candidate is returned without computing one.
+int32_t NearestCandidate(const QuantizedWords& words, const ScoreQuery& query,
+                         const int32_t* candidates, size_t count, float* dist2);
 
 // Exact nearest word of each descriptor by full integer scans with float
 // tie-breaking (see above); words[i] and (optional) dist2[i] for i < n.

@@ -108,7 +108,4 @@ class VPSMatcher {
   std::vector<int32_t> compressed_points_;
 };
 
-// Squared L2 distance of two 128-byte SIFT descriptors.
-int32_t DescriptorDistanceSquared(const uint8_t* a, const uint8_t* b);
-
 }  // namespace hybridmap
