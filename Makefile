@@ -60,16 +60,16 @@ clean:
 	rm -rf $(BUILD_DIR) .snakemake results logs benchmarks
 
 # Nightly rebuild of every scene of $(CONFIG), then safe publishing to maps/
-# (workflow/scripts/nightly_rebuild.py; cron and systemd examples in ops/).
+# (ops/nightly_rebuild.py; cron and systemd examples in ops/).
 # NIGHTLY_ARGS passes more options, e.g. NIGHTLY_ARGS="--scene fountain".
 NIGHTLY_ARGS ?=
 
 .PHONY: nightly
 nightly: setup
-	$(PY) workflow/scripts/nightly_rebuild.py --configfile $(CONFIG) --cores $(CORES) $(NIGHTLY_ARGS)
+	$(PY) ops/nightly_rebuild.py --configfile $(CONFIG) --cores $(CORES) $(NIGHTLY_ARGS)
 
 # The tiny synthetic pipeline on a one-node SLURM cluster started on this
 # machine (installs slurm-wlm and munge; needs root). Not part of `make test`.
 .PHONY: test-slurm
 test-slurm: setup
-	HYBRIDMAP_SLURM=1 $(PY) -m pytest tests/slurm -ra -s
+	HYBRIDMAP_SLURM=1 $(PY) -m pytest tests/ops/test_slurm_cluster.py -ra -s

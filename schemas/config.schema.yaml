@@ -166,7 +166,7 @@ properties:
     additionalProperties: false
     default: {}
     description: >
-      Publishing of finished maps by workflow/scripts/publish_map.py (and the
+      Publishing of finished maps by ops/publish_map.py (and the
       nightly rebuild): versioned copies under `dir` with a `current` symlink.
     properties:
       dir:

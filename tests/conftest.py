@@ -1,4 +1,4 @@
-"""Shared fixtures: the stage modules on sys.path, a Snakemake runner, and a
+"""Shared fixtures: the stage, helper and ops modules on sys.path, a Snakemake runner, and a
 tiny synthetic scene run once per session through the whole workflow."""
 
 import os
@@ -12,7 +12,11 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEFILE = ROOT / "Snakefile"
 SHARED_DATA = ROOT.parent / "shared" / "data"
-sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
+# Stage scripts, shared helpers and ops tools are imported by name; scripts
+# run as subprocesses find the helpers through PYTHONPATH, as under Snakemake.
+for _path in ("ops", "workflow/scripts", "workflow/lib"):
+    sys.path.insert(0, str(ROOT / _path))
+os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT / "workflow" / "lib"), os.environ.get("PYTHONPATH")) if p)
 
 # A few small images: enough for SfM to be well posed, fast enough for CI.
 TINY_SYNTHETIC = {

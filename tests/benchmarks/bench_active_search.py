@@ -129,7 +129,7 @@ def main(argv: list[str]) -> int:
         figures[label] = json.loads((out / f"{label}_eval.json").read_text())
 
     # Exhaustive baseline on the same map, in-process.
-    sys.path.insert(0, str(args.snakefile.resolve().parent / "workflow" / "scripts"))
+    sys.path[:0] = [str(args.snakefile.resolve().parent / "workflow" / d) for d in ("scripts", "lib")]
     from evaluate import evaluate  # noqa: E402
     from localize_exhaustive import ExhaustiveOptions, localize_exhaustive  # noqa: E402
 

@@ -9,7 +9,12 @@ from pathlib import Path
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 
-sys.path.insert(0, os.path.join(workflow.basedir, "workflow", "scripts"))
+# The one import path of the workflow's shared helpers (workflow/lib): for this
+# file and, through PYTHONPATH, for every script and command a job runs.
+WORKFLOW_LIB = os.path.join(workflow.basedir, "workflow", "lib")
+sys.path.insert(0, WORKFLOW_LIB)
+os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (WORKFLOW_LIB, os.environ.get("PYTHONPATH")) if p)
+sys.path.insert(1, os.path.join(workflow.basedir, "workflow", "scripts"))
 from config_check import config_errors
 from run_sfm import list_images
 

@@ -36,7 +36,6 @@ import argparse
 import dataclasses
 import json
 import logging
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,9 +43,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stage_io import atomic_output  # noqa: E402
-from text_formats import (  # noqa: E402
+from stage_io import atomic_output
+from text_formats import (
     Camera,
     Pose,
     atomic_write_text,

@@ -1,4 +1,4 @@
-"""Publishing of maps (workflow/scripts/publish_map.py) on small fake map
+"""Publishing of maps (ops/publish_map.py) on small fake map
 files and fake eval.json: versioning, the atomic switch, retention, refusal
 of a worse map, corrupt detection."""
 

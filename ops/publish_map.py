@@ -37,8 +37,9 @@ from typing import Any, Iterator
 
 import yaml
 
-from config_defaults import block_defaults
-from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "workflow" / "lib"))
+from config_defaults import block_defaults  # noqa: E402
+from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging  # noqa: E402
 
 SIDECAR_FORMAT_VERSION = 1
 CURRENT = "current"

@@ -11,7 +11,7 @@ import jsonschema
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCHEMA = yaml.safe_load((ROOT / "schemas" / "config.schema.yaml").read_text())
 BIN_DIR = Path(os.environ.get("HYBRIDMAP_BIN_DIR", ROOT / "plugins" / "build" / "bin"))
 BLOCK = SCHEMA["properties"]["localization"]

@@ -12,7 +12,7 @@ import yaml
 
 from conftest import TINY_SYNTHETIC, run_workflow
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCHEMA = yaml.safe_load((ROOT / "schemas" / "config.schema.yaml").read_text())
 BLOCK = SCHEMA["properties"]["localization"]["properties"]
 

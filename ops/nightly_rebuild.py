@@ -31,12 +31,13 @@ from typing import Any, TextIO
 
 import yaml
 
-from config_check import config_errors
-from config_defaults import SCHEMA_PATH, definition_defaults
-from publish_map import PublishOptions, PublishResult, current_version, load_eval, publish, verify
-from stage_io import StageError, setup_logging
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "workflow" / "lib"))
+from config_check import config_errors  # noqa: E402
+from config_defaults import SCHEMA_PATH, definition_defaults  # noqa: E402
+from publish_map import PublishOptions, PublishResult, current_version, load_eval, publish, verify  # noqa: E402
+from stage_io import StageError, setup_logging  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[2]
 EXIT_LOCKED = 75  # EX_TEMPFAIL: try again later
 MAP_TARGET = "results/{scene}/map.h5"
 EVAL_TARGET = "results/{scene}/eval.json"

@@ -1,4 +1,4 @@
-"""Nightly rebuild (workflow/scripts/nightly_rebuild.py) on a stand-in
+"""Nightly rebuild (ops/nightly_rebuild.py) on a stand-in
 Snakefile whose rules sleep and write fake maps, so that the real pipeline is
 not needed: per-scene failure, publishing, refusal, the lock, kill -9."""
 

@@ -28,7 +28,7 @@ pytestmark = pytest.mark.skipif(
 )
 
 SLURM_CONF = Path("/etc/slurm/slurm.conf")
-MARKER = "# Written by hybridmap tests/slurm/test_slurm_cluster.py"
+MARKER = "# Written by hybridmap tests/ops/test_slurm_cluster.py"
 STATE = Path("/var/spool/hybridmap-slurm-test")  # kept after the run: logs to look at
 PARTITION = "hybridmap"
 MEMORY_MARGIN_MB = 1024
