@@ -118,7 +118,9 @@ def scene_targets(scene):
 
 
 def all_targets():
-    return [target for scene in SCENES for target in scene_targets(scene)]
+    """Every target of the default run: each scene's outputs, and the sweep's
+    table, plots and map pictures when it is configured."""
+    return [target for scene in SCENES for target in scene_targets(scene)] + sweep_targets()
 
 
 # ---- native plugins -------------------------------------------------------
@@ -164,6 +166,34 @@ def plugin_flags(tool, overrides=None):
         text = str(value).lower() if isinstance(value, bool) else str(value)
         args.append(f"{flag}={shlex.quote(text)}")
     return " ".join(args)
+
+
+# One command line per plugin: a shell template over the job's named inputs
+# and outputs, `params.flags` (plugin_flags) and `threads`. The stage rules run
+# it with their log, the sweep and ablation rules through sweep_variant.py, the
+# reference rows with other flags; a new option or file is added here once.
+_PLUGIN_COMMANDS = {
+    "average_descriptors": "{input.binary} --input {input.scene} --output {output.descriptors} {params.vocabulary}"
+    " {params.flags} --threads {threads}",
+    "train_vocabulary": "{input.binary} --input {input.scenes} --output {output.vocabulary}"
+    " {params.flags} --threads {threads}",
+    "assign_words": "{input.binary} --input {input.descriptors} --vocabulary {input.vocabulary}"
+    " --output {output.words} {params.flags} --threads {threads}",
+    "compress": "{input.binary} --scene {input.scene} --descriptors {input.descriptors} --words {input.words}"
+    " --vocabulary {input.vocabulary} --output {output.map} {params.flags}",
+    "localize": "{input.binary} --map {input.map} --queries {input.queries} --vocabulary {input.vocabulary}"
+    " --poses {output.poses} --csv {output.csv} {params.flags} --threads {threads}",
+}
+
+
+def plugin_command(tool):
+    """The command line of plugin `tool` (a shell template, see above)."""
+    return _PLUGIN_COMMANDS[tool]
+
+
+def logged(command):
+    """`command` with its output and errors going to the job's log."""
+    return f"{command} > {{log}} 2>&1"
 
 
 # ---- vocabulary, maps, localization ---------------------------------------

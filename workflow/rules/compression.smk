@@ -21,5 +21,4 @@ rule compress:
         mem_mb=8000,
         runtime=60,
     shell:
-        "{input.binary} --scene {input.scene} --descriptors {input.descriptors} --words {input.words}"
-        " --vocabulary {input.vocabulary} --output {output.map} {params.flags} > {log} 2>&1"
+        logged(plugin_command("compress"))

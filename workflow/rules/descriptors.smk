@@ -26,8 +26,7 @@ rule average_descriptors:
         mem_mb=4000,
         runtime=30,
     shell:
-        "{input.binary} --input {input.scene} --output {output.descriptors} {params.vocabulary}"
-        " {params.flags} --threads {threads} > {log} 2>&1"
+        logged(plugin_command("average_descriptors"))
 
 
 rule train_vocabulary:
@@ -47,8 +46,7 @@ rule train_vocabulary:
         mem_mb=8000,
         runtime=120,
     shell:
-        "{input.binary} --input {input.scenes} --output {output.vocabulary}"
-        " {params.flags} --threads {threads} > {log} 2>&1"
+        logged(plugin_command("train_vocabulary"))
 
 
 use rule train_vocabulary as train_shared_vocabulary with:
@@ -81,5 +79,4 @@ rule assign_words:
         mem_mb=4000,
         runtime=30,
     shell:
-        "{input.binary} --input {input.descriptors} --vocabulary {input.vocabulary}"
-        " --output {output.words} {params.flags} --threads {threads} > {log} 2>&1"
+        logged(plugin_command("assign_words"))

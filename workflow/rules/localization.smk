@@ -21,5 +21,4 @@ rule localize:
         mem_mb=4000,
         runtime=60,
     shell:
-        "{input.binary} --map {input.map} --queries {input.queries} --vocabulary {input.vocabulary}"
-        " --poses {output.poses} --csv {output.csv} {params.flags} --threads {threads} > {log} 2>&1"
+        logged(plugin_command("localize"))

@@ -55,8 +55,7 @@ rule sweep_compress:
         runtime=60,
     shell:
         "{params.python} {params.script} run --stage compress --status {output.status} --log {log}"
-        " --output {output.map} {params.basis} -- {input.binary} --scene {input.scene} --descriptors {input.descriptors}"
-        " --words {input.words} --vocabulary {input.vocabulary} --output {output.map} {params.flags}"
+        " --output {output.map} {params.basis} -- " + plugin_command("compress")
 
 
 rule sweep_localize:
@@ -84,9 +83,7 @@ rule sweep_localize:
         runtime=60,
     shell:
         "{params.python} {params.script} run --stage localize --status {output.status} --log {log}"
-        " --after {input.upstream} --output {output.poses} --output {output.csv}"
-        " -- {input.binary} --map {input.map} --queries {input.queries} --vocabulary {input.vocabulary}"
-        " --poses {output.poses} --csv {output.csv} {params.flags} --threads {threads}"
+        " --after {input.upstream} --output {output.poses} --output {output.csv} -- " + plugin_command("localize")
 
 
 rule sweep_evaluate:
@@ -349,12 +346,3 @@ rule plot_map:
         runtime=10,
     script:
         "../scripts/plot_map.py"
-
-
-# The default target also builds the sweep when it is configured (rebinding
-# common.smk's all_targets before the Snakefile's `rule all` calls it).
-_all_targets_without_sweep = all_targets
-
-
-def all_targets():
-    return _all_targets_without_sweep() + sweep_targets()
