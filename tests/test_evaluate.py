@@ -132,6 +132,6 @@ def test_points_basis_budget(tmp_path):
     b = map_basis_budget(0.01, tmp_path / "ref.h5")
     # fixed + 1% of the 980,000 point bytes (+1 byte of rounding)
     assert b * 1_000_000 == pytest.approx(20_000 + 9_800 + 1)
-    command = with_points_basis(["compress", "--budget=0.01", "--method=hybrid"], tmp_path / "ref.h5")
-    assert command[0] == "compress" and command[2] == "--method=hybrid"
+    command = with_points_basis(["compress", "--compression.budget=0.01", "--compression.method=hybrid"], tmp_path / "ref.h5")
+    assert command[0] == "compress" and command[2] == "--compression.method=hybrid"
     assert float(command[1].split("=")[1]) == pytest.approx(b)

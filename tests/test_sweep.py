@@ -66,16 +66,16 @@ def test_sweep_config_expands_to_expected_jobs(tmp_path):
         assert len(by_rule[rule]) == 1, rule
     # flags of a variant come from plugin_flags with the (block, key) overrides
     random_001 = next(j for j in by_rule["sweep_compress"] if j["wildcards"] == {"scene": "tiny", "method": "random", "budget": "0.01"})
-    assert "--method=random" in random_001["text"] and "--budget=0.01" in random_001["text"]
+    assert "--compression.method=random" in random_001["text"] and "--compression.budget=0.01" in random_001["text"]
     nogrid = next(j for j in by_rule["ablation_compress"] if j["wildcards"]["grid"] == "nogrid")
-    assert "--cells_per_image=1" in nogrid["text"] and "--budget=0.03" in nogrid["text"]
+    assert "--compression.cells_per_image=1" in nogrid["text"] and "--compression.budget=0.03" in nogrid["text"]
     nomr = next(j for j in by_rule["ablation_localize"] if j["wildcards"]["ransac"] == "nomr")
-    assert "--multi_matches=false" in nomr["text"]
+    assert "--localization.multi_matches=false" in nomr["text"]
     reference = by_rule["reference_compress"][0]["text"]
-    assert "--method=none" in reference
+    assert "--compression.method=none" in reference
     # none ignores the other compression keys; passing them would rebuild the
     # reference map whenever, e.g., the budget changes
-    assert not re.search(r"--(budget|beta|cells_per_image|K|full_share|kcd_distance|seed)=", reference)
+    assert not re.search(r"--compression\.(budget|beta|cells_per_image|K|full_share|kcd_distance|seed)=", reference)
 
 
 @requires_plugins

@@ -56,12 +56,10 @@ std::string FormatDouble(double v) {
 }  // namespace
 
 ArgParser::Entry ArgParser::MakeEntry(const std::string& name, const std::string& help,
-                                      const std::string& key, const std::string& default_text,
-                                      bool required) {
+                                      const std::string& default_text, bool required) {
   Entry e;
   e.name = name;
   e.help = help;
-  e.key = key;
   e.default_text = default_text;
   e.required = required;
   return e;
@@ -69,6 +67,14 @@ ArgParser::Entry ArgParser::MakeEntry(const std::string& name, const std::string
 
 ArgParser::ArgParser(std::string program, std::string summary)
     : program_(std::move(program)), summary_(std::move(summary)) {}
+
+void ArgParser::CheckKey(const std::string& key) {
+  const size_t dot = key.find('.');
+  if (dot == std::string::npos || dot == 0 || dot + 1 == key.size() ||
+      key.find('.', dot + 1) != std::string::npos) {
+    throw std::invalid_argument("ArgParser: config key '" + key + "' is not block.key");
+  }
+}
 
 void ArgParser::AddEntry(Entry entry) {
   for (const Entry& e : entries_) {
@@ -80,15 +86,14 @@ void ArgParser::AddEntry(Entry entry) {
 }
 
 void ArgParser::Add(const std::string& name, std::string* value, const std::string& help,
-                    const std::string& key, bool required) {
-  Entry e = MakeEntry(name, help, key, *value, required);
+                    bool required) {
+  Entry e = MakeEntry(name, help, *value, required);
   e.set = [value](const std::string& v) { *value = v; };
   AddEntry(std::move(e));
 }
 
-void ArgParser::Add(const std::string& name, int* value, const std::string& help,
-                    const std::string& key) {
-  Entry e = MakeEntry(name, help, key, std::to_string(*value));
+void ArgParser::Add(const std::string& name, int* value, const std::string& help) {
+  Entry e = MakeEntry(name, help, std::to_string(*value));
   e.set = [value, name](const std::string& v) {
     const int64_t parsed = ParseInt(name, v);
     if (parsed < INT32_MIN || parsed > INT32_MAX) {
@@ -99,16 +104,14 @@ void ArgParser::Add(const std::string& name, int* value, const std::string& help
   AddEntry(std::move(e));
 }
 
-void ArgParser::Add(const std::string& name, int64_t* value, const std::string& help,
-                    const std::string& key) {
-  Entry e = MakeEntry(name, help, key, std::to_string(*value));
+void ArgParser::Add(const std::string& name, int64_t* value, const std::string& help) {
+  Entry e = MakeEntry(name, help, std::to_string(*value));
   e.set = [value, name](const std::string& v) { *value = ParseInt(name, v); };
   AddEntry(std::move(e));
 }
 
-void ArgParser::Add(const std::string& name, uint64_t* value, const std::string& help,
-                    const std::string& key) {
-  Entry e = MakeEntry(name, help, key, std::to_string(*value));
+void ArgParser::Add(const std::string& name, uint64_t* value, const std::string& help) {
+  Entry e = MakeEntry(name, help, std::to_string(*value));
   e.set = [value, name](const std::string& v) {
     const int64_t parsed = ParseInt(name, v);
     if (parsed < 0) throw std::invalid_argument("option --" + name + ": must be >= 0");
@@ -117,16 +120,14 @@ void ArgParser::Add(const std::string& name, uint64_t* value, const std::string&
   AddEntry(std::move(e));
 }
 
-void ArgParser::Add(const std::string& name, double* value, const std::string& help,
-                    const std::string& key) {
-  Entry e = MakeEntry(name, help, key, FormatDouble(*value));
+void ArgParser::Add(const std::string& name, double* value, const std::string& help) {
+  Entry e = MakeEntry(name, help, FormatDouble(*value));
   e.set = [value, name](const std::string& v) { *value = ParseDouble(name, v); };
   AddEntry(std::move(e));
 }
 
-void ArgParser::Add(const std::string& name, bool* value, const std::string& help,
-                    const std::string& key) {
-  Entry e = MakeEntry(name, help, key, *value ? "true" : "false");
+void ArgParser::Add(const std::string& name, bool* value, const std::string& help) {
+  Entry e = MakeEntry(name, help, *value ? "true" : "false");
   e.is_flag = true;
   e.set = [value, name](const std::string& v) {
     if (v == "true" || v == "1") {
@@ -142,7 +143,7 @@ void ArgParser::Add(const std::string& name, bool* value, const std::string& hel
 
 void ArgParser::Add(const std::string& name, std::vector<std::string>* values,
                     const std::string& help, bool required) {
-  Entry e = MakeEntry(name, help, "", "", required);
+  Entry e = MakeEntry(name, help, "", required);
   e.is_list = true;
   e.set = [values](const std::string& v) { values->push_back(v); };
   AddEntry(std::move(e));
@@ -225,7 +226,7 @@ std::string ArgParser::Help() const {
     } else if (!e.is_list) {
       s << " [default: " << (e.default_text.empty() ? "\"\"" : e.default_text) << "]";
     }
-    if (!e.key.empty()) s << " {config: " << e.key << "}";
+    if (e.is_config) s << " (config key)";
     s << "\n";
   }
   s << "  --print-defaults\n      Print the config defaults of the options above as YAML "
@@ -238,19 +239,16 @@ std::string ArgParser::Defaults() const {
   std::vector<std::string> blocks;
   std::map<std::string, std::vector<const Entry*>> by_block;
   for (const Entry& e : entries_) {
-    if (e.key.empty()) continue;
-    const size_t dot = e.key.find('.');
-    const std::string block = dot == std::string::npos ? "" : e.key.substr(0, dot);
+    if (!e.is_config) continue;
+    const std::string block = e.name.substr(0, e.name.find('.'));
     if (by_block.find(block) == by_block.end()) blocks.push_back(block);
     by_block[block].push_back(&e);
   }
   std::ostringstream s;
   for (const std::string& block : blocks) {
-    const std::string indent = block.empty() ? "" : "  ";
-    if (!block.empty()) s << block << ":\n";
+    s << block << ":\n";
     for (const Entry* e : by_block[block]) {
-      const std::string field = block.empty() ? e->key : e->key.substr(block.size() + 1);
-      s << indent << field << ": " << e->default_text << "\n";
+      s << "  " << e->name.substr(block.size() + 1) << ": " << e->default_text << "\n";
     }
   }
   return s.str();

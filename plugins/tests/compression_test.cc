@@ -646,7 +646,7 @@ std::string CompressTool::dir_;
 TEST_F(CompressTool, WritesAMapWithinBudget) {
   const std::string out = dir_ + "/map.h5";
   std::string err;
-  ASSERT_EQ(Compress(Inputs("a", "a", "a", "a") + " --budget 0.05 --output " + out, &err), 0)
+  ASSERT_EQ(Compress(Inputs("a", "a", "a", "a") + " --compression.budget 0.05 --output " + out, &err), 0)
       << err;
   EXPECT_NE(err.find("budget"), std::string::npos) << "progress on stderr";
   const HybridMap map = ReadMap(out);
@@ -675,12 +675,12 @@ TEST_F(CompressTool, BadInputFailsAndWritesNothing) {
     EXPECT_FALSE(std::filesystem::exists(out)) << args;
   };
   const std::string good = Inputs("a", "a", "a", "a");
-  expect_failure(good + " --budget 0", "budget");
-  expect_failure(good + " --budget 1", "budget");
-  expect_failure(good + " --budget -0.5", "budget");
-  expect_failure(good + " --cells_per_image 0", "cells_per_image");
-  expect_failure(good + " --K 0", "K");
-  expect_failure(good + " --method fancy", "method");
+  expect_failure(good + " --compression.budget 0", "budget");
+  expect_failure(good + " --compression.budget 1", "budget");
+  expect_failure(good + " --compression.budget -0.5", "budget");
+  expect_failure(good + " --compression.cells_per_image 0", "cells_per_image");
+  expect_failure(good + " --compression.K 0", "K");
+  expect_failure(good + " --compression.method fancy", "method");
   // Point counts that do not match between the files.
   expect_failure(Inputs("a", "b", "b", "b"), "b_descriptors.h5");
   expect_failure(Inputs("a", "a", "b", "a"), "b_words.h5");
@@ -690,7 +690,7 @@ TEST_F(CompressTool, BadInputFailsAndWritesNothing) {
   expect_failure(Inputs("a", "a", "missing", "a"), "missing_words.h5");
   expect_failure(Inputs("a", "missing", "a", "a"), "missing_descriptors.h5");
   // Budget too small for the image table.
-  expect_failure(good + " --budget 0.0001", "fixed bytes");
+  expect_failure(good + " --compression.budget 0.0001", "fixed bytes");
   // No temporary files left behind.
   for (const auto& entry : std::filesystem::directory_iterator(dir_)) {
     EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();

@@ -286,7 +286,7 @@ TEST(LocalizeTool, WritesPosesAndCsv) {
   const std::string poses = Temp("poses.txt"), csv = Temp("localization.csv");
   std::string out;
   ASSERT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --poses " + poses + " --csv " + csv +
-                    " --threads 2 --seed 3",
+                    " --threads 2 --localization.seed 3",
                 &out),
             0)
       << out;
@@ -391,10 +391,10 @@ TEST(LocalizeTool, BadInputsFailClearly) {
   // Usage errors: exit 2.
   EXPECT_EQ(RunLocalizeCli("--map " + f.map, &out), 2);
   EXPECT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --poses " + poses + " --csv " + csv +
-                " --ratio_test 1.5"),
+                " --localization.ratio_test 1.5"),
             2);
   EXPECT_EQ(RunLocalizeCli("--help", &out), 0);
-  EXPECT_NE(out.find("--max_num_matches"), std::string::npos);
+  EXPECT_NE(out.find("--localization.max_num_matches"), std::string::npos);
   EXPECT_EQ(RunLocalizeCli("--print-defaults", &out), 0);
   EXPECT_NE(out.find("localization:\n  mode: hybrid\n"), std::string::npos) << out;
   EXPECT_NE(out.find("  max_num_matches: 100\n"), std::string::npos);

@@ -70,9 +70,9 @@ TEST(Tools, HelpAndUsageErrors) {
   const Result m = RunBinary("assign_words", "--input x.h5", dir);
   EXPECT_EQ(m.code, 2);
   EXPECT_NE(m.err.find("missing required option --vocabulary"), std::string::npos) << m.err;
-  const Result n = RunBinary("train_vocabulary", "--input a.h5 --output v.h5 --size abc", dir);
+  const Result n = RunBinary("train_vocabulary", "--input a.h5 --output v.h5 --vocabulary.size abc", dir);
   EXPECT_EQ(n.code, 2);
-  EXPECT_NE(n.err.find("--size"), std::string::npos);
+  EXPECT_NE(n.err.find("--vocabulary.size"), std::string::npos);
 }
 
 TEST(Tools, EndToEndAndErrorsLeaveNoOutput) {
@@ -85,13 +85,13 @@ TEST(Tools, EndToEndAndErrorsLeaveNoOutput) {
   const std::string vocab = dir.File("vocabulary.h5");
   Result r = RunBinary("train_vocabulary",
                  "--input " + scene + " " + scene + " --output " + vocab +
-                     " --size 20 --iterations 3 --threads 2",
+                     " --vocabulary.size 20 --vocabulary.iterations 3 --threads 2",
                  dir);
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.err.find("iteration 1/3"), std::string::npos);  // progress on stderr
   const std::string desc = dir.File("descriptors.h5");
   r = RunBinary("average_descriptors",
-          "--input " + scene + " --output " + desc + " --mode integer_mean_per_word --vocabulary " +
+          "--input " + scene + " --output " + desc + " --descriptors.mode integer_mean_per_word --vocabulary " +
               vocab,
           dir);
   EXPECT_EQ(r.code, 0) << r.err;
@@ -106,14 +106,14 @@ TEST(Tools, EndToEndAndErrorsLeaveNoOutput) {
   r = RunBinary("average_descriptors", "--input " + missing + " --output " + out, dir);
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find(missing), std::string::npos) << r.err;
-  r = RunBinary("train_vocabulary", "--input " + scene + " --output " + out + " --size 100000 "
-          "--max-training-descriptors 100000", dir);
+  r = RunBinary("train_vocabulary", "--input " + scene + " --output " + out + " --vocabulary.size 100000 "
+          "--vocabulary.max_training_descriptors 100000", dir);
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("vocabulary.size = 100000"), std::string::npos) << r.err;
   r = RunBinary("assign_words", "--input " + scene + " --vocabulary " + vocab + " --output " + out, dir);
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find(scene), std::string::npos) << r.err;
-  r = RunBinary("average_descriptors", "--input " + scene + " --output " + out + " --mode median", dir);
+  r = RunBinary("average_descriptors", "--input " + scene + " --output " + out + " --descriptors.mode median", dir);
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("descriptors.mode"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(out));
@@ -128,18 +128,19 @@ TEST(ArgParser, ParsesListsFlagsAndInlineValues) {
   std::string s = "a";
   ArgParser parser("p", "summary");
   parser.Add("input", &inputs, "inputs", true);
-  parser.Add("n", &n, "n", "block.n");
-  parser.Add("flag", &flag, "flag", "block.flag");
-  parser.Add("x", &x, "x", "other.x");
+  parser.AddConfig("block.n", &n, "n");
+  parser.AddConfig("block.flag", &flag, "flag");
+  parser.AddConfig("other.x", &x, "x");
   parser.Add("s", &s, "s");
-  const char* argv[] = {"p", "--input", "a", "b", "--n=3", "--flag", "--input", "c", "--x", "2"};
+  EXPECT_THROW(parser.AddConfig("nokey", &n, "n"), std::invalid_argument);
+  const char* argv[] = {"p", "--input", "a", "b", "--block.n=3", "--block.flag", "--input", "c", "--other.x", "2"};
   EXPECT_TRUE(parser.Parse(10, argv));
   EXPECT_EQ(inputs, (std::vector<std::string>{"a", "b", "c"}));
   EXPECT_EQ(n, 3);
   EXPECT_TRUE(flag);
   EXPECT_EQ(x, 2.0);
   EXPECT_EQ(parser.Defaults(), "block:\n  n: 1\n  flag: false\nother:\n  x: 0.5\n");
-  const char* twice[] = {"p", "--input", "a", "--n", "1", "--n", "2"};
+  const char* twice[] = {"p", "--input", "a", "--block.n", "1", "--block.n", "2"};
   EXPECT_THROW(ArgParser(parser).Parse(7, twice), std::invalid_argument);
 }
 

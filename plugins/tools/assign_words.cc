@@ -14,15 +14,14 @@ int main(int argc, char** argv) {
                      "(randomized kd-forest; per-word means keep their word), adds the coarse "
                      "words of the vocabulary tree and an inverted file. Writes words.h5 "
                      "(schemas/words_h5.md).");
-    parser.Add("input", &input, "descriptors.h5 to read", "", /*required=*/true);
-    parser.Add("vocabulary", &vocabulary, "vocabulary.h5 to read", "", /*required=*/true);
-    parser.Add("output", &output, "words.h5 to write", "", /*required=*/true);
-    parser.Add("trees", &options.assignment.trees, "randomized kd-trees", "vocabulary.trees");
-    parser.Add("checks", &options.assignment.checks, "word centres the kd-forest compares per descriptor; vocabularies of up to "
-               "(checks + trees) x 48 words (AVX-512; 24 AVX2, 12 otherwise) are scanned exactly",
-               "vocabulary.checks");
-    parser.Add("seed", &options.assignment.seed, "seed of the kd-tree randomization",
-               "vocabulary.seed");
+    parser.Add("input", &input, "descriptors.h5 to read", /*required=*/true);
+    parser.Add("vocabulary", &vocabulary, "vocabulary.h5 to read", /*required=*/true);
+    parser.Add("output", &output, "words.h5 to write", /*required=*/true);
+    parser.AddConfig("vocabulary.trees", &options.assignment.trees, "randomized kd-trees");
+    parser.AddConfig("vocabulary.checks", &options.assignment.checks,
+                     "word centres the kd-forest compares per descriptor; vocabularies of up to "
+                     "(checks + trees) x 48 words (AVX-512; 24 AVX2, 12 otherwise) are scanned exactly");
+    parser.AddConfig("vocabulary.seed", &options.assignment.seed, "seed of the kd-tree randomization");
     parser.Add("threads", &options.assignment.threads, "worker threads (<= 0: all cores)");
     if (!parser.Parse(argc, argv)) return;
     RunAssignWords(input, vocabulary, output, options, StderrProgress(program));

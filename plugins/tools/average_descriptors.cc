@@ -14,16 +14,15 @@ int main(int argc, char** argv) {
                      "integers (mode integer_mean), or one integer mean per visual word of "
                      "the point's observations (mode integer_mean_per_word, needs "
                      "--vocabulary). Writes descriptors.h5 (schemas/descriptors_h5.md).");
-    parser.Add("input", &input, "scene.h5 to read", "", /*required=*/true);
-    parser.Add("output", &output, "descriptors.h5 to write", "", /*required=*/true);
+    parser.Add("input", &input, "scene.h5 to read", /*required=*/true);
+    parser.Add("output", &output, "descriptors.h5 to write", /*required=*/true);
     parser.Add("vocabulary", &vocabulary, "vocabulary.h5 (integer_mean_per_word only)");
-    parser.Add("mode", &options.mode, "integer_mean | integer_mean_per_word", "descriptors.mode");
-    parser.Add("trees", &options.assignment.trees,
-               "kd-trees for assigning observations to words (per-word mode)", "vocabulary.trees");
-    parser.Add("checks", &options.assignment.checks,
-               "word centres compared per descriptor (per-word mode; >= words: exact)", "vocabulary.checks");
-    parser.Add("seed", &options.assignment.seed, "seed of the kd-tree randomization",
-               "vocabulary.seed");
+    parser.AddConfig("descriptors.mode", &options.mode, "integer_mean | integer_mean_per_word");
+    parser.AddConfig("vocabulary.trees", &options.assignment.trees,
+               "kd-trees for assigning observations to words (per-word mode)");
+    parser.AddConfig("vocabulary.checks", &options.assignment.checks,
+                     "word centres compared per descriptor (per-word mode; >= words: exact)");
+    parser.AddConfig("vocabulary.seed", &options.assignment.seed, "seed of the kd-tree randomization");
     parser.Add("threads", &options.threads, "worker threads (<= 0: all cores)");
     if (!parser.Parse(argc, argv)) return;
     RunAverageDescriptors(input, vocabulary, output, options, StderrProgress(program));

@@ -17,29 +17,23 @@ void Run(int argc, const char* const* argv) {
   ArgParser args("compress",
                  "Compress a scene into a localization map (map.h5, "
                  "schemas/map_h5.md) under a byte budget.");
-  args.Add("scene", &inputs.scene, "scene.h5", "", /*required=*/true);
-  args.Add("descriptors", &inputs.descriptors, "descriptors.h5", "", true);
-  args.Add("words", &inputs.words, "words.h5", "", true);
-  args.Add("vocabulary", &inputs.vocabulary, "vocabulary.h5", "", true);
-  args.Add("output", &output, "map.h5 to write (atomically)", "", true);
-  args.Add("method", &method, "hybrid | kcover | kcd | random | none",
-           "compression.method");
-  args.Add("budget", &options.budget,
-           "map bytes as a fraction of the uncompressed map, 0 < b < 1",
-           "compression.budget");
-  args.Add("cells_per_image", &options.cells_per_image,
-           "q, grid cells per image (hybrid)", "compression.cells_per_image");
-  args.Add("K", &options.K, "points each image should see (ceil(K/q) per cell)",
-           "compression.K");
-  args.Add("beta", &options.beta, "selected points per word at which alpha = 0",
-           "compression.beta");
-  args.Add("full_share", &options.full_share,
-           "share of the point budget for full points (hybrid)",
-           "compression.full_share");
-  args.Add("kcd_distance", &options.kcd_distance,
-           "kcd: descriptor distance at which the penalty vanishes",
-           "compression.kcd_distance");
-  args.Add("seed", &options.seed, "tie-breaking / random seed", "compression.seed");
+  args.Add("scene", &inputs.scene, "scene.h5", /*required=*/true);
+  args.Add("descriptors", &inputs.descriptors, "descriptors.h5", true);
+  args.Add("words", &inputs.words, "words.h5", true);
+  args.Add("vocabulary", &inputs.vocabulary, "vocabulary.h5", true);
+  args.Add("output", &output, "map.h5 to write (atomically)", true);
+  args.AddConfig("compression.method", &method, "hybrid | kcover | kcd | random | none");
+  args.AddConfig("compression.budget", &options.budget,
+           "map bytes as a fraction of the uncompressed map, 0 < b < 1");
+  args.AddConfig("compression.cells_per_image", &options.cells_per_image,
+           "q, grid cells per image (hybrid)");
+  args.AddConfig("compression.K", &options.K, "points each image should see (ceil(K/q) per cell)");
+  args.AddConfig("compression.beta", &options.beta, "selected points per word at which alpha = 0");
+  args.AddConfig("compression.full_share", &options.full_share,
+           "share of the point budget for full points (hybrid)");
+  args.AddConfig("compression.kcd_distance", &options.kcd_distance,
+           "kcd: descriptor distance at which the penalty vanishes");
+  args.AddConfig("compression.seed", &options.seed, "tie-breaking / random seed");
   if (!args.Parse(argc, argv)) return;
   options.method = CompressionMethodFromName(method);
   options.Check();

@@ -14,7 +14,7 @@ int main(int argc, char** argv) {
                      "Generates a synthetic SfM scene with SIFT-like clustered descriptors "
                      "(defaults: Dubrovnik-sized, 1.9M points, 6K images, 9.6M observations) "
                      "and writes it as scene.h5 (schemas/scene_h5.md).");
-    parser.Add("output", &output, "scene.h5 to write", "", /*required=*/true);
+    parser.Add("output", &output, "scene.h5 to write", /*required=*/true);
     parser.Add("num-points", &options.num_points, "3D points");
     parser.Add("num-images", &options.num_images, "images (one camera each)");
     parser.Add("mean-track-length", &options.mean_track_length, "mean observations per point");

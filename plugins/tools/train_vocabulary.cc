@@ -17,22 +17,18 @@ int main(int argc, char** argv) {
                      "vocabulary.h5 (schemas/vocabulary_h5.md).");
     parser.Add("input", &inputs, "scene.h5 files to sample training descriptors from",
                /*required=*/true);
-    parser.Add("output", &output, "vocabulary.h5 to write", "", /*required=*/true);
-    parser.Add("size", &options.size, "number of visual words", "vocabulary.size");
-    parser.Add("max-training-descriptors", &options.max_training_descriptors,
-               "cap on sampled training descriptors", "vocabulary.max_training_descriptors");
-    parser.Add("iterations", &options.iterations, "maximum Lloyd iterations",
-               "vocabulary.iterations");
-    parser.Add("init", &options.init, "random | kmeans++", "vocabulary.init");
-    parser.Add("seed", &options.seed, "random seed", "vocabulary.seed");
-    parser.Add("trees", &options.trees, "kd-trees of the assignment step", "vocabulary.trees");
-    parser.Add("training-checks", &options.training_checks,
-               "word centres compared per descriptor in the assignment step",
-               "vocabulary.training_checks");
-    parser.Add("tree-branching", &options.tree_branching, "vocabulary tree branching factor",
-               "vocabulary.tree_branching");
-    parser.Add("tree-levels", &options.tree_levels, "vocabulary tree coarse levels",
-               "vocabulary.tree_levels");
+    parser.Add("output", &output, "vocabulary.h5 to write", /*required=*/true);
+    parser.AddConfig("vocabulary.size", &options.size, "number of visual words");
+    parser.AddConfig("vocabulary.max_training_descriptors", &options.max_training_descriptors,
+               "cap on sampled training descriptors");
+    parser.AddConfig("vocabulary.iterations", &options.iterations, "maximum Lloyd iterations");
+    parser.AddConfig("vocabulary.init", &options.init, "random | kmeans++");
+    parser.AddConfig("vocabulary.seed", &options.seed, "random seed");
+    parser.AddConfig("vocabulary.trees", &options.trees, "kd-trees of the assignment step");
+    parser.AddConfig("vocabulary.training_checks", &options.training_checks,
+               "word centres compared per descriptor in the assignment step");
+    parser.AddConfig("vocabulary.tree_branching", &options.tree_branching, "vocabulary tree branching factor");
+    parser.AddConfig("vocabulary.tree_levels", &options.tree_levels, "vocabulary tree coarse levels");
     parser.Add("threads", &options.threads, "worker threads (<= 0: all cores)");
     if (!parser.Parse(argc, argv)) return;
     RunTrainVocabulary(inputs, output, options, StderrProgress(program));

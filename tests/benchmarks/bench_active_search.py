@@ -111,7 +111,7 @@ def main(argv: list[str]) -> int:
         "localization": {"mode": "hybrid"},
     }
     results = workdir / "results" / scene
-    vocabulary_flags = [f"--checks={args.checks}"] if args.checks else []
+    vocabulary_flags = [f"--localization.query_checks={args.checks}"] if args.checks else []
     out = workdir / ("bench" if args.checks is None else f"bench-checks{args.checks}")
     out.mkdir(exist_ok=True)
     figures: dict[str, dict] = {}
@@ -187,12 +187,12 @@ def main(argv: list[str]) -> int:
         # with the flags the workflow passed plus one change each.
         binary = args.snakefile.resolve().parent / "plugins" / "build" / "bin" / "localize"
         variants = {
-            "direct": ["--active_search_strategy=direct"],
-            "afterwards": ["--active_search_strategy=afterwards"],
-            "no_point_filter": ["--active_search_point_filter=false"],
-            "no_prefilter": ["--active_search_ransac_prefilter=false"],
-            "no_camera_sets": ["--active_search_camera_sets=false"],
-            "n3d_0 (=VPS)": ["--active_search_num_neighbors=0"],
+            "direct": ["--localization.active_search_strategy=direct"],
+            "afterwards": ["--localization.active_search_strategy=afterwards"],
+            "no_point_filter": ["--localization.active_search_point_filter=false"],
+            "no_prefilter": ["--localization.active_search_ransac_prefilter=false"],
+            "no_camera_sets": ["--localization.active_search_camera_sets=false"],
+            "n3d_0 (=VPS)": ["--localization.active_search_num_neighbors=0"],
         }
         print("Active Search ablation (native localize, --threads 1):")
         for label, extra in variants.items():
@@ -200,7 +200,7 @@ def main(argv: list[str]) -> int:
             poses, csv_path = out / f"ablation_{tag}_poses.txt", out / f"ablation_{tag}_localization.csv"
             subprocess.run([str(binary), "--map", str(results / "map.h5"), "--queries", str(results / "queries.h5"),
                             "--vocabulary", str(results / "vocabulary.h5"), "--poses", str(poses), "--csv",
-                            str(csv_path), "--mode=active_search", *vocabulary_flags, *extra, "--threads", "1"],
+                            str(csv_path), "--localization.mode=active_search", *vocabulary_flags, *extra, "--threads", "1"],
                            check=True, capture_output=True, text=True)
             r = evaluate(scene, poses, gt, results / "queries.h5", csv_path, None, thresholds)
             with open(csv_path, newline="") as handle:

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import yaml
+
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 
@@ -127,24 +129,14 @@ def plugin(tool):
     return path
 
 
-_FLAG_LINE = re.compile(r"^  (--[A-Za-z0-9_-]+)")
-_CONFIG_KEY = re.compile(r"\{config: ([A-Za-z0-9_]+)\.([A-Za-z0-9_]+)\}")
-
-
 @functools.cache
 def plugin_config_flags(tool):
-    """{(block, key): flag} of a plugin, read from its own --help, so that the
-    binary is the one place that says which config keys it takes."""
-    text = subprocess.run([plugin(tool), "--help"], capture_output=True, text=True, check=True).stdout
-    flags, current = {}, None
-    for line in text.splitlines():
-        match = _FLAG_LINE.match(line)
-        if match:
-            current = match.group(1)
-        key = _CONFIG_KEY.search(line)
-        if key and current:
-            flags[(key.group(1), key.group(2))] = current
-    return flags
+    """{(block, key): flag} of a plugin, read from its own --print-defaults
+    (YAML {block: {key: default}}), so that the binary is the one place that
+    says which config keys it takes; the flag of a key is --block.key."""
+    text = subprocess.run([plugin(tool), "--print-defaults"], capture_output=True, text=True, check=True).stdout
+    defaults = yaml.safe_load(text) or {}
+    return {(block, key): f"--{block}.{key}" for block, keys in defaults.items() for key in keys}
 
 
 def plugin_flags(tool, overrides=None):

@@ -43,11 +43,11 @@ def map_basis_budget(points_budget: float, reference_map: Path) -> float:
 
 
 def with_points_basis(command: list[str], reference_map: Path) -> list[str]:
-    """`command` with its --budget=b read as a fraction of the point bytes."""
+    """`command` with its --compression.budget=b read as a fraction of the point bytes."""
     out = []
     for arg in command:
-        if arg.startswith("--budget="):
-            arg = f"--budget={map_basis_budget(float(arg.split('=', 1)[1]), reference_map):.12g}"
+        if arg.startswith("--compression.budget="):
+            arg = f"--compression.budget={map_basis_budget(float(arg.split('=', 1)[1]), reference_map):.12g}"
         out.append(arg)
     return out
 
@@ -141,7 +141,7 @@ elif __name__ == "__main__":
     run.add_argument("--output", type=Path, action="append", default=[], help="declared output (emptied on failure)")
     run.add_argument("--after", type=Path, help="status JSON of the upstream step")
     run.add_argument("--points-basis", type=Path, metavar="REFERENCE_MAP",
-                     help="read the command's --budget=b as a fraction of the point bytes of this method-none map")
+                     help="read the command's --compression.budget=b as a fraction of the point bytes of this method-none map")
     run.add_argument("step", nargs=argparse.REMAINDER, help="-- command and its arguments")
     args = parser.parse_args()
     step = args.step[1:] if args.step[:1] == ["--"] else args.step

@@ -3,14 +3,18 @@
 // Long options only: `--name value` or `--name=value`; list options take all
 // following values up to the next `--option` (or may be repeated). Each option
 // binds to a field of a stage's options struct, so the struct's in-class
-// default is the CLI default. An option may carry a config key
-// ("vocabulary.size"): `--print-defaults` prints those options' defaults as
-// YAML blocks mirroring config.schema.yaml:
+// default is the CLI default. An option bound to a config key is named by the
+// key (`AddConfig("vocabulary.size", ...)` is `--vocabulary.size`, as COLMAP's
+// option manager spells `--SiftExtraction.max_image_size`); files and other
+// CLI-only options keep plain names (`Add("output", ...)` is `--output`).
+// `--print-defaults` prints the config-bound options' defaults as YAML blocks
+// mirroring config.schema.yaml, the one machine-readable list of the keys a
+// binary takes:
 //
 //   vocabulary:
 //     size: 6000
 //
-// `--help` prints usage. Both exit 0 without running the stage.
+// `--help` prints usage for humans. Both exit 0 without running the stage.
 #pragma once
 
 #include <cstdint>
@@ -24,23 +28,27 @@ class ArgParser {
  public:
   ArgParser(std::string program, std::string summary);
 
-  // `key` is the config key ("block.field") or "" for CLI-only options.
+  // CLI-only option `--name`.
   void Add(const std::string& name, std::string* value, const std::string& help,
-           const std::string& key = "", bool required = false);
-  void Add(const std::string& name, int* value, const std::string& help,
-           const std::string& key = "");
-  void Add(const std::string& name, int64_t* value, const std::string& help,
-           const std::string& key = "");
-  void Add(const std::string& name, uint64_t* value, const std::string& help,
-           const std::string& key = "");
-  void Add(const std::string& name, double* value, const std::string& help,
-           const std::string& key = "");
+           bool required = false);
+  void Add(const std::string& name, int* value, const std::string& help);
+  void Add(const std::string& name, int64_t* value, const std::string& help);
+  void Add(const std::string& name, uint64_t* value, const std::string& help);
+  void Add(const std::string& name, double* value, const std::string& help);
   // Flag: `--name` sets true; `--name=false` / `--name=true` also accepted.
-  void Add(const std::string& name, bool* value, const std::string& help,
-           const std::string& key = "");
+  void Add(const std::string& name, bool* value, const std::string& help);
   // List: `--name a b c` and/or `--name a --name b`.
   void Add(const std::string& name, std::vector<std::string>* values,
            const std::string& help, bool required = false);
+
+  // Config-bound option `--block.key` for the config key "block.key"; listed by
+  // --print-defaults. T is one of the scalar types of Add.
+  template <typename T>
+  void AddConfig(const std::string& key, T* value, const std::string& help) {
+    CheckKey(key);
+    Add(key, value, help);
+    entries_.back().is_config = true;
+  }
 
   // Parses argv. Returns false if --help or --print-defaults was handled
   // (printed to stdout). Throws std::invalid_argument on unknown options,
@@ -54,17 +62,17 @@ class ArgParser {
   struct Entry {
     std::string name;
     std::string help;
-    std::string key;
     std::string default_text;
     bool required = false;
     bool is_flag = false;
     bool is_list = false;
+    bool is_config = false;
     bool seen = false;
     std::function<void(const std::string&)> set;
   };
   static Entry MakeEntry(const std::string& name, const std::string& help,
-                         const std::string& key, const std::string& default_text,
-                         bool required = false);
+                         const std::string& default_text, bool required = false);
+  static void CheckKey(const std::string& key);
   void AddEntry(Entry entry);
 
   std::string program_;
