@@ -34,8 +34,9 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "workflow" / "lib"))
 from config_check import config_errors  # noqa: E402
-from config_defaults import SCHEMA_PATH, definition_defaults  # noqa: E402
+from config_defaults import SCHEMA_PATH  # noqa: E402
 from publish_map import PublishOptions, PublishResult, current_version, load_eval, publish, verify  # noqa: E402
+from scene_sources import has_ground_truth  # noqa: E402
 from stage_io import StageError, setup_logging  # noqa: E402
 
 EXIT_LOCKED = 75  # EX_TEMPFAIL: try again later
@@ -123,14 +124,6 @@ def load_config(path: Path) -> dict[str, Any]:
     if errors:
         raise StageError(f"{path}:\n" + "\n".join(errors))
     return config
-
-
-def has_ground_truth(spec: dict[str, Any]) -> bool:
-    """Whether the evaluation scores this scene (eval.json is a target)."""
-    if "synthetic" in spec:
-        num_queries = {**definition_defaults("synthetic"), **spec["synthetic"]}["num_queries"]
-        return num_queries > 0
-    return "ground_truth" in spec and "queries" in spec
 
 
 def rules_that_ran(output: str) -> list[str]:

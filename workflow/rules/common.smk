@@ -16,9 +16,8 @@ from snakemake.utils import validate
 WORKFLOW_LIB = os.path.join(workflow.basedir, "workflow", "lib")
 sys.path.insert(0, WORKFLOW_LIB)
 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (WORKFLOW_LIB, os.environ.get("PYTHONPATH")) if p)
-sys.path.insert(1, os.path.join(workflow.basedir, "workflow", "scripts"))
+import scene_sources as scenes
 from config_check import config_errors
-from run_sfm import list_images
 
 SCHEMA = os.path.join(workflow.basedir, "schemas", "config.schema.yaml")
 PLUGIN_BIN = os.path.join(workflow.basedir, "plugins", "build", "bin")
@@ -51,32 +50,21 @@ wildcard_constraints:
     scene="|".join(re.escape(s) for s in SCENES),
 
 
-def synthetic_root(scene):
-    return f"results/{scene}/data"
+# Scene sources (workflow/lib/scene_sources.py, shared with the nightly
+# rebuild), for a scene of this config.
 
 
 def scene_sources(scene):
-    """Resolved data paths of a scene (str or None), relative to the working
-    directory. A synthetic scene's paths point at what render_synthetic writes."""
-    spec = config["scenes"][scene]
-    if "synthetic" in spec:
-        root = synthetic_root(scene)
-        sources = {
-            "images": f"{root}/images",
-            "queries": f"{root}/queries" if spec["synthetic"]["num_queries"] > 0 else None,
-            "intrinsics": f"{root}/gt/intrinsics.txt",
-            "reference_poses": f"{root}/gt/poses.txt",
-            "ground_truth": f"{root}/gt/poses.txt",
-        }
-    else:
-        sources = {key: spec.get(key) for key in ("images", "queries", "intrinsics", "reference_poses", "ground_truth")}
-    sources["colmap_model"] = spec.get("colmap_model")
-    sources["database"] = spec.get("database")
-    return sources
+    """Resolved data paths of a scene (str or None), relative to the working directory."""
+    return scenes.scene_sources(scene, config["scenes"][scene])
 
 
 def has_queries(scene):
-    return scene_sources(scene)["queries"] is not None
+    return scenes.has_queries(config["scenes"][scene])
+
+
+def has_ground_truth(scene):
+    return scenes.has_ground_truth(config["scenes"][scene])
 
 
 def existing_inputs(scene, keys):
@@ -94,7 +82,7 @@ def existing_inputs(scene, keys):
     # contents change, but it does see a new or modified file.
     for key in ("images", "queries"):
         if not synthetic and key in inputs and os.path.isdir(inputs[key]):
-            inputs[key] = [os.path.join(inputs[key], name) for name in list_images(Path(inputs[key]))]
+            inputs[key] = [os.path.join(inputs[key], name) for name in scenes.list_images(Path(inputs[key]))]
     return inputs
 
 
@@ -203,10 +191,6 @@ def vocabulary_file(scene):
     if vocabulary.get("train_scenes"):
         return SHARED_VOCABULARY
     return f"results/{scene}/vocabulary.h5"
-
-
-def has_ground_truth(scene):
-    return has_queries(scene) and scene_sources(scene)["ground_truth"] is not None
 
 
 # ---- sweeps, reference rows, ablation (workflow/rules/sweep.smk) ----------

@@ -27,10 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from config_defaults import block_defaults
+from scene_sources import IMAGE_EXTENSIONS, list_images
 from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging
 from text_formats import Camera, FormatError, Pose, read_intrinsics, read_name_list, read_poses
-
-IMAGE_EXTENSIONS = {".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp", ".pgm", ".ppm"}
 
 
 @dataclass(frozen=True)
@@ -50,15 +49,6 @@ class SfmOptions:
     @classmethod
     def from_config(cls, block: dict) -> "SfmOptions":
         return cls(**{**block_defaults("sfm"), **block})
-
-
-def list_images(folder: Path) -> list[str]:
-    """Image files below `folder` as sorted names relative to it."""
-    return sorted(
-        str(path.relative_to(folder))
-        for path in folder.rglob("*")
-        if path.is_file() and path.suffix.lower() in IMAGE_EXTENSIONS and not path.name.startswith(".")
-    )
 
 
 def readable_images(scene: str, folder: Path, names: list[str]) -> list[str]:
