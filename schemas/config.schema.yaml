@@ -3,7 +3,7 @@ description: >
   Configuration of the hybrid-map workflow. Every field has a default here, and
   this file is the one place defaults live: the Python stages read them from
   the validated config and the native binaries' own defaults are tested
-  against them (tests/test_defaults.py).
+  against them (tests/contracts/test_binary_defaults.py).
 type: object
 additionalProperties: false
 required: [scenes]
