@@ -15,7 +15,7 @@ from snakemake.utils import validate
 # file and, through PYTHONPATH, for every script and command a job runs.
 WORKFLOW_LIB = os.path.join(workflow.basedir, "workflow", "lib")
 sys.path.insert(0, WORKFLOW_LIB)
-os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (WORKFLOW_LIB, os.environ.get("PYTHONPATH")) if p)
+os.environ.update(PYTHONPATH=os.pathsep.join(p for p in (WORKFLOW_LIB, os.environ.get("PYTHONPATH")) if p))
 import scene_sources as scenes
 from config_check import config_errors
 
@@ -176,6 +176,15 @@ def logged(command):
     return f"{command} > {{log}} 2>&1"
 
 
+def sweep_step_command(tool, step_options):
+    """The command line of plugin `tool` run as a failure-tolerant sweep step
+    (workflow/scripts/sweep_variant.py: status JSON, log, placeholder outputs)."""
+    return (
+        f"{{params.python}} {{params.script}} run --stage {tool} --status {{output.status}} --log {{log}}"
+        f" {step_options} -- {plugin_command(tool)}"
+    )
+
+
 # ---- vocabulary, maps, localization ---------------------------------------
 
 
@@ -191,6 +200,13 @@ def vocabulary_file(scene):
     if vocabulary.get("train_scenes"):
         return SHARED_VOCABULARY
     return f"results/{scene}/vocabulary.h5"
+
+
+def descriptor_inputs(wildcards):
+    inputs = {"scene": f"results/{wildcards.scene}/scene.h5"}
+    if config["descriptors"]["mode"] == "integer_mean_per_word":
+        inputs["vocabulary"] = vocabulary_file(wildcards.scene)
+    return inputs
 
 
 # ---- sweeps, reference rows, ablation (workflow/rules/sweep.smk) ----------
@@ -280,3 +296,11 @@ def sweep_compress_inputs(wildcards):
     if config["sweep"]["budget_basis"] == "points":
         inputs["reference"] = f"results/{scene}/reference/map.h5"
     return inputs
+
+
+def uncompressed_map_flags():
+    """compress flags of the reference map: method none ignores every other
+    compression key, so none is passed (a budget change must not rebuild it)."""
+    overrides = {key: None for key in plugin_config_flags("compress") if key[0] == "compression"}
+    overrides[("compression", "method")] = "none"
+    return plugin_flags("compress", overrides)

@@ -1,13 +1,6 @@
 # Native stages: per-point mean descriptors, visual vocabulary, word assignment.
 
 
-def descriptor_inputs(wildcards):
-    inputs = {"scene": f"results/{wildcards.scene}/scene.h5"}
-    if config["descriptors"]["mode"] == "integer_mean_per_word":
-        inputs["vocabulary"] = vocabulary_file(wildcards.scene)
-    return inputs
-
-
 rule average_descriptors:
     input:
         unpack(descriptor_inputs),

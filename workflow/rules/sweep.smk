@@ -54,8 +54,7 @@ rule sweep_compress:
         mem_mb=8000,
         runtime=60,
     shell:
-        "{params.python} {params.script} run --stage compress --status {output.status} --log {log}"
-        " --output {output.map} {params.basis} -- " + plugin_command("compress")
+        sweep_step_command("compress", "--output {output.map} {params.basis}")
 
 
 rule sweep_localize:
@@ -82,8 +81,7 @@ rule sweep_localize:
         mem_mb=4000,
         runtime=60,
     shell:
-        "{params.python} {params.script} run --stage localize --status {output.status} --log {log}"
-        " --after {input.upstream} --output {output.poses} --output {output.csv} -- " + plugin_command("localize")
+        sweep_step_command("localize", "--after {input.upstream} --output {output.poses} --output {output.csv}")
 
 
 rule sweep_evaluate:
@@ -164,14 +162,6 @@ use rule sweep_evaluate as ablation_evaluate with:
 
 
 # ---- reference rows on the uncompressed map (these fail loudly) ------------
-
-
-def uncompressed_map_flags():
-    """compress flags of the reference map: method none ignores every other
-    compression key, so none is passed (a budget change must not rebuild it)."""
-    overrides = {key: None for key in plugin_config_flags("compress") if key[0] == "compression"}
-    overrides[("compression", "method")] = "none"
-    return plugin_flags("compress", overrides)
 
 
 use rule compress as reference_compress with:
