@@ -300,9 +300,9 @@ def publish(
             "sha256": checksum,
             "size_bytes": target.stat().st_size,
             "source": str(map_path.resolve()),
-            "source_mtime": datetime.datetime.fromtimestamp(
-                map_path.stat().st_mtime, datetime.timezone.utc
-            ).isoformat(timespec="seconds"),
+            "source_mtime": datetime.datetime.fromtimestamp(map_path.stat().st_mtime, datetime.timezone.utc).isoformat(
+                timespec="seconds"
+            ),
             "eval": candidate_eval,
             "eval_source": str(Path(eval_path).resolve()) if candidate_eval is not None else None,
             "published_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

@@ -16,7 +16,9 @@ SHARED_DATA = ROOT.parent / "shared" / "data"
 # run as subprocesses find the helpers through PYTHONPATH, as under Snakemake.
 for _path in ("ops", "workflow/scripts", "workflow/lib"):
     sys.path.insert(0, str(ROOT / _path))
-os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT / "workflow" / "lib"), os.environ.get("PYTHONPATH")) if p)
+os.environ["PYTHONPATH"] = os.pathsep.join(
+    p for p in (str(ROOT / "workflow" / "lib"), os.environ.get("PYTHONPATH")) if p
+)
 
 # A few small images: enough for SfM to be well posed, fast enough for CI.
 TINY_SYNTHETIC = {
@@ -28,15 +30,26 @@ TINY_SYNTHETIC = {
 }
 
 
-def run_workflow(workdir: Path, config: dict, *args: str, check: bool = True,
-                 config_name: str = "test-config.yaml") -> subprocess.CompletedProcess:
+def run_workflow(
+    workdir: Path, config: dict, *args: str, check: bool = True, config_name: str = "test-config.yaml"
+) -> subprocess.CompletedProcess:
     """Runs the workflow in `workdir` with `config` written as a config file."""
     workdir.mkdir(parents=True, exist_ok=True)
     config_path = workdir / config_name
     config_path.write_text(yaml.safe_dump(config))
     command = [
-        sys.executable, "-m", "snakemake", "-s", str(SNAKEFILE), "-d", str(workdir),
-        "--configfile", str(config_path), "--cores", "2", *args,
+        sys.executable,
+        "-m",
+        "snakemake",
+        "-s",
+        str(SNAKEFILE),
+        "-d",
+        str(workdir),
+        "--configfile",
+        str(config_path),
+        "--cores",
+        "2",
+        *args,
     ]
     result = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     if check and result.returncode != 0:

@@ -59,8 +59,20 @@ SHARED_DATA = ROOT.parent / "shared" / "data"
 def run_snakemake(snakefile: Path, workdir: Path, config: dict, cores: int, *args: str) -> float:
     config_path = workdir / "bench-config.yaml"
     config_path.write_text(yaml.safe_dump(config, sort_keys=False))
-    command = [sys.executable, "-m", "snakemake", "-s", str(snakefile), "-d", str(workdir),
-               "--configfile", str(config_path), "--cores", str(cores), *args]
+    command = [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "-s",
+        str(snakefile),
+        "-d",
+        str(workdir),
+        "--configfile",
+        str(config_path),
+        "--cores",
+        str(cores),
+        *args,
+    ]
     start = time.perf_counter()
     proc = subprocess.run(command, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -73,14 +85,19 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scene", default="strecha-fountain-P11", help="folder of ../shared/data")
     parser.add_argument("--data", type=Path, default=SHARED_DATA, help="folder holding the scenes")
-    parser.add_argument("--workdir", type=Path, default=None,
-                        help="work dir of the workflow (default /tmp/bench_active_search/<scene>)")
+    parser.add_argument(
+        "--workdir", type=Path, default=None, help="work dir of the workflow (default /tmp/bench_active_search/<scene>)"
+    )
     parser.add_argument("--snakefile", type=Path, default=ROOT / "Snakefile")
     parser.add_argument("--max-image-size", type=int, default=1024, help="sfm.max_image_size (SfM time)")
     parser.add_argument("--vocabulary-size", type=int, default=1000, help="vocabulary.size")
-    parser.add_argument("--checks", type=int, default=None,
-                        help="vocabulary.checks (kd-forest leaves checked per descriptor, map and query word "
-                             "assignment alike); default: the schema's")
+    parser.add_argument(
+        "--checks",
+        type=int,
+        default=None,
+        help="vocabulary.checks (kd-forest leaves checked per descriptor, map and query word "
+        "assignment alike); default: the schema's",
+    )
     parser.add_argument("--cores", type=int, default=2)
     parser.add_argument("--check", action="store_true", help="exit 1 if the targets are missed")
     parser.add_argument("--no-ablation", action="store_true", help="skip the Active Search variants")
@@ -98,13 +115,15 @@ def main(argv: list[str]) -> int:
     scene = "scene"
     gt = scene_dir / "gt" / "poses.txt"
     config = {
-        "scenes": {scene: {
-            "images": str(scene_dir / "images"),
-            "queries": str(workdir / "queries.txt"),
-            "intrinsics": str(scene_dir / "gt" / "intrinsics.txt"),
-            "reference_poses": str(gt),
-            "ground_truth": str(gt),
-        }},
+        "scenes": {
+            scene: {
+                "images": str(scene_dir / "images"),
+                "queries": str(workdir / "queries.txt"),
+                "intrinsics": str(scene_dir / "gt" / "intrinsics.txt"),
+                "reference_poses": str(gt),
+                "ground_truth": str(gt),
+            }
+        },
         "sfm": {"max_image_size": args.max_image_size, "matcher": "exhaustive"},
         "vocabulary": {"size": args.vocabulary_size, **({"checks": args.checks} if args.checks else {})},
         "compression": {"method": "none"},
@@ -117,12 +136,14 @@ def main(argv: list[str]) -> int:
     figures: dict[str, dict] = {}
     wall: dict[str, float] = {}
     # SfM, vocabulary, words, map and query features on all cores, once.
-    wall["build"] = run_snakemake(args.snakefile, workdir, config, args.cores, f"results/{scene}/map.h5",
-                                  f"results/{scene}/queries.h5")
+    wall["build"] = run_snakemake(
+        args.snakefile, workdir, config, args.cores, f"results/{scene}/map.h5", f"results/{scene}/queries.h5"
+    )
     for label, mode in (("vps", "hybrid"), ("as", "active_search")):
         config["localization"] = {"mode": mode}
-        wall[label] = run_snakemake(args.snakefile, workdir, config, 1, f"results/{scene}/eval.json",
-                                    "--forcerun", "localize")
+        wall[label] = run_snakemake(
+            args.snakefile, workdir, config, 1, f"results/{scene}/eval.json", "--forcerun", "localize"
+        )
         for name in ("poses.txt", "localization.csv", "eval.json"):
             shutil.copy(results / name, out / f"{label}_{name}")
         shutil.copy(workdir / "logs" / "localize" / f"{scene}.log", out / f"{label}_localize.log")
@@ -135,13 +156,26 @@ def main(argv: list[str]) -> int:
 
     options = ExhaustiveOptions()
     start = time.perf_counter()
-    localize_exhaustive(results / "map.h5", results / "queries.h5", out / "exhaustive_poses.txt",
-                        out / "exhaustive_localization.csv", options)
+    localize_exhaustive(
+        results / "map.h5",
+        results / "queries.h5",
+        out / "exhaustive_poses.txt",
+        out / "exhaustive_localization.csv",
+        options,
+    )
     wall["exhaustive"] = time.perf_counter() - start
     thresholds = yaml.safe_load((args.snakefile.resolve().parent / "schemas" / "config.schema.yaml").read_text())[
-        "properties"]["evaluation"]["properties"]["thresholds"]["default"]
-    figures["exhaustive"] = evaluate(scene, out / "exhaustive_poses.txt", gt, results / "queries.h5",
-                                     out / "exhaustive_localization.csv", results / "map.h5", thresholds)
+        "properties"
+    ]["evaluation"]["properties"]["thresholds"]["default"]
+    figures["exhaustive"] = evaluate(
+        scene,
+        out / "exhaustive_poses.txt",
+        gt,
+        results / "queries.h5",
+        out / "exhaustive_localization.csv",
+        results / "map.h5",
+        thresholds,
+    )
     (out / "exhaustive_eval.json").write_text(json.dumps(figures["exhaustive"], indent=2))
 
     import h5py
@@ -152,36 +186,50 @@ def main(argv: list[str]) -> int:
     with h5py.File(results / "queries.h5", "r") as f:
         offsets = f["features/offsets"][()]
         features = [int(b - a) for a, b in zip(offsets[:-1], offsets[1:])]
-    print(f"scene {args.scene}: {len(names)} images, {len(queries)} queries held out (names[2::3]: "
-          f"{' '.join(queries)}), map {num_images} images / {num_points} full points (method none), "
-          f"vocabulary {num_words} words (checks {args.checks or 'schema default'}); query features {features}")
-    print(f"settings: sfm.max_image_size={args.max_image_size} matcher=exhaustive, schema defaults otherwise "
-          f"(VPS tau 0.7, N_t 100, R 0.2, 12 inliers, sqrt(10) px; Active Search combined, N_3D 200, "
-          f"ratio 0.6, level 2/3 at 5,000 features, point filter + RANSAC pre-filter on camera sets k=10, 60 deg); "
-          f"exhaustive {options}; one core per method (localize --threads 1, BLAS 1 thread); "
-          f"map build {wall['build']:.0f} s; work dir {workdir}")
-    print(f"{'method':<11} {'registered':>10} {'pos p50':>10} {'rot p50 deg':>12} {'ms p50':>9} {'ms p90':>9} "
-          f"{'wall s':>8}")
+    print(
+        f"scene {args.scene}: {len(names)} images, {len(queries)} queries held out (names[2::3]: "
+        f"{' '.join(queries)}), map {num_images} images / {num_points} full points (method none), "
+        f"vocabulary {num_words} words (checks {args.checks or 'schema default'}); query features {features}"
+    )
+    print(
+        f"settings: sfm.max_image_size={args.max_image_size} matcher=exhaustive, schema defaults otherwise "
+        f"(VPS tau 0.7, N_t 100, R 0.2, 12 inliers, sqrt(10) px; Active Search combined, N_3D 200, "
+        f"ratio 0.6, level 2/3 at 5,000 features, point filter + RANSAC pre-filter on camera sets k=10, 60 deg); "
+        f"exhaustive {options}; one core per method (localize --threads 1, BLAS 1 thread); "
+        f"map build {wall['build']:.0f} s; work dir {workdir}"
+    )
+    print(
+        f"{'method':<11} {'registered':>10} {'pos p50':>10} {'rot p50 deg':>12} {'ms p50':>9} {'ms p90':>9} "
+        f"{'wall s':>8}"
+    )
     for label in ("vps", "as", "exhaustive"):
         r = figures[label]
-        print(f"{label:<11} {r['registered']:>4}/{r['queries']:<5} {r['position_error']['p50'] or float('nan'):>10.4f} "
-              f"{r['rotation_error_deg']['p50'] or float('nan'):>12.4f} {r['time_ms']['median']:>9.2f} "
-              f"{r['time_ms']['p90']:>9.2f} {wall[label]:>8.1f}")
+        print(
+            f"{label:<11} {r['registered']:>4}/{r['queries']:<5} {r['position_error']['p50'] or float('nan'):>10.4f} "
+            f"{r['rotation_error_deg']['p50'] or float('nan'):>12.4f} {r['time_ms']['median']:>9.2f} "
+            f"{r['time_ms']['p90']:>9.2f} {wall[label]:>8.1f}"
+        )
         for q in r["per_query"]:
-            print(f"    {label:<10} {q['name']:<12} registered={int(q['registered'])} "
-                  f"pos={q['position_error']} rot_deg={q['rotation_error_deg']}")
+            print(
+                f"    {label:<10} {q['name']:<12} registered={int(q['registered'])} "
+                f"pos={q['position_error']} rot_deg={q['rotation_error_deg']}"
+            )
     import csv
     import statistics
 
     for label in ("vps", "as", "exhaustive"):
         with open(out / f"{label}_localization.csv", newline="") as handle:
             rows = list(csv.DictReader(handle))
-        parts = {k: statistics.median(float(r[k] or 0) for r in rows)
-                 for k in ("ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total")}
+        parts = {
+            k: statistics.median(float(r[k] or 0) for r in rows)
+            for k in ("ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total")
+        }
         matches = statistics.median(int(r["unique_matches"]) for r in rows)
-        print(f"{label:<11} median ms: words {parts['ms_words']:.2f} matching {parts['ms_matching']:.2f} "
-              f"ransac {parts['ms_ransac']:.2f} refinement {parts['ms_refinement']:.2f} total {parts['ms_total']:.2f}; "
-              f"median matches {matches}")
+        print(
+            f"{label:<11} median ms: words {parts['ms_words']:.2f} matching {parts['ms_matching']:.2f} "
+            f"ransac {parts['ms_ransac']:.2f} refinement {parts['ms_refinement']:.2f} total {parts['ms_total']:.2f}; "
+            f"median matches {matches}"
+        )
     if not args.no_ablation:
         # Active Search variants on the same map: the native binary directly,
         # with the flags the workflow passed plus one change each.
@@ -198,29 +246,55 @@ def main(argv: list[str]) -> int:
         for label, extra in variants.items():
             tag = label.split()[0]
             poses, csv_path = out / f"ablation_{tag}_poses.txt", out / f"ablation_{tag}_localization.csv"
-            subprocess.run([str(binary), "--map", str(results / "map.h5"), "--queries", str(results / "queries.h5"),
-                            "--vocabulary", str(results / "vocabulary.h5"), "--poses", str(poses), "--csv",
-                            str(csv_path), "--localization.mode=active_search", *vocabulary_flags, *extra, "--threads", "1"],
-                           check=True, capture_output=True, text=True)
+            subprocess.run(
+                [
+                    str(binary),
+                    "--map",
+                    str(results / "map.h5"),
+                    "--queries",
+                    str(results / "queries.h5"),
+                    "--vocabulary",
+                    str(results / "vocabulary.h5"),
+                    "--poses",
+                    str(poses),
+                    "--csv",
+                    str(csv_path),
+                    "--localization.mode=active_search",
+                    *vocabulary_flags,
+                    *extra,
+                    "--threads",
+                    "1",
+                ],
+                check=True,
+                capture_output=True,
+                text=True,
+            )
             r = evaluate(scene, poses, gt, results / "queries.h5", csv_path, None, thresholds)
             with open(csv_path, newline="") as handle:
                 rows = list(csv.DictReader(handle))
             m3d2d = statistics.median(int(x["multi_matches"]) for x in rows)
             match_ms = statistics.median(float(x["ms_matching"]) for x in rows)
-            print(f"    {label:<16} registered {r['registered']}/{r['queries']} pos p50 "
-                  f"{r['position_error']['p50'] or float('nan'):.4f} rot p50 "
-                  f"{r['rotation_error_deg']['p50'] or float('nan'):.4f} deg; matching {match_ms:.2f} ms, "
-                  f"median 3D-to-2D matches {m3d2d}")
+            print(
+                f"    {label:<16} registered {r['registered']}/{r['queries']} pos p50 "
+                f"{r['position_error']['p50'] or float('nan'):.4f} rot p50 "
+                f"{r['rotation_error_deg']['p50'] or float('nan'):.4f} deg; matching {match_ms:.2f} ms, "
+                f"median 3D-to-2D matches {m3d2d}"
+            )
     as_r, ex_r, vps_r = figures["as"], figures["exhaustive"], figures["vps"]
     as_ms, ex_ms = as_r["time_ms"]["median"], ex_r["time_ms"]["median"]
     status = 0
     if args.check and (as_r["registered"] < ex_r["registered"] or not as_ms * 10.0 <= ex_ms):
-        print(f"targets missed: as {as_r['registered']} vs exhaustive {ex_r['registered']} registered, "
-              f"speed-up {ex_ms / as_ms:.1f}x (>= 10)", file=sys.stderr)
+        print(
+            f"targets missed: as {as_r['registered']} vs exhaustive {ex_r['registered']} registered, "
+            f"speed-up {ex_ms / as_ms:.1f}x (>= 10)",
+            file=sys.stderr,
+        )
         status = 1
-    print(f"as_registered={as_r['registered']} exhaustive_registered={ex_r['registered']} "
-          f"vps_registered={vps_r['registered']} as_median_ms={as_ms:.2f} exhaustive_median_ms={ex_ms:.2f} "
-          f"queries={as_r['queries']}")
+    print(
+        f"as_registered={as_r['registered']} exhaustive_registered={ex_r['registered']} "
+        f"vps_registered={vps_r['registered']} as_median_ms={as_ms:.2f} exhaustive_median_ms={ex_ms:.2f} "
+        f"queries={as_r['queries']}"
+    )
     return status
 
 

@@ -52,9 +52,11 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(ours)
     tool = Path(args.bin_dir) / "bench_compression"
     if not tool.exists():
-        print(f"bench_compression: {tool} not found; build plugins first "
-              "(cmake -S plugins -B plugins/build && cmake --build plugins/build -j2)",
-              file=sys.stderr)
+        print(
+            f"bench_compression: {tool} not found; build plugins first "
+            "(cmake -S plugins -B plugins/build && cmake --build plugins/build -j2)",
+            file=sys.stderr,
+        )
         return 2
     proc = subprocess.run([str(tool), *forwarded], stdout=subprocess.PIPE, text=True)
     lines = proc.stdout.rstrip("\n").splitlines()
@@ -70,8 +72,11 @@ def main(argv: list[str]) -> int:
     hybrid, kcd = float(match["hybrid"]), float(match["kcd"])
     status = 0
     if args.check and (hybrid >= 3.0 or (kcd > 0 and kcd / hybrid < 10.0)):
-        print(f"targets missed: hybrid {hybrid:.3f} s (< 3), kcd/hybrid "
-              f"{kcd / hybrid if hybrid > 0 else float('nan'):.1f} (>= 10)", file=sys.stderr)
+        print(
+            f"targets missed: hybrid {hybrid:.3f} s (< 3), kcd/hybrid "
+            f"{kcd / hybrid if hybrid > 0 else float('nan'):.1f} (>= 10)",
+            file=sys.stderr,
+        )
         status = 1
     print(lines[-1])
     return status

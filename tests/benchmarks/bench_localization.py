@@ -64,12 +64,28 @@ def main() -> None:
     }
     config_path = args.workdir / "bench-config.yaml"
     config_path.write_text(yaml.safe_dump(config))
-    print(f"data: {', '.join(scenes)} from {DATA}; queries = every third image; "
-          f"SIFT max {args.max_image_size} px, 8192 features; vocabulary {args.vocabulary_size} words; "
-          f"hybrid map at budget {args.budget:g}; localize with 1 thread (rule threads overridden)")
-    command = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(args.workdir),
-               "--configfile", str(config_path), "--cores", str(args.cores),
-               "--keep-going", *[f"results/{s}/eval.json" for s in scenes], "--set-threads", "localize=1"]
+    print(
+        f"data: {', '.join(scenes)} from {DATA}; queries = every third image; "
+        f"SIFT max {args.max_image_size} px, 8192 features; vocabulary {args.vocabulary_size} words; "
+        f"hybrid map at budget {args.budget:g}; localize with 1 thread (rule threads overridden)"
+    )
+    command = [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "-s",
+        str(ROOT / "Snakefile"),
+        "-d",
+        str(args.workdir),
+        "--configfile",
+        str(config_path),
+        "--cores",
+        str(args.cores),
+        "--keep-going",
+        *[f"results/{s}/eval.json" for s in scenes],
+        "--set-threads",
+        "localize=1",
+    ]
     subprocess.run(command)
 
     all_times, all_features, registered, queries = [], [], 0, 0
@@ -87,21 +103,27 @@ def main() -> None:
         times = {c: np.array([float(r[c]) for r in rows]) for c in TIMING_COLUMNS}
         features = [int(r["features"]) for r in rows]
         b = evaluation["map_bytes"]
-        print(f"\n{scene}: {evaluation['registered']}/{evaluation['queries']} registered, "
-              f"median error {evaluation['position_error']['p50']} m / {evaluation['rotation_error_deg']['p50']} deg; "
-              f"map {b['total'] / 1e3:.1f} kB of {b['uncompressed'] / 1e3:.1f} kB uncompressed "
-              f"({b['num_full_points']} full + {b['num_compressed_points']} compressed points); "
-              f"{np.mean(features):.0f} features per query")
+        print(
+            f"\n{scene}: {evaluation['registered']}/{evaluation['queries']} registered, "
+            f"median error {evaluation['position_error']['p50']} m / {evaluation['rotation_error_deg']['p50']} deg; "
+            f"map {b['total'] / 1e3:.1f} kB of {b['uncompressed'] / 1e3:.1f} kB uncompressed "
+            f"({b['num_full_points']} full + {b['num_compressed_points']} compressed points); "
+            f"{np.mean(features):.0f} features per query"
+        )
         for column in TIMING_COLUMNS:
-            print(f"  {column:14s} median {np.median(times[column]):8.2f} ms   p90 {np.percentile(times[column], 90):8.2f} ms")
+            print(
+                f"  {column:14s} median {np.median(times[column]):8.2f} ms   p90 {np.percentile(times[column], 90):8.2f} ms"
+            )
         all_times += list(times["ms_total"])
         all_features += features
         registered += evaluation["registered"]
         queries += evaluation["queries"]
     if not all_times:
         sys.exit("no scene produced a result")
-    print(f"median_ms={np.median(all_times):.2f} p90_ms={np.percentile(all_times, 90):.2f} "
-          f"queries={queries} registered={registered} features={np.mean(all_features):.0f}")
+    print(
+        f"median_ms={np.median(all_times):.2f} p90_ms={np.percentile(all_times, 90):.2f} "
+        f"queries={queries} registered={registered} features={np.mean(all_features):.0f}"
+    )
 
 
 if __name__ == "__main__":

@@ -37,15 +37,24 @@ def test_paper_values_are_the_localization_defaults():
     assert d["max_num_matches"] == 100  # N_t
     assert d["min_inlier_ratio"] == 0.2  # R
     assert d["min_num_inliers"] == 12
-    assert abs(d["inlier_threshold"] - 10 ** 0.5) < 1e-12
+    assert abs(d["inlier_threshold"] - 10**0.5) < 1e-12
 
 
 def test_compression_schema_accepts_defaults_and_rejects_bad_values():
     validator = jsonschema.Draft202012Validator(SCHEMA)
     validator.validate(config_with("compression", **schema_defaults("compression")))
-    for bad in ({"budget": 0}, {"budget": 1}, {"budget": 1.5}, {"cells_per_image": 0},
-                {"K": 0}, {"beta": 0}, {"full_share": 0}, {"method": "fancy"},
-                {"kcd_distance": 0}, {"unknown": 1}):
+    for bad in (
+        {"budget": 0},
+        {"budget": 1},
+        {"budget": 1.5},
+        {"cells_per_image": 0},
+        {"K": 0},
+        {"beta": 0},
+        {"full_share": 0},
+        {"method": "fancy"},
+        {"kcd_distance": 0},
+        {"unknown": 1},
+    ):
         with pytest.raises(jsonschema.ValidationError):
             validator.validate(config_with("compression", **copy.deepcopy(bad)))
 
@@ -54,8 +63,17 @@ def test_localization_schema_accepts_defaults_and_rejects_bad_values():
     validator = jsonschema.Draft202012Validator(SCHEMA)
     validator.validate(config_with("localization", **schema_defaults("localization")))
     validator.validate(config_with("localization", max_num_matches=0))  # N_t = infinity
-    for bad in ({"ratio_test": 0}, {"ratio_test": 1.5}, {"mode": "fancy"}, {"min_inlier_ratio": 2},
-                {"inlier_threshold": 0}, {"max_ransac_iterations": 0}, {"max_failed_draws": 0},
-                {"refine_loss": "l1"}, {"p4pf_focal_samples": 1}, {"unknown": 1}):
+    for bad in (
+        {"ratio_test": 0},
+        {"ratio_test": 1.5},
+        {"mode": "fancy"},
+        {"min_inlier_ratio": 2},
+        {"inlier_threshold": 0},
+        {"max_ransac_iterations": 0},
+        {"max_failed_draws": 0},
+        {"refine_loss": "l1"},
+        {"p4pf_focal_samples": 1},
+        {"unknown": 1},
+    ):
         with pytest.raises(jsonschema.ValidationError):
             validator.validate(config_with("localization", **copy.deepcopy(bad)))

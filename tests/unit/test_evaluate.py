@@ -15,12 +15,21 @@ from sweep_variant import evaluate_variant, map_basis_budget, run_step, with_poi
 from text_formats import Pose, write_poses
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
-CSV_HEADER = "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations," \
-             "ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,focal_px,error\n"
+CSV_HEADER = (
+    "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations,"
+    "ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,focal_px,error\n"
+)
 MAP_ATTRS = {
-    "method": "hybrid", "budget": 0.03, "full_bytes": 6000, "compressed_bytes": 2000, "fixed_bytes": 22064,
-    "bytes_used": 30064, "vocabulary_bytes": 512000, "uncompressed_bytes": 1002064,
-    "num_full_points": 30, "num_compressed_points": 70,
+    "method": "hybrid",
+    "budget": 0.03,
+    "full_bytes": 6000,
+    "compressed_bytes": 2000,
+    "fixed_bytes": 22064,
+    "bytes_used": 30064,
+    "vocabulary_bytes": 512000,
+    "uncompressed_bytes": 1002064,
+    "num_full_points": 30,
+    "num_compressed_points": 70,
 }
 
 
@@ -39,8 +48,10 @@ def fake_run(tmp_path):
     truth = {name: pose_at([i, 0.0, 0.0]) for i, name in enumerate(names)}
     write_poses(tmp_path / "gt.txt", truth)
     write_poses(tmp_path / "poses.txt", {"q0.jpg": pose_at([0, 0, 0]), "q1.jpg": pose_at([1.0, 0.3, 0.0])})
-    rows = [f"{n},{int(i < 2)},100,20,0,{15 if i < 2 else 0},50,1,2,3,4,{10.0 * (i + 1)},1000,\n"
-            for i, n in enumerate(names)]
+    rows = [
+        f"{n},{int(i < 2)},100,20,0,{15 if i < 2 else 0},50,1,2,3,4,{10.0 * (i + 1)},1000,\n"
+        for i, n in enumerate(names)
+    ]
     (tmp_path / "localization.csv").write_text(CSV_HEADER + "".join(rows))
     with h5py.File(tmp_path / "map.h5", "w") as f:
         for key, value in MAP_ATTRS.items():
@@ -49,8 +60,15 @@ def fake_run(tmp_path):
 
 
 def run_evaluate(d, thresholds=((0.25, 2), (0.5, 5))):
-    return evaluate("fake", d / "poses.txt", d / "gt.txt", d / "queries.h5", d / "localization.csv",
-                    d / "map.h5", [list(t) for t in thresholds])
+    return evaluate(
+        "fake",
+        d / "poses.txt",
+        d / "gt.txt",
+        d / "queries.h5",
+        d / "localization.csv",
+        d / "map.h5",
+        [list(t) for t in thresholds],
+    )
 
 
 def test_unregistered_queries_fail_every_threshold(fake_run):
@@ -64,8 +82,12 @@ def test_unregistered_queries_fail_every_threshold(fake_run):
     assert result["position_error"]["p50"] == pytest.approx(0.15)
     assert result["rotation_error_deg"]["p50"] == pytest.approx(0.0, abs=1e-6)
     per_query = {q["name"]: q for q in result["per_query"]}
-    assert per_query["q2.jpg"] == {"name": "q2.jpg", "registered": False, "position_error": None,
-                                   "rotation_error_deg": None}
+    assert per_query["q2.jpg"] == {
+        "name": "q2.jpg",
+        "registered": False,
+        "position_error": None,
+        "rotation_error_deg": None,
+    }
     assert result["time_ms"]["median"] == pytest.approx(25.0)
 
 
@@ -85,9 +107,17 @@ def test_map_bytes_from_attributes(fake_run):
 
 
 def test_main_writes_json_and_markdown(fake_run):
-    evaluate_main("fake", fake_run / "poses.txt", fake_run / "gt.txt", fake_run / "queries.h5",
-                  fake_run / "localization.csv", fake_run / "map.h5", fake_run / "eval.json", fake_run / "eval.md",
-                  [[0.5, 5]])
+    evaluate_main(
+        "fake",
+        fake_run / "poses.txt",
+        fake_run / "gt.txt",
+        fake_run / "queries.h5",
+        fake_run / "localization.csv",
+        fake_run / "map.h5",
+        fake_run / "eval.json",
+        fake_run / "eval.md",
+        [[0.5, 5]],
+    )
     assert json.loads((fake_run / "eval.json").read_text())["recall"] == {"0.5m_5deg": 0.5}
     assert "registered: 2/4 (50.0%)" in (fake_run / "eval.md").read_text()
 
@@ -97,30 +127,60 @@ def test_main_writes_json_and_markdown(fake_run):
 
 def test_failed_step_is_recorded_and_propagated(tmp_path):
     out = tmp_path / "map.h5"
-    status = run_step("compress", [sys.executable, "-c", "import sys; print('budget too small'); sys.exit(1)"],
-                      tmp_path / "compress.json", tmp_path / "compress.log", [out])
+    status = run_step(
+        "compress",
+        [sys.executable, "-c", "import sys; print('budget too small'); sys.exit(1)"],
+        tmp_path / "compress.json",
+        tmp_path / "compress.log",
+        [out],
+    )
     assert status == {"status": "failed", "stage": "compress", "reason": "budget too small"}
     assert out.exists() and out.stat().st_size == 0
     poses, csv_path = tmp_path / "poses.txt", tmp_path / "localization.csv"
-    down = run_step("localize", [sys.executable, "-c", "raise SystemExit('must not run')"],
-                    tmp_path / "localize.json", tmp_path / "localize.log", [poses, csv_path],
-                    after=tmp_path / "compress.json")
+    down = run_step(
+        "localize",
+        [sys.executable, "-c", "raise SystemExit('must not run')"],
+        tmp_path / "localize.json",
+        tmp_path / "localize.log",
+        [poses, csv_path],
+        after=tmp_path / "compress.json",
+    )
     assert down["stage"] == "compress" and down["reason"] == "budget too small"
     assert poses.stat().st_size == 0 and csv_path.stat().st_size == 0
-    result = evaluate_variant("fake", tmp_path / "localize.json", poses, tmp_path / "gt.txt", tmp_path / "q.h5",
-                              csv_path, out, tmp_path / "eval.json", tmp_path / "eval.md", [[0.5, 5]])
+    result = evaluate_variant(
+        "fake",
+        tmp_path / "localize.json",
+        poses,
+        tmp_path / "gt.txt",
+        tmp_path / "q.h5",
+        csv_path,
+        out,
+        tmp_path / "eval.json",
+        tmp_path / "eval.md",
+        [[0.5, 5]],
+    )
     assert result["status"] == "failed"
     assert json.loads((tmp_path / "eval.json").read_text())["reason"] == "budget too small"
     assert "failed at compress" in (tmp_path / "eval.md").read_text()
 
 
 def test_ok_step_and_ok_variant(fake_run):
-    status = run_step("localize", [sys.executable, "-c", "print('fine')"], fake_run / "localize.json",
-                      fake_run / "localize.log", [])
+    status = run_step(
+        "localize", [sys.executable, "-c", "print('fine')"], fake_run / "localize.json", fake_run / "localize.log", []
+    )
     assert status["status"] == "ok"
-    result = evaluate_variant("fake", fake_run / "localize.json", fake_run / "poses.txt", fake_run / "gt.txt",
-                              fake_run / "queries.h5", fake_run / "localization.csv", fake_run / "map.h5",
-                              fake_run / "eval.json", fake_run / "eval.md", [[0.5, 5]])
+    result = evaluate_variant(
+        "fake",
+        fake_run / "localize.json",
+        fake_run / "poses.txt",
+        fake_run / "gt.txt",
+        fake_run / "queries.h5",
+        fake_run / "localization.csv",
+        fake_run / "map.h5",
+        fake_run / "eval.json",
+        fake_run / "eval.md",
+        [[0.5, 5]],
+    )
     assert result["status"] == "ok" and result["registered"] == 2
     assert json.loads((fake_run / "eval.json").read_text())["status"] == "ok"
 
@@ -132,6 +192,8 @@ def test_points_basis_budget(tmp_path):
     b = map_basis_budget(0.01, tmp_path / "ref.h5")
     # fixed + 1% of the 980,000 point bytes (+1 byte of rounding)
     assert b * 1_000_000 == pytest.approx(20_000 + 9_800 + 1)
-    command = with_points_basis(["compress", "--compression.budget=0.01", "--compression.method=hybrid"], tmp_path / "ref.h5")
+    command = with_points_basis(
+        ["compress", "--compression.budget=0.01", "--compression.method=hybrid"], tmp_path / "ref.h5"
+    )
     assert command[0] == "compress" and command[2] == "--compression.method=hybrid"
     assert float(command[1].split("=")[1]) == pytest.approx(b)

@@ -49,9 +49,17 @@ def image_path(root: Path, name: str) -> Path:
 
 def test_options_reject_invalid_values_naming_the_field():
     for field, value in [
-        ("num_mapping", 2), ("num_queries", -1), ("width", 10), ("height", 10), ("num_planes", 0),
-        ("num_planes", 7), ("focal_factor", 0.0), ("texture_size", 100), ("jpeg_quality", 101),
-        ("num_mapping", 4.5), ("seed", True),
+        ("num_mapping", 2),
+        ("num_queries", -1),
+        ("width", 10),
+        ("height", 10),
+        ("num_planes", 0),
+        ("num_planes", 7),
+        ("focal_factor", 0.0),
+        ("texture_size", 100),
+        ("jpeg_quality", 101),
+        ("num_mapping", 4.5),
+        ("seed", True),
     ]:
         with pytest.raises(ValueError, match=field):
             SyntheticOptions(**{field: value})
@@ -85,7 +93,9 @@ def test_cli_parses_every_option():
     options, out = render_synthetic._parse_args(["out", "--num-mapping", "5", "--focal-factor", "1.1", "--seed", "3"])
     assert out == Path("out")
     assert options == SyntheticOptions(num_mapping=5, focal_factor=1.1, seed=3)
-    help_text = subprocess.run([sys.executable, str(SCRIPT), "--help"], capture_output=True, text=True, check=True).stdout
+    help_text = subprocess.run(
+        [sys.executable, str(SCRIPT), "--help"], capture_output=True, text=True, check=True
+    ).stdout
     for field in ("--num-mapping", "--num-queries", "--texture-size", "--jpeg-quality", "--num-planes"):
         assert field in help_text
 
@@ -138,7 +148,9 @@ def test_same_seed_gives_identical_output_and_other_seed_differs(tiny_scene, tmp
     other = SyntheticOptions(**{**TINY.__dict__, "seed": 1})
     render_scene(other, tmp_path / "other")
     assert (tmp_path / "other" / "gt/poses.txt").read_bytes() != (tiny_scene / "gt/poses.txt").read_bytes()
-    difference = np.abs(load_gray(tmp_path / "other" / "images/map_000.jpg") - load_gray(tiny_scene / "images/map_000.jpg"))
+    difference = np.abs(
+        load_gray(tmp_path / "other" / "images/map_000.jpg") - load_gray(tiny_scene / "images/map_000.jpg")
+    )
     assert difference.mean() > 10.0
 
 
@@ -147,7 +159,12 @@ def test_rerender_with_fewer_images_removes_stale_ones(tmp_path):
     render_scene(MICRO, tmp_path)
     assert sorted(p.name for p in (tmp_path / "images").iterdir()) == ["map_000.jpg", "map_001.jpg", "map_002.jpg"]
     assert sorted(p.name for p in (tmp_path / "queries").iterdir()) == ["query_000.jpg"]
-    assert list(read_poses(tmp_path / "gt" / "poses.txt")) == ["map_000.jpg", "map_001.jpg", "map_002.jpg", "query_000.jpg"]
+    assert list(read_poses(tmp_path / "gt" / "poses.txt")) == [
+        "map_000.jpg",
+        "map_001.jpg",
+        "map_002.jpg",
+        "query_000.jpg",
+    ]
 
 
 # ------------------------------------------------------------ geometry
@@ -246,7 +263,13 @@ def test_rendered_pixels_follow_the_colmap_pixel_convention():
     image, so a shift cannot pass for a brightness offset.)"""
     options = SyntheticOptions(width=160, height=120, focal_factor=150 / 160, texture_size=256)
     plane = render_synthetic.Plane(
-        "ramp", np.array([-4.0, 5.0, -3.0]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), 8.0, 6.0, (1.0, 1.0, 1.0)
+        "ramp",
+        np.array([-4.0, 5.0, -3.0]),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        8.0,
+        6.0,
+        (1.0, 1.0, 1.0),
     )
 
     def ramp(a, b):
@@ -303,7 +326,9 @@ def test_plane_texture_is_where_the_ground_truth_puts_it(tiny_scene):
             index, X = gt.cast(name_a, uv_a + shift)
             uv_b, depth = gt.project(name_b, X)
             assert np.all(index == facade) and np.all(depth > 0)
-            assert np.all((uv_b > 2) & (uv_b < np.array([TINY.width, TINY.height]) - 2)), f"{name_b}: window leaves image"
+            assert np.all((uv_b > 2) & (uv_b < np.array([TINY.width, TINY.height]) - 2)), (
+                f"{name_b}: window leaves image"
+            )
             index_b, _ = gt.cast(name_b, uv_b)
             assert np.all(index_b == facade), f"{name_b}: window occluded"
             return ncc(values_a, bilinear(image_b, uv_b))
@@ -312,7 +337,12 @@ def test_plane_texture_is_where_the_ground_truth_puts_it(tiny_scene):
         scores = np.array([[score(np.array([dx, dy])) for dx in shifts] for dy in shifts])
         best_dy, best_dx = np.unravel_index(np.argmax(scores), scores.shape)
         assert scores.max() > 0.9, (name_a, name_b, scores.max())
-        assert abs(shifts[best_dx]) <= 0.25 and abs(shifts[best_dy]) <= 0.25, (name_a, name_b, shifts[best_dx], shifts[best_dy])
+        assert abs(shifts[best_dx]) <= 0.25 and abs(shifts[best_dy]) <= 0.25, (
+            name_a,
+            name_b,
+            shifts[best_dx],
+            shifts[best_dy],
+        )
         # The texture is distinctive: a 1.5 px misalignment is clearly worse.
         assert scores.max() - min(scores[0, 6], scores[-1, 6], scores[6, 0], scores[6, -1]) > 0.1
 
@@ -338,7 +368,9 @@ def test_sky_where_no_plane_is_hit(tiny_scene):
     blue_minus_red = rgb[..., 2] - rgb[..., 0]
     assert np.median(blue_minus_red[sky & interior]) > 10
     gray = rgb.mean(axis=2)
-    laplacian = np.abs(4 * gray - np.roll(gray, 1, 0) - np.roll(gray, -1, 0) - np.roll(gray, 1, 1) - np.roll(gray, -1, 1))
+    laplacian = np.abs(
+        4 * gray - np.roll(gray, 1, 0) - np.roll(gray, -1, 0) - np.roll(gray, 1, 1) - np.roll(gray, -1, 1)
+    )
     assert np.percentile(laplacian[sky & interior], 99) < 4
     assert np.mean(laplacian[~sky & interior]) > 3 * np.mean(laplacian[sky & interior])
 

@@ -2,8 +2,16 @@ import numpy as np
 import pytest
 
 from text_formats import (
-    Camera, FormatError, Pose, quaternion_to_rotation, read_intrinsics, read_name_list, read_poses,
-    rotation_to_quaternion, write_intrinsics, write_poses,
+    Camera,
+    FormatError,
+    Pose,
+    quaternion_to_rotation,
+    read_intrinsics,
+    read_name_list,
+    read_poses,
+    rotation_to_quaternion,
+    write_intrinsics,
+    write_poses,
 )
 
 

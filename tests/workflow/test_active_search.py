@@ -30,12 +30,19 @@ def test_paper_values_are_the_active_search_defaults():
     assert d["active_search_camera_set_max_angle"] == 60
     # Shared with VPS: N_t, R, the registration threshold and sqrt(10) px.
     assert (d["max_num_matches"], d["min_inlier_ratio"], d["min_num_inliers"]) == (100, 0.2, 12)
-    assert abs(d["inlier_threshold"] - 10 ** 0.5) < 1e-12
+    assert abs(d["inlier_threshold"] - 10**0.5) < 1e-12
 
 
-@pytest.mark.parametrize("bad", [{"active_search_strategy": "sideways"}, {"active_search_num_neighbors": -1},
-                                 {"active_search_ratio_test": 0}, {"active_search_level_small": 0},
-                                 {"active_search_camera_set_max_angle": 200}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"active_search_strategy": "sideways"},
+        {"active_search_num_neighbors": -1},
+        {"active_search_ratio_test": 0},
+        {"active_search_level_small": 0},
+        {"active_search_camera_set_max_angle": 200},
+    ],
+)
 def test_schema_rejects_bad_active_search_values(bad):
     validator = jsonschema.Draft202012Validator(SCHEMA)
     validator.validate({"scenes": {"s": {"images": "photos"}}, "localization": {"mode": "active_search"}})

@@ -47,7 +47,9 @@ def test_corrupt_image_is_skipped_with_warning(tmp_path, caplog):
 def test_query_list_naming_missing_images(tmp_path):
     listing = tmp_path / "queries.txt"
     listing.write_text("img_0.jpg\nghost.jpg\n")
-    with pytest.raises(StageError, match=r"scene s1: query list .*queries.txt names 1 image\(s\) not in the image folder: ghost.jpg"):
+    with pytest.raises(
+        StageError, match=r"scene s1: query list .*queries.txt names 1 image\(s\) not in the image folder: ghost.jpg"
+    ):
         held_out_names("s1", listing, ["img_0.jpg", "img_1.jpg"])
 
 
@@ -56,7 +58,9 @@ def test_sfm_without_model_names_scene_and_cause(tmp_path):
     options = SfmOptions.from_config({"max_image_size": 160})
     setup_logging()
     with pytest.raises(StageError, match=r"scene noise: SfM produced no model from 3 images; likely cause"):
-        run_sfm.main("noise", tmp_path / "images", tmp_path / "out" / "model", tmp_path / "out" / "database.db", options)
+        run_sfm.main(
+            "noise", tmp_path / "images", tmp_path / "out" / "model", tmp_path / "out" / "database.db", options
+        )
     assert not (tmp_path / "out" / "model").exists() and not (tmp_path / "out" / "database.db").exists()
     assert not list((tmp_path / "out").iterdir()), "temporary outputs left behind"
 
@@ -75,8 +79,14 @@ def test_atomic_output_keeps_previous_file_on_failure(tmp_path):
 @pytest.mark.parametrize(
     "config, message",
     [
-        ({"scenes": {"a": {"images": "x"}}, "sfm": {"max_imge_size": 3}}, "config error at sfm: .*'max_imge_size' is not a known key"),
-        ({"scenes": {"a": {"images": "x"}}, "sfm": {"max_image_size": "big"}}, "config error at sfm.max_image_size: 'big' is not of type 'integer'"),
+        (
+            {"scenes": {"a": {"images": "x"}}, "sfm": {"max_imge_size": 3}},
+            "config error at sfm: .*'max_imge_size' is not a known key",
+        ),
+        (
+            {"scenes": {"a": {"images": "x"}}, "sfm": {"max_image_size": "big"}},
+            "config error at sfm.max_image_size: 'big' is not of type 'integer'",
+        ),
         ({"scenes": {"a": {"imgs": "x"}}}, "config error at scenes.a: a scene needs exactly one source"),
         ({"scenes": {}}, "config error at scenes"),
     ],
@@ -99,7 +109,9 @@ def test_each_bad_scene_reports_its_own_error(tmp_path):
         },
     }
     (tmp_path / "list.txt").write_text("ghost.jpg\n")
-    result = run_workflow(tmp_path, config, "--keep-going", "results/missing/sfm/model", "results/listbad/queries.h5", check=False)
+    result = run_workflow(
+        tmp_path, config, "--keep-going", "results/missing/sfm/model", "results/listbad/queries.h5", check=False
+    )
     assert result.returncode != 0
     logs = read_logs(tmp_path)
     assert "scene missing: image folder does/not/exist does not exist" in logs
@@ -112,7 +124,11 @@ def test_intrinsics_with_wrong_image_size(tmp_path):
     write_noise_images(tmp_path / "images", 2)
     database = tmp_path / "database.db"
     options = SfmOptions.from_config({"max_image_size": 160})
-    run_sfm.extract_features(database, tmp_path / "images", ["img_0.jpg", "img_1.jpg"], options, 1, per_image_cameras=True)
+    run_sfm.extract_features(
+        database, tmp_path / "images", ["img_0.jpg", "img_1.jpg"], options, 1, per_image_cameras=True
+    )
     wrong = {"img_0.jpg": Camera("PINHOLE", 640, 480, (500.0, 500.0, 320.0, 240.0))}
-    with pytest.raises(StageError, match=r"scene s1: .*intrinsics.txt gives img_0.jpg a size of 640x480, but the image is 160x120"):
+    with pytest.raises(
+        StageError, match=r"scene s1: .*intrinsics.txt gives img_0.jpg a size of 640x480, but the image is 160x120"
+    ):
         run_sfm.apply_known_intrinsics("s1", database, wrong, tmp_path / "intrinsics.txt")

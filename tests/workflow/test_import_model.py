@@ -21,7 +21,10 @@ def test_existing_model_is_imported_and_exported(tiny_workflow, tmp_path):
         }
     }
     run_workflow(tmp_path, config, "results/plugged/scene.h5")
-    with h5py.File(tmp_path / "results" / "plugged" / "scene.h5", "r") as ours, h5py.File(tiny / "scene.h5", "r") as ref:
+    with (
+        h5py.File(tmp_path / "results" / "plugged" / "scene.h5", "r") as ours,
+        h5py.File(tiny / "scene.h5", "r") as ref,
+    ):
         for key in ("num_images", "num_points", "num_observations"):
             assert ours.attrs[key] == ref.attrs[key]
         assert (ours["tracks/descriptor"][()] == ref["tracks/descriptor"][()]).all()

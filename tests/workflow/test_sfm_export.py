@@ -18,8 +18,14 @@ def tiny(tiny_workflow):
 
 
 def test_outputs_exist(tiny):
-    for path in ["sfm/model/cameras.bin", "sfm/model/images.bin", "sfm/model/points3D.bin",
-                 "sfm/database.db", "scene.h5", "queries.h5"]:
+    for path in [
+        "sfm/model/cameras.bin",
+        "sfm/model/images.bin",
+        "sfm/model/points3D.bin",
+        "sfm/database.db",
+        "scene.h5",
+        "queries.h5",
+    ]:
         assert (tiny / path).is_file(), path
     assert not list(tiny.rglob("*.tmp")), "temporary files left behind"
 
@@ -29,7 +35,9 @@ def test_mapping_images_registered_and_aligned(tiny):
     gt = read_poses(tiny / "data" / "gt" / "poses.txt")
     extent = json.loads((tiny / "data" / "gt" / "scene.json").read_text())["extent"]
     assert rec.num_reg_images() >= 0.9 * TINY_SYNTHETIC["num_mapping"]
-    errors = [np.linalg.norm(img.projection_center() - gt[img.name].center()) for img in rec.images.values() if img.has_pose]
+    errors = [
+        np.linalg.norm(img.projection_center() - gt[img.name].center()) for img in rec.images.values() if img.has_pose
+    ]
     # The model is Sim3-aligned to the mapping images' ground truth by the sfm rule.
     assert max(errors) < 0.01 * extent, (max(errors), extent)
     assert not any(img.name.startswith("query") for img in rec.images.values()), "queries must not enter the map"
@@ -75,7 +83,7 @@ def test_queries_h5(tiny):
             assert f["queries/camera_model"][row].decode() == known[name].model
             count = f["queries/camera_num_params"][row]
             assert np.allclose(f["queries/camera_params"][row, :count], known[name].params)
-            keypoints = f["features/keypoint"][offsets[row]:offsets[row + 1]]
+            keypoints = f["features/keypoint"][offsets[row] : offsets[row + 1]]
             assert keypoints[:, 0].max() <= known[name].width and keypoints[:, 1].max() <= known[name].height
 
 

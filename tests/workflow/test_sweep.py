@@ -61,11 +61,22 @@ def test_sweep_config_expands_to_expected_jobs(tmp_path):
     assert ablation == {("grid", "mr"), ("grid", "nomr"), ("nogrid", "mr"), ("nogrid", "nomr")}
     assert {j["wildcards"]["grid"] for j in by_rule["ablation_compress"]} == {"grid", "nogrid"}
     assert {j["wildcards"]["reference"] for j in by_rule["reference_evaluate"]} == {"active_search", "exhaustive"}
-    for rule in ("reference_compress", "reference_localize", "exhaustive_localize", "sweep_table",
-                 "plot_sweep", "plot_ablation", "plot_map"):
+    for rule in (
+        "reference_compress",
+        "reference_localize",
+        "exhaustive_localize",
+        "sweep_table",
+        "plot_sweep",
+        "plot_ablation",
+        "plot_map",
+    ):
         assert len(by_rule[rule]) == 1, rule
     # flags of a variant come from plugin_flags with the (block, key) overrides
-    random_001 = next(j for j in by_rule["sweep_compress"] if j["wildcards"] == {"scene": "tiny", "method": "random", "budget": "0.01"})
+    random_001 = next(
+        j
+        for j in by_rule["sweep_compress"]
+        if j["wildcards"] == {"scene": "tiny", "method": "random", "budget": "0.01"}
+    )
     assert "--compression.method=random" in random_001["text"] and "--compression.budget=0.01" in random_001["text"]
     nogrid = next(j for j in by_rule["ablation_compress"] if j["wildcards"]["grid"] == "nogrid")
     assert "--compression.cells_per_image=1" in nogrid["text"] and "--compression.budget=0.03" in nogrid["text"]
@@ -89,19 +100,39 @@ def test_no_sweep_by_default(tmp_path):
 # ---- table and plots on fake results --------------------------------------
 
 
-def fake_eval(registered: int, queries: int, error: float | None, total_bytes: int, full: int, compressed: int,
-              method: str = "hybrid") -> dict:
+def fake_eval(
+    registered: int,
+    queries: int,
+    error: float | None,
+    total_bytes: int,
+    full: int,
+    compressed: int,
+    method: str = "hybrid",
+) -> dict:
     return {
-        "status": "ok", "scene": "s", "queries": queries, "registered": registered,
+        "status": "ok",
+        "scene": "s",
+        "queries": queries,
+        "registered": registered,
         "registered_fraction": registered / queries,
         "position_error": {"p25": error, "p50": error, "p75": error, "p90": error},
         "rotation_error_deg": {"p25": 0.1, "p50": 0.2, "p75": 0.3, "p90": 0.4},
         "recall": {"0.25m_2deg": registered / queries / 2},
         "time_ms": {"median": 5.0, "p90": 9.0},
-        "map_bytes": {"method": method, "budget": 0.0, "full": full * 180, "compressed": compressed * 28,
-                      "fixed": 22064, "total": total_bytes, "file": total_bytes, "vocabulary": 512000,
-                      "uncompressed": 1_450_000, "compression_ratio": 1_450_000 / total_bytes,
-                      "num_full_points": full, "num_compressed_points": compressed},
+        "map_bytes": {
+            "method": method,
+            "budget": 0.0,
+            "full": full * 180,
+            "compressed": compressed * 28,
+            "fixed": 22064,
+            "total": total_bytes,
+            "file": total_bytes,
+            "vocabulary": 512000,
+            "uncompressed": 1_450_000,
+            "compression_ratio": 1_450_000 / total_bytes,
+            "num_full_points": full,
+            "num_compressed_points": compressed,
+        },
     }
 
 
@@ -116,15 +147,25 @@ def write_fake_results(root: Path) -> list[Path]:
 
     for i, method in enumerate(["hybrid", "kcd", "kcover", "random"]):
         put(f"sweep/{method}/0.01", {"status": "failed", "stage": "compress", "reason": "budget below fixed bytes"})
-        put(f"sweep/{method}/0.03", fake_eval(2 - (i > 1), 3, 0.05 * (i + 1), 43000, 100 - 10 * i, 200 if i == 0 else 0))
+        put(
+            f"sweep/{method}/0.03", fake_eval(2 - (i > 1), 3, 0.05 * (i + 1), 43000, 100 - 10 * i, 200 if i == 0 else 0)
+        )
         put(f"sweep/{method}/0.05", fake_eval(3 - (i > 2), 3, 0.02 * (i + 1), 72000, 250, 400 if i == 0 else 0))
     put("reference/active_search", fake_eval(3, 3, 0.01, 1_450_000, 7946, 0, "none"))
     put("reference/exhaustive", fake_eval(3, 3, 0.008, 1_450_000, 7946, 0, "none"))
     for grid in ("grid", "nogrid"):
         for ransac in ("mr", "nomr"):
-            put(f"ablation/0.03/{grid}/{ransac}", fake_eval(1 + (grid == "grid") + (ransac == "mr") - 1, 3,
-                                                        None if grid == "nogrid" and ransac == "nomr" else 0.1,
-                                                        43000, 100, 200))
+            put(
+                f"ablation/0.03/{grid}/{ransac}",
+                fake_eval(
+                    1 + (grid == "grid") + (ransac == "mr") - 1,
+                    3,
+                    None if grid == "nogrid" and ransac == "nomr" else 0.1,
+                    43000,
+                    100,
+                    200,
+                ),
+            )
     return paths
 
 
@@ -169,14 +210,21 @@ def test_map_picture_is_written(tmp_path):
     with h5py.File(tmp_path / "map.h5", "w") as f:
         f["full/xyz"] = rng.normal(size=(20, 3))
         f["compressed/xyz"] = rng.normal(size=(60, 3))
-        for key, value in {"method": "hybrid", "budget": 0.03, "bytes_used": 43000, "uncompressed_bytes": 1_450_000}.items():
+        for key, value in {
+            "method": "hybrid",
+            "budget": 0.03,
+            "bytes_used": 43000,
+            "uncompressed_bytes": 1_450_000,
+        }.items():
             f.attrs[key] = value
     stats = plot_map(tmp_path / "scene.h5", tmp_path / "map.h5", tmp_path / "map.png")
     assert stats == {"scene_points": 500, "full": 20, "compressed": 60, "cameras": 4}
     assert (tmp_path / "map.png").read_bytes()[:8] == PNG_MAGIC
     # a failed variant: 0-byte placeholder map, the scene alone
     (tmp_path / "empty.h5").write_bytes(b"")
-    (tmp_path / "compress.json").write_text(json.dumps({"status": "failed", "stage": "compress", "reason": "too small"}))
+    (tmp_path / "compress.json").write_text(
+        json.dumps({"status": "failed", "stage": "compress", "reason": "too small"})
+    )
     stats = plot_map(tmp_path / "scene.h5", tmp_path / "empty.h5", tmp_path / "failed.png", tmp_path / "compress.json")
     assert stats["full"] == 0 and (tmp_path / "failed.png").stat().st_size > 1000
 

@@ -4,7 +4,6 @@ The schema is the one place defaults live; CLI entries of the Python stages
 use this module so that they agree with a Snakemake run.
 """
 
-
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -21,11 +20,7 @@ def load_schema() -> dict[str, Any]:
 
 
 def _defaults_of(node: dict[str, Any]) -> dict[str, Any]:
-    return {
-        key: prop["default"]
-        for key, prop in node.get("properties", {}).items()
-        if "default" in prop
-    }
+    return {key: prop["default"] for key, prop in node.get("properties", {}).items() if "default" in prop}
 
 
 def block_defaults(block: str) -> dict[str, Any]:

@@ -1,6 +1,5 @@
 """HDF5 helpers shared by the Python stages (layouts in schemas/*.md)."""
 
-
 from pathlib import Path
 
 import h5py

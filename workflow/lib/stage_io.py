@@ -1,6 +1,5 @@
 """Plumbing shared by the Python stages: logging and atomic outputs."""
 
-
 import contextlib
 import logging
 import os

@@ -4,7 +4,6 @@ Poses are world-to-camera (cam_from_world): `name qw qx qy qz tx ty tz`.
 Intrinsics are `name MODEL width height params...` with COLMAP models.
 """
 
-
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -103,9 +102,7 @@ def read_poses(path: Path) -> dict[str, Pose]:
     poses: dict[str, Pose] = {}
     for number, fields in _data_lines(path):
         if len(fields) != 8:
-            raise FormatError(
-                f"{path}:{number}: expected 'name qw qx qy qz tx ty tz' (8 fields), got {len(fields)}"
-            )
+            raise FormatError(f"{path}:{number}: expected 'name qw qx qy qz tx ty tz' (8 fields), got {len(fields)}")
         try:
             values = np.array([float(v) for v in fields[1:]])
         except ValueError as err:
@@ -133,9 +130,7 @@ def read_intrinsics(path: Path) -> dict[str, Camera]:
             )
         expected = CAMERA_MODEL_NUM_PARAMS[model]
         if len(fields) - 4 != expected:
-            raise FormatError(
-                f"{path}:{number}: {model} takes {expected} parameters, got {len(fields) - 4}"
-            )
+            raise FormatError(f"{path}:{number}: {model} takes {expected} parameters, got {len(fields) - 4}")
         try:
             width, height = int(fields[2]), int(fields[3])
             params = tuple(float(v) for v in fields[4:])

@@ -73,11 +73,7 @@ def existing_inputs(scene, keys):
     fails alone instead of stopping the whole DAG."""
     sources = scene_sources(scene)
     synthetic = "synthetic" in config["scenes"][scene]
-    inputs = {
-        key: sources[key]
-        for key in keys
-        if sources.get(key) and (synthetic or os.path.exists(sources[key]))
-    }
+    inputs = {key: sources[key] for key in keys if sources.get(key) and (synthetic or os.path.exists(sources[key]))}
     # Photos as files, not their folder: Snakemake does not see a folder's
     # contents change, but it does see a new or modified file.
     for key in ("images", "queries"):
@@ -275,7 +271,10 @@ def sweep_targets():
     targets = []
     for scene in scenes:
         targets += [f"results/sweep/{scene}/table.{ext}" for ext in ("csv", "md", "html")]
-        targets += [f"results/sweep/{scene}/registered_vs_size.png", f"results/sweep/{scene}/position_error_vs_size.png"]
+        targets += [
+            f"results/sweep/{scene}/registered_vs_size.png",
+            f"results/sweep/{scene}/position_error_vs_size.png",
+        ]
         if sweep["ablation_budget"] is not None:
             targets.append(f"results/sweep/{scene}/ablation.png")
         if sweep["picture_budget"] is not None:

@@ -51,8 +51,15 @@ def map_bytes(map_path: Path) -> dict:
     }
 
 
-def evaluate(scene: str, poses_path: Path, ground_truth: Path, queries_h5: Path, csv_path: Path,
-             map_path: Path | None, thresholds: list[list[float]]) -> dict:
+def evaluate(
+    scene: str,
+    poses_path: Path,
+    ground_truth: Path,
+    queries_h5: Path,
+    csv_path: Path,
+    map_path: Path | None,
+    thresholds: list[list[float]],
+) -> dict:
     try:
         estimates = read_poses(poses_path)
         truth = read_poses(ground_truth)
@@ -79,9 +86,12 @@ def evaluate(scene: str, poses_path: Path, ground_truth: Path, queries_h5: Path,
             "p90": float(np.percentile(times, 90)) if times else None,
         },
         "per_query": [
-            {"name": e.name, "registered": e.registered,
-             "position_error": e.position if e.registered else None,
-             "rotation_error_deg": e.rotation_deg if e.registered else None}
+            {
+                "name": e.name,
+                "registered": e.registered,
+                "position_error": e.position if e.registered else None,
+                "rotation_error_deg": e.rotation_deg if e.registered else None,
+            }
             for e in errors
         ],
     }
@@ -118,8 +128,17 @@ def summary_markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(scene: str, poses: Path, ground_truth: Path, queries: Path, csv_path: Path, map_path: Path | None,
-         json_out: Path, markdown_out: Path, thresholds: list[list[float]]) -> dict:
+def main(
+    scene: str,
+    poses: Path,
+    ground_truth: Path,
+    queries: Path,
+    csv_path: Path,
+    map_path: Path | None,
+    json_out: Path,
+    markdown_out: Path,
+    thresholds: list[list[float]],
+) -> dict:
     result = evaluate(scene, poses, ground_truth, queries, csv_path, map_path, thresholds)
     atomic_write_text(json_out, json.dumps(result, indent=1) + "\n")
     atomic_write_text(markdown_out, summary_markdown(result))
@@ -154,5 +173,15 @@ elif __name__ == "__main__":
     parser.add_argument("--threshold", type=float, nargs=2, action="append", metavar=("METRES", "DEGREES"))
     args = parser.parse_args()
     setup_logging()
-    run_stage(main, args.scene, args.poses, args.ground_truth, args.queries, args.csv, args.map,
-              args.json_out, args.markdown_out, args.threshold or [[0.25, 2], [0.5, 5], [5, 10]])
+    run_stage(
+        main,
+        args.scene,
+        args.poses,
+        args.ground_truth,
+        args.queries,
+        args.csv,
+        args.map,
+        args.json_out,
+        args.markdown_out,
+        args.threshold or [[0.25, 2], [0.5, 5], [5, 10]],
+    )

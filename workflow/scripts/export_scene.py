@@ -4,7 +4,6 @@ Only registered images are exported. Each observation carries its keypoint
 position (from the model) and its SIFT descriptor (from the database).
 """
 
-
 import argparse
 import time
 from pathlib import Path

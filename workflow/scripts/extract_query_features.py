@@ -9,7 +9,6 @@ An unreadable query image is kept with no features and a warning, so that
 the localizer reports it instead of silently dropping it.
 """
 
-
 import argparse
 import tempfile
 import time
@@ -70,8 +69,12 @@ def extract_query_features(
         database = Path(tmp) / "queries.db"
         if readable:
             pycolmap.extract_features(
-                database, folder, image_names=readable, camera_mode=pycolmap.CameraMode.PER_IMAGE,
-                extraction_options=extraction_options(options, num_threads), device=pycolmap.Device.cpu,
+                database,
+                folder,
+                image_names=readable,
+                camera_mode=pycolmap.CameraMode.PER_IMAGE,
+                extraction_options=extraction_options(options, num_threads),
+                device=pycolmap.Device.cpu,
             )
             with pycolmap.Database.open(database) as db:
                 for image in db.read_all_images():
@@ -131,13 +134,26 @@ def extract_query_features(
             feats["orientation"] = orientation
             feats["descriptor"] = np.concatenate([row[4] for row in rows]).astype(np.uint8).reshape(-1, 128)
     stats = {"queries": len(rows), "features": int(sum(counts))}
-    logger.info("scene %s: %d queries, %d features (%s) -> %s", scene, len(rows), sum(counts),
-                ", ".join(f"{s}: {sources.count(s)}" for s in sorted(set(sources))), output)
+    logger.info(
+        "scene %s: %d queries, %d features (%s) -> %s",
+        scene,
+        len(rows),
+        sum(counts),
+        ", ".join(f"{s}: {sources.count(s)}" for s in sorted(set(sources))),
+        output,
+    )
     return stats
 
 
-def main(scene: str, queries: Path, output: Path, options: SfmOptions, images: Path | None = None,
-         intrinsics: Path | None = None, num_threads: int = -1) -> dict[str, int]:
+def main(
+    scene: str,
+    queries: Path,
+    output: Path,
+    options: SfmOptions,
+    images: Path | None = None,
+    intrinsics: Path | None = None,
+    num_threads: int = -1,
+) -> dict[str, int]:
     start = time.time()
     stats = extract_query_features(scene, queries, output, options, images, intrinsics, num_threads)
     get_logger().info("query features took %.1f s", time.time() - start)
@@ -167,5 +183,13 @@ elif __name__ == "__main__":
     parser.add_argument("--threads", type=int, default=-1)
     args = parser.parse_args()
     setup_logging()
-    run_stage(main, args.scene, args.queries, args.output, SfmOptions.from_config({}), args.images,
-              args.intrinsics, args.threads)
+    run_stage(
+        main,
+        args.scene,
+        args.queries,
+        args.output,
+        SfmOptions.from_config({}),
+        args.images,
+        args.intrinsics,
+        args.threads,
+    )

@@ -5,7 +5,6 @@ given, and writes it as a binary model next to a copy of its database, at the
 same paths the `sfm` rule writes, so every later stage is the same.
 """
 
-
 import argparse
 import shutil
 from pathlib import Path
@@ -16,15 +15,23 @@ from stage_io import StageError, atomic_output, get_logger, run_stage, setup_log
 from text_formats import FormatError, read_poses
 
 
-def main(scene: str, colmap_model: Path, database: Path, model_out: Path, database_out: Path,
-         reference_poses: Path | None = None) -> None:
+def main(
+    scene: str,
+    colmap_model: Path,
+    database: Path,
+    model_out: Path,
+    database_out: Path,
+    reference_poses: Path | None = None,
+) -> None:
     logger = get_logger()
     if not database.is_file():
         raise StageError(f"scene {scene}: COLMAP database {database} does not exist")
     rec = read_model(scene, colmap_model)
     if rec.num_reg_images() == 0:
         raise StageError(f"scene {scene}: COLMAP model {colmap_model} has no registered image")
-    logger.info("scene %s: imported %d images, %d points from %s", scene, rec.num_reg_images(), rec.num_points3D(), colmap_model)
+    logger.info(
+        "scene %s: imported %d images, %d points from %s", scene, rec.num_reg_images(), rec.num_points3D(), colmap_model
+    )
     if reference_poses:
         try:
             reference = read_poses(reference_poses)
@@ -59,5 +66,12 @@ elif __name__ == "__main__":
     parser.add_argument("--scene", default="scene")
     args = parser.parse_args()
     setup_logging()
-    run_stage(main, args.scene, args.colmap_model, args.database, args.output / "model",
-              args.output / "database.db", args.reference_poses)
+    run_stage(
+        main,
+        args.scene,
+        args.colmap_model,
+        args.database,
+        args.output / "model",
+        args.output / "database.db",
+        args.reference_poses,
+    )

@@ -25,8 +25,20 @@ from text_formats import Pose, atomic_write_text, format_poses, rotation_to_quat
 
 # The native localizer's columns (schemas/text_formats.md), so evaluation reads both.
 CSV_COLUMNS = [
-    "name", "registered", "features", "unique_matches", "multi_matches", "inliers", "ransac_iterations",
-    "ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total", "focal_px", "error",
+    "name",
+    "registered",
+    "features",
+    "unique_matches",
+    "multi_matches",
+    "inliers",
+    "ransac_iterations",
+    "ms_words",
+    "ms_matching",
+    "ms_ransac",
+    "ms_refinement",
+    "ms_total",
+    "focal_px",
+    "error",
 ]
 
 
@@ -52,7 +64,9 @@ def load_map_points(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return xyz, descriptors
 
 
-def ratio_test_matches(query: np.ndarray, points: np.ndarray, points_sq: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
+def ratio_test_matches(
+    query: np.ndarray, points: np.ndarray, points_sq: np.ndarray, ratio: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Indices (query rows, point rows) of nearest neighbours passing the ratio test."""
     q = query.astype(np.float32)
     # Squared L2 via the dot-product expansion; the query norm does not change the ranking.
@@ -79,8 +93,9 @@ def query_camera(f: h5py.File, row: int, sources: list[str]):
     )
 
 
-def localize_exhaustive(map_path: Path, queries_path: Path, poses_out: Path, csv_out: Path,
-                        options: ExhaustiveOptions) -> dict[str, int]:
+def localize_exhaustive(
+    map_path: Path, queries_path: Path, poses_out: Path, csv_out: Path, options: ExhaustiveOptions
+) -> dict[str, int]:
     import pycolmap
 
     logger = get_logger()
@@ -88,7 +103,9 @@ def localize_exhaustive(map_path: Path, queries_path: Path, poses_out: Path, csv
     points = descriptors.astype(np.float32)
     points_sq = np.sum(points * points, axis=1)
     try:
-        queries = open_checked(queries_path, 1, ["queries/name", "features/offsets", "features/keypoint", "features/descriptor"])
+        queries = open_checked(
+            queries_path, 1, ["queries/name", "features/offsets", "features/keypoint", "features/descriptor"]
+        )
     except LayoutError as err:
         raise StageError(str(err)) from err
     poses: dict[str, Pose] = {}
@@ -103,8 +120,8 @@ def localize_exhaustive(map_path: Path, queries_path: Path, poses_out: Path, csv
             record.update(name=name, error="")
             try:
                 camera = query_camera(f, row, sources)
-                keypoints = f["features/keypoint"][offsets[row]:offsets[row + 1]].astype(np.float64)
-                query_desc = f["features/descriptor"][offsets[row]:offsets[row + 1]]
+                keypoints = f["features/keypoint"][offsets[row] : offsets[row + 1]].astype(np.float64)
+                query_desc = f["features/descriptor"][offsets[row] : offsets[row + 1]]
                 record["features"] = len(keypoints)
                 if len(keypoints) < 2:
                     raise ValueError(f"query has {len(keypoints)} features")
@@ -130,15 +147,22 @@ def localize_exhaustive(map_path: Path, queries_path: Path, poses_out: Path, csv
                         cam_from_world = result["cam_from_world"]
                         record["registered"] = 1
                         poses[name] = Pose(
-                            rotation_to_quaternion(cam_from_world.rotation.matrix()), np.asarray(cam_from_world.translation)
+                            rotation_to_quaternion(cam_from_world.rotation.matrix()),
+                            np.asarray(cam_from_world.translation),
                         )
             except ValueError as err:
                 record["error"] = str(err)
                 logger.warning("query %s: %s", name, err)
             record["ms_total"] = 1e3 * (time.perf_counter() - start)
             rows.append(record)
-            logger.info("query %d/%d %s: %s (%d inliers)", row + 1, len(names), name,
-                        "registered" if record["registered"] else "not registered", record["inliers"])
+            logger.info(
+                "query %d/%d %s: %s (%d inliers)",
+                row + 1,
+                len(names),
+                name,
+                "registered" if record["registered"] else "not registered",
+                record["inliers"],
+            )
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS)
     writer.writeheader()
@@ -172,5 +196,11 @@ elif __name__ == "__main__":
     parser.add_argument("--seed", type=int, default=ExhaustiveOptions.seed)
     args = parser.parse_args()
     setup_logging()
-    run_stage(localize_exhaustive, args.map, args.queries, args.poses, args.csv,
-              ExhaustiveOptions(args.ratio, args.max_error_px, args.min_inliers, args.seed))
+    run_stage(
+        localize_exhaustive,
+        args.map,
+        args.queries,
+        args.poses,
+        args.csv,
+        ExhaustiveOptions(args.ratio, args.max_error_px, args.min_inliers, args.seed),
+    )

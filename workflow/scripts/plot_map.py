@@ -61,8 +61,7 @@ def read_map_points(map_path: Path, status_path: Path | None) -> tuple[np.ndarra
         return f["full/xyz"][()], f["compressed/xyz"][()], attrs, ""
 
 
-def plot_map(scene_path: Path, map_path: Path, picture: Path, status_path: Path | None = None,
-             title: str = "") -> dict:
+def plot_map(scene_path: Path, map_path: Path, picture: Path, status_path: Path | None = None, title: str = "") -> dict:
     with h5py.File(scene_path, "r") as f:
         points = f["points/xyz"][()]
         rotations, centres = read_cameras(f)
@@ -95,8 +94,10 @@ def plot_map(scene_path: Path, map_path: Path, picture: Path, status_path: Path 
         ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
     ax.set_aspect("equal", adjustable="datalim")
     if attrs:
-        subtitle = (f"{attrs['method']} @ budget {float(attrs['budget']):g}: "
-                    f"{int(attrs['bytes_used']) / 1e6:.3f} MB of {int(attrs['uncompressed_bytes']) / 1e6:.3f} MB")
+        subtitle = (
+            f"{attrs['method']} @ budget {float(attrs['budget']):g}: "
+            f"{int(attrs['bytes_used']) / 1e6:.3f} MB of {int(attrs['uncompressed_bytes']) / 1e6:.3f} MB"
+        )
     else:
         subtitle = failure
     ax.set_title(f"{title or scene_path.parent.name}\n{subtitle}", fontsize=9)

@@ -68,9 +68,12 @@ def plot_versus_size(rows: list[dict], scene: str, column: str, ylabel: str, pat
     rows = scene_rows(rows, scene)
     fig, ax = plt.subplots(figsize=(6, 4))
     sweep = [r for r in rows if r["kind"] == "sweep"]
-    for method in sorted({r["method"] for r in sweep}, key=lambda m: list(METHOD_STYLE).index(m) if m in METHOD_STYLE else 99):
+    for method in sorted(
+        {r["method"] for r in sweep}, key=lambda m: list(METHOD_STYLE).index(m) if m in METHOD_STYLE else 99
+    ):
         points = sorted(
-            (_float(r["map_mb"]), _float(r[column])) for r in sweep
+            (_float(r["map_mb"]), _float(r[column]))
+            for r in sweep
             if r["method"] == method and r["status"] == "ok" and _float(r["map_mb"]) is not None
         )
         points = [(x, y) for x, y in points if y is not None]
@@ -84,8 +87,15 @@ def plot_versus_size(rows: list[dict], scene: str, column: str, ylabel: str, pat
         x, y = _float(r["map_mb"]), _float(r[column])
         if x is not None and y is not None:
             color, marker, size = REFERENCE_STYLE.get(r["method"].split(" ")[0], ("k", "x", 10))
-            ax.plot([x], [y], linestyle="none", color=color, marker=marker, markersize=size,
-                    label=f"uncompressed: {r['method']}")
+            ax.plot(
+                [x],
+                [y],
+                linestyle="none",
+                color=color,
+                marker=marker,
+                markersize=size,
+                label=f"uncompressed: {r['method']}",
+            )
     queries = {r["queries"] for r in rows if r["queries"]}
     if column == "registered" and queries:
         ax.axhline(max(int(q) for q in queries), color="k", linewidth=0.5, linestyle=":")
@@ -128,8 +138,13 @@ def plot_ablation(rows: list[dict], scene: str, path: Path) -> Path:
     return path
 
 
-def main(table: Path, scene: str, registered_out: Path | None = None, error_out: Path | None = None,
-         ablation_out: Path | None = None) -> list[Path]:
+def main(
+    table: Path,
+    scene: str,
+    registered_out: Path | None = None,
+    error_out: Path | None = None,
+    ablation_out: Path | None = None,
+) -> list[Path]:
     rows = read_table(table)
     written = []
     if registered_out is not None:

@@ -31,7 +31,6 @@ parent of `snakemake.output.images`, log `snakemake.log[0]`); and a CLI, see
 `--help`.
 """
 
-
 import argparse
 import dataclasses
 import json
@@ -187,7 +186,9 @@ def _vertical_plane(name, start_xy, end_xy, z0, height, tint) -> Plane:
     """Vertical rectangle from start to end (horizontal), z in [z0, z0 + height]."""
     start = np.array([start_xy[0], start_xy[1], z0], dtype=np.float64)
     delta = np.array([end_xy[0] - start_xy[0], end_xy[1] - start_xy[1], 0.0])
-    return Plane(name, start, _unit(delta), np.array([0.0, 0.0, 1.0]), float(np.linalg.norm(delta)), float(height), tint)
+    return Plane(
+        name, start, _unit(delta), np.array([0.0, 0.0, 1.0]), float(np.linalg.norm(delta)), float(height), tint
+    )
 
 
 def scene_planes(num_planes: int) -> list[Plane]:
@@ -196,10 +197,21 @@ def scene_planes(num_planes: int) -> list[Plane]:
     left_end = np.array([-5.0, 4.0]) + 5.0 * side
     right_end = np.array([5.0, 4.0]) + 5.0 * side * np.array([-1.0, 1.0])
     ramp_u = np.array([np.cos(np.radians(-20.0)), np.sin(np.radians(-20.0)), 0.0])
-    ramp_v = _unit(np.cross(np.array([0.0, 0.0, 1.0]), ramp_u) * np.cos(np.radians(25.0)) + np.array([0.0, 0.0, np.sin(np.radians(25.0))]))
+    ramp_v = _unit(
+        np.cross(np.array([0.0, 0.0, 1.0]), ramp_u) * np.cos(np.radians(25.0))
+        + np.array([0.0, 0.0, np.sin(np.radians(25.0))])
+    )
     panel_start, panel_end = np.array([-2.6, 0.2]), np.array([-0.9, 1.2])
     planes = [
-        Plane("ground", np.array([-9.0, -9.0, 0.0]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]), 18.0, 13.0, (0.62, 0.58, 0.52)),
+        Plane(
+            "ground",
+            np.array([-9.0, -9.0, 0.0]),
+            np.array([1.0, 0.0, 0.0]),
+            np.array([0.0, 1.0, 0.0]),
+            18.0,
+            13.0,
+            (0.62, 0.58, 0.52),
+        ),
         _vertical_plane("back_facade", (-5.0, 4.0), (5.0, 4.0), 0.0, 5.0, (0.85, 0.72, 0.58)),
         _vertical_plane("left_facade", tuple(left_end), (-5.0, 4.0), 0.0, 4.0, (0.70, 0.74, 0.80)),
         _vertical_plane("right_facade", (5.0, 4.0), tuple(right_end), 0.0, 4.5, (0.78, 0.62, 0.55)),
@@ -437,7 +449,15 @@ def cast_rays(planes: list[Plane], origin: np.ndarray, dirs: np.ndarray):
             t = -on / dn
         a = ou + t * du
         b = ov + t * dv
-        hit = (np.abs(dn) > 1e-12) & (t > 1e-6) & (t < best) & (a >= 0) & (a <= plane.size_u) & (b >= 0) & (b <= plane.size_v)
+        hit = (
+            (np.abs(dn) > 1e-12)
+            & (t > 1e-6)
+            & (t < best)
+            & (a >= 0)
+            & (a <= plane.size_u)
+            & (b >= 0)
+            & (b <= plane.size_v)
+        )
         best[hit] = t[hit]
         index[hit] = k
         hit_a[hit] = a[hit]
@@ -553,7 +573,9 @@ def render_scene(options: SyntheticOptions, out_dir: Path) -> None:
     params = (f, f, options.width / 2.0, options.height / 2.0)
     cams = mapping + queries
     write_poses(gt_dir / "poses.txt", {c.name: _pose_record(c) for c in cams})
-    write_intrinsics(gt_dir / "intrinsics.txt", {c.name: Camera("PINHOLE", options.width, options.height, params) for c in cams})
+    write_intrinsics(
+        gt_dir / "intrinsics.txt", {c.name: Camera("PINHOLE", options.width, options.height, params) for c in cams}
+    )
     low, high, extent = scene_extent(scene.planes)
     description = {
         "format_version": kSceneFormatVersion,

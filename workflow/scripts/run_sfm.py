@@ -14,7 +14,6 @@ mapping continues from the previous model. `sfm.full_rebuild: true` forces a
 rebuild from scratch.
 """
 
-
 import argparse
 import hashlib
 import json
@@ -172,19 +171,34 @@ def match_features(database: Path, options: SfmOptions, num_threads: int) -> Non
     elif options.matcher == "sequential":
         pairing = pycolmap.SequentialPairingOptions()
         pairing.overlap = options.sequential_overlap
-        pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+        pycolmap.match_sequential(
+            database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
+        )
     elif options.matcher == "vocab_tree":
         if not options.vocab_tree_path or not Path(options.vocab_tree_path).is_file():
-            raise StageError(f"sfm.vocab_tree_path {options.vocab_tree_path!r} is not a file (needed by matcher vocab_tree)")
+            raise StageError(
+                f"sfm.vocab_tree_path {options.vocab_tree_path!r} is not a file (needed by matcher vocab_tree)"
+            )
         pairing = pycolmap.VocabTreePairingOptions()
         pairing.vocab_tree_path = options.vocab_tree_path
-        pycolmap.match_vocabtree(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+        pycolmap.match_vocabtree(
+            database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
+        )
     else:
         raise StageError(f"sfm.matcher: unknown matcher {options.matcher!r}")
 
 
-def map_largest_model(scene: str, database: Path, image_dir: Path, work_dir: Path, options: SfmOptions,
-                      num_threads: int, fix_intrinsics: bool, num_images: int, previous_model: Path | None = None):
+def map_largest_model(
+    scene: str,
+    database: Path,
+    image_dir: Path,
+    work_dir: Path,
+    options: SfmOptions,
+    num_threads: int,
+    fix_intrinsics: bool,
+    num_images: int,
+    previous_model: Path | None = None,
+):
     import pycolmap
 
     pipeline = pycolmap.IncrementalPipelineOptions()
@@ -245,7 +259,9 @@ def sfm_fingerprint(options: SfmOptions, intrinsics: Path | None) -> str:
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
 
 
-def previous_state(state_dir: Path, fingerprint: str, names: list[str], full_rebuild: bool) -> tuple[list[str] | None, str]:
+def previous_state(
+    state_dir: Path, fingerprint: str, names: list[str], full_rebuild: bool
+) -> tuple[list[str] | None, str]:
     """The image names of a reusable previous run (or None) and why."""
     if full_rebuild:
         return None, "full rebuild requested (sfm.full_rebuild)"
@@ -306,7 +322,9 @@ def main(
     if previous is None:
         logger.info("full reconstruction: %s", reason)
     else:
-        logger.info("continuing the previous model: %d new image(s): %s", len(new_names), ", ".join(new_names) or "none")
+        logger.info(
+            "continuing the previous model: %d new image(s): %s", len(new_names), ", ".join(new_names) or "none"
+        )
 
     with atomic_output(database_out) as database_tmp:
         if previous is None:
@@ -314,10 +332,16 @@ def main(
         else:
             shutil.copyfile(state_dir / "database.db", database_tmp)
         if new_names:
-            logger.info("extracting SIFT features from %d images (max size %d px)", len(new_names), options.max_image_size)
+            logger.info(
+                "extracting SIFT features from %d images (max size %d px)", len(new_names), options.max_image_size
+            )
             extract_features(database_tmp, images, new_names, options, num_threads, per_image_cameras=bool(known))
         if known:
-            logger.info("using known intrinsics for %d images from %s", apply_known_intrinsics(scene, database_tmp, known, intrinsics), intrinsics)
+            logger.info(
+                "using known intrinsics for %d images from %s",
+                apply_known_intrinsics(scene, database_tmp, known, intrinsics),
+                intrinsics,
+            )
         with pycolmap.Database.open(database_tmp) as db:
             pairs_before = db.num_matched_image_pairs()
         logger.info("matching features (%s)", options.matcher)
@@ -325,7 +349,8 @@ def main(
         with pycolmap.Database.open(database_tmp) as db:
             logger.info(
                 "matched %d new image pairs; %d verified pairs in all",
-                db.num_matched_image_pairs() - pairs_before, db.num_verified_image_pairs(),
+                db.num_matched_image_pairs() - pairs_before,
+                db.num_verified_image_pairs(),
             )
 
         fix_intrinsics = bool(known) and len(known) == len(names) and not options.refine_known_intrinsics
@@ -334,13 +359,24 @@ def main(
             mapping_dir.mkdir()
             logger.info("incremental mapping%s", " with fixed intrinsics" if fix_intrinsics else "")
             rec, num_models = map_largest_model(
-                scene, database_tmp, images, mapping_dir, options, num_threads, fix_intrinsics, len(names),
+                scene,
+                database_tmp,
+                images,
+                mapping_dir,
+                options,
+                num_threads,
+                fix_intrinsics,
+                len(names),
                 previous_model=state_dir / "model" if previous is not None else None,
             )
             fraction = rec.num_reg_images() / len(names)
             logger.info(
                 "largest of %d model(s): %d/%d images registered, %d points, mean reprojection error %.3f px",
-                num_models, rec.num_reg_images(), len(names), rec.num_points3D(), rec.compute_mean_reprojection_error(),
+                num_models,
+                rec.num_reg_images(),
+                len(names),
+                rec.num_points3D(),
+                rec.compute_mean_reprojection_error(),
             )
             if fraction < options.min_registered_fraction:
                 raise StageError(
@@ -394,8 +430,16 @@ def cli() -> None:
     setup_logging()
     options = SfmOptions(**{key: getattr(args, key) for key in defaults})
     run_stage(
-        main, args.scene, args.images, args.output / "model", args.output / "database.db", options,
-        queries=args.queries, intrinsics=args.intrinsics, reference_poses=args.reference_poses, num_threads=args.threads,
+        main,
+        args.scene,
+        args.images,
+        args.output / "model",
+        args.output / "database.db",
+        options,
+        queries=args.queries,
+        intrinsics=args.intrinsics,
+        reference_poses=args.reference_poses,
+        num_threads=args.threads,
     )
 
 

@@ -24,10 +24,29 @@ from stage_io import get_logger, run_stage, setup_logging
 from text_formats import atomic_write_text
 
 COLUMNS = [
-    "scene", "kind", "method", "budget", "grid", "multi_matches", "status", "reason",
-    "map_mb", "fixed_mb", "budget_mb", "full_points", "compressed_points", "compression_ratio",
-    "queries", "registered", "registered_fraction", "median_position_error", "median_rotation_error_deg",
-    "recall", "median_time_ms", "reference_registered", "reference_median_position_error",
+    "scene",
+    "kind",
+    "method",
+    "budget",
+    "grid",
+    "multi_matches",
+    "status",
+    "reason",
+    "map_mb",
+    "fixed_mb",
+    "budget_mb",
+    "full_points",
+    "compressed_points",
+    "compression_ratio",
+    "queries",
+    "registered",
+    "registered_fraction",
+    "median_position_error",
+    "median_rotation_error_deg",
+    "recall",
+    "median_time_ms",
+    "reference_registered",
+    "reference_median_position_error",
 ]
 
 
@@ -44,15 +63,19 @@ def labels_from_path(path: Path) -> dict:
             break
     else:
         raise TableError(f"{path}: not a sweep, reference or ablation eval.json")
-    scene, rest = parts[i - 1], parts[i + 1:-1]
+    scene, rest = parts[i - 1], parts[i + 1 : -1]
     labels = {"scene": scene, "kind": kind, "method": "", "budget": "", "grid": "", "multi_matches": ""}
     if kind == "sweep" and len(rest) == 2:
         labels.update(method=rest[0], budget=rest[1], grid="on", multi_matches="on")
     elif kind == "reference" and len(rest) == 1:
         labels.update(method=rest[0])
     elif kind == "ablation" and len(rest) == 3:
-        labels.update(method="hybrid", budget=rest[0], grid="on" if rest[1] == "grid" else "off",
-                      multi_matches="on" if rest[2] == "mr" else "off")
+        labels.update(
+            method="hybrid",
+            budget=rest[0],
+            grid="on" if rest[1] == "grid" else "off",
+            multi_matches="on" if rest[2] == "mr" else "off",
+        )
     else:
         raise TableError(f"{path}: unexpected layout below {kind}/")
     return labels
@@ -72,7 +95,9 @@ def table_row(path: Path, result: dict, reference_mode: str = "", basis: str = "
     row = dict.fromkeys(COLUMNS, "")
     row.update(labels_from_path(path))
     if row["kind"] == "reference" and row["method"] == "active_search" and reference_mode:
-        row["method"] = f"active_search (mode {reference_mode})" if reference_mode != "active_search" else "active_search"
+        row["method"] = (
+            f"active_search (mode {reference_mode})" if reference_mode != "active_search" else "active_search"
+        )
     if result.get("status", "ok") != "ok":
         stage, reason = result.get("stage", "?"), result.get("reason", "")
         row.update(status="failed", reason=reason if reason.startswith(f"{stage}:") else f"{stage}: {reason}")
@@ -92,8 +117,12 @@ def table_row(path: Path, result: dict, reference_mode: str = "", basis: str = "
         row.update(
             map_mb=b["total"] / 1e6,
             fixed_mb=b["fixed"] / 1e6,
-            budget_mb=(budget_bytes(float(row["budget"]), b["uncompressed"], b["fixed"], basis) if row["budget"]
-                       else b["uncompressed"]) / 1e6,
+            budget_mb=(
+                budget_bytes(float(row["budget"]), b["uncompressed"], b["fixed"], basis)
+                if row["budget"]
+                else b["uncompressed"]
+            )
+            / 1e6,
             full_points=b["num_full_points"],
             compressed_points=b["num_compressed_points"],
             compression_ratio=b["compression_ratio"],
@@ -128,11 +157,23 @@ def _cell(value) -> str:
 
 
 DISPLAY = [
-    ("scene", "scene"), ("kind", "kind"), ("method", "method"), ("budget", "budget"), ("grid", "grid"),
-    ("multi_matches", "MR"), ("status", "status"), ("map_mb", "MB"), ("fixed_mb", "fixed MB"),
-    ("full_points", "full pts"), ("compressed_points", "compr. pts"), ("registered", "reg."),
-    ("queries", "queries"), ("median_position_error", "median pos. err."),
-    ("median_rotation_error_deg", "median rot. err. (deg)"), ("recall", "recall"), ("median_time_ms", "ms/query"),
+    ("scene", "scene"),
+    ("kind", "kind"),
+    ("method", "method"),
+    ("budget", "budget"),
+    ("grid", "grid"),
+    ("multi_matches", "MR"),
+    ("status", "status"),
+    ("map_mb", "MB"),
+    ("fixed_mb", "fixed MB"),
+    ("full_points", "full pts"),
+    ("compressed_points", "compr. pts"),
+    ("registered", "reg."),
+    ("queries", "queries"),
+    ("median_position_error", "median pos. err."),
+    ("median_rotation_error_deg", "median rot. err. (deg)"),
+    ("recall", "recall"),
+    ("median_time_ms", "ms/query"),
     ("reason", "reason"),
 ]
 
@@ -181,8 +222,14 @@ def format_html(rows: list[dict]) -> str:
     )
 
 
-def main(evals: list[Path], csv_out: Path, markdown_out: Path, html_out: Path | None = None,
-         reference_mode: str = "", basis: str = "map") -> list[dict]:
+def main(
+    evals: list[Path],
+    csv_out: Path,
+    markdown_out: Path,
+    html_out: Path | None = None,
+    reference_mode: str = "",
+    basis: str = "map",
+) -> list[dict]:
     rows = build_rows(evals, reference_mode, basis)
     atomic_write_text(csv_out, format_csv(rows))
     atomic_write_text(markdown_out, format_markdown(rows, basis))

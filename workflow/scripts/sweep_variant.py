@@ -72,8 +72,9 @@ def failure_reason(log: Path, returncode: int) -> str:
     return tail or f"exit code {returncode}"
 
 
-def run_step(stage: str, command: list[str], status: Path, log: Path, outputs: list[Path],
-             after: Path | None = None) -> dict:
+def run_step(
+    stage: str, command: list[str], status: Path, log: Path, outputs: list[Path], after: Path | None = None
+) -> dict:
     """Runs `command` (stdout and stderr to `log`); returns the status written."""
     if after is not None:
         upstream = read_status(after)
@@ -100,9 +101,18 @@ def failed_markdown(scene: str, status: dict) -> str:
     return f"# Localization of scene `{scene}`\n\n- failed at {status['stage']}: {status['reason']}\n"
 
 
-def evaluate_variant(scene: str, status_path: Path, poses: Path, ground_truth: Path, queries: Path,
-                     csv_path: Path, map_path: Path, json_out: Path, markdown_out: Path,
-                     thresholds: list[list[float]]) -> dict:
+def evaluate_variant(
+    scene: str,
+    status_path: Path,
+    poses: Path,
+    ground_truth: Path,
+    queries: Path,
+    csv_path: Path,
+    map_path: Path,
+    json_out: Path,
+    markdown_out: Path,
+    thresholds: list[list[float]],
+) -> dict:
     """eval.json of a variant: evaluate.py's figures plus `status`, or the failure."""
     status = read_status(status_path)
     if status["status"] != "ok":
@@ -140,8 +150,12 @@ elif __name__ == "__main__":
     run.add_argument("--log", type=Path, required=True)
     run.add_argument("--output", type=Path, action="append", default=[], help="declared output (emptied on failure)")
     run.add_argument("--after", type=Path, help="status JSON of the upstream step")
-    run.add_argument("--points-basis", type=Path, metavar="REFERENCE_MAP",
-                     help="read the command's --compression.budget=b as a fraction of the point bytes of this method-none map")
+    run.add_argument(
+        "--points-basis",
+        type=Path,
+        metavar="REFERENCE_MAP",
+        help="read the command's --compression.budget=b as a fraction of the point bytes of this method-none map",
+    )
     run.add_argument("step", nargs=argparse.REMAINDER, help="-- command and its arguments")
     args = parser.parse_args()
     step = args.step[1:] if args.step[:1] == ["--"] else args.step
