@@ -4,6 +4,7 @@
 #
 #   make run    run the workflow on config.yaml (the embedded synthetic scene)
 #   make test   run every test (pytest + ctest)
+#   make lint   lint and format checks (snakemake --lint, snakefmt, ruff, clang-format)
 #   make build  set up and build the native plugins only
 #   make nightly      rebuild every scene and publish the maps (README)
 #   make test-slurm   the pipeline on a local one-node SLURM cluster (root)
@@ -21,7 +22,7 @@ ENVS := workflow/envs
 APT_STAMP := $(VENV)/.debian-packages
 VENV_STAMP := $(VENV)/.requirements
 
-.PHONY: run test test-python test-native build setup clean help
+.PHONY: run test test-python test-native lint format build setup clean help
 
 help:
 	@sed -n '1,10p' Makefile
@@ -55,6 +56,23 @@ test-native: build
 
 test-python: setup
 	$(PY) -m pytest tests -ra
+
+# Lint and format checks of every tracked file (CI runs them with `make test`);
+# `make format` rewrites the Python and Snakemake files in place.
+PY_FILES = $(shell git ls-files '*.py')
+SMK_FILES = Snakefile $(shell git ls-files 'workflow/rules/*.smk')
+CXX_FILES = $(shell git ls-files 'plugins/*.h' 'plugins/*.cc')
+
+lint: $(VENV_STAMP)
+	$(PY) .ci/snakemake_lint.py
+	$(VENV)/bin/snakefmt --check $(SMK_FILES)
+	$(VENV)/bin/ruff check $(PY_FILES)
+	$(VENV)/bin/ruff format --check $(PY_FILES)
+	clang-format --dry-run -Werror $(CXX_FILES)
+
+format: $(VENV_STAMP)
+	$(VENV)/bin/snakefmt $(SMK_FILES)
+	$(VENV)/bin/ruff format $(PY_FILES)
 
 clean:
 	rm -rf $(BUILD_DIR) .snakemake results logs benchmarks
