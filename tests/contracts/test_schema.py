@@ -40,10 +40,9 @@ def test_paper_values_are_the_localization_defaults():
     assert abs(d["inlier_threshold"] - 10**0.5) < 1e-12
 
 
-def test_compression_schema_accepts_defaults_and_rejects_bad_values():
-    validator = jsonschema.Draft202012Validator(SCHEMA)
-    validator.validate(config_with("compression", **schema_defaults("compression")))
-    for bad in (
+# Values the schema must reject, and non-default values it must accept, per block.
+BAD_VALUES = {
+    "compression": [
         {"budget": 0},
         {"budget": 1},
         {"budget": 1.5},
@@ -54,16 +53,8 @@ def test_compression_schema_accepts_defaults_and_rejects_bad_values():
         {"method": "fancy"},
         {"kcd_distance": 0},
         {"unknown": 1},
-    ):
-        with pytest.raises(jsonschema.ValidationError):
-            validator.validate(config_with("compression", **copy.deepcopy(bad)))
-
-
-def test_localization_schema_accepts_defaults_and_rejects_bad_values():
-    validator = jsonschema.Draft202012Validator(SCHEMA)
-    validator.validate(config_with("localization", **schema_defaults("localization")))
-    validator.validate(config_with("localization", max_num_matches=0))  # N_t = infinity
-    for bad in (
+    ],
+    "localization": [
         {"ratio_test": 0},
         {"ratio_test": 1.5},
         {"mode": "fancy"},
@@ -74,6 +65,17 @@ def test_localization_schema_accepts_defaults_and_rejects_bad_values():
         {"refine_loss": "l1"},
         {"p4pf_focal_samples": 1},
         {"unknown": 1},
-    ):
+    ],
+}
+GOOD_VALUES = {"compression": [], "localization": [{"max_num_matches": 0}]}  # N_t = infinity
+
+
+@pytest.mark.parametrize("block", sorted(BAD_VALUES))
+def test_schema_accepts_defaults_and_rejects_bad_values(block):
+    validator = jsonschema.Draft202012Validator(SCHEMA)
+    validator.validate(config_with(block, **schema_defaults(block)))
+    for good in GOOD_VALUES[block]:
+        validator.validate(config_with(block, **good))
+    for bad in BAD_VALUES[block]:
         with pytest.raises(jsonschema.ValidationError):
-            validator.validate(config_with("localization", **copy.deepcopy(bad)))
+            validator.validate(config_with(block, **copy.deepcopy(bad)))

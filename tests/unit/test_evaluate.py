@@ -106,18 +106,14 @@ def test_map_bytes_from_attributes(fake_run):
     assert (b["num_full_points"], b["num_compressed_points"]) == (30, 70)
 
 
+def run_files(run):
+    """The files evaluate's main() reads and writes for the fake run, in its argument order."""
+    names = ("poses.txt", "gt.txt", "queries.h5", "localization.csv", "map.h5", "eval.json", "eval.md")
+    return [run / name for name in names]
+
+
 def test_main_writes_json_and_markdown(fake_run):
-    evaluate_main(
-        "fake",
-        fake_run / "poses.txt",
-        fake_run / "gt.txt",
-        fake_run / "queries.h5",
-        fake_run / "localization.csv",
-        fake_run / "map.h5",
-        fake_run / "eval.json",
-        fake_run / "eval.md",
-        [[0.5, 5]],
-    )
+    evaluate_main("fake", *run_files(fake_run), [[0.5, 5]])
     assert json.loads((fake_run / "eval.json").read_text())["recall"] == {"0.5m_5deg": 0.5}
     assert "registered: 2/4 (50.0%)" in (fake_run / "eval.md").read_text()
 
@@ -169,18 +165,7 @@ def test_ok_step_and_ok_variant(fake_run):
         "localize", [sys.executable, "-c", "print('fine')"], fake_run / "localize.json", fake_run / "localize.log", []
     )
     assert status["status"] == "ok"
-    result = evaluate_variant(
-        "fake",
-        fake_run / "localize.json",
-        fake_run / "poses.txt",
-        fake_run / "gt.txt",
-        fake_run / "queries.h5",
-        fake_run / "localization.csv",
-        fake_run / "map.h5",
-        fake_run / "eval.json",
-        fake_run / "eval.md",
-        [[0.5, 5]],
-    )
+    result = evaluate_variant("fake", fake_run / "localize.json", *run_files(fake_run), [[0.5, 5]])
     assert result["status"] == "ok" and result["registered"] == 2
     assert json.loads((fake_run / "eval.json").read_text())["status"] == "ok"
 
