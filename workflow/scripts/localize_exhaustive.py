@@ -93,15 +93,80 @@ def query_camera(f: h5py.File, row: int, sources: list[str]):
     )
 
 
+def localize_query(
+    f: h5py.File,
+    row: int,
+    name: str,
+    sources: list[str],
+    offsets: np.ndarray,
+    map_points: tuple[np.ndarray, np.ndarray, np.ndarray],
+    options: ExhaustiveOptions,
+) -> tuple[dict, Pose | None]:
+    """Query `row` of the open queries.h5: its CSV row, and its pose when it
+    registers. A query that fails is an `error` in its row, not an exception."""
+    import pycolmap
+
+    xyz, points, points_sq = map_points
+    start = time.perf_counter()
+    record = dict.fromkeys(CSV_COLUMNS, 0)
+    record.update(name=name, error="")
+    pose = None
+    try:
+        camera = query_camera(f, row, sources)
+        keypoints = f["features/keypoint"][offsets[row] : offsets[row + 1]].astype(np.float64)
+        query_desc = f["features/descriptor"][offsets[row] : offsets[row + 1]]
+        record["features"] = len(keypoints)
+        if len(keypoints) < 2:
+            raise ValueError(f"query has {len(keypoints)} features")
+        t0 = time.perf_counter()
+        q_idx, p_idx = ratio_test_matches(query_desc, points, points_sq, options.ratio)
+        t1 = time.perf_counter()
+        record["ms_matching"] = 1e3 * (t1 - t0)
+        record["unique_matches"] = len(q_idx)
+        estimation = pycolmap.AbsolutePoseEstimationOptions()
+        estimation.ransac.max_error = options.max_error_px
+        estimation.ransac.random_seed = options.seed
+        estimation.estimate_focal_length = sources[row] == "guessed"
+        result = None
+        if len(q_idx) >= 4:
+            result = pycolmap.estimate_and_refine_absolute_pose(
+                keypoints[q_idx], xyz[p_idx], camera, estimation_options=estimation
+            )
+        record["ms_ransac"] = 1e3 * (time.perf_counter() - t1)
+        if result is not None:
+            record["inliers"] = int(result["num_inliers"])
+            record["focal_px"] = camera.mean_focal_length()
+            if record["inliers"] >= options.min_inliers:
+                cam_from_world = result["cam_from_world"]
+                record["registered"] = 1
+                pose = Pose(
+                    rotation_to_quaternion(cam_from_world.rotation.matrix()),
+                    np.asarray(cam_from_world.translation),
+                )
+    except ValueError as err:
+        record["error"] = str(err)
+        get_logger().warning("query %s: %s", name, err)
+    record["ms_total"] = 1e3 * (time.perf_counter() - start)
+    return record, pose
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """localization.csv: one row per query, times with three decimals."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS)
+    writer.writeheader()
+    for record in rows:
+        writer.writerow({k: (f"{v:.3f}" if isinstance(v, float) else v) for k, v in record.items()})
+    atomic_write_text(path, buffer.getvalue())
+
+
 def localize_exhaustive(
     map_path: Path, queries_path: Path, poses_out: Path, csv_out: Path, options: ExhaustiveOptions
 ) -> dict[str, int]:
-    import pycolmap
-
     logger = get_logger()
     xyz, descriptors = load_map_points(map_path)
     points = descriptors.astype(np.float32)
-    points_sq = np.sum(points * points, axis=1)
+    map_points = (xyz, points, np.sum(points * points, axis=1))
     try:
         queries = open_checked(
             queries_path, 1, ["queries/name", "features/offsets", "features/keypoint", "features/descriptor"]
@@ -115,45 +180,9 @@ def localize_exhaustive(
         sources = read_strings(f["queries"], "camera_source")
         offsets = f["features/offsets"][()]
         for row, name in enumerate(names):
-            start = time.perf_counter()
-            record = dict.fromkeys(CSV_COLUMNS, 0)
-            record.update(name=name, error="")
-            try:
-                camera = query_camera(f, row, sources)
-                keypoints = f["features/keypoint"][offsets[row] : offsets[row + 1]].astype(np.float64)
-                query_desc = f["features/descriptor"][offsets[row] : offsets[row + 1]]
-                record["features"] = len(keypoints)
-                if len(keypoints) < 2:
-                    raise ValueError(f"query has {len(keypoints)} features")
-                t0 = time.perf_counter()
-                q_idx, p_idx = ratio_test_matches(query_desc, points, points_sq, options.ratio)
-                t1 = time.perf_counter()
-                record["ms_matching"] = 1e3 * (t1 - t0)
-                record["unique_matches"] = len(q_idx)
-                estimation = pycolmap.AbsolutePoseEstimationOptions()
-                estimation.ransac.max_error = options.max_error_px
-                estimation.ransac.random_seed = options.seed
-                estimation.estimate_focal_length = sources[row] == "guessed"
-                result = None
-                if len(q_idx) >= 4:
-                    result = pycolmap.estimate_and_refine_absolute_pose(
-                        keypoints[q_idx], xyz[p_idx], camera, estimation_options=estimation
-                    )
-                record["ms_ransac"] = 1e3 * (time.perf_counter() - t1)
-                if result is not None:
-                    record["inliers"] = int(result["num_inliers"])
-                    record["focal_px"] = camera.mean_focal_length()
-                    if record["inliers"] >= options.min_inliers:
-                        cam_from_world = result["cam_from_world"]
-                        record["registered"] = 1
-                        poses[name] = Pose(
-                            rotation_to_quaternion(cam_from_world.rotation.matrix()),
-                            np.asarray(cam_from_world.translation),
-                        )
-            except ValueError as err:
-                record["error"] = str(err)
-                logger.warning("query %s: %s", name, err)
-            record["ms_total"] = 1e3 * (time.perf_counter() - start)
+            record, pose = localize_query(f, row, name, sources, offsets, map_points, options)
+            if pose is not None:
+                poses[name] = pose
             rows.append(record)
             logger.info(
                 "query %d/%d %s: %s (%d inliers)",
@@ -163,12 +192,7 @@ def localize_exhaustive(
                 "registered" if record["registered"] else "not registered",
                 record["inliers"],
             )
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS)
-    writer.writeheader()
-    for record in rows:
-        writer.writerow({k: (f"{v:.3f}" if isinstance(v, float) else v) for k, v in record.items()})
-    atomic_write_text(csv_out, buffer.getvalue())
+    write_csv(csv_out, rows)
     atomic_write_text(poses_out, format_poses(poses))
     logger.info("registered %d/%d queries against %d points", len(poses), len(rows), len(xyz))
     return {"queries": len(rows), "registered": len(poses)}
