@@ -4,12 +4,15 @@
 #   cmake --build plugins/build -j2
 #   ctest --test-dir plugins/build
 #
-# Layout (adding a file needs no edit here; the globs use CONFIGURE_DEPENDS so
-# a new file is picked up by the next build):
-#   include/hybridmap/**.h   public headers, namespace hybridmap
-#   src/*.cc                 -> static library hybridmap_core
-#   tools/<stage>.cc         -> executable bin/<stage> (one per file)
-#   tests/*_test.cc          -> one GoogleTest binary per file, run by ctest
+# Layout (plugins/README.md has the module map and layering):
+#   src/hybridmap/<module>/   foo.h, foo.cc, foo_test.cc side by side; the
+#                             module's CMakeLists.txt declares its library
+#                             hybridmap_<module> (alias hybridmap::<module>),
+#                             whose link dependencies state the layering, and
+#                             its tests. Include root: src/ ("hybridmap/io/hdf5.h").
+#   tools/<stage>.cc          -> bin/<stage>, thin main()s over hybridmap::stages
+#   benchmark/                -> bin/benchmark/bench_*, and the problem generator
+#                                shared by the benchmarks and the tests
 cmake_minimum_required(VERSION 3.18)
 project(hybridmap LANGUAGES C CXX)
 
@@ -32,7 +35,7 @@ option(HYBRIDMAP_BUILD_TESTS "Build the GoogleTest tests" ON)
 # ---------------------------------------------------------------- dependencies
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-# Ceres: non-linear pose refinement in the localizer (src/absolute_pose.cc).
+# Ceres: non-linear pose refinement in the localizer (estimators/absolute_pose.cc).
 find_package(Ceres REQUIRED)
 
 # Serial HDF5 (Debian also ships an OpenMPI build; never pick that one).
@@ -57,47 +60,46 @@ add_library(hybridmap_warnings INTERFACE)
 target_compile_options(hybridmap_warnings INTERFACE
   $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wno-unused-parameter>)
 
-# ---------------------------------------------------------------- core library
-file(GLOB HYBRIDMAP_CORE_SOURCES CONFIGURE_DEPENDS
-  ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
-file(GLOB_RECURSE HYBRIDMAP_CORE_HEADERS CONFIGURE_DEPENDS
-  ${CMAKE_CURRENT_SOURCE_DIR}/include/hybridmap/*.h)
-add_library(hybridmap_core STATIC ${HYBRIDMAP_CORE_SOURCES} ${HYBRIDMAP_CORE_HEADERS})
-target_include_directories(hybridmap_core PUBLIC
-  ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_include_directories(hybridmap_core SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
-target_compile_definitions(hybridmap_core PUBLIC ${HDF5_DEFINITIONS})
-target_link_libraries(hybridmap_core
-  PUBLIC Eigen3::Eigen ${HDF5_C_LIBRARIES} Threads::Threads hybridmap::flann Ceres::ceres
-  PRIVATE hybridmap_warnings)
+# ---------------------------------------------------------------- helpers
+# hybridmap_add_library(<module> SOURCES ... [PUBLIC_LINK ...] [PRIVATE_LINK ...])
+# -> static library hybridmap_<module>, alias hybridmap::<module>.
+function(hybridmap_add_library module)
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_LINK;PRIVATE_LINK" ${ARGN})
+  add_library(hybridmap_${module} STATIC ${ARG_SOURCES})
+  add_library(hybridmap::${module} ALIAS hybridmap_${module})
+  target_include_directories(hybridmap_${module} PUBLIC ${HYBRIDMAP_SOURCE_ROOT})
+  target_link_libraries(hybridmap_${module}
+    PUBLIC ${ARG_PUBLIC_LINK}
+    PRIVATE ${ARG_PRIVATE_LINK} hybridmap_warnings)
+endfunction()
 
-# ---------------------------------------------------------------- tools
-file(GLOB HYBRIDMAP_TOOL_SOURCES CONFIGURE_DEPENDS
-  ${CMAKE_CURRENT_SOURCE_DIR}/tools/*.cc)
-foreach(tool_source ${HYBRIDMAP_TOOL_SOURCES})
-  get_filename_component(tool_name ${tool_source} NAME_WE)
-  add_executable(${tool_name} ${tool_source})
-  target_link_libraries(${tool_name} PRIVATE hybridmap_core hybridmap_warnings)
-endforeach()
+# hybridmap_add_test(<name> LINK ...): GoogleTest binary <name> from <name>.cc
+# in the calling folder, run by ctest. Tests find the stage binaries through
+# HYBRIDMAP_BIN_DIR (benchmark binaries under benchmark/ there).
+function(hybridmap_add_test name)
+  if(NOT HYBRIDMAP_BUILD_TESTS)
+    return()
+  endif()
+  cmake_parse_arguments(ARG "" "" "LINK" ${ARGN})
+  add_executable(${name} ${name}.cc)
+  target_link_libraries(${name}
+    PRIVATE ${ARG_LINK} GTest::gtest GTest::gtest_main hybridmap_warnings)
+  target_compile_definitions(${name} PRIVATE
+    HYBRIDMAP_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  gtest_discover_tests(${name}
+    WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
+    DISCOVERY_TIMEOUT 60
+    PROPERTIES TIMEOUT 300)
+endfunction()
 
-# ---------------------------------------------------------------- tests
 if(HYBRIDMAP_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
-  file(GLOB HYBRIDMAP_TEST_SOURCES CONFIGURE_DEPENDS
-    ${CMAKE_CURRENT_SOURCE_DIR}/tests/*_test.cc)
-  foreach(test_source ${HYBRIDMAP_TEST_SOURCES})
-    get_filename_component(test_name ${test_source} NAME_WE)
-    add_executable(${test_name} ${test_source})
-    target_link_libraries(${test_name}
-      PRIVATE hybridmap_core GTest::gtest GTest::gtest_main hybridmap_warnings)
-    # Tests get a scratch folder; tools are found via HYBRIDMAP_BIN_DIR.
-    target_compile_definitions(${test_name} PRIVATE
-      HYBRIDMAP_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-    gtest_discover_tests(${test_name}
-      WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
-      DISCOVERY_TIMEOUT 60
-      PROPERTIES TIMEOUT 300)
-  endforeach()
 endif()
+
+# ---------------------------------------------------------------- targets
+set(HYBRIDMAP_SOURCE_ROOT ${CMAKE_CURRENT_SOURCE_DIR}/src)
+add_subdirectory(src/hybridmap)
+add_subdirectory(tools)
+add_subdirectory(benchmark)

@@ -1,8 +1,8 @@
 // compress: scene.h5 + descriptors.h5 + words.h5 + vocabulary.h5 -> map.h5.
-// Thin entry: parses arguments and calls RunCompress (compress_stage.h).
+// Thin entry: parses arguments and calls RunCompress (stages/compress.h).
 #include <string>
 
-#include "hybridmap/compress_stage.h"
+#include "hybridmap/stages/compress.h"
 #include "hybridmap/util/cli.h"
 #include "hybridmap/util/progress.h"
 

@@ -1,12 +1,12 @@
 // localize: map.h5 + queries.h5 -> poses.txt + localization.csv.
 // Thin entry: parses arguments into LocalizationOptions and calls RunLocalize
-// (hybridmap/localization/localize_stage.h). Defaults are the options
+// (hybridmap/stages/localize.h). Defaults are the options
 // structs' in-class defaults, mirrored in schemas/config.schema.yaml
 // (localization block; word assignment under vocabulary).
 #include <cstdio>
 #include <string>
 
-#include "hybridmap/localization/localize_stage.h"
+#include "hybridmap/stages/localize.h"
 #include "hybridmap/util/cli.h"
 
 namespace hybridmap {

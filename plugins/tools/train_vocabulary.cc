@@ -1,21 +1,21 @@
 // train_vocabulary: k-means visual vocabulary + vocabulary tree.
-// Thin entry around hybridmap::RunTrainVocabulary (vocabulary.h).
+// Thin entry around hybridmap::RunTrainVocabulary (stages/train_vocabulary.h).
+#include "hybridmap/stages/train_vocabulary.h"
 #include "hybridmap/util/cli.h"
-#include "hybridmap/vocabulary.h"
 
 int main(int argc, char** argv) {
   using namespace hybridmap;
   const std::string program = "train_vocabulary";
   return RunTool(program, [&] {
     TrainVocabularyOptions options;
-    std::vector<std::string> inputs;
+    TrainVocabularyInputs inputs;
     std::string output;
     ArgParser parser(program,
                      "Trains a visual vocabulary (approximate k-means, Lloyd iterations with "
                      "kd-forest assignment) on observation descriptors sampled from one or "
                      "several scene.h5 files, plus a vocabulary tree over the words. Writes "
                      "vocabulary.h5 (schemas/vocabulary_h5.md).");
-    parser.Add("input", &inputs, "scene.h5 files to sample training descriptors from",
+    parser.Add("input", &inputs.scenes, "scene.h5 files to sample training descriptors from",
                /*required=*/true);
     parser.Add("output", &output, "vocabulary.h5 to write", /*required=*/true);
     parser.AddConfig("vocabulary.size", &options.size, "number of visual words");

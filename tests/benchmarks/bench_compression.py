@@ -11,7 +11,7 @@ budget (default 1.5%) once, single-threaded, then hybrid alone on scenes of
     hybrid_s=<seconds> kcd_s=<seconds> points=<n> observations=<n> peak_mb=<MB>
 
 Usage:
-    python3 tests/benchmarks/bench_compression.py [--bin-dir plugins/build/bin] [-- tool args]
+    python3 tests/benchmarks/bench_compression.py [--bin-dir plugins/build/bin/benchmark] [-- tool args]
 
 Tool arguments (after `--`) are forwarded, e.g. `-- --points 100000 --images 320
 --scaling ''` for a quick run, or `-- --kcd_points 200000` to time kcd on a
@@ -45,8 +45,8 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
         "--bin-dir",
-        default=os.environ.get("HYBRIDMAP_BIN_DIR", str(ROOT / "plugins" / "build" / "bin")),
-        help="folder of the native tools (default: $HYBRIDMAP_BIN_DIR or plugins/build/bin)",
+        default=os.environ.get("HYBRIDMAP_BENCHMARK_BIN_DIR", str(ROOT / "plugins" / "build" / "bin" / "benchmark")),
+        help="folder of the benchmark binaries (default: $HYBRIDMAP_BENCHMARK_BIN_DIR or plugins/build/bin/benchmark)",
     )
     parser.add_argument("--check", action="store_true", help="fail if the targets are missed")
     args = parser.parse_args(ours)

@@ -19,7 +19,7 @@ the peak resident memory. The tool's output is passed through; its last line is 
     average_s=<seconds> assign_s=<seconds> points=<n> words=<n> peak_mb=<MB>
 
 Usage:
-    python3 tests/benchmarks/bench_descriptors.py [--bin-dir plugins/build/bin] [--check] [-- tool args]
+    python3 tests/benchmarks/bench_descriptors.py [--bin-dir plugins/build/bin/benchmark] [--check] [-- tool args]
 
 Tool arguments after `--` are forwarded, e.g. `-- --num-points 100000
 --num-images 400` for a quick run, `-- --kernel avx2` (or `portable`) to
@@ -49,7 +49,7 @@ def main(argv: list[str]) -> int:
         split = argv.index("--")
         argv, tool_args = argv[:split], argv[split + 1 :]
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--bin-dir", type=Path, default=ROOT / "plugins" / "build" / "bin")
+    parser.add_argument("--bin-dir", type=Path, default=ROOT / "plugins" / "build" / "bin" / "benchmark")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--check", action="store_true", help="fail if a target is missed")
     args = parser.parse_args(argv)

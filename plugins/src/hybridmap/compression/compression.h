@@ -1,0 +1,167 @@
+// Scene compression for visual localization: choose which 3D points of an SfM
+// model a localization map keeps, under a byte budget.
+//
+// Methods (CompressionMethod):
+//  - kHybrid: Camposeco, Cohen, Pollefeys, Sattler, "Hybrid Scene Compression
+//    for Visual Localization", CVPR 2019, Section 3. Full points by a weighted
+//    K-cover over image grid cells (Eq. 3) with the word-occupancy weight
+//    alpha(p) = 1 - |P'_w| / beta (Eq. 2); compressed points (position + word)
+//    from the rest, lowest word occupancy first (Section 3.2).
+//  - kKCover: Li, Snavely, Huttenlocher, ECCV 2010: K-cover over whole images,
+//    gain = number of not-yet-covered images observing the point.
+//  - kKCD: Cao & Snavely, CVPR 2014 style: K-cover over whole images whose
+//    weight penalises a candidate by its explicit L2 descriptor distance to the
+//    nearest already-selected point, alpha = min(1, d_min / kcd_distance).
+//  - kRandom: uniformly random full points (seeded), same bytes.
+//  - kNone: every point full (the uncompressed reference).
+// kKCover, kKCD and kRandom keep full points only, like the papers they stand
+// for; only kHybrid stores compressed points.
+//
+// Greedy covering (all K-cover methods). An "element" is an image cell (hybrid)
+// or an image (kcover, kcd); it is covered once `need` selected points observe
+// it, need = ceil(K / q) for cells and K for images. The gain of a point is
+// weight(p) * (number of its observations in not-yet-covered elements). Both
+// factors only decrease as points are selected, so the greedy is evaluated
+// lazily with a max-heap of stale gains (upper bounds): the top is recomputed
+// and taken only if it still beats the next stale key. When no candidate has a
+// positive gain (typically: every element is covered) and budget remains, a
+// new covering round starts with all elements uncovered again; word occupancy
+// (hybrid) and selected descriptors (kcd) carry over. If even a fresh round
+// gives no positive gain (every remaining point sits in a word holding beta
+// selected points), full selection stops and, for hybrid, the unspent full
+// budget goes to compressed points.
+//
+// Tie-breaking (deterministic for a given seed): equal gains are broken by a
+// seeded random permutation of the point indices (lower rank first), so ties do
+// not favour the order in which the scene happens to list its points. Compressed
+// points are ordered by (scene-wide occupancy of their word ascending, number
+// of observing images descending, seeded rank ascending).
+//
+// Budget. Costs come from the map layout (see map_file.h): a full point costs
+// full_point_bytes + image_ref_bytes * (number of distinct observing images),
+// a compressed point compressed_point_bytes. A point that does not fit in the
+// remaining budget is skipped (it can never fit later) and selection goes on
+// with cheaper points, so the budget is filled as far as whole points allow and
+// is never exceeded.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "hybridmap/scene/scene.h"
+#include "hybridmap/util/types.h"
+
+namespace hybridmap {
+
+enum class CompressionMethod { kHybrid, kKCover, kKCD, kRandom, kNone };
+
+// "hybrid", "kcover", "kcd", "random", "none".
+std::string CompressionMethodName(CompressionMethod method);
+// Inverse of CompressionMethodName; throws std::invalid_argument.
+CompressionMethod CompressionMethodFromName(const std::string& name);
+
+// Defaults must agree with the `compression:` block of
+// schemas/config.schema.yaml (checked by the tests via `compress
+// --print-defaults`).
+struct CompressionOptions {
+  // Selection method.
+  CompressionMethod method = CompressionMethod::kHybrid;
+  // Map bytes as a fraction of the uncompressed map's bytes (every point
+  // full), 0 < budget < 1. Ignored by kNone.
+  double budget = 0.015;
+  // q: equal-area cells per database image, laid out as rows x cols with rows
+  // the largest divisor of q not above sqrt(q) (4 -> 2x2, 6 -> 2x3).
+  int cells_per_image = 4;
+  // K: selected points each database image should see; a cell needs
+  // ceil(K / q) of them (hybrid), an image K (kcover, kcd).
+  int K = 100;
+  // beta: selected points per visual word at which alpha reaches 0 (Eq. 2).
+  int beta = 10;
+  // Share of the point budget spent on full points (hybrid); the rest, plus
+  // whatever full selection leaves unspent, goes to compressed points.
+  double full_share = 0.75;
+  // kcd: L2 distance between uint8 SIFT descriptors (norm ~512) at and above
+  // which a candidate is not penalised; alpha = min(1, d_min / kcd_distance).
+  double kcd_distance = 200.0;
+  // Seed of tie-breaking ranks (all methods) and of kRandom.
+  uint64_t seed = 0;
+
+  // Throws std::invalid_argument naming the field and its value.
+  void Check() const;
+};
+
+// Bytes per point in the map file (derived from its layout, map_file.h).
+struct PointCosts {
+  // Full point without its image list: position, descriptor, word, CSR offset.
+  int64_t full_point_bytes = 0;
+  // Each observing image of a full point.
+  int64_t image_ref_bytes = 0;
+  // Compressed point: position and word.
+  int64_t compressed_point_bytes = 0;
+};
+
+// What compression needs of a scene: the visibility graph as CSR tracks with
+// 2D positions, image sizes, per-point words and mean descriptors.
+struct CompressionProblem {
+  // Visibility graph: tracks.offsets, tracks.image_index (sorted per point)
+  // and tracks.keypoint (pixels) are used; tracks.descriptor and
+  // tracks.point2D_index are not (may be empty).
+  SceneTracks tracks;
+  // [I] image width and height in pixels.
+  std::vector<Eigen::Vector2i> image_size;
+  // [P] visual word of each point's mean descriptor, in [0, num_words).
+  std::vector<int32_t> point_word;
+  // Number of words of the vocabulary.
+  int32_t num_words = 0;
+  // [P, 128] mean descriptors; needed by kKCD only (may have 0 rows
+  // otherwise).
+  DescriptorMatrix point_descriptor;
+
+  int64_t NumPoints() const { return tracks.num_points(); }
+  int64_t NumObservations() const { return tracks.num_observations(); }
+  int32_t NumImages() const { return static_cast<int32_t>(image_size.size()); }
+
+  // Throws std::invalid_argument naming the inconsistent field.
+  void Check() const;
+};
+
+// Number of distinct observing images of every point (the length of the image
+// list a full point stores).
+std::vector<int32_t> CountObservingImages(const CompressionProblem& problem);
+
+struct CompressionResult {
+  // Selected full / compressed points (indices into the scene), in selection
+  // order; disjoint.
+  std::vector<int64_t> full_points;
+  std::vector<int64_t> compressed_points;
+  // Byte budget for points (map budget minus the layout's fixed bytes), its
+  // split, and what was used.
+  int64_t point_budget_bytes = 0;
+  int64_t full_budget_bytes = 0;
+  int64_t full_bytes_used = 0;
+  int64_t compressed_bytes_used = 0;
+  // Covering rounds started (0 for kRandom and kNone).
+  int num_rounds = 0;
+  // Gain recomputations of the lazy greedy.
+  int64_t num_gain_evaluations = 0;
+};
+
+// Selects points for a given point budget in bytes (the map budget minus the
+// map's fixed bytes; see map_builder.h ComputeByteBudget). kNone ignores it.
+// Throws std::invalid_argument on bad options or problem (kKCD without
+// descriptors, a negative budget).
+CompressionResult SelectPoints(const CompressionProblem& problem,
+                               const CompressionOptions& options,
+                               const PointCosts& costs,
+                               int64_t point_budget_bytes);
+
+// Grid cell of a keypoint in an image split into `cells_per_image` cells,
+// in [0, cells_per_image); row-major over (rows x cols), see
+// CompressionOptions::cells_per_image. Positions outside the image are clamped.
+int CellOfKeypoint(float x, float y, const Eigen::Vector2i& image_size,
+                   int cells_per_image);
+
+}  // namespace hybridmap

@@ -1,0 +1,723 @@
+#include "hybridmap/compression/compression.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+#include <set>
+#include <sstream>
+
+#include "hybridmap/stages/compress.h"
+#include "hybridmap/scene/descriptors.h"
+#include "hybridmap/scene/scene_io.h"
+#include "hybridmap/compression/map_file.h"
+#include "hybridmap/scene/synthetic_scene.h"
+#include "hybridmap/util/errors.h"
+#include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/retrieval/words.h"
+#include "hybridmap/compression/map_builder.h"
+#include "hybridmap/stages/assign_words.h"
+#include "hybridmap/stages/average_descriptors.h"
+#include "hybridmap/stages/train_vocabulary.h"
+
+namespace hybridmap {
+namespace {
+
+// One observation: image and pixel position.
+struct Obs {
+  int32_t image;
+  float x, y;
+};
+
+// A problem from explicit tracks; every image is 100 x 100 pixels, so with
+// q = 4 the cells are [0,50) x [0,50) = 0, [50,100) x [0,50) = 1, ... .
+CompressionProblem MakeProblem(const std::vector<std::vector<Obs>>& tracks,
+                               const std::vector<int32_t>& words,
+                               int32_t num_images, int32_t num_words) {
+  CompressionProblem problem;
+  std::vector<float> xy;
+  problem.tracks.offsets = {0};
+  for (const auto& track : tracks) {
+    for (const Obs& o : track) {
+      problem.tracks.image_index.push_back(o.image);
+      xy.push_back(o.x);
+      xy.push_back(o.y);
+    }
+    problem.tracks.offsets.push_back(
+        static_cast<int64_t>(problem.tracks.image_index.size()));
+  }
+  problem.tracks.keypoint = Eigen::Map<RowMatrix<float, 2>>(xy.data(), xy.size() / 2, 2);
+  problem.image_size.assign(num_images, Eigen::Vector2i(100, 100));
+  problem.point_word = words;
+  problem.num_words = num_words;
+  problem.Check();
+  return problem;
+}
+
+// Random scene: geometric track lengths (mean ~4), random cells and words,
+// random descriptors.
+CompressionProblem RandomProblem(int num_points, int num_images, int num_words,
+                                 uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::geometric_distribution<int> extra(0.35);
+  std::uniform_int_distribution<int> image(0, num_images - 1);
+  std::uniform_real_distribution<float> pixel(0.f, 100.f);
+  std::uniform_int_distribution<int> word(0, num_words - 1);
+  std::uniform_int_distribution<int> byte(0, 255);
+  CompressionProblem problem;
+  std::vector<float> xy;
+  problem.tracks.offsets = {0};
+  problem.point_descriptor.resize(num_points, kDescriptorDim);
+  for (int p = 0; p < num_points; ++p) {
+    const int len = std::min(num_images, 2 + extra(rng));
+    std::set<int> images;
+    while (static_cast<int>(images.size()) < len) images.insert(image(rng));
+    for (const int i : images) {
+      problem.tracks.image_index.push_back(i);
+      xy.push_back(pixel(rng));
+      xy.push_back(pixel(rng));
+    }
+    problem.tracks.offsets.push_back(
+        static_cast<int64_t>(problem.tracks.image_index.size()));
+    problem.point_word.push_back(word(rng));
+    for (int d = 0; d < kDescriptorDim; ++d) {
+      problem.point_descriptor(p, d) = static_cast<uint8_t>(byte(rng));
+    }
+  }
+  problem.tracks.keypoint = Eigen::Map<RowMatrix<float, 2>>(xy.data(), xy.size() / 2, 2);
+  problem.image_size.assign(num_images, Eigen::Vector2i(100, 100));
+  problem.num_words = num_words;
+  problem.Check();
+  return problem;
+}
+
+// Simple costs that make budgets easy to reason about.
+PointCosts UnitCosts() {
+  PointCosts costs;
+  costs.full_point_bytes = 100;
+  costs.image_ref_bytes = 0;
+  costs.compressed_point_bytes = 10;
+  return costs;
+}
+
+PointCosts LayoutLikeCosts() {
+  PointCosts costs;
+  costs.full_point_bytes = 164;
+  costs.image_ref_bytes = 4;
+  costs.compressed_point_bytes = 28;
+  return costs;
+}
+
+int64_t FullCost(const CompressionProblem& problem, const PointCosts& costs,
+                 int64_t p) {
+  return costs.full_point_bytes +
+         costs.image_ref_bytes * CountObservingImages(problem)[p];
+}
+
+std::set<int64_t> AsSet(const std::vector<int64_t>& v) {
+  return std::set<int64_t>(v.begin(), v.end());
+}
+
+CompressionOptions Options(CompressionMethod method) {
+  CompressionOptions options;
+  options.method = method;
+  return options;
+}
+
+TEST(CompressionOptions, CheckNamesField) {
+  const auto expect_field = [](CompressionOptions options, const char* field) {
+    try {
+      options.Check();
+      FAIL() << "no exception for " << field;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+    }
+  };
+  CompressionOptions o;
+  EXPECT_NO_THROW(o.Check());
+  o.budget = 0;
+  expect_field(o, "budget");
+  o = {};
+  o.budget = 1;
+  expect_field(o, "budget");
+  o = {};
+  o.cells_per_image = 0;
+  expect_field(o, "cells_per_image");
+  o = {};
+  o.K = -1;
+  expect_field(o, "K");
+  o = {};
+  o.beta = 0;
+  expect_field(o, "beta");
+  o = {};
+  o.full_share = 1.5;
+  expect_field(o, "full_share");
+  o = {};
+  o.kcd_distance = 0;
+  expect_field(o, "kcd_distance");
+  EXPECT_THROW(CompressionMethodFromName("bogus"), std::invalid_argument);
+  EXPECT_EQ(CompressionMethodFromName("kcd"), CompressionMethod::kKCD);
+}
+
+TEST(CompressionProblem, CheckRejectsInconsistentInput) {
+  CompressionProblem p = MakeProblem({{{0, 10, 10}}}, {0}, 1, 1);
+  p.point_word = {3};
+  EXPECT_THROW(p.Check(), std::invalid_argument);
+  p.point_word = {0};
+  p.tracks.image_index = {5};
+  EXPECT_THROW(p.Check(), std::invalid_argument);
+}
+
+TEST(CellOfKeypoint, GridLayout) {
+  const Eigen::Vector2i size(100, 100);
+  EXPECT_EQ(CellOfKeypoint(10, 10, size, 4), 0);
+  EXPECT_EQ(CellOfKeypoint(60, 10, size, 4), 1);
+  EXPECT_EQ(CellOfKeypoint(10, 60, size, 4), 2);
+  EXPECT_EQ(CellOfKeypoint(99.9f, 99.9f, size, 4), 3);
+  EXPECT_EQ(CellOfKeypoint(150, -5, size, 4), 1);  // clamped
+  EXPECT_EQ(CellOfKeypoint(70, 10, size, 6), 2);   // 2 x 3 grid
+  EXPECT_EQ(CellOfKeypoint(70, 90, size, 6), 5);
+  EXPECT_EQ(CellOfKeypoint(70, 90, size, 1), 0);
+}
+
+// Classic K-cover (K = 1, whole images): the point seen by all images covers
+// everything at once, so with room for one point it is the one chosen.
+TEST(KCover, PicksTheKnownOptimalCover) {
+  const CompressionProblem problem = MakeProblem(
+      {{{0, 5, 5}}, {{1, 5, 5}}, {{0, 5, 5}, {1, 5, 5}, {2, 5, 5}}, {{2, 5, 5}}},
+      {0, 1, 2, 3}, 3, 4);
+  CompressionOptions options = Options(CompressionMethod::kKCover);
+  options.K = 1;
+  const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 100);
+  EXPECT_EQ(r.full_points, std::vector<int64_t>({2}));
+  EXPECT_TRUE(r.compressed_points.empty());
+}
+
+// Two images, K = 2: points {0,1} see both images, 2 and 3 one image each.
+// The optimal 2-cover of both images is {0, 1}.
+TEST(KCover, TwoCoverOfTwoImages) {
+  const CompressionProblem problem = MakeProblem(
+      {{{0, 5, 5}, {1, 5, 5}}, {{0, 9, 9}, {1, 9, 9}}, {{0, 1, 1}}, {{1, 1, 1}}},
+      {0, 0, 0, 0}, 2, 1);
+  CompressionOptions options = Options(CompressionMethod::kKCover);
+  options.K = 2;
+  const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 200);
+  EXPECT_EQ(AsSet(r.full_points), std::set<int64_t>({0, 1}));
+}
+
+// Hybrid with q = 4, K = 4 (one point per cell): point 0 covers cell 0 of
+// images 0 and 1; a point covering cells 1..3 of image 0 and one covering
+// cells 1..3 of image 1 complete the cover. Three points, every cell covered.
+TEST(Hybrid, CoversEveryCellWithTheExpectedPoints) {
+  const CompressionProblem problem = MakeProblem(
+      {
+          {{0, 10, 10}, {1, 10, 10}},               // 0: cell 0 of both
+          {{0, 60, 10}},                            // 1: image 0 cell 1
+          {{0, 10, 60}},                            // 2: image 0 cell 2
+          {{0, 60, 60}},                            // 3: image 0 cell 3
+          {{0, 70, 10}, {1, 70, 10}},               // 4: cell 1 of both
+          {{0, 10, 70}, {1, 10, 70}},               // 5: cell 2 of both
+          {{0, 70, 70}, {1, 70, 70}},               // 6: cell 3 of both
+          {{0, 20, 20}},                            // 7: image 0 cell 0
+      },
+      {0, 1, 2, 3, 4, 5, 6, 7}, 2, 8);
+  CompressionOptions options;
+  options.cells_per_image = 4;
+  options.K = 4;
+  options.full_share = 1.0;
+  // Room for exactly four full points.
+  const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 400);
+  EXPECT_EQ(AsSet(r.full_points), std::set<int64_t>({0, 4, 5, 6}));
+  EXPECT_EQ(r.num_rounds, 1);
+}
+
+// With a budget that allows it, every cell of a random scene reaches its
+// K / q points (or all the points it has).
+TEST(Hybrid, EveryCellCoveredWhenBudgetAllows) {
+  const CompressionProblem problem = RandomProblem(4000, 20, 500, 7);
+  CompressionOptions options;
+  options.K = 40;
+  options.cells_per_image = 4;
+  options.beta = 1000;  // no word cap in this test
+  options.full_share = 1.0;
+  const PointCosts costs = UnitCosts();
+  // First round only: enough for at most 20 * 4 * 10 points, fewer suffice.
+  const CompressionResult r = SelectPoints(problem, options, costs, 800 * 100);
+  const int need = 10;
+  std::map<int, int> selected_in_cell, points_in_cell;
+  std::vector<uint8_t> chosen(problem.NumPoints(), 0);
+  for (const int64_t p : r.full_points) chosen[p] = 1;
+  for (int64_t p = 0; p < problem.NumPoints(); ++p) {
+    for (int64_t o = problem.tracks.offsets[p]; o < problem.tracks.offsets[p + 1]; ++o) {
+      const int cell = problem.tracks.image_index[o] * 4 +
+                       CellOfKeypoint(problem.tracks.keypoint(o, 0), problem.tracks.keypoint(o, 1),
+                                      problem.image_size[problem.tracks.image_index[o]], 4);
+      ++points_in_cell[cell];
+      selected_in_cell[cell] += chosen[p];
+    }
+  }
+  ASSERT_EQ(points_in_cell.size(), 80u);
+  for (const auto& [cell, n] : points_in_cell) {
+    EXPECT_GE(selected_in_cell[cell], std::min(need, n)) << "cell " << cell;
+  }
+}
+
+// Alpha penalty: points 1 and 2 cover the same number of uncovered cells, but
+// point 1 shares its word with the already selected point 0, so point 2 wins,
+// whatever the tie-breaking seed.
+TEST(Hybrid, WordOccupancyPenaltyDecidesEqualCoverage) {
+  const CompressionProblem problem = MakeProblem(
+      {
+          {{0, 10, 10}, {1, 10, 10}, {2, 10, 10}},  // 0: word 0, 3 cells
+          {{0, 60, 10}, {1, 60, 10}},               // 1: word 0, 2 cells
+          {{0, 60, 60}, {1, 60, 60}},               // 2: word 1, 2 cells
+      },
+      {0, 0, 1}, 3, 2);
+  for (uint64_t seed = 0; seed < 10; ++seed) {
+    CompressionOptions options;
+    options.seed = seed;
+    options.full_share = 1.0;
+    const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 200);
+    EXPECT_EQ(r.full_points, std::vector<int64_t>({0, 2})) << "seed " << seed;
+  }
+}
+
+// Beta cap: word 0 holds many points with large coverage; at most beta of
+// them are ever selected (alpha = 0 afterwards), across all rounds.
+TEST(Hybrid, BetaCapsPointsPerWord) {
+  std::vector<std::vector<Obs>> tracks;
+  std::vector<int32_t> words;
+  for (int p = 0; p < 20; ++p) {  // word 0: seen by all 5 images
+    std::vector<Obs> t;
+    for (int i = 0; i < 5; ++i) t.push_back({i, 10.f + p, 10.f});
+    tracks.push_back(t);
+    words.push_back(0);
+  }
+  for (int p = 0; p < 20; ++p) {  // own words: seen by one image
+    tracks.push_back({{p % 5, 10.f, 10.f}});
+    words.push_back(1 + p);
+  }
+  const CompressionProblem problem = MakeProblem(tracks, words, 5, 21);
+  CompressionOptions options;
+  options.beta = 3;
+  options.K = 100;
+  options.cells_per_image = 1;
+  options.full_share = 1.0;
+  const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 100 * 40);
+  int in_word0 = 0;
+  for (const int64_t p : r.full_points) in_word0 += problem.point_word[p] == 0;
+  EXPECT_EQ(in_word0, 3);
+  EXPECT_EQ(r.full_points.size(), 23u);  // the 20 single-image points too
+}
+
+TEST(Hybrid, CompressedPointsPreferLowWordOccupancy) {
+  // Point 0 is the only full candidate worth its cost; the others compete for
+  // compressed slots: words 1 (1 point), 2 (2 points), 3 (3 points).
+  const CompressionProblem problem = MakeProblem(
+      {{{0, 5, 5}, {1, 5, 5}}, {{0, 6, 6}}, {{0, 7, 7}}, {{0, 8, 8}},
+       {{0, 9, 9}}, {{0, 9, 9}}, {{0, 9, 9}}},
+      {0, 1, 2, 2, 3, 3, 3}, 2, 4);
+  CompressionOptions options;
+  options.full_share = 0.77;
+  options.K = 1;
+  options.cells_per_image = 1;
+  // 130 bytes: floor(0.77 * 130) = 100 for one full point, 30 for three
+  // compressed points.
+  const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 130);
+  EXPECT_EQ(r.full_points, std::vector<int64_t>({0}));
+  ASSERT_EQ(r.compressed_points.size(), 3u);
+  EXPECT_EQ(r.compressed_points[0], 1);
+  EXPECT_EQ(AsSet({r.compressed_points[1], r.compressed_points[2]}),
+            std::set<int64_t>({2, 3}));
+}
+
+TEST(Hybrid, CompressedSelectionStopsAtBudget) {
+  const CompressionProblem problem = RandomProblem(2000, 10, 300, 3);
+  CompressionOptions options;
+  const PointCosts costs = UnitCosts();
+  const CompressionResult r = SelectPoints(problem, options, costs, 10000);
+  // 7500 for full points (75 points), 2500 + unspent for compressed.
+  EXPECT_EQ(r.full_budget_bytes, 7500);
+  EXPECT_EQ(r.full_points.size(), 75u);
+  EXPECT_EQ(r.compressed_points.size(), 250u);
+  // Occupancy of compressed points' words is no larger than that of any
+  // point left out.
+  std::vector<int> occupancy(problem.num_words, 0);
+  for (const int32_t w : problem.point_word) ++occupancy[w];
+  std::set<int64_t> taken = AsSet(r.full_points);
+  int max_taken = 0;
+  for (const int64_t p : r.compressed_points) {
+    taken.insert(p);
+    max_taken = std::max(max_taken, occupancy[problem.point_word[p]]);
+  }
+  for (int64_t p = 0; p < problem.NumPoints(); ++p) {
+    if (!taken.count(p)) {
+      EXPECT_GE(occupancy[problem.point_word[p]], max_taken);
+    }
+  }
+}
+
+// KCD: equal coverage, but candidate 1 has the descriptor of the selected
+// point 0 (distance 0, alpha 0), candidate 2 a distant one: 2 wins.
+TEST(KCD, DescriptorDistancePenaltyDecidesEqualCoverage) {
+  CompressionProblem problem = MakeProblem(
+      {{{0, 5, 5}, {1, 5, 5}, {2, 5, 5}}, {{0, 6, 6}, {1, 6, 6}}, {{1, 7, 7}, {2, 7, 7}}},
+      {0, 0, 0}, 3, 1);
+  problem.point_descriptor.setConstant(3, kDescriptorDim, 40);
+  for (int d = 0; d < kDescriptorDim; ++d) {
+    problem.point_descriptor(2, d) = (d % 2) ? 200 : 0;
+  }
+  for (uint64_t seed = 0; seed < 10; ++seed) {
+    CompressionOptions options = Options(CompressionMethod::kKCD);
+    options.seed = seed;
+    options.K = 2;
+    const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 200);
+    EXPECT_EQ(r.full_points, std::vector<int64_t>({0, 2})) << "seed " << seed;
+  }
+  CompressionProblem no_desc = problem;
+  no_desc.point_descriptor.resize(0, kDescriptorDim);
+  EXPECT_THROW(SelectPoints(no_desc, Options(CompressionMethod::kKCD), UnitCosts(), 200),
+               std::invalid_argument);
+}
+
+// Covering rounds: once every image is covered, a new round starts and the
+// budget keeps being spent.
+TEST(KCover, NewRoundsSpendTheWholeBudget) {
+  const CompressionProblem problem = RandomProblem(3000, 10, 100, 11);
+  CompressionOptions options = Options(CompressionMethod::kKCover);
+  options.K = 5;
+  const PointCosts costs = LayoutLikeCosts();
+  const int64_t budget = 200000;
+  const CompressionResult r = SelectPoints(problem, options, costs, budget);
+  EXPECT_GT(r.num_rounds, 1);
+  EXPECT_LE(r.full_bytes_used, budget);
+  // Whatever is left is smaller than the cheapest unselected point.
+  const std::set<int64_t> chosen = AsSet(r.full_points);
+  int64_t cheapest = std::numeric_limits<int64_t>::max();
+  for (int64_t p = 0; p < problem.NumPoints(); ++p) {
+    if (!chosen.count(p)) cheapest = std::min(cheapest, FullCost(problem, costs, p));
+  }
+  EXPECT_LT(budget - r.full_bytes_used, cheapest);
+}
+
+class AllMethods : public ::testing::TestWithParam<CompressionMethod> {};
+
+TEST_P(AllMethods, BudgetNeverExceededAndSetsDisjoint) {
+  const CompressionProblem problem = RandomProblem(3000, 30, 400, 5);
+  const PointCosts costs = LayoutLikeCosts();
+  const std::vector<int32_t> num_images = CountObservingImages(problem);
+  for (const int64_t budget : {0, 150, 1000, 20000, 150000, 400000}) {
+    CompressionOptions options = Options(GetParam());
+    const CompressionResult r = SelectPoints(problem, options, costs, budget);
+    int64_t full = 0;
+    for (const int64_t p : r.full_points) {
+      full += costs.full_point_bytes + costs.image_ref_bytes * num_images[p];
+    }
+    const int64_t compressed =
+        static_cast<int64_t>(r.compressed_points.size()) * costs.compressed_point_bytes;
+    EXPECT_EQ(full, r.full_bytes_used);
+    EXPECT_EQ(compressed, r.compressed_bytes_used);
+    if (GetParam() != CompressionMethod::kNone) {
+      EXPECT_LE(full, r.full_budget_bytes) << "budget " << budget;
+      EXPECT_LE(full + compressed, budget) << "budget " << budget;
+    } else {
+      EXPECT_EQ(r.full_points.size(), static_cast<size_t>(problem.NumPoints()));
+    }
+    std::set<int64_t> all = AsSet(r.full_points);
+    EXPECT_EQ(all.size(), r.full_points.size()) << "duplicate full point";
+    for (const int64_t p : r.compressed_points) {
+      EXPECT_TRUE(all.insert(p).second) << "point " << p << " twice";
+    }
+    if (GetParam() != CompressionMethod::kHybrid) {
+      EXPECT_TRUE(r.compressed_points.empty());
+    }
+  }
+}
+
+TEST_P(AllMethods, DeterministicForASeed) {
+  const CompressionProblem problem = RandomProblem(2000, 20, 200, 9);
+  CompressionOptions options = Options(GetParam());
+  options.seed = 42;
+  const CompressionResult a = SelectPoints(problem, options, LayoutLikeCosts(), 30000);
+  const CompressionResult b = SelectPoints(problem, options, LayoutLikeCosts(), 30000);
+  EXPECT_EQ(a.full_points, b.full_points);
+  EXPECT_EQ(a.compressed_points, b.compressed_points);
+  if (GetParam() == CompressionMethod::kRandom) {
+    options.seed = 43;
+    const CompressionResult c = SelectPoints(problem, options, LayoutLikeCosts(), 30000);
+    EXPECT_NE(a.full_points, c.full_points);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Methods, AllMethods,
+    ::testing::Values(CompressionMethod::kHybrid, CompressionMethod::kKCover,
+                      CompressionMethod::kKCD, CompressionMethod::kRandom,
+                      CompressionMethod::kNone),
+    [](const ::testing::TestParamInfo<CompressionMethod>& info) {
+      return CompressionMethodName(info.param);
+    });
+
+// ---------------------------------------------------------------- map.h5
+
+struct SceneTables {
+  SceneCameras cameras;
+  SceneImages images;
+  RowMatrix<double, 3> xyz;
+};
+
+SceneTables MakeTables(const CompressionProblem& problem) {
+  SceneTables t;
+  t.cameras.model = {"PINHOLE"};
+  t.cameras.width = {100};
+  t.cameras.height = {100};
+  t.cameras.params.setConstant(1, kMaxCameraParams, NAN);
+  t.cameras.params.row(0).head(4) << 80, 80, 50, 50;
+  t.cameras.num_params = {4};
+  const int n = problem.NumImages();
+  for (int i = 0; i < n; ++i) {
+    t.images.name.push_back("images/frame_" + std::to_string(i) + ".jpg");
+    t.images.camera_index.push_back(0);
+    t.images.image_id.push_back(i + 1);
+  }
+  t.images.qvec.setZero(n, 4);
+  t.images.qvec.col(0).setOnes();
+  t.images.tvec.setRandom(n, 3);
+  t.xyz.setRandom(problem.NumPoints(), 3);
+  return t;
+}
+
+// Unique per test and process: ctest runs test cases in parallel processes.
+std::string TempPath(const std::string& name) {
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  const std::string test = info ? std::string(info->test_suite_name()) + "_" + info->name() : "t";
+  return (std::filesystem::path(::testing::TempDir()) /
+          ("compression_test_" + test + "_" + std::to_string(::getpid()) + "_" + name))
+      .string();
+}
+
+class MapFile : public ::testing::TestWithParam<CompressionMethod> {};
+
+// The file on disk is within 10% of the declared budget, never above it, and
+// matches the bytes the map claims to use.
+TEST_P(MapFile, SizeOnDiskMatchesBudget) {
+  const CompressionProblem problem = RandomProblem(60000, 300, 2000, 21);
+  const SceneTables t = MakeTables(problem);
+  for (const double budget : {0.015, 0.05}) {
+    CompressionOptions options = Options(GetParam());
+    options.budget = budget;
+    MapAttributes provenance;
+    provenance.scene_name = "synthetic";
+    const HybridMap map = BuildMap(problem, t.xyz, t.cameras, t.images, options,
+                                   provenance, ::testing::TempDir());
+    const std::string path = TempPath("map_size.h5");
+    WriteMap(map, path);
+    const int64_t size = static_cast<int64_t>(std::filesystem::file_size(path));
+    const MapAttributes& a = map.attributes;
+    EXPECT_LE(size, a.bytes_used) << "budget " << budget;
+    EXPECT_GE(size, a.bytes_used - 2 * kHdf5AllocationSlack) << "budget " << budget;
+    if (GetParam() == CompressionMethod::kNone) {
+      EXPECT_EQ(a.bytes_used, a.uncompressed_bytes);
+      break;
+    }
+    EXPECT_LE(size, a.budget_bytes) << "budget " << budget;
+    EXPECT_GE(size, 0.9 * a.budget_bytes) << "budget " << budget;
+    EXPECT_NEAR(static_cast<double>(a.budget_bytes) / a.uncompressed_bytes, budget,
+                1e-6);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Methods, MapFile,
+    ::testing::Values(CompressionMethod::kHybrid, CompressionMethod::kKCover,
+                      CompressionMethod::kRandom, CompressionMethod::kNone),
+    [](const ::testing::TestParamInfo<CompressionMethod>& info) {
+      return CompressionMethodName(info.param);
+    });
+
+TEST(MapFileRoundTrip, ReadBackWhatWasWritten) {
+  const CompressionProblem problem = RandomProblem(5000, 40, 300, 4);
+  const SceneTables t = MakeTables(problem);
+  CompressionOptions options;
+  options.budget = 0.2;
+  MapAttributes provenance;
+  provenance.scene_name = "roundtrip";
+  provenance.scene_checksum = "fnv1a64:0123456789abcdef";
+  provenance.vocabulary_path = "vocabulary.h5";
+  CompressionResult selection;
+  const HybridMap map = BuildMap(problem, t.xyz, t.cameras, t.images, options,
+                                 provenance, ::testing::TempDir(), &selection);
+  ASSERT_GT(map.NumFullPoints(), 0);
+  ASSERT_GT(map.NumCompressedPoints(), 0);
+  const std::string path = TempPath("map_roundtrip.h5");
+  WriteMap(map, path);
+  const HybridMap back = ReadMap(path);
+  EXPECT_EQ(back.full_xyz, map.full_xyz);
+  EXPECT_EQ(back.full_descriptor, map.full_descriptor);
+  EXPECT_EQ(back.full_word, map.full_word);
+  EXPECT_EQ(back.full_image_offsets, map.full_image_offsets);
+  EXPECT_EQ(back.full_image_index, map.full_image_index);
+  EXPECT_EQ(back.compressed_xyz, map.compressed_xyz);
+  EXPECT_EQ(back.compressed_word, map.compressed_word);
+  EXPECT_EQ(back.images.name, map.images.name);
+  EXPECT_EQ(back.attributes.options.method, CompressionMethod::kHybrid);
+  EXPECT_EQ(back.attributes.bytes_used, map.attributes.bytes_used);
+  EXPECT_EQ(back.attributes.scene_checksum, provenance.scene_checksum);
+  // Full point k is scene point selection.full_points[k], with its images.
+  const int64_t p = selection.full_points[0];
+  EXPECT_EQ(back.full_xyz.row(0), t.xyz.row(p));
+  const std::vector<int32_t> images(
+      problem.tracks.image_index.begin() + problem.tracks.offsets[p],
+      problem.tracks.image_index.begin() + problem.tracks.offsets[p + 1]);
+  EXPECT_EQ(std::vector<int32_t>(back.full_image_index.begin(),
+                                 back.full_image_index.begin() + back.full_image_offsets[1]),
+            images);
+}
+
+TEST(MapFileRoundTrip, BudgetBelowFixedBytesIsAnInputError) {
+  const CompressionProblem problem = RandomProblem(200, 40, 30, 4);
+  const SceneTables t = MakeTables(problem);
+  CompressionOptions options;
+  options.budget = 0.001;
+  EXPECT_THROW(BuildMap(problem, t.xyz, t.cameras, t.images, options, {},
+                        ::testing::TempDir()),
+               InputError);
+}
+
+// ---------------------------------------------------------------- tool
+
+// Inputs of `compress` made by the core stages from a small synthetic scene,
+// built once for all tool tests.
+class CompressTool : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = TempPath("compress_tool");
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+    WriteInputs(dir_ + "/a", 20000, 60, 1);
+    WriteInputs(dir_ + "/b", 3000, 30, 2);  // another scene
+  }
+
+  static void WriteInputs(const std::string& prefix, int64_t points, int images,
+                          uint64_t seed) {
+    SyntheticSceneOptions so = SyntheticSceneOptions::Small(points, images);
+    so.seed = seed;
+    WriteScene(prefix + "_scene.h5", GenerateSyntheticScene(so));
+    TrainVocabularyOptions vo;
+    vo.size = 200;
+    vo.iterations = 3;
+    vo.max_training_descriptors = 20000;
+    RunTrainVocabulary({{prefix + "_scene.h5"}}, prefix + "_vocabulary.h5", vo);
+    RunAverageDescriptors({prefix + "_scene.h5", ""}, prefix + "_descriptors.h5",
+                          AverageDescriptorsOptions());
+    RunAssignWords({prefix + "_descriptors.h5", prefix + "_vocabulary.h5"},
+                   prefix + "_words.h5", AssignWordsOptions());
+  }
+
+  // Runs the binary; returns its exit code, stderr in *err.
+  static int Compress(const std::string& args, std::string* err = nullptr) {
+    const std::string err_path = dir_ + "/stderr.txt";
+    const std::string cmd = std::string(HYBRIDMAP_BIN_DIR) + "/compress " + args +
+                            " 2> " + err_path;
+    const int status = std::system(cmd.c_str());
+    if (err != nullptr) {
+      std::ifstream in(err_path);
+      std::stringstream text;
+      text << in.rdbuf();
+      *err = text.str();
+    }
+    return WEXITSTATUS(status);
+  }
+
+  static std::string Inputs(const std::string& scene, const std::string& desc,
+                            const std::string& words, const std::string& vocab) {
+    return "--scene " + dir_ + "/" + scene + "_scene.h5 --descriptors " + dir_ + "/" +
+           desc + "_descriptors.h5 --words " + dir_ + "/" + words +
+           "_words.h5 --vocabulary " + dir_ + "/" + vocab + "_vocabulary.h5";
+  }
+
+  static std::string dir_;
+};
+std::string CompressTool::dir_;
+
+TEST_F(CompressTool, WritesAMapWithinBudget) {
+  const std::string out = dir_ + "/map.h5";
+  std::string err;
+  ASSERT_EQ(Compress(Inputs("a", "a", "a", "a") + " --compression.budget 0.05 --output " + out, &err), 0)
+      << err;
+  EXPECT_NE(err.find("budget"), std::string::npos) << "progress on stderr";
+  const HybridMap map = ReadMap(out);
+  const MapAttributes& a = map.attributes;
+  EXPECT_EQ(a.options.method, CompressionMethod::kHybrid);
+  EXPECT_DOUBLE_EQ(a.options.budget, 0.05);
+  EXPECT_GT(map.NumFullPoints(), 0);
+  EXPECT_GT(map.NumCompressedPoints(), map.NumFullPoints());
+  const int64_t size = static_cast<int64_t>(std::filesystem::file_size(out));
+  EXPECT_LE(size, a.budget_bytes);
+  EXPECT_GE(size, 0.9 * a.budget_bytes);
+  EXPECT_EQ(a.scene_checksum, FileChecksum(dir_ + "/a_scene.h5"));
+  EXPECT_EQ(a.vocabulary_checksum, FileChecksum(dir_ + "/a_vocabulary.h5"));
+  EXPECT_EQ(a.vocabulary_num_words, 200);
+  EXPECT_EQ(a.vocabulary_bytes,
+            static_cast<int64_t>(std::filesystem::file_size(dir_ + "/a_vocabulary.h5")));
+  EXPECT_EQ(map.images.size(), 60);
+}
+
+TEST_F(CompressTool, BadInputFailsAndWritesNothing) {
+  const std::string out = dir_ + "/bad_map.h5";
+  const auto expect_failure = [&](const std::string& args, const std::string& mention) {
+    std::string err;
+    EXPECT_NE(Compress(args + " --output " + out, &err), 0) << args;
+    EXPECT_NE(err.find(mention), std::string::npos) << "stderr: " << err;
+    EXPECT_FALSE(std::filesystem::exists(out)) << args;
+  };
+  const std::string good = Inputs("a", "a", "a", "a");
+  expect_failure(good + " --compression.budget 0", "budget");
+  expect_failure(good + " --compression.budget 1", "budget");
+  expect_failure(good + " --compression.budget -0.5", "budget");
+  expect_failure(good + " --compression.cells_per_image 0", "cells_per_image");
+  expect_failure(good + " --compression.K 0", "K");
+  expect_failure(good + " --compression.method fancy", "method");
+  // Point counts that do not match between the files.
+  expect_failure(Inputs("a", "b", "b", "b"), "b_descriptors.h5");
+  expect_failure(Inputs("a", "a", "b", "a"), "b_words.h5");
+  // Words assigned with another vocabulary.
+  expect_failure(Inputs("a", "a", "a", "b"), "a_words.h5");
+  // No words / no descriptors.
+  expect_failure(Inputs("a", "a", "missing", "a"), "missing_words.h5");
+  expect_failure(Inputs("a", "missing", "a", "a"), "missing_descriptors.h5");
+  // Budget too small for the image table.
+  expect_failure(good + " --compression.budget 0.0001", "fixed bytes");
+  // No temporary files left behind.
+  for (const auto& entry : std::filesystem::directory_iterator(dir_)) {
+    EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();
+  }
+}
+
+// --print-defaults agrees with the in-class defaults (the schema's are
+// checked against the same output by the Python tests).
+TEST_F(CompressTool, PrintDefaults) {
+  const std::string path = dir_ + "/defaults.txt";
+  ASSERT_EQ(std::system((std::string(HYBRIDMAP_BIN_DIR) + "/compress --print-defaults > " +
+                         path).c_str()),
+            0);
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  const CompressionOptions defaults;
+  for (const std::string key : {"method: hybrid", "cells_per_image: 4", "K: 100",
+                                "beta: 10", "full_share: 0.75", "seed: 0"}) {
+    EXPECT_NE(text.str().find(key), std::string::npos) << key << " in\n" << text.str();
+  }
+  EXPECT_EQ(defaults.budget, 0.015);
+}
+
+}  // namespace
+}  // namespace hybridmap

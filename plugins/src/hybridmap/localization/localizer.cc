@@ -1,0 +1,205 @@
+#include "hybridmap/localization/localizer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include "hybridmap/estimators/query_camera.h"
+#include "hybridmap/util/errors.h"
+#include "hybridmap/util/threading.h"
+
+namespace hybridmap {
+namespace {
+
+// The pose estimate's figures and the registration verdict of a query.
+void RecordPose(const AbsolutePoseResult& pose, int64_t min_num_inliers, QueryResult* r) {
+  r->ms_ransac = pose.ransac_ms;
+  r->ms_refinement = pose.refinement_ms;
+  r->num_ransac_iterations = static_cast<int64_t>(pose.num_trials);
+  r->num_inliers = static_cast<int64_t>(pose.num_inliers);
+  r->cam_from_world = pose.cam_from_world;
+  r->focal_px = pose.focal_px;
+  r->registered = pose.success && r->num_inliers >= min_num_inliers;
+}
+
+using Clock = std::chrono::steady_clock;
+
+double Ms(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+WordAssignerOptions SingleThreaded(WordAssignerOptions o) {
+  o.threads = 1;  // parallelism is across queries
+  return o;
+}
+
+}  // namespace
+
+void LocalizationOptions::Check() const {
+  if (mode != "hybrid" && mode != "active_search")
+    throw std::invalid_argument("localization.mode must be 'hybrid' or 'active_search', got '" + mode + "'");
+  matching.Check();
+  active_search.Check();
+  pose.Check();
+  words.Check();
+  if (min_num_inliers < 0)
+    throw std::invalid_argument("localization.min_num_inliers must be >= 0, got " + std::to_string(min_num_inliers));
+}
+
+uint64_t QuerySeed(uint64_t seed, int64_t index) {
+  uint64_t z = seed + 0x9E3779B97F4A7C15ull * (static_cast<uint64_t>(index) + 1);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabulary,
+                     const LocalizationOptions& options, const VocabularyTree* tree)
+    : map_(map),
+      options_(options),
+      assigner_((options.Check(), vocabulary), SingleThreaded(options.words)),
+      matcher_(map.full_descriptor, map.full_word, map.compressed_word,
+               std::max<int64_t>(1, vocabulary.rows())) {
+  if (map.NumFullPoints() == 0)
+    throw InputError("the map has no full points (nothing to match query descriptors against)");
+  if (map.attributes.vocabulary_num_words != vocabulary.rows())
+    throw InputError("the vocabulary has " + std::to_string(vocabulary.rows()) + " words but the map's words use " +
+                     std::to_string(map.attributes.vocabulary_num_words));
+  options_.pose.ransac.min_num_inliers = options_.min_num_inliers;
+  if (options_.mode == "active_search") {
+    if (tree == nullptr || tree->num_levels() < 1)
+      throw std::invalid_argument(
+          "localization.mode active_search needs the vocabulary tree (tree/* of vocabulary.h5) passed to Localizer");
+    active_search_ = std::make_unique<ActiveSearchMatcher>(map_, matcher_, *tree, options_.active_search);
+  }
+}
+
+QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
+  const auto t0 = Clock::now();
+  QueryResult r;
+  r.name = queries.name[q];
+  r.num_features = queries.NumFeatures(q);
+  auto finish = [&]() {
+    r.ms_total = Ms(t0, Clock::now());
+    return r;
+  };
+  // Camera: problems with it make this query bad, never the run.
+  QueryCamera camera;
+  try {
+    camera.model = queries.camera_model[q];
+    camera.width = queries.width[q];
+    camera.height = queries.height[q];
+    const int np = queries.camera_num_params[q];
+    if (np < 0 || np > kMaxCameraParams) throw std::invalid_argument("camera_num_params " + std::to_string(np));
+    camera.params.assign(queries.camera_params.row(q).data(), queries.camera_params.row(q).data() + np);
+    camera.Check();
+    const std::string& source = queries.camera_source[q];
+    if (source == "known" || source == "exif") {
+      r.focal_known = true;
+    } else if (source == "guessed") {
+      r.focal_known = false;
+    } else {
+      throw std::invalid_argument("camera_source must be known, exif or guessed, got '" + source + "'");
+    }
+  } catch (const std::invalid_argument& e) {
+    r.error = std::string("unusable camera: ") + e.what();
+    return finish();
+  }
+  if (r.num_features == 0) {
+    r.error = "no features";
+    return finish();
+  }
+  // Words.
+  const int64_t begin = queries.feature_offsets[q];
+  const uint8_t* descriptors = queries.descriptor.row(begin).data();
+  const auto t1 = Clock::now();
+  const std::vector<int32_t> words = assigner_.Assign(descriptors, r.num_features);
+  const auto t2 = Clock::now();
+  r.ms_words = Ms(t1, t2);
+  if (active_search_) return LocalizeActiveSearch(queries, q, camera, words, t0, t2, r);
+  // Matching.
+  const VPSResult matches = matcher_.Match(descriptors, words, options_.matching);
+  HybridMatches hm;
+  const size_t nu = matches.unique.size();
+  const size_t nm = options_.pose.use_multi_matches ? matches.multi.size() : 0;
+  hm.points2D.reserve(nu + nm);
+  hm.points3D.reserve(nu + nm);
+  hm.feature_index.reserve(nu + nm);
+  hm.covis_offsets.reserve(nu + 1);
+  hm.covis_offsets.push_back(0);
+  auto keypoint = [&](int32_t f) {
+    const auto row = queries.keypoint.row(begin + f);
+    return Eigen::Vector2d(row(0), row(1));
+  };
+  for (const UniqueMatch& m : matches.unique) {
+    hm.points2D.push_back(keypoint(m.feature));
+    hm.points3D.push_back(map_.full_xyz.row(m.point).transpose());
+    hm.feature_index.push_back(m.feature);
+    const int64_t a = map_.full_image_offsets[m.point], b = map_.full_image_offsets[m.point + 1];
+    const size_t start = hm.covis_images.size();
+    hm.covis_images.insert(hm.covis_images.end(), map_.full_image_index.begin() + a,
+                           map_.full_image_index.begin() + b);
+    std::sort(hm.covis_images.begin() + start, hm.covis_images.end());
+    hm.covis_offsets.push_back(static_cast<int64_t>(hm.covis_images.size()));
+  }
+  hm.num_unique = nu;
+  for (size_t k = 0; k < nm; ++k) {
+    const MultiMatch& m = matches.multi[k];
+    hm.points2D.push_back(keypoint(m.feature));
+    hm.points3D.push_back(map_.compressed_xyz.row(m.point).transpose());
+    hm.feature_index.push_back(m.feature);
+  }
+  const auto t3 = Clock::now();
+  r.ms_matching = Ms(t2, t3);
+  r.num_unique_matches = static_cast<int64_t>(nu);
+  r.num_multi_matches = static_cast<int64_t>(matches.multi.size());
+  // Pose.
+  AbsolutePoseOptions pose_options = options_.pose;
+  pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
+  const AbsolutePoseResult pose = EstimateAbsolutePoseHybrid(pose_options, hm, camera, r.focal_known);
+  RecordPose(pose, options_.min_num_inliers, &r);
+  return finish();
+}
+
+QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q, const QueryCamera& camera,
+                                             const std::vector<int32_t>& words, Clock::time_point t0,
+                                             Clock::time_point t2, QueryResult r) const {
+  const int64_t begin = queries.feature_offsets[q];
+  const uint8_t* descriptors = queries.descriptor.row(begin).data();
+  const ActiveSearchResult matches = active_search_->Match(descriptors, words, options_.matching);
+  std::vector<Eigen::Vector2d> x;
+  std::vector<Eigen::Vector3d> X;
+  x.reserve(matches.matches.size());
+  X.reserve(matches.matches.size());
+  int64_t num_3d2d = 0;
+  for (const ActiveSearchMatch& m : matches.matches) {
+    const auto row = queries.keypoint.row(begin + m.feature);
+    x.emplace_back(row(0), row(1));
+    X.push_back(map_.full_xyz.row(m.point).transpose());
+    num_3d2d += m.is_2d3d ? 0 : 1;
+  }
+  const auto t3 = Clock::now();
+  r.ms_matching = Ms(t2, t3);
+  r.num_unique_matches = static_cast<int64_t>(matches.matches.size());
+  r.num_multi_matches = num_3d2d;
+  r.num_2d3d_matches = matches.num_2d3d;
+  r.num_3d2d_matches = matches.num_3d2d;
+  r.num_prefiltered = matches.num_prefiltered;
+  AbsolutePoseOptions pose_options = options_.pose;
+  pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
+  const AbsolutePoseResult pose = EstimateAbsolutePoseActiveSearch(pose_options, x, X, camera, r.focal_known);
+  RecordPose(pose, options_.min_num_inliers, &r);
+  r.ms_total = Ms(t0, Clock::now());
+  return r;
+}
+
+std::vector<QueryResult> Localizer::LocalizeAll(const QuerySet& queries) const {
+  std::vector<QueryResult> results(queries.size());
+  ParallelFor(0, queries.size(), options_.threads, [&](int64_t begin, int64_t end, int) {
+    for (int64_t q = begin; q < end; ++q) results[q] = Localize(queries, q);
+  });
+  return results;
+}
+
+}  // namespace hybridmap

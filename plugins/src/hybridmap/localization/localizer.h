@@ -1,0 +1,116 @@
+// Localizer: one query against a map (stages/localize.h runs it over a
+// queries.h5 and writes the results).
+//
+// Per query (mode "hybrid", Camposeco et al. CVPR 2019 on top of VPS):
+//   1. word assignment of the query descriptors (WordAssigner, the map's
+//      vocabulary, the same trees/checks/seed as the map's words);
+//   2. VPS matching against the full points (unique matches U) and
+//      multi-matches against the compressed points (W), vps_matcher.h;
+//   3. RANSAC with hypotheses from U (co-visibility guided sampling) scored on
+//      U and W (MultiMatchSupportMeasurer): P3P when the camera is known
+//      (camera_source known / exif), P4Pf when it is guessed;
+//   4. Ceres refinement of the best pose on its inliers and a recount;
+//   5. registered if the number of inlier query features >= min_num_inliers.
+// Mode "active_search" (Sattler et al. TPAMI 2017, active_search.h): VPS plus
+// 3D-to-2D matching of the 3D neighbours of every 2D-to-3D match against the
+// full points, visibility filtering, then RANSAC with P3P (known / EXIF
+// cameras) or the 6-point DLT (guessed), Ceres refinement, 12 inliers. It needs
+// the vocabulary tree (Localizer's `tree` argument). In localization.csv,
+// `unique_matches` are then the matches given to RANSAC (both directions) and
+// `multi_matches` those of them found by 3D-to-2D search.
+// Queries are independent; each one's RANSAC seed is derived from `seed` and
+// the query's index, so results do not depend on `threads`.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hybridmap/estimators/absolute_pose.h"
+#include "hybridmap/scene/queries_io.h"
+#include "hybridmap/localization/active_search.h"
+#include "hybridmap/localization/vps_matcher.h"
+#include "hybridmap/compression/map_file.h"
+#include "hybridmap/retrieval/word_assigner.h"
+
+namespace hybridmap {
+
+inline WordAssignerOptions QueryWordAssignerOptions() {
+  WordAssignerOptions o;
+  o.checks = 64;
+  return o;
+}
+
+struct LocalizationOptions {
+  // Localization method: "hybrid" or "active_search".
+  std::string mode = "hybrid";
+  // Active Search (mode "active_search"); shares `matching` (tau, N_t).
+  ActiveSearchOptions active_search;
+  // VPS and multi-matching (ratio test, N_t, multi-match cap).
+  VPSOptions matching;
+  // RANSAC, sampling, scoring, refinement, P4Pf search range.
+  AbsolutePoseOptions pose;
+  // A query is registered with at least this many inlier features (the 12 of
+  // Sattler et al.); also the 12 in RANSAC's max(R, 12 / |M|) bound.
+  int min_num_inliers = 12;
+  // Word assignment of query descriptors: the same kd-forest as the map's
+  // words (vocabulary.trees / seed), but its own search effort
+  // (localization.query_checks): the mapping side runs once and can afford
+  // near-exact assignment, a query has to be fast (Active Search visits 10
+  // leaves); a wrong word costs a match, not the query.
+  WordAssignerOptions words = QueryWordAssignerOptions();
+  // Base seed of the per-query RANSAC seeds.
+  uint64_t seed = 0;
+  // Queries localized in parallel (<= 0: all hardware threads).
+  int threads = 1;
+
+  void Check() const;  // throws std::invalid_argument naming the field
+};
+
+struct QueryResult {
+  std::string name;
+  bool registered = false;
+  int64_t num_features = 0;
+  int64_t num_unique_matches = 0;
+  int64_t num_multi_matches = 0;
+  int64_t num_2d3d_matches = 0, num_3d2d_matches = 0;  // active_search, before the pre-filter
+  int64_t num_prefiltered = 0;                          // active_search: removed by the pre-filter
+  int64_t num_inliers = 0;
+  int64_t num_ransac_iterations = 0;
+  double ms_words = 0, ms_matching = 0, ms_ransac = 0, ms_refinement = 0, ms_total = 0;
+  CameraPose cam_from_world;
+  double focal_px = 0.0;
+  bool focal_known = true;
+  std::string error;  // non-empty for a bad query (no features, unusable camera)
+};
+
+class Localizer {
+ public:
+  // Throws InputError if the map cannot be used (no full points, vocabulary
+  // size differs from the map's words) and std::invalid_argument for options.
+  // `tree` (the vocabulary's tree) is required by mode active_search (else
+  // std::invalid_argument) and must outlive the localizer.
+  Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabulary, const LocalizationOptions& options,
+            const VocabularyTree* tree = nullptr);
+  // Never throws for a bad query: the problem goes to QueryResult::error.
+  QueryResult Localize(const QuerySet& queries, int64_t index) const;
+  std::vector<QueryResult> LocalizeAll(const QuerySet& queries) const;
+
+ private:
+  QueryResult LocalizeActiveSearch(const QuerySet& queries, int64_t q, const QueryCamera& camera,
+                                   const std::vector<int32_t>& words, std::chrono::steady_clock::time_point t0,
+                                   std::chrono::steady_clock::time_point t2, QueryResult r) const;
+
+  const HybridMap& map_;
+  LocalizationOptions options_;
+  WordAssigner assigner_;
+  VPSMatcher matcher_;
+  std::unique_ptr<ActiveSearchMatcher> active_search_;
+};
+
+// Per-query RANSAC seed (SplitMix64 of the base seed and the index).
+uint64_t QuerySeed(uint64_t seed, int64_t index);
+
+}  // namespace hybridmap

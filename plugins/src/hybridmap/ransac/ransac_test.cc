@@ -1,0 +1,242 @@
+// RANSAC, samplers, the multi-match support measurer and hybrid pose
+// estimation on synthetic matches.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstdio>
+#include <random>
+
+#include "hybridmap/estimators/absolute_pose.h"
+#include "hybridmap/ransac/ransac.h"
+#include "hybridmap/ransac/sampler.h"
+#include "hybridmap/ransac/support_measurer.h"
+#include "benchmark/problem_generator.h"
+
+namespace hybridmap {
+namespace {
+
+using testing::MakeHybridProblem;
+using testing::MakePinhole;
+
+double CenterError(const CameraPose& a, const CameraPose& b) { return (a.Center() - b.Center()).norm(); }
+
+TEST(RANSACNumTrials, MatchesFormula) {
+  // log(0.05) / log(1 - 0.2^3) = 372.97
+  EXPECT_EQ(RANSACNumTrials(0.2, 3, 0.95, 10000), 373u);
+  EXPECT_EQ(RANSACNumTrials(1.0, 3, 0.95, 10000), 1u);
+  EXPECT_EQ(RANSACNumTrials(0.0, 3, 0.95, 10000), 10000u);
+  EXPECT_EQ(RANSACNumTrials(0.01, 4, 0.95, 10000), 10000u);  // capped at T
+}
+
+TEST(RANSACOptions, CheckNamesField) {
+  RANSACOptions o;
+  o.Check();
+  o.min_inlier_ratio = 1.5;
+  try {
+    o.Check();
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("min_inlier_ratio"), std::string::npos);
+  }
+  AbsolutePoseOptions a;
+  a.refinement.loss = "l2";
+  EXPECT_THROW(a.Check(), std::invalid_argument);
+}
+
+TEST(MultiMatchSupportMeasurer, FeatureCountsOnce) {
+  // Feature 0: unique (datum 0) + multi (1, 2); feature 1: multi (3, 4);
+  // feature 2: unique (5).
+  MultiMatchSupportMeasurer m({0, 0, 0, 1, 1, 2}, {1, 0, 0, 0, 0, 1});
+  EXPECT_EQ(m.MaxSupport(), 3u);
+  std::vector<char> mask;
+  // All within threshold: 3 features, unique matches preferred, best multi for 1.
+  auto s = m.Evaluate({0.5, 0.1, 0.2, 0.9, 0.3, 0.4}, 1.0, &mask);
+  EXPECT_EQ(s.num_inliers, 3u);
+  EXPECT_EQ(mask, (std::vector<char>{1, 0, 0, 0, 1, 1}));
+  // Unique match of feature 0 out, one multi-match in: still counts (via datum 2).
+  s = m.Evaluate({5.0, 3.0, 0.2, 9.0, 9.0, 9.0}, 1.0, &mask);
+  EXPECT_EQ(s.num_inliers, 1u);
+  EXPECT_EQ(mask, (std::vector<char>{0, 0, 1, 0, 0, 0}));
+  EXPECT_TRUE(m.IsLeftBetter({3, 1.0}, {2, 0.0}));
+  EXPECT_TRUE(m.IsLeftBetter({3, 1.0}, {3, 2.0}));
+  EXPECT_THROW(m.Evaluate({1.0}, 1.0, &mask), std::invalid_argument);
+}
+
+TEST(CovisibilitySampler, DrawsOnlyCovisibleSamples) {
+  std::mt19937 gen(5);
+  std::uniform_int_distribution<int> img(0, 59), len(1, 4);
+  std::vector<int64_t> offsets = {0};
+  std::vector<int32_t> images;
+  const int n = 300;
+  for (int i = 0; i < n; ++i) {
+    std::vector<int32_t> im;
+    for (int k = len(gen); k > 0; --k) im.push_back(img(gen));
+    std::sort(im.begin(), im.end());
+    im.erase(std::unique(im.begin(), im.end()), im.end());
+    images.insert(images.end(), im.begin(), im.end());
+    offsets.push_back(static_cast<int64_t>(images.size()));
+  }
+  CovisibilitySampler sampler(offsets, images, 10);
+  std::mt19937_64 rng(1);
+  std::vector<size_t> sample;
+  int accepted = 0, dropped = 0;
+  std::vector<int> first_hits(n, 0);
+  for (int t = 0; t < 20000; ++t) {
+    if (!sampler.Sample(3, &rng, &sample)) {
+      ++dropped;
+      continue;
+    }
+    ++accepted;
+    ASSERT_EQ(sample.size(), 3u);
+    ++first_hits[sample[0]];
+    EXPECT_NE(sample[0], sample[1]);
+    EXPECT_NE(sample[1], sample[2]);
+    EXPECT_NE(sample[0], sample[2]);
+    EXPECT_TRUE(sampler.CoVisible(sample[0], sample[1]));
+    EXPECT_TRUE(sampler.CoVisible(sample[0], sample[2]));
+  }
+  std::printf("[CovisibilitySampler] %d accepted, %d dropped of 20000\n", accepted, dropped);
+  EXPECT_GT(accepted, 0);
+  EXPECT_GT(dropped, 0);
+  // An isolated point (no shared image) as the only choice: always dropped.
+  CovisibilitySampler isolated({0, 1, 2, 3}, {0, 1, 2}, 5);
+  for (int t = 0; t < 100; ++t) EXPECT_FALSE(isolated.Sample(2, &rng, &sample));
+  // Unsorted images are a programmer error.
+  EXPECT_THROW(CovisibilitySampler({0, 2}, {3, 1}, 5), std::invalid_argument);
+  EXPECT_THROW(CovisibilitySampler({0, 1}, {3}, 0), std::invalid_argument);
+}
+
+struct Stats {
+  int ok = 0, total = 0;
+  double ms = 0.0;
+  size_t trials = 0;
+};
+
+void RunHybrid(bool focal_known, bool covis, bool multi, int seeds, Stats* stats, double rot_tol_deg = 0.5) {
+  for (int seed = 0; seed < seeds; ++seed) {
+    std::mt19937 rng(1000 + seed);
+    auto problem = MakeHybridProblem(&rng, 100, 0.2, 100, 5, 0.5);
+    AbsolutePoseOptions options;
+    options.ransac.random_seed = seed;
+    options.covisibility_sampling = covis;
+    options.use_multi_matches = multi;
+    // Guessed camera: focal prior off by 25%.
+    const QueryCamera camera = MakePinhole(focal_known ? problem.focal : 1.25 * problem.focal);
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto result = EstimateAbsolutePoseHybrid(options, problem.matches, camera, focal_known);
+    stats->ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    stats->trials += result.num_trials;
+    ++stats->total;
+    const double rot = RotationErrorRad(result.cam_from_world.rotation, problem.cam_from_world.rotation) * 180 / M_PI;
+    const double pos = CenterError(result.cam_from_world, problem.cam_from_world);
+    const bool focal_ok = std::abs(result.focal_px - problem.focal) < 0.02 * problem.focal;
+    if (result.success && rot < rot_tol_deg && pos < 0.1 && focal_ok &&
+        result.num_inliers + 3 >= (multi ? problem.num_inlier_features : 20)) {
+      ++stats->ok;
+    }
+  }
+}
+
+TEST(HybridRANSAC, RecoversPoseWith80PercentOutliersAnd5xAmbiguity) {
+  for (int known = 1; known >= 0; --known) {
+    for (int covis = 1; covis >= 0; --covis) {
+      Stats s;
+      RunHybrid(known, covis, true, (known || covis) ? 30 : 8, &s);
+      std::printf("[HybridRANSAC] %s, %s sampling: %d / %d recovered, mean %.1f trials, mean %.2f ms\n",
+                  known ? "P3P (known focal)" : "P4Pf (focal prior +25%)", covis ? "co-visibility" : "uniform",
+                  s.ok, s.total, static_cast<double>(s.trials) / s.total, s.ms / s.total);
+      EXPECT_GE(s.ok, covis ? s.total : (s.total * 8) / 10);
+    }
+  }
+}
+
+TEST(HybridRANSAC, MultiMatchesAddInliers) {
+  std::mt19937 rng(77);
+  auto problem = MakeHybridProblem(&rng, 100, 0.2, 100, 5, 0.5);
+  AbsolutePoseOptions options;
+  const QueryCamera camera = MakePinhole(problem.focal);
+  const auto hybrid = EstimateAbsolutePoseHybrid(options, problem.matches, camera, true);
+  options.use_multi_matches = false;
+  const auto unique_only = EstimateAbsolutePoseHybrid(options, problem.matches, camera, true);
+  ASSERT_TRUE(hybrid.success);
+  ASSERT_TRUE(unique_only.success);
+  std::printf("[HybridRANSAC] inliers: hybrid %zu (unique %zu), unique-only %zu; true inlier features %zu\n",
+              hybrid.num_inliers, hybrid.num_unique_inliers, unique_only.num_inliers, problem.num_inlier_features);
+  EXPECT_GT(hybrid.num_inliers, unique_only.num_inliers + 20);
+  // Inlier mask: at most one datum per feature, and only true inliers.
+  std::vector<int> per_feature(400, 0);
+  size_t wrong = 0;
+  for (size_t i = 0; i < hybrid.inlier_mask.size(); ++i) {
+    if (!hybrid.inlier_mask[i]) continue;
+    ++per_feature[problem.matches.feature_index[i]];
+    if (!problem.is_inlier[i]) ++wrong;
+  }
+  for (int c : per_feature) EXPECT_LE(c, 1);
+  EXPECT_LE(wrong, 3u);
+}
+
+TEST(HybridRANSAC, DeterministicForASeed) {
+  std::mt19937 rng(9);
+  auto problem = MakeHybridProblem(&rng, 80, 0.25, 60, 5, 0.5);
+  const QueryCamera camera = MakePinhole(problem.focal);
+  for (bool known : {true, false}) {
+    AbsolutePoseOptions options;
+    options.ransac.random_seed = 123;
+    const auto a = EstimateAbsolutePoseHybrid(options, problem.matches, camera, known);
+    const auto b = EstimateAbsolutePoseHybrid(options, problem.matches, camera, known);
+    EXPECT_EQ(a.num_trials, b.num_trials);
+    EXPECT_EQ(a.num_inliers, b.num_inliers);
+    EXPECT_EQ(a.inlier_mask, b.inlier_mask);
+    EXPECT_EQ(a.cam_from_world.rotation, b.cam_from_world.rotation);
+    EXPECT_EQ(a.cam_from_world.translation, b.cam_from_world.translation);
+    EXPECT_EQ(a.focal_px, b.focal_px);
+  }
+}
+
+TEST(HybridRANSAC, HopelessQueryStopsFast) {
+  std::mt19937 rng(3);
+  // 30 unique matches, all wrong: eps floor = max(0.2, 12 / 30) = 0.4.
+  auto problem = MakeHybridProblem(&rng, 30, 0.0, 0, 5, 0.0);
+  AbsolutePoseOptions options;
+  options.covisibility_sampling = false;
+  const auto result = EstimateAbsolutePoseHybrid(options, problem.matches, MakePinhole(800.0), true);
+  EXPECT_LE(result.num_trials, RANSACNumTrials(0.4, 3, 0.95, 10000));
+  EXPECT_LT(result.num_inliers, 12u);
+  // Too few unique matches: no trial at all.
+  HybridMatches two;
+  two.points2D = {{1, 2}, {3, 4}};
+  two.points3D = {{1, 2, 3}, {4, 5, 6}};
+  two.feature_index = {0, 1};
+  two.num_unique = 2;
+  const auto none = EstimateAbsolutePoseHybrid(options, two, MakePinhole(800.0), true);
+  EXPECT_FALSE(none.success);
+  EXPECT_EQ(none.num_trials, 0u);
+  // Inconsistent matches are a programmer error.
+  two.feature_index.resize(1);
+  EXPECT_THROW(EstimateAbsolutePoseHybrid(options, two, MakePinhole(800.0), true), std::invalid_argument);
+}
+
+TEST(HybridRANSAC, GenericDLTEstimatorWithInlierSupport) {
+  std::mt19937 rng(21);
+  auto problem = testing::MakePoseProblem(60, &rng, 700.0, 0.3);
+  std::vector<Eigen::Vector2d> x = problem.points2D;
+  std::uniform_real_distribution<double> u(-300.0, 300.0);
+  for (int i = 30; i < 60; ++i) x[i] = Eigen::Vector2d(u(rng), u(rng));  // 50% outliers
+  P6PDLTEstimator estimator(x, problem.points3D);
+  InlierSupportMeasurer measurer(x.size());
+  RandomSampler sampler(x.size());
+  RANSACOptions options;
+  options.min_inlier_ratio = 0.0;
+  RANSAC<P6PDLTEstimator, InlierSupportMeasurer, RandomSampler> ransac(options, estimator, measurer, sampler);
+  const auto report = ransac.Estimate();
+  ASSERT_TRUE(report.success);
+  EXPECT_GE(report.support.num_inliers, 28u);
+  Eigen::Matrix3d K;
+  CameraPose pose;
+  ASSERT_TRUE(DecomposeProjectionMatrix(report.model, &K, &pose));
+  EXPECT_NEAR(K(0, 0), 700.0, 20.0);
+  EXPECT_LT(RotationErrorRad(pose.rotation, problem.cam_from_world.rotation), 0.02);
+}
+
+}  // namespace
+}  // namespace hybridmap

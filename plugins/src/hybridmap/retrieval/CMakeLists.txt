@@ -1,0 +1,9 @@
+# Visual words: k-means vocabulary and tree, seeded kd-forest, quantized word
+# search, word assignment, and the vocabulary.h5 / words.h5 formats.
+hybridmap_add_library(retrieval
+  SOURCES kd_forest.cc quantized_words.cc word_assigner.cc vocabulary.cc
+          vocabulary_io.cc words.cc words_io.cc
+  PUBLIC_LINK hybridmap::io hybridmap::util)
+hybridmap_add_test(quantized_words_test LINK hybridmap::retrieval)
+hybridmap_add_test(word_assigner_test LINK hybridmap::retrieval hybridmap::testing)
+hybridmap_add_test(vocabulary_test LINK hybridmap::stages hybridmap::testing)

@@ -1,0 +1,133 @@
+// Visual vocabulary (stage train_vocabulary): k-means word centres and a
+// vocabulary tree over the words (Nister & Stewenius 2006; used by Active
+// Search, Sattler et al. PAMI 2017 Sec. 4, for the coarse levels).
+//
+// Training set: observation descriptors (raw SIFT, as the query features the
+// vocabulary will later quantize), pooled from one or several scene.h5 files;
+// if there are more than `max_training_descriptors`, a uniform random subset
+// of that size (without replacement, seeded) is used. Per-point means are not
+// used: they are smoother than the raw descriptors queries bring, and a
+// small scene has several times more observations than points, so small
+// scenes can still train a useful vocabulary.
+//
+// k-means: Lloyd iterations; each iteration assigns every training descriptor
+// to its nearest centre with a randomized kd-forest (approximate k-means,
+// Philbin et al. CVPR 2007, as for the Active Search vocabularies) and moves
+// centres to the mean of their members. Sums are exact integers, so results
+// depend only on the seed, never on the thread count. Empty clusters are
+// re-seeded with a random training descriptor. Initialisation: "random"
+// (`size` distinct training descriptors) or "kmeans++" (Arthur & Vassilvitskii
+// 2007; exact, O(N * size) distances, for small vocabularies).
+//
+// Default size 6000: the hybrid-compression paper uses one generic 6K-word
+// vocabulary for all its scenes (trained on Dubrovnik) and its word-occupancy
+// weights assume words shared by many points; Active Search uses 100K words
+// for city-scale models (Dubrovnik, Rome, Vienna). Small scenes need fewer:
+// with fewer training descriptors than words training is refused, and with
+// only a few points per word the word-based matching and compression lose
+// their meaning (use ~1 word per 10-50 points).
+//
+// Vocabulary tree (branching b = 10, L = 3 levels: 10, 100, 1000 nodes):
+// the word centres are clustered hierarchically, exact k-means with b
+// centres at each node (k-means++ seeded); a node with at most b words gives
+// each word its own child. Node ids on level l are parent * b + child in
+// [0, b^l) (some nodes may be empty); `fine_to_coarse(w, l - 1)` is the node
+// of word w on level l, so a fine assignment gives the coarse ones by lookup.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "hybridmap/util/types.h"
+#include "hybridmap/util/progress.h"
+
+namespace hybridmap {
+
+struct TrainVocabularyOptions {
+  // Number of visual words (config vocabulary.size).
+  int size = 6000;
+  // Cap on the training descriptors sampled from the observations of all
+  // input scenes (config vocabulary.max_training_descriptors).
+  int64_t max_training_descriptors = 500000;
+  // Maximum Lloyd iterations; stops earlier when no assignment changes
+  // (config vocabulary.iterations).
+  int iterations = 20;
+  // "random" or "kmeans++" (config vocabulary.init).
+  std::string init = "random";
+  // Seed of sampling, initialisation, re-seeding and the kd-forests
+  // (config vocabulary.seed).
+  uint64_t seed = 0;
+  // kd-forest of the assignment step: trees as for word assignment (config
+  // vocabulary.trees), but fewer checks (config vocabulary.training_checks):
+  // approximate k-means tolerates approximate assignments, and training
+  // assigns max_training_descriptors descriptors per iteration.
+  int trees = 16;
+  int training_checks = 64;
+  // Vocabulary tree (config vocabulary.tree_branching / tree_levels).
+  int tree_branching = 10;
+  int tree_levels = 3;
+  // Worker threads; <= 0 means all hardware threads.
+  int threads = 1;
+
+  // Throws std::invalid_argument naming the field.
+  void Check() const;
+};
+
+struct VocabularyTree {
+  int branching = 10;
+  // Level l = 1..L is index l-1: node centres [b^l, 128] (mean of the word
+  // centres under the node; zeros for an empty node) and word counts [b^l].
+  std::vector<FloatDescriptorMatrix> centres;
+  std::vector<std::vector<int32_t>> num_words;
+  // [K, L]: node of each word on each level.
+  Eigen::Matrix<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> fine_to_coarse;
+
+  int num_levels() const { return static_cast<int>(centres.size()); }
+  int32_t Coarse(int32_t word, int level) const { return fine_to_coarse(word, level - 1); }
+};
+
+struct Vocabulary {
+  FloatDescriptorMatrix words;          // [K, 128] word centres
+  std::vector<int64_t> training_count;  // [K] training descriptors per word
+  VocabularyTree tree;
+  std::string id;                       // VocabularyId(words)
+
+  // Training record (attributes of vocabulary.h5).
+  TrainVocabularyOptions options;
+  int iterations_run = 0;
+  double mean_squared_error = 0;        // of the training descriptors
+  std::vector<std::string> source_scenes;
+  std::vector<int64_t> source_num_descriptors;  // sampled from each scene
+
+  int64_t size() const { return words.rows(); }
+  // Sizes, ranges and finiteness; throws InputError mentioning `source`.
+  void Validate(const std::string& source) const;
+};
+
+// 16-hex-digit FNV-1a hash of the centres' bytes; stored in every file that
+// depends on the vocabulary, so mismatched inputs are detected.
+std::string VocabularyId(const FloatDescriptorMatrix& words);
+
+struct KMeansResult {
+  FloatDescriptorMatrix centres;
+  std::vector<int32_t> assignment;  // nearest centre (approximate) per datum
+  std::vector<int64_t> counts;
+  int iterations_run = 0;
+  double mean_squared_error = 0;
+};
+
+// Approximate k-means over uint8 descriptors (see above). Throws
+// InputError if options.size exceeds the number of descriptors.
+KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& options,
+                    const Progress& progress = {});
+
+VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branching,
+                                   int levels, uint64_t seed);
+
+// k-means + tree; `training` are the sampled descriptors.
+Vocabulary TrainVocabulary(const DescriptorMatrix& training,
+                           const TrainVocabularyOptions& options,
+                           const Progress& progress = {});
+
+}  // namespace hybridmap

@@ -1,0 +1,229 @@
+#include "hybridmap/retrieval/vocabulary.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <random>
+
+#include "hybridmap/scene/scene_io.h"
+#include "hybridmap/retrieval/vocabulary_io.h"
+#include "hybridmap/util/errors.h"
+#include "hybridmap/testing/test_util.h"
+#include "hybridmap/stages/train_vocabulary.h"
+
+namespace hybridmap {
+namespace {
+
+using testing::ExpectThrowWith;
+using testing::TempDir;
+
+// k well-separated clusters: centre entries in {20, 120, 220} patterns, members
+// within +-3 of the centre.
+struct Clusters {
+  FloatDescriptorMatrix centres;
+  DescriptorMatrix data;
+};
+
+Clusters MakeClusters(int k, int per_cluster, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  Clusters c;
+  c.centres.resize(k, kDescriptorDim);
+  for (int i = 0; i < k; ++i) {
+    for (int d = 0; d < kDescriptorDim; ++d) c.centres(i, d) = static_cast<float>(20 + 100 * (rng() % 3));
+  }
+  c.data.resize(static_cast<int64_t>(k) * per_cluster, kDescriptorDim);
+  for (int i = 0; i < k; ++i) {
+    for (int j = 0; j < per_cluster; ++j) {
+      for (int d = 0; d < kDescriptorDim; ++d) {
+        c.data(i * per_cluster + j, d) =
+            static_cast<uint8_t>(c.centres(i, d) + static_cast<int>(rng() % 7) - 3);
+      }
+    }
+  }
+  return c;
+}
+
+TrainVocabularyOptions SmallOptions(int size) {
+  TrainVocabularyOptions o;
+  o.size = size;
+  o.iterations = 20;
+  o.init = "kmeans++";
+  o.tree_levels = 2;
+  return o;
+}
+
+TEST(KMeans, RecoversWellSeparatedCentres) {
+  const Clusters c = MakeClusters(12, 40, 1);
+  const KMeansResult r = KMeans(c.data, SmallOptions(12));
+  // Every cluster is found: some centre equals the mean of its members
+  // (and is close to the generating centre: noise +-3 per entry).
+  for (int i = 0; i < 12; ++i) {
+    const Eigen::RowVectorXf mean =
+        c.data.middleRows(i * 40, 40).cast<float>().colwise().mean();
+    float best = 1e30f;
+    for (int j = 0; j < 12; ++j) best = std::min(best, (r.centres.row(j) - mean).norm());
+    EXPECT_LT(best, 1e-3f) << "cluster " << i;
+    EXPECT_LT((mean - c.centres.row(i)).norm(), 6.f);
+  }
+  for (int64_t n : r.counts) EXPECT_EQ(n, 40);
+  EXPECT_LT(r.iterations_run, 20);  // converged
+}
+
+TEST(KMeans, RandomInitAlsoConvergesOnSeparatedData) {
+  const Clusters c = MakeClusters(5, 50, 2);
+  TrainVocabularyOptions o = SmallOptions(5);
+  o.init = "random";
+  const KMeansResult r = KMeans(c.data, o);
+  EXPECT_GT(r.mean_squared_error, 0);
+  int64_t total = 0;
+  for (int64_t n : r.counts) total += n;
+  EXPECT_EQ(total, 250);
+}
+
+TEST(KMeans, DeterministicForSeedAndThreadCount) {
+  const Scene scene = GenerateSyntheticScene(testing::TinySceneOptions(1500, 20));
+  TrainVocabularyOptions o;
+  o.size = 50;
+  o.iterations = 4;
+  o.threads = 1;
+  const Vocabulary a = TrainVocabulary(scene.tracks.descriptor, o);
+  o.threads = 3;
+  const Vocabulary b = TrainVocabulary(scene.tracks.descriptor, o);
+  EXPECT_EQ(a.words, b.words);
+  EXPECT_EQ(a.id, b.id);
+  EXPECT_EQ(a.tree.fine_to_coarse, b.tree.fine_to_coarse);
+  o.seed = 99;
+  const Vocabulary c = TrainVocabulary(scene.tracks.descriptor, o);
+  EXPECT_NE(a.id, c.id);
+}
+
+TEST(KMeans, SizeLargerThanDataIsAnError) {
+  const Clusters c = MakeClusters(3, 2, 3);  // 6 descriptors
+  ExpectThrowWith<InputError>([&] { KMeans(c.data, SmallOptions(7)); },
+                              {"vocabulary.size = 7", "6"});
+}
+
+TEST(VocabularyTree, LookupIsAPathAndCountsAddUp) {
+  const Scene scene = GenerateSyntheticScene(testing::TinySceneOptions(3000, 20));
+  TrainVocabularyOptions o;
+  o.size = 300;
+  o.iterations = 3;
+  o.tree_levels = 3;
+  const Vocabulary v = TrainVocabulary(scene.tracks.descriptor, o);
+  ASSERT_EQ(v.tree.num_levels(), 3);
+  EXPECT_NO_THROW(v.Validate("test"));
+  for (int l = 1; l <= 3; ++l) {
+    int64_t total = 0;
+    for (int32_t n : v.tree.num_words[l - 1]) total += n;
+    EXPECT_EQ(total, 300);
+  }
+  // Level 1 has 10 non-empty nodes (300 words > 10).
+  for (int32_t n : v.tree.num_words[0]) EXPECT_GT(n, 0);
+  for (int w = 0; w < 300; ++w) {
+    EXPECT_EQ(v.tree.Coarse(w, 2) / 10, v.tree.Coarse(w, 1));
+    EXPECT_EQ(v.tree.Coarse(w, 3) / 10, v.tree.Coarse(w, 2));
+  }
+  // Words under a level-1 node are closer to its centre than to most others.
+  int closest = 0;
+  for (int w = 0; w < 300; ++w) {
+    int best = 0;
+    float best_d = 1e30f;
+    for (int n = 0; n < 10; ++n) {
+      const float d = (v.words.row(w) - v.tree.centres[0].row(n)).squaredNorm();
+      if (d < best_d) {
+        best_d = d;
+        best = n;
+      }
+    }
+    closest += best == v.tree.Coarse(w, 1);
+  }
+  EXPECT_GT(closest, 270);
+}
+
+TEST(TrainVocabularyOptions, CheckNamesField) {
+  TrainVocabularyOptions o;
+  o.init = "kmeans--";
+  ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.init"});
+  o = TrainVocabularyOptions();
+  o.size = 0;
+  ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.size"});
+  o = TrainVocabularyOptions();
+  o.tree_branching = 1;
+  ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.tree_branching"});
+  o = TrainVocabularyOptions();
+  o.max_training_descriptors = 10;
+  ExpectThrowWith<std::invalid_argument>([&] { o.Check(); },
+                                         {"vocabulary.max_training_descriptors"});
+}
+
+class TrainStageTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    scene_a_ = dir_.File("a.h5");
+    scene_b_ = dir_.File("b.h5");
+    SyntheticSceneOptions so = testing::TinySceneOptions(400, 10);
+    WriteScene(scene_a_, GenerateSyntheticScene(so));
+    so.seed = 8;
+    so.name = "other";
+    WriteScene(scene_b_, GenerateSyntheticScene(so));
+    output_ = dir_.File("vocabulary.h5");
+  }
+  void ExpectNoOutput() {
+    EXPECT_FALSE(std::filesystem::exists(output_));
+    EXPECT_EQ(dir_.NumEntries(), 2) << "temp file left behind";
+  }
+  TempDir dir_;
+  std::string scene_a_, scene_b_, output_;
+};
+
+TEST_F(TrainStageTest, SeveralScenesAndSamplingCap) {
+  TrainVocabularyOptions o;
+  o.size = 30;
+  o.iterations = 3;
+  o.max_training_descriptors = 1000;
+  RunTrainVocabulary({{scene_a_, scene_b_}}, output_, o);
+  const Vocabulary v = ReadVocabulary(output_);
+  EXPECT_EQ(v.size(), 30);
+  ASSERT_EQ(v.source_scenes.size(), 2u);
+  EXPECT_EQ(v.source_scenes[1], "other");
+  EXPECT_EQ(v.source_num_descriptors[0] + v.source_num_descriptors[1], 1000);
+  EXPECT_GT(v.source_num_descriptors[0], 300);  // both scenes contribute
+  EXPECT_GT(v.source_num_descriptors[1], 300);
+  EXPECT_EQ(v.options.training_checks, o.training_checks);
+  EXPECT_EQ(v.tree.num_levels(), 3);
+}
+
+TEST_F(TrainStageTest, VocabularyLargerThanTrainingSetIsClearError) {
+  TrainVocabularyOptions o;
+  o.size = 100000;
+  o.max_training_descriptors = 200000;
+  ExpectThrowWith<InputError>([&] { RunTrainVocabulary({{scene_a_}}, output_, o); },
+                              {"vocabulary.size = 100000", "training descriptors", scene_a_});
+  ExpectNoOutput();
+}
+
+TEST_F(TrainStageTest, BadInputLeavesNoOutput) {
+  testing::TruncateFile(scene_b_, 0.3);
+  TrainVocabularyOptions o;
+  o.size = 10;
+  ExpectThrowWith<InputError>([&] { RunTrainVocabulary({{scene_a_, scene_b_}}, output_, o); },
+                              {scene_b_});
+  ExpectNoOutput();
+  testing::DeleteObject(scene_a_, "tracks/descriptor");
+  ExpectThrowWith<InputError>([&] { RunTrainVocabulary({{scene_a_}}, output_, o); },
+                              {scene_a_, "tracks/descriptor"});
+  ExpectNoOutput();
+}
+
+TEST_F(TrainStageTest, EmptySceneIsClearError) {
+  Scene empty = GenerateSyntheticScene(testing::TinySceneOptions(0, 10));
+  WriteScene(scene_a_, empty);
+  TrainVocabularyOptions o;
+  o.size = 10;
+  ExpectThrowWith<InputError>([&] { RunTrainVocabulary({{scene_a_}}, output_, o); },
+                              {scene_a_, "empty"});
+  ExpectNoOutput();
+}
+
+}  // namespace
+}  // namespace hybridmap

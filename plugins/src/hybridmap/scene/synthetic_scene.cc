@@ -1,0 +1,407 @@
+#include "hybridmap/scene/synthetic_scene.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "hybridmap/util/threading.h"
+
+namespace hybridmap {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// splitmix64: seeds and hashes.
+uint64_t SplitMix(uint64_t x) {
+  x += 0x9E3779B97F4A7C15ULL;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
+  return x ^ (x >> 31);
+}
+
+// xoshiro256** with helpers; fast and independent per stream.
+class Rng {
+ public:
+  Rng(uint64_t seed, uint64_t stream) {
+    uint64_t x = SplitMix(seed ^ SplitMix(stream + 0x1234567ULL));
+    for (uint64_t& s : s_) {
+      x = SplitMix(x);
+      s = x;
+    }
+  }
+  uint64_t Next() {
+    const uint64_t result = Rotl(s_[1] * 5, 7) * 9;
+    const uint64_t t = s_[1] << 17;
+    s_[2] ^= s_[0];
+    s_[3] ^= s_[1];
+    s_[1] ^= s_[2];
+    s_[0] ^= s_[3];
+    s_[2] ^= t;
+    s_[3] = Rotl(s_[3], 45);
+    return result;
+  }
+  double Uniform() { return (Next() >> 11) * (1.0 / 9007199254740992.0); }
+  double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
+  int64_t Index(int64_t n) { return static_cast<int64_t>(Next() % static_cast<uint64_t>(n)); }
+  // Approximately standard normal: Irwin-Hall sum of 4 uniforms, rescaled.
+  // Four 16-bit uniforms from one draw; cheap enough for 1e9 samples.
+  float FastNormal() {
+    const uint64_t r = Next();
+    const float sum = static_cast<float>((r & 0xFFFF) + ((r >> 16) & 0xFFFF) +
+                                         ((r >> 32) & 0xFFFF) + (r >> 48));
+    return (sum * (1.0f / 65536.0f) - 2.0f) * 1.7320508f;
+  }
+  double Normal() {  // Box-Muller, for the few geometric draws
+    const double u1 = std::max(Uniform(), 1e-300);
+    const double u2 = Uniform();
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * kPi * u2);
+  }
+
+ private:
+  static uint64_t Rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+  uint64_t s_[4];
+};
+
+// Streams: distinct purposes never share random numbers.
+enum Stream : uint64_t {
+  kCameraStream = 1ULL << 40,
+  kPrototypeStream = 2ULL << 40,
+  kGeometryStream = 3ULL << 40,
+  kDescriptorStream = 4ULL << 40,
+};
+
+// SIFT-style normalisation: unit L2, clip at 0.2, unit L2 again, x512.
+void SiftNormalize(float* v) {
+  for (int pass = 0; pass < 2; ++pass) {
+    double norm2 = 0;
+    for (int k = 0; k < kDescriptorDim; ++k) norm2 += double(v[k]) * v[k];
+    const float inv = norm2 > 0 ? static_cast<float>(1.0 / std::sqrt(norm2)) : 0.f;
+    for (int k = 0; k < kDescriptorDim; ++k) {
+      v[k] *= inv;
+      if (pass == 0) v[k] = std::min(v[k], 0.2f);
+    }
+  }
+  for (int k = 0; k < kDescriptorDim; ++k) v[k] *= 512.f;
+}
+
+void Quantize(const float* v, uint8_t* out) {
+  for (int k = 0; k < kDescriptorDim; ++k) {
+    out[k] = static_cast<uint8_t>(std::min(255.f, std::max(0.f, std::round(v[k]))));
+  }
+}
+
+struct Camera {
+  Eigen::Matrix3d R;  // cam_from_world
+  Eigen::Vector3d t;
+  double f, cx, cy;
+  int width, height;
+};
+
+bool Project(const Camera& cam, const Eigen::Vector3d& X, Eigen::Vector2d* uv) {
+  const Eigen::Vector3d x = cam.R * X + cam.t;
+  if (x.z() < 0.1) return false;
+  const double u = cam.f * x.x() / x.z() + cam.cx;
+  const double v = cam.f * x.y() / x.z() + cam.cy;
+  if (u < 0 || v < 0 || u > cam.width || v > cam.height) return false;
+  *uv = Eigen::Vector2d(u, v);
+  return true;
+}
+
+// Per-thread chunk of generated tracks.
+struct Chunk {
+  std::vector<int64_t> lengths;
+  std::vector<int32_t> image_index;
+  std::vector<float> keypoint;  // x, y
+  std::vector<double> xyz;
+  std::vector<double> error;
+};
+
+}  // namespace
+
+SyntheticSceneOptions SyntheticSceneOptions::Small(int64_t num_points, int num_images) {
+  SyntheticSceneOptions o;
+  o.num_points = num_points;
+  o.num_images = num_images;
+  o.max_track_length = std::min(o.max_track_length, num_images);
+  o.num_appearance_clusters = static_cast<int>(std::max<int64_t>(1, num_points / 10));
+  return o;
+}
+
+void SyntheticSceneOptions::Check() const {
+  auto fail = [](const std::string& field, const std::string& what) {
+    throw std::invalid_argument("SyntheticSceneOptions." + field + " " + what);
+  };
+  if (num_points < 0) fail("num_points", "must be >= 0");
+  if (num_points > std::numeric_limits<int32_t>::max()) fail("num_points", "must be < 2^31");
+  if (num_images < 2) fail("num_images", "must be >= 2");
+  if (min_track_length < 1) fail("min_track_length", "must be >= 1");
+  if (min_track_length > num_images) fail("min_track_length", "must be <= num_images");
+  if (max_track_length < min_track_length) fail("max_track_length", "must be >= min_track_length");
+  const int max_len = std::min(max_track_length, num_images);
+  if (!(mean_track_length >= min_track_length && mean_track_length <= max_len)) {
+    fail("mean_track_length", "must be within [min_track_length, min(max_track_length, "
+                              "num_images)], got " + std::to_string(mean_track_length));
+  }
+  if (num_appearance_clusters < 1) fail("num_appearance_clusters", "must be >= 1");
+  if (!(point_noise >= 0)) fail("point_noise", "must be >= 0");
+  if (!(observation_noise >= 0)) fail("observation_noise", "must be >= 0");
+  if (!(keypoint_noise >= 0)) fail("keypoint_noise", "must be >= 0");
+  if (!(ring_radius > 0)) fail("ring_radius", "must be > 0");
+  if (!(min_depth > 0 && max_depth > min_depth)) fail("min_depth/max_depth", "need 0 < min < max");
+}
+
+double SolveTrackLengthExponent(double mean, int min_length, int max_length) {
+  auto mean_for = [&](double alpha) {
+    double num = 0, den = 0;
+    for (int L = min_length; L <= max_length; ++L) {
+      const double w = std::pow(static_cast<double>(L), -alpha);
+      num += L * w;
+      den += w;
+    }
+    return num / den;
+  };
+  double lo = -5.0, hi = 20.0;  // mean_for is decreasing in alpha
+  for (int it = 0; it < 200; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    if (mean_for(mid) > mean) {
+      lo = mid;
+    } else {
+      hi = mid;
+    }
+  }
+  return 0.5 * (lo + hi);
+}
+
+Scene GenerateSyntheticScene(const SyntheticSceneOptions& options, const Progress& progress) {
+  options.Check();
+  const int I = options.num_images;
+  const int64_t P = options.num_points;
+  const int max_len = std::min(options.max_track_length, I);
+  Scene scene;
+  scene.name = options.name;
+
+  // ------------------------------------------------------------- cameras
+  static const int kSizes[][2] = {{1024, 768}, {768, 1024}, {1600, 1200}, {1200, 1600},
+                                  {800, 600},  {600, 800},  {1280, 960},  {500, 375}};
+  std::vector<Camera> cameras(I);
+  {
+    Rng rng(options.seed, kCameraStream);
+    scene.cameras.model.assign(I, "SIMPLE_PINHOLE");
+    scene.cameras.width.resize(I);
+    scene.cameras.height.resize(I);
+    scene.cameras.num_params.assign(I, 3);
+    scene.cameras.params.setConstant(I, kMaxCameraParams,
+                                     std::numeric_limits<double>::quiet_NaN());
+    scene.images.name.resize(I);
+    scene.images.camera_index.resize(I);
+    scene.images.qvec.resize(I, 4);
+    scene.images.tvec.resize(I, 3);
+    scene.images.image_id.resize(I);
+    for (int i = 0; i < I; ++i) {
+      Camera& cam = cameras[i];
+      const int* size = kSizes[rng.Index(8)];
+      cam.width = size[0];
+      cam.height = size[1];
+      cam.f = 1.2 * std::max(cam.width, cam.height) * rng.Uniform(0.7, 1.3);
+      cam.cx = 0.5 * cam.width;
+      cam.cy = 0.5 * cam.height;
+      const double angle = 2 * kPi * (i + rng.Uniform(-0.3, 0.3)) / I;
+      const double radius = options.ring_radius * rng.Uniform(0.85, 1.15);
+      const Eigen::Vector3d centre(radius * std::cos(angle), radius * std::sin(angle),
+                                   1.6 + 0.5 * rng.Normal());
+      const Eigen::Vector3d target(0.3 * options.ring_radius * rng.Normal(),
+                                   0.3 * options.ring_radius * rng.Normal(),
+                                   0.1 * options.ring_radius * rng.Uniform());
+      // Camera axes: z forward, x right, y down (COLMAP).
+      const Eigen::Vector3d z = (target - centre).normalized();
+      Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ());
+      if (x.norm() < 1e-6) x = Eigen::Vector3d::UnitX();
+      x.normalize();
+      const Eigen::Vector3d y = z.cross(x);
+      cam.R.row(0) = x.transpose();
+      cam.R.row(1) = y.transpose();
+      cam.R.row(2) = z.transpose();
+      cam.t = -cam.R * centre;
+      const Eigen::Quaterniond q(cam.R);
+      scene.cameras.width[i] = cam.width;
+      scene.cameras.height[i] = cam.height;
+      scene.cameras.params(i, 0) = cam.f;
+      scene.cameras.params(i, 1) = cam.cx;
+      scene.cameras.params(i, 2) = cam.cy;
+      char name[64];
+      std::snprintf(name, sizeof(name), "synthetic/img_%05d.jpg", i);
+      scene.images.name[i] = name;
+      scene.images.camera_index[i] = i;
+      scene.images.qvec.row(i) << q.w(), q.x(), q.y(), q.z();
+      scene.images.tvec.row(i) = cam.t.transpose();
+      scene.images.image_id[i] = i + 1;
+    }
+  }
+
+  // ------------------------------------------------------------- track lengths
+  const double alpha =
+      SolveTrackLengthExponent(options.mean_track_length, options.min_track_length, max_len);
+  std::vector<double> cdf;
+  {
+    double total = 0;
+    for (int L = options.min_track_length; L <= max_len; ++L) {
+      total += std::pow(static_cast<double>(L), -alpha);
+      cdf.push_back(total);
+    }
+    for (double& c : cdf) c /= total;
+  }
+  auto sample_length = [&](Rng* rng) {
+    const double u = rng->Uniform();
+    const auto it = std::lower_bound(cdf.begin(), cdf.end(), u);
+    return options.min_track_length +
+           static_cast<int>(std::min<ptrdiff_t>(it - cdf.begin(), cdf.size() - 1));
+  };
+
+  // ------------------------------------------------------------- geometry
+  const int num_threads = static_cast<int>(
+      std::max<int64_t>(1, std::min<int64_t>(ResolveNumThreads(options.threads), P)));
+  std::vector<Chunk> chunks(num_threads);
+  ParallelFor(0, P, num_threads, [&](int64_t begin, int64_t end, int t) {
+    Chunk& chunk = chunks[t];
+    chunk.lengths.reserve(end - begin);
+    chunk.xyz.reserve(3 * (end - begin));
+    std::vector<std::pair<int32_t, Eigen::Vector2d>> obs;
+    std::vector<int32_t> tried;
+    for (int64_t p = begin; p < end; ++p) {
+      Rng rng(options.seed, kGeometryStream + static_cast<uint64_t>(p));
+      const int length = sample_length(&rng);
+      Eigen::Vector3d X;
+      for (int attempt = 0;; ++attempt) {
+        obs.clear();
+        const int seed_image = static_cast<int>(rng.Index(I));
+        const Camera& cam = cameras[seed_image];
+        const Eigen::Vector2d uv(rng.Uniform(0, cam.width), rng.Uniform(0, cam.height));
+        const double depth = rng.Uniform(options.min_depth, options.max_depth);
+        const Eigen::Vector3d x_cam((uv.x() - cam.cx) / cam.f * depth,
+                                    (uv.y() - cam.cy) / cam.f * depth, depth);
+        X = cam.R.transpose() * (x_cam - cam.t);
+        obs.emplace_back(seed_image, uv);
+        tried.assign(1, seed_image);
+        // Neighbouring ring images; the window widens as attempts fail.
+        int window = std::max(3, length);
+        for (int a = 0; a < 24 * length && static_cast<int>(obs.size()) < length; ++a) {
+          if (a > 0 && a % (3 * length) == 0) window = std::min(I, window * 2);
+          const int offset = static_cast<int>(rng.Index(2 * window + 1)) - window;
+          const int j = ((seed_image + offset) % I + I) % I;
+          if (std::find(tried.begin(), tried.end(), j) != tried.end()) continue;
+          tried.push_back(j);
+          Eigen::Vector2d uvj;
+          if (Project(cameras[j], X, &uvj)) obs.emplace_back(j, uvj);
+        }
+        if (static_cast<int>(obs.size()) >= options.min_track_length || attempt >= 50) break;
+      }
+      if (static_cast<int>(obs.size()) < options.min_track_length) {
+        throw std::runtime_error("GenerateSyntheticScene: cannot place point " +
+                                 std::to_string(p) + " in min_track_length images");
+      }
+      std::sort(obs.begin(), obs.end(),
+                [](const auto& a, const auto& b) { return a.first < b.first; });
+      double error = 0;
+      for (const auto& [image, uv] : obs) {
+        const Camera& cam = cameras[image];
+        Eigen::Vector2d noisy(uv.x() + options.keypoint_noise * rng.Normal(),
+                              uv.y() + options.keypoint_noise * rng.Normal());
+        noisy.x() = std::min<double>(std::max(noisy.x(), 0.0), cam.width);
+        noisy.y() = std::min<double>(std::max(noisy.y(), 0.0), cam.height);
+        error += (noisy - uv).norm();
+        chunk.image_index.push_back(image);
+        chunk.keypoint.push_back(static_cast<float>(noisy.x()));
+        chunk.keypoint.push_back(static_cast<float>(noisy.y()));
+      }
+      chunk.lengths.push_back(static_cast<int64_t>(obs.size()));
+      chunk.xyz.insert(chunk.xyz.end(), {X.x(), X.y(), X.z()});
+      chunk.error.push_back(error / obs.size());
+    }
+  });
+
+  // Concatenate chunks in point order.
+  int64_t O = 0;
+  for (const Chunk& c : chunks) O += static_cast<int64_t>(c.image_index.size());
+  SceneTracks& tracks = scene.tracks;
+  tracks.offsets.assign(1, 0);
+  tracks.offsets.reserve(P + 1);
+  tracks.image_index.reserve(O);
+  tracks.keypoint.resize(O, 2);
+  scene.points.xyz.resize(P, 3);
+  scene.points.error.reserve(P);
+  {
+    int64_t o = 0, p = 0;
+    for (Chunk& c : chunks) {
+      for (int64_t len : c.lengths) tracks.offsets.push_back(tracks.offsets.back() + len);
+      tracks.image_index.insert(tracks.image_index.end(), c.image_index.begin(),
+                                c.image_index.end());
+      std::copy(c.keypoint.begin(), c.keypoint.end(), tracks.keypoint.data() + 2 * o);
+      std::copy(c.xyz.begin(), c.xyz.end(), scene.points.xyz.data() + 3 * p);
+      scene.points.error.insert(scene.points.error.end(), c.error.begin(), c.error.end());
+      o += static_cast<int64_t>(c.image_index.size());
+      p += static_cast<int64_t>(c.lengths.size());
+      c = Chunk();
+    }
+  }
+  // Keypoint indices: observations numbered per image in point order.
+  tracks.point2D_index.resize(O);
+  {
+    std::vector<int32_t> counter(I, 0);
+    for (int64_t o = 0; o < O; ++o) tracks.point2D_index[o] = counter[tracks.image_index[o]]++;
+  }
+  scene.points.point3D_id.resize(P);
+  scene.points.color.resize(P, 3);
+  for (int64_t p = 0; p < P; ++p) {
+    scene.points.point3D_id[p] = p + 1;
+    const uint64_t h = SplitMix(options.seed ^ (static_cast<uint64_t>(p) * 0x9E37ULL));
+    scene.points.color.row(p) << static_cast<uint8_t>(h), static_cast<uint8_t>(h >> 8),
+        static_cast<uint8_t>(h >> 16);
+  }
+  Report(progress, "geometry: " + std::to_string(P) + " points, " + std::to_string(I) +
+                       " images, " + std::to_string(O) + " observations (track-length "
+                       "exponent " + std::to_string(alpha) + ")");
+
+  // ------------------------------------------------------------- descriptors
+  const int C = options.num_appearance_clusters;
+  std::vector<float> prototypes(static_cast<size_t>(C) * kDescriptorDim);
+  ParallelFor(0, C, num_threads, [&](int64_t begin, int64_t end, int) {
+    for (int64_t c = begin; c < end; ++c) {
+      Rng rng(options.seed, kPrototypeStream + static_cast<uint64_t>(c));
+      float* v = prototypes.data() + c * kDescriptorDim;
+      // Sparse-ish positive entries with a heavy tail, like SIFT histograms.
+      for (int k = 0; k < kDescriptorDim; ++k) {
+        const double e = -std::log(std::max(rng.Uniform(), 1e-12));
+        v[k] = static_cast<float>(std::pow(e, 1.4));
+      }
+      SiftNormalize(v);
+    }
+  });
+  tracks.descriptor.resize(O, kDescriptorDim);
+  ParallelFor(0, P, num_threads, [&](int64_t begin, int64_t end, int) {
+    float point[kDescriptorDim], obs[kDescriptorDim];
+    const float point_sigma = static_cast<float>(options.point_noise);
+    const float obs_sigma = static_cast<float>(options.observation_noise);
+    for (int64_t p = begin; p < end; ++p) {
+      Rng rng(options.seed, kDescriptorStream + static_cast<uint64_t>(p));
+      const float* proto = prototypes.data() + rng.Index(C) * kDescriptorDim;
+      for (int k = 0; k < kDescriptorDim; ++k) {
+        point[k] = std::max(0.f, proto[k] + point_sigma * rng.FastNormal());
+      }
+      SiftNormalize(point);
+      for (int64_t o = tracks.offsets[p]; o < tracks.offsets[p + 1]; ++o) {
+        for (int k = 0; k < kDescriptorDim; ++k) {
+          obs[k] = std::max(0.f, point[k] + obs_sigma * rng.FastNormal());
+        }
+        SiftNormalize(obs);
+        Quantize(obs, tracks.descriptor.row(o).data());
+      }
+    }
+  });
+  Report(progress, "descriptors: " + std::to_string(O) + " x 128 from " + std::to_string(C) +
+                       " appearance clusters");
+  return scene;
+}
+
+}  // namespace hybridmap

@@ -1,0 +1,107 @@
+#include "hybridmap/scene/synthetic_scene.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <numeric>
+
+#include "hybridmap/testing/test_util.h"
+
+namespace hybridmap {
+namespace {
+
+TEST(SyntheticScene, GeometryIsConsistent) {
+  SyntheticSceneOptions o = SyntheticSceneOptions::Small(3000, 40);
+  o.keypoint_noise = 0.0;
+  const Scene scene = GenerateSyntheticScene(o);
+  EXPECT_NO_THROW(scene.Validate("synthetic"));
+  EXPECT_EQ(scene.points.size(), 3000);
+  EXPECT_EQ(scene.images.size(), 40);
+  for (int64_t p = 0; p < scene.points.size(); ++p) {
+    const int64_t begin = scene.tracks.offsets[p], end = scene.tracks.offsets[p + 1];
+    ASSERT_GE(end - begin, o.min_track_length);
+    for (int64_t k = begin; k < end; ++k) {
+      if (k > begin) {
+        EXPECT_LT(scene.tracks.image_index[k - 1], scene.tracks.image_index[k]);
+      }
+      const int i = scene.tracks.image_index[k];
+      const auto q = scene.images.qvec.row(i);
+      const Eigen::Quaterniond rotation(q(0), q(1), q(2), q(3));
+      const Eigen::Vector3d x = rotation * scene.points.xyz.row(p).transpose() +
+                                scene.images.tvec.row(i).transpose();
+      ASSERT_GT(x.z(), 0);
+      const int c = scene.images.camera_index[i];
+      const double f = scene.cameras.params(c, 0), cx = scene.cameras.params(c, 1),
+                   cy = scene.cameras.params(c, 2);
+      const Eigen::Vector2d uv(f * x.x() / x.z() + cx, f * x.y() / x.z() + cy);
+      EXPECT_NEAR(uv.x(), scene.tracks.keypoint(k, 0), 1e-2);
+      EXPECT_NEAR(uv.y(), scene.tracks.keypoint(k, 1), 1e-2);
+      EXPECT_GE(scene.tracks.keypoint(k, 0), 0);
+      EXPECT_LE(scene.tracks.keypoint(k, 0), scene.cameras.width[c]);
+      EXPECT_LE(scene.tracks.keypoint(k, 1), scene.cameras.height[c]);
+    }
+  }
+}
+
+TEST(SyntheticScene, LongTailedTracksAndSimilarObservations) {
+  SyntheticSceneOptions o = SyntheticSceneOptions::Small(20000, 400);
+  o.threads = 2;
+  const Scene scene = GenerateSyntheticScene(o);
+  std::vector<int64_t> lengths(scene.points.size());
+  for (int64_t p = 0; p < scene.points.size(); ++p) {
+    lengths[p] = scene.tracks.offsets[p + 1] - scene.tracks.offsets[p];
+  }
+  const double mean = static_cast<double>(scene.tracks.num_observations()) / lengths.size();
+  EXPECT_NEAR(mean, o.mean_track_length, 0.6);
+  const int64_t two = std::count(lengths.begin(), lengths.end(), 2);
+  EXPECT_GT(two, lengths.size() * 0.3);  // most tracks are short ...
+  EXPECT_GT(*std::max_element(lengths.begin(), lengths.end()), 50);  // ... a few long
+  // Two observations of a point are much closer than two unrelated points.
+  double same = 0, other = 0;
+  for (int p = 0; p < 1000; ++p) {
+    const int64_t o0 = scene.tracks.offsets[p];
+    const int64_t o1 = scene.tracks.offsets[p + 1000];
+    same += (scene.tracks.descriptor.row(o0).cast<float>() -
+             scene.tracks.descriptor.row(o0 + 1).cast<float>()).norm();
+    other += (scene.tracks.descriptor.row(o0).cast<float>() -
+              scene.tracks.descriptor.row(o1).cast<float>()).norm();
+  }
+  EXPECT_LT(same / 1000, 0.5 * other / 1000);
+  EXPECT_NEAR(scene.tracks.descriptor.row(0).cast<float>().norm(), 512, 5);
+}
+
+TEST(SyntheticScene, DeterministicAcrossThreadCounts) {
+  SyntheticSceneOptions o = SyntheticSceneOptions::Small(2000, 30);
+  o.threads = 1;
+  const Scene a = GenerateSyntheticScene(o);
+  o.threads = 3;
+  const Scene b = GenerateSyntheticScene(o);
+  EXPECT_EQ(a.tracks.offsets, b.tracks.offsets);
+  EXPECT_EQ(a.tracks.descriptor, b.tracks.descriptor);
+  EXPECT_EQ(a.tracks.keypoint, b.tracks.keypoint);
+  EXPECT_EQ(a.points.xyz, b.points.xyz);
+  o.seed = 1;
+  EXPECT_NE(GenerateSyntheticScene(o).tracks.descriptor, a.tracks.descriptor);
+}
+
+TEST(SyntheticScene, TrackLengthExponentHitsMean) {
+  const double alpha = SolveTrackLengthExponent(5.09, 2, 400);
+  double num = 0, den = 0;
+  for (int L = 2; L <= 400; ++L) {
+    num += L * std::pow(L, -alpha);
+    den += std::pow(L, -alpha);
+  }
+  EXPECT_NEAR(num / den, 5.09, 1e-6);
+}
+
+TEST(SyntheticScene, OptionsCheck) {
+  SyntheticSceneOptions o;
+  o.num_images = 1;
+  testing::ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"num_images"});
+  o = SyntheticSceneOptions();
+  o.mean_track_length = 1.0;
+  testing::ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"mean_track_length"});
+}
+
+}  // namespace
+}  // namespace hybridmap

@@ -1,0 +1,5 @@
+# Minimal absolute-pose solvers (PoseLib style: one solver per file pair).
+hybridmap_add_library(solvers
+  SOURCES p3p.cc p4pf.cc p6p_dlt.cc
+  PUBLIC_LINK Eigen3::Eigen)
+hybridmap_add_test(solvers_test LINK hybridmap::solvers hybridmap::problem_generator)

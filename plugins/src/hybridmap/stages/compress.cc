@@ -1,0 +1,117 @@
+#include "hybridmap/stages/compress.h"
+
+#include <filesystem>
+
+#include "hybridmap/compression/map_builder.h"
+#include "hybridmap/scene/descriptors.h"
+#include "hybridmap/scene/descriptors_io.h"
+#include "hybridmap/scene/scene_io.h"
+#include "hybridmap/retrieval/vocabulary_io.h"
+#include "hybridmap/retrieval/words_io.h"
+#include "hybridmap/util/errors.h"
+#include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/retrieval/words.h"
+
+namespace hybridmap {
+
+HybridMap RunCompress(const CompressInputs& inputs,
+                      const CompressionOptions& options,
+                      const std::string& output, const Progress& progress) {
+  options.Check();
+  Report(progress, "reading " + inputs.scene);
+  Scene scene = ReadScene(inputs.scene, /*with_descriptors=*/false);
+  const int64_t num_points = scene.points.size();
+  if (num_points == 0) {
+    throw InputError("scene '" + inputs.scene + "' has no points to compress");
+  }
+  Report(progress, "reading " + inputs.descriptors);
+  const DescriptorsFile descriptors = ReadDescriptorsFile(inputs.descriptors);
+  Report(progress, "reading " + inputs.words);
+  const WordAssignment words = ReadWords(inputs.words);
+  Report(progress, "reading " + inputs.vocabulary);
+  const Vocabulary vocabulary = ReadVocabulary(inputs.vocabulary);
+
+  // Cross-file consistency, naming the file that disagrees.
+  const PointDescriptors& d = descriptors.descriptors;
+  const auto mismatch = [&](const std::string& file, const std::string& what,
+                            int64_t found, int64_t expected,
+                            const std::string& source) {
+    throw InputError("'" + file + "' " + what + " " + std::to_string(found) +
+                     " but " + source + " has " + std::to_string(expected));
+  };
+  if (d.num_points() != num_points) {
+    mismatch(inputs.descriptors, "has descriptors for points:", d.num_points(),
+             num_points, "scene '" + inputs.scene + "'");
+  }
+  if (words.num_points != num_points) {
+    mismatch(inputs.words, "has words for points:", words.num_points, num_points,
+             "scene '" + inputs.scene + "'");
+  }
+  if (words.size() != d.size()) {
+    mismatch(inputs.words, "has words for descriptor rows:", words.size(),
+             d.size(), "'" + inputs.descriptors + "'");
+  }
+  if (words.vocabulary_id != vocabulary.id) {
+    throw InputError("'" + inputs.words + "' was assigned with vocabulary " +
+                     words.vocabulary_id + ", not with '" + inputs.vocabulary +
+                     "' (id " + vocabulary.id + ")");
+  }
+  if (words.num_words != vocabulary.size()) {
+    mismatch(inputs.words, "records num_words", words.num_words,
+             vocabulary.size(), "'" + inputs.vocabulary + "'");
+  }
+
+  // One descriptor and word per point: the point's row (integer_mean), or in
+  // integer_mean_per_word mode the row averaging the most observations
+  // (ties: the first, i.e. lowest word).
+  CompressionProblem problem;
+  problem.num_words = static_cast<int32_t>(vocabulary.size());
+  problem.point_descriptor.resize(num_points, kDescriptorDim);
+  problem.point_word.resize(num_points);
+  for (int64_t p = 0; p < num_points; ++p) {
+    const int64_t begin = d.offsets[p], end = d.offsets[p + 1];
+    if (begin == end) {
+      throw InputError("'" + inputs.descriptors + "' has no descriptor for point " +
+                       std::to_string(p) + " of scene '" + inputs.scene +
+                       "' (a point without observations?)");
+    }
+    int64_t best = begin;
+    for (int64_t r = begin + 1; r < end; ++r) {
+      if (d.num_observations[r] > d.num_observations[best]) best = r;
+    }
+    problem.point_descriptor.row(p) = d.descriptor.row(best);
+    problem.point_word[p] = words.word[best];
+  }
+  problem.image_size = ImageSizes(scene.cameras, scene.images);
+  problem.tracks = std::move(scene.tracks);
+
+  MapAttributes provenance;
+  provenance.scene_name = scene.name;
+  Report(progress, "checksums of the inputs");
+  provenance.scene_checksum = FileChecksum(inputs.scene);
+  provenance.descriptors_checksum = FileChecksum(inputs.descriptors);
+  provenance.words_checksum = FileChecksum(inputs.words);
+  provenance.vocabulary_path = inputs.vocabulary;
+  provenance.vocabulary_checksum = FileChecksum(inputs.vocabulary);
+  provenance.vocabulary_id = vocabulary.id;
+  provenance.vocabulary_bytes =
+      static_cast<int64_t>(std::filesystem::file_size(inputs.vocabulary));
+
+  const std::filesystem::path out_dir =
+      std::filesystem::absolute(output).parent_path();
+  std::filesystem::create_directories(out_dir);
+  const Timer timer;
+  HybridMap map = BuildMap(problem, scene.points.xyz, scene.cameras, scene.images,
+                           options, provenance, out_dir.string(), nullptr, progress);
+  Report(progress, "compressed in " + std::to_string(timer.Seconds()) + " s");
+  WriteMap(map, output);
+  const MapAttributes& a = map.attributes;
+  Report(progress, "wrote " + output + ": " + std::to_string(a.bytes_used) +
+                       " of " + std::to_string(a.budget_bytes) + " budget bytes (" +
+                       std::to_string(a.uncompressed_bytes) +
+                       " uncompressed; vocabulary " +
+                       std::to_string(a.vocabulary_bytes) + " bytes, not counted)");
+  return map;
+}
+
+}  // namespace hybridmap

@@ -1,0 +1,270 @@
+// HDF5 layer and file round trips (scene, descriptors, vocabulary, words),
+// plus the assign_words stage's error handling.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <limits>
+
+#include "hybridmap/scene/descriptors.h"
+#include "hybridmap/scene/descriptors_io.h"
+#include "hybridmap/io/hdf5.h"
+#include "hybridmap/scene/scene_io.h"
+#include "hybridmap/retrieval/vocabulary_io.h"
+#include "hybridmap/retrieval/words_io.h"
+#include "hybridmap/util/errors.h"
+#include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/retrieval/words.h"
+#include "hybridmap/testing/test_util.h"
+#include "hybridmap/stages/assign_words.h"
+#include "hybridmap/stages/average_descriptors.h"
+#include "hybridmap/stages/train_vocabulary.h"
+
+namespace hybridmap {
+namespace {
+
+using testing::ExpectThrowWith;
+using testing::TempDir;
+
+TEST(Hdf5, RoundTripAndShapeChecks) {
+  TempDir dir;
+  const std::string path = dir.File("x.h5");
+  {
+    h5::File f = h5::File::Create(path);
+    const std::vector<int32_t> v = {1, 2, 3, 4, 5, 6};
+    f.Write<int32_t>("a/b/m", {2, 3}, v.data());
+    f.Write<double>("a/d", {0}, nullptr);
+    f.WriteStrings("s", {"x", "éé", ""});
+    f.WriteAttribute("format_version", int64_t{3});
+    f.WriteAttribute("name", "hello");
+    f.WriteAttribute("pi", 3.5);
+    f.Close();
+  }
+  const h5::File f = h5::File::Open(path);
+  std::vector<int64_t> shape;
+  EXPECT_EQ(f.Read<int32_t>("a/b/m", {2, h5::kAny}, &shape), (std::vector<int32_t>{1, 2, 3, 4, 5, 6}));
+  EXPECT_EQ(shape, (std::vector<int64_t>{2, 3}));
+  EXPECT_TRUE(f.Read<double>("a/d", {0}).empty());
+  EXPECT_EQ(f.ReadStrings("s"), (std::vector<std::string>{"x", "éé", ""}));
+  EXPECT_EQ(f.ReadIntAttribute("format_version"), 3);
+  EXPECT_EQ(f.ReadStringAttribute("name"), "hello");
+  EXPECT_EQ(f.ReadDoubleAttribute("pi"), 3.5);
+  ExpectThrowWith<InputError>([&] { f.Read<int32_t>("a/b/m", {3, 2}); },
+                              {path, "a/b/m", "[2, 3]", "expected [3, 2]"});
+  ExpectThrowWith<InputError>([&] { f.Read<int64_t>("a/b/m", {2, 3}); },
+                              {"dtype int32", "expected int64"});
+  ExpectThrowWith<InputError>([&] { f.Read<int32_t>("a/c/m", {2, 3}); },
+                              {path, "missing group 'a/c'"});
+  ExpectThrowWith<InputError>([&] { f.Read<int32_t>("a/b/q", {2, 3}); },
+                              {path, "missing dataset 'a/b/q'"});
+  ExpectThrowWith<InputError>([&] { f.RequireFormatVersion(1); },
+                              {path, "format_version 3", "expected 1"});
+  ExpectThrowWith<InputError>([&] { f.ReadIntAttribute("nope"); }, {path, "nope"});
+  ExpectThrowWith<InputError>([&] { f.ReadIntAttribute("name"); }, {"expected a scalar integer"});
+}
+
+TEST(Hdf5, NonFiniteFloatsAreRejected) {
+  TempDir dir;
+  const std::string path = dir.File("x.h5");
+  {
+    h5::File f = h5::File::Create(path);
+    const std::vector<float> v = {1, std::numeric_limits<float>::infinity()};
+    f.Write<float>("v", {2}, v.data());
+    const std::vector<double> w = {std::nan(""), 1};
+    f.Write<double>("w", {2}, w.data());
+    f.Close();
+  }
+  const h5::File f = h5::File::Open(path);
+  ExpectThrowWith<InputError>([&] { f.Read<float>("v", {2}); }, {path, "'v'", "non-finite", "inf"});
+  ExpectThrowWith<InputError>([&] { f.Read<double>("w", {2}); }, {path, "'w'", "nan"});
+  EXPECT_NO_THROW(f.Read<double>("w", {2}, nullptr, h5::Finite::kAllowNonFinite));
+}
+
+TEST(Hdf5, BadFiles) {
+  TempDir dir;
+  ExpectThrowWith<InputError>([&] { h5::File::Open(dir.File("none.h5")); }, {"none.h5", "not found"});
+  testing::WriteText(dir.File("text.h5"), "hello");
+  ExpectThrowWith<InputError>([&] { h5::File::Open(dir.File("text.h5")); },
+                              {"text.h5", "not an HDF5 file"});
+  testing::WriteText(dir.File("empty.h5"), "");
+  ExpectThrowWith<InputError>([&] { h5::File::Open(dir.File("empty.h5")); }, {"empty.h5"});
+}
+
+TEST(SceneIo, RoundTripIsExact) {
+  TempDir dir;
+  const Scene scene = GenerateSyntheticScene(testing::TinySceneOptions(200, 8));
+  const std::string path = dir.File("scene.h5");
+  WriteScene(path, scene);
+  const Scene back = ReadScene(path);
+  EXPECT_EQ(back.name, scene.name);
+  EXPECT_EQ(back.cameras.model, scene.cameras.model);
+  EXPECT_EQ(back.cameras.width, scene.cameras.width);
+  EXPECT_TRUE(back.cameras.params.leftCols(3) == scene.cameras.params.leftCols(3));
+  EXPECT_TRUE(back.cameras.params.rightCols(9).array().isNaN().all());
+  EXPECT_EQ(back.images.name, scene.images.name);
+  EXPECT_EQ(back.images.qvec, scene.images.qvec);
+  EXPECT_EQ(back.images.tvec, scene.images.tvec);
+  EXPECT_EQ(back.points.xyz, scene.points.xyz);
+  EXPECT_EQ(back.points.color, scene.points.color);
+  EXPECT_EQ(back.tracks.offsets, scene.tracks.offsets);
+  EXPECT_EQ(back.tracks.image_index, scene.tracks.image_index);
+  EXPECT_EQ(back.tracks.point2D_index, scene.tracks.point2D_index);
+  EXPECT_EQ(back.tracks.keypoint, scene.tracks.keypoint);
+  EXPECT_EQ(back.tracks.descriptor, scene.tracks.descriptor);
+  const Scene light = ReadScene(path, /*with_descriptors=*/false);
+  EXPECT_EQ(light.tracks.descriptor.rows(), 0);
+}
+
+TEST(SceneIo, NaNPositionAndBadIndicesAreNamed) {
+  TempDir dir;
+  const Scene scene = GenerateSyntheticScene(testing::TinySceneOptions(50, 6));
+  const std::string path = dir.File("scene.h5");
+  WriteScene(path, scene);
+  std::vector<double> xyz(scene.points.xyz.data(), scene.points.xyz.data() + 150);
+  xyz[7] = std::nan("");
+  testing::ReplaceDataset<double>(path, "points/xyz", {50, 3}, xyz);
+  ExpectThrowWith<InputError>([&] { ReadScene(path); }, {path, "points/xyz", "non-finite"});
+  WriteScene(path, scene);
+  std::vector<int32_t> images = scene.tracks.image_index;
+  images[3] = 1000;
+  testing::ReplaceDataset<int32_t>(path, "tracks/image_index",
+                                   {static_cast<int64_t>(images.size())}, images);
+  ExpectThrowWith<InputError>([&] { ReadScene(path); }, {path, "tracks/image_index[3]"});
+}
+
+TEST(SceneIo, FailedWriteLeavesNothing) {
+  TempDir dir;
+  Scene scene = GenerateSyntheticScene(testing::TinySceneOptions(50, 6));
+  scene.tracks.offsets.back() += 1;  // invalid
+  EXPECT_THROW(WriteScene(dir.File("scene.h5"), scene), InputError);
+  EXPECT_EQ(dir.NumEntries(), 0);
+}
+
+class PipelineIoTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    scene_ = dir_.File("scene.h5");
+    WriteScene(scene_, GenerateSyntheticScene(testing::TinySceneOptions(500, 10)));
+    vocabulary_ = dir_.File("vocabulary.h5");
+    TrainVocabularyOptions vo;
+    vo.size = 40;
+    vo.iterations = 3;
+    RunTrainVocabulary({{scene_}}, vocabulary_, vo);
+    descriptors_ = dir_.File("descriptors.h5");
+    RunAverageDescriptors({scene_, ""}, descriptors_, AverageDescriptorsOptions());
+    words_ = dir_.File("words.h5");
+  }
+  void ExpectNoWords() {
+    EXPECT_FALSE(std::filesystem::exists(words_));
+    EXPECT_EQ(dir_.NumEntries(), 3);
+  }
+  TempDir dir_;
+  std::string scene_, vocabulary_, descriptors_, words_;
+};
+
+TEST_F(PipelineIoTest, VocabularyRoundTrip) {
+  const Vocabulary v = ReadVocabulary(vocabulary_);
+  const std::string copy = dir_.File("copy.h5");
+  WriteVocabulary(copy, v);
+  const Vocabulary w = ReadVocabulary(copy);
+  EXPECT_EQ(w.words, v.words);
+  EXPECT_EQ(w.id, v.id);
+  EXPECT_EQ(w.training_count, v.training_count);
+  EXPECT_EQ(w.tree.fine_to_coarse, v.tree.fine_to_coarse);
+  EXPECT_EQ(w.tree.num_words, v.tree.num_words);
+  EXPECT_EQ(w.source_scenes, v.source_scenes);
+  EXPECT_EQ(w.options.seed, v.options.seed);
+  EXPECT_EQ(w.options.init, v.options.init);
+}
+
+TEST_F(PipelineIoTest, DescriptorsRoundTrip) {
+  const DescriptorsFile d = ReadDescriptorsFile(descriptors_);
+  const std::string copy = dir_.File("copy.h5");
+  WriteDescriptorsFile(copy, d);
+  const DescriptorsFile e = ReadDescriptorsFile(copy);
+  EXPECT_EQ(e.descriptors.descriptor, d.descriptors.descriptor);
+  EXPECT_EQ(e.descriptors.offsets, d.descriptors.offsets);
+  EXPECT_EQ(e.descriptors.word, d.descriptors.word);
+  EXPECT_EQ(e.scene, d.scene);
+}
+
+TEST_F(PipelineIoTest, AssignWordsMatchesAssignerAndRoundTrips) {
+  RunAssignWords({descriptors_, vocabulary_}, words_, AssignWordsOptions());
+  const WordAssignment a = ReadWords(words_);
+  const Vocabulary v = ReadVocabulary(vocabulary_);
+  const DescriptorsFile d = ReadDescriptorsFile(descriptors_);
+  EXPECT_EQ(a.word, WordAssigner(v.words, WordAssignerOptions()).Assign(d.descriptors.descriptor));
+  EXPECT_EQ(a.source, "nearest");
+  EXPECT_EQ(a.vocabulary_id, v.id);
+  for (int64_t r = 0; r < a.size(); ++r) {
+    EXPECT_EQ(a.coarse(r, 0), v.tree.Coarse(a.word[r], 1));
+    EXPECT_EQ(a.coarse(r, 2), v.tree.Coarse(a.word[r], 3));
+  }
+  const std::string copy = dir_.File("copy.h5");
+  WriteWords(copy, a);
+  const WordAssignment b = ReadWords(copy);
+  EXPECT_EQ(b.word, a.word);
+  EXPECT_EQ(b.inverted_offsets, a.inverted_offsets);
+  EXPECT_EQ(b.inverted_descriptor_index, a.inverted_descriptor_index);
+}
+
+TEST_F(PipelineIoTest, PerWordDescriptorsKeepTheirWordAndNeedTheirVocabulary) {
+  AverageDescriptorsOptions o;
+  o.mode = "integer_mean_per_word";
+  const std::string per_word = dir_.File("per_word.h5");
+  RunAverageDescriptors({scene_, vocabulary_}, per_word, o);
+  RunAssignWords({per_word, vocabulary_}, words_, AssignWordsOptions());
+  const WordAssignment a = ReadWords(words_);
+  EXPECT_EQ(a.source, "activating");
+  EXPECT_EQ(a.word, ReadDescriptorsFile(per_word).descriptors.word);
+  std::filesystem::remove(words_);
+  // Another vocabulary: refused.
+  TrainVocabularyOptions vo;
+  vo.size = 40;
+  vo.iterations = 3;
+  vo.seed = 5;
+  const std::string other = dir_.File("other.h5");
+  RunTrainVocabulary({{scene_}}, other, vo);
+  ExpectThrowWith<InputError>([&] { RunAssignWords({per_word, other}, words_, AssignWordsOptions()); },
+                              {per_word, other, "same vocabulary"});
+  EXPECT_FALSE(std::filesystem::exists(words_));
+}
+
+TEST_F(PipelineIoTest, AssignWordsBadInputsLeaveNoOutput) {
+  // NaN in the vocabulary.
+  std::vector<float> centres(40 * 128, 3.f);
+  centres[100] = std::numeric_limits<float>::infinity();
+  const std::string bad = dir_.File("bad_vocabulary.h5");
+  std::filesystem::copy_file(vocabulary_, bad);
+  testing::ReplaceDataset<float>(bad, "words/centre", {40, 128}, centres);
+  ExpectThrowWith<InputError>([&] { RunAssignWords({descriptors_, bad}, words_, AssignWordsOptions()); },
+                              {bad, "words/centre", "non-finite"});
+  std::filesystem::remove(bad);
+  ExpectNoWords();
+  // Truncated descriptors.
+  testing::TruncateFile(descriptors_, 0.5);
+  ExpectThrowWith<InputError>(
+      [&] { RunAssignWords({descriptors_, vocabulary_}, words_, AssignWordsOptions()); },
+      {descriptors_});
+  ExpectNoWords();
+  // Not HDF5.
+  testing::WriteText(descriptors_, "garbage");
+  ExpectThrowWith<InputError>(
+      [&] { RunAssignWords({descriptors_, vocabulary_}, words_, AssignWordsOptions()); },
+      {descriptors_, "not an HDF5 file"});
+  ExpectNoWords();
+  // A scene.h5 given as descriptors: missing group.
+  ExpectThrowWith<InputError>([&] { RunAssignWords({scene_, vocabulary_}, words_, AssignWordsOptions()); },
+                              {scene_});
+  ExpectNoWords();
+}
+
+TEST_F(PipelineIoTest, ModifiedVocabularyIsDetected) {
+  const Vocabulary v = ReadVocabulary(vocabulary_);
+  std::vector<float> centres(v.words.data(), v.words.data() + v.words.size());
+  centres[0] += 1.f;
+  testing::ReplaceDataset<float>(vocabulary_, "words/centre", {40, 128}, centres);
+  ExpectThrowWith<InputError>([&] { ReadVocabulary(vocabulary_); }, {vocabulary_, "vocabulary_id"});
+}
+
+}  // namespace
+}  // namespace hybridmap

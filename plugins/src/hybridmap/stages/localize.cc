@@ -1,0 +1,93 @@
+#include "hybridmap/stages/localize.h"
+
+#include <cstdio>
+#include <fstream>
+
+#include "hybridmap/scene/queries_io.h"
+#include "hybridmap/stages/localize_vocabulary.h"
+#include "hybridmap/compression/map_file.h"
+#include "hybridmap/io/atomic_file.h"
+#include "hybridmap/util/errors.h"
+
+namespace hybridmap {
+namespace {
+
+std::string CsvField(const std::string& s) {
+  if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"') out += '"';
+    out += c == '\n' || c == '\r' ? ' ' : c;
+  }
+  return out + "\"";
+}
+
+std::string Fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
+}  // namespace
+
+
+std::vector<QueryResult> RunLocalize(const LocalizeInputs& inputs, const LocalizationOptions& options,
+                                     const LocalizeOutputs& outputs) {
+  options.Check();
+  const HybridMap map = ReadMap(inputs.map);
+  if (map.NumFullPoints() == 0)
+    throw InputError("map '" + inputs.map + "' has no full points (nothing to match query descriptors against)");
+  const QuerySet queries = ReadQueries(inputs.queries);
+  const std::string vocabulary_path = inputs.vocabulary.empty() ? map.attributes.vocabulary_path : inputs.vocabulary;
+  if (vocabulary_path.empty())
+    throw InputError("map '" + inputs.map + "' names no vocabulary (vocabulary_path); pass --vocabulary");
+  const Vocabulary vocabulary = ReadLocalizationVocabularyWithTree(vocabulary_path, map, inputs.map);
+  const Localizer localizer(map, vocabulary.words, options, &vocabulary.tree);
+  const std::vector<QueryResult> results = localizer.LocalizeAll(queries);
+  WritePoses(outputs.poses, results);
+  WriteLocalizationCsv(outputs.csv, results);
+  return results;
+}
+
+void WritePoses(const std::string& path, const std::vector<QueryResult>& results) {
+  AtomicOutput out(path);
+  {
+    std::ofstream f(out.temp_path());
+    if (!f) throw OutputError("cannot write '" + out.temp_path() + "'");
+    f << "# name qw qx qy qz tx ty tz (cam_from_world; registered queries only)\n";
+    char buf[512];
+    for (const QueryResult& r : results) {
+      if (!r.registered) continue;
+      const Eigen::Quaterniond q = r.cam_from_world.Quaternion();
+      const Eigen::Vector3d& t = r.cam_from_world.translation;
+      std::snprintf(buf, sizeof(buf), " %.12g %.12g %.12g %.12g %.12g %.12g %.12g\n", q.w(), q.x(), q.y(), q.z(),
+                    t.x(), t.y(), t.z());
+      f << r.name << buf;
+    }
+    f.flush();
+    if (!f) throw OutputError("failed writing '" + out.temp_path() + "'");
+  }
+  out.Commit();
+}
+
+void WriteLocalizationCsv(const std::string& path, const std::vector<QueryResult>& results) {
+  AtomicOutput out(path);
+  {
+    std::ofstream f(out.temp_path());
+    if (!f) throw OutputError("cannot write '" + out.temp_path() + "'");
+    f << "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations,"
+         "ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,focal_px,error\n";
+    for (const QueryResult& r : results) {
+      f << CsvField(r.name) << ',' << (r.registered ? 1 : 0) << ',' << r.num_features << ','
+        << r.num_unique_matches << ',' << r.num_multi_matches << ',' << r.num_inliers << ','
+        << r.num_ransac_iterations << ',' << Fixed(r.ms_words, 3) << ',' << Fixed(r.ms_matching, 3) << ','
+        << Fixed(r.ms_ransac, 3) << ',' << Fixed(r.ms_refinement, 3) << ',' << Fixed(r.ms_total, 3) << ','
+        << (r.registered ? Fixed(r.focal_px, 2) : std::string()) << ',' << CsvField(r.error) << '\n';
+    }
+    f.flush();
+    if (!f) throw OutputError("failed writing '" + out.temp_path() + "'");
+  }
+  out.Commit();
+}
+
+}  // namespace hybridmap

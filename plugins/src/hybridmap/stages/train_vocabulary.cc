@@ -1,0 +1,97 @@
+#include "hybridmap/stages/train_vocabulary.h"
+
+#include <algorithm>
+#include <numeric>
+#include <random>
+#include <stdexcept>
+
+#include "hybridmap/io/hdf5.h"
+#include "hybridmap/retrieval/vocabulary_io.h"
+#include "hybridmap/scene/scene_io.h"
+#include "hybridmap/util/errors.h"
+#include "hybridmap/util/random.h"
+
+namespace hybridmap {
+
+DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene_paths,
+                                           int64_t max_descriptors, uint64_t seed,
+                                           std::vector<int64_t>* per_scene,
+                                           std::vector<std::string>* scene_names,
+                                           const Progress& progress) {
+  if (scene_paths.empty()) throw std::invalid_argument("no input scenes given");
+  if (max_descriptors < 1) throw std::invalid_argument("vocabulary.max_training_descriptors must be >= 1");
+  // Pass 1: counts (checks format and descriptor shape without loading).
+  std::vector<int64_t> counts;
+  for (const std::string& path : scene_paths) {
+    const h5::File file = h5::File::Open(path);
+    file.RequireFormatVersion(kSceneFormatVersion);
+    const int64_t O = file.ReadIntAttribute("num_observations");
+    file.RequireShape<uint8_t>("tracks/descriptor", {O, kDescriptorDim});
+    counts.push_back(O);
+  }
+  const int64_t total = std::accumulate(counts.begin(), counts.end(), int64_t{0});
+  if (total == 0) {
+    std::string list;
+    for (const std::string& p : scene_paths) list += (list.empty() ? "'" : ", '") + p + "'";
+    throw InputError("no observation descriptors in " + list + ": the scenes are empty");
+  }
+  const int64_t M = std::min(total, max_descriptors);
+  // Selection sampling (Knuth, Algorithm S): sorted, uniform, no replacement.
+  std::vector<char> selected(static_cast<size_t>(total), M == total ? 1 : 0);
+  if (M < total) {
+    std::mt19937_64 rng(seed ^ 0x5A3D1EULL);
+    int64_t needed = M;
+    for (int64_t i = 0; i < total && needed > 0; ++i) {
+      if (Uniform01(&rng) * static_cast<double>(total - i) < static_cast<double>(needed)) {
+        selected[i] = 1;
+        --needed;
+      }
+    }
+  }
+  DescriptorMatrix out(M, kDescriptorDim);
+  if (per_scene != nullptr) per_scene->clear();
+  if (scene_names != nullptr) scene_names->clear();
+  int64_t global = 0, row = 0;
+  for (size_t s = 0; s < scene_paths.size(); ++s) {
+    std::string name;
+    const SceneTracks tracks = ReadSceneDescriptors(scene_paths[s], &name);
+    int64_t taken = 0;
+    for (int64_t o = 0; o < counts[s]; ++o, ++global) {
+      if (!selected[global]) continue;
+      out.row(row++) = tracks.descriptor.row(o);
+      ++taken;
+    }
+    if (per_scene != nullptr) per_scene->push_back(taken);
+    if (scene_names != nullptr) scene_names->push_back(name.empty() ? scene_paths[s] : name);
+    Report(progress, "sampled " + std::to_string(taken) + " of " + std::to_string(counts[s]) +
+                         " descriptors from '" + scene_paths[s] + "'");
+  }
+  return out;
+}
+
+void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& output_path,
+                        const TrainVocabularyOptions& options, const Progress& progress) {
+  const std::vector<std::string>& scene_paths = inputs.scenes;
+  options.Check();
+  std::vector<int64_t> per_scene;
+  std::vector<std::string> names;
+  const DescriptorMatrix training = SampleTrainingDescriptors(
+      scene_paths, options.max_training_descriptors, options.seed, &per_scene, &names, progress);
+  if (options.size > training.rows()) {
+    std::string list;
+    for (const std::string& p : scene_paths) list += (list.empty() ? "'" : ", '") + p + "'";
+    throw InputError("vocabulary.size = " + std::to_string(options.size) +
+                     " is larger than the number of training descriptors (" +
+                     std::to_string(training.rows()) + " observations in " + list +
+                     "); lower vocabulary.size or add scenes");
+  }
+  Report(progress, "training " + std::to_string(options.size) + " words on " +
+                       std::to_string(training.rows()) + " descriptors");
+  Vocabulary vocabulary = TrainVocabulary(training, options, progress);
+  vocabulary.source_scenes = names;
+  vocabulary.source_num_descriptors = per_scene;
+  WriteVocabulary(output_path, vocabulary);
+  Report(progress, "wrote " + output_path + " (id " + vocabulary.id + ")");
+}
+
+}  // namespace hybridmap
