@@ -45,16 +45,6 @@ if(HDF5_IS_PARALLEL)
   message(WARNING "Found a parallel (MPI) HDF5; the serial one is expected.")
 endif()
 
-# FLANN's C++ API is header-only apart from lz4. Its pkg-config file drags in
-# -lhdf5 -lmpi, so it is not used: headers plus liblz4, as an interface target
-# for the stages that want FLANN (hybridmap::flann).
-find_path(FLANN_INCLUDE_DIR flann/flann.hpp REQUIRED)
-find_library(LZ4_LIBRARY NAMES lz4 REQUIRED)
-add_library(hybridmap_flann INTERFACE)
-add_library(hybridmap::flann ALIAS hybridmap_flann)
-target_include_directories(hybridmap_flann SYSTEM INTERFACE ${FLANN_INCLUDE_DIR})
-target_link_libraries(hybridmap_flann INTERFACE ${LZ4_LIBRARY})
-
 # Warnings for our own targets only.
 add_library(hybridmap_warnings INTERFACE)
 target_compile_options(hybridmap_warnings INTERFACE

@@ -1,6 +1,6 @@
 # File primitives: the HDF5 wrapper and atomic (write-then-rename) output.
 hybridmap_add_library(io
   SOURCES hdf5.cc atomic_file.cc
-  PUBLIC_LINK hybridmap::util ${HDF5_C_LIBRARIES} hybridmap::flann)
+  PUBLIC_LINK hybridmap::util ${HDF5_C_LIBRARIES})
 target_include_directories(hybridmap_io SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(hybridmap_io PUBLIC ${HDF5_DEFINITIONS})
