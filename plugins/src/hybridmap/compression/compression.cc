@@ -349,6 +349,91 @@ int CellOfKeypoint(float x, float y, const Eigen::Vector2i& image_size,
   return bin(y, image_size.y(), rows) * cols + bin(x, image_size.x(), cols);
 }
 
+namespace {
+
+// Method none: every point full.
+void SelectAll(const CompressionProblem& problem, const std::vector<int32_t>& num_images,
+               const PointCosts& costs, CompressionResult* result_out) {
+  CompressionResult& result = *result_out;
+  const int64_t num_points = problem.NumPoints();
+  result.full_points.resize(num_points);
+  for (int64_t p = 0; p < num_points; ++p) {
+    result.full_points[p] = p;
+    result.full_bytes_used +=
+        costs.full_point_bytes + costs.image_ref_bytes * num_images[p];
+  }
+  result.point_budget_bytes = result.full_budget_bytes =
+      result.full_bytes_used;
+}
+
+// Method kcd: k-cover weighted by the descriptor distance to the points
+// selected so far.
+void SelectKCD(const CompressionProblem& problem, const CompressionOptions& options,
+              const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
+              const PointCosts& costs, int64_t point_budget_bytes, CompressionResult* result_out) {
+  CompressionResult& result = *result_out;
+  const int64_t num_points = problem.NumPoints();
+  result.full_budget_bytes = point_budget_bytes;
+  // d_min^2 of each point to the selected points compared so far, and how
+  // many selected points that covers (compared lazily, on evaluation).
+  std::vector<int64_t> min_dist2(num_points,
+                                 std::numeric_limits<int64_t>::max());
+  std::vector<int32_t> num_compared(num_points, 0);
+  std::vector<uint8_t> selected_desc;
+  const uint8_t* desc = problem.point_descriptor.data();
+  const double threshold = options.kcd_distance;
+  const auto weight = [&](int64_t p) {
+    const int32_t num_selected =
+        static_cast<int32_t>(selected_desc.size() / kDescriptorDim);
+    int64_t d2 = min_dist2[p];
+    for (int32_t s = num_compared[p]; s < num_selected; ++s) {
+      d2 = std::min<int64_t>(
+          d2, DescriptorDistanceSquared(desc + p * kDescriptorDim,
+                                        selected_desc.data() + int64_t{s} * kDescriptorDim));
+    }
+    min_dist2[p] = d2;
+    num_compared[p] = num_selected;
+    if (num_selected == 0) return 1.0;
+    return std::min(1.0, std::sqrt(static_cast<double>(d2)) / threshold);
+  };
+  const auto on_select = [&](int64_t p) {
+    selected_desc.insert(selected_desc.end(), desc + p * kDescriptorDim,
+                         desc + (p + 1) * kDescriptorDim);
+  };
+  GreedyCover(problem, ImageCover(problem, options.K), num_images, rank,
+              costs, point_budget_bytes, weight, on_select, &result);
+}
+
+// Method hybrid: full points by the word-weighted cell cover within
+// full_share of the budget, then compressed points with the rest.
+void SelectHybrid(const CompressionProblem& problem, const CompressionOptions& options,
+              const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
+              const PointCosts& costs, int64_t point_budget_bytes, CompressionResult* result_out) {
+  CompressionResult& result = *result_out;
+  const int64_t num_points = problem.NumPoints();
+  result.full_budget_bytes = static_cast<int64_t>(
+      std::floor(options.full_share * static_cast<double>(point_budget_bytes)));
+  std::vector<int32_t> word_selected(problem.num_words, 0);
+  const double beta = options.beta;
+  const auto weight = [&](int64_t p) {
+    // alpha(p) * beta = beta - |P'_w|: integer-valued, so ties are exact.
+    return std::max(0.0, beta - word_selected[problem.point_word[p]]);
+  };
+  const auto on_select = [&](int64_t p) {
+    ++word_selected[problem.point_word[p]];
+  };
+  GreedyCover(problem,
+              CellCover(problem, options.cells_per_image, options.K),
+              num_images, rank, costs, result.full_budget_bytes, weight,
+              on_select, &result);
+  std::vector<uint8_t> is_full(num_points, 0);
+  for (const int64_t p : result.full_points) is_full[p] = 1;
+  SelectCompressed(problem, num_images, rank, is_full, costs,
+                   point_budget_bytes - result.full_bytes_used, &result);
+}
+
+}  // namespace
+
 CompressionResult SelectPoints(const CompressionProblem& problem,
                                const CompressionOptions& options,
                                const PointCosts& costs,
@@ -374,85 +459,25 @@ CompressionResult SelectPoints(const CompressionProblem& problem,
   result.point_budget_bytes = point_budget_bytes;
 
   switch (options.method) {
-    case CompressionMethod::kNone: {
-      result.full_points.resize(num_points);
-      for (int64_t p = 0; p < num_points; ++p) {
-        result.full_points[p] = p;
-        result.full_bytes_used +=
-            costs.full_point_bytes + costs.image_ref_bytes * num_images[p];
-      }
-      result.point_budget_bytes = result.full_budget_bytes =
-          result.full_bytes_used;
+    case CompressionMethod::kNone:
+      SelectAll(problem, num_images, costs, &result);
       break;
-    }
-    case CompressionMethod::kRandom: {
+    case CompressionMethod::kRandom:
       result.full_budget_bytes = point_budget_bytes;
-      SelectRandom(problem, num_images, rank, costs, point_budget_bytes,
-                   &result);
+      SelectRandom(problem, num_images, rank, costs, point_budget_bytes, &result);
       break;
-    }
-    case CompressionMethod::kKCover: {
+    case CompressionMethod::kKCover:
       result.full_budget_bytes = point_budget_bytes;
       GreedyCover(
           problem, ImageCover(problem, options.K), num_images, rank, costs,
-          point_budget_bytes, [](int64_t) { return 1.0; }, [](int64_t) {},
-          &result);
+          point_budget_bytes, [](int64_t) { return 1.0; }, [](int64_t) {}, &result);
       break;
-    }
-    case CompressionMethod::kKCD: {
-      result.full_budget_bytes = point_budget_bytes;
-      // d_min^2 of each point to the selected points compared so far, and how
-      // many selected points that covers (compared lazily, on evaluation).
-      std::vector<int64_t> min_dist2(num_points,
-                                     std::numeric_limits<int64_t>::max());
-      std::vector<int32_t> num_compared(num_points, 0);
-      std::vector<uint8_t> selected_desc;
-      const uint8_t* desc = problem.point_descriptor.data();
-      const double threshold = options.kcd_distance;
-      const auto weight = [&](int64_t p) {
-        const int32_t num_selected =
-            static_cast<int32_t>(selected_desc.size() / kDescriptorDim);
-        int64_t d2 = min_dist2[p];
-        for (int32_t s = num_compared[p]; s < num_selected; ++s) {
-          d2 = std::min<int64_t>(
-              d2, DescriptorDistanceSquared(desc + p * kDescriptorDim,
-                                            selected_desc.data() + int64_t{s} * kDescriptorDim));
-        }
-        min_dist2[p] = d2;
-        num_compared[p] = num_selected;
-        if (num_selected == 0) return 1.0;
-        return std::min(1.0, std::sqrt(static_cast<double>(d2)) / threshold);
-      };
-      const auto on_select = [&](int64_t p) {
-        selected_desc.insert(selected_desc.end(), desc + p * kDescriptorDim,
-                             desc + (p + 1) * kDescriptorDim);
-      };
-      GreedyCover(problem, ImageCover(problem, options.K), num_images, rank,
-                  costs, point_budget_bytes, weight, on_select, &result);
+    case CompressionMethod::kKCD:
+      SelectKCD(problem, options, num_images, rank, costs, point_budget_bytes, &result);
       break;
-    }
-    case CompressionMethod::kHybrid: {
-      result.full_budget_bytes = static_cast<int64_t>(
-          std::floor(options.full_share * static_cast<double>(point_budget_bytes)));
-      std::vector<int32_t> word_selected(problem.num_words, 0);
-      const double beta = options.beta;
-      const auto weight = [&](int64_t p) {
-        // alpha(p) * beta = beta - |P'_w|: integer-valued, so ties are exact.
-        return std::max(0.0, beta - word_selected[problem.point_word[p]]);
-      };
-      const auto on_select = [&](int64_t p) {
-        ++word_selected[problem.point_word[p]];
-      };
-      GreedyCover(problem,
-                  CellCover(problem, options.cells_per_image, options.K),
-                  num_images, rank, costs, result.full_budget_bytes, weight,
-                  on_select, &result);
-      std::vector<uint8_t> is_full(num_points, 0);
-      for (const int64_t p : result.full_points) is_full[p] = 1;
-      SelectCompressed(problem, num_images, rank, is_full, costs,
-                       point_budget_bytes - result.full_bytes_used, &result);
+    case CompressionMethod::kHybrid:
+      SelectHybrid(problem, options, num_images, rank, costs, point_budget_bytes, &result);
       break;
-    }
   }
   return result;
 }

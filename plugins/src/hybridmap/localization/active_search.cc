@@ -314,6 +314,59 @@ ActiveSearchMatcher::ActiveSearchMatcher(const HybridMap& map, const VPSMatcher&
   visibility_ = BuildVisibilityGraph(map.full_image_offsets, map.full_image_index, max_image, sets);
 }
 
+namespace {
+
+// Query features grouped by their coarse vocabulary node (CSR): the features
+// of node k are features[offsets[k] .. offsets[k + 1]).
+struct FeaturesPerNode {
+  std::vector<int64_t> offsets;
+  std::vector<int32_t> features;
+};
+
+FeaturesPerNode GroupFeaturesByNode(const std::vector<int32_t>& words, const VocabularyTree& tree, int level) {
+  const int32_t n = static_cast<int32_t>(words.size());
+  const int64_t num_nodes = static_cast<int64_t>(tree.num_words[level - 1].size());
+  FeaturesPerNode out;
+  out.offsets.assign(num_nodes + 1, 0);
+  out.features.resize(n);
+  for (int32_t f = 0; f < n; ++f) ++out.offsets[tree.Coarse(words[f], level) + 1];
+  for (int64_t k = 0; k < num_nodes; ++k) out.offsets[k + 1] += out.offsets[k];
+  std::vector<int64_t> fill(out.offsets.begin(), out.offsets.end() - 1);
+  for (int32_t f = 0; f < n; ++f) out.features[fill[tree.Coarse(words[f], level)]++] = f;
+  return out;
+}
+
+// The matches of the search, by feature, into `result`: counts per direction,
+// then (ransac_prefilter) only those in the largest connected component of
+// their points' visibility subgraph.
+void CollectMatches(const std::vector<int32_t>& feat_point, const std::vector<float>& feat_dist,
+                    const std::vector<char>& feat_2d3d, bool ransac_prefilter, const VisibilityGraph& visibility,
+                    ActiveSearchResult* result) {
+  const int32_t n = static_cast<int32_t>(feat_point.size());
+  std::vector<ActiveSearchMatch> all;
+  std::vector<int32_t> points;
+  for (int32_t f = 0; f < n; ++f) {
+    if (feat_point[f] < 0) continue;
+    all.push_back({f, feat_point[f], feat_dist[f], feat_2d3d[f] != 0});
+    points.push_back(feat_point[f]);
+    (feat_2d3d[f] ? result->num_2d3d : result->num_3d2d) += 1;
+  }
+  if (ransac_prefilter && !all.empty()) {
+    const std::vector<char> keep = LargestVisibilityComponent(visibility, points);
+    for (size_t i = 0; i < all.size(); ++i) {
+      if (keep[i]) {
+        result->matches.push_back(all[i]);
+      } else {
+        ++result->num_prefiltered;
+      }
+    }
+  } else {
+    result->matches = std::move(all);
+  }
+}
+
+}  // namespace
+
 ActiveSearchResult ActiveSearchMatcher::Match(const uint8_t* descriptors, const std::vector<int32_t>& words,
                                               const VPSOptions& vps) const {
   vps.Check();
@@ -325,16 +378,9 @@ ActiveSearchResult ActiveSearchMatcher::Match(const uint8_t* descriptors, const 
                                   std::to_string(words[f]) + " outside the vocabulary");
   const int level = CoarseLevelFor(n, options_, tree_.num_levels());
   result.level = level;
-  // Query features per coarse node (CSR).
-  const int64_t num_nodes = static_cast<int64_t>(tree_.num_words[level - 1].size());
-  std::vector<int64_t> node_offsets(num_nodes + 1, 0);
-  std::vector<int32_t> node_features(n);
-  for (int32_t f = 0; f < n; ++f) ++node_offsets[tree_.Coarse(words[f], level) + 1];
-  for (int64_t k = 0; k < num_nodes; ++k) node_offsets[k + 1] += node_offsets[k];
-  {
-    std::vector<int64_t> fill(node_offsets.begin(), node_offsets.end() - 1);
-    for (int32_t f = 0; f < n; ++f) node_features[fill[tree_.Coarse(words[f], level)]++] = f;
-  }
+  const FeaturesPerNode by_node = GroupFeaturesByNode(words, tree_, level);
+  const std::vector<int64_t>& node_offsets = by_node.offsets;
+  const std::vector<int32_t>& node_features = by_node.features;
   auto node_of_point = [&](int32_t p) { return tree_.Coarse(map_.full_word[p], level); };
 
   // Correspondence state: one match per feature and per point.
@@ -461,26 +507,7 @@ ActiveSearchResult ActiveSearchMatcher::Match(const uint8_t* descriptors, const 
     }
   }
 
-  std::vector<ActiveSearchMatch> all;
-  std::vector<int32_t> points;
-  for (int32_t f = 0; f < n; ++f) {
-    if (feat_point[f] < 0) continue;
-    all.push_back({f, feat_point[f], feat_dist[f], feat_2d3d[f] != 0});
-    points.push_back(feat_point[f]);
-    (feat_2d3d[f] ? result.num_2d3d : result.num_3d2d) += 1;
-  }
-  if (options_.ransac_prefilter && !all.empty()) {
-    const std::vector<char> keep = LargestVisibilityComponent(visibility_, points);
-    for (size_t i = 0; i < all.size(); ++i) {
-      if (keep[i]) {
-        result.matches.push_back(all[i]);
-      } else {
-        ++result.num_prefiltered;
-      }
-    }
-  } else {
-    result.matches = std::move(all);
-  }
+  CollectMatches(feat_point, feat_dist, feat_2d3d, options_.ransac_prefilter, visibility_, &result);
   return result;
 }
 

@@ -176,6 +176,114 @@ void Vocabulary::Validate(const std::string& source) const {
   }
 }
 
+namespace {
+
+// Word assignment of the Lloyd steps: the training kd-forest settings.
+WordAssignerOptions TrainingAssignerOptions(const TrainVocabularyOptions& options, uint64_t seed,
+                                            int threads) {
+  WordAssignerOptions assigner_options;
+  assigner_options.trees = options.trees;
+  assigner_options.checks = options.training_checks;
+  assigner_options.seed = seed;
+  assigner_options.threads = threads;
+  return assigner_options;
+}
+
+// Initial centres: `K` distinct random descriptors (init "random") or k-means++
+// seeding (Arthur & Vassilvitskii 2007).
+FloatDescriptorMatrix InitialCentres(const DescriptorMatrix& data, const TrainVocabularyOptions& options,
+                                     int threads, std::mt19937_64* rng, const Progress& progress) {
+  const int64_t N = data.rows();
+  const int K = options.size;
+  FloatDescriptorMatrix centres(K, kDescriptorDim);
+  if (options.init == "random") {
+    std::vector<int64_t> indices(N);
+    std::iota(indices.begin(), indices.end(), 0);
+    for (int k = 0; k < K; ++k) {
+      const int64_t j = k + RandomIndex(rng, N - k);
+      std::swap(indices[k], indices[j]);
+      centres.row(k) = data.row(indices[k]).cast<float>();
+    }
+    return centres;
+  }
+  std::vector<float> d2(N, std::numeric_limits<float>::infinity());
+  int64_t chosen = RandomIndex(rng, N);
+  for (int k = 0; k < K; ++k) {
+    centres.row(k) = data.row(chosen).cast<float>();
+    const float* centre = centres.row(k).data();
+    std::vector<double> partial(threads, 0.0);
+    ParallelFor(0, N, threads, [&](int64_t begin, int64_t end, int t) {
+      double sum = 0;
+      for (int64_t i = begin; i < end; ++i) {
+        d2[i] = std::min(d2[i], DistanceToFloat(data.row(i).data(), centre));
+        sum += d2[i];
+      }
+      partial[t] = sum;
+    });
+    if (k + 1 == K) break;
+    double total = 0;
+    for (double s : partial) total += s;
+    if (!(total > 0)) {
+      chosen = RandomIndex(rng, N);
+      continue;
+    }
+    double r = Uniform01(rng) * total;
+    chosen = N - 1;
+    for (int64_t i = 0; i < N; ++i) {
+      r -= d2[i];
+      if (r < 0) {
+        chosen = i;
+        break;
+      }
+    }
+    if (k > 0 && (k + 1) % 1000 == 0) {
+      Report(progress, "kmeans++: " + std::to_string(k + 1) + "/" + std::to_string(K) + " centres");
+    }
+  }
+  return centres;
+}
+
+// Centre update of a Lloyd step: exact integer sums per cluster, per thread,
+// then reduced; an empty cluster is re-seeded with a random descriptor.
+// Returns the number of empty clusters.
+int UpdateCentres(const DescriptorMatrix& data, const std::vector<int32_t>& assignment, int threads,
+                  std::mt19937_64* rng, FloatDescriptorMatrix* centres) {
+  const int64_t N = data.rows();
+  const int K = static_cast<int>(centres->rows());
+  std::vector<std::vector<int64_t>> sums(threads);
+  std::vector<std::vector<int64_t>> counts(threads);
+  ParallelFor(0, N, threads, [&](int64_t begin, int64_t end, int t) {
+    sums[t].assign(static_cast<size_t>(K) * kDescriptorDim, 0);
+    counts[t].assign(K, 0);
+    for (int64_t i = begin; i < end; ++i) {
+      int64_t* s = sums[t].data() + static_cast<int64_t>(assignment[i]) * kDescriptorDim;
+      const uint8_t* d = data.row(i).data();
+      for (int k = 0; k < kDescriptorDim; ++k) s[k] += d[k];
+      ++counts[t][assignment[i]];
+    }
+  });
+  int empty = 0;
+  for (int c = 0; c < K; ++c) {
+    int64_t count = 0;
+    for (int t = 0; t < threads; ++t) count += counts[t].empty() ? 0 : counts[t][c];
+    if (count == 0) {
+      ++empty;
+      (*centres).row(c) = data.row(RandomIndex(rng, N)).cast<float>();
+      continue;
+    }
+    for (int k = 0; k < kDescriptorDim; ++k) {
+      int64_t s = 0;
+      for (int t = 0; t < threads; ++t) {
+        if (!sums[t].empty()) s += sums[t][static_cast<int64_t>(c) * kDescriptorDim + k];
+      }
+      (*centres)(c, k) = static_cast<float>(static_cast<double>(s) / count);
+    }
+  }
+  return empty;
+}
+
+}  // namespace
+
 KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& options,
                     const Progress& progress) {
   options.Check();
@@ -189,64 +297,15 @@ KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& 
   const int threads = ResolveNumThreads(options.threads);
   std::mt19937_64 rng(options.seed);
   KMeansResult result;
-  result.centres.resize(K, kDescriptorDim);
-
-  // ---- initialisation
-  if (options.init == "random") {
-    std::vector<int64_t> indices(N);
-    std::iota(indices.begin(), indices.end(), 0);
-    for (int k = 0; k < K; ++k) {
-      const int64_t j = k + RandomIndex(&rng, N - k);
-      std::swap(indices[k], indices[j]);
-      result.centres.row(k) = data.row(indices[k]).cast<float>();
-    }
-  } else {  // kmeans++
-    std::vector<float> d2(N, std::numeric_limits<float>::infinity());
-    int64_t chosen = RandomIndex(&rng, N);
-    for (int k = 0; k < K; ++k) {
-      result.centres.row(k) = data.row(chosen).cast<float>();
-      const float* centre = result.centres.row(k).data();
-      std::vector<double> partial(threads, 0.0);
-      ParallelFor(0, N, threads, [&](int64_t begin, int64_t end, int t) {
-        double sum = 0;
-        for (int64_t i = begin; i < end; ++i) {
-          d2[i] = std::min(d2[i], DistanceToFloat(data.row(i).data(), centre));
-          sum += d2[i];
-        }
-        partial[t] = sum;
-      });
-      if (k + 1 == K) break;
-      double total = 0;
-      for (double s : partial) total += s;
-      if (!(total > 0)) {
-        chosen = RandomIndex(&rng, N);
-        continue;
-      }
-      double r = Uniform01(&rng) * total;
-      chosen = N - 1;
-      for (int64_t i = 0; i < N; ++i) {
-        r -= d2[i];
-        if (r < 0) {
-          chosen = i;
-          break;
-        }
-      }
-      if (k > 0 && (k + 1) % 1000 == 0) {
-        Report(progress, "kmeans++: " + std::to_string(k + 1) + "/" + std::to_string(K) + " centres");
-      }
-    }
-  }
+  result.centres = InitialCentres(data, options, threads, &rng, progress);
 
   // ---- Lloyd iterations
   std::vector<int32_t> assignment(N, -1);
   std::vector<float> dist2;
   for (int it = 0; it < options.iterations; ++it) {
-    WordAssignerOptions assigner_options;
-    assigner_options.trees = options.trees;
-    assigner_options.checks = options.training_checks;
-    assigner_options.seed = options.seed + 1 + static_cast<uint64_t>(it);
-    assigner_options.threads = threads;
-    const WordAssigner assigner(result.centres, assigner_options);
+    const WordAssigner assigner(
+        result.centres,
+        TrainingAssignerOptions(options, options.seed + 1 + static_cast<uint64_t>(it), threads));
     std::vector<int32_t> next = assigner.Assign(data, &dist2);
     int64_t changed = 0;
     for (int64_t i = 0; i < N; ++i) changed += next[i] != assignment[i];
@@ -261,56 +320,20 @@ KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& 
                            std::to_string(mse));
       break;
     }
-    // Exact integer sums per cluster, per thread, then reduced.
-    std::vector<std::vector<int64_t>> sums(threads);
-    std::vector<std::vector<int64_t>> counts(threads);
-    ParallelFor(0, N, threads, [&](int64_t begin, int64_t end, int t) {
-      sums[t].assign(static_cast<size_t>(K) * kDescriptorDim, 0);
-      counts[t].assign(K, 0);
-      for (int64_t i = begin; i < end; ++i) {
-        int64_t* s = sums[t].data() + static_cast<int64_t>(assignment[i]) * kDescriptorDim;
-        const uint8_t* d = data.row(i).data();
-        for (int k = 0; k < kDescriptorDim; ++k) s[k] += d[k];
-        ++counts[t][assignment[i]];
-      }
-    });
-    int empty = 0;
-    for (int c = 0; c < K; ++c) {
-      int64_t count = 0;
-      for (int t = 0; t < threads; ++t) count += counts[t].empty() ? 0 : counts[t][c];
-      if (count == 0) {
-        ++empty;
-        result.centres.row(c) = data.row(RandomIndex(&rng, N)).cast<float>();
-        continue;
-      }
-      for (int k = 0; k < kDescriptorDim; ++k) {
-        int64_t s = 0;
-        for (int t = 0; t < threads; ++t) {
-          if (!sums[t].empty()) s += sums[t][static_cast<int64_t>(c) * kDescriptorDim + k];
-        }
-        result.centres(c, k) = static_cast<float>(static_cast<double>(s) / count);
-      }
-    }
+    const int empty = UpdateCentres(data, assignment, threads, &rng, &result.centres);
     Report(progress, "iteration " + std::to_string(it + 1) + "/" +
                          std::to_string(options.iterations) + ": " + std::to_string(changed) +
                          " assignments changed, mse " + std::to_string(mse) + ", " +
                          std::to_string(empty) + " empty clusters re-seeded");
   }
   // Final assignment to the final centres (counts and error match them).
-  {
-    WordAssignerOptions assigner_options;
-    assigner_options.trees = options.trees;
-    assigner_options.checks = options.training_checks;
-    assigner_options.seed = options.seed;
-    assigner_options.threads = threads;
-    const WordAssigner assigner(result.centres, assigner_options);
-    result.assignment = assigner.Assign(data, &dist2);
-    double mse = 0;
-    for (float d : dist2) mse += d;
-    result.mean_squared_error = mse / static_cast<double>(N);
-    result.counts.assign(K, 0);
-    for (int32_t a : result.assignment) ++result.counts[a];
-  }
+  const WordAssigner assigner(result.centres, TrainingAssignerOptions(options, options.seed, threads));
+  result.assignment = assigner.Assign(data, &dist2);
+  double mse = 0;
+  for (float d : dist2) mse += d;
+  result.mean_squared_error = mse / static_cast<double>(N);
+  result.counts.assign(K, 0);
+  for (int32_t a : result.assignment) ++result.counts[a];
   return result;
 }
 

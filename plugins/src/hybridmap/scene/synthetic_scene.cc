@@ -174,94 +174,101 @@ double SolveTrackLengthExponent(double mean, int min_length, int max_length) {
   return 0.5 * (lo + hi);
 }
 
-Scene GenerateSyntheticScene(const SyntheticSceneOptions& options, const Progress& progress) {
-  options.Check();
-  const int I = options.num_images;
-  const int64_t P = options.num_points;
-  const int max_len = std::min(options.max_track_length, I);
-  Scene scene;
-  scene.name = options.name;
+namespace {
 
-  // ------------------------------------------------------------- cameras
+// The ring of cameras (one per image): intrinsics, poses and the image table.
+std::vector<Camera> MakeCameras(const SyntheticSceneOptions& options, Scene* scene_out) {
+  const int I = options.num_images;
+  Scene& scene = *scene_out;
   static const int kSizes[][2] = {{1024, 768}, {768, 1024}, {1600, 1200}, {1200, 1600},
                                   {800, 600},  {600, 800},  {1280, 960},  {500, 375}};
   std::vector<Camera> cameras(I);
-  {
-    Rng rng(options.seed, kCameraStream);
-    scene.cameras.model.assign(I, "SIMPLE_PINHOLE");
-    scene.cameras.width.resize(I);
-    scene.cameras.height.resize(I);
-    scene.cameras.num_params.assign(I, 3);
-    scene.cameras.params.setConstant(I, kMaxCameraParams,
-                                     std::numeric_limits<double>::quiet_NaN());
-    scene.images.name.resize(I);
-    scene.images.camera_index.resize(I);
-    scene.images.qvec.resize(I, 4);
-    scene.images.tvec.resize(I, 3);
-    scene.images.image_id.resize(I);
-    for (int i = 0; i < I; ++i) {
-      Camera& cam = cameras[i];
-      const int* size = kSizes[rng.Index(8)];
-      cam.width = size[0];
-      cam.height = size[1];
-      cam.f = 1.2 * std::max(cam.width, cam.height) * rng.Uniform(0.7, 1.3);
-      cam.cx = 0.5 * cam.width;
-      cam.cy = 0.5 * cam.height;
-      const double angle = 2 * kPi * (i + rng.Uniform(-0.3, 0.3)) / I;
-      const double radius = options.ring_radius * rng.Uniform(0.85, 1.15);
-      const Eigen::Vector3d centre(radius * std::cos(angle), radius * std::sin(angle),
-                                   1.6 + 0.5 * rng.Normal());
-      const Eigen::Vector3d target(0.3 * options.ring_radius * rng.Normal(),
-                                   0.3 * options.ring_radius * rng.Normal(),
-                                   0.1 * options.ring_radius * rng.Uniform());
-      // Camera axes: z forward, x right, y down (COLMAP).
-      const Eigen::Vector3d z = (target - centre).normalized();
-      Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ());
-      if (x.norm() < 1e-6) x = Eigen::Vector3d::UnitX();
-      x.normalize();
-      const Eigen::Vector3d y = z.cross(x);
-      cam.R.row(0) = x.transpose();
-      cam.R.row(1) = y.transpose();
-      cam.R.row(2) = z.transpose();
-      cam.t = -cam.R * centre;
-      const Eigen::Quaterniond q(cam.R);
-      scene.cameras.width[i] = cam.width;
-      scene.cameras.height[i] = cam.height;
-      scene.cameras.params(i, 0) = cam.f;
-      scene.cameras.params(i, 1) = cam.cx;
-      scene.cameras.params(i, 2) = cam.cy;
-      char name[64];
-      std::snprintf(name, sizeof(name), "synthetic/img_%05d.jpg", i);
-      scene.images.name[i] = name;
-      scene.images.camera_index[i] = i;
-      scene.images.qvec.row(i) << q.w(), q.x(), q.y(), q.z();
-      scene.images.tvec.row(i) = cam.t.transpose();
-      scene.images.image_id[i] = i + 1;
-    }
+  Rng rng(options.seed, kCameraStream);
+  scene.cameras.model.assign(I, "SIMPLE_PINHOLE");
+  scene.cameras.width.resize(I);
+  scene.cameras.height.resize(I);
+  scene.cameras.num_params.assign(I, 3);
+  scene.cameras.params.setConstant(I, kMaxCameraParams,
+                                   std::numeric_limits<double>::quiet_NaN());
+  scene.images.name.resize(I);
+  scene.images.camera_index.resize(I);
+  scene.images.qvec.resize(I, 4);
+  scene.images.tvec.resize(I, 3);
+  scene.images.image_id.resize(I);
+  for (int i = 0; i < I; ++i) {
+    Camera& cam = cameras[i];
+    const int* size = kSizes[rng.Index(8)];
+    cam.width = size[0];
+    cam.height = size[1];
+    cam.f = 1.2 * std::max(cam.width, cam.height) * rng.Uniform(0.7, 1.3);
+    cam.cx = 0.5 * cam.width;
+    cam.cy = 0.5 * cam.height;
+    const double angle = 2 * kPi * (i + rng.Uniform(-0.3, 0.3)) / I;
+    const double radius = options.ring_radius * rng.Uniform(0.85, 1.15);
+    const Eigen::Vector3d centre(radius * std::cos(angle), radius * std::sin(angle),
+                                 1.6 + 0.5 * rng.Normal());
+    const Eigen::Vector3d target(0.3 * options.ring_radius * rng.Normal(),
+                                 0.3 * options.ring_radius * rng.Normal(),
+                                 0.1 * options.ring_radius * rng.Uniform());
+    // Camera axes: z forward, x right, y down (COLMAP).
+    const Eigen::Vector3d z = (target - centre).normalized();
+    Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ());
+    if (x.norm() < 1e-6) x = Eigen::Vector3d::UnitX();
+    x.normalize();
+    const Eigen::Vector3d y = z.cross(x);
+    cam.R.row(0) = x.transpose();
+    cam.R.row(1) = y.transpose();
+    cam.R.row(2) = z.transpose();
+    cam.t = -cam.R * centre;
+    const Eigen::Quaterniond q(cam.R);
+    scene.cameras.width[i] = cam.width;
+    scene.cameras.height[i] = cam.height;
+    scene.cameras.params(i, 0) = cam.f;
+    scene.cameras.params(i, 1) = cam.cx;
+    scene.cameras.params(i, 2) = cam.cy;
+    char name[64];
+    std::snprintf(name, sizeof(name), "synthetic/img_%05d.jpg", i);
+    scene.images.name[i] = name;
+    scene.images.camera_index[i] = i;
+    scene.images.qvec.row(i) << q.w(), q.x(), q.y(), q.z();
+    scene.images.tvec.row(i) = cam.t.transpose();
+    scene.images.image_id[i] = i + 1;
   }
+  return cameras;
+}
 
-  // ------------------------------------------------------------- track lengths
-  const double alpha =
-      SolveTrackLengthExponent(options.mean_track_length, options.min_track_length, max_len);
-  std::vector<double> cdf;
-  {
+// Track lengths from a truncated power law whose mean is mean_track_length.
+class TrackLengthSampler {
+ public:
+  TrackLengthSampler(const SyntheticSceneOptions& options, int max_len)
+      : min_length_(options.min_track_length),
+        alpha_(SolveTrackLengthExponent(options.mean_track_length, min_length_, max_len)) {
     double total = 0;
-    for (int L = options.min_track_length; L <= max_len; ++L) {
-      total += std::pow(static_cast<double>(L), -alpha);
-      cdf.push_back(total);
+    for (int L = min_length_; L <= max_len; ++L) {
+      total += std::pow(static_cast<double>(L), -alpha_);
+      cdf_.push_back(total);
     }
-    for (double& c : cdf) c /= total;
+    for (double& c : cdf_) c /= total;
   }
-  auto sample_length = [&](Rng* rng) {
+  double alpha() const { return alpha_; }
+  int operator()(Rng* rng) const {
     const double u = rng->Uniform();
-    const auto it = std::lower_bound(cdf.begin(), cdf.end(), u);
-    return options.min_track_length +
-           static_cast<int>(std::min<ptrdiff_t>(it - cdf.begin(), cdf.size() - 1));
-  };
+    const auto it = std::lower_bound(cdf_.begin(), cdf_.end(), u);
+    return min_length_ + static_cast<int>(std::min<ptrdiff_t>(it - cdf_.begin(), cdf_.size() - 1));
+  }
 
-  // ------------------------------------------------------------- geometry
-  const int num_threads = static_cast<int>(
-      std::max<int64_t>(1, std::min<int64_t>(ResolveNumThreads(options.threads), P)));
+ private:
+  int min_length_;
+  double alpha_;
+  std::vector<double> cdf_;
+};
+
+// Points placed in front of a seed image and observed by neighbouring ring
+// images, with noisy keypoints; one chunk of consecutive points per thread.
+std::vector<Chunk> PlacePoints(const SyntheticSceneOptions& options, const std::vector<Camera>& cameras,
+                               const TrackLengthSampler& sample_length, int num_threads) {
+  const int I = options.num_images;
+  const int64_t P = options.num_points;
   std::vector<Chunk> chunks(num_threads);
   ParallelFor(0, P, num_threads, [&](int64_t begin, int64_t end, int t) {
     Chunk& chunk = chunks[t];
@@ -320,7 +327,15 @@ Scene GenerateSyntheticScene(const SyntheticSceneOptions& options, const Progres
       chunk.error.push_back(error / obs.size());
     }
   });
+  return chunks;
+}
 
+// Concatenates the chunks in point order; keypoint indices, ids and colours.
+void AssembleTracks(const SyntheticSceneOptions& options, std::vector<Chunk>* chunks_in, Scene* scene_out) {
+  const int I = options.num_images;
+  const int64_t P = options.num_points;
+  std::vector<Chunk>& chunks = *chunks_in;
+  Scene& scene = *scene_out;
   // Concatenate chunks in point order.
   int64_t O = 0;
   for (const Chunk& c : chunks) O += static_cast<int64_t>(c.image_index.size());
@@ -359,10 +374,14 @@ Scene GenerateSyntheticScene(const SyntheticSceneOptions& options, const Progres
     scene.points.color.row(p) << static_cast<uint8_t>(h), static_cast<uint8_t>(h >> 8),
         static_cast<uint8_t>(h >> 16);
   }
-  Report(progress, "geometry: " + std::to_string(P) + " points, " + std::to_string(I) +
-                       " images, " + std::to_string(O) + " observations (track-length "
-                       "exponent " + std::to_string(alpha) + ")");
+}
 
+// Descriptors: appearance-cluster prototypes, a noisy copy per point, a noisy
+// copy of that per observation, SIFT-normalised and quantized.
+void GenerateDescriptors(const SyntheticSceneOptions& options, int num_threads, SceneTracks* tracks_out) {
+  const int64_t P = options.num_points;
+  const int64_t O = tracks_out->image_index.size();
+  SceneTracks& tracks = *tracks_out;
   // ------------------------------------------------------------- descriptors
   const int C = options.num_appearance_clusters;
   std::vector<float> prototypes(static_cast<size_t>(C) * kDescriptorDim);
@@ -399,8 +418,30 @@ Scene GenerateSyntheticScene(const SyntheticSceneOptions& options, const Progres
       }
     }
   });
-  Report(progress, "descriptors: " + std::to_string(O) + " x 128 from " + std::to_string(C) +
-                       " appearance clusters");
+}
+
+}  // namespace
+
+Scene GenerateSyntheticScene(const SyntheticSceneOptions& options, const Progress& progress) {
+  options.Check();
+  const int I = options.num_images;
+  const int64_t P = options.num_points;
+  const int max_len = std::min(options.max_track_length, I);
+  Scene scene;
+  scene.name = options.name;
+  const std::vector<Camera> cameras = MakeCameras(options, &scene);
+  const TrackLengthSampler sample_length(options, max_len);
+  const int num_threads = static_cast<int>(
+      std::max<int64_t>(1, std::min<int64_t>(ResolveNumThreads(options.threads), P)));
+  std::vector<Chunk> chunks = PlacePoints(options, cameras, sample_length, num_threads);
+  AssembleTracks(options, &chunks, &scene);
+  const int64_t O = static_cast<int64_t>(scene.tracks.image_index.size());
+  Report(progress, "geometry: " + std::to_string(P) + " points, " + std::to_string(I) +
+                       " images, " + std::to_string(O) + " observations (track-length "
+                       "exponent " + std::to_string(sample_length.alpha()) + ")");
+  GenerateDescriptors(options, num_threads, &scene.tracks);
+  Report(progress, "descriptors: " + std::to_string(O) + " x 128 from " +
+                       std::to_string(options.num_appearance_clusters) + " appearance clusters");
   return scene;
 }
 

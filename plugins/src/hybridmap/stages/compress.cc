@@ -13,25 +13,11 @@
 #include "hybridmap/retrieval/words.h"
 
 namespace hybridmap {
+namespace {
 
-HybridMap RunCompress(const CompressInputs& inputs,
-                      const CompressionOptions& options,
-                      const std::string& output, const Progress& progress) {
-  options.Check();
-  Report(progress, "reading " + inputs.scene);
-  Scene scene = ReadScene(inputs.scene, /*with_descriptors=*/false);
-  const int64_t num_points = scene.points.size();
-  if (num_points == 0) {
-    throw InputError("scene '" + inputs.scene + "' has no points to compress");
-  }
-  Report(progress, "reading " + inputs.descriptors);
-  const DescriptorsFile descriptors = ReadDescriptorsFile(inputs.descriptors);
-  Report(progress, "reading " + inputs.words);
-  const WordAssignment words = ReadWords(inputs.words);
-  Report(progress, "reading " + inputs.vocabulary);
-  const Vocabulary vocabulary = ReadVocabulary(inputs.vocabulary);
-
-  // Cross-file consistency, naming the file that disagrees.
+// Cross-file consistency, naming the file that disagrees.
+void CheckInputsAgree(const CompressInputs& inputs, int64_t num_points, const DescriptorsFile& descriptors,
+                      const WordAssignment& words, const Vocabulary& vocabulary) {
   const PointDescriptors& d = descriptors.descriptors;
   const auto mismatch = [&](const std::string& file, const std::string& what,
                             int64_t found, int64_t expected,
@@ -60,12 +46,16 @@ HybridMap RunCompress(const CompressInputs& inputs,
     mismatch(inputs.words, "records num_words", words.num_words,
              vocabulary.size(), "'" + inputs.vocabulary + "'");
   }
+}
 
-  // One descriptor and word per point: the point's row (integer_mean), or in
-  // integer_mean_per_word mode the row averaging the most observations
-  // (ties: the first, i.e. lowest word).
+// One descriptor and word per point: the point's row (integer_mean), or in
+// integer_mean_per_word mode the row averaging the most observations (ties:
+// the first, i.e. lowest word). Moves the tracks out of `scene`.
+CompressionProblem MakeProblem(const CompressInputs& inputs, const PointDescriptors& d,
+                               const WordAssignment& words, int32_t num_words, Scene* scene) {
+  const int64_t num_points = scene->points.size();
   CompressionProblem problem;
-  problem.num_words = static_cast<int32_t>(vocabulary.size());
+  problem.num_words = num_words;
   problem.point_descriptor.resize(num_points, kDescriptorDim);
   problem.point_word.resize(num_points);
   for (int64_t p = 0; p < num_points; ++p) {
@@ -82,11 +72,16 @@ HybridMap RunCompress(const CompressInputs& inputs,
     problem.point_descriptor.row(p) = d.descriptor.row(best);
     problem.point_word[p] = words.word[best];
   }
-  problem.image_size = ImageSizes(scene.cameras, scene.images);
-  problem.tracks = std::move(scene.tracks);
+  problem.image_size = ImageSizes(scene->cameras, scene->images);
+  problem.tracks = std::move(scene->tracks);
+  return problem;
+}
 
+// The checksum and vocabulary attributes of the map.
+MapAttributes Provenance(const CompressInputs& inputs, const std::string& scene_name,
+                         const Vocabulary& vocabulary, const Progress& progress) {
   MapAttributes provenance;
-  provenance.scene_name = scene.name;
+  provenance.scene_name = scene_name;
   Report(progress, "checksums of the inputs");
   provenance.scene_checksum = FileChecksum(inputs.scene);
   provenance.descriptors_checksum = FileChecksum(inputs.descriptors);
@@ -96,6 +91,32 @@ HybridMap RunCompress(const CompressInputs& inputs,
   provenance.vocabulary_id = vocabulary.id;
   provenance.vocabulary_bytes =
       static_cast<int64_t>(std::filesystem::file_size(inputs.vocabulary));
+  return provenance;
+}
+
+}  // namespace
+
+HybridMap RunCompress(const CompressInputs& inputs,
+                      const CompressionOptions& options,
+                      const std::string& output, const Progress& progress) {
+  options.Check();
+  Report(progress, "reading " + inputs.scene);
+  Scene scene = ReadScene(inputs.scene, /*with_descriptors=*/false);
+  const int64_t num_points = scene.points.size();
+  if (num_points == 0) {
+    throw InputError("scene '" + inputs.scene + "' has no points to compress");
+  }
+  Report(progress, "reading " + inputs.descriptors);
+  const DescriptorsFile descriptors = ReadDescriptorsFile(inputs.descriptors);
+  Report(progress, "reading " + inputs.words);
+  const WordAssignment words = ReadWords(inputs.words);
+  Report(progress, "reading " + inputs.vocabulary);
+  const Vocabulary vocabulary = ReadVocabulary(inputs.vocabulary);
+
+  CheckInputsAgree(inputs, num_points, descriptors, words, vocabulary);
+  const CompressionProblem problem = MakeProblem(inputs, descriptors.descriptors, words,
+                                           static_cast<int32_t>(vocabulary.size()), &scene);
+  const MapAttributes provenance = Provenance(inputs, scene.name, vocabulary, progress);
 
   const std::filesystem::path out_dir =
       std::filesystem::absolute(output).parent_path();
