@@ -4,3 +4,4 @@ hybridmap_add_library(io
   PUBLIC_LINK hybridmap::util ${HDF5_C_LIBRARIES})
 target_include_directories(hybridmap_io SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(hybridmap_io PUBLIC ${HDF5_DEFINITIONS})
+hybridmap_add_test(hdf5_test LINK hybridmap::io hybridmap::testing)

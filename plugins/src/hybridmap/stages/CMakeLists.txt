@@ -5,4 +5,4 @@ hybridmap_add_library(stages
           localize.cc localize_vocabulary.cc
   PUBLIC_LINK hybridmap::localization hybridmap::compression hybridmap::scene
               hybridmap::retrieval)
-hybridmap_add_test(io_test LINK hybridmap::stages hybridmap::testing)
+hybridmap_add_test(pipeline_io_test LINK hybridmap::stages hybridmap::testing)

@@ -1,0 +1,82 @@
+// HDF5 layer: round trips, shape and value checks, bad files.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "hybridmap/io/hdf5.h"
+#include "hybridmap/testing/test_util.h"
+#include "hybridmap/util/errors.h"
+
+namespace hybridmap {
+namespace {
+
+using testing::ExpectThrowWith;
+using testing::TempDir;
+
+TEST(Hdf5, RoundTripAndShapeChecks) {
+  TempDir dir;
+  const std::string path = dir.File("x.h5");
+  {
+    h5::File f = h5::File::Create(path);
+    const std::vector<int32_t> v = {1, 2, 3, 4, 5, 6};
+    f.Write<int32_t>("a/b/m", {2, 3}, v.data());
+    f.Write<double>("a/d", {0}, nullptr);
+    f.WriteStrings("s", {"x", "éé", ""});
+    f.WriteAttribute("format_version", int64_t{3});
+    f.WriteAttribute("name", "hello");
+    f.WriteAttribute("pi", 3.5);
+    f.Close();
+  }
+  const h5::File f = h5::File::Open(path);
+  std::vector<int64_t> shape;
+  EXPECT_EQ(f.Read<int32_t>("a/b/m", {2, h5::kAny}, &shape), (std::vector<int32_t>{1, 2, 3, 4, 5, 6}));
+  EXPECT_EQ(shape, (std::vector<int64_t>{2, 3}));
+  EXPECT_TRUE(f.Read<double>("a/d", {0}).empty());
+  EXPECT_EQ(f.ReadStrings("s"), (std::vector<std::string>{"x", "éé", ""}));
+  EXPECT_EQ(f.ReadIntAttribute("format_version"), 3);
+  EXPECT_EQ(f.ReadStringAttribute("name"), "hello");
+  EXPECT_EQ(f.ReadDoubleAttribute("pi"), 3.5);
+  ExpectThrowWith<InputError>([&] { f.Read<int32_t>("a/b/m", {3, 2}); },
+                              {path, "a/b/m", "[2, 3]", "expected [3, 2]"});
+  ExpectThrowWith<InputError>([&] { f.Read<int64_t>("a/b/m", {2, 3}); },
+                              {"dtype int32", "expected int64"});
+  ExpectThrowWith<InputError>([&] { f.Read<int32_t>("a/c/m", {2, 3}); },
+                              {path, "missing group 'a/c'"});
+  ExpectThrowWith<InputError>([&] { f.Read<int32_t>("a/b/q", {2, 3}); },
+                              {path, "missing dataset 'a/b/q'"});
+  ExpectThrowWith<InputError>([&] { f.RequireFormatVersion(1); },
+                              {path, "format_version 3", "expected 1"});
+  ExpectThrowWith<InputError>([&] { f.ReadIntAttribute("nope"); }, {path, "nope"});
+  ExpectThrowWith<InputError>([&] { f.ReadIntAttribute("name"); }, {"expected a scalar integer"});
+}
+
+TEST(Hdf5, NonFiniteFloatsAreRejected) {
+  TempDir dir;
+  const std::string path = dir.File("x.h5");
+  {
+    h5::File f = h5::File::Create(path);
+    const std::vector<float> v = {1, std::numeric_limits<float>::infinity()};
+    f.Write<float>("v", {2}, v.data());
+    const std::vector<double> w = {std::nan(""), 1};
+    f.Write<double>("w", {2}, w.data());
+    f.Close();
+  }
+  const h5::File f = h5::File::Open(path);
+  ExpectThrowWith<InputError>([&] { f.Read<float>("v", {2}); }, {path, "'v'", "non-finite", "inf"});
+  ExpectThrowWith<InputError>([&] { f.Read<double>("w", {2}); }, {path, "'w'", "nan"});
+  EXPECT_NO_THROW(f.Read<double>("w", {2}, nullptr, h5::Finite::kAllowNonFinite));
+}
+
+TEST(Hdf5, BadFiles) {
+  TempDir dir;
+  ExpectThrowWith<InputError>([&] { h5::File::Open(dir.File("none.h5")); }, {"none.h5", "not found"});
+  testing::WriteText(dir.File("text.h5"), "hello");
+  ExpectThrowWith<InputError>([&] { h5::File::Open(dir.File("text.h5")); },
+                              {"text.h5", "not an HDF5 file"});
+  testing::WriteText(dir.File("empty.h5"), "");
+  ExpectThrowWith<InputError>([&] { h5::File::Open(dir.File("empty.h5")); }, {"empty.h5"});
+}
+
+}  // namespace
+}  // namespace hybridmap
