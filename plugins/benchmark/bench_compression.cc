@@ -21,10 +21,10 @@
 #include <iostream>
 #include <sstream>
 
+#include "hybridmap/compression/map_builder.h"
+#include "hybridmap/retrieval/word_assigner.h"
 #include "hybridmap/scene/synthetic_scene.h"
 #include "hybridmap/util/cli.h"
-#include "hybridmap/retrieval/word_assigner.h"
-#include "hybridmap/compression/map_builder.h"
 
 namespace hybridmap {
 namespace {
@@ -74,14 +74,14 @@ DescriptorMatrix MeanDescriptors(const SceneTracks& tracks) {
   return mean;
 }
 
-BenchScene MakeBenchScene(int64_t num_points, int num_images, int num_words,
-                          int threads, const Progress& progress) {
+BenchScene MakeBenchScene(int64_t num_points, int num_images, int num_words, int threads,
+                          const Progress& progress) {
   SyntheticSceneOptions so;
   so.num_points = num_points;
   so.num_images = num_images;
   so.max_track_length = std::min(so.max_track_length, num_images);
-  so.num_appearance_clusters = static_cast<int>(
-      std::max<int64_t>(1, std::min<int64_t>(20000, num_points / 10)));
+  so.num_appearance_clusters =
+      static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(20000, num_points / 10)));
   so.threads = threads;
   Scene scene = GenerateSyntheticScene(so, progress);
   BenchScene b;
@@ -154,14 +154,14 @@ struct Timing {
   CompressionResult selection;
 };
 
-Timing TimeMethod(const BenchScene& scene, CompressionOptions options,
-                  const std::string& scratch, int repeat) {
+Timing TimeMethod(const BenchScene& scene, CompressionOptions options, const std::string& scratch,
+                  int repeat) {
   Timing t;
   for (int r = 0; r < std::max(1, repeat); ++r) {
     ResetPeak();
     const Timer timer;
-    t.map = BuildMap(scene.problem, scene.xyz, scene.cameras, scene.images,
-                     options, MapAttributes(), scratch, &t.selection);
+    t.map = BuildMap(scene.problem, scene.xyz, scene.cameras, scene.images, options,
+                     MapAttributes(), scratch, &t.selection);
     const double s = timer.Seconds();
     t.seconds = r == 0 ? s : std::min(t.seconds, s);
     t.peak_mb = std::max(t.peak_mb, PeakMegabytes());
@@ -188,7 +188,8 @@ int Run(int argc, const char* const* argv) {
   args.Add("threads", &threads, "threads for scene generation and word assignment (setup only)");
   args.Add("budget", &options.budget, "compression budget (fraction)");
   args.Add("methods", &methods_text, "comma-separated methods to time");
-  args.Add("scaling", &scaling_text, "comma-separated point counts for hybrid scaling runs ('' = none)");
+  args.Add("scaling", &scaling_text,
+           "comma-separated point counts for hybrid scaling runs ('' = none)");
   args.Add("kcd_points", &kcd_points, "run kcd on a subsample of this many points (0 = all)");
   args.Add("repeat", &repeat, "runs per method; the fastest is reported");
   args.Add("scratch_dir", &scratch, "folder for the fixed-bytes scratch file");
@@ -231,8 +232,7 @@ int Run(int argc, const char* const* argv) {
       Report(progress, "kcd on a subsample of " + std::to_string(kcd_points) + " points");
       Timing k = TimeMethod(small, o, scratch, repeat);
       std::printf("kcd_subsample points=%lld kcd_s=%.3f hybrid_s=%.3f ratio=%.1f\n",
-                  static_cast<long long>(kcd_points), k.seconds, h.seconds,
-                  k.seconds / h.seconds);
+                  static_cast<long long>(kcd_points), k.seconds, h.seconds, k.seconds / h.seconds);
       // Extrapolate by hybrid's own scaling between subsample and full scene.
       s = hybrid_s > 0 ? k.seconds * hybrid_s / h.seconds : -1;
       peak = k.peak_mb;
@@ -274,8 +274,8 @@ int Run(int argc, const char* const* argv) {
 
   for (const std::string& n_text : split(scaling_text)) {
     const int64_t n = std::stoll(n_text);
-    const int imgs = static_cast<int>(std::max<int64_t>(
-        30, static_cast<int64_t>(images) * n / std::max<int64_t>(1, points)));
+    const int imgs = static_cast<int>(
+        std::max<int64_t>(30, static_cast<int64_t>(images) * n / std::max<int64_t>(1, points)));
     const BenchScene small = MakeBenchScene(n, imgs, num_words, threads, progress);
     CompressionOptions o = options;
     const Timing t = TimeMethod(small, o, scratch, repeat);
@@ -285,8 +285,8 @@ int Run(int argc, const char* const* argv) {
     std::fflush(stdout);
   }
 
-  std::printf("hybrid_s=%.3f kcd_s=%.3f points=%lld observations=%lld peak_mb=%.0f\n",
-              hybrid_s, kcd_s, static_cast<long long>(scene.problem.NumPoints()),
+  std::printf("hybrid_s=%.3f kcd_s=%.3f points=%lld observations=%lld peak_mb=%.0f\n", hybrid_s,
+              kcd_s, static_cast<long long>(scene.problem.NumPoints()),
               static_cast<long long>(num_obs), hybrid_peak);
   return 0;
 }
@@ -295,6 +295,5 @@ int Run(int argc, const char* const* argv) {
 }  // namespace hybridmap
 
 int main(int argc, char** argv) {
-  return hybridmap::RunTool("bench_compression",
-                            [&] { hybridmap::Run(argc, argv); });
+  return hybridmap::RunTool("bench_compression", [&] { hybridmap::Run(argc, argv); });
 }

@@ -37,7 +37,8 @@ Figures Bench(int trials, const Solve& solve) {
     solutions += n;
   }
   std::nth_element(times.begin(), times.begin() + times.size() / 2, times.end());
-  return {static_cast<double>(solutions) / trials, static_cast<double>(hits) / trials, times[times.size() / 2]};
+  return {static_cast<double>(solutions) / trials, static_cast<double>(hits) / trials,
+          times[times.size() / 2]};
 }
 
 double Us(std::chrono::steady_clock::time_point a) {
@@ -47,7 +48,8 @@ double Us(std::chrono::steady_clock::time_point a) {
 void RunBench(int argc, char** argv) {
   int trials = 2000;
   uint64_t seed = 0;
-  ArgParser args("bench_solvers", "Solution counts, ground-truth hit rates and median runtimes of P3P, P4Pf, P6P.");
+  ArgParser args("bench_solvers",
+                 "Solution counts, ground-truth hit rates and median runtimes of P3P, P4Pf, P6P.");
   args.Add("trials", &trials, "random problems per solver");
   args.Add("seed", &seed, "seed of the problem generator");
   if (!args.Parse(argc, argv)) return;
@@ -70,7 +72,8 @@ void RunBench(int argc, char** argv) {
     *n = P4Pf(p.points2D, p.points3D, &sols);
     const double us = Us(t0);
     for (const auto& s : sols)
-      *hit |= testing::PoseError(s.cam_from_world, p.cam_from_world) < 1e-6 && std::abs(s.focal - f) < 1e-6 * f;
+      *hit |= testing::PoseError(s.cam_from_world, p.cam_from_world) < 1e-6 &&
+              std::abs(s.focal - f) < 1e-6 * f;
     return us;
   });
   const Figures p6p = Bench(trials, [&](int, int* n, bool* hit) {
@@ -82,15 +85,17 @@ void RunBench(int argc, char** argv) {
     Eigen::Matrix3d K;
     CameraPose pose;
     if (*n == 1 && DecomposeProjectionMatrix(Ps[0], &K, &pose))
-      *hit = testing::PoseError(pose, p.cam_from_world) < 1e-6 && std::abs(K(0, 0) - 800.0) < 1e-6 * 800.0;
+      *hit = testing::PoseError(pose, p.cam_from_world) < 1e-6 &&
+             std::abs(K(0, 0) - 800.0) < 1e-6 * 800.0;
     return us;
   });
-  for (const auto& [name, f] : {std::make_pair("P3P", p3p), std::make_pair("P4Pf", p4pf),
-                                std::make_pair("P6P DLT", p6p)}) {
-    std::printf("%-8s solutions %.2f  ground truth %.2f%%  median %.2f us\n", name, f.mean_solutions,
-                100.0 * f.hit_rate, f.median_us);
+  for (const auto& [name, f] :
+       {std::make_pair("P3P", p3p), std::make_pair("P4Pf", p4pf), std::make_pair("P6P DLT", p6p)}) {
+    std::printf("%-8s solutions %.2f  ground truth %.2f%%  median %.2f us\n", name,
+                f.mean_solutions, 100.0 * f.hit_rate, f.median_us);
   }
-  std::printf("p3p_us=%.3f p4pf_us=%.3f p6p_us=%.3f\n", p3p.median_us, p4pf.median_us, p6p.median_us);
+  std::printf("p3p_us=%.3f p4pf_us=%.3f p6p_us=%.3f\n", p3p.median_us, p4pf.median_us,
+              p6p.median_us);
 }
 
 }  // namespace

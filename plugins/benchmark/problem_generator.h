@@ -2,12 +2,11 @@
 // the benchmarks: a random camera looking at random points in front of it.
 #pragma once
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <random>
 #include <vector>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 #include "hybridmap/estimators/absolute_pose.h"
 #include "hybridmap/solvers/camera_pose.h"
@@ -80,10 +79,11 @@ struct SyntheticHybridProblem {
   size_t num_inlier_features = 0;
 };
 
-inline SyntheticHybridProblem MakeHybridProblem(std::mt19937* rng, int num_unique = 100, double inlier_ratio = 0.2,
+inline SyntheticHybridProblem MakeHybridProblem(std::mt19937* rng, int num_unique = 100,
+                                                double inlier_ratio = 0.2,
                                                 int num_multi_features = 100, int ambiguity = 5,
-                                                double multi_inlier_ratio = 0.5, double focal = 800.0,
-                                                double noise_px = 0.5) {
+                                                double multi_inlier_ratio = 0.5,
+                                                double focal = 800.0, double noise_px = 0.5) {
   SyntheticHybridProblem out;
   out.focal = focal;
   const Eigen::Vector2d pp(320.0, 240.0);
@@ -96,14 +96,16 @@ inline SyntheticHybridProblem MakeHybridProblem(std::mt19937* rng, int num_uniqu
   // Random wrong 3D point: another point of the scene, jittered.
   std::uniform_int_distribution<size_t> any(0, problem.points3D.size() - 1);
   auto wrong_point = [&]() {
-    return Eigen::Vector3d(problem.points3D[any(*rng)] + Eigen::Vector3d(u01(*rng), u01(*rng), u01(*rng)) * 3.0);
+    return Eigen::Vector3d(problem.points3D[any(*rng)] +
+                           Eigen::Vector3d(u01(*rng), u01(*rng), u01(*rng)) * 3.0);
   };
   HybridMatches& m = out.matches;
   m.covis_offsets.push_back(0);
   const int num_in = static_cast<int>(std::round(inlier_ratio * num_unique));
   for (int i = 0; i < num_unique; ++i) {
     const bool inlier = i < num_in;
-    const Eigen::Vector2d px = focal * problem.points2D[i] + pp + Eigen::Vector2d(noise(*rng), noise(*rng));
+    const Eigen::Vector2d px =
+        focal * problem.points2D[i] + pp + Eigen::Vector2d(noise(*rng), noise(*rng));
     m.points2D.push_back(inlier ? px : Eigen::Vector2d(ux(*rng), uy(*rng)));
     m.points3D.push_back(inlier ? problem.points3D[i] : wrong_point());
     m.feature_index.push_back(i);
@@ -121,7 +123,8 @@ inline SyntheticHybridProblem MakeHybridProblem(std::mt19937* rng, int num_uniqu
   for (int j = 0; j < num_multi_features; ++j) {
     const int k = num_unique + j;
     const bool has_correct = u01(*rng) < multi_inlier_ratio;
-    const Eigen::Vector2d px = focal * problem.points2D[k] + pp + Eigen::Vector2d(noise(*rng), noise(*rng));
+    const Eigen::Vector2d px =
+        focal * problem.points2D[k] + pp + Eigen::Vector2d(noise(*rng), noise(*rng));
     const int correct_slot = has_correct ? static_cast<int>(u01(*rng) * ambiguity) % ambiguity : -1;
     for (int a = 0; a < ambiguity; ++a) {
       const bool inlier = a == correct_slot;
@@ -146,7 +149,8 @@ inline SyntheticHybridProblem MakeHybridProblem(std::mt19937* rng, int num_uniqu
     s.points3D[i] = m.points3D[p];
     s.feature_index[i] = m.feature_index[p];
     inl[i] = out.is_inlier[p];
-    for (int64_t o = m.covis_offsets[p]; o < m.covis_offsets[p + 1]; ++o) s.covis_images.push_back(m.covis_images[o]);
+    for (int64_t o = m.covis_offsets[p]; o < m.covis_offsets[p + 1]; ++o)
+      s.covis_images.push_back(m.covis_images[o]);
     s.covis_offsets.push_back(static_cast<int64_t>(s.covis_images.size()));
   }
   out.matches = s;

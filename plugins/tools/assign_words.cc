@@ -1,6 +1,7 @@
 // assign_words: visual word of every point descriptor.
 // Thin entry around hybridmap::RunAssignWords (stages/assign_words.h).
 #include "hybridmap/stages/assign_words.h"
+
 #include "hybridmap/util/cli.h"
 
 int main(int argc, char** argv) {
@@ -19,10 +20,12 @@ int main(int argc, char** argv) {
     parser.Add("vocabulary", &inputs.vocabulary, "vocabulary.h5 to read", /*required=*/true);
     parser.Add("output", &output, "words.h5 to write", /*required=*/true);
     parser.AddConfig("vocabulary.trees", &options.assignment.trees, "randomized kd-trees");
-    parser.AddConfig("vocabulary.checks", &options.assignment.checks,
-                     "word centres the kd-forest compares per descriptor; vocabularies of up to "
-                     "(checks + trees) x 48 words (AVX-512; 24 AVX2, 12 otherwise) are scanned exactly");
-    parser.AddConfig("vocabulary.seed", &options.assignment.seed, "seed of the kd-tree randomization");
+    parser.AddConfig(
+        "vocabulary.checks", &options.assignment.checks,
+        "word centres the kd-forest compares per descriptor; vocabularies of up to "
+        "(checks + trees) x 48 words (AVX-512; 24 AVX2, 12 otherwise) are scanned exactly");
+    parser.AddConfig("vocabulary.seed", &options.assignment.seed,
+                     "seed of the kd-tree randomization");
     parser.Add("threads", &options.assignment.threads, "worker threads (<= 0: all cores)");
     if (!parser.Parse(argc, argv)) return;
     RunAssignWords(inputs, output, options, StderrProgress(program));

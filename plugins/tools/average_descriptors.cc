@@ -1,6 +1,7 @@
 // average_descriptors: per-point (integer) mean SIFT descriptors.
 // Thin entry around hybridmap::RunAverageDescriptors (stages/average_descriptors.h).
 #include "hybridmap/stages/average_descriptors.h"
+
 #include "hybridmap/util/cli.h"
 
 int main(int argc, char** argv) {
@@ -20,10 +21,11 @@ int main(int argc, char** argv) {
     parser.Add("vocabulary", &inputs.vocabulary, "vocabulary.h5 (integer_mean_per_word only)");
     parser.AddConfig("descriptors.mode", &options.mode, "integer_mean | integer_mean_per_word");
     parser.AddConfig("vocabulary.trees", &options.assignment.trees,
-               "kd-trees for assigning observations to words (per-word mode)");
+                     "kd-trees for assigning observations to words (per-word mode)");
     parser.AddConfig("vocabulary.checks", &options.assignment.checks,
                      "word centres compared per descriptor (per-word mode; >= words: exact)");
-    parser.AddConfig("vocabulary.seed", &options.assignment.seed, "seed of the kd-tree randomization");
+    parser.AddConfig("vocabulary.seed", &options.assignment.seed,
+                     "seed of the kd-tree randomization");
     parser.Add("threads", &options.threads, "worker threads (<= 0: all cores)");
     if (!parser.Parse(argc, argv)) return;
     RunAverageDescriptors(inputs, output, options, StderrProgress(program));

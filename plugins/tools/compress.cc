@@ -1,8 +1,9 @@
 // compress: scene.h5 + descriptors.h5 + words.h5 + vocabulary.h5 -> map.h5.
 // Thin entry: parses arguments and calls RunCompress (stages/compress.h).
+#include "hybridmap/stages/compress.h"
+
 #include <string>
 
-#include "hybridmap/stages/compress.h"
 #include "hybridmap/util/cli.h"
 #include "hybridmap/util/progress.h"
 
@@ -24,15 +25,15 @@ void Run(int argc, const char* const* argv) {
   args.Add("output", &output, "map.h5 to write (atomically)", true);
   args.AddConfig("compression.method", &method, "hybrid | kcover | kcd | random | none");
   args.AddConfig("compression.budget", &options.budget,
-           "map bytes as a fraction of the uncompressed map, 0 < b < 1");
+                 "map bytes as a fraction of the uncompressed map, 0 < b < 1");
   args.AddConfig("compression.cells_per_image", &options.cells_per_image,
-           "q, grid cells per image (hybrid)");
+                 "q, grid cells per image (hybrid)");
   args.AddConfig("compression.K", &options.K, "points each image should see (ceil(K/q) per cell)");
   args.AddConfig("compression.beta", &options.beta, "selected points per word at which alpha = 0");
   args.AddConfig("compression.full_share", &options.full_share,
-           "share of the point budget for full points (hybrid)");
+                 "share of the point budget for full points (hybrid)");
   args.AddConfig("compression.kcd_distance", &options.kcd_distance,
-           "kcd: descriptor distance at which the penalty vanishes");
+                 "kcd: descriptor distance at which the penalty vanishes");
   args.AddConfig("compression.seed", &options.seed, "tie-breaking / random seed");
   if (!args.Parse(argc, argv)) return;
   options.method = CompressionMethodFromName(method);

@@ -8,8 +8,8 @@
 #include <sstream>
 
 #include "hybridmap/scene/scene_io.h"
-#include "hybridmap/util/cli.h"
 #include "hybridmap/testing/test_util.h"
+#include "hybridmap/util/cli.h"
 
 namespace hybridmap {
 namespace {
@@ -70,7 +70,8 @@ TEST(Tools, HelpAndUsageErrors) {
   const Result m = RunBinary("assign_words", "--input x.h5", dir);
   EXPECT_EQ(m.code, 2);
   EXPECT_NE(m.err.find("missing required option --vocabulary"), std::string::npos) << m.err;
-  const Result n = RunBinary("train_vocabulary", "--input a.h5 --output v.h5 --vocabulary.size abc", dir);
+  const Result n =
+      RunBinary("train_vocabulary", "--input a.h5 --output v.h5 --vocabulary.size abc", dir);
   EXPECT_EQ(n.code, 2);
   EXPECT_NE(n.err.find("--vocabulary.size"), std::string::npos);
 }
@@ -79,24 +80,27 @@ TEST(Tools, EndToEndAndErrorsLeaveNoOutput) {
   testing::TempDir dir;
   const std::string scene = dir.File("scene.h5");
   EXPECT_EQ(RunBinary("benchmark/generate_synthetic_scene",
-                "--output " + scene + " --num-points 400 --num-images 10 --seed 3", dir).code, 0);
+                      "--output " + scene + " --num-points 400 --num-images 10 --seed 3", dir)
+                .code,
+            0);
   const Scene s = ReadScene(scene);
   EXPECT_EQ(s.points.size(), 400);
   const std::string vocab = dir.File("vocabulary.h5");
   Result r = RunBinary("train_vocabulary",
-                 "--input " + scene + " " + scene + " --output " + vocab +
-                     " --vocabulary.size 20 --vocabulary.iterations 3 --threads 2",
-                 dir);
+                       "--input " + scene + " " + scene + " --output " + vocab +
+                           " --vocabulary.size 20 --vocabulary.iterations 3 --threads 2",
+                       dir);
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.err.find("iteration 1/3"), std::string::npos);  // progress on stderr
   const std::string desc = dir.File("descriptors.h5");
   r = RunBinary("average_descriptors",
-          "--input " + scene + " --output " + desc + " --descriptors.mode integer_mean_per_word --vocabulary " +
-              vocab,
-          dir);
+                "--input " + scene + " --output " + desc +
+                    " --descriptors.mode integer_mean_per_word --vocabulary " + vocab,
+                dir);
   EXPECT_EQ(r.code, 0) << r.err;
   const std::string words = dir.File("words.h5");
-  r = RunBinary("assign_words", "--input " + desc + " --vocabulary " + vocab + " --output " + words, dir);
+  r = RunBinary("assign_words", "--input " + desc + " --vocabulary " + vocab + " --output " + words,
+                dir);
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_TRUE(std::filesystem::exists(words));
 
@@ -106,14 +110,19 @@ TEST(Tools, EndToEndAndErrorsLeaveNoOutput) {
   r = RunBinary("average_descriptors", "--input " + missing + " --output " + out, dir);
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find(missing), std::string::npos) << r.err;
-  r = RunBinary("train_vocabulary", "--input " + scene + " --output " + out + " --vocabulary.size 100000 "
-          "--vocabulary.max_training_descriptors 100000", dir);
+  r = RunBinary("train_vocabulary",
+                "--input " + scene + " --output " + out +
+                    " --vocabulary.size 100000 "
+                    "--vocabulary.max_training_descriptors 100000",
+                dir);
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("vocabulary.size = 100000"), std::string::npos) << r.err;
-  r = RunBinary("assign_words", "--input " + scene + " --vocabulary " + vocab + " --output " + out, dir);
+  r = RunBinary("assign_words", "--input " + scene + " --vocabulary " + vocab + " --output " + out,
+                dir);
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find(scene), std::string::npos) << r.err;
-  r = RunBinary("average_descriptors", "--input " + scene + " --output " + out + " --descriptors.mode median", dir);
+  r = RunBinary("average_descriptors",
+                "--input " + scene + " --output " + out + " --descriptors.mode median", dir);
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("descriptors.mode"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(out));
@@ -133,7 +142,8 @@ TEST(ArgParser, ParsesListsFlagsAndInlineValues) {
   parser.AddConfig("other.x", &x, "x");
   parser.Add("s", &s, "s");
   EXPECT_THROW(parser.AddConfig("nokey", &n, "n"), std::invalid_argument);
-  const char* argv[] = {"p", "--input", "a", "b", "--block.n=3", "--block.flag", "--input", "c", "--other.x", "2"};
+  const char* argv[] = {"p",       "--input", "a",         "b", "--block.n=3", "--block.flag",
+                        "--input", "c",       "--other.x", "2"};
   EXPECT_TRUE(parser.Parse(10, argv));
   EXPECT_EQ(inputs, (std::vector<std::string>{"a", "b", "c"}));
   EXPECT_EQ(n, 3);

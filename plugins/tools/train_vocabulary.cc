@@ -1,6 +1,7 @@
 // train_vocabulary: k-means visual vocabulary + vocabulary tree.
 // Thin entry around hybridmap::RunTrainVocabulary (stages/train_vocabulary.h).
 #include "hybridmap/stages/train_vocabulary.h"
+
 #include "hybridmap/util/cli.h"
 
 int main(int argc, char** argv) {
@@ -20,15 +21,17 @@ int main(int argc, char** argv) {
     parser.Add("output", &output, "vocabulary.h5 to write", /*required=*/true);
     parser.AddConfig("vocabulary.size", &options.size, "number of visual words");
     parser.AddConfig("vocabulary.max_training_descriptors", &options.max_training_descriptors,
-               "cap on sampled training descriptors");
+                     "cap on sampled training descriptors");
     parser.AddConfig("vocabulary.iterations", &options.iterations, "maximum Lloyd iterations");
     parser.AddConfig("vocabulary.init", &options.init, "random | kmeans++");
     parser.AddConfig("vocabulary.seed", &options.seed, "random seed");
     parser.AddConfig("vocabulary.trees", &options.trees, "kd-trees of the assignment step");
     parser.AddConfig("vocabulary.training_checks", &options.training_checks,
-               "word centres compared per descriptor in the assignment step");
-    parser.AddConfig("vocabulary.tree_branching", &options.tree_branching, "vocabulary tree branching factor");
-    parser.AddConfig("vocabulary.tree_levels", &options.tree_levels, "vocabulary tree coarse levels");
+                     "word centres compared per descriptor in the assignment step");
+    parser.AddConfig("vocabulary.tree_branching", &options.tree_branching,
+                     "vocabulary tree branching factor");
+    parser.AddConfig("vocabulary.tree_levels", &options.tree_levels,
+                     "vocabulary tree coarse levels");
     parser.Add("threads", &options.threads, "worker threads (<= 0: all cores)");
     if (!parser.Parse(argc, argv)) return;
     RunTrainVocabulary(inputs, output, options, StderrProgress(program));

@@ -33,9 +33,7 @@ std::vector<uint32_t> SeededRanks(int64_t n, uint64_t seed) {
   uint64_t state = seed;
   for (int64_t i = n - 1; i > 0; --i) {
     const uint64_t j = static_cast<uint64_t>(
-        (static_cast<unsigned __int128>(SplitMix64(&state)) *
-         static_cast<uint64_t>(i + 1)) >>
-        64);
+        (static_cast<unsigned __int128>(SplitMix64(&state)) * static_cast<uint64_t>(i + 1)) >> 64);
     std::swap(rank[i], rank[j]);
   }
   return rank;
@@ -65,17 +63,16 @@ CoverSpec ImageCover(const CompressionProblem& problem, int K) {
   return spec;
 }
 
-CoverSpec CellCover(const CompressionProblem& problem, int cells_per_image,
-                    int K) {
+CoverSpec CellCover(const CompressionProblem& problem, int cells_per_image, int K) {
   CoverSpec spec;
   const int64_t num_obs = problem.NumObservations();
   spec.element_of_observation.resize(num_obs);
   for (int64_t o = 0; o < num_obs; ++o) {
     const int32_t image = problem.tracks.image_index[o];
     spec.element_of_observation[o] =
-        image * cells_per_image +
-        CellOfKeypoint(problem.tracks.keypoint(o, 0), problem.tracks.keypoint(o, 1),
-                       problem.image_size[image], cells_per_image);
+        image * cells_per_image + CellOfKeypoint(problem.tracks.keypoint(o, 0),
+                                                 problem.tracks.keypoint(o, 1),
+                                                 problem.image_size[image], cells_per_image);
   }
   spec.num_elements = problem.NumImages() * cells_per_image;
   spec.need = (K + cells_per_image - 1) / cells_per_image;
@@ -87,9 +84,8 @@ CoverSpec CellCover(const CompressionProblem& problem, int cells_per_image,
 // called after each selection.
 template <typename WeightFn, typename OnSelectFn>
 void GreedyCover(const CompressionProblem& problem, const CoverSpec& spec,
-                 const std::vector<int32_t>& num_images,
-                 const std::vector<uint32_t>& rank, const PointCosts& costs,
-                 int64_t budget, WeightFn&& weight, OnSelectFn&& on_select,
+                 const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
+                 const PointCosts& costs, int64_t budget, WeightFn&& weight, OnSelectFn&& on_select,
                  CompressionResult* result) {
   struct Entry {
     double gain;
@@ -172,10 +168,9 @@ void GreedyCover(const CompressionProblem& problem, const CoverSpec& spec,
   result->full_bytes_used = budget - remaining;
 }
 
-void SelectRandom(const CompressionProblem& problem,
-                  const std::vector<int32_t>& num_images,
-                  const std::vector<uint32_t>& rank, const PointCosts& costs,
-                  int64_t budget, CompressionResult* result) {
+void SelectRandom(const CompressionProblem& problem, const std::vector<int32_t>& num_images,
+                  const std::vector<uint32_t>& rank, const PointCosts& costs, int64_t budget,
+                  CompressionResult* result) {
   const int64_t num_points = problem.NumPoints();
   std::vector<int64_t> order(num_points);
   for (int64_t p = 0; p < num_points; ++p) order[rank[p]] = p;
@@ -183,8 +178,7 @@ void SelectRandom(const CompressionProblem& problem,
   const int64_t min_cost = costs.full_point_bytes;
   for (const int64_t p : order) {
     if (remaining < min_cost) break;
-    const int64_t cost =
-        costs.full_point_bytes + costs.image_ref_bytes * num_images[p];
+    const int64_t cost = costs.full_point_bytes + costs.image_ref_bytes * num_images[p];
     if (cost > remaining) continue;
     remaining -= cost;
     result->full_points.push_back(p);
@@ -194,12 +188,9 @@ void SelectRandom(const CompressionProblem& problem,
 
 // Section 3.2: points not selected as full, lowest scene-wide word occupancy
 // first (ties: more observing images, then seeded rank), as many as fit.
-void SelectCompressed(const CompressionProblem& problem,
-                      const std::vector<int32_t>& num_images,
-                      const std::vector<uint32_t>& rank,
-                      const std::vector<uint8_t>& is_full,
-                      const PointCosts& costs, int64_t budget,
-                      CompressionResult* result) {
+void SelectCompressed(const CompressionProblem& problem, const std::vector<int32_t>& num_images,
+                      const std::vector<uint32_t>& rank, const std::vector<uint8_t>& is_full,
+                      const PointCosts& costs, int64_t budget, CompressionResult* result) {
   const int64_t num_points = problem.NumPoints();
   std::vector<int32_t> occupancy(problem.num_words, 0);
   for (const int32_t w : problem.point_word) ++occupancy[w];
@@ -215,11 +206,9 @@ void SelectCompressed(const CompressionProblem& problem,
     if (num_images[a] != num_images[b]) return num_images[a] > num_images[b];
     return rank[a] < rank[b];
   };
-  const int64_t num_fit = std::min<int64_t>(
-      static_cast<int64_t>(candidates.size()),
-      budget / costs.compressed_point_bytes);
-  std::nth_element(candidates.begin(), candidates.begin() + num_fit,
-                   candidates.end(), before);
+  const int64_t num_fit = std::min<int64_t>(static_cast<int64_t>(candidates.size()),
+                                            budget / costs.compressed_point_bytes);
+  std::nth_element(candidates.begin(), candidates.begin() + num_fit, candidates.end(), before);
   candidates.resize(num_fit);
   std::sort(candidates.begin(), candidates.end(), before);
   result->compressed_points = std::move(candidates);
@@ -230,20 +219,24 @@ void SelectCompressed(const CompressionProblem& problem,
 
 std::string CompressionMethodName(CompressionMethod method) {
   switch (method) {
-    case CompressionMethod::kHybrid: return "hybrid";
-    case CompressionMethod::kKCover: return "kcover";
-    case CompressionMethod::kKCD: return "kcd";
-    case CompressionMethod::kRandom: return "random";
-    case CompressionMethod::kNone: return "none";
+    case CompressionMethod::kHybrid:
+      return "hybrid";
+    case CompressionMethod::kKCover:
+      return "kcover";
+    case CompressionMethod::kKCD:
+      return "kcd";
+    case CompressionMethod::kRandom:
+      return "random";
+    case CompressionMethod::kNone:
+      return "none";
   }
   throw std::invalid_argument("unknown CompressionMethod value");
 }
 
 CompressionMethod CompressionMethodFromName(const std::string& name) {
   for (const CompressionMethod m :
-       {CompressionMethod::kHybrid, CompressionMethod::kKCover,
-        CompressionMethod::kKCD, CompressionMethod::kRandom,
-        CompressionMethod::kNone}) {
+       {CompressionMethod::kHybrid, CompressionMethod::kKCover, CompressionMethod::kKCD,
+        CompressionMethod::kRandom, CompressionMethod::kNone}) {
     if (CompressionMethodName(m) == name) return m;
   }
   ThrowField("method", name, "must be one of hybrid, kcover, kcd, random, none");
@@ -276,13 +269,11 @@ void CompressionProblem::Check() const {
   const int64_t num_obs = NumObservations();
   if (offsets.back() != num_obs) {
     ThrowField("tracks.offsets[P]", offsets.back(),
-               "must equal the number of observations " +
-                   std::to_string(num_obs));
+               "must equal the number of observations " + std::to_string(num_obs));
   }
   if (tracks.keypoint.rows() != num_obs) {
     ThrowField("tracks.keypoint.rows()", tracks.keypoint.rows(),
-               "must equal the number of observations " +
-                   std::to_string(num_obs));
+               "must equal the number of observations " + std::to_string(num_obs));
   }
   for (const Eigen::Vector2i& size : image_size) {
     if (size.x() <= 0 || size.y() <= 0) {
@@ -296,8 +287,7 @@ void CompressionProblem::Check() const {
     for (int64_t o = offsets[p]; o < offsets[p + 1]; ++o) {
       if (image[o] < 0 || image[o] >= NumImages()) {
         ThrowField("tracks.image_index[" + std::to_string(o) + "]", image[o],
-                   "must be an image index below " +
-                       std::to_string(NumImages()));
+                   "must be an image index below " + std::to_string(NumImages()));
       }
       if (o > offsets[p] && image[o] < image[o - 1]) {
         ThrowField("tracks.image_index[" + std::to_string(o) + "]", image[o],
@@ -313,8 +303,7 @@ void CompressionProblem::Check() const {
   for (int64_t p = 0; p < num_points; ++p) {
     if (point_word[p] < 0 || point_word[p] >= num_words) {
       ThrowField("point_word[" + std::to_string(p) + "]", point_word[p],
-                 "must be in [0, num_words = " + std::to_string(num_words) +
-                     ")");
+                 "must be in [0, num_words = " + std::to_string(num_words) + ")");
     }
   }
   if (point_descriptor.rows() != 0 && point_descriptor.rows() != num_points) {
@@ -328,8 +317,7 @@ std::vector<int32_t> CountObservingImages(const CompressionProblem& problem) {
   std::vector<int32_t> num_images(num_points, 0);
   for (int64_t p = 0; p < num_points; ++p) {
     int32_t n = 0;
-    for (int64_t o = problem.tracks.offsets[p]; o < problem.tracks.offsets[p + 1];
-         ++o) {
+    for (int64_t o = problem.tracks.offsets[p]; o < problem.tracks.offsets[p + 1]; ++o) {
       n += o == problem.tracks.offsets[p] ||
            problem.tracks.image_index[o] != problem.tracks.image_index[o - 1];
     }
@@ -338,8 +326,7 @@ std::vector<int32_t> CountObservingImages(const CompressionProblem& problem) {
   return num_images;
 }
 
-int CellOfKeypoint(float x, float y, const Eigen::Vector2i& image_size,
-                   int cells_per_image) {
+int CellOfKeypoint(float x, float y, const Eigen::Vector2i& image_size, int cells_per_image) {
   int rows, cols;
   GridShape(cells_per_image, &rows, &cols);
   const auto bin = [](float v, int extent, int bins) {
@@ -359,32 +346,28 @@ void SelectAll(const CompressionProblem& problem, const std::vector<int32_t>& nu
   result.full_points.resize(num_points);
   for (int64_t p = 0; p < num_points; ++p) {
     result.full_points[p] = p;
-    result.full_bytes_used +=
-        costs.full_point_bytes + costs.image_ref_bytes * num_images[p];
+    result.full_bytes_used += costs.full_point_bytes + costs.image_ref_bytes * num_images[p];
   }
-  result.point_budget_bytes = result.full_budget_bytes =
-      result.full_bytes_used;
+  result.point_budget_bytes = result.full_budget_bytes = result.full_bytes_used;
 }
 
 // Method kcd: k-cover weighted by the descriptor distance to the points
 // selected so far.
 void SelectKCD(const CompressionProblem& problem, const CompressionOptions& options,
-              const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
-              const PointCosts& costs, int64_t point_budget_bytes, CompressionResult* result_out) {
+               const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
+               const PointCosts& costs, int64_t point_budget_bytes, CompressionResult* result_out) {
   CompressionResult& result = *result_out;
   const int64_t num_points = problem.NumPoints();
   result.full_budget_bytes = point_budget_bytes;
   // d_min^2 of each point to the selected points compared so far, and how
   // many selected points that covers (compared lazily, on evaluation).
-  std::vector<int64_t> min_dist2(num_points,
-                                 std::numeric_limits<int64_t>::max());
+  std::vector<int64_t> min_dist2(num_points, std::numeric_limits<int64_t>::max());
   std::vector<int32_t> num_compared(num_points, 0);
   std::vector<uint8_t> selected_desc;
   const uint8_t* desc = problem.point_descriptor.data();
   const double threshold = options.kcd_distance;
   const auto weight = [&](int64_t p) {
-    const int32_t num_selected =
-        static_cast<int32_t>(selected_desc.size() / kDescriptorDim);
+    const int32_t num_selected = static_cast<int32_t>(selected_desc.size() / kDescriptorDim);
     int64_t d2 = min_dist2[p];
     for (int32_t s = num_compared[p]; s < num_selected; ++s) {
       d2 = std::min<int64_t>(
@@ -400,15 +383,16 @@ void SelectKCD(const CompressionProblem& problem, const CompressionOptions& opti
     selected_desc.insert(selected_desc.end(), desc + p * kDescriptorDim,
                          desc + (p + 1) * kDescriptorDim);
   };
-  GreedyCover(problem, ImageCover(problem, options.K), num_images, rank,
-              costs, point_budget_bytes, weight, on_select, &result);
+  GreedyCover(problem, ImageCover(problem, options.K), num_images, rank, costs, point_budget_bytes,
+              weight, on_select, &result);
 }
 
 // Method hybrid: full points by the word-weighted cell cover within
 // full_share of the budget, then compressed points with the rest.
 void SelectHybrid(const CompressionProblem& problem, const CompressionOptions& options,
-              const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
-              const PointCosts& costs, int64_t point_budget_bytes, CompressionResult* result_out) {
+                  const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
+                  const PointCosts& costs, int64_t point_budget_bytes,
+                  CompressionResult* result_out) {
   CompressionResult& result = *result_out;
   const int64_t num_points = problem.NumPoints();
   result.full_budget_bytes = static_cast<int64_t>(
@@ -419,13 +403,9 @@ void SelectHybrid(const CompressionProblem& problem, const CompressionOptions& o
     // alpha(p) * beta = beta - |P'_w|: integer-valued, so ties are exact.
     return std::max(0.0, beta - word_selected[problem.point_word[p]]);
   };
-  const auto on_select = [&](int64_t p) {
-    ++word_selected[problem.point_word[p]];
-  };
-  GreedyCover(problem,
-              CellCover(problem, options.cells_per_image, options.K),
-              num_images, rank, costs, result.full_budget_bytes, weight,
-              on_select, &result);
+  const auto on_select = [&](int64_t p) { ++word_selected[problem.point_word[p]]; };
+  GreedyCover(problem, CellCover(problem, options.cells_per_image, options.K), num_images, rank,
+              costs, result.full_budget_bytes, weight, on_select, &result);
   std::vector<uint8_t> is_full(num_points, 0);
   for (const int64_t p : result.full_points) is_full[p] = 1;
   SelectCompressed(problem, num_images, rank, is_full, costs,
@@ -434,10 +414,8 @@ void SelectHybrid(const CompressionProblem& problem, const CompressionOptions& o
 
 }  // namespace
 
-CompressionResult SelectPoints(const CompressionProblem& problem,
-                               const CompressionOptions& options,
-                               const PointCosts& costs,
-                               int64_t point_budget_bytes) {
+CompressionResult SelectPoints(const CompressionProblem& problem, const CompressionOptions& options,
+                               const PointCosts& costs, int64_t point_budget_bytes) {
   options.Check();
   if (costs.full_point_bytes <= 0 || costs.image_ref_bytes < 0 ||
       costs.compressed_point_bytes <= 0) {
@@ -448,8 +426,7 @@ CompressionResult SelectPoints(const CompressionProblem& problem,
   }
   if (options.method == CompressionMethod::kKCD &&
       problem.point_descriptor.rows() != problem.NumPoints()) {
-    throw std::invalid_argument(
-        "method kcd needs point_descriptor (128 bytes per point)");
+    throw std::invalid_argument("method kcd needs point_descriptor (128 bytes per point)");
   }
 
   const int64_t num_points = problem.NumPoints();
@@ -469,8 +446,8 @@ CompressionResult SelectPoints(const CompressionProblem& problem,
     case CompressionMethod::kKCover:
       result.full_budget_bytes = point_budget_bytes;
       GreedyCover(
-          problem, ImageCover(problem, options.K), num_images, rank, costs,
-          point_budget_bytes, [](int64_t) { return 1.0; }, [](int64_t) {}, &result);
+          problem, ImageCover(problem, options.K), num_images, rank, costs, point_budget_bytes,
+          [](int64_t) { return 1.0; }, [](int64_t) {}, &result);
       break;
     case CompressionMethod::kKCD:
       SelectKCD(problem, options, num_images, rank, costs, point_budget_bytes, &result);

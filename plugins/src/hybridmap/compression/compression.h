@@ -45,11 +45,10 @@
 // is never exceeded.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "hybridmap/scene/scene.h"
 #include "hybridmap/util/types.h"
@@ -153,15 +152,12 @@ struct CompressionResult {
 // map's fixed bytes; see map_builder.h ComputeByteBudget). kNone ignores it.
 // Throws std::invalid_argument on bad options or problem (kKCD without
 // descriptors, a negative budget).
-CompressionResult SelectPoints(const CompressionProblem& problem,
-                               const CompressionOptions& options,
-                               const PointCosts& costs,
-                               int64_t point_budget_bytes);
+CompressionResult SelectPoints(const CompressionProblem& problem, const CompressionOptions& options,
+                               const PointCosts& costs, int64_t point_budget_bytes);
 
 // Grid cell of a keypoint in an image split into `cells_per_image` cells,
 // in [0, cells_per_image); row-major over (rows x cols), see
 // CompressionOptions::cells_per_image. Positions outside the image are clamped.
-int CellOfKeypoint(float x, float y, const Eigen::Vector2i& image_size,
-                   int cells_per_image);
+int CellOfKeypoint(float x, float y, const Eigen::Vector2i& image_size, int cells_per_image);
 
 }  // namespace hybridmap

@@ -1,8 +1,8 @@
 #include "hybridmap/compression/compression.h"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -14,18 +14,18 @@
 #include <set>
 #include <sstream>
 
-#include "hybridmap/stages/compress.h"
-#include "hybridmap/scene/descriptors.h"
-#include "hybridmap/scene/scene_io.h"
+#include "hybridmap/compression/map_builder.h"
 #include "hybridmap/compression/map_file.h"
-#include "hybridmap/scene/synthetic_scene.h"
-#include "hybridmap/util/errors.h"
 #include "hybridmap/retrieval/vocabulary.h"
 #include "hybridmap/retrieval/words.h"
-#include "hybridmap/compression/map_builder.h"
+#include "hybridmap/scene/descriptors.h"
+#include "hybridmap/scene/scene_io.h"
+#include "hybridmap/scene/synthetic_scene.h"
 #include "hybridmap/stages/assign_words.h"
 #include "hybridmap/stages/average_descriptors.h"
+#include "hybridmap/stages/compress.h"
 #include "hybridmap/stages/train_vocabulary.h"
+#include "hybridmap/util/errors.h"
 
 namespace hybridmap {
 namespace {
@@ -39,8 +39,8 @@ struct Obs {
 // A problem from explicit tracks; every image is 100 x 100 pixels, so with
 // q = 4 the cells are [0,50) x [0,50) = 0, [50,100) x [0,50) = 1, ... .
 CompressionProblem MakeProblem(const std::vector<std::vector<Obs>>& tracks,
-                               const std::vector<int32_t>& words,
-                               int32_t num_images, int32_t num_words) {
+                               const std::vector<int32_t>& words, int32_t num_images,
+                               int32_t num_words) {
   CompressionProblem problem;
   std::vector<float> xy;
   problem.tracks.offsets = {0};
@@ -50,8 +50,7 @@ CompressionProblem MakeProblem(const std::vector<std::vector<Obs>>& tracks,
       xy.push_back(o.x);
       xy.push_back(o.y);
     }
-    problem.tracks.offsets.push_back(
-        static_cast<int64_t>(problem.tracks.image_index.size()));
+    problem.tracks.offsets.push_back(static_cast<int64_t>(problem.tracks.image_index.size()));
   }
   problem.tracks.keypoint = Eigen::Map<RowMatrix<float, 2>>(xy.data(), xy.size() / 2, 2);
   problem.image_size.assign(num_images, Eigen::Vector2i(100, 100));
@@ -63,8 +62,7 @@ CompressionProblem MakeProblem(const std::vector<std::vector<Obs>>& tracks,
 
 // Random scene: geometric track lengths (mean ~4), random cells and words,
 // random descriptors.
-CompressionProblem RandomProblem(int num_points, int num_images, int num_words,
-                                 uint32_t seed) {
+CompressionProblem RandomProblem(int num_points, int num_images, int num_words, uint32_t seed) {
   std::mt19937 rng(seed);
   std::geometric_distribution<int> extra(0.35);
   std::uniform_int_distribution<int> image(0, num_images - 1);
@@ -84,8 +82,7 @@ CompressionProblem RandomProblem(int num_points, int num_images, int num_words,
       xy.push_back(pixel(rng));
       xy.push_back(pixel(rng));
     }
-    problem.tracks.offsets.push_back(
-        static_cast<int64_t>(problem.tracks.image_index.size()));
+    problem.tracks.offsets.push_back(static_cast<int64_t>(problem.tracks.image_index.size()));
     problem.point_word.push_back(word(rng));
     for (int d = 0; d < kDescriptorDim; ++d) {
       problem.point_descriptor(p, d) = static_cast<uint8_t>(byte(rng));
@@ -115,10 +112,8 @@ PointCosts LayoutLikeCosts() {
   return costs;
 }
 
-int64_t FullCost(const CompressionProblem& problem, const PointCosts& costs,
-                 int64_t p) {
-  return costs.full_point_bytes +
-         costs.image_ref_bytes * CountObservingImages(problem)[p];
+int64_t FullCost(const CompressionProblem& problem, const PointCosts& costs, int64_t p) {
+  return costs.full_point_bytes + costs.image_ref_bytes * CountObservingImages(problem)[p];
 }
 
 std::set<int64_t> AsSet(const std::vector<int64_t>& v) {
@@ -190,9 +185,9 @@ TEST(CellOfKeypoint, GridLayout) {
 // Classic K-cover (K = 1, whole images): the point seen by all images covers
 // everything at once, so with room for one point it is the one chosen.
 TEST(KCover, PicksTheKnownOptimalCover) {
-  const CompressionProblem problem = MakeProblem(
-      {{{0, 5, 5}}, {{1, 5, 5}}, {{0, 5, 5}, {1, 5, 5}, {2, 5, 5}}, {{2, 5, 5}}},
-      {0, 1, 2, 3}, 3, 4);
+  const CompressionProblem problem =
+      MakeProblem({{{0, 5, 5}}, {{1, 5, 5}}, {{0, 5, 5}, {1, 5, 5}, {2, 5, 5}}, {{2, 5, 5}}},
+                  {0, 1, 2, 3}, 3, 4);
   CompressionOptions options = Options(CompressionMethod::kKCover);
   options.K = 1;
   const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 100);
@@ -203,9 +198,9 @@ TEST(KCover, PicksTheKnownOptimalCover) {
 // Two images, K = 2: points {0,1} see both images, 2 and 3 one image each.
 // The optimal 2-cover of both images is {0, 1}.
 TEST(KCover, TwoCoverOfTwoImages) {
-  const CompressionProblem problem = MakeProblem(
-      {{{0, 5, 5}, {1, 5, 5}}, {{0, 9, 9}, {1, 9, 9}}, {{0, 1, 1}}, {{1, 1, 1}}},
-      {0, 0, 0, 0}, 2, 1);
+  const CompressionProblem problem =
+      MakeProblem({{{0, 5, 5}, {1, 5, 5}}, {{0, 9, 9}, {1, 9, 9}}, {{0, 1, 1}}, {{1, 1, 1}}},
+                  {0, 0, 0, 0}, 2, 1);
   CompressionOptions options = Options(CompressionMethod::kKCover);
   options.K = 2;
   const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 200);
@@ -218,14 +213,14 @@ TEST(KCover, TwoCoverOfTwoImages) {
 TEST(Hybrid, CoversEveryCellWithTheExpectedPoints) {
   const CompressionProblem problem = MakeProblem(
       {
-          {{0, 10, 10}, {1, 10, 10}},               // 0: cell 0 of both
-          {{0, 60, 10}},                            // 1: image 0 cell 1
-          {{0, 10, 60}},                            // 2: image 0 cell 2
-          {{0, 60, 60}},                            // 3: image 0 cell 3
-          {{0, 70, 10}, {1, 70, 10}},               // 4: cell 1 of both
-          {{0, 10, 70}, {1, 10, 70}},               // 5: cell 2 of both
-          {{0, 70, 70}, {1, 70, 70}},               // 6: cell 3 of both
-          {{0, 20, 20}},                            // 7: image 0 cell 0
+          {{0, 10, 10}, {1, 10, 10}},  // 0: cell 0 of both
+          {{0, 60, 10}},               // 1: image 0 cell 1
+          {{0, 10, 60}},               // 2: image 0 cell 2
+          {{0, 60, 60}},               // 3: image 0 cell 3
+          {{0, 70, 10}, {1, 70, 10}},  // 4: cell 1 of both
+          {{0, 10, 70}, {1, 10, 70}},  // 5: cell 2 of both
+          {{0, 70, 70}, {1, 70, 70}},  // 6: cell 3 of both
+          {{0, 20, 20}},               // 7: image 0 cell 0
       },
       {0, 1, 2, 3, 4, 5, 6, 7}, 2, 8);
   CompressionOptions options;
@@ -320,10 +315,14 @@ TEST(Hybrid, BetaCapsPointsPerWord) {
 TEST(Hybrid, CompressedPointsPreferLowWordOccupancy) {
   // Point 0 is the only full candidate worth its cost; the others compete for
   // compressed slots: words 1 (1 point), 2 (2 points), 3 (3 points).
-  const CompressionProblem problem = MakeProblem(
-      {{{0, 5, 5}, {1, 5, 5}}, {{0, 6, 6}}, {{0, 7, 7}}, {{0, 8, 8}},
-       {{0, 9, 9}}, {{0, 9, 9}}, {{0, 9, 9}}},
-      {0, 1, 2, 2, 3, 3, 3}, 2, 4);
+  const CompressionProblem problem = MakeProblem({{{0, 5, 5}, {1, 5, 5}},
+                                                  {{0, 6, 6}},
+                                                  {{0, 7, 7}},
+                                                  {{0, 8, 8}},
+                                                  {{0, 9, 9}},
+                                                  {{0, 9, 9}},
+                                                  {{0, 9, 9}}},
+                                                 {0, 1, 2, 2, 3, 3, 3}, 2, 4);
   CompressionOptions options;
   options.full_share = 0.77;
   options.K = 1;
@@ -334,8 +333,7 @@ TEST(Hybrid, CompressedPointsPreferLowWordOccupancy) {
   EXPECT_EQ(r.full_points, std::vector<int64_t>({0}));
   ASSERT_EQ(r.compressed_points.size(), 3u);
   EXPECT_EQ(r.compressed_points[0], 1);
-  EXPECT_EQ(AsSet({r.compressed_points[1], r.compressed_points[2]}),
-            std::set<int64_t>({2, 3}));
+  EXPECT_EQ(AsSet({r.compressed_points[1], r.compressed_points[2]}), std::set<int64_t>({2, 3}));
 }
 
 TEST(Hybrid, CompressedSelectionStopsAtBudget) {
@@ -456,14 +454,13 @@ TEST_P(AllMethods, DeterministicForASeed) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Methods, AllMethods,
-    ::testing::Values(CompressionMethod::kHybrid, CompressionMethod::kKCover,
-                      CompressionMethod::kKCD, CompressionMethod::kRandom,
-                      CompressionMethod::kNone),
-    [](const ::testing::TestParamInfo<CompressionMethod>& info) {
-      return CompressionMethodName(info.param);
-    });
+INSTANTIATE_TEST_SUITE_P(Methods, AllMethods,
+                         ::testing::Values(CompressionMethod::kHybrid, CompressionMethod::kKCover,
+                                           CompressionMethod::kKCD, CompressionMethod::kRandom,
+                                           CompressionMethod::kNone),
+                         [](const ::testing::TestParamInfo<CompressionMethod>& info) {
+                           return CompressionMethodName(info.param);
+                         });
 
 // ---------------------------------------------------------------- map.h5
 
@@ -515,8 +512,8 @@ TEST_P(MapFile, SizeOnDiskMatchesBudget) {
     options.budget = budget;
     MapAttributes provenance;
     provenance.scene_name = "synthetic";
-    const HybridMap map = BuildMap(problem, t.xyz, t.cameras, t.images, options,
-                                   provenance, ::testing::TempDir());
+    const HybridMap map =
+        BuildMap(problem, t.xyz, t.cameras, t.images, options, provenance, ::testing::TempDir());
     const std::string path = TempPath("map_size.h5");
     WriteMap(map, path);
     const int64_t size = static_cast<int64_t>(std::filesystem::file_size(path));
@@ -529,18 +526,16 @@ TEST_P(MapFile, SizeOnDiskMatchesBudget) {
     }
     EXPECT_LE(size, a.budget_bytes) << "budget " << budget;
     EXPECT_GE(size, 0.9 * a.budget_bytes) << "budget " << budget;
-    EXPECT_NEAR(static_cast<double>(a.budget_bytes) / a.uncompressed_bytes, budget,
-                1e-6);
+    EXPECT_NEAR(static_cast<double>(a.budget_bytes) / a.uncompressed_bytes, budget, 1e-6);
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Methods, MapFile,
-    ::testing::Values(CompressionMethod::kHybrid, CompressionMethod::kKCover,
-                      CompressionMethod::kRandom, CompressionMethod::kNone),
-    [](const ::testing::TestParamInfo<CompressionMethod>& info) {
-      return CompressionMethodName(info.param);
-    });
+INSTANTIATE_TEST_SUITE_P(Methods, MapFile,
+                         ::testing::Values(CompressionMethod::kHybrid, CompressionMethod::kKCover,
+                                           CompressionMethod::kRandom, CompressionMethod::kNone),
+                         [](const ::testing::TestParamInfo<CompressionMethod>& info) {
+                           return CompressionMethodName(info.param);
+                         });
 
 TEST(MapFileRoundTrip, ReadBackWhatWasWritten) {
   const CompressionProblem problem = RandomProblem(5000, 40, 300, 4);
@@ -552,8 +547,8 @@ TEST(MapFileRoundTrip, ReadBackWhatWasWritten) {
   provenance.scene_checksum = "fnv1a64:0123456789abcdef";
   provenance.vocabulary_path = "vocabulary.h5";
   CompressionResult selection;
-  const HybridMap map = BuildMap(problem, t.xyz, t.cameras, t.images, options,
-                                 provenance, ::testing::TempDir(), &selection);
+  const HybridMap map = BuildMap(problem, t.xyz, t.cameras, t.images, options, provenance,
+                                 ::testing::TempDir(), &selection);
   ASSERT_GT(map.NumFullPoints(), 0);
   ASSERT_GT(map.NumCompressedPoints(), 0);
   const std::string path = TempPath("map_roundtrip.h5");
@@ -586,8 +581,7 @@ TEST(MapFileRoundTrip, BudgetBelowFixedBytesIsAnInputError) {
   const SceneTables t = MakeTables(problem);
   CompressionOptions options;
   options.budget = 0.001;
-  EXPECT_THROW(BuildMap(problem, t.xyz, t.cameras, t.images, options, {},
-                        ::testing::TempDir()),
+  EXPECT_THROW(BuildMap(problem, t.xyz, t.cameras, t.images, options, {}, ::testing::TempDir()),
                InputError);
 }
 
@@ -605,8 +599,7 @@ class CompressTool : public ::testing::Test {
     WriteInputs(dir_ + "/b", 3000, 30, 2);  // another scene
   }
 
-  static void WriteInputs(const std::string& prefix, int64_t points, int images,
-                          uint64_t seed) {
+  static void WriteInputs(const std::string& prefix, int64_t points, int images, uint64_t seed) {
     SyntheticSceneOptions so = SyntheticSceneOptions::Small(points, images);
     so.seed = seed;
     WriteScene(prefix + "_scene.h5", GenerateSyntheticScene(so));
@@ -617,15 +610,15 @@ class CompressTool : public ::testing::Test {
     RunTrainVocabulary({{prefix + "_scene.h5"}}, prefix + "_vocabulary.h5", vo);
     RunAverageDescriptors({prefix + "_scene.h5", ""}, prefix + "_descriptors.h5",
                           AverageDescriptorsOptions());
-    RunAssignWords({prefix + "_descriptors.h5", prefix + "_vocabulary.h5"},
-                   prefix + "_words.h5", AssignWordsOptions());
+    RunAssignWords({prefix + "_descriptors.h5", prefix + "_vocabulary.h5"}, prefix + "_words.h5",
+                   AssignWordsOptions());
   }
 
   // Runs the binary; returns its exit code, stderr in *err.
   static int Compress(const std::string& args, std::string* err = nullptr) {
     const std::string err_path = dir_ + "/stderr.txt";
-    const std::string cmd = std::string(HYBRIDMAP_BIN_DIR) + "/compress " + args +
-                            " 2> " + err_path;
+    const std::string cmd =
+        std::string(HYBRIDMAP_BIN_DIR) + "/compress " + args + " 2> " + err_path;
     const int status = std::system(cmd.c_str());
     if (err != nullptr) {
       std::ifstream in(err_path);
@@ -638,9 +631,9 @@ class CompressTool : public ::testing::Test {
 
   static std::string Inputs(const std::string& scene, const std::string& desc,
                             const std::string& words, const std::string& vocab) {
-    return "--scene " + dir_ + "/" + scene + "_scene.h5 --descriptors " + dir_ + "/" +
-           desc + "_descriptors.h5 --words " + dir_ + "/" + words +
-           "_words.h5 --vocabulary " + dir_ + "/" + vocab + "_vocabulary.h5";
+    return "--scene " + dir_ + "/" + scene + "_scene.h5 --descriptors " + dir_ + "/" + desc +
+           "_descriptors.h5 --words " + dir_ + "/" + words + "_words.h5 --vocabulary " + dir_ +
+           "/" + vocab + "_vocabulary.h5";
   }
 
   static std::string dir_;
@@ -650,7 +643,8 @@ std::string CompressTool::dir_;
 TEST_F(CompressTool, WritesAMapWithinBudget) {
   const std::string out = dir_ + "/map.h5";
   std::string err;
-  ASSERT_EQ(Compress(Inputs("a", "a", "a", "a") + " --compression.budget 0.05 --output " + out, &err), 0)
+  ASSERT_EQ(
+      Compress(Inputs("a", "a", "a", "a") + " --compression.budget 0.05 --output " + out, &err), 0)
       << err;
   EXPECT_NE(err.find("budget"), std::string::npos) << "progress on stderr";
   const HybridMap map = ReadMap(out);
@@ -705,15 +699,15 @@ TEST_F(CompressTool, BadInputFailsAndWritesNothing) {
 // checked against the same output by the Python tests).
 TEST_F(CompressTool, PrintDefaults) {
   const std::string path = dir_ + "/defaults.txt";
-  ASSERT_EQ(std::system((std::string(HYBRIDMAP_BIN_DIR) + "/compress --print-defaults > " +
-                         path).c_str()),
+  ASSERT_EQ(std::system(
+                (std::string(HYBRIDMAP_BIN_DIR) + "/compress --print-defaults > " + path).c_str()),
             0);
   std::ifstream in(path);
   std::stringstream text;
   text << in.rdbuf();
   const CompressionOptions defaults;
-  for (const std::string key : {"method: hybrid", "cells_per_image: 4", "K: 100",
-                                "beta: 10", "full_share: 0.75", "seed: 0"}) {
+  for (const std::string key : {"method: hybrid", "cells_per_image: 4", "K: 100", "beta: 10",
+                                "full_share: 0.75", "seed: 0"}) {
     EXPECT_NE(text.str().find(key), std::string::npos) << key << " in\n" << text.str();
   }
   EXPECT_EQ(defaults.budget, 0.015);

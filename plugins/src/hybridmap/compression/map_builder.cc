@@ -7,8 +7,7 @@
 
 namespace hybridmap {
 
-std::vector<Eigen::Vector2i> ImageSizes(const SceneCameras& cameras,
-                                        const SceneImages& images) {
+std::vector<Eigen::Vector2i> ImageSizes(const SceneCameras& cameras, const SceneImages& images) {
   std::vector<Eigen::Vector2i> sizes(images.size());
   for (int64_t i = 0; i < images.size(); ++i) {
     const int32_t c = images.camera_index[i];
@@ -17,8 +16,7 @@ std::vector<Eigen::Vector2i> ImageSizes(const SceneCameras& cameras,
   return sizes;
 }
 
-ByteBudget ComputeByteBudget(const CompressionProblem& problem,
-                             const CompressionOptions& options,
+ByteBudget ComputeByteBudget(const CompressionProblem& problem, const CompressionOptions& options,
                              int64_t fixed_bytes) {
   const PointCosts costs = MapPointCosts();
   ByteBudget b;
@@ -27,35 +25,31 @@ ByteBudget ComputeByteBudget(const CompressionProblem& problem,
   for (const int32_t n : CountObservingImages(problem)) {
     b.uncompressed_bytes += costs.full_point_bytes + costs.image_ref_bytes * n;
   }
-  b.budget_bytes =
-      options.method == CompressionMethod::kNone
-          ? b.uncompressed_bytes
-          : static_cast<int64_t>(std::floor(
-                options.budget * static_cast<double>(b.uncompressed_bytes)));
+  b.budget_bytes = options.method == CompressionMethod::kNone
+                       ? b.uncompressed_bytes
+                       : static_cast<int64_t>(std::floor(
+                             options.budget * static_cast<double>(b.uncompressed_bytes)));
   b.point_budget_bytes = b.budget_bytes - fixed_bytes;
   if (b.point_budget_bytes < 0) {
-    throw InputError(
-        "budget " + std::to_string(options.budget) + " of the uncompressed " +
-        std::to_string(b.uncompressed_bytes) + " bytes is " +
-        std::to_string(b.budget_bytes) +
-        " bytes, less than the map's fixed bytes (image table, attributes, "
-        "HDF5 metadata) of " +
-        std::to_string(fixed_bytes) + "; raise compression.budget");
+    throw InputError("budget " + std::to_string(options.budget) + " of the uncompressed " +
+                     std::to_string(b.uncompressed_bytes) + " bytes is " +
+                     std::to_string(b.budget_bytes) +
+                     " bytes, less than the map's fixed bytes (image table, attributes, "
+                     "HDF5 metadata) of " +
+                     std::to_string(fixed_bytes) + "; raise compression.budget");
   }
   return b;
 }
 
-HybridMap BuildMap(const CompressionProblem& problem,
-                   const RowMatrix<double, 3>& xyz, const SceneCameras& cameras,
-                   const SceneImages& images, const CompressionOptions& options,
-                   const MapAttributes& provenance,
-                   const std::string& scratch_dir,
-                   CompressionResult* selection, const Progress& progress) {
+HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>& xyz,
+                   const SceneCameras& cameras, const SceneImages& images,
+                   const CompressionOptions& options, const MapAttributes& provenance,
+                   const std::string& scratch_dir, CompressionResult* selection,
+                   const Progress& progress) {
   options.Check();
   problem.Check();
   if (xyz.rows() != problem.NumPoints()) {
-    throw std::invalid_argument("BuildMap: xyz has " +
-                                std::to_string(xyz.rows()) + " rows for " +
+    throw std::invalid_argument("BuildMap: xyz has " + std::to_string(xyz.rows()) + " rows for " +
                                 std::to_string(problem.NumPoints()) + " points");
   }
   if (problem.point_descriptor.rows() != problem.NumPoints()) {
@@ -70,17 +64,15 @@ HybridMap BuildMap(const CompressionProblem& problem,
 
   const int64_t fixed = MeasureFixedMapBytes(map, scratch_dir);
   const ByteBudget budget = ComputeByteBudget(problem, options, fixed);
-  Report(progress, "budget " + std::to_string(budget.budget_bytes) +
-                       " bytes of " + std::to_string(budget.uncompressed_bytes) +
-                       " uncompressed (fixed " + std::to_string(fixed) + ")");
+  Report(progress, "budget " + std::to_string(budget.budget_bytes) + " bytes of " +
+                       std::to_string(budget.uncompressed_bytes) + " uncompressed (fixed " +
+                       std::to_string(fixed) + ")");
 
   const PointCosts costs = MapPointCosts();
-  CompressionResult result =
-      SelectPoints(problem, options, costs, budget.point_budget_bytes);
+  CompressionResult result = SelectPoints(problem, options, costs, budget.point_budget_bytes);
   Report(progress, CompressionMethodName(options.method) + ": " +
                        std::to_string(result.full_points.size()) + " full, " +
-                       std::to_string(result.compressed_points.size()) +
-                       " compressed points, " +
+                       std::to_string(result.compressed_points.size()) + " compressed points, " +
                        std::to_string(result.num_rounds) + " covering rounds");
 
   const int64_t num_full = static_cast<int64_t>(result.full_points.size());
@@ -101,11 +93,9 @@ HybridMap BuildMap(const CompressionProblem& problem,
         map.full_image_index.push_back(image[o]);
       }
     }
-    map.full_image_offsets.push_back(
-        static_cast<int64_t>(map.full_image_index.size()));
+    map.full_image_offsets.push_back(static_cast<int64_t>(map.full_image_index.size()));
   }
-  const int64_t num_compressed =
-      static_cast<int64_t>(result.compressed_points.size());
+  const int64_t num_compressed = static_cast<int64_t>(result.compressed_points.size());
   map.compressed_xyz.resize(num_compressed, 3);
   map.compressed_word.resize(num_compressed);
   for (int64_t k = 0; k < num_compressed; ++k) {

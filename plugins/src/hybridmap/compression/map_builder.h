@@ -2,10 +2,9 @@
 // (compression.h SelectPoints) and assembly of the HybridMap (map_file.h).
 #pragma once
 
+#include <Eigen/Core>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "hybridmap/compression/compression.h"
 #include "hybridmap/compression/map_file.h"
@@ -15,8 +14,7 @@
 namespace hybridmap {
 
 // Image sizes (width, height) from the camera table.
-std::vector<Eigen::Vector2i> ImageSizes(const SceneCameras& cameras,
-                                        const SceneImages& images);
+std::vector<Eigen::Vector2i> ImageSizes(const SceneCameras& cameras, const SceneImages& images);
 
 // The budget of a map, all in bytes (see map_file.h).
 struct ByteBudget {
@@ -27,8 +25,7 @@ struct ByteBudget {
 };
 
 // Throws InputError if the budget does not even cover the fixed bytes.
-ByteBudget ComputeByteBudget(const CompressionProblem& problem,
-                             const CompressionOptions& options,
+ByteBudget ComputeByteBudget(const CompressionProblem& problem, const CompressionOptions& options,
                              int64_t fixed_bytes);
 
 // Selects points for `options` and assembles the map: positions from `xyz`
@@ -37,12 +34,10 @@ ByteBudget ComputeByteBudget(const CompressionProblem& problem,
 // byte attributes are filled in here. The fixed bytes are measured with a
 // scratch file in `scratch_dir`. `selection` (optional) receives the
 // selection details.
-HybridMap BuildMap(const CompressionProblem& problem,
-                   const RowMatrix<double, 3>& xyz, const SceneCameras& cameras,
-                   const SceneImages& images, const CompressionOptions& options,
-                   const MapAttributes& provenance,
-                   const std::string& scratch_dir,
-                   CompressionResult* selection = nullptr,
+HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>& xyz,
+                   const SceneCameras& cameras, const SceneImages& images,
+                   const CompressionOptions& options, const MapAttributes& provenance,
+                   const std::string& scratch_dir, CompressionResult* selection = nullptr,
                    const Progress& progress = {});
 
 }  // namespace hybridmap

@@ -6,8 +6,8 @@
 #include <filesystem>
 #include <fstream>
 
-#include "hybridmap/io/hdf5.h"
 #include "hybridmap/io/atomic_file.h"
+#include "hybridmap/io/hdf5.h"
 #include "hybridmap/util/errors.h"
 
 namespace hybridmap {
@@ -48,14 +48,12 @@ void WriteMapContents(const HybridMap& map, h5::File* file) {
 
   const int64_t num_full = map.NumFullPoints();
   file->Write<double>("full/xyz", {num_full, 3}, map.full_xyz.data());
-  file->Write<uint8_t>("full/descriptor", {num_full, kDescriptorDim},
-                       map.full_descriptor.data());
+  file->Write<uint8_t>("full/descriptor", {num_full, kDescriptorDim}, map.full_descriptor.data());
   file->Write("full/word", map.full_word);
   file->Write("full/image_offsets", map.full_image_offsets);
   file->Write("full/image_index", map.full_image_index);
   const int64_t num_compressed = map.NumCompressedPoints();
-  file->Write<double>("compressed/xyz", {num_compressed, 3},
-                      map.compressed_xyz.data());
+  file->Write<double>("compressed/xyz", {num_compressed, 3}, map.compressed_xyz.data());
   file->Write("compressed/word", map.compressed_word);
 
   const SceneCameras& c = map.cameras;
@@ -63,8 +61,7 @@ void WriteMapContents(const HybridMap& map, h5::File* file) {
   file->WriteStrings("cameras/model", c.model);
   file->Write("cameras/width", c.width);
   file->Write("cameras/height", c.height);
-  file->Write<double>("cameras/params", {c.size(), kMaxCameraParams},
-                      c.params.data());
+  file->Write<double>("cameras/params", {c.size(), kMaxCameraParams}, c.params.data());
   file->Write("cameras/num_params", c.num_params);
   file->WriteStrings("images/name", i.name);
   file->Write("images/camera_index", i.camera_index);
@@ -108,8 +105,7 @@ RowMatrix<T, C> ToMatrix(std::vector<T> flat) {
 
 PointCosts MapPointCosts() {
   PointCosts costs;
-  costs.full_point_bytes = 3 * sizeof(double) + kDescriptorDim +
-                           sizeof(int32_t) + sizeof(int64_t);
+  costs.full_point_bytes = 3 * sizeof(double) + kDescriptorDim + sizeof(int32_t) + sizeof(int64_t);
   costs.image_ref_bytes = sizeof(int32_t);
   costs.compressed_point_bytes = 3 * sizeof(double) + sizeof(int32_t);
   return costs;
@@ -126,8 +122,7 @@ void WriteMap(const HybridMap& map, const std::string& path) {
   out.Commit();
 }
 
-int64_t MeasureFixedMapBytes(const HybridMap& map,
-                             const std::string& scratch_dir) {
+int64_t MeasureFixedMapBytes(const HybridMap& map, const std::string& scratch_dir) {
   HybridMap empty;
   empty.full_xyz.resize(0, 3);
   empty.full_descriptor.resize(0, kDescriptorDim);
@@ -138,8 +133,7 @@ int64_t MeasureFixedMapBytes(const HybridMap& map,
   CheckMapShapes(empty);
   namespace fs = std::filesystem;
   const fs::path tmp = fs::path(scratch_dir.empty() ? "." : scratch_dir) /
-                       (".map_fixed_bytes." + std::to_string(::getpid()) +
-                        ".h5.tmp");
+                       (".map_fixed_bytes." + std::to_string(::getpid()) + ".h5.tmp");
   try {
     {
       h5::File file = h5::File::Create(tmp.string());
@@ -195,23 +189,21 @@ HybridMap ReadMap(const std::string& path) {
 
   map.full_xyz = ToMatrix<3>(file.Read<double>("full/xyz", {h5::kAny, 3}));
   const int64_t f = map.NumFullPoints();
-  map.full_descriptor = ToMatrix<kDescriptorDim>(
-      file.Read<uint8_t>("full/descriptor", {f, kDescriptorDim}));
+  map.full_descriptor =
+      ToMatrix<kDescriptorDim>(file.Read<uint8_t>("full/descriptor", {f, kDescriptorDim}));
   map.full_word = file.Read<int32_t>("full/word", {f});
   map.full_image_offsets = file.Read<int64_t>("full/image_offsets", {f + 1});
   map.full_image_index = file.Read<int32_t>("full/image_index", {h5::kAny});
-  map.compressed_xyz =
-      ToMatrix<3>(file.Read<double>("compressed/xyz", {h5::kAny, 3}));
-  map.compressed_word =
-      file.Read<int32_t>("compressed/word", {map.NumCompressedPoints()});
+  map.compressed_xyz = ToMatrix<3>(file.Read<double>("compressed/xyz", {h5::kAny, 3}));
+  map.compressed_word = file.Read<int32_t>("compressed/word", {map.NumCompressedPoints()});
 
   SceneCameras& c = map.cameras;
   c.model = file.ReadStrings("cameras/model");
   const int64_t nc = c.size();
   c.width = file.Read<int32_t>("cameras/width", {nc});
   c.height = file.Read<int32_t>("cameras/height", {nc});
-  c.params = ToMatrix<kMaxCameraParams>(file.Read<double>(
-      "cameras/params", {nc, kMaxCameraParams}, nullptr, h5::Finite::kAllowNonFinite));
+  c.params = ToMatrix<kMaxCameraParams>(file.Read<double>("cameras/params", {nc, kMaxCameraParams},
+                                                          nullptr, h5::Finite::kAllowNonFinite));
   c.num_params = file.Read<int32_t>("cameras/num_params", {nc});
   SceneImages& im = map.images;
   im.name = file.ReadStrings("images/name");
@@ -231,18 +223,15 @@ HybridMap ReadMap(const std::string& path) {
   }
   for (const int32_t image : map.full_image_index) {
     if (image < 0 || image >= ni) {
-      fail("full/image_index value " + std::to_string(image) +
-           " is not a row of images/*");
+      fail("full/image_index value " + std::to_string(image) + " is not a row of images/*");
     }
   }
   for (const int32_t camera : im.camera_index) {
     if (camera < 0 || camera >= nc) {
-      fail("images/camera_index value " + std::to_string(camera) +
-           " is not a row of cameras/*");
+      fail("images/camera_index value " + std::to_string(camera) + " is not a row of cameras/*");
     }
   }
-  const auto check_words = [&](const std::vector<int32_t>& words,
-                               const char* name) {
+  const auto check_words = [&](const std::vector<int32_t>& words, const char* name) {
     for (const int32_t w : words) {
       if (w < 0 || w >= a.vocabulary_num_words) {
         fail(std::string(name) + " value " + std::to_string(w) +

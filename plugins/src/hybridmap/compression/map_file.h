@@ -16,11 +16,10 @@
 // size.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "hybridmap/compression/compression.h"
 #include "hybridmap/scene/scene.h"
@@ -57,7 +56,7 @@ struct MapAttributes {
   std::string vocabulary_checksum;   // FileChecksum of vocabulary.h5
   std::string vocabulary_id;         // VocabularyId of its centres
   int64_t vocabulary_num_words = 0;
-  int64_t vocabulary_bytes = 0;      // size of vocabulary.h5, not in budget
+  int64_t vocabulary_bytes = 0;  // size of vocabulary.h5, not in budget
 };
 
 struct HybridMap {
@@ -93,8 +92,7 @@ HybridMap ReadMap(const std::string& path);
 // plus kHdf5AllocationSlack: the part of the size that does not depend on
 // the selection. Writes a temporary file in `scratch_dir`, measures and
 // removes it.
-int64_t MeasureFixedMapBytes(const HybridMap& map,
-                             const std::string& scratch_dir);
+int64_t MeasureFixedMapBytes(const HybridMap& map, const std::string& scratch_dir);
 
 // Content checksum of a file ("fnv1a64:<16 hex digits>" over all its bytes).
 // Throws InputError if the file cannot be read.

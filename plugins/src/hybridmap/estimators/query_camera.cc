@@ -1,15 +1,15 @@
 #include "hybridmap/estimators/query_camera.h"
 
+#include <Eigen/Dense>
 #include <cmath>
 #include <stdexcept>
-
-#include <Eigen/Dense>
 
 namespace hybridmap {
 namespace {
 
 // Distortion (normalised coordinates) of the supported models.
-Eigen::Vector2d Distort(const std::string& m, const std::vector<double>& p, const Eigen::Vector2d& u) {
+Eigen::Vector2d Distort(const std::string& m, const std::vector<double>& p,
+                        const Eigen::Vector2d& u) {
   const double x = u.x(), y = u.y(), r2 = x * x + y * y;
   if (m == "SIMPLE_RADIAL") return u * (1.0 + p[3] * r2);
   if (m == "RADIAL") return u * (1.0 + p[3] * r2 + p[4] * r2 * r2);
@@ -42,12 +42,13 @@ void QueryCamera::Check() const {
   const int n = NumParams(model);
   if (n < 0) throw std::invalid_argument("camera model '" + model + "' is not supported");
   if (static_cast<int>(params.size()) != n)
-    throw std::invalid_argument("camera model " + model + " needs " + std::to_string(n) + " params, got " +
-                                std::to_string(params.size()));
+    throw std::invalid_argument("camera model " + model + " needs " + std::to_string(n) +
+                                " params, got " + std::to_string(params.size()));
   for (double v : params)
     if (!std::isfinite(v)) throw std::invalid_argument("camera params must be finite");
   const Eigen::Vector2d f = FocalXY(model, params);
-  if (!(f.x() > 0.0) || !(f.y() > 0.0)) throw std::invalid_argument("camera focal length must be > 0");
+  if (!(f.x() > 0.0) || !(f.y() > 0.0))
+    throw std::invalid_argument("camera focal length must be > 0");
   if (width <= 0 || height <= 0)
     throw std::invalid_argument("camera size must be positive, got " + std::to_string(width) + "x" +
                                 std::to_string(height));

@@ -5,10 +5,9 @@
 // top-left pixel at (0.5, 0.5)); the principal point is in the same frame.
 #pragma once
 
+#include <Eigen/Core>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 namespace hybridmap {
 

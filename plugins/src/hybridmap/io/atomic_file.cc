@@ -18,8 +18,8 @@ AtomicOutput::AtomicOutput(const std::string& path) : path_(path) {
     std::error_code ec;
     fs::create_directories(p.parent_path(), ec);
     if (ec) {
-      throw OutputError("cannot create folder '" + p.parent_path().string() +
-                        "' for '" + path + "': " + ec.message());
+      throw OutputError("cannot create folder '" + p.parent_path().string() + "' for '" + path +
+                        "': " + ec.message());
     }
   }
 }

@@ -76,8 +76,7 @@ void CheckFiniteImpl(const T* data, int64_t n, const std::string& where) {
   for (int64_t i = 0; i < n; ++i) {
     if (!std::isfinite(data[i])) {
       std::ostringstream s;
-      s << where << " contains a non-finite value (" << data[i]
-        << ") at flat index " << i;
+      s << where << " contains a non-finite value (" << data[i] << ") at flat index " << i;
       throw InputError(s.str());
     }
   }
@@ -117,8 +116,8 @@ File File::Open(const std::string& path) {
   }
   const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   if (id < 0) {
-    throw InputError(WithHdf5Detail("cannot open '" + path +
-                                    "' as HDF5: the file is truncated or corrupt"));
+    throw InputError(
+        WithHdf5Detail("cannot open '" + path + "' as HDF5: the file is truncated or corrupt"));
   }
   return File(path, Handle(id, H5Fclose), /*writable=*/false);
 }
@@ -192,8 +191,8 @@ void File::RequireDataset(const std::string& name) const {
   for (size_t i = 0; i + 1 < parts.size(); ++i) {
     prefix += (prefix.empty() ? "" : "/") + parts[i];
     if (!Exists(prefix)) {
-      throw InputError("'" + path_ + "': missing group '" + prefix +
-                       "' (needed for dataset '" + name + "')");
+      throw InputError("'" + path_ + "': missing group '" + prefix + "' (needed for dataset '" +
+                       name + "')");
     }
   }
   if (!Exists(name)) {
@@ -205,8 +204,8 @@ Handle File::OpenDataset(const std::string& name) const {
   RequireDataset(name);
   const hid_t id = H5Dopen2(file_.get(), name.c_str(), H5P_DEFAULT);
   if (id < 0) {
-    throw InputError(WithHdf5Detail("'" + path_ + "': '" + name +
-                                    "' is not a dataset or cannot be opened"));
+    throw InputError(
+        WithHdf5Detail("'" + path_ + "': '" + name + "' is not a dataset or cannot be opened"));
   }
   return Handle(id, H5Dclose);
 }
@@ -221,9 +220,9 @@ std::vector<int64_t> File::DatasetShape(const std::string& name) const {
   return std::vector<int64_t>(dims.begin(), dims.end());
 }
 
-int64_t File::CheckDataset(hid_t dataset, const std::string& name, H5T_class_t cls,
-                           size_t size, bool is_signed, const char* type_name,
-                           const Shape& expected, std::vector<int64_t>* shape) const {
+int64_t File::CheckDataset(hid_t dataset, const std::string& name, H5T_class_t cls, size_t size,
+                           bool is_signed, const char* type_name, const Shape& expected,
+                           std::vector<int64_t>* shape) const {
   Handle type(H5Dget_type(dataset), H5Tclose);
   const H5T_class_t actual_class = H5Tget_class(type.get());
   const size_t actual_size = H5Tget_size(type.get());
@@ -232,8 +231,8 @@ int64_t File::CheckDataset(hid_t dataset, const std::string& name, H5T_class_t c
     ok = (H5Tget_sign(type.get()) != H5T_SGN_NONE) == is_signed;
   }
   if (!ok) {
-    throw InputError(Where(name) + " has dtype " + DescribeType(type.get()) +
-                     ", expected " + type_name);
+    throw InputError(Where(name) + " has dtype " + DescribeType(type.get()) + ", expected " +
+                     type_name);
   }
   Handle space(H5Dget_space(dataset), H5Sclose);
   const int rank = H5Sget_simple_extent_ndims(space.get());
@@ -254,21 +253,18 @@ int64_t File::CheckDataset(hid_t dataset, const std::string& name, H5T_class_t c
   return n;
 }
 
-void File::ReadRaw(hid_t dataset, const std::string& name, hid_t mem_type,
-                   void* out) const {
+void File::ReadRaw(hid_t dataset, const std::string& name, hid_t mem_type, void* out) const {
   if (H5Dread(dataset, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out) < 0) {
     throw InputError(
         WithHdf5Detail("cannot read " + Where(name) + ": the file is truncated or corrupt"));
   }
 }
 
-std::vector<std::string> File::ReadStrings(const std::string& name,
-                                           int64_t expected_size) const {
+std::vector<std::string> File::ReadStrings(const std::string& name, int64_t expected_size) const {
   Handle dataset = OpenDataset(name);
   Handle type(H5Dget_type(dataset.get()), H5Tclose);
   if (H5Tget_class(type.get()) != H5T_STRING) {
-    throw InputError(Where(name) + " has dtype " + DescribeType(type.get()) +
-                     ", expected string");
+    throw InputError(Where(name) + " has dtype " + DescribeType(type.get()) + ", expected string");
   }
   Handle space(H5Dget_space(dataset.get()), H5Sclose);
   const int rank = H5Sget_simple_extent_ndims(space.get());
@@ -288,8 +284,8 @@ std::vector<std::string> File::ReadStrings(const std::string& name,
     H5Tset_cset(mem.get(), H5Tget_cset(type.get()));
     std::vector<char*> buffer(n, nullptr);
     if (H5Dread(dataset.get(), mem.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()) < 0) {
-      throw InputError(WithHdf5Detail("cannot read " + Where(name) +
-                                      ": the file is truncated or corrupt"));
+      throw InputError(
+          WithHdf5Detail("cannot read " + Where(name) + ": the file is truncated or corrupt"));
     }
     for (hsize_t i = 0; i < n; ++i) out[i] = buffer[i] != nullptr ? buffer[i] : "";
     H5Dvlen_reclaim(mem.get(), space.get(), H5P_DEFAULT, buffer.data());
@@ -299,8 +295,8 @@ std::vector<std::string> File::ReadStrings(const std::string& name,
     H5Tset_size(mem.get(), size);
     std::vector<char> buffer(n * size);
     if (H5Dread(dataset.get(), mem.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()) < 0) {
-      throw InputError(WithHdf5Detail("cannot read " + Where(name) +
-                                      ": the file is truncated or corrupt"));
+      throw InputError(
+          WithHdf5Detail("cannot read " + Where(name) + ": the file is truncated or corrupt"));
     }
     for (hsize_t i = 0; i < n; ++i) {
       const char* s = buffer.data() + i * size;
@@ -329,8 +325,7 @@ bool File::HasAttribute(const std::string& name, const std::string& object) cons
 
 namespace {
 
-std::string AttrWhere(const std::string& name, const std::string& object,
-                      const std::string& path) {
+std::string AttrWhere(const std::string& name, const std::string& object, const std::string& path) {
   return "attribute '" + name + "' of '" + object + "' in '" + path + "'";
 }
 
@@ -342,15 +337,14 @@ Handle File::OpenScalarAttribute(const std::string& name, const std::string& obj
   if (!HasAttribute(name, object)) {
     throw InputError("'" + path_ + "': missing attribute '" + name + "' of '" + object + "'");
   }
-  Handle attr(H5Aopen_by_name(file_.get(), object.c_str(), name.c_str(), H5P_DEFAULT,
-                              H5P_DEFAULT),
+  Handle attr(H5Aopen_by_name(file_.get(), object.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT),
               H5Aclose);
   *type = Handle(H5Aget_type(attr.get()), H5Tclose);
   Handle space(H5Aget_space(attr.get()), H5Sclose);
   const H5T_class_t cls = H5Tget_class(type->get());
   if ((cls != class_a && cls != class_b) || H5Sget_simple_extent_npoints(space.get()) != 1) {
-    throw InputError(AttrWhere(name, object, path_) + " has dtype " +
-                     DescribeType(type->get()) + ", expected " + expected);
+    throw InputError(AttrWhere(name, object, path_) + " has dtype " + DescribeType(type->get()) +
+                     ", expected " + expected);
   }
   return attr;
 }
@@ -377,8 +371,7 @@ double File::ReadDoubleAttribute(const std::string& name, const std::string& obj
   return value;
 }
 
-std::string File::ReadStringAttribute(const std::string& name,
-                                      const std::string& object) const {
+std::string File::ReadStringAttribute(const std::string& name, const std::string& object) const {
   Handle type;
   const Handle attr =
       OpenScalarAttribute(name, object, H5T_STRING, H5T_STRING, "a scalar string", &type);
@@ -416,8 +409,7 @@ void File::RequireFormatVersion(int64_t expected) const {
   }
 }
 
-void File::WriteRaw(const std::string& name, const Shape& shape, hid_t mem_type,
-                    const void* data) {
+void File::WriteRaw(const std::string& name, const Shape& shape, hid_t mem_type, const void* data) {
   std::vector<hsize_t> dims;
   hsize_t n = 1;
   for (int64_t d : shape) {
@@ -457,8 +449,8 @@ void WriteScalarAttribute(hid_t file, const std::string& path, const std::string
     H5Adelete_by_name(file, object.c_str(), name.c_str(), H5P_DEFAULT);
   }
   Handle space(H5Screate(H5S_SCALAR), H5Sclose);
-  Handle attr(H5Acreate_by_name(file, object.c_str(), name.c_str(), type, space.get(),
-                                H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+  Handle attr(H5Acreate_by_name(file, object.c_str(), name.c_str(), type, space.get(), H5P_DEFAULT,
+                                H5P_DEFAULT, H5P_DEFAULT),
               H5Aclose);
   if (!attr.valid() || H5Awrite(attr.get(), type, value) < 0) {
     throw OutputError(WithHdf5Detail("cannot write attribute '" + name + "' of '" + object +

@@ -68,13 +68,13 @@ std::string LastHdf5Error();
 // Maps C++ element types to HDF5 type classes.
 template <typename T>
 struct TypeTraits;
-#define HYBRIDMAP_H5_TYPE(T, NATIVE, CLASS, SIGNED, NAME)                   \
-  template <>                                                               \
-  struct TypeTraits<T> {                                                    \
-    static hid_t Native() { return NATIVE; }                                \
-    static constexpr H5T_class_t kClass = CLASS;                            \
-    static constexpr bool kSigned = SIGNED;                                 \
-    static constexpr const char* kName = NAME;                              \
+#define HYBRIDMAP_H5_TYPE(T, NATIVE, CLASS, SIGNED, NAME) \
+  template <>                                             \
+  struct TypeTraits<T> {                                  \
+    static hid_t Native() { return NATIVE; }              \
+    static constexpr H5T_class_t kClass = CLASS;          \
+    static constexpr bool kSigned = SIGNED;               \
+    static constexpr const char* kName = NAME;            \
   };
 HYBRIDMAP_H5_TYPE(uint8_t, H5T_NATIVE_UINT8, H5T_INTEGER, false, "uint8")
 HYBRIDMAP_H5_TYPE(int32_t, H5T_NATIVE_INT32, H5T_INTEGER, true, "int32")
@@ -129,8 +129,8 @@ class File {
                       Finite finite = Finite::kRequired) const;
   // Same, into caller memory of exactly the dataset's size (checked).
   template <typename T>
-  void ReadInto(const std::string& name, const Shape& expected, T* out,
-                int64_t num_elements, Finite finite = Finite::kRequired) const;
+  void ReadInto(const std::string& name, const Shape& expected, T* out, int64_t num_elements,
+                Finite finite = Finite::kRequired) const;
 
   // Checks dtype and shape of a dataset without reading it.
   template <typename T>
@@ -138,21 +138,19 @@ class File {
     using Traits = TypeTraits<T>;
     Handle dataset = OpenDataset(name);
     std::vector<int64_t> actual;
-    CheckDataset(dataset.get(), name, Traits::kClass, sizeof(T), Traits::kSigned,
-                 Traits::kName, expected, &actual);
+    CheckDataset(dataset.get(), name, Traits::kClass, sizeof(T), Traits::kSigned, Traits::kName,
+                 expected, &actual);
     return actual;
   }
 
   // Reads a 1-D dataset of (variable- or fixed-length) strings.
-  std::vector<std::string> ReadStrings(const std::string& name,
-                                       int64_t expected_size = kAny) const;
+  std::vector<std::string> ReadStrings(const std::string& name, int64_t expected_size = kAny) const;
 
   // Attributes of the root group ("/") or of any object path.
   bool HasAttribute(const std::string& name, const std::string& object = "/") const;
   int64_t ReadIntAttribute(const std::string& name, const std::string& object = "/") const;
   double ReadDoubleAttribute(const std::string& name, const std::string& object = "/") const;
-  std::string ReadStringAttribute(const std::string& name,
-                                  const std::string& object = "/") const;
+  std::string ReadStringAttribute(const std::string& name, const std::string& object = "/") const;
   // Checks the root `format_version` attribute; throws InputError naming the
   // file, the version found and the one expected.
   void RequireFormatVersion(int64_t expected) const;
@@ -169,8 +167,7 @@ class File {
   void WriteAttribute(const std::string& name, double value, const std::string& object = "/");
   void WriteAttribute(const std::string& name, const std::string& value,
                       const std::string& object = "/");
-  void WriteAttribute(const std::string& name, const char* value,
-                      const std::string& object = "/") {
+  void WriteAttribute(const std::string& name, const char* value, const std::string& object = "/") {
     WriteAttribute(name, std::string(value), object);
   }
   void WriteAttribute(const std::string& name, int value, const std::string& object = "/") {
@@ -190,12 +187,11 @@ class File {
   std::string Where(const std::string& name) const;
   Handle OpenDataset(const std::string& name) const;
   // Checks dtype class/size/sign and shape; returns the number of elements.
-  int64_t CheckDataset(hid_t dataset, const std::string& name, H5T_class_t cls,
-                       size_t size, bool is_signed, const char* type_name,
-                       const Shape& expected, std::vector<int64_t>* shape) const;
+  int64_t CheckDataset(hid_t dataset, const std::string& name, H5T_class_t cls, size_t size,
+                       bool is_signed, const char* type_name, const Shape& expected,
+                       std::vector<int64_t>* shape) const;
   void ReadRaw(hid_t dataset, const std::string& name, hid_t mem_type, void* out) const;
-  void WriteRaw(const std::string& name, const Shape& shape, hid_t mem_type,
-                const void* data);
+  void WriteRaw(const std::string& name, const Shape& shape, hid_t mem_type, const void* data);
   Handle OpenObject(const std::string& object) const;
 
   std::string path_;
@@ -210,15 +206,15 @@ void CheckFinite(const double* data, int64_t n, const std::string& where);
 // ---------------------------------------------------------------- templates
 
 template <typename T>
-void File::ReadInto(const std::string& name, const Shape& expected, T* out,
-                    int64_t num_elements, Finite finite) const {
+void File::ReadInto(const std::string& name, const Shape& expected, T* out, int64_t num_elements,
+                    Finite finite) const {
   using Traits = TypeTraits<T>;
   Handle dataset = OpenDataset(name);
-  const int64_t n = CheckDataset(dataset.get(), name, Traits::kClass, sizeof(T),
-                                 Traits::kSigned, Traits::kName, expected, nullptr);
+  const int64_t n = CheckDataset(dataset.get(), name, Traits::kClass, sizeof(T), Traits::kSigned,
+                                 Traits::kName, expected, nullptr);
   if (n != num_elements) {
-    throw InputError(Where(name) + " has " + std::to_string(n) +
-                     " elements, expected " + std::to_string(num_elements));
+    throw InputError(Where(name) + " has " + std::to_string(n) + " elements, expected " +
+                     std::to_string(num_elements));
   }
   if (n > 0) ReadRaw(dataset.get(), name, Traits::Native(), out);
   if constexpr (std::is_floating_point_v<T>) {
@@ -232,8 +228,8 @@ std::vector<T> File::Read(const std::string& name, const Shape& expected,
   using Traits = TypeTraits<T>;
   Handle dataset = OpenDataset(name);
   std::vector<int64_t> actual;
-  const int64_t n = CheckDataset(dataset.get(), name, Traits::kClass, sizeof(T),
-                                 Traits::kSigned, Traits::kName, expected, &actual);
+  const int64_t n = CheckDataset(dataset.get(), name, Traits::kClass, sizeof(T), Traits::kSigned,
+                                 Traits::kName, expected, &actual);
   std::vector<T> data(static_cast<size_t>(n));
   if (n > 0) ReadRaw(dataset.get(), name, Traits::Native(), data.data());
   if constexpr (std::is_floating_point_v<T>) {

@@ -1,10 +1,11 @@
 // HDF5 layer: round trips, shape and value checks, bad files.
+#include "hybridmap/io/hdf5.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <limits>
 
-#include "hybridmap/io/hdf5.h"
 #include "hybridmap/testing/test_util.h"
 #include "hybridmap/util/errors.h"
 
@@ -30,21 +31,34 @@ TEST(Hdf5, RoundTripAndShapeChecks) {
   }
   const h5::File f = h5::File::Open(path);
   std::vector<int64_t> shape;
-  EXPECT_EQ(f.Read<int32_t>("a/b/m", {2, h5::kAny}, &shape), (std::vector<int32_t>{1, 2, 3, 4, 5, 6}));
+  EXPECT_EQ(f.Read<int32_t>("a/b/m", {2, h5::kAny}, &shape),
+            (std::vector<int32_t>{1, 2, 3, 4, 5, 6}));
   EXPECT_EQ(shape, (std::vector<int64_t>{2, 3}));
   EXPECT_TRUE(f.Read<double>("a/d", {0}).empty());
   EXPECT_EQ(f.ReadStrings("s"), (std::vector<std::string>{"x", "éé", ""}));
   EXPECT_EQ(f.ReadIntAttribute("format_version"), 3);
   EXPECT_EQ(f.ReadStringAttribute("name"), "hello");
   EXPECT_EQ(f.ReadDoubleAttribute("pi"), 3.5);
-  ExpectThrowWith<InputError>([&] { f.Read<int32_t>("a/b/m", {3, 2}); },
-                              {path, "a/b/m", "[2, 3]", "expected [3, 2]"});
-  ExpectThrowWith<InputError>([&] { f.Read<int64_t>("a/b/m", {2, 3}); },
-                              {"dtype int32", "expected int64"});
-  ExpectThrowWith<InputError>([&] { f.Read<int32_t>("a/c/m", {2, 3}); },
-                              {path, "missing group 'a/c'"});
-  ExpectThrowWith<InputError>([&] { f.Read<int32_t>("a/b/q", {2, 3}); },
-                              {path, "missing dataset 'a/b/q'"});
+  ExpectThrowWith<InputError>(
+      [&] {
+        f.Read<int32_t>("a/b/m", {3, 2});
+      },
+      {path, "a/b/m", "[2, 3]", "expected [3, 2]"});
+  ExpectThrowWith<InputError>(
+      [&] {
+        f.Read<int64_t>("a/b/m", {2, 3});
+      },
+      {"dtype int32", "expected int64"});
+  ExpectThrowWith<InputError>(
+      [&] {
+        f.Read<int32_t>("a/c/m", {2, 3});
+      },
+      {path, "missing group 'a/c'"});
+  ExpectThrowWith<InputError>(
+      [&] {
+        f.Read<int32_t>("a/b/q", {2, 3});
+      },
+      {path, "missing dataset 'a/b/q'"});
   ExpectThrowWith<InputError>([&] { f.RequireFormatVersion(1); },
                               {path, "format_version 3", "expected 1"});
   ExpectThrowWith<InputError>([&] { f.ReadIntAttribute("nope"); }, {path, "nope"});
@@ -70,7 +84,8 @@ TEST(Hdf5, NonFiniteFloatsAreRejected) {
 
 TEST(Hdf5, BadFiles) {
   TempDir dir;
-  ExpectThrowWith<InputError>([&] { h5::File::Open(dir.File("none.h5")); }, {"none.h5", "not found"});
+  ExpectThrowWith<InputError>([&] { h5::File::Open(dir.File("none.h5")); },
+                              {"none.h5", "not found"});
   testing::WriteText(dir.File("text.h5"), "hello");
   ExpectThrowWith<InputError>([&] { h5::File::Open(dir.File("text.h5")); },
                               {"text.h5", "not an HDF5 file"});

@@ -37,19 +37,18 @@
 // visibility nodes are the selected sets holding one of its images.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "hybridmap/compression/map_file.h"
 #include "hybridmap/estimators/absolute_pose.h"
 #include "hybridmap/estimators/query_camera.h"
 #include "hybridmap/localization/vps_matcher.h"
-#include "hybridmap/compression/map_file.h"
-#include "hybridmap/util/types.h"
 #include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/util/types.h"
 
 namespace hybridmap {
 
@@ -90,7 +89,7 @@ class KdTree3D {
   struct Node {
     int32_t begin, end;  // range of order_
     int32_t left = -1, right = -1;
-    int axis = -1;        // -1: leaf
+    int axis = -1;  // -1: leaf
     double split = 0.0;
   };
   int32_t Build(int32_t begin, int32_t end);
@@ -126,8 +125,8 @@ int CoarseLevelFor(int64_t num_features, const ActiveSearchOptions& options, int
 // Camera sets: sets[s] = sorted images of the s-th selected set (greedy set
 // cover order). centres / viewing directions per database image.
 std::vector<std::vector<int32_t>> BuildCameraSets(const std::vector<Eigen::Vector3d>& centres,
-                                                  const std::vector<Eigen::Vector3d>& directions, int k,
-                                                  double max_angle_deg);
+                                                  const std::vector<Eigen::Vector3d>& directions,
+                                                  int k, double max_angle_deg);
 // Camera centres and viewing directions (world frame) of a map's images.
 void ImageCentresAndDirections(const SceneImages& images, std::vector<Eigen::Vector3d>* centres,
                                std::vector<Eigen::Vector3d>* directions);
@@ -149,7 +148,8 @@ VisibilityGraph BuildVisibilityGraph(const std::vector<int64_t>& image_offsets,
 // RANSAC pre-filter: for the points of a match list, the mask of the matches
 // in the largest connected component (most matches; ties: the component of
 // the earliest match) of the subgraph of `graph` they induce.
-std::vector<char> LargestVisibilityComponent(const VisibilityGraph& graph, const std::vector<int32_t>& points);
+std::vector<char> LargestVisibilityComponent(const VisibilityGraph& graph,
+                                             const std::vector<int32_t>& points);
 
 struct ActiveSearchMatch {
   int32_t feature = -1;

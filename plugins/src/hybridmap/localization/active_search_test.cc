@@ -4,6 +4,8 @@
 // which most query features fall into a neighbouring (sibling) word of their
 // point's word: VPS alone cannot match them, 3D-to-2D search in the shared
 // coarse node can.
+#include "hybridmap/localization/active_search.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -11,9 +13,8 @@
 #include <cstdio>
 #include <random>
 
-#include "hybridmap/localization/active_search.h"
-#include "hybridmap/localization/localizer.h"
 #include "benchmark/problem_generator.h"
+#include "hybridmap/localization/localizer.h"
 #include "hybridmap/testing/test_map.h"
 
 namespace hybridmap {
@@ -34,7 +35,8 @@ TEST(SearchQueue, AscendingCostTiesInInsertionOrder) {
     costs.push_back(item.cost);
   }
   EXPECT_EQ(costs, (std::vector<int64_t>{1, 2, 2, 5, 5}));
-  const std::vector<std::pair<bool, int32_t>> expected = {{false, 3}, {true, 7}, {false, 9}, {false, 0}, {true, 1}};
+  const std::vector<std::pair<bool, int32_t>> expected = {
+      {false, 3}, {true, 7}, {false, 9}, {false, 0}, {true, 1}};
   EXPECT_EQ(order, expected);
   EXPECT_THROW(q.Pop(), std::logic_error);
 }
@@ -94,8 +96,8 @@ TEST(ActiveSearch, PointFilterOnCameraSets) {
   const VisibilityGraph g = HandGraph({{0, 1, 2}, {3, 4, 5}});
   EXPECT_EQ(g.num_nodes, 2);
   EXPECT_TRUE(g.Share(1, 2));
-  EXPECT_TRUE(g.Share(3, 4));   // via set 1
-  EXPECT_TRUE(g.Share(0, 3));   // 3 is in both sets
+  EXPECT_TRUE(g.Share(3, 4));  // via set 1
+  EXPECT_TRUE(g.Share(0, 3));  // 3 is in both sets
   const VisibilityGraph h = HandGraph({{0, 1}, {2, 3}, {4, 5}});
   EXPECT_FALSE(h.Share(1, 2));
   EXPECT_FALSE(h.Share(3, 4));
@@ -144,11 +146,13 @@ TEST(ActiveSearch, CameraSetsByDistanceAngleAndSetCover) {
 
 // ---------------------------------------------------------------- end to end
 
-constexpr int kWords = 200;     // fine words; siblings 2j, 2j+1 share level-2 node j
-constexpr int kPerWord = 5;     // full points per word
-constexpr int kVisible = 300;   // points seen by the queries
+constexpr int kWords = 200;    // fine words; siblings 2j, 2j+1 share level-2 node j
+constexpr int kPerWord = 5;    // full points per word
+constexpr int kVisible = 300;  // points seen by the queries
 
-uint8_t Clamp(double v) { return static_cast<uint8_t>(std::max(0.0, std::min(255.0, std::round(v)))); }
+uint8_t Clamp(double v) {
+  return static_cast<uint8_t>(std::max(0.0, std::min(255.0, std::round(v))));
+}
 
 struct World {
   FloatDescriptorMatrix words;
@@ -166,13 +170,15 @@ struct World {
 World MakeWorld(const std::vector<double>& moved_fractions) {
   World w;
   std::mt19937 rng(11);
-  std::uniform_real_distribution<double> uc(60.0, 195.0), ud(-8.0, 8.0), uo(-25.0, 25.0), un(-1.0, 1.0);
+  std::uniform_real_distribution<double> uc(60.0, 195.0), ud(-8.0, 8.0), uo(-25.0, 25.0),
+      un(-1.0, 1.0);
   w.words.resize(kWords, kDescriptorDim);
   for (int j = 0; j < kWords / 2; ++j) {
     for (int k = 0; k < kDescriptorDim; ++k) {
       const float c = static_cast<float>(std::round(uc(rng)));
       w.words(2 * j, k) = c;
-      w.words(2 * j + 1, k) = k < 16 ? static_cast<float>(std::round(c + (ud(rng) > 0 ? 10.0 : -10.0))) : c;
+      w.words(2 * j + 1, k) =
+          k < 16 ? static_cast<float>(std::round(c + (ud(rng) > 0 ? 10.0 : -10.0))) : c;
     }
   }
   // Tree: branching 10, two levels; word w -> level 1 node w / 20, level 2 node w / 2.
@@ -206,7 +212,8 @@ World MakeWorld(const std::vector<double>& moved_fractions) {
     m.full_xyz.row(i) = X.transpose();
     const int word = point_order[i] % kWords;
     m.full_word.push_back(word);
-    for (int k = 0; k < kDescriptorDim; ++k) m.full_descriptor(i, k) = Clamp(w.words(word, k) + (k < 16 ? 0 : uo(rng)));
+    for (int k = 0; k < kDescriptorDim; ++k)
+      m.full_descriptor(i, k) = Clamp(w.words(word, k) + (k < 16 ? 0 : uo(rng)));
     int a = img(rng), b = img(rng);
     if (a > b) std::swap(a, b);
     m.full_image_index.push_back(a);
@@ -234,19 +241,21 @@ World MakeWorld(const std::vector<double>& moved_fractions) {
       const bool moved = u01(rng) < moved_fractions[qi];
       std::vector<uint8_t> d(kDescriptorDim);
       for (int k = 0; k < kDescriptorDim; ++k)
-        d[k] = Clamp(m.full_descriptor(i, k) + (moved ? w.words(sibling, k) - w.words(word, k) : 0.0) + un(rng));
+        d[k] = Clamp(m.full_descriptor(i, k) +
+                     (moved ? w.words(sibling, k) - w.words(word, k) : 0.0) + un(rng));
       descs.push_back(d);
     }
     for (int i = 0; i < 100; ++i) {  // outliers
       kps.emplace_back(static_cast<float>(ux(rng)), static_cast<float>(uy(rng)));
       const int word = any_word(rng);
       std::vector<uint8_t> d(kDescriptorDim);
-      for (int k = 0; k < kDescriptorDim; ++k) d[k] = Clamp(w.words(word, k) + (k < 16 ? 0 : uo(rng)));
+      for (int k = 0; k < kDescriptorDim; ++k)
+        d[k] = Clamp(w.words(word, k) + (k < 16 ? 0 : uo(rng)));
       descs.push_back(d);
     }
     const bool guessed = qi % 2 == 1;
-    std::vector<double> params = guessed ? std::vector<double>{768, 320, 240, 0.0}
-                                         : std::vector<double>{800, 800, 320, 240};
+    std::vector<double> params =
+        guessed ? std::vector<double>{768, 320, 240, 0.0} : std::vector<double>{800, 800, 320, 240};
     q.name.push_back("q" + std::to_string(qi) + (guessed ? "_guessed" : "_known"));
     q.width.push_back(640);
     q.height.push_back(480);
@@ -254,7 +263,8 @@ World MakeWorld(const std::vector<double>& moved_fractions) {
     q.camera_num_params.push_back(static_cast<int32_t>(params.size()));
     params.resize(kMaxCameraParams, NAN);
     q.camera_params.conservativeResize(q.camera_params.rows() + 1, kMaxCameraParams);
-    for (int k = 0; k < kMaxCameraParams; ++k) q.camera_params(q.camera_params.rows() - 1, k) = params[k];
+    for (int k = 0; k < kMaxCameraParams; ++k)
+      q.camera_params(q.camera_params.rows() - 1, k) = params[k];
     q.camera_source.push_back(guessed ? "guessed" : "known");
     q.feature_offsets.push_back(static_cast<int64_t>(kps.size()));
   }
@@ -262,15 +272,19 @@ World MakeWorld(const std::vector<double>& moved_fractions) {
   return w;
 }
 
-int CountRegistered(const std::vector<QueryResult>& results, const CameraPose& gt, const char* label) {
+int CountRegistered(const std::vector<QueryResult>& results, const CameraPose& gt,
+                    const char* label) {
   int n = 0;
   for (const QueryResult& r : results) {
     const double pos = (r.cam_from_world.Center() - gt.Center()).norm();
     const double rot = RotationErrorRad(r.cam_from_world.rotation, gt.rotation) * 180.0 / M_PI;
-    std::printf("[%s] %-12s reg=%d matches=%ld (3D-2D %ld, 2D-3D before filter %ld, pre-filtered %ld) inl=%ld "
-                "pos=%.4f rot=%.3f focal=%.1f ms=%.2f %s\n",
-                label, r.name.c_str(), r.registered, r.num_unique_matches, r.num_multi_matches, r.num_2d3d_matches,
-                r.num_prefiltered, r.num_inliers, pos, rot, r.focal_px, r.ms_total, r.error.c_str());
+    std::printf(
+        "[%s] %-12s reg=%d matches=%ld (3D-2D %ld, 2D-3D before filter %ld, pre-filtered %ld) "
+        "inl=%ld "
+        "pos=%.4f rot=%.3f focal=%.1f ms=%.2f %s\n",
+        label, r.name.c_str(), r.registered, r.num_unique_matches, r.num_multi_matches,
+        r.num_2d3d_matches, r.num_prefiltered, r.num_inliers, pos, rot, r.focal_px, r.ms_total,
+        r.error.c_str());
     if (r.registered) {
       EXPECT_LT(pos, 0.05) << r.name;
       EXPECT_LT(rot, 0.5) << r.name;
@@ -285,7 +299,8 @@ TEST(ActiveSearchLocalizer, RegistersAtLeastAsManyAsVPSWhenMatchesFallIntoNeighb
   const World w = MakeWorld(moved);
   LocalizationOptions vps;  // mode hybrid on a map without compressed points = VPS
   vps.seed = 1;
-  const int n_vps = CountRegistered(Localizer(w.map, w.words, vps).LocalizeAll(w.queries), w.gt, "VPS");
+  const int n_vps =
+      CountRegistered(Localizer(w.map, w.words, vps).LocalizeAll(w.queries), w.gt, "VPS");
   int n_as_by_strategy[3];
   const char* strategies[3] = {"combined", "direct", "afterwards"};
   for (int s = 0; s < 3; ++s) {
@@ -296,8 +311,8 @@ TEST(ActiveSearchLocalizer, RegistersAtLeastAsManyAsVPSWhenMatchesFallIntoNeighb
     n_as_by_strategy[s] = CountRegistered(results, w.gt, strategies[s]);
     for (const auto& r : results) EXPECT_TRUE(r.error.empty()) << r.error;
   }
-  std::printf("registered: VPS %d, AS combined %d, direct %d, afterwards %d of %zu\n", n_vps, n_as_by_strategy[0],
-              n_as_by_strategy[1], n_as_by_strategy[2], moved.size());
+  std::printf("registered: VPS %d, AS combined %d, direct %d, afterwards %d of %zu\n", n_vps,
+              n_as_by_strategy[0], n_as_by_strategy[1], n_as_by_strategy[2], moved.size());
   EXPECT_GE(n_as_by_strategy[0], n_vps);
   EXPECT_GT(n_as_by_strategy[0], n_vps);  // the scene is built so that VPS misses some
   EXPECT_EQ(n_as_by_strategy[0], static_cast<int>(moved.size()));
@@ -335,7 +350,8 @@ TEST(ActiveSearchPose, P6PDLTRegistersGuessedCamera) {
     if (i % 4 == 3) {
       x.emplace_back(ux(rng), uy(rng));  // 25% outliers
     } else {
-      x.push_back(800.0 * problem.points2D[i] + Eigen::Vector2d(320 + noise(rng), 240 + noise(rng)));
+      x.push_back(800.0 * problem.points2D[i] +
+                  Eigen::Vector2d(320 + noise(rng), 240 + noise(rng)));
     }
   }
   AbsolutePoseOptions options;

@@ -38,13 +38,15 @@ WordAssignerOptions SingleThreaded(WordAssignerOptions o) {
 
 void LocalizationOptions::Check() const {
   if (mode != "hybrid" && mode != "active_search")
-    throw std::invalid_argument("localization.mode must be 'hybrid' or 'active_search', got '" + mode + "'");
+    throw std::invalid_argument("localization.mode must be 'hybrid' or 'active_search', got '" +
+                                mode + "'");
   matching.Check();
   active_search.Check();
   pose.Check();
   words.Check();
   if (min_num_inliers < 0)
-    throw std::invalid_argument("localization.min_num_inliers must be >= 0, got " + std::to_string(min_num_inliers));
+    throw std::invalid_argument("localization.min_num_inliers must be >= 0, got " +
+                                std::to_string(min_num_inliers));
 }
 
 uint64_t QuerySeed(uint64_t seed, int64_t index) {
@@ -64,14 +66,17 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
   if (map.NumFullPoints() == 0)
     throw InputError("the map has no full points (nothing to match query descriptors against)");
   if (map.attributes.vocabulary_num_words != vocabulary.rows())
-    throw InputError("the vocabulary has " + std::to_string(vocabulary.rows()) + " words but the map's words use " +
+    throw InputError("the vocabulary has " + std::to_string(vocabulary.rows()) +
+                     " words but the map's words use " +
                      std::to_string(map.attributes.vocabulary_num_words));
   options_.pose.ransac.min_num_inliers = options_.min_num_inliers;
   if (options_.mode == "active_search") {
     if (tree == nullptr || tree->num_levels() < 1)
       throw std::invalid_argument(
-          "localization.mode active_search needs the vocabulary tree (tree/* of vocabulary.h5) passed to Localizer");
-    active_search_ = std::make_unique<ActiveSearchMatcher>(map_, matcher_, *tree, options_.active_search);
+          "localization.mode active_search needs the vocabulary tree (tree/* of vocabulary.h5) "
+          "passed to Localizer");
+    active_search_ =
+        std::make_unique<ActiveSearchMatcher>(map_, matcher_, *tree, options_.active_search);
   }
 }
 
@@ -91,8 +96,10 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
     camera.width = queries.width[q];
     camera.height = queries.height[q];
     const int np = queries.camera_num_params[q];
-    if (np < 0 || np > kMaxCameraParams) throw std::invalid_argument("camera_num_params " + std::to_string(np));
-    camera.params.assign(queries.camera_params.row(q).data(), queries.camera_params.row(q).data() + np);
+    if (np < 0 || np > kMaxCameraParams)
+      throw std::invalid_argument("camera_num_params " + std::to_string(np));
+    camera.params.assign(queries.camera_params.row(q).data(),
+                         queries.camera_params.row(q).data() + np);
     camera.Check();
     const std::string& source = queries.camera_source[q];
     if (source == "known" || source == "exif") {
@@ -100,7 +107,8 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
     } else if (source == "guessed") {
       r.focal_known = false;
     } else {
-      throw std::invalid_argument("camera_source must be known, exif or guessed, got '" + source + "'");
+      throw std::invalid_argument("camera_source must be known, exif or guessed, got '" + source +
+                                  "'");
     }
   } catch (const std::invalid_argument& e) {
     r.error = std::string("unusable camera: ") + e.what();
@@ -157,14 +165,16 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   // Pose.
   AbsolutePoseOptions pose_options = options_.pose;
   pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
-  const AbsolutePoseResult pose = EstimateAbsolutePoseHybrid(pose_options, hm, camera, r.focal_known);
+  const AbsolutePoseResult pose =
+      EstimateAbsolutePoseHybrid(pose_options, hm, camera, r.focal_known);
   RecordPose(pose, options_.min_num_inliers, &r);
   return finish();
 }
 
-QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q, const QueryCamera& camera,
-                                             const std::vector<int32_t>& words, Clock::time_point t0,
-                                             Clock::time_point t2, QueryResult r) const {
+QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q,
+                                            const QueryCamera& camera,
+                                            const std::vector<int32_t>& words, Clock::time_point t0,
+                                            Clock::time_point t2, QueryResult r) const {
   const int64_t begin = queries.feature_offsets[q];
   const uint8_t* descriptors = queries.descriptor.row(begin).data();
   const ActiveSearchResult matches = active_search_->Match(descriptors, words, options_.matching);
@@ -188,7 +198,8 @@ QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q, 
   r.num_prefiltered = matches.num_prefiltered;
   AbsolutePoseOptions pose_options = options_.pose;
   pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
-  const AbsolutePoseResult pose = EstimateAbsolutePoseActiveSearch(pose_options, x, X, camera, r.focal_known);
+  const AbsolutePoseResult pose =
+      EstimateAbsolutePoseActiveSearch(pose_options, x, X, camera, r.focal_known);
   RecordPose(pose, options_.min_num_inliers, &r);
   r.ms_total = Ms(t0, Clock::now());
   return r;

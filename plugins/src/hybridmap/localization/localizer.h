@@ -28,12 +28,12 @@
 #include <string>
 #include <vector>
 
+#include "hybridmap/compression/map_file.h"
 #include "hybridmap/estimators/absolute_pose.h"
-#include "hybridmap/scene/queries_io.h"
 #include "hybridmap/localization/active_search.h"
 #include "hybridmap/localization/vps_matcher.h"
-#include "hybridmap/compression/map_file.h"
 #include "hybridmap/retrieval/word_assigner.h"
+#include "hybridmap/scene/queries_io.h"
 
 namespace hybridmap {
 
@@ -76,7 +76,7 @@ struct QueryResult {
   int64_t num_unique_matches = 0;
   int64_t num_multi_matches = 0;
   int64_t num_2d3d_matches = 0, num_3d2d_matches = 0;  // active_search, before the pre-filter
-  int64_t num_prefiltered = 0;                          // active_search: removed by the pre-filter
+  int64_t num_prefiltered = 0;                         // active_search: removed by the pre-filter
   int64_t num_inliers = 0;
   int64_t num_ransac_iterations = 0;
   double ms_words = 0, ms_matching = 0, ms_ransac = 0, ms_refinement = 0, ms_total = 0;
@@ -92,15 +92,16 @@ class Localizer {
   // size differs from the map's words) and std::invalid_argument for options.
   // `tree` (the vocabulary's tree) is required by mode active_search (else
   // std::invalid_argument) and must outlive the localizer.
-  Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabulary, const LocalizationOptions& options,
-            const VocabularyTree* tree = nullptr);
+  Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabulary,
+            const LocalizationOptions& options, const VocabularyTree* tree = nullptr);
   // Never throws for a bad query: the problem goes to QueryResult::error.
   QueryResult Localize(const QuerySet& queries, int64_t index) const;
   std::vector<QueryResult> LocalizeAll(const QuerySet& queries) const;
 
  private:
   QueryResult LocalizeActiveSearch(const QuerySet& queries, int64_t q, const QueryCamera& camera,
-                                   const std::vector<int32_t>& words, std::chrono::steady_clock::time_point t0,
+                                   const std::vector<int32_t>& words,
+                                   std::chrono::steady_clock::time_point t0,
                                    std::chrono::steady_clock::time_point t2, QueryResult r) const;
 
   const HybridMap& map_;

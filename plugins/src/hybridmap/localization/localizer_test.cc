@@ -2,27 +2,28 @@
 // (known and guessed cameras), bad queries reported without stopping the
 // others, determinism across thread counts, and the `localize` binary on
 // files (outputs, bad inputs, exit codes).
+#include "hybridmap/localization/localizer.h"
+
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
-#include <functional>
 #include <fstream>
+#include <functional>
 #include <random>
 #include <sstream>
 
-#include "hybridmap/io/hdf5.h"
-#include "hybridmap/scene/queries_io.h"
-#include "hybridmap/retrieval/vocabulary_io.h"
-#include "hybridmap/localization/localizer.h"
-#include "hybridmap/estimators/query_camera.h"
-#include "hybridmap/compression/map_file.h"
-#include "hybridmap/retrieval/vocabulary.h"
 #include "benchmark/problem_generator.h"
-#include "hybridmap/testing/test_map.h"
+#include "hybridmap/compression/map_file.h"
+#include "hybridmap/estimators/query_camera.h"
+#include "hybridmap/io/hdf5.h"
+#include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/retrieval/vocabulary_io.h"
+#include "hybridmap/scene/queries_io.h"
 #include "hybridmap/stages/localize.h"
+#include "hybridmap/testing/test_map.h"
 
 namespace hybridmap {
 namespace {
@@ -37,7 +38,9 @@ struct World {
   double focal = 800.0;
 };
 
-uint8_t Clamp(double v) { return static_cast<uint8_t>(std::max(0.0, std::min(255.0, std::round(v)))); }
+uint8_t Clamp(double v) {
+  return static_cast<uint8_t>(std::max(0.0, std::min(255.0, std::round(v))));
+}
 
 // One query camera sees every map point. Full points: 300 (word i % 40,
 // descriptor = word centre + a point-specific offset); compressed: 300
@@ -51,7 +54,8 @@ World MakeWorld(uint64_t seed = 0) {
   std::uniform_real_distribution<double> u255(40.0, 215.0), u20(-20.0, 20.0), u2(-2.0, 2.0);
   w.vocabulary.resize(kWords, kDescriptorDim);
   for (int k = 0; k < kWords; ++k)
-    for (int d = 0; d < kDescriptorDim; ++d) w.vocabulary(k, d) = static_cast<float>(std::round(u255(rng)));
+    for (int d = 0; d < kDescriptorDim; ++d)
+      w.vocabulary(k, d) = static_cast<float>(std::round(u255(rng)));
   auto problem = testing::MakePoseProblem(600, &rng, 1.0, 0.0, 0.35, 3.0, 12.0);
   const CameraPose cam = problem.cam_from_world;
   HybridMap& m = w.map;
@@ -88,7 +92,8 @@ World MakeWorld(uint64_t seed = 0) {
   std::uniform_real_distribution<double> ux(0.0, 640.0), uy(0.0, 480.0);
   auto project = [&](int point) {
     const Eigen::Vector2d x = w.focal * problem.points2D[point] + Eigen::Vector2d(320, 240);
-    return Eigen::Vector2f(static_cast<float>(x.x() + px_noise(rng)), static_cast<float>(x.y() + px_noise(rng)));
+    return Eigen::Vector2f(static_cast<float>(x.x() + px_noise(rng)),
+                           static_cast<float>(x.y() + px_noise(rng)));
   };
   auto add_descriptor = [&](const std::function<double(int)>& value) {
     std::vector<uint8_t> d(kDescriptorDim);
@@ -102,8 +107,8 @@ World MakeWorld(uint64_t seed = 0) {
       add_descriptor([&](int k) { return w.vocabulary(wd, k) + u20(rng); });
     }
   };
-  auto add_query = [&](const std::string& name, const std::string& model, std::vector<double> params,
-                       const std::string& source) {
+  auto add_query = [&](const std::string& name, const std::string& model,
+                       std::vector<double> params, const std::string& source) {
     q.name.push_back(name);
     q.width.push_back(640);
     q.height.push_back(480);
@@ -111,7 +116,8 @@ World MakeWorld(uint64_t seed = 0) {
     q.camera_num_params.push_back(static_cast<int32_t>(params.size()));
     params.resize(kMaxCameraParams, NAN);
     q.camera_params.conservativeResize(q.camera_params.rows() + 1, kMaxCameraParams);
-    for (int k = 0; k < kMaxCameraParams; ++k) q.camera_params(q.camera_params.rows() - 1, k) = params[k];
+    for (int k = 0; k < kMaxCameraParams; ++k)
+      q.camera_params(q.camera_params.rows() - 1, k) = params[k];
     q.camera_source.push_back(source);
     q.feature_offsets.push_back(static_cast<int64_t>(kps.size()));
     w.gt.push_back(cam);
@@ -152,16 +158,20 @@ TEST(QueryCamera, UndistortionRoundTripAndChecks) {
   for (const auto& [model, params] : cams) {
     QueryCamera c{model, 640, 480, params};
     c.Check();
-    for (const Eigen::Vector2d& px : {Eigen::Vector2d(10, 20), Eigen::Vector2d(320, 240), Eigen::Vector2d(630, 470)}) {
+    for (const Eigen::Vector2d& px :
+         {Eigen::Vector2d(10, 20), Eigen::Vector2d(320, 240), Eigen::Vector2d(630, 470)}) {
       const Eigen::Vector2d back = c.NormalizedToImage(c.ImageToNormalized(px));
       EXPECT_LT((back - px).norm(), 1e-6) << model;
     }
   }
   EXPECT_THROW((QueryCamera{"FISHEYE", 640, 480, {1, 2, 3}}.Check()), std::invalid_argument);
   EXPECT_THROW((QueryCamera{"PINHOLE", 640, 480, {700, 700, 320}}.Check()), std::invalid_argument);
-  EXPECT_THROW((QueryCamera{"PINHOLE", 640, 480, {-700, 700, 320, 240}}.Check()), std::invalid_argument);
-  EXPECT_THROW((QueryCamera{"PINHOLE", 0, 480, {700, 700, 320, 240}}.Check()), std::invalid_argument);
-  EXPECT_THROW((QueryCamera{"PINHOLE", 640, 480, {NAN, 700, 320, 240}}.Check()), std::invalid_argument);
+  EXPECT_THROW((QueryCamera{"PINHOLE", 640, 480, {-700, 700, 320, 240}}.Check()),
+               std::invalid_argument);
+  EXPECT_THROW((QueryCamera{"PINHOLE", 0, 480, {700, 700, 320, 240}}.Check()),
+               std::invalid_argument);
+  EXPECT_THROW((QueryCamera{"PINHOLE", 640, 480, {NAN, 700, 320, 240}}.Check()),
+               std::invalid_argument);
 }
 
 TEST(Localizer, RegistersGoodQueriesAndReportsBadOnes) {
@@ -171,11 +181,13 @@ TEST(Localizer, RegistersGoodQueriesAndReportsBadOnes) {
   const auto results = localizer.LocalizeAll(w.queries);
   ASSERT_EQ(results.size(), 5u);
   for (const auto& r : results) {
-    std::printf("[Localizer] %-20s reg=%d feat=%ld unique=%ld multi=%ld inl=%ld it=%ld focal=%.1f ms=%.2f %s\n",
-                r.name.c_str(), r.registered, static_cast<long>(r.num_features),
-                static_cast<long>(r.num_unique_matches), static_cast<long>(r.num_multi_matches),
-                static_cast<long>(r.num_inliers), static_cast<long>(r.num_ransac_iterations), r.focal_px, r.ms_total,
-                r.error.c_str());
+    std::printf(
+        "[Localizer] %-20s reg=%d feat=%ld unique=%ld multi=%ld inl=%ld it=%ld focal=%.1f ms=%.2f "
+        "%s\n",
+        r.name.c_str(), r.registered, static_cast<long>(r.num_features),
+        static_cast<long>(r.num_unique_matches), static_cast<long>(r.num_multi_matches),
+        static_cast<long>(r.num_inliers), static_cast<long>(r.num_ransac_iterations), r.focal_px,
+        r.ms_total, r.error.c_str());
   }
   for (int q = 0; q < 2; ++q) {
     const QueryResult& r = results[q];
@@ -256,7 +268,8 @@ std::string ReadText(const std::string& path) {
 
 int RunLocalizeCli(const std::string& args, std::string* output = nullptr) {
   const std::string log = Temp("cli.log");
-  const std::string cmd = std::string(HYBRIDMAP_BIN_DIR) + "/localize " + args + " > " + log + " 2>&1";
+  const std::string cmd =
+      std::string(HYBRIDMAP_BIN_DIR) + "/localize " + args + " > " + log + " 2>&1";
   const int status = std::system(cmd.c_str());
   if (output) *output = ReadText(log);
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
@@ -286,9 +299,9 @@ TEST(LocalizeTool, WritesPosesAndCsv) {
   const Files f = WriteWorld(&w, "ok");
   const std::string poses = Temp("poses.txt"), csv = Temp("localization.csv");
   std::string out;
-  ASSERT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --poses " + poses + " --csv " + csv +
-                    " --threads 2 --localization.seed 3",
-                &out),
+  ASSERT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --poses " + poses +
+                               " --csv " + csv + " --threads 2 --localization.seed 3",
+                           &out),
             0)
       << out;
   // poses.txt: two registered queries.
@@ -313,22 +326,23 @@ TEST(LocalizeTool, WritesPosesAndCsv) {
   std::vector<std::string> rows;
   while (std::getline(c, line)) rows.push_back(line);
   ASSERT_EQ(rows.size(), 6u);
-  EXPECT_EQ(rows[0],
-            "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations,ms_words,"
-            "ms_matching,ms_ransac,ms_refinement,ms_total,focal_px,error");
+  EXPECT_EQ(
+      rows[0],
+      "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations,ms_words,"
+      "ms_matching,ms_ransac,ms_refinement,ms_total,focal_px,error");
   EXPECT_EQ(rows[1].rfind("query_known.jpg,1,", 0), 0u);
   EXPECT_EQ(rows[3].rfind("query_empty.jpg,0,0,", 0), 0u);
   EXPECT_NE(rows[3].find("no features"), std::string::npos);
   EXPECT_NE(rows[4].find("unusable camera"), std::string::npos);
   // Vocabulary given explicitly works too; a different vocabulary is refused.
-  EXPECT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --vocabulary " + f.vocabulary + " --poses " +
-                poses + " --csv " + csv),
+  EXPECT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --vocabulary " +
+                           f.vocabulary + " --poses " + poses + " --csv " + csv),
             0);
   World other = MakeWorld(5);
   const Files g = WriteWorld(&other, "other");
-  EXPECT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --vocabulary " + g.vocabulary + " --poses " +
-                    poses + " --csv " + csv,
-                &out),
+  EXPECT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --vocabulary " +
+                               g.vocabulary + " --poses " + poses + " --csv " + csv,
+                           &out),
             1);
   EXPECT_NE(out.find("checksum"), std::string::npos) << out;
 }
@@ -348,7 +362,10 @@ TEST(LocalizeTool, BadInputsFailClearly) {
   empty.map.full_image_offsets = {0};
   empty.map.full_image_index.clear();
   const Files e = WriteWorld(&empty, "empty");
-  EXPECT_EQ(RunLocalizeCli("--map " + e.map + " --queries " + f.queries + " --poses " + poses + " --csv " + csv, &out), 1);
+  EXPECT_EQ(RunLocalizeCli("--map " + e.map + " --queries " + f.queries + " --poses " + poses +
+                               " --csv " + csv,
+                           &out),
+            1);
   EXPECT_NE(out.find("no full points"), std::string::npos) << out;
   // Corrupt map: truncated file.
   const std::string corrupt = Temp("corrupt_map.h5");
@@ -357,7 +374,10 @@ TEST(LocalizeTool, BadInputsFailClearly) {
     std::ofstream c(corrupt, std::ios::binary);
     c << bytes.substr(0, bytes.size() / 3);
   }
-  EXPECT_EQ(RunLocalizeCli("--map " + corrupt + " --queries " + f.queries + " --poses " + poses + " --csv " + csv, &out), 1);
+  EXPECT_EQ(RunLocalizeCli("--map " + corrupt + " --queries " + f.queries + " --poses " + poses +
+                               " --csv " + csv,
+                           &out),
+            1);
   EXPECT_NE(out.find("corrupt_map.h5"), std::string::npos) << out;
   // Queries with 64-wide descriptors.
   const std::string narrow = Temp("narrow_queries.h5");
@@ -384,15 +404,18 @@ TEST(LocalizeTool, BadInputsFailClearly) {
     file.Write<uint8_t>("features/descriptor", {1, 64}, d.data());
     file.Close();
   }
-  EXPECT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + narrow + " --poses " + poses + " --csv " + csv, &out), 1);
+  EXPECT_EQ(
+      RunLocalizeCli(
+          "--map " + f.map + " --queries " + narrow + " --poses " + poses + " --csv " + csv, &out),
+      1);
   EXPECT_NE(out.find("features/descriptor"), std::string::npos) << out;
   // No partial outputs after failures.
   EXPECT_FALSE(std::filesystem::exists(poses));
   EXPECT_FALSE(std::filesystem::exists(csv));
   // Usage errors: exit 2.
   EXPECT_EQ(RunLocalizeCli("--map " + f.map, &out), 2);
-  EXPECT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --poses " + poses + " --csv " + csv +
-                " --localization.ratio_test 1.5"),
+  EXPECT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --poses " + poses +
+                           " --csv " + csv + " --localization.ratio_test 1.5"),
             2);
   EXPECT_EQ(RunLocalizeCli("--help", &out), 0);
   EXPECT_NE(out.find("--localization.max_num_matches"), std::string::npos);

@@ -1,9 +1,9 @@
 // VPS matching on hand-made descriptors and words.
+#include "hybridmap/localization/vps_matcher.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
-
-#include "hybridmap/localization/vps_matcher.h"
 
 namespace hybridmap {
 namespace {
@@ -158,7 +158,8 @@ TEST(VPSMatcher, MultiMatchCapAndErrors) {
   EXPECT_TRUE(r.multi.empty());
   // Out-of-range words are programmer errors.
   EXPECT_THROW(matcher.Match(q.data(), {4, 0}, options), std::invalid_argument);
-  EXPECT_THROW(VPSMatcher(fx.full, {0, 0, 1, 2, 2, 9}, fx.compressed_word, 4), std::invalid_argument);
+  EXPECT_THROW(VPSMatcher(fx.full, {0, 0, 1, 2, 2, 9}, fx.compressed_word, 4),
+               std::invalid_argument);
   EXPECT_THROW(VPSMatcher(fx.full, {0, 0}, fx.compressed_word, 4), std::invalid_argument);
   options.ratio_test = 0.0;
   EXPECT_THROW(options.Check(), std::invalid_argument);

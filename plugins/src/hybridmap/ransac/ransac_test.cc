@@ -1,16 +1,17 @@
 // RANSAC, samplers, the multi-match support measurer and hybrid pose
 // estimation on synthetic matches.
+#include "hybridmap/ransac/ransac.h"
+
 #include <gtest/gtest.h>
 
 #include <chrono>
 #include <cstdio>
 #include <random>
 
+#include "benchmark/problem_generator.h"
 #include "hybridmap/estimators/absolute_pose.h"
-#include "hybridmap/ransac/ransac.h"
 #include "hybridmap/ransac/sampler.h"
 #include "hybridmap/ransac/support_measurer.h"
-#include "benchmark/problem_generator.h"
 
 namespace hybridmap {
 namespace {
@@ -18,7 +19,9 @@ namespace {
 using testing::MakeHybridProblem;
 using testing::MakePinhole;
 
-double CenterError(const CameraPose& a, const CameraPose& b) { return (a.Center() - b.Center()).norm(); }
+double CenterError(const CameraPose& a, const CameraPose& b) {
+  return (a.Center() - b.Center()).norm();
+}
 
 TEST(RANSACNumTrials, MatchesFormula) {
   // log(0.05) / log(1 - 0.2^3) = 372.97
@@ -112,7 +115,8 @@ struct Stats {
   size_t trials = 0;
 };
 
-void RunHybrid(bool focal_known, bool covis, bool multi, int seeds, Stats* stats, double rot_tol_deg = 0.5) {
+void RunHybrid(bool focal_known, bool covis, bool multi, int seeds, Stats* stats,
+               double rot_tol_deg = 0.5) {
   for (int seed = 0; seed < seeds; ++seed) {
     std::mt19937 rng(1000 + seed);
     auto problem = MakeHybridProblem(&rng, 100, 0.2, 100, 5, 0.5);
@@ -124,10 +128,13 @@ void RunHybrid(bool focal_known, bool covis, bool multi, int seeds, Stats* stats
     const QueryCamera camera = MakePinhole(focal_known ? problem.focal : 1.25 * problem.focal);
     const auto t0 = std::chrono::steady_clock::now();
     const auto result = EstimateAbsolutePoseHybrid(options, problem.matches, camera, focal_known);
-    stats->ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    stats->ms +=
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     stats->trials += result.num_trials;
     ++stats->total;
-    const double rot = RotationErrorRad(result.cam_from_world.rotation, problem.cam_from_world.rotation) * 180 / M_PI;
+    const double rot =
+        RotationErrorRad(result.cam_from_world.rotation, problem.cam_from_world.rotation) * 180 /
+        M_PI;
     const double pos = CenterError(result.cam_from_world, problem.cam_from_world);
     const bool focal_ok = std::abs(result.focal_px - problem.focal) < 0.02 * problem.focal;
     if (result.success && rot < rot_tol_deg && pos < 0.1 && focal_ok &&
@@ -142,9 +149,11 @@ TEST(HybridRANSAC, RecoversPoseWith80PercentOutliersAnd5xAmbiguity) {
     for (int covis = 1; covis >= 0; --covis) {
       Stats s;
       RunHybrid(known, covis, true, (known || covis) ? 30 : 8, &s);
-      std::printf("[HybridRANSAC] %s, %s sampling: %d / %d recovered, mean %.1f trials, mean %.2f ms\n",
-                  known ? "P3P (known focal)" : "P4Pf (focal prior +25%)", covis ? "co-visibility" : "uniform",
-                  s.ok, s.total, static_cast<double>(s.trials) / s.total, s.ms / s.total);
+      std::printf(
+          "[HybridRANSAC] %s, %s sampling: %d / %d recovered, mean %.1f trials, mean %.2f ms\n",
+          known ? "P3P (known focal)" : "P4Pf (focal prior +25%)",
+          covis ? "co-visibility" : "uniform", s.ok, s.total,
+          static_cast<double>(s.trials) / s.total, s.ms / s.total);
       EXPECT_GE(s.ok, covis ? s.total : (s.total * 8) / 10);
     }
   }
@@ -160,8 +169,11 @@ TEST(HybridRANSAC, MultiMatchesAddInliers) {
   const auto unique_only = EstimateAbsolutePoseHybrid(options, problem.matches, camera, true);
   ASSERT_TRUE(hybrid.success);
   ASSERT_TRUE(unique_only.success);
-  std::printf("[HybridRANSAC] inliers: hybrid %zu (unique %zu), unique-only %zu; true inlier features %zu\n",
-              hybrid.num_inliers, hybrid.num_unique_inliers, unique_only.num_inliers, problem.num_inlier_features);
+  std::printf(
+      "[HybridRANSAC] inliers: hybrid %zu (unique %zu), unique-only %zu; true inlier features "
+      "%zu\n",
+      hybrid.num_inliers, hybrid.num_unique_inliers, unique_only.num_inliers,
+      problem.num_inlier_features);
   EXPECT_GT(hybrid.num_inliers, unique_only.num_inliers + 20);
   // Inlier mask: at most one datum per feature, and only true inliers.
   std::vector<int> per_feature(400, 0);
@@ -199,7 +211,8 @@ TEST(HybridRANSAC, HopelessQueryStopsFast) {
   auto problem = MakeHybridProblem(&rng, 30, 0.0, 0, 5, 0.0);
   AbsolutePoseOptions options;
   options.covisibility_sampling = false;
-  const auto result = EstimateAbsolutePoseHybrid(options, problem.matches, MakePinhole(800.0), true);
+  const auto result =
+      EstimateAbsolutePoseHybrid(options, problem.matches, MakePinhole(800.0), true);
   EXPECT_LE(result.num_trials, RANSACNumTrials(0.4, 3, 0.95, 10000));
   EXPECT_LT(result.num_inliers, 12u);
   // Too few unique matches: no trial at all.
@@ -213,7 +226,8 @@ TEST(HybridRANSAC, HopelessQueryStopsFast) {
   EXPECT_EQ(none.num_trials, 0u);
   // Inconsistent matches are a programmer error.
   two.feature_index.resize(1);
-  EXPECT_THROW(EstimateAbsolutePoseHybrid(options, two, MakePinhole(800.0), true), std::invalid_argument);
+  EXPECT_THROW(EstimateAbsolutePoseHybrid(options, two, MakePinhole(800.0), true),
+               std::invalid_argument);
 }
 
 TEST(HybridRANSAC, GenericDLTEstimatorWithInlierSupport) {
@@ -227,7 +241,8 @@ TEST(HybridRANSAC, GenericDLTEstimatorWithInlierSupport) {
   RandomSampler sampler(x.size());
   RANSACOptions options;
   options.min_inlier_ratio = 0.0;
-  RANSAC<P6PDLTEstimator, InlierSupportMeasurer, RandomSampler> ransac(options, estimator, measurer, sampler);
+  RANSAC<P6PDLTEstimator, InlierSupportMeasurer, RandomSampler> ransac(options, estimator, measurer,
+                                                                       sampler);
   const auto report = ransac.Estimate();
   ASSERT_TRUE(report.success);
   EXPECT_GE(report.support.num_inliers, 28u);

@@ -10,8 +10,8 @@
 namespace hybridmap {
 namespace {
 
-constexpr int kSampleMean = 100;   // points used to estimate mean/variance
-constexpr int kRandomDims = 5;     // split among this many top-variance dims
+constexpr int kSampleMean = 100;  // points used to estimate mean/variance
+constexpr int kRandomDims = 5;    // split among this many top-variance dims
 
 }  // namespace
 
@@ -45,8 +45,7 @@ float SquaredDistanceBounded(const float* a, const float* b, int dim, float boun
 
 void KdForestOptions::Check() const {
   if (trees < 1) {
-    throw std::invalid_argument("KdForestOptions.trees must be >= 1, got " +
-                                std::to_string(trees));
+    throw std::invalid_argument("KdForestOptions.trees must be >= 1, got " + std::to_string(trees));
   }
   if (leaf_size < 1) {
     throw std::invalid_argument("KdForestOptions.leaf_size must be >= 1, got " +
@@ -123,9 +122,8 @@ int32_t KdForest::Build(int32_t* indices, int32_t count, uint64_t* rng_state,
   const int split_dim = dims[z % static_cast<uint64_t>(num_top)];
   float split_value = (*mean)[split_dim];
 
-  int32_t* middle = std::partition(indices, indices + count, [&](int32_t i) {
-    return point(i)[split_dim] < split_value;
-  });
+  int32_t* middle = std::partition(indices, indices + count,
+                                   [&](int32_t i) { return point(i)[split_dim] < split_value; });
   int32_t num_left = static_cast<int32_t>(middle - indices);
   if (num_left == 0 || num_left == count) {
     // Degenerate split (duplicates / outliers): split at the median instead.
@@ -153,8 +151,7 @@ void KdForest::StartSearch(Scratch* scratch) const {
   scratch->heap.clear();
 }
 
-int32_t KdForest::Nearest(const float* query, int checks, Scratch* scratch,
-                          float* dist2) const {
+int32_t KdForest::Nearest(const float* query, int checks, Scratch* scratch, float* dist2) const {
   int32_t best = -1;
   float best_dist = std::numeric_limits<float>::infinity();
   Search(query, checks, scratch, [&](const int32_t* points, int count) {

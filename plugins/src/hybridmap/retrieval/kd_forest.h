@@ -64,8 +64,7 @@ class KdForest {
   // Index of the (approximate) nearest point to `query` (dim floats), after
   // comparing at most max(1, checks) points; `dist2` (optional) receives its
   // squared L2 distance.
-  int32_t Nearest(const float* query, int checks, Scratch* scratch,
-                  float* dist2 = nullptr) const;
+  int32_t Nearest(const float* query, int checks, Scratch* scratch, float* dist2 = nullptr) const;
 
   // The priority search behind Nearest() with the comparison left to the
   // caller: for each reached leaf, visit_leaf(const int32_t* points, int
@@ -98,9 +97,8 @@ class KdForest {
     }
   };
   template <typename LeafVisitor>
-  void SearchLevel(const float* query, int32_t node, float mindist, int checks,
-                   Scratch* scratch, int* num_checked, float* bound,
-                   LeafVisitor& visit_leaf) const;
+  void SearchLevel(const float* query, int32_t node, float mindist, int checks, Scratch* scratch,
+                   int* num_checked, float* bound, LeafVisitor& visit_leaf) const;
 
   int leaf_size_ = 1;
   std::vector<int32_t> leaf_points_;  // points of all leaves, leaf by leaf

@@ -43,15 +43,15 @@ void ScoreWordsPortable(const int16_t* rows, const int32_t* norms, const ScoreQu
                         const int32_t* words, int count, int32_t* scores) {
   for (int i = 0; i < count; ++i) {
     const int32_t w = words[i];
-    scores[i] = norms[w] - 2 * DotPortable(query.x, rows + static_cast<int64_t>(w) * kDescriptorDim);
+    scores[i] =
+        norms[w] - 2 * DotPortable(query.x, rows + static_cast<int64_t>(w) * kDescriptorDim);
   }
 }
 
 // Row by row: the dot product loop vectorizes with the baseline instruction
 // set (SSE2 pmaddwd on x86-64).
-void ScoreAllPortable(const int16_t* rows, const int32_t* norms, int64_t num_words,
-                      int64_t padded, const ScoreQuery* queries, int num_queries,
-                      int32_t* scores) {
+void ScoreAllPortable(const int16_t* rows, const int32_t* norms, int64_t num_words, int64_t padded,
+                      const ScoreQuery* queries, int num_queries, int32_t* scores) {
   for (int q = 0; q < num_queries; ++q) {
     int32_t* out = scores + q * padded;
     for (int64_t w = 0; w < num_words; ++w) {
@@ -92,10 +92,12 @@ __attribute__((target("avx2"))) void ScoreWordsAvx2(const int16_t* rows, const i
     __m256i acc0 = _mm256_setzero_si256(), acc1 = _mm256_setzero_si256();
     for (int k = 0; k < 8; k += 2) {
       acc0 = _mm256_add_epi32(
-          acc0, _mm256_madd_epi16(x[k], _mm256_loadu_si256(reinterpret_cast<const __m256i*>(c + 16 * k))));
+          acc0, _mm256_madd_epi16(
+                    x[k], _mm256_loadu_si256(reinterpret_cast<const __m256i*>(c + 16 * k))));
       acc1 = _mm256_add_epi32(
-          acc1, _mm256_madd_epi16(x[k + 1],
-                                  _mm256_loadu_si256(reinterpret_cast<const __m256i*>(c + 16 * k + 16))));
+          acc1,
+          _mm256_madd_epi16(x[k + 1],
+                            _mm256_loadu_si256(reinterpret_cast<const __m256i*>(c + 16 * k + 16))));
     }
     scores[i] = norms[w] - 2 * HorizontalSum256(_mm256_add_epi32(acc0, acc1));
   }
@@ -105,15 +107,17 @@ __attribute__((target("avx2"))) void ScoreWordsAvx2(const int16_t* rows, const i
 // block) per query.
 template <int G>
 __attribute__((target("avx2"))) void ScoreAllAvx2Group(const int16_t* blocks, const int32_t* norms,
-                                                       int64_t num_blocks, const ScoreQuery* queries,
-                                                       int32_t* scores, int64_t padded) {
+                                                       int64_t num_blocks,
+                                                       const ScoreQuery* queries, int32_t* scores,
+                                                       int64_t padded) {
   for (int64_t b = 0; b < num_blocks; ++b) {
     __m256i lo[G], hi[G];
     for (int g = 0; g < G; ++g) lo[g] = hi[g] = _mm256_setzero_si256();
     const int16_t* block = blocks + b * kPairs * QuantizedWords::kBlock * 2;
     for (int p = 0; p < kPairs; ++p) {
       const __m256i w_lo = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(block + p * 32));
-      const __m256i w_hi = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(block + p * 32 + 16));
+      const __m256i w_hi =
+          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(block + p * 32 + 16));
       for (int g = 0; g < G; ++g) {
         const __m256i xp = _mm256_set1_epi32(PairAt(queries[g].x, p));
         lo[g] = _mm256_add_epi32(lo[g], _mm256_madd_epi16(w_lo, xp));
@@ -180,7 +184,8 @@ HYBRIDMAP_AVX512_VNNI void ScoreAllAvx512Group(const int16_t* blocks, const int3
                                                int32_t* scores, int64_t padded, int32_t* least) {
   constexpr int64_t kBlockInt16 = kPairs * QuantizedWords::kBlock * 2;
   __m512i least_lanes[Q];
-  for (int q = 0; q < Q; ++q) least_lanes[q] = _mm512_set1_epi32(std::numeric_limits<int32_t>::max());
+  for (int q = 0; q < Q; ++q)
+    least_lanes[q] = _mm512_set1_epi32(std::numeric_limits<int32_t>::max());
   for (int64_t b = 0; b < num_blocks; ++b) {
     __m512i acc[Q];
     for (int q = 0; q < Q; ++q) acc[q] = _mm512_setzero_si512();

@@ -67,14 +67,12 @@ class QuantizedWords {
   const float* centre(int64_t word) const { return centres_.row(word).data(); }
 
   // Scores of `count` words (ids in `words`) for one query.
-  void ScoreWords(const ScoreQuery& query, const int32_t* words, int count,
-                  int32_t* scores) const;
+  void ScoreWords(const ScoreQuery& query, const int32_t* words, int count, int32_t* scores) const;
 
   // Scores of every word for `num_queries` queries: scores[q * padded_size() + w]
   // (entries past size() are larger than any real score); least[q] receives
   // the least score of query q.
-  void ScoreAll(const ScoreQuery* queries, int num_queries, int32_t* scores,
-                int32_t* least) const;
+  void ScoreAll(const ScoreQuery* queries, int num_queries, int32_t* scores, int32_t* least) const;
   // Indices i < n with scores[i] <= threshold, ascending.
   void CollectAtMost(const int32_t* scores, int64_t n, int32_t threshold,
                      std::vector<int32_t>* words) const;

@@ -83,7 +83,8 @@ TEST(QuantizedWords, EveryKernelGivesTheSameScores) {
     EXPECT_EQ(least, expected_least);
     for (int q = 0; q < 11; ++q) {
       for (int w = 0; w < 37; ++w) {
-        EXPECT_EQ(scores[q * quantized.padded_size() + w], expected[q * reference.padded_size() + w]);
+        EXPECT_EQ(scores[q * quantized.padded_size() + w],
+                  expected[q * reference.padded_size() + w]);
       }
       std::vector<int32_t> some(ids.size());
       quantized.ScoreWords(queries[q], ids.data(), static_cast<int>(ids.size()), some.data());
@@ -114,7 +115,8 @@ TEST(QuantizedWords, ExactScanEqualsFloatBruteForceIncludingTies) {
   x.topRows(200) = words.topRows(200).array().round().cast<uint8_t>().matrix();
   x.bottomRows(100) = RandomDescriptors(100, 6);
   std::vector<float> expected_d2;
-  const std::vector<int32_t> expected = AssignWordsExact(words, x.data(), x.rows(), 1, &expected_d2);
+  const std::vector<int32_t> expected =
+      AssignWordsExact(words, x.data(), x.rows(), 1, &expected_d2);
   for (ScoreKernel kernel : SupportedKernels()) {
     SCOPED_TRACE(ScoreKernelName(kernel));
     const QuantizedWords quantized(words, kernel);

@@ -10,10 +10,10 @@
 #include <stdexcept>
 
 #include "hybridmap/retrieval/kd_forest.h"
+#include "hybridmap/retrieval/word_assigner.h"
 #include "hybridmap/util/errors.h"
 #include "hybridmap/util/random.h"
 #include "hybridmap/util/threading.h"
-#include "hybridmap/retrieval/word_assigner.h"
 
 namespace hybridmap {
 namespace {
@@ -37,8 +37,7 @@ int64_t Power(int base, int exp) {
 // Exact k-means of a few float points (tree nodes): k-means++ init, then
 // Lloyd until stable. Returns a label in [0, k) per point.
 std::vector<int> ClusterCentres(const FloatDescriptorMatrix& words,
-                                const std::vector<int32_t>& members, int k,
-                                std::mt19937_64* rng) {
+                                const std::vector<int32_t>& members, int k, std::mt19937_64* rng) {
   const int n = static_cast<int>(members.size());
   std::vector<int> labels(n, 0);
   if (n <= k) {
@@ -104,7 +103,8 @@ void TrainVocabularyOptions::Check() const {
   };
   if (size < 1) fail("size", "must be >= 1, got " + std::to_string(size));
   if (max_training_descriptors < 1) {
-    fail("max_training_descriptors", "must be >= 1, got " + std::to_string(max_training_descriptors));
+    fail("max_training_descriptors",
+         "must be >= 1, got " + std::to_string(max_training_descriptors));
   }
   if (max_training_descriptors < size) {
     fail("max_training_descriptors", "(" + std::to_string(max_training_descriptors) +
@@ -119,7 +119,8 @@ void TrainVocabularyOptions::Check() const {
   if (training_checks < 1) {
     fail("training_checks", "must be >= 1, got " + std::to_string(training_checks));
   }
-  if (tree_branching < 2) fail("tree_branching", "must be >= 2, got " + std::to_string(tree_branching));
+  if (tree_branching < 2)
+    fail("tree_branching", "must be >= 2, got " + std::to_string(tree_branching));
   if (tree_levels < 1) fail("tree_levels", "must be >= 1, got " + std::to_string(tree_levels));
   if (Power(tree_branching, tree_levels) > 1000000) {
     fail("tree_levels", "gives tree_branching^tree_levels > 1e6 nodes on the last level");
@@ -151,7 +152,8 @@ void Vocabulary::Validate(const std::string& source) const {
          std::to_string(low < 0.f ? low : high) + " in word " +
          std::to_string(low < 0.f ? low_row : high_row));
   }
-  if (static_cast<int64_t>(training_count.size()) != K) fail("words/num_training_descriptors has wrong length");
+  if (static_cast<int64_t>(training_count.size()) != K)
+    fail("words/num_training_descriptors has wrong length");
   const int L = tree.num_levels();
   if (tree.branching < 2) fail("tree_branching must be >= 2");
   if (tree.fine_to_coarse.rows() != K || tree.fine_to_coarse.cols() != L) {
@@ -191,8 +193,9 @@ WordAssignerOptions TrainingAssignerOptions(const TrainVocabularyOptions& option
 
 // Initial centres: `K` distinct random descriptors (init "random") or k-means++
 // seeding (Arthur & Vassilvitskii 2007).
-FloatDescriptorMatrix InitialCentres(const DescriptorMatrix& data, const TrainVocabularyOptions& options,
-                                     int threads, std::mt19937_64* rng, const Progress& progress) {
+FloatDescriptorMatrix InitialCentres(const DescriptorMatrix& data,
+                                     const TrainVocabularyOptions& options, int threads,
+                                     std::mt19937_64* rng, const Progress& progress) {
   const int64_t N = data.rows();
   const int K = options.size;
   FloatDescriptorMatrix centres(K, kDescriptorDim);
@@ -316,8 +319,8 @@ KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& 
     result.iterations_run = it + 1;
     result.mean_squared_error = mse;
     if (changed == 0) {
-      Report(progress, "iteration " + std::to_string(it + 1) + ": converged, mse " +
-                           std::to_string(mse));
+      Report(progress,
+             "iteration " + std::to_string(it + 1) + ": converged, mse " + std::to_string(mse));
       break;
     }
     const int empty = UpdateCentres(data, assignment, threads, &rng, &result.centres);
@@ -327,7 +330,8 @@ KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& 
                          std::to_string(empty) + " empty clusters re-seeded");
   }
   // Final assignment to the final centres (counts and error match them).
-  const WordAssigner assigner(result.centres, TrainingAssignerOptions(options, options.seed, threads));
+  const WordAssigner assigner(result.centres,
+                              TrainingAssignerOptions(options, options.seed, threads));
   result.assignment = assigner.Assign(data, &dist2);
   double mse = 0;
   for (float d : dist2) mse += d;
@@ -337,8 +341,8 @@ KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& 
   return result;
 }
 
-VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branching,
-                                   int levels, uint64_t seed) {
+VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branching, int levels,
+                                   uint64_t seed) {
   if (branching < 2) throw std::invalid_argument("vocabulary.tree_branching must be >= 2");
   if (levels < 1) throw std::invalid_argument("vocabulary.tree_levels must be >= 1");
   const int64_t K = words.rows();
@@ -385,8 +389,8 @@ VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branc
   return tree;
 }
 
-Vocabulary TrainVocabulary(const DescriptorMatrix& training,
-                           const TrainVocabularyOptions& options, const Progress& progress) {
+Vocabulary TrainVocabulary(const DescriptorMatrix& training, const TrainVocabularyOptions& options,
+                           const Progress& progress) {
   KMeansResult kmeans = KMeans(training, options, progress);
   Vocabulary vocabulary;
   vocabulary.words = std::move(kmeans.centres);

@@ -39,8 +39,8 @@
 #include <string>
 #include <vector>
 
-#include "hybridmap/util/types.h"
 #include "hybridmap/util/progress.h"
+#include "hybridmap/util/types.h"
 
 namespace hybridmap {
 
@@ -91,12 +91,12 @@ struct Vocabulary {
   FloatDescriptorMatrix words;          // [K, 128] word centres
   std::vector<int64_t> training_count;  // [K] training descriptors per word
   VocabularyTree tree;
-  std::string id;                       // VocabularyId(words)
+  std::string id;  // VocabularyId(words)
 
   // Training record (attributes of vocabulary.h5).
   TrainVocabularyOptions options;
   int iterations_run = 0;
-  double mean_squared_error = 0;        // of the training descriptors
+  double mean_squared_error = 0;  // of the training descriptors
   std::vector<std::string> source_scenes;
   std::vector<int64_t> source_num_descriptors;  // sampled from each scene
 
@@ -122,12 +122,11 @@ struct KMeansResult {
 KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& options,
                     const Progress& progress = {});
 
-VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branching,
-                                   int levels, uint64_t seed);
+VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branching, int levels,
+                                   uint64_t seed);
 
 // k-means + tree; `training` are the sampled descriptors.
-Vocabulary TrainVocabulary(const DescriptorMatrix& training,
-                           const TrainVocabularyOptions& options,
+Vocabulary TrainVocabulary(const DescriptorMatrix& training, const TrainVocabularyOptions& options,
                            const Progress& progress = {});
 
 }  // namespace hybridmap

@@ -2,8 +2,8 @@
 
 #include <numeric>
 
-#include "hybridmap/io/hdf5.h"
 #include "hybridmap/io/atomic_file.h"
+#include "hybridmap/io/hdf5.h"
 
 namespace hybridmap {
 namespace {
@@ -33,9 +33,9 @@ void WriteVocabulary(const std::string& path, const Vocabulary& v) {
     file.WriteAttribute("tree_branching", int64_t{v.tree.branching});
     file.WriteAttribute("tree_levels", int64_t{L});
     file.WriteAttribute("training_source", "observations");
-    file.WriteAttribute("num_training_descriptors",
-                        std::accumulate(v.training_count.begin(), v.training_count.end(),
-                                        int64_t{0}));
+    file.WriteAttribute(
+        "num_training_descriptors",
+        std::accumulate(v.training_count.begin(), v.training_count.end(), int64_t{0}));
     file.WriteAttribute("max_training_descriptors", o.max_training_descriptors);
     file.WriteAttribute("iterations", int64_t{o.iterations});
     file.WriteAttribute("iterations_run", int64_t{v.iterations_run});
@@ -104,8 +104,8 @@ Vocabulary ReadVocabulary(const std::string& path) {
     v.tree.num_words.push_back(file.Read<int32_t>(LevelGroup(l) + "/num_words", {nodes}));
   }
   v.source_scenes = file.ReadStrings("training/scene");
-  v.source_num_descriptors = file.Read<int64_t>(
-      "training/num_descriptors", {static_cast<int64_t>(v.source_scenes.size())});
+  v.source_num_descriptors = file.Read<int64_t>("training/num_descriptors",
+                                                {static_cast<int64_t>(v.source_scenes.size())});
   v.Validate(path);
   if (VocabularyId(v.words) != v.id) {
     throw InputError("'" + path + "': attribute vocabulary_id (" + v.id +

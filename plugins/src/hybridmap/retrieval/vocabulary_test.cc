@@ -5,11 +5,11 @@
 #include <filesystem>
 #include <random>
 
-#include "hybridmap/scene/scene_io.h"
 #include "hybridmap/retrieval/vocabulary_io.h"
-#include "hybridmap/util/errors.h"
-#include "hybridmap/testing/test_util.h"
+#include "hybridmap/scene/scene_io.h"
 #include "hybridmap/stages/train_vocabulary.h"
+#include "hybridmap/testing/test_util.h"
+#include "hybridmap/util/errors.h"
 
 namespace hybridmap {
 namespace {
@@ -29,7 +29,8 @@ Clusters MakeClusters(int k, int per_cluster, uint64_t seed) {
   Clusters c;
   c.centres.resize(k, kDescriptorDim);
   for (int i = 0; i < k; ++i) {
-    for (int d = 0; d < kDescriptorDim; ++d) c.centres(i, d) = static_cast<float>(20 + 100 * (rng() % 3));
+    for (int d = 0; d < kDescriptorDim; ++d)
+      c.centres(i, d) = static_cast<float>(20 + 100 * (rng() % 3));
   }
   c.data.resize(static_cast<int64_t>(k) * per_cluster, kDescriptorDim);
   for (int i = 0; i < k; ++i) {
@@ -58,8 +59,7 @@ TEST(KMeans, RecoversWellSeparatedCentres) {
   // Every cluster is found: some centre equals the mean of its members
   // (and is close to the generating centre: noise +-3 per entry).
   for (int i = 0; i < 12; ++i) {
-    const Eigen::RowVectorXf mean =
-        c.data.middleRows(i * 40, 40).cast<float>().colwise().mean();
+    const Eigen::RowVectorXf mean = c.data.middleRows(i * 40, 40).cast<float>().colwise().mean();
     float best = 1e30f;
     for (int j = 0; j < 12; ++j) best = std::min(best, (r.centres.row(j) - mean).norm());
     EXPECT_LT(best, 1e-3f) << "cluster " << i;
@@ -206,8 +206,11 @@ TEST_F(TrainStageTest, BadInputLeavesNoOutput) {
   testing::TruncateFile(scene_b_, 0.3);
   TrainVocabularyOptions o;
   o.size = 10;
-  ExpectThrowWith<InputError>([&] { RunTrainVocabulary({{scene_a_, scene_b_}}, output_, o); },
-                              {scene_b_});
+  ExpectThrowWith<InputError>(
+      [&] {
+        RunTrainVocabulary({{scene_a_, scene_b_}}, output_, o);
+      },
+      {scene_b_});
   ExpectNoOutput();
   testing::DeleteObject(scene_a_, "tracks/descriptor");
   ExpectThrowWith<InputError>([&] { RunTrainVocabulary({{scene_a_}}, output_, o); },

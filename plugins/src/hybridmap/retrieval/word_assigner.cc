@@ -26,13 +26,11 @@ void WordAssignerOptions::Check() const {
     throw std::invalid_argument("vocabulary.trees must be >= 1, got " + std::to_string(trees));
   }
   if (checks < 1) {
-    throw std::invalid_argument("vocabulary.checks must be >= 1, got " +
-                                std::to_string(checks));
+    throw std::invalid_argument("vocabulary.checks must be >= 1, got " + std::to_string(checks));
   }
 }
 
-WordAssigner::WordAssigner(const FloatDescriptorMatrix& words,
-                           const WordAssignerOptions& options)
+WordAssigner::WordAssigner(const FloatDescriptorMatrix& words, const WordAssignerOptions& options)
     : options_(options) {
   options.Check();
   quantized_ = std::make_unique<QuantizedWords>(words, options.kernel);  // checks the words
@@ -41,8 +39,8 @@ WordAssigner::WordAssigner(const FloatDescriptorMatrix& words,
     forest_options.trees = options.trees;
     forest_options.seed = options.seed;
     forest_options.leaf_size = options.leaf_size;
-    forest_ = std::make_unique<KdForest>(words.data(), words.rows(), kDescriptorDim,
-                                         forest_options);
+    forest_ =
+        std::make_unique<KdForest>(words.data(), words.rows(), kDescriptorDim, forest_options);
   }
 }
 
@@ -67,14 +65,16 @@ int32_t WordAssigner::NearestByForest(const ScoreQuery& query, ForestScratch* sc
   scratch->candidates.clear();
   scratch->scores.clear();
   int32_t least = std::numeric_limits<int32_t>::max();
-  forest_->Search(query.xf, options_.checks, &scratch->forest, [&](const int32_t* words, int count) {
-    const size_t offset = scratch->scores.size();
-    scratch->candidates.insert(scratch->candidates.end(), words, words + count);
-    scratch->scores.resize(offset + count);
-    quantized_->ScoreWords(query, words, count, scratch->scores.data() + offset);
-    for (int i = 0; i < count; ++i) least = std::min(least, scratch->scores[offset + i]);
-    return DistanceUpperBound(query, least);
-  });
+  forest_->Search(query.xf, options_.checks, &scratch->forest,
+                  [&](const int32_t* words, int count) {
+                    const size_t offset = scratch->scores.size();
+                    scratch->candidates.insert(scratch->candidates.end(), words, words + count);
+                    scratch->scores.resize(offset + count);
+                    quantized_->ScoreWords(query, words, count, scratch->scores.data() + offset);
+                    for (int i = 0; i < count; ++i)
+                      least = std::min(least, scratch->scores[offset + i]);
+                    return DistanceUpperBound(query, least);
+                  });
   // Keep only the compared words that may be the nearest of them.
   const int32_t threshold = CandidateThreshold(query, least);
   size_t kept = 0;

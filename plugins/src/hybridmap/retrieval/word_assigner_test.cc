@@ -4,8 +4,8 @@
 
 #include <cstdio>
 
-#include "hybridmap/scene/descriptors.h"
 #include "hybridmap/retrieval/kd_forest.h"
+#include "hybridmap/scene/descriptors.h"
 #include "hybridmap/scene/synthetic_scene.h"
 #include "hybridmap/testing/test_util.h"
 
@@ -31,9 +31,9 @@ AssignmentProblem MakeProblem(int num_words, int num_queries, uint64_t seed,
   problem.words = means.descriptor.topRows(num_words).cast<float>();
   problem.queries.resize(num_queries, kDescriptorDim);
   for (int q = 0; q < num_queries; ++q) {
-    problem.queries.row(q) =
-        raw_queries ? scene.tracks.descriptor.row(scene.tracks.offsets[num_words + q])
-                    : means.descriptor.row(num_words + q);
+    problem.queries.row(q) = raw_queries
+                                 ? scene.tracks.descriptor.row(scene.tracks.offsets[num_words + q])
+                                 : means.descriptor.row(num_words + q);
   }
   return problem;
 }

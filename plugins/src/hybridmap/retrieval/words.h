@@ -1,4 +1,5 @@
-// Word assignment (stage assign_words, stages/assign_words.h): the visual word of every point descriptor.
+// Word assignment (stage assign_words, stages/assign_words.h): the visual word of every point
+// descriptor.
 //
 // integer_mean descriptors get their nearest word (WordAssigner, kd-forest,
 // `trees`/`checks`). integer_mean_per_word descriptors already carry the word
@@ -13,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "hybridmap/util/progress.h"
 #include "hybridmap/retrieval/word_assigner.h"
+#include "hybridmap/util/progress.h"
 
 namespace hybridmap {
 
@@ -27,8 +28,8 @@ struct WordAssignment {
   std::string source = "nearest";
   std::vector<int32_t> word;  // [D] fine word per descriptor row
   Eigen::Matrix<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> coarse;  // [D, L]
-  std::vector<int64_t> inverted_offsets;          // [K + 1]
-  std::vector<int32_t> inverted_descriptor_index; // [D] rows grouped by word, ascending
+  std::vector<int64_t> inverted_offsets;                                           // [K + 1]
+  std::vector<int32_t> inverted_descriptor_index;  // [D] rows grouped by word, ascending
 
   int64_t size() const { return static_cast<int64_t>(word.size()); }
   void Validate(const std::string& source_name) const;

@@ -1,7 +1,7 @@
 #include "hybridmap/retrieval/words_io.h"
 
-#include "hybridmap/io/hdf5.h"
 #include "hybridmap/io/atomic_file.h"
+#include "hybridmap/io/hdf5.h"
 
 namespace hybridmap {
 

@@ -173,8 +173,8 @@ void PointDescriptors::Validate(const std::string& source) const {
     if (offsets[p + 1] < offsets[p]) fail("points/offsets decreases at " + std::to_string(p + 1));
     for (int64_t r = offsets[p]; r < offsets[p + 1]; ++r) {
       if (point_index[r] != p) {
-        fail("descriptors/point_index[" + std::to_string(r) + "] = " +
-             std::to_string(point_index[r]) + " disagrees with points/offsets (point " +
+        fail("descriptors/point_index[" + std::to_string(r) +
+             "] = " + std::to_string(point_index[r]) + " disagrees with points/offsets (point " +
              std::to_string(p) + ")");
       }
       if (num_observations[r] < 1) {

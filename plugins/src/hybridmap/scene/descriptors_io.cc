@@ -1,7 +1,7 @@
 #include "hybridmap/scene/descriptors_io.h"
 
-#include "hybridmap/io/hdf5.h"
 #include "hybridmap/io/atomic_file.h"
+#include "hybridmap/io/hdf5.h"
 
 namespace hybridmap {
 
@@ -19,8 +19,7 @@ void WriteDescriptorsFile(const std::string& path, const DescriptorsFile& data) 
     file.WriteAttribute("vocabulary_id", data.vocabulary_id);
     file.WriteAttribute("num_words", data.num_words);
     file.Write("points/offsets", d.offsets);
-    file.Write<uint8_t>("descriptors/descriptor", {d.size(), kDescriptorDim},
-                        d.descriptor.data());
+    file.Write<uint8_t>("descriptors/descriptor", {d.size(), kDescriptorDim}, d.descriptor.data());
     file.Write("descriptors/point_index", d.point_index);
     file.Write("descriptors/num_observations", d.num_observations);
     file.Write("descriptors/word", d.word);
@@ -35,7 +34,8 @@ DescriptorsFile ReadDescriptorsFile(const std::string& path) {
   DescriptorsFile data;
   PointDescriptors& d = data.descriptors;
   data.scene = file.ReadStringAttribute("scene");
-  d.mode = ParseDescriptorMode(file.ReadStringAttribute("mode"), "attribute 'mode' of '" + path + "'");
+  d.mode =
+      ParseDescriptorMode(file.ReadStringAttribute("mode"), "attribute 'mode' of '" + path + "'");
   data.vocabulary_id = file.ReadStringAttribute("vocabulary_id");
   data.num_words = file.ReadIntAttribute("num_words");
   const int64_t P = file.ReadIntAttribute("num_points");

@@ -5,15 +5,15 @@
 #include <cmath>
 #include <filesystem>
 
+#include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/retrieval/vocabulary_io.h"
 #include "hybridmap/scene/descriptors_io.h"
 #include "hybridmap/scene/scene_io.h"
-#include "hybridmap/retrieval/vocabulary_io.h"
 #include "hybridmap/scene/synthetic_scene.h"
-#include "hybridmap/util/errors.h"
-#include "hybridmap/retrieval/vocabulary.h"
-#include "hybridmap/testing/test_util.h"
 #include "hybridmap/stages/average_descriptors.h"
 #include "hybridmap/stages/train_vocabulary.h"
+#include "hybridmap/testing/test_util.h"
+#include "hybridmap/util/errors.h"
 
 namespace hybridmap {
 namespace {
@@ -47,8 +47,8 @@ TEST(IntegerMean, ThirdsAndLargeCounts) {
   // Three observations: 1/3 -> 0, 2/3 -> 1, 4/3 -> 1, 5/3 -> 2.
   DescriptorMatrix m(3, kDescriptorDim);
   m.setZero();
-  m(0, 0) = 1;                       // 1/3
-  m(0, 1) = 1, m(1, 1) = 1;          // 2/3
+  m(0, 0) = 1;                            // 1/3
+  m(0, 1) = 1, m(1, 1) = 1;               // 2/3
   m(0, 2) = 2, m(1, 2) = 1, m(2, 2) = 1;  // 4/3
   m(0, 3) = 2, m(1, 3) = 2, m(2, 3) = 1;  // 5/3
   const PointDescriptors d = ComputeIntegerMeans({0, 3}, m);
@@ -138,13 +138,15 @@ class AverageStageTest : public ::testing::Test {
       EXPECT_TRUE(std::filesystem::is_empty(dir_.File("out"))) << "temp file left behind";
     }
   }
-  void ExpectInputError(const std::vector<std::string>& parts,
-                        const std::string& vocabulary = "",
+  void ExpectInputError(const std::vector<std::string>& parts, const std::string& vocabulary = "",
                         const std::string& mode = "integer_mean") {
     AverageDescriptorsOptions options;
     options.mode = mode;
     ExpectThrowWith<InputError>(
-        [&] { RunAverageDescriptors({scene_path_, vocabulary}, output_, options); }, parts);
+        [&] {
+          RunAverageDescriptors({scene_path_, vocabulary}, output_, options);
+        },
+        parts);
     ExpectNoOutput();
   }
 
@@ -187,7 +189,10 @@ TEST_F(AverageStageTest, PerWordModeWithoutVocabularyIsUsageError) {
   AverageDescriptorsOptions options;
   options.mode = "integer_mean_per_word";
   ExpectThrowWith<std::invalid_argument>(
-      [&] { RunAverageDescriptors({scene_path_, ""}, output_, options); }, {"--vocabulary"});
+      [&] {
+        RunAverageDescriptors({scene_path_, ""}, output_, options);
+      },
+      {"--vocabulary"});
   ExpectNoOutput();
 }
 
@@ -276,7 +281,8 @@ TEST_F(AverageStageTest, NonFiniteVocabulary) {
 }
 
 TEST_F(AverageStageTest, VocabularyOutsideTheSiftRange) {
-  const std::string vocabulary_path = VocabularyWithCentreValue(dir_, scene_path_, 3 * 128 + 7, 300.f);
+  const std::string vocabulary_path =
+      VocabularyWithCentreValue(dir_, scene_path_, 3 * 128 + 7, 300.f);
   ExpectInputError({vocabulary_path, "words/centre", "[0, 255]", "300", "word 3"}, vocabulary_path,
                    "integer_mean_per_word");
 }

@@ -3,8 +3,8 @@
 
 #include <cmath>
 
-#include "hybridmap/io/hdf5.h"
 #include "hybridmap/io/atomic_file.h"
+#include "hybridmap/io/hdf5.h"
 #include "hybridmap/util/errors.h"
 
 namespace hybridmap {
@@ -22,7 +22,9 @@ RowMatrix<T, C> ToRows(const std::vector<T>& v) {
 QuerySet ReadQueries(const std::string& path) {
   const h5::File file = h5::File::Open(path);
   file.RequireFormatVersion(kQueriesFormatVersion);
-  auto fail = [&](const std::string& msg) { throw InputError("queries file '" + path + "': " + msg); };
+  auto fail = [&](const std::string& msg) {
+    throw InputError("queries file '" + path + "': " + msg);
+  };
   QuerySet q;
   q.scene = file.HasAttribute("scene") ? file.ReadStringAttribute("scene") : "";
   q.name = file.ReadStrings("queries/name");
@@ -41,17 +43,19 @@ QuerySet ReadQueries(const std::string& path) {
   if (dshape.size() != 2 || dshape[1] != kDescriptorDim) {
     std::string s;
     for (size_t i = 0; i < dshape.size(); ++i) s += (i ? " x " : "") + std::to_string(dshape[i]);
-    fail("features/descriptor must be [F, " + std::to_string(kDescriptorDim) + "] uint8 (SIFT), has shape [" + s +
-         "]");
+    fail("features/descriptor must be [F, " + std::to_string(kDescriptorDim) +
+         "] uint8 (SIFT), has shape [" + s + "]");
   }
   const int64_t f = dshape[0];
-  q.descriptor = ToRows<kDescriptorDim>(file.Read<uint8_t>("features/descriptor", {f, kDescriptorDim}));
+  q.descriptor =
+      ToRows<kDescriptorDim>(file.Read<uint8_t>("features/descriptor", {f, kDescriptorDim}));
   q.keypoint = ToRows<2>(file.Read<float>("features/keypoint", {f, 2}));
   q.scale = file.Read<float>("features/scale", {f});
   q.orientation = file.Read<float>("features/orientation", {f});
   const auto& off = q.feature_offsets;
   if (off.front() != 0 || off.back() != f)
-    fail("features/offsets must start at 0 and end at the number of features (" + std::to_string(f) + ")");
+    fail("features/offsets must start at 0 and end at the number of features (" +
+         std::to_string(f) + ")");
   for (int64_t i = 0; i < n; ++i) {
     if (off[i + 1] < off[i]) fail("features/offsets decreases at query " + std::to_string(i));
   }

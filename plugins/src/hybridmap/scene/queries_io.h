@@ -15,15 +15,15 @@ constexpr int64_t kQueriesFormatVersion = 1;
 struct QuerySet {
   std::string scene;
   std::vector<std::string> name;
-  std::vector<int32_t> width, height;             // pixels
-  std::vector<std::string> camera_model;          // COLMAP model name
+  std::vector<int32_t> width, height;                 // pixels
+  std::vector<std::string> camera_model;              // COLMAP model name
   RowMatrix<double, kMaxCameraParams> camera_params;  // NaN padded
   std::vector<int32_t> camera_num_params;
-  std::vector<std::string> camera_source;         // known / exif / guessed
-  std::vector<int64_t> feature_offsets;           // [Q + 1]
-  RowMatrix<float, 2> keypoint;                   // [F, 2] pixels
-  std::vector<float> scale, orientation;          // [F]
-  DescriptorMatrix descriptor;                    // [F, 128]
+  std::vector<std::string> camera_source;  // known / exif / guessed
+  std::vector<int64_t> feature_offsets;    // [Q + 1]
+  RowMatrix<float, 2> keypoint;            // [F, 2] pixels
+  std::vector<float> scale, orientation;   // [F]
+  DescriptorMatrix descriptor;             // [F, 128]
 
   int64_t size() const { return static_cast<int64_t>(name.size()); }
   int64_t NumFeatures(int64_t q) const { return feature_offsets[q + 1] - feature_offsets[q]; }

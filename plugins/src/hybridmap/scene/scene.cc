@@ -38,8 +38,7 @@ void Scene::Validate(const std::string& source) const {
                 " is outside [0, 12]");
     for (int k = 0; k < np; ++k) {
       Require(std::isfinite(cameras.params(c, k)), source,
-              "cameras/params[" + std::to_string(c) + ", " + std::to_string(k) +
-                  "] is not finite");
+              "cameras/params[" + std::to_string(c) + ", " + std::to_string(k) + "] is not finite");
     }
     Require(cameras.width[c] > 0 && cameras.height[c] > 0, source,
             "camera " + std::to_string(c) + " has a non-positive width or height");

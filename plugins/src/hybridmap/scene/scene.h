@@ -13,9 +13,9 @@ namespace hybridmap {
 constexpr int kMaxCameraParams = 12;
 
 struct SceneCameras {
-  std::vector<std::string> model;  // COLMAP model name
-  std::vector<int32_t> width;      // pixels
-  std::vector<int32_t> height;     // pixels
+  std::vector<std::string> model;              // COLMAP model name
+  std::vector<int32_t> width;                  // pixels
+  std::vector<int32_t> height;                 // pixels
   RowMatrix<double, kMaxCameraParams> params;  // COLMAP order, NaN padded
   std::vector<int32_t> num_params;             // used columns of params
   int64_t size() const { return static_cast<int64_t>(model.size()); }
@@ -31,10 +31,10 @@ struct SceneImages {
 };
 
 struct ScenePoints {
-  RowMatrix<double, 3> xyz;        // world position
-  RowMatrix<uint8_t, 3> color;     // RGB
-  std::vector<double> error;       // mean reprojection error, pixels
-  std::vector<int64_t> point3D_id; // COLMAP point id
+  RowMatrix<double, 3> xyz;         // world position
+  RowMatrix<uint8_t, 3> color;      // RGB
+  std::vector<double> error;        // mean reprojection error, pixels
+  std::vector<int64_t> point3D_id;  // COLMAP point id
   int64_t size() const { return static_cast<int64_t>(xyz.rows()); }
 };
 

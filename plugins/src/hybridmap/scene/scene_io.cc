@@ -1,7 +1,7 @@
 #include "hybridmap/scene/scene_io.h"
 
-#include "hybridmap/io/hdf5.h"
 #include "hybridmap/io/atomic_file.h"
+#include "hybridmap/io/hdf5.h"
 
 namespace hybridmap {
 namespace {
@@ -35,8 +35,8 @@ std::vector<int64_t> ReadOffsets(const h5::File& file, int64_t num_points,
   if (offsets.front() != 0 || offsets.back() != num_observations) {
     throw InputError("'" + file.path() + "': dataset 'tracks/offsets' must start at 0 and end at " +
                      "num_observations = " + std::to_string(num_observations) + " (found " +
-                     std::to_string(offsets.front()) + " .. " +
-                     std::to_string(offsets.back()) + ")");
+                     std::to_string(offsets.front()) + " .. " + std::to_string(offsets.back()) +
+                     ")");
   }
   for (size_t i = 1; i < offsets.size(); ++i) {
     if (offsets[i] < offsets[i - 1]) {
@@ -141,8 +141,7 @@ void WriteScene(const std::string& path, const Scene& scene) {
     file.Write("tracks/image_index", scene.tracks.image_index);
     file.Write("tracks/point2D_index", scene.tracks.point2D_index);
     file.Write<float>("tracks/keypoint", {O, 2}, scene.tracks.keypoint.data());
-    file.Write<uint8_t>("tracks/descriptor", {O, kDescriptorDim},
-                        scene.tracks.descriptor.data());
+    file.Write<uint8_t>("tracks/descriptor", {O, kDescriptorDim}, scene.tracks.descriptor.data());
     file.Close();
   }
   out.Commit();

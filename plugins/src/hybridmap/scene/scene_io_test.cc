@@ -1,9 +1,10 @@
 // scene.h5 round trip and validation.
+#include "hybridmap/scene/scene_io.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "hybridmap/scene/scene_io.h"
 #include "hybridmap/scene/synthetic_scene.h"
 #include "hybridmap/testing/test_util.h"
 #include "hybridmap/util/errors.h"

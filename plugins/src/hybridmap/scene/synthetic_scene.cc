@@ -49,8 +49,8 @@ class Rng {
   // Four 16-bit uniforms from one draw; cheap enough for 1e9 samples.
   float FastNormal() {
     const uint64_t r = Next();
-    const float sum = static_cast<float>((r & 0xFFFF) + ((r >> 16) & 0xFFFF) +
-                                         ((r >> 32) & 0xFFFF) + (r >> 48));
+    const float sum =
+        static_cast<float>((r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48));
     return (sum * (1.0f / 65536.0f) - 2.0f) * 1.7320508f;
   }
   double Normal() {  // Box-Muller, for the few geometric draws
@@ -141,8 +141,10 @@ void SyntheticSceneOptions::Check() const {
   if (max_track_length < min_track_length) fail("max_track_length", "must be >= min_track_length");
   const int max_len = std::min(max_track_length, num_images);
   if (!(mean_track_length >= min_track_length && mean_track_length <= max_len)) {
-    fail("mean_track_length", "must be within [min_track_length, min(max_track_length, "
-                              "num_images)], got " + std::to_string(mean_track_length));
+    fail("mean_track_length",
+         "must be within [min_track_length, min(max_track_length, "
+         "num_images)], got " +
+             std::to_string(mean_track_length));
   }
   if (num_appearance_clusters < 1) fail("num_appearance_clusters", "must be >= 1");
   if (!(point_noise >= 0)) fail("point_noise", "must be >= 0");
@@ -188,8 +190,7 @@ std::vector<Camera> MakeCameras(const SyntheticSceneOptions& options, Scene* sce
   scene.cameras.width.resize(I);
   scene.cameras.height.resize(I);
   scene.cameras.num_params.assign(I, 3);
-  scene.cameras.params.setConstant(I, kMaxCameraParams,
-                                   std::numeric_limits<double>::quiet_NaN());
+  scene.cameras.params.setConstant(I, kMaxCameraParams, std::numeric_limits<double>::quiet_NaN());
   scene.images.name.resize(I);
   scene.images.camera_index.resize(I);
   scene.images.qvec.resize(I, 4);
@@ -265,7 +266,8 @@ class TrackLengthSampler {
 
 // Points placed in front of a seed image and observed by neighbouring ring
 // images, with noisy keypoints; one chunk of consecutive points per thread.
-std::vector<Chunk> PlacePoints(const SyntheticSceneOptions& options, const std::vector<Camera>& cameras,
+std::vector<Chunk> PlacePoints(const SyntheticSceneOptions& options,
+                               const std::vector<Camera>& cameras,
                                const TrackLengthSampler& sample_length, int num_threads) {
   const int I = options.num_images;
   const int64_t P = options.num_points;
@@ -305,8 +307,8 @@ std::vector<Chunk> PlacePoints(const SyntheticSceneOptions& options, const std::
         if (static_cast<int>(obs.size()) >= options.min_track_length || attempt >= 50) break;
       }
       if (static_cast<int>(obs.size()) < options.min_track_length) {
-        throw std::runtime_error("GenerateSyntheticScene: cannot place point " +
-                                 std::to_string(p) + " in min_track_length images");
+        throw std::runtime_error("GenerateSyntheticScene: cannot place point " + std::to_string(p) +
+                                 " in min_track_length images");
       }
       std::sort(obs.begin(), obs.end(),
                 [](const auto& a, const auto& b) { return a.first < b.first; });
@@ -331,7 +333,8 @@ std::vector<Chunk> PlacePoints(const SyntheticSceneOptions& options, const std::
 }
 
 // Concatenates the chunks in point order; keypoint indices, ids and colours.
-void AssembleTracks(const SyntheticSceneOptions& options, std::vector<Chunk>* chunks_in, Scene* scene_out) {
+void AssembleTracks(const SyntheticSceneOptions& options, std::vector<Chunk>* chunks_in,
+                    Scene* scene_out) {
   const int I = options.num_images;
   const int64_t P = options.num_points;
   std::vector<Chunk>& chunks = *chunks_in;
@@ -378,7 +381,8 @@ void AssembleTracks(const SyntheticSceneOptions& options, std::vector<Chunk>* ch
 
 // Descriptors: appearance-cluster prototypes, a noisy copy per point, a noisy
 // copy of that per observation, SIFT-normalised and quantized.
-void GenerateDescriptors(const SyntheticSceneOptions& options, int num_threads, SceneTracks* tracks_out) {
+void GenerateDescriptors(const SyntheticSceneOptions& options, int num_threads,
+                         SceneTracks* tracks_out) {
   const int64_t P = options.num_points;
   const int64_t O = tracks_out->image_index.size();
   SceneTracks& tracks = *tracks_out;
@@ -437,8 +441,10 @@ Scene GenerateSyntheticScene(const SyntheticSceneOptions& options, const Progres
   AssembleTracks(options, &chunks, &scene);
   const int64_t O = static_cast<int64_t>(scene.tracks.image_index.size());
   Report(progress, "geometry: " + std::to_string(P) + " points, " + std::to_string(I) +
-                       " images, " + std::to_string(O) + " observations (track-length "
-                       "exponent " + std::to_string(sample_length.alpha()) + ")");
+                       " images, " + std::to_string(O) +
+                       " observations (track-length "
+                       "exponent " +
+                       std::to_string(sample_length.alpha()) + ")");
   GenerateDescriptors(options, num_threads, &scene.tracks);
   Report(progress, "descriptors: " + std::to_string(O) + " x 128 from " +
                        std::to_string(options.num_appearance_clusters) + " appearance clusters");

@@ -68,8 +68,7 @@ struct SyntheticSceneOptions {
   void Check() const;
 };
 
-Scene GenerateSyntheticScene(const SyntheticSceneOptions& options,
-                             const Progress& progress = {});
+Scene GenerateSyntheticScene(const SyntheticSceneOptions& options, const Progress& progress = {});
 
 // Exponent alpha of the truncated power law with the requested mean.
 double SolveTrackLengthExponent(double mean, int min_length, int max_length);

@@ -27,8 +27,8 @@ TEST(SyntheticScene, GeometryIsConsistent) {
       const int i = scene.tracks.image_index[k];
       const auto q = scene.images.qvec.row(i);
       const Eigen::Quaterniond rotation(q(0), q(1), q(2), q(3));
-      const Eigen::Vector3d x = rotation * scene.points.xyz.row(p).transpose() +
-                                scene.images.tvec.row(i).transpose();
+      const Eigen::Vector3d x =
+          rotation * scene.points.xyz.row(p).transpose() + scene.images.tvec.row(i).transpose();
       ASSERT_GT(x.z(), 0);
       const int c = scene.images.camera_index[i];
       const double f = scene.cameras.params(c, 0), cx = scene.cameras.params(c, 1),
@@ -54,7 +54,7 @@ TEST(SyntheticScene, LongTailedTracksAndSimilarObservations) {
   const double mean = static_cast<double>(scene.tracks.num_observations()) / lengths.size();
   EXPECT_NEAR(mean, o.mean_track_length, 0.6);
   const int64_t two = std::count(lengths.begin(), lengths.end(), 2);
-  EXPECT_GT(two, lengths.size() * 0.3);  // most tracks are short ...
+  EXPECT_GT(two, lengths.size() * 0.3);                              // most tracks are short ...
   EXPECT_GT(*std::max_element(lengths.begin(), lengths.end()), 50);  // ... a few long
   // Two observations of a point are much closer than two unrelated points.
   double same = 0, other = 0;
@@ -62,9 +62,11 @@ TEST(SyntheticScene, LongTailedTracksAndSimilarObservations) {
     const int64_t o0 = scene.tracks.offsets[p];
     const int64_t o1 = scene.tracks.offsets[p + 1000];
     same += (scene.tracks.descriptor.row(o0).cast<float>() -
-             scene.tracks.descriptor.row(o0 + 1).cast<float>()).norm();
+             scene.tracks.descriptor.row(o0 + 1).cast<float>())
+                .norm();
     other += (scene.tracks.descriptor.row(o0).cast<float>() -
-              scene.tracks.descriptor.row(o1).cast<float>()).norm();
+              scene.tracks.descriptor.row(o1).cast<float>())
+                 .norm();
   }
   EXPECT_LT(same / 1000, 0.5 * other / 1000);
   EXPECT_NEAR(scene.tracks.descriptor.row(0).cast<float>().norm(), 512, 5);

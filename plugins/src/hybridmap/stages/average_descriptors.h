@@ -32,7 +32,6 @@ struct AverageDescriptorsInputs {
 // Reads the inputs, averages (scene/descriptors.h), writes descriptors.h5
 // atomically to `output`. Throws on any error, leaving no output.
 void RunAverageDescriptors(const AverageDescriptorsInputs& inputs, const std::string& output,
-                           const AverageDescriptorsOptions& options,
-                           const Progress& progress = {});
+                           const AverageDescriptorsOptions& options, const Progress& progress = {});
 
 }  // namespace hybridmap

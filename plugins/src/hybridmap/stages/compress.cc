@@ -3,48 +3,47 @@
 #include <filesystem>
 
 #include "hybridmap/compression/map_builder.h"
+#include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/retrieval/vocabulary_io.h"
+#include "hybridmap/retrieval/words.h"
+#include "hybridmap/retrieval/words_io.h"
 #include "hybridmap/scene/descriptors.h"
 #include "hybridmap/scene/descriptors_io.h"
 #include "hybridmap/scene/scene_io.h"
-#include "hybridmap/retrieval/vocabulary_io.h"
-#include "hybridmap/retrieval/words_io.h"
 #include "hybridmap/util/errors.h"
-#include "hybridmap/retrieval/vocabulary.h"
-#include "hybridmap/retrieval/words.h"
 
 namespace hybridmap {
 namespace {
 
 // Cross-file consistency, naming the file that disagrees.
-void CheckInputsAgree(const CompressInputs& inputs, int64_t num_points, const DescriptorsFile& descriptors,
-                      const WordAssignment& words, const Vocabulary& vocabulary) {
+void CheckInputsAgree(const CompressInputs& inputs, int64_t num_points,
+                      const DescriptorsFile& descriptors, const WordAssignment& words,
+                      const Vocabulary& vocabulary) {
   const PointDescriptors& d = descriptors.descriptors;
-  const auto mismatch = [&](const std::string& file, const std::string& what,
-                            int64_t found, int64_t expected,
-                            const std::string& source) {
-    throw InputError("'" + file + "' " + what + " " + std::to_string(found) +
-                     " but " + source + " has " + std::to_string(expected));
+  const auto mismatch = [&](const std::string& file, const std::string& what, int64_t found,
+                            int64_t expected, const std::string& source) {
+    throw InputError("'" + file + "' " + what + " " + std::to_string(found) + " but " + source +
+                     " has " + std::to_string(expected));
   };
   if (d.num_points() != num_points) {
-    mismatch(inputs.descriptors, "has descriptors for points:", d.num_points(),
-             num_points, "scene '" + inputs.scene + "'");
+    mismatch(inputs.descriptors, "has descriptors for points:", d.num_points(), num_points,
+             "scene '" + inputs.scene + "'");
   }
   if (words.num_points != num_points) {
     mismatch(inputs.words, "has words for points:", words.num_points, num_points,
              "scene '" + inputs.scene + "'");
   }
   if (words.size() != d.size()) {
-    mismatch(inputs.words, "has words for descriptor rows:", words.size(),
-             d.size(), "'" + inputs.descriptors + "'");
+    mismatch(inputs.words, "has words for descriptor rows:", words.size(), d.size(),
+             "'" + inputs.descriptors + "'");
   }
   if (words.vocabulary_id != vocabulary.id) {
-    throw InputError("'" + inputs.words + "' was assigned with vocabulary " +
-                     words.vocabulary_id + ", not with '" + inputs.vocabulary +
-                     "' (id " + vocabulary.id + ")");
+    throw InputError("'" + inputs.words + "' was assigned with vocabulary " + words.vocabulary_id +
+                     ", not with '" + inputs.vocabulary + "' (id " + vocabulary.id + ")");
   }
   if (words.num_words != vocabulary.size()) {
-    mismatch(inputs.words, "records num_words", words.num_words,
-             vocabulary.size(), "'" + inputs.vocabulary + "'");
+    mismatch(inputs.words, "records num_words", words.num_words, vocabulary.size(),
+             "'" + inputs.vocabulary + "'");
   }
 }
 
@@ -89,15 +88,13 @@ MapAttributes Provenance(const CompressInputs& inputs, const std::string& scene_
   provenance.vocabulary_path = inputs.vocabulary;
   provenance.vocabulary_checksum = FileChecksum(inputs.vocabulary);
   provenance.vocabulary_id = vocabulary.id;
-  provenance.vocabulary_bytes =
-      static_cast<int64_t>(std::filesystem::file_size(inputs.vocabulary));
+  provenance.vocabulary_bytes = static_cast<int64_t>(std::filesystem::file_size(inputs.vocabulary));
   return provenance;
 }
 
 }  // namespace
 
-HybridMap RunCompress(const CompressInputs& inputs,
-                      const CompressionOptions& options,
+HybridMap RunCompress(const CompressInputs& inputs, const CompressionOptions& options,
                       const std::string& output, const Progress& progress) {
   options.Check();
   Report(progress, "reading " + inputs.scene);
@@ -115,22 +112,20 @@ HybridMap RunCompress(const CompressInputs& inputs,
 
   CheckInputsAgree(inputs, num_points, descriptors, words, vocabulary);
   const CompressionProblem problem = MakeProblem(inputs, descriptors.descriptors, words,
-                                           static_cast<int32_t>(vocabulary.size()), &scene);
+                                                 static_cast<int32_t>(vocabulary.size()), &scene);
   const MapAttributes provenance = Provenance(inputs, scene.name, vocabulary, progress);
 
-  const std::filesystem::path out_dir =
-      std::filesystem::absolute(output).parent_path();
+  const std::filesystem::path out_dir = std::filesystem::absolute(output).parent_path();
   std::filesystem::create_directories(out_dir);
   const Timer timer;
-  HybridMap map = BuildMap(problem, scene.points.xyz, scene.cameras, scene.images,
-                           options, provenance, out_dir.string(), nullptr, progress);
+  HybridMap map = BuildMap(problem, scene.points.xyz, scene.cameras, scene.images, options,
+                           provenance, out_dir.string(), nullptr, progress);
   Report(progress, "compressed in " + std::to_string(timer.Seconds()) + " s");
   WriteMap(map, output);
   const MapAttributes& a = map.attributes;
-  Report(progress, "wrote " + output + ": " + std::to_string(a.bytes_used) +
-                       " of " + std::to_string(a.budget_bytes) + " budget bytes (" +
-                       std::to_string(a.uncompressed_bytes) +
-                       " uncompressed; vocabulary " +
+  Report(progress, "wrote " + output + ": " + std::to_string(a.bytes_used) + " of " +
+                       std::to_string(a.budget_bytes) + " budget bytes (" +
+                       std::to_string(a.uncompressed_bytes) + " uncompressed; vocabulary " +
                        std::to_string(a.vocabulary_bytes) + " bytes, not counted)");
   return map;
 }

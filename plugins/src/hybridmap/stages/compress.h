@@ -21,8 +21,7 @@ struct CompressInputs {
 // Reads and cross-checks the inputs (point counts, word range), builds the
 // map and writes it atomically to `output`. Throws InputError naming the file
 // and the problem, std::invalid_argument for bad options.
-HybridMap RunCompress(const CompressInputs& inputs,
-                      const CompressionOptions& options,
+HybridMap RunCompress(const CompressInputs& inputs, const CompressionOptions& options,
                       const std::string& output, const Progress& progress = {});
 
 }  // namespace hybridmap

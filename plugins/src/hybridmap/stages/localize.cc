@@ -3,10 +3,10 @@
 #include <cstdio>
 #include <fstream>
 
-#include "hybridmap/scene/queries_io.h"
-#include "hybridmap/stages/localize_vocabulary.h"
 #include "hybridmap/compression/map_file.h"
 #include "hybridmap/io/atomic_file.h"
+#include "hybridmap/scene/queries_io.h"
+#include "hybridmap/stages/localize_vocabulary.h"
 #include "hybridmap/util/errors.h"
 
 namespace hybridmap {
@@ -30,18 +30,22 @@ std::string Fixed(double v, int digits) {
 
 }  // namespace
 
-
-std::vector<QueryResult> RunLocalize(const LocalizeInputs& inputs, const LocalizationOptions& options,
+std::vector<QueryResult> RunLocalize(const LocalizeInputs& inputs,
+                                     const LocalizationOptions& options,
                                      const LocalizeOutputs& outputs) {
   options.Check();
   const HybridMap map = ReadMap(inputs.map);
   if (map.NumFullPoints() == 0)
-    throw InputError("map '" + inputs.map + "' has no full points (nothing to match query descriptors against)");
+    throw InputError("map '" + inputs.map +
+                     "' has no full points (nothing to match query descriptors against)");
   const QuerySet queries = ReadQueries(inputs.queries);
-  const std::string vocabulary_path = inputs.vocabulary.empty() ? map.attributes.vocabulary_path : inputs.vocabulary;
+  const std::string vocabulary_path =
+      inputs.vocabulary.empty() ? map.attributes.vocabulary_path : inputs.vocabulary;
   if (vocabulary_path.empty())
-    throw InputError("map '" + inputs.map + "' names no vocabulary (vocabulary_path); pass --vocabulary");
-  const Vocabulary vocabulary = ReadLocalizationVocabularyWithTree(vocabulary_path, map, inputs.map);
+    throw InputError("map '" + inputs.map +
+                     "' names no vocabulary (vocabulary_path); pass --vocabulary");
+  const Vocabulary vocabulary =
+      ReadLocalizationVocabularyWithTree(vocabulary_path, map, inputs.map);
   const Localizer localizer(map, vocabulary.words, options, &vocabulary.tree);
   const std::vector<QueryResult> results = localizer.LocalizeAll(queries);
   WritePoses(outputs.poses, results);
@@ -60,8 +64,8 @@ void WritePoses(const std::string& path, const std::vector<QueryResult>& results
       if (!r.registered) continue;
       const Eigen::Quaterniond q = r.cam_from_world.Quaternion();
       const Eigen::Vector3d& t = r.cam_from_world.translation;
-      std::snprintf(buf, sizeof(buf), " %.12g %.12g %.12g %.12g %.12g %.12g %.12g\n", q.w(), q.x(), q.y(), q.z(),
-                    t.x(), t.y(), t.z());
+      std::snprintf(buf, sizeof(buf), " %.12g %.12g %.12g %.12g %.12g %.12g %.12g\n", q.w(), q.x(),
+                    q.y(), q.z(), t.x(), t.y(), t.z());
       f << r.name << buf;
     }
     f.flush();
@@ -80,9 +84,10 @@ void WriteLocalizationCsv(const std::string& path, const std::vector<QueryResult
     for (const QueryResult& r : results) {
       f << CsvField(r.name) << ',' << (r.registered ? 1 : 0) << ',' << r.num_features << ','
         << r.num_unique_matches << ',' << r.num_multi_matches << ',' << r.num_inliers << ','
-        << r.num_ransac_iterations << ',' << Fixed(r.ms_words, 3) << ',' << Fixed(r.ms_matching, 3) << ','
-        << Fixed(r.ms_ransac, 3) << ',' << Fixed(r.ms_refinement, 3) << ',' << Fixed(r.ms_total, 3) << ','
-        << (r.registered ? Fixed(r.focal_px, 2) : std::string()) << ',' << CsvField(r.error) << '\n';
+        << r.num_ransac_iterations << ',' << Fixed(r.ms_words, 3) << ',' << Fixed(r.ms_matching, 3)
+        << ',' << Fixed(r.ms_ransac, 3) << ',' << Fixed(r.ms_refinement, 3) << ','
+        << Fixed(r.ms_total, 3) << ',' << (r.registered ? Fixed(r.focal_px, 2) : std::string())
+        << ',' << CsvField(r.error) << '\n';
     }
     f.flush();
     if (!f) throw OutputError("failed writing '" + out.temp_path() + "'");

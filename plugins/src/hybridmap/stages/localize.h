@@ -33,7 +33,8 @@ struct LocalizeOutputs {
 
 // Reads, localizes, writes. Throws InputError for unusable inputs (corrupt
 // map, no full points, wrong descriptor width, vocabulary mismatch).
-std::vector<QueryResult> RunLocalize(const LocalizeInputs& inputs, const LocalizationOptions& options,
+std::vector<QueryResult> RunLocalize(const LocalizeInputs& inputs,
+                                     const LocalizationOptions& options,
                                      const LocalizeOutputs& outputs);
 
 }  // namespace hybridmap

@@ -5,19 +5,19 @@
 #include <filesystem>
 #include <limits>
 
+#include "hybridmap/io/hdf5.h"
+#include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/retrieval/vocabulary_io.h"
+#include "hybridmap/retrieval/words.h"
+#include "hybridmap/retrieval/words_io.h"
 #include "hybridmap/scene/descriptors.h"
 #include "hybridmap/scene/descriptors_io.h"
-#include "hybridmap/io/hdf5.h"
 #include "hybridmap/scene/scene_io.h"
-#include "hybridmap/retrieval/vocabulary_io.h"
-#include "hybridmap/retrieval/words_io.h"
-#include "hybridmap/util/errors.h"
-#include "hybridmap/retrieval/vocabulary.h"
-#include "hybridmap/retrieval/words.h"
-#include "hybridmap/testing/test_util.h"
 #include "hybridmap/stages/assign_words.h"
 #include "hybridmap/stages/average_descriptors.h"
 #include "hybridmap/stages/train_vocabulary.h"
+#include "hybridmap/testing/test_util.h"
+#include "hybridmap/util/errors.h"
 
 namespace hybridmap {
 namespace {
@@ -110,8 +110,11 @@ TEST_F(PipelineIoTest, PerWordDescriptorsKeepTheirWordAndNeedTheirVocabulary) {
   vo.seed = 5;
   const std::string other = dir_.File("other.h5");
   RunTrainVocabulary({{scene_}}, other, vo);
-  ExpectThrowWith<InputError>([&] { RunAssignWords({per_word, other}, words_, AssignWordsOptions()); },
-                              {per_word, other, "same vocabulary"});
+  ExpectThrowWith<InputError>(
+      [&] {
+        RunAssignWords({per_word, other}, words_, AssignWordsOptions());
+      },
+      {per_word, other, "same vocabulary"});
   EXPECT_FALSE(std::filesystem::exists(words_));
 }
 
@@ -122,25 +125,35 @@ TEST_F(PipelineIoTest, AssignWordsBadInputsLeaveNoOutput) {
   const std::string bad = dir_.File("bad_vocabulary.h5");
   std::filesystem::copy_file(vocabulary_, bad);
   testing::ReplaceDataset<float>(bad, "words/centre", {40, 128}, centres);
-  ExpectThrowWith<InputError>([&] { RunAssignWords({descriptors_, bad}, words_, AssignWordsOptions()); },
-                              {bad, "words/centre", "non-finite"});
+  ExpectThrowWith<InputError>(
+      [&] {
+        RunAssignWords({descriptors_, bad}, words_, AssignWordsOptions());
+      },
+      {bad, "words/centre", "non-finite"});
   std::filesystem::remove(bad);
   ExpectNoWords();
   // Truncated descriptors.
   testing::TruncateFile(descriptors_, 0.5);
   ExpectThrowWith<InputError>(
-      [&] { RunAssignWords({descriptors_, vocabulary_}, words_, AssignWordsOptions()); },
+      [&] {
+        RunAssignWords({descriptors_, vocabulary_}, words_, AssignWordsOptions());
+      },
       {descriptors_});
   ExpectNoWords();
   // Not HDF5.
   testing::WriteText(descriptors_, "garbage");
   ExpectThrowWith<InputError>(
-      [&] { RunAssignWords({descriptors_, vocabulary_}, words_, AssignWordsOptions()); },
+      [&] {
+        RunAssignWords({descriptors_, vocabulary_}, words_, AssignWordsOptions());
+      },
       {descriptors_, "not an HDF5 file"});
   ExpectNoWords();
   // A scene.h5 given as descriptors: missing group.
-  ExpectThrowWith<InputError>([&] { RunAssignWords({scene_, vocabulary_}, words_, AssignWordsOptions()); },
-                              {scene_});
+  ExpectThrowWith<InputError>(
+      [&] {
+        RunAssignWords({scene_, vocabulary_}, words_, AssignWordsOptions());
+      },
+      {scene_});
   ExpectNoWords();
 }
 

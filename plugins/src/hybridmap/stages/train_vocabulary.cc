@@ -19,7 +19,8 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
                                            std::vector<std::string>* scene_names,
                                            const Progress& progress) {
   if (scene_paths.empty()) throw std::invalid_argument("no input scenes given");
-  if (max_descriptors < 1) throw std::invalid_argument("vocabulary.max_training_descriptors must be >= 1");
+  if (max_descriptors < 1)
+    throw std::invalid_argument("vocabulary.max_training_descriptors must be >= 1");
   // Pass 1: counts (checks format and descriptor shape without loading).
   std::vector<int64_t> counts;
   for (const std::string& path : scene_paths) {

@@ -29,7 +29,6 @@ struct TrainVocabularyInputs {
 // The stage: sample, train (retrieval/vocabulary.h), write vocabulary.h5
 // atomically to `output`.
 void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& output,
-                        const TrainVocabularyOptions& options,
-                        const Progress& progress = {});
+                        const TrainVocabularyOptions& options, const Progress& progress = {});
 
 }  // namespace hybridmap

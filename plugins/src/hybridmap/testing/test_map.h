@@ -1,16 +1,15 @@
 // Shared by the localizer tests: the image table of a hand-made map.
 #pragma once
 
+#include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
-#include "hybridmap/scene/queries_io.h"
 #include "hybridmap/compression/map_file.h"
+#include "hybridmap/scene/queries_io.h"
 
 namespace hybridmap {
 namespace testing {

@@ -1,9 +1,9 @@
 #include "hybridmap/util/cli.h"
 
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <map>
-#include <cmath>
 #include <sstream>
 #include <stdexcept>
 

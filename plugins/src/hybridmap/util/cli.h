@@ -38,8 +38,8 @@ class ArgParser {
   // Flag: `--name` sets true; `--name=false` / `--name=true` also accepted.
   void Add(const std::string& name, bool* value, const std::string& help);
   // List: `--name a b c` and/or `--name a --name b`.
-  void Add(const std::string& name, std::vector<std::string>* values,
-           const std::string& help, bool required = false);
+  void Add(const std::string& name, std::vector<std::string>* values, const std::string& help,
+           bool required = false);
 
   // Config-bound option `--block.key` for the config key "block.key"; listed by
   // --print-defaults. T is one of the scalar types of Add.

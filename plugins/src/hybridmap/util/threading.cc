@@ -18,8 +18,7 @@ void ParallelFor(int64_t begin, int64_t end, int threads,
                  const std::function<void(int64_t, int64_t, int)>& fn) {
   const int64_t n = end - begin;
   if (n <= 0) return;
-  const int num_threads =
-      static_cast<int>(std::min<int64_t>(ResolveNumThreads(threads), n));
+  const int num_threads = static_cast<int>(std::min<int64_t>(ResolveNumThreads(threads), n));
   if (num_threads == 1) {
     fn(begin, end, 0);
     return;

@@ -1,6 +1,6 @@
-// Common Eigen types, and the SIFT descriptor distance. Matrices of per-item rows are row-major with a fixed
-// column count, so `data()` is the same contiguous [N, C] block as the HDF5
-// dataset and rows can be handed to search code as plain pointers.
+// Common Eigen types, and the SIFT descriptor distance. Matrices of per-item rows are row-major
+// with a fixed column count, so `data()` is the same contiguous [N, C] block as the HDF5 dataset
+// and rows can be handed to search code as plain pointers.
 #pragma once
 
 #include <Eigen/Core>
