@@ -34,6 +34,17 @@ int64_t Power(int base, int exp) {
   return r;
 }
 
+// k-means++ D^2 sampling: index i with probability d2[i] / total.
+int64_t SampleByWeight(const std::vector<float>& d2, double total, std::mt19937_64* rng) {
+  const int64_t n = static_cast<int64_t>(d2.size());
+  double r = Uniform01(rng) * total;
+  for (int64_t i = 0; i < n; ++i) {
+    r -= d2[i];
+    if (r < 0) return i;
+  }
+  return n - 1;
+}
+
 // Exact k-means of a few float points (tree nodes): k-means++ init, then
 // Lloyd until stable. Returns a label in [0, k) per point.
 std::vector<int> ClusterCentres(const FloatDescriptorMatrix& words,
@@ -56,15 +67,7 @@ std::vector<int> ClusterCentres(const FloatDescriptorMatrix& words,
       total += d2[i];
     }
     if (c + 1 == k) break;
-    double r = Uniform01(rng) * total;
-    chosen = n - 1;
-    for (int i = 0; i < n; ++i) {
-      r -= d2[i];
-      if (r < 0) {
-        chosen = i;
-        break;
-      }
-    }
+    chosen = static_cast<int>(SampleByWeight(d2, total, rng));
   }
   for (int it = 0; it < 100; ++it) {
     bool changed = false;
@@ -230,15 +233,7 @@ FloatDescriptorMatrix InitialCentres(const DescriptorMatrix& data,
       chosen = RandomIndex(rng, N);
       continue;
     }
-    double r = Uniform01(rng) * total;
-    chosen = N - 1;
-    for (int64_t i = 0; i < N; ++i) {
-      r -= d2[i];
-      if (r < 0) {
-        chosen = i;
-        break;
-      }
-    }
+    chosen = SampleByWeight(d2, total, rng);
     if (k > 0 && (k + 1) % 1000 == 0) {
       Report(progress, "kmeans++: " + std::to_string(k + 1) + "/" + std::to_string(K) + " centres");
     }
