@@ -10,10 +10,10 @@
 #include <stdexcept>
 
 #include "hybridmap/retrieval/kd_forest.h"
+#include "hybridmap/retrieval/word_assigner.h"
 #include "hybridmap/util/errors.h"
 #include "hybridmap/util/random.h"
 #include "hybridmap/util/threading.h"
-#include "hybridmap/retrieval/word_assigner.h"
 
 namespace hybridmap {
 namespace {
@@ -34,11 +34,21 @@ int64_t Power(int base, int exp) {
   return r;
 }
 
+// k-means++ D^2 sampling: index i with probability d2[i] / total.
+int64_t SampleByWeight(const std::vector<float>& d2, double total, std::mt19937_64* rng) {
+  const int64_t n = static_cast<int64_t>(d2.size());
+  double r = Uniform01(rng) * total;
+  for (int64_t i = 0; i < n; ++i) {
+    r -= d2[i];
+    if (r < 0) return i;
+  }
+  return n - 1;
+}
+
 // Exact k-means of a few float points (tree nodes): k-means++ init, then
 // Lloyd until stable. Returns a label in [0, k) per point.
 std::vector<int> ClusterCentres(const FloatDescriptorMatrix& words,
-                                const std::vector<int32_t>& members, int k,
-                                std::mt19937_64* rng) {
+                                const std::vector<int32_t>& members, int k, std::mt19937_64* rng) {
   const int n = static_cast<int>(members.size());
   std::vector<int> labels(n, 0);
   if (n <= k) {
@@ -57,15 +67,7 @@ std::vector<int> ClusterCentres(const FloatDescriptorMatrix& words,
       total += d2[i];
     }
     if (c + 1 == k) break;
-    double r = Uniform01(rng) * total;
-    chosen = n - 1;
-    for (int i = 0; i < n; ++i) {
-      r -= d2[i];
-      if (r < 0) {
-        chosen = i;
-        break;
-      }
-    }
+    chosen = static_cast<int>(SampleByWeight(d2, total, rng));
   }
   for (int it = 0; it < 100; ++it) {
     bool changed = false;
@@ -104,7 +106,8 @@ void TrainVocabularyOptions::Check() const {
   };
   if (size < 1) fail("size", "must be >= 1, got " + std::to_string(size));
   if (max_training_descriptors < 1) {
-    fail("max_training_descriptors", "must be >= 1, got " + std::to_string(max_training_descriptors));
+    fail("max_training_descriptors",
+         "must be >= 1, got " + std::to_string(max_training_descriptors));
   }
   if (max_training_descriptors < size) {
     fail("max_training_descriptors", "(" + std::to_string(max_training_descriptors) +
@@ -119,7 +122,8 @@ void TrainVocabularyOptions::Check() const {
   if (training_checks < 1) {
     fail("training_checks", "must be >= 1, got " + std::to_string(training_checks));
   }
-  if (tree_branching < 2) fail("tree_branching", "must be >= 2, got " + std::to_string(tree_branching));
+  if (tree_branching < 2)
+    fail("tree_branching", "must be >= 2, got " + std::to_string(tree_branching));
   if (tree_levels < 1) fail("tree_levels", "must be >= 1, got " + std::to_string(tree_levels));
   if (Power(tree_branching, tree_levels) > 1000000) {
     fail("tree_levels", "gives tree_branching^tree_levels > 1e6 nodes on the last level");
@@ -151,7 +155,8 @@ void Vocabulary::Validate(const std::string& source) const {
          std::to_string(low < 0.f ? low : high) + " in word " +
          std::to_string(low < 0.f ? low_row : high_row));
   }
-  if (static_cast<int64_t>(training_count.size()) != K) fail("words/num_training_descriptors has wrong length");
+  if (static_cast<int64_t>(training_count.size()) != K)
+    fail("words/num_training_descriptors has wrong length");
   const int L = tree.num_levels();
   if (tree.branching < 2) fail("tree_branching must be >= 2");
   if (tree.fine_to_coarse.rows() != K || tree.fine_to_coarse.cols() != L) {
@@ -176,6 +181,107 @@ void Vocabulary::Validate(const std::string& source) const {
   }
 }
 
+namespace {
+
+// Word assignment of the Lloyd steps: the training kd-forest settings.
+WordAssignerOptions TrainingAssignerOptions(const TrainVocabularyOptions& options, uint64_t seed,
+                                            int threads) {
+  WordAssignerOptions assigner_options;
+  assigner_options.trees = options.trees;
+  assigner_options.checks = options.training_checks;
+  assigner_options.seed = seed;
+  assigner_options.threads = threads;
+  return assigner_options;
+}
+
+// Initial centres: `K` distinct random descriptors (init "random") or k-means++
+// seeding (Arthur & Vassilvitskii 2007).
+FloatDescriptorMatrix InitialCentres(const DescriptorMatrix& data,
+                                     const TrainVocabularyOptions& options, int threads,
+                                     std::mt19937_64* rng, const Progress& progress) {
+  const int64_t N = data.rows();
+  const int K = options.size;
+  FloatDescriptorMatrix centres(K, kDescriptorDim);
+  if (options.init == "random") {
+    std::vector<int64_t> indices(N);
+    std::iota(indices.begin(), indices.end(), 0);
+    for (int k = 0; k < K; ++k) {
+      const int64_t j = k + RandomIndex(rng, N - k);
+      std::swap(indices[k], indices[j]);
+      centres.row(k) = data.row(indices[k]).cast<float>();
+    }
+    return centres;
+  }
+  std::vector<float> d2(N, std::numeric_limits<float>::infinity());
+  int64_t chosen = RandomIndex(rng, N);
+  for (int k = 0; k < K; ++k) {
+    centres.row(k) = data.row(chosen).cast<float>();
+    const float* centre = centres.row(k).data();
+    std::vector<double> partial(threads, 0.0);
+    ParallelFor(0, N, threads, [&](int64_t begin, int64_t end, int t) {
+      double sum = 0;
+      for (int64_t i = begin; i < end; ++i) {
+        d2[i] = std::min(d2[i], DistanceToFloat(data.row(i).data(), centre));
+        sum += d2[i];
+      }
+      partial[t] = sum;
+    });
+    if (k + 1 == K) break;
+    double total = 0;
+    for (double s : partial) total += s;
+    if (!(total > 0)) {
+      chosen = RandomIndex(rng, N);
+      continue;
+    }
+    chosen = SampleByWeight(d2, total, rng);
+    if (k > 0 && (k + 1) % 1000 == 0) {
+      Report(progress, "kmeans++: " + std::to_string(k + 1) + "/" + std::to_string(K) + " centres");
+    }
+  }
+  return centres;
+}
+
+// Centre update of a Lloyd step: exact integer sums per cluster, per thread,
+// then reduced; an empty cluster is re-seeded with a random descriptor.
+// Returns the number of empty clusters.
+int UpdateCentres(const DescriptorMatrix& data, const std::vector<int32_t>& assignment, int threads,
+                  std::mt19937_64* rng, FloatDescriptorMatrix* centres) {
+  const int64_t N = data.rows();
+  const int K = static_cast<int>(centres->rows());
+  std::vector<std::vector<int64_t>> sums(threads);
+  std::vector<std::vector<int64_t>> counts(threads);
+  ParallelFor(0, N, threads, [&](int64_t begin, int64_t end, int t) {
+    sums[t].assign(static_cast<size_t>(K) * kDescriptorDim, 0);
+    counts[t].assign(K, 0);
+    for (int64_t i = begin; i < end; ++i) {
+      int64_t* s = sums[t].data() + static_cast<int64_t>(assignment[i]) * kDescriptorDim;
+      const uint8_t* d = data.row(i).data();
+      for (int k = 0; k < kDescriptorDim; ++k) s[k] += d[k];
+      ++counts[t][assignment[i]];
+    }
+  });
+  int empty = 0;
+  for (int c = 0; c < K; ++c) {
+    int64_t count = 0;
+    for (int t = 0; t < threads; ++t) count += counts[t].empty() ? 0 : counts[t][c];
+    if (count == 0) {
+      ++empty;
+      (*centres).row(c) = data.row(RandomIndex(rng, N)).cast<float>();
+      continue;
+    }
+    for (int k = 0; k < kDescriptorDim; ++k) {
+      int64_t s = 0;
+      for (int t = 0; t < threads; ++t) {
+        if (!sums[t].empty()) s += sums[t][static_cast<int64_t>(c) * kDescriptorDim + k];
+      }
+      (*centres)(c, k) = static_cast<float>(static_cast<double>(s) / count);
+    }
+  }
+  return empty;
+}
+
+}  // namespace
+
 KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& options,
                     const Progress& progress) {
   options.Check();
@@ -189,64 +295,15 @@ KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& 
   const int threads = ResolveNumThreads(options.threads);
   std::mt19937_64 rng(options.seed);
   KMeansResult result;
-  result.centres.resize(K, kDescriptorDim);
-
-  // ---- initialisation
-  if (options.init == "random") {
-    std::vector<int64_t> indices(N);
-    std::iota(indices.begin(), indices.end(), 0);
-    for (int k = 0; k < K; ++k) {
-      const int64_t j = k + RandomIndex(&rng, N - k);
-      std::swap(indices[k], indices[j]);
-      result.centres.row(k) = data.row(indices[k]).cast<float>();
-    }
-  } else {  // kmeans++
-    std::vector<float> d2(N, std::numeric_limits<float>::infinity());
-    int64_t chosen = RandomIndex(&rng, N);
-    for (int k = 0; k < K; ++k) {
-      result.centres.row(k) = data.row(chosen).cast<float>();
-      const float* centre = result.centres.row(k).data();
-      std::vector<double> partial(threads, 0.0);
-      ParallelFor(0, N, threads, [&](int64_t begin, int64_t end, int t) {
-        double sum = 0;
-        for (int64_t i = begin; i < end; ++i) {
-          d2[i] = std::min(d2[i], DistanceToFloat(data.row(i).data(), centre));
-          sum += d2[i];
-        }
-        partial[t] = sum;
-      });
-      if (k + 1 == K) break;
-      double total = 0;
-      for (double s : partial) total += s;
-      if (!(total > 0)) {
-        chosen = RandomIndex(&rng, N);
-        continue;
-      }
-      double r = Uniform01(&rng) * total;
-      chosen = N - 1;
-      for (int64_t i = 0; i < N; ++i) {
-        r -= d2[i];
-        if (r < 0) {
-          chosen = i;
-          break;
-        }
-      }
-      if (k > 0 && (k + 1) % 1000 == 0) {
-        Report(progress, "kmeans++: " + std::to_string(k + 1) + "/" + std::to_string(K) + " centres");
-      }
-    }
-  }
+  result.centres = InitialCentres(data, options, threads, &rng, progress);
 
   // ---- Lloyd iterations
   std::vector<int32_t> assignment(N, -1);
   std::vector<float> dist2;
   for (int it = 0; it < options.iterations; ++it) {
-    WordAssignerOptions assigner_options;
-    assigner_options.trees = options.trees;
-    assigner_options.checks = options.training_checks;
-    assigner_options.seed = options.seed + 1 + static_cast<uint64_t>(it);
-    assigner_options.threads = threads;
-    const WordAssigner assigner(result.centres, assigner_options);
+    const WordAssigner assigner(
+        result.centres,
+        TrainingAssignerOptions(options, options.seed + 1 + static_cast<uint64_t>(it), threads));
     std::vector<int32_t> next = assigner.Assign(data, &dist2);
     int64_t changed = 0;
     for (int64_t i = 0; i < N; ++i) changed += next[i] != assignment[i];
@@ -257,65 +314,30 @@ KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& 
     result.iterations_run = it + 1;
     result.mean_squared_error = mse;
     if (changed == 0) {
-      Report(progress, "iteration " + std::to_string(it + 1) + ": converged, mse " +
-                           std::to_string(mse));
+      Report(progress,
+             "iteration " + std::to_string(it + 1) + ": converged, mse " + std::to_string(mse));
       break;
     }
-    // Exact integer sums per cluster, per thread, then reduced.
-    std::vector<std::vector<int64_t>> sums(threads);
-    std::vector<std::vector<int64_t>> counts(threads);
-    ParallelFor(0, N, threads, [&](int64_t begin, int64_t end, int t) {
-      sums[t].assign(static_cast<size_t>(K) * kDescriptorDim, 0);
-      counts[t].assign(K, 0);
-      for (int64_t i = begin; i < end; ++i) {
-        int64_t* s = sums[t].data() + static_cast<int64_t>(assignment[i]) * kDescriptorDim;
-        const uint8_t* d = data.row(i).data();
-        for (int k = 0; k < kDescriptorDim; ++k) s[k] += d[k];
-        ++counts[t][assignment[i]];
-      }
-    });
-    int empty = 0;
-    for (int c = 0; c < K; ++c) {
-      int64_t count = 0;
-      for (int t = 0; t < threads; ++t) count += counts[t].empty() ? 0 : counts[t][c];
-      if (count == 0) {
-        ++empty;
-        result.centres.row(c) = data.row(RandomIndex(&rng, N)).cast<float>();
-        continue;
-      }
-      for (int k = 0; k < kDescriptorDim; ++k) {
-        int64_t s = 0;
-        for (int t = 0; t < threads; ++t) {
-          if (!sums[t].empty()) s += sums[t][static_cast<int64_t>(c) * kDescriptorDim + k];
-        }
-        result.centres(c, k) = static_cast<float>(static_cast<double>(s) / count);
-      }
-    }
+    const int empty = UpdateCentres(data, assignment, threads, &rng, &result.centres);
     Report(progress, "iteration " + std::to_string(it + 1) + "/" +
                          std::to_string(options.iterations) + ": " + std::to_string(changed) +
                          " assignments changed, mse " + std::to_string(mse) + ", " +
                          std::to_string(empty) + " empty clusters re-seeded");
   }
   // Final assignment to the final centres (counts and error match them).
-  {
-    WordAssignerOptions assigner_options;
-    assigner_options.trees = options.trees;
-    assigner_options.checks = options.training_checks;
-    assigner_options.seed = options.seed;
-    assigner_options.threads = threads;
-    const WordAssigner assigner(result.centres, assigner_options);
-    result.assignment = assigner.Assign(data, &dist2);
-    double mse = 0;
-    for (float d : dist2) mse += d;
-    result.mean_squared_error = mse / static_cast<double>(N);
-    result.counts.assign(K, 0);
-    for (int32_t a : result.assignment) ++result.counts[a];
-  }
+  const WordAssigner assigner(result.centres,
+                              TrainingAssignerOptions(options, options.seed, threads));
+  result.assignment = assigner.Assign(data, &dist2);
+  double mse = 0;
+  for (float d : dist2) mse += d;
+  result.mean_squared_error = mse / static_cast<double>(N);
+  result.counts.assign(K, 0);
+  for (int32_t a : result.assignment) ++result.counts[a];
   return result;
 }
 
-VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branching,
-                                   int levels, uint64_t seed) {
+VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branching, int levels,
+                                   uint64_t seed) {
   if (branching < 2) throw std::invalid_argument("vocabulary.tree_branching must be >= 2");
   if (levels < 1) throw std::invalid_argument("vocabulary.tree_levels must be >= 1");
   const int64_t K = words.rows();
@@ -362,8 +384,8 @@ VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branc
   return tree;
 }
 
-Vocabulary TrainVocabulary(const DescriptorMatrix& training,
-                           const TrainVocabularyOptions& options, const Progress& progress) {
+Vocabulary TrainVocabulary(const DescriptorMatrix& training, const TrainVocabularyOptions& options,
+                           const Progress& progress) {
   KMeansResult kmeans = KMeans(training, options, progress);
   Vocabulary vocabulary;
   vocabulary.words = std::move(kmeans.centres);

@@ -3,69 +3,58 @@
 #include <filesystem>
 
 #include "hybridmap/compression/map_builder.h"
+#include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/retrieval/vocabulary_io.h"
+#include "hybridmap/retrieval/words.h"
+#include "hybridmap/retrieval/words_io.h"
 #include "hybridmap/scene/descriptors.h"
 #include "hybridmap/scene/descriptors_io.h"
 #include "hybridmap/scene/scene_io.h"
-#include "hybridmap/retrieval/vocabulary_io.h"
-#include "hybridmap/retrieval/words_io.h"
 #include "hybridmap/util/errors.h"
-#include "hybridmap/retrieval/vocabulary.h"
-#include "hybridmap/retrieval/words.h"
 
 namespace hybridmap {
+namespace {
 
-HybridMap RunCompress(const CompressInputs& inputs,
-                      const CompressionOptions& options,
-                      const std::string& output, const Progress& progress) {
-  options.Check();
-  Report(progress, "reading " + inputs.scene);
-  Scene scene = ReadScene(inputs.scene, /*with_descriptors=*/false);
-  const int64_t num_points = scene.points.size();
-  if (num_points == 0) {
-    throw InputError("scene '" + inputs.scene + "' has no points to compress");
-  }
-  Report(progress, "reading " + inputs.descriptors);
-  const DescriptorsFile descriptors = ReadDescriptorsFile(inputs.descriptors);
-  Report(progress, "reading " + inputs.words);
-  const WordAssignment words = ReadWords(inputs.words);
-  Report(progress, "reading " + inputs.vocabulary);
-  const Vocabulary vocabulary = ReadVocabulary(inputs.vocabulary);
-
-  // Cross-file consistency, naming the file that disagrees.
+// Cross-file consistency, naming the file that disagrees.
+void CheckInputsAgree(const CompressInputs& inputs, int64_t num_points,
+                      const DescriptorsFile& descriptors, const WordAssignment& words,
+                      const Vocabulary& vocabulary) {
   const PointDescriptors& d = descriptors.descriptors;
-  const auto mismatch = [&](const std::string& file, const std::string& what,
-                            int64_t found, int64_t expected,
-                            const std::string& source) {
-    throw InputError("'" + file + "' " + what + " " + std::to_string(found) +
-                     " but " + source + " has " + std::to_string(expected));
+  const auto mismatch = [&](const std::string& file, const std::string& what, int64_t found,
+                            int64_t expected, const std::string& source) {
+    throw InputError("'" + file + "' " + what + " " + std::to_string(found) + " but " + source +
+                     " has " + std::to_string(expected));
   };
   if (d.num_points() != num_points) {
-    mismatch(inputs.descriptors, "has descriptors for points:", d.num_points(),
-             num_points, "scene '" + inputs.scene + "'");
+    mismatch(inputs.descriptors, "has descriptors for points:", d.num_points(), num_points,
+             "scene '" + inputs.scene + "'");
   }
   if (words.num_points != num_points) {
     mismatch(inputs.words, "has words for points:", words.num_points, num_points,
              "scene '" + inputs.scene + "'");
   }
   if (words.size() != d.size()) {
-    mismatch(inputs.words, "has words for descriptor rows:", words.size(),
-             d.size(), "'" + inputs.descriptors + "'");
+    mismatch(inputs.words, "has words for descriptor rows:", words.size(), d.size(),
+             "'" + inputs.descriptors + "'");
   }
   if (words.vocabulary_id != vocabulary.id) {
-    throw InputError("'" + inputs.words + "' was assigned with vocabulary " +
-                     words.vocabulary_id + ", not with '" + inputs.vocabulary +
-                     "' (id " + vocabulary.id + ")");
+    throw InputError("'" + inputs.words + "' was assigned with vocabulary " + words.vocabulary_id +
+                     ", not with '" + inputs.vocabulary + "' (id " + vocabulary.id + ")");
   }
   if (words.num_words != vocabulary.size()) {
-    mismatch(inputs.words, "records num_words", words.num_words,
-             vocabulary.size(), "'" + inputs.vocabulary + "'");
+    mismatch(inputs.words, "records num_words", words.num_words, vocabulary.size(),
+             "'" + inputs.vocabulary + "'");
   }
+}
 
-  // One descriptor and word per point: the point's row (integer_mean), or in
-  // integer_mean_per_word mode the row averaging the most observations
-  // (ties: the first, i.e. lowest word).
+// One descriptor and word per point: the point's row (integer_mean), or in
+// integer_mean_per_word mode the row averaging the most observations (ties:
+// the first, i.e. lowest word). Moves the tracks out of `scene`.
+CompressionProblem MakeProblem(const CompressInputs& inputs, const PointDescriptors& d,
+                               const WordAssignment& words, int32_t num_words, Scene* scene) {
+  const int64_t num_points = scene->points.size();
   CompressionProblem problem;
-  problem.num_words = static_cast<int32_t>(vocabulary.size());
+  problem.num_words = num_words;
   problem.point_descriptor.resize(num_points, kDescriptorDim);
   problem.point_word.resize(num_points);
   for (int64_t p = 0; p < num_points; ++p) {
@@ -82,11 +71,16 @@ HybridMap RunCompress(const CompressInputs& inputs,
     problem.point_descriptor.row(p) = d.descriptor.row(best);
     problem.point_word[p] = words.word[best];
   }
-  problem.image_size = ImageSizes(scene.cameras, scene.images);
-  problem.tracks = std::move(scene.tracks);
+  problem.image_size = ImageSizes(scene->cameras, scene->images);
+  problem.tracks = std::move(scene->tracks);
+  return problem;
+}
 
+// The checksum and vocabulary attributes of the map.
+MapAttributes Provenance(const CompressInputs& inputs, const std::string& scene_name,
+                         const Vocabulary& vocabulary, const Progress& progress) {
   MapAttributes provenance;
-  provenance.scene_name = scene.name;
+  provenance.scene_name = scene_name;
   Report(progress, "checksums of the inputs");
   provenance.scene_checksum = FileChecksum(inputs.scene);
   provenance.descriptors_checksum = FileChecksum(inputs.descriptors);
@@ -94,22 +88,44 @@ HybridMap RunCompress(const CompressInputs& inputs,
   provenance.vocabulary_path = inputs.vocabulary;
   provenance.vocabulary_checksum = FileChecksum(inputs.vocabulary);
   provenance.vocabulary_id = vocabulary.id;
-  provenance.vocabulary_bytes =
-      static_cast<int64_t>(std::filesystem::file_size(inputs.vocabulary));
+  provenance.vocabulary_bytes = static_cast<int64_t>(std::filesystem::file_size(inputs.vocabulary));
+  return provenance;
+}
 
-  const std::filesystem::path out_dir =
-      std::filesystem::absolute(output).parent_path();
+}  // namespace
+
+HybridMap RunCompress(const CompressInputs& inputs, const CompressionOptions& options,
+                      const std::string& output, const Progress& progress) {
+  options.Check();
+  Report(progress, "reading " + inputs.scene);
+  Scene scene = ReadScene(inputs.scene, /*with_descriptors=*/false);
+  const int64_t num_points = scene.points.size();
+  if (num_points == 0) {
+    throw InputError("scene '" + inputs.scene + "' has no points to compress");
+  }
+  Report(progress, "reading " + inputs.descriptors);
+  const DescriptorsFile descriptors = ReadDescriptorsFile(inputs.descriptors);
+  Report(progress, "reading " + inputs.words);
+  const WordAssignment words = ReadWords(inputs.words);
+  Report(progress, "reading " + inputs.vocabulary);
+  const Vocabulary vocabulary = ReadVocabulary(inputs.vocabulary);
+
+  CheckInputsAgree(inputs, num_points, descriptors, words, vocabulary);
+  const CompressionProblem problem = MakeProblem(inputs, descriptors.descriptors, words,
+                                                 static_cast<int32_t>(vocabulary.size()), &scene);
+  const MapAttributes provenance = Provenance(inputs, scene.name, vocabulary, progress);
+
+  const std::filesystem::path out_dir = std::filesystem::absolute(output).parent_path();
   std::filesystem::create_directories(out_dir);
   const Timer timer;
-  HybridMap map = BuildMap(problem, scene.points.xyz, scene.cameras, scene.images,
-                           options, provenance, out_dir.string(), nullptr, progress);
+  HybridMap map = BuildMap(problem, scene.points.xyz, scene.cameras, scene.images, options,
+                           provenance, out_dir.string(), nullptr, progress);
   Report(progress, "compressed in " + std::to_string(timer.Seconds()) + " s");
   WriteMap(map, output);
   const MapAttributes& a = map.attributes;
-  Report(progress, "wrote " + output + ": " + std::to_string(a.bytes_used) +
-                       " of " + std::to_string(a.budget_bytes) + " budget bytes (" +
-                       std::to_string(a.uncompressed_bytes) +
-                       " uncompressed; vocabulary " +
+  Report(progress, "wrote " + output + ": " + std::to_string(a.bytes_used) + " of " +
+                       std::to_string(a.budget_bytes) + " budget bytes (" +
+                       std::to_string(a.uncompressed_bytes) + " uncompressed; vocabulary " +
                        std::to_string(a.vocabulary_bytes) + " bytes, not counted)");
   return map;
 }
