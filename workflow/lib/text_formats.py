@@ -90,9 +90,17 @@ def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
 
 def _data_lines(path: Path):
     try:
-        text = Path(path).read_text()
+        data = Path(path).read_bytes()
     except OSError as err:
         raise FormatError(f"{path}: cannot read: {err.strerror}") from err
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise FormatError(
+            f"{path}: not a UTF-8 text file (byte 0x{data[err.start]:02x} at offset {err.start})"
+        ) from None
+    if "\x00" in text:
+        raise FormatError(f"{path}: not a text file (NUL byte at offset {text.index(chr(0))})")
     for number, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
         if stripped and not stripped.startswith("#"):
@@ -145,8 +153,72 @@ def read_intrinsics(path: Path) -> dict[str, Camera]:
             raise FormatError(f"{path}:{number}: image size must be positive, got {width}x{height}")
         if name in cameras:
             raise FormatError(f"{path}:{number}: duplicate image name {name}")
-        cameras[name] = Camera(model, width, height, params)
+        camera = Camera(model, width, height, params)
+        problem = camera_problem(camera)
+        if problem:
+            raise FormatError(f"{path}:{number}: camera of {name}: {problem}")
+        cameras[name] = camera
     return cameras
+
+
+# COLMAP's own bounds for plausible cameras (IncrementalMapperOptions
+# min_focal_length_ratio, max_focal_length_ratio, max_extra_param), which its
+# mapper uses to reject cameras after bundle adjustment.
+MIN_FOCAL_LENGTH_RATIO = 0.1
+MAX_FOCAL_LENGTH_RATIO = 10.0
+MAX_EXTRA_PARAM = 1.0
+# Models whose distortion is a polynomial in the perspective radius: it must
+# stay monotonic (invertible) from the principal point out to the image corners.
+PERSPECTIVE_DISTORTION_MODELS = {"SIMPLE_RADIAL", "RADIAL", "OPENCV", "FULL_OPENCV"}
+
+
+def camera_problem(camera: Camera) -> str | None:
+    """Why a camera is implausible (None when it is fine): a non-finite
+    parameter, a focal length outside COLMAP's [0.1, 10] x the longer image
+    side, a principal point outside the image, a distortion parameter beyond
+    COLMAP's |1|, or a distortion that folds back before the image corners
+    (a model that maps two rays to one pixel cannot be undistorted)."""
+    import pycolmap
+
+    params = np.asarray(camera.params, dtype=np.float64)
+    if not np.all(np.isfinite(params)):
+        return f"non-finite parameter in {' '.join(f'{v:g}' for v in params)}"
+    cam = pycolmap.Camera(model=camera.model, width=camera.width, height=camera.height, params=list(params))
+    size = max(camera.width, camera.height)
+    for index in cam.focal_length_idxs():
+        focal = params[index]
+        if not MIN_FOCAL_LENGTH_RATIO * size <= focal <= MAX_FOCAL_LENGTH_RATIO * size:
+            return (
+                f"focal length {focal:g} px is outside [{MIN_FOCAL_LENGTH_RATIO:g}, {MAX_FOCAL_LENGTH_RATIO:g}] "
+                f"x the longer image side ({size} px)"
+            )
+    cx, cy = cam.principal_point_x, cam.principal_point_y
+    if not (0 <= cx <= camera.width and 0 <= cy <= camera.height):
+        return f"principal point ({cx:g}, {cy:g}) is outside the {camera.width}x{camera.height} image"
+    for index in cam.extra_params_idxs():
+        if abs(params[index]) > MAX_EXTRA_PARAM:
+            return f"distortion parameter {params[index]:g} is beyond +-{MAX_EXTRA_PARAM:g}"
+    if camera.model in PERSPECTIVE_DISTORTION_MODELS:
+        principal = np.array([cx, cy])
+        theta = np.linspace(0.0, np.radians(89.5), 4000)
+        for corner in ([0, 0], [camera.width, 0], [0, camera.height], [camera.width, camera.height]):
+            offset = np.asarray(corner, dtype=np.float64) - principal
+            reach = np.linalg.norm(offset)
+            if reach == 0:
+                continue
+            ray = offset / np.array([cam.focal_length_x, cam.focal_length_y])
+            ray /= np.linalg.norm(ray)
+            points = np.stack([np.sin(theta) * ray[0], np.sin(theta) * ray[1], np.cos(theta)], axis=1)
+            radius = (cam.img_from_cam(points) - principal) @ (offset / reach)
+            beyond = np.flatnonzero(~(radius < reach))  # NaN counts as beyond
+            end = beyond[0] if len(beyond) else len(radius)
+            if end == len(radius) or not np.all(np.diff(radius[: end + 1]) > 0):
+                peak = np.nanmax(radius[: end + 1]) if end < len(radius) else np.nanmax(radius)
+                return (
+                    f"distortion folds back {peak:.0f} px from the principal point, before the image "
+                    f"corner ({reach:.0f} px): not invertible inside the image"
+                )
+    return None
 
 
 def read_name_list(path: Path) -> list[str]:

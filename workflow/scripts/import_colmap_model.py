@@ -11,7 +11,7 @@ import shutil
 from pathlib import Path
 
 from export_scene import read_model
-from run_sfm import align_to_reference
+from run_sfm import align_to_reference, check_reference_poses
 from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging
 from text_formats import FormatError, read_poses
 
@@ -30,6 +30,7 @@ def main(scene: str, colmap_model: Path, database: Path, model_out: Path, databa
             reference = read_poses(reference_poses)
         except FormatError as err:
             raise StageError(f"scene {scene}: {err}") from err
+        check_reference_poses(scene, reference_poses, reference, [img.name for img in rec.images.values() if img.has_pose])
         rms = align_to_reference(scene, rec, reference, reference_poses)
         logger.info("Sim3-aligned to %s: RMS camera-centre residual %.6g", reference_poses, rms)
     with atomic_output(database_out) as tmp_db:

@@ -100,6 +100,38 @@ def held_out_names(scene: str, queries: Path | None, image_names: list[str]) -> 
     return names
 
 
+def _some(names: list[str], limit: int = 5) -> str:
+    return ", ".join(names[:limit]) + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
+def check_intrinsics_cover(scene: str, path: Path, known: dict[str, Camera], names: list[str]) -> None:
+    """Every mapping image must have a camera in `intrinsics` (known cameras
+    are held fixed for all images or for none; a partial list is a mistake,
+    typically a name spelt differently, such as .JPG for .jpg)."""
+    missing = [name for name in names if name not in known]
+    if not missing:
+        return
+    by_folded = {name.casefold(): name for name in known}
+    hints = [f"{name} (listed as {by_folded[name.casefold()]})" for name in missing if name.casefold() in by_folded]
+    raise StageError(
+        f"scene {scene}: {path} has no camera for {len(missing)} of {len(names)} mapping image(s): "
+        f"{_some(missing)}" + (f"; names differ only in case: {_some(hints, 3)}" if hints else "")
+    )
+
+
+def check_reference_poses(scene: str, path: Path, reference: dict[str, Pose], names: list[str]) -> None:
+    """reference_poses must hold poses of at least 3 mapping images (Sim3)."""
+    if not reference:
+        raise StageError(f"scene {scene}: reference_poses {path} holds no poses (empty file?)")
+    matched = set(reference) & set(names)
+    if len(matched) < 3:
+        unmatched = sorted(set(reference) - set(names))
+        raise StageError(
+            f"scene {scene}: reference_poses {path} names only {len(matched)} of the {len(names)} mapping "
+            f"image(s); Sim3 alignment needs at least 3 (unmatched names: {_some(unmatched)})"
+        )
+
+
 def extraction_options(options: SfmOptions, num_threads: int):
     import pycolmap
 
@@ -297,7 +329,11 @@ def main(
         reference = read_poses(reference_poses) if reference_poses else {}
     except FormatError as err:
         raise StageError(f"scene {scene}: {err}") from err
+    if intrinsics:
+        check_intrinsics_cover(scene, intrinsics, known, names)
     known = {name: cam for name, cam in known.items() if name in set(names)}
+    if reference_poses:
+        check_reference_poses(scene, reference_poses, reference, names)
 
     state_dir = model_out.parent / "state"
     fingerprint = sfm_fingerprint(options, intrinsics)

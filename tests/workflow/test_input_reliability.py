@@ -1,0 +1,141 @@
+"""Issue #14: bad input that used to give a silent wrong result or a traceback
+now gives a correct result or a one-line error naming the scene, the file and
+the cause (before SfM runs, where it can be known then)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import run_sfm
+from run_sfm import SfmOptions
+from stage_io import StageError, setup_logging
+from text_formats import Camera, FormatError, camera_problem, read_intrinsics, read_poses
+
+
+def write_noise_images(folder: Path, count: int, size=(160, 120), seed=0, suffix=".jpg"):
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    for i in range(count):
+        Image.fromarray(rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8)).save(folder / f"img_{i}{suffix}")
+
+
+def intrinsics_file(path: Path, names, params="PINHOLE 160 120 150 150 80 60") -> Path:
+    path.write_text("".join(f"{name} {params}\n" for name in names))
+    return path
+
+
+def pose_file(path: Path, names) -> Path:
+    path.write_text("".join(f"{name} 1 0 0 0 {i} 0 0\n" for i, name in enumerate(names)))
+    return path
+
+
+def run_main(tmp_path, **kwargs):
+    setup_logging()
+    options = SfmOptions.from_config({"max_image_size": 160})
+    out = tmp_path / "out"
+    run_sfm.main("s1", tmp_path / "images", out / "model", out / "database.db", options, **kwargs)
+
+
+NAMES = [f"img_{i}.jpg" for i in range(3)]
+
+
+# ---- case 2: implausible intrinsics are refused up front -------------------
+
+
+@pytest.mark.parametrize(
+    "camera, message",
+    [
+        (Camera("PINHOLE", 160, 120, (0.0, 150.0, 80.0, 60.0)), "focal length 0 px is outside"),
+        (Camera("SIMPLE_PINHOLE", 160, 120, (float("nan"), 80.0, 60.0)), "non-finite parameter"),
+        (Camera("SIMPLE_PINHOLE", 160, 120, (-150.0, 80.0, 60.0)), "focal length -150 px"),
+        (Camera("PINHOLE", 160, 120, (150.0, 150.0, 400.0, 60.0)), r"principal point \(400, 60\) is outside the 160x120 image"),
+        (Camera("SIMPLE_RADIAL", 160, 120, (150.0, 80.0, 60.0, 4.0)), r"distortion parameter 4 is beyond \+-1"),
+        (Camera("SIMPLE_RADIAL", 160, 120, (60.0, 80.0, 60.0, -0.9)), "distortion folds back"),
+        (Camera("OPENCV", 160, 120, (60.0, 60.0, 80.0, 60.0, -0.8, 0.0, 0.0, 0.0)), "distortion folds back"),
+    ],
+)
+def test_implausible_camera_is_named(tmp_path, camera, message):
+    import re
+
+    assert re.search(message, camera_problem(camera) or "")
+    path = tmp_path / "intrinsics.txt"
+    path.write_text(f"a.jpg {camera.model} {camera.width} {camera.height} {' '.join(map(str, camera.params))}\n")
+    with pytest.raises(FormatError, match=rf"intrinsics.txt:1: camera of a.jpg: {message}"):
+        read_intrinsics(path)
+
+
+@pytest.mark.parametrize(
+    "camera",
+    [
+        Camera("PINHOLE", 1600, 1200, (2892.3, 2883.2, 823.7, 619.6)),  # DTU
+        Camera("SIMPLE_RADIAL", 400, 300, (360.0, 200.0, 150.0, -0.3)),
+        Camera("OPENCV", 640, 480, (500.0, 500.0, 320.0, 240.0, -0.2, 0.05, 0.001, -0.001)),
+        Camera("OPENCV_FISHEYE", 640, 480, (250.0, 250.0, 320.0, 240.0, 0.1, 0.01, 0.0, 0.0)),
+    ],
+)
+def test_plausible_cameras_pass(camera):
+    assert camera_problem(camera) is None
+
+
+def test_zero_focal_intrinsics_fail_before_sfm(tmp_path):
+    write_noise_images(tmp_path / "images", 3)
+    intrinsics = intrinsics_file(tmp_path / "intrinsics.txt", NAMES, "PINHOLE 160 120 0 0 80 60")
+    with pytest.raises(StageError, match=r"scene s1: .*intrinsics.txt:1: camera of img_0.jpg: focal length 0 px"):
+        run_main(tmp_path, intrinsics=intrinsics)
+    assert not (tmp_path / "out" / "database.db").exists()
+
+
+# ---- case 3: an empty or unmatched reference_poses file is an error -------
+
+
+def test_empty_reference_poses(tmp_path):
+    write_noise_images(tmp_path / "images", 3)
+    (tmp_path / "poses.txt").write_text("# name qw qx qy qz tx ty tz\n")
+    with pytest.raises(StageError, match=r"scene s1: reference_poses .*poses.txt holds no poses"):
+        run_main(tmp_path, reference_poses=tmp_path / "poses.txt")
+
+
+def test_unmatched_reference_poses(tmp_path):
+    write_noise_images(tmp_path / "images", 3)
+    poses = pose_file(tmp_path / "poses.txt", ["other_0.jpg", "other_1.jpg", "img_0.jpg"])
+    with pytest.raises(StageError, match=r"scene s1: reference_poses .*poses.txt names only 1 of the 3 mapping "
+                                         r"image\(s\); Sim3 alignment needs at least 3 \(unmatched names: other_0.jpg"):
+        run_main(tmp_path, reference_poses=poses)
+
+
+# ---- case 7: a mapping image missing from intrinsics ----------------------
+
+
+def test_mapping_image_missing_from_intrinsics(tmp_path):
+    write_noise_images(tmp_path / "images", 3)
+    intrinsics = intrinsics_file(tmp_path / "intrinsics.txt", ["img_0.jpg", "img_1.jpg", "IMG_2.JPG"])
+    with pytest.raises(StageError, match=r"scene s1: .*intrinsics.txt has no camera for 1 of 3 mapping image\(s\): "
+                                         r"img_2.jpg; names differ only in case: img_2.jpg \(listed as IMG_2.JPG\)"):
+        run_main(tmp_path, intrinsics=intrinsics)
+
+
+# ---- case 17: binary files as poses or intrinsics --------------------------
+
+
+@pytest.mark.parametrize("reader", [read_poses, read_intrinsics])
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        (b"\x89HDF\r\n\x1a\n\x00\x00\xff\xfe", r"not a UTF-8 text file \(byte 0x89 at offset 0\)"),
+        (b"a.jpg 1 0 0 0\x00 1 2 3\n", r"not a text file \(NUL byte at offset 13\)"),
+    ],
+)
+def test_binary_text_file_is_one_line_error(tmp_path, reader, data, message):
+    path = tmp_path / "scene.h5"
+    path.write_bytes(data)
+    with pytest.raises(FormatError, match=rf"scene.h5: {message}"):
+        reader(path)
+
+
+def test_binary_reference_poses_in_sfm(tmp_path):
+    write_noise_images(tmp_path / "images", 3)
+    (tmp_path / "poses.bin").write_bytes(bytes(range(256)))
+    with pytest.raises(StageError, match=r"scene s1: .*poses.bin: not a UTF-8 text file"):
+        run_main(tmp_path, reference_poses=tmp_path / "poses.bin")
