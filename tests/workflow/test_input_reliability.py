@@ -139,3 +139,65 @@ def test_binary_reference_poses_in_sfm(tmp_path):
     (tmp_path / "poses.bin").write_bytes(bytes(range(256)))
     with pytest.raises(StageError, match=r"scene s1: .*poses.bin: not a UTF-8 text file"):
         run_main(tmp_path, reference_poses=tmp_path / "poses.bin")
+
+
+# ---- case 15: values that pass JSON Schema but fail after SfM -------------
+
+
+SCHEMA = Path(__file__).resolve().parents[2] / "schemas" / "config.schema.yaml"
+
+
+@pytest.mark.parametrize(
+    "blocks, message",
+    [
+        ({"vocabulary": {"size": 100.0}}, "config error at vocabulary.size: 100.0 is not of type 'integer'"),
+        ({"compression": {"K": 100.0}}, "config error at compression.K: 100.0 is not of type 'integer'"),
+        ({"localization": {"seed": 2**64}}, "config error at localization.seed: 18446744073709551616 is out of range"),
+        ({"localization": {"max_ransac_iterations": 10**12}}, "config error at localization.max_ransac_iterations: 1000000000000 is out of range"),
+        ({"localization": {"max_ransac_iterations": 1e12}}, "config error at localization.max_ransac_iterations: 1000000000000.0 is not of type 'integer'"),
+        ({"sfm": {"matcher": "vocab_tree"}}, "config error at sfm.vocab_tree_path: required by sfm.matcher vocab_tree"),
+        ({"sfm": {"matcher": "vocab_tree", "vocab_tree_path": "nowhere.bin"}}, "config error at sfm.vocab_tree_path: nowhere.bin is not a file"),
+    ],
+)
+def test_values_that_would_fail_after_sfm(blocks, message):
+    from config_check import config_errors
+
+    config = {"scenes": {"a": {"images": "x"}}, **blocks}
+    assert any(e.startswith(message) for e in config_errors(config, SCHEMA)), config_errors(config, SCHEMA)
+
+
+def test_integers_and_defaults_still_pass():
+    from config_check import config_errors
+
+    config = {"scenes": {"a": {"images": "x"}}, "vocabulary": {"size": 100}, "localization": {"seed": 2**31 - 1},
+              "sweep": {"budgets": [0.01, 0.02]}, "evaluation": {"thresholds": [[1, 2]]}}
+    assert config_errors(config, SCHEMA) == []
+
+
+def test_duplicate_config_key_fails_before_any_job(tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import SNAKEFILE
+
+    (tmp_path / "images").mkdir()
+    config = tmp_path / "dup.yaml"
+    config.write_text("scenes:\n  a: {images: images}\nsfm:\n  max_image_size: 400\nvocabulary: {size: 50}\nsfm:\n  seed: 1\n")
+    result = subprocess.run(
+        [sys.executable, "-m", "snakemake", "-s", str(SNAKEFILE), "-d", str(tmp_path), "--configfile", str(config),
+         "--cores", "1", "-n"], capture_output=True, text=True,
+    )
+    assert result.returncode != 0
+    assert f"config error in {config}:6: duplicate key sfm (first at line 3" in result.stdout + result.stderr
+
+
+def test_duplicate_nested_key_is_found(tmp_path):
+    from config_check import duplicate_key_errors
+
+    path = tmp_path / "c.yaml"
+    path.write_text("scenes:\n  a:\n    images: x\n    images: y\nsfm: {seed: 1}\n")
+    assert duplicate_key_errors([path]) == [
+        f"config error in {path}:4: duplicate key scenes.a.images (first at line 3; YAML would silently keep only the last)"
+    ]
+    path.write_text("scenes:\n  a: {images: x}\n")
+    assert duplicate_key_errors([path]) == []

@@ -17,12 +17,13 @@ WORKFLOW_LIB = os.path.join(workflow.basedir, "workflow", "lib")
 sys.path.insert(0, WORKFLOW_LIB)
 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (WORKFLOW_LIB, os.environ.get("PYTHONPATH")) if p)
 import scene_sources as scenes
-from config_check import config_errors
+from config_check import config_errors, duplicate_key_errors
 
 SCHEMA = os.path.join(workflow.basedir, "schemas", "config.schema.yaml")
 PLUGIN_BIN = os.path.join(workflow.basedir, "plugins", "build", "bin")
 
-_config_errors = config_errors(config, SCHEMA)
+# The config files as written (Snakemake's loader keeps the last of duplicated keys), then the config.
+_config_errors = duplicate_key_errors(workflow.configfiles) or config_errors(config, SCHEMA)
 if _config_errors:
     raise WorkflowError("\n".join(_config_errors))
 validate(config, SCHEMA)  # fills in the schema's defaults
