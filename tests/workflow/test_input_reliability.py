@@ -201,3 +201,30 @@ def test_duplicate_nested_key_is_found(tmp_path):
     ]
     path.write_text("scenes:\n  a: {images: x}\n")
     assert duplicate_key_errors([path]) == []
+
+
+# ---- case 14: a missing ground_truth file fails that scene's evaluation only
+
+
+def test_missing_ground_truth_does_not_stop_the_dag(tmp_path):
+    """Building the DAG used to fail (MissingInputException) for every scene."""
+    from conftest import run_workflow
+
+    write_noise_images(tmp_path / "photos", 3)
+    (tmp_path / "queries.txt").write_text("img_2.jpg\n")
+    config = {"scenes": {"bad": {"images": "photos", "queries": "queries.txt", "ground_truth": "gt/missing.txt"},
+                         "good": {"images": "photos", "queries": "queries.txt"}}}
+    result = run_workflow(tmp_path, config, "-n", "--keep-going", check=False)
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output
+    assert "MissingInputException" not in output
+    assert "results/bad/eval.json" in output and "results/good/poses.txt" in output
+
+
+def test_evaluation_names_missing_ground_truth(tmp_path):
+    import evaluate
+
+    (tmp_path / "poses.txt").write_text("# no registered query\n")
+    with pytest.raises(StageError, match=r"scene bad: gt/missing.txt: cannot read: No such file or directory"):
+        evaluate.evaluate("bad", tmp_path / "poses.txt", Path("gt/missing.txt"), tmp_path / "q.h5",
+                          tmp_path / "l.csv", None, [[1, 1]])

@@ -99,6 +99,16 @@ def import_inputs(wildcards):
     return existing_inputs(wildcards.scene, ["colmap_model", "database", "reference_poses"])
 
 
+def ground_truth_input(wildcards):
+    """The scene's ground truth, as an input when it exists: a missing file is
+    reported by the evaluation of that scene alone (params.ground_truth)."""
+    return existing_inputs(wildcards.scene, ["ground_truth"])
+
+
+def ground_truth_path(wildcards):
+    return scene_sources(wildcards.scene)["ground_truth"]
+
+
 def scene_targets(scene):
     targets = [f"results/{scene}/sfm/model", f"results/{scene}/scene.h5", f"results/{scene}/map.h5"]
     if has_queries(scene):

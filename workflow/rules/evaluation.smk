@@ -3,16 +3,17 @@
 
 rule evaluate:
     input:
+        unpack(ground_truth_input),
         poses="results/{scene}/poses.txt",
         csv="results/{scene}/localization.csv",
         queries="results/{scene}/queries.h5",
         map="results/{scene}/map.h5",
-        ground_truth=lambda wildcards: scene_sources(wildcards.scene)["ground_truth"],
     output:
         json="results/{scene}/eval.json",
         markdown="results/{scene}/eval.md",
     params:
         thresholds=config["evaluation"]["thresholds"],
+        ground_truth=ground_truth_path,
     log:
         "logs/evaluate/{scene}.log",
     benchmark:

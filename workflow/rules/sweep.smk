@@ -88,17 +88,18 @@ rule sweep_localize:
 
 rule sweep_evaluate:
     input:
+        unpack(ground_truth_input),
         poses="results/{scene}/sweep/{method}/{budget}/poses.txt",
         csv="results/{scene}/sweep/{method}/{budget}/localization.csv",
         status="results/{scene}/sweep/{method}/{budget}/localize.json",
         map="results/{scene}/sweep/{method}/{budget}/map.h5",
         queries="results/{scene}/queries.h5",
-        ground_truth=lambda wildcards: scene_sources(wildcards.scene)["ground_truth"],
     output:
         json="results/{scene}/sweep/{method}/{budget}/eval.json",
         markdown="results/{scene}/sweep/{method}/{budget}/eval.md",
     params:
         thresholds=config["evaluation"]["thresholds"],
+        ground_truth=ground_truth_path,
     log:
         "logs/sweep_evaluate/{scene}/{method}/{budget}.log",
     benchmark:
@@ -148,12 +149,12 @@ use rule sweep_localize as ablation_localize with:
 
 use rule sweep_evaluate as ablation_evaluate with:
     input:
+        unpack(ground_truth_input),
         poses="results/{scene}/ablation/{budget}/{grid}/{ransac}/poses.txt",
         csv="results/{scene}/ablation/{budget}/{grid}/{ransac}/localization.csv",
         status="results/{scene}/ablation/{budget}/{grid}/{ransac}/localize.json",
         map="results/{scene}/ablation/{budget}/{grid}/map.h5",
         queries="results/{scene}/queries.h5",
-        ground_truth=lambda wildcards: scene_sources(wildcards.scene)["ground_truth"],
     output:
         json="results/{scene}/ablation/{budget}/{grid}/{ransac}/eval.json",
         markdown="results/{scene}/ablation/{budget}/{grid}/{ransac}/eval.md",
@@ -225,11 +226,11 @@ rule exhaustive_localize:
 
 use rule evaluate as reference_evaluate with:
     input:
+        unpack(ground_truth_input),
         poses="results/{scene}/reference/{reference}/poses.txt",
         csv="results/{scene}/reference/{reference}/localization.csv",
         queries="results/{scene}/queries.h5",
         map="results/{scene}/reference/map.h5",
-        ground_truth=lambda wildcards: scene_sources(wildcards.scene)["ground_truth"],
     output:
         json="results/{scene}/reference/{reference}/eval.json",
         markdown="results/{scene}/reference/{reference}/eval.md",

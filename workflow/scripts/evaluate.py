@@ -133,7 +133,7 @@ if "snakemake" in globals():
         main,
         snakemake.wildcards.scene,  # noqa: F821
         Path(snakemake.input.poses),  # noqa: F821
-        Path(snakemake.input.ground_truth),  # noqa: F821
+        Path(snakemake.params.ground_truth),  # noqa: F821
         Path(snakemake.input.queries),  # noqa: F821
         Path(snakemake.input.csv),  # noqa: F821
         Path(snakemake.input.map) if "map" in snakemake.input.keys() else None,  # noqa: F821

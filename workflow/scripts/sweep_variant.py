@@ -123,7 +123,7 @@ if "snakemake" in globals():
         snakemake.wildcards.scene,  # noqa: F821
         Path(snakemake.input.status),  # noqa: F821
         Path(snakemake.input.poses),  # noqa: F821
-        Path(snakemake.input.ground_truth),  # noqa: F821
+        Path(snakemake.params.ground_truth),  # noqa: F821
         Path(snakemake.input.queries),  # noqa: F821
         Path(snakemake.input.csv),  # noqa: F821
         Path(snakemake.input.map),  # noqa: F821
