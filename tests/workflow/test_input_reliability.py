@@ -228,3 +228,25 @@ def test_evaluation_names_missing_ground_truth(tmp_path):
     with pytest.raises(StageError, match=r"scene bad: gt/missing.txt: cannot read: No such file or directory"):
         evaluate.evaluate("bad", tmp_path / "poses.txt", Path("gt/missing.txt"), tmp_path / "q.h5",
                           tmp_path / "l.csv", None, [[1, 1]])
+
+
+# ---- case 13: temporaries of a killed sfm run are removed by the next run --
+
+
+def test_sfm_removes_temporaries_of_a_killed_run(tmp_path):
+    write_noise_images(tmp_path / "images", 3)
+    out = tmp_path / "out"
+    (out / "state").mkdir(parents=True)
+    stale = [out / ".database.db.k3j2_x.tmp", out / ".database.db.k3j2_x.tmp-wal", out / ".database.db.k3j2_x.tmp-shm",
+             out / ".model.a8f1.tmp", out / ".state.77zz.tmp"]
+    for path in stale:
+        if path.name.startswith(".database"):
+            path.write_bytes(b"half-written")
+        else:
+            (path / "mapping").mkdir(parents=True)
+    keep = out / "notes.tmp"
+    keep.write_text("not ours")
+    with pytest.raises(StageError, match="SfM produced no model"):
+        run_main(tmp_path)
+    assert not [path for path in stale if path.exists()]
+    assert keep.exists()

@@ -93,6 +93,30 @@ def atomic_output(path: str | os.PathLike, is_dir: bool = False) -> Iterator[Pat
         raise
 
 
+def remove_stale_temporaries(path: str | os.PathLike) -> list[Path]:
+    """Removes what an interrupted (killed) run of atomic_output(path) left
+    behind: `.{name}.*.tmp` files or folders and their SQLite `-wal`, `-shm`
+    and `-journal` companions. Call it at the start of the stage that owns
+    `path` (Snakemake runs one job per output at a time); returns what it removed."""
+    path = Path(path)
+    removed = []
+    if not path.parent.is_dir():
+        return removed
+    for stale in sorted(path.parent.glob(f".{glob_escape(path.name)}.*.tmp*")):
+        if not stale.name.endswith((".tmp", ".tmp-wal", ".tmp-shm", ".tmp-journal")):
+            continue
+        if stale.is_dir() and not stale.is_symlink():
+            shutil.rmtree(stale, ignore_errors=True)
+        else:
+            stale.unlink(missing_ok=True)
+        removed.append(stale)
+    return removed
+
+
+def glob_escape(name: str) -> str:
+    return "".join(f"[{c}]" if c in "*?[" else c for c in name)
+
+
 def run_stage(function, *args, **kwargs):
     """Run a stage from a CLI or Snakemake entry: a StageError becomes a
     one-line message and exit code 1 instead of a traceback."""

@@ -28,7 +28,7 @@ import numpy as np
 
 from config_defaults import block_defaults
 from scene_sources import IMAGE_EXTENSIONS, list_images
-from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging
+from stage_io import StageError, atomic_output, get_logger, remove_stale_temporaries, run_stage, setup_logging
 from text_formats import Camera, FormatError, Pose, read_intrinsics, read_name_list, read_poses
 
 
@@ -317,6 +317,10 @@ def main(
 
     logger = get_logger()
     start = time.time()
+    state_dir = model_out.parent / "state"
+    for output in (database_out, model_out, state_dir):
+        for stale in remove_stale_temporaries(output):
+            logger.info("removed %s left behind by an interrupted run", stale)
     pycolmap.set_random_seed(options.seed)
     all_names = check_image_folder(scene, images)
     held_out = set(held_out_names(scene, queries, all_names))
@@ -335,7 +339,6 @@ def main(
     if reference_poses:
         check_reference_poses(scene, reference_poses, reference, names)
 
-    state_dir = model_out.parent / "state"
     fingerprint = sfm_fingerprint(options, intrinsics)
     previous, reason = previous_state(state_dir, fingerprint, names, options.full_rebuild)
     new_names = [n for n in names if previous is None or n not in set(previous)]
