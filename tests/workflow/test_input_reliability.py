@@ -250,3 +250,76 @@ def test_sfm_removes_temporaries_of_a_killed_run(tmp_path):
         run_main(tmp_path)
     assert not [path for path in stale if path.exists()]
     assert keep.exists()
+
+
+# ---- case 4: query photos that are mapping photos --------------------------
+
+
+@pytest.mark.parametrize("layout", ["same folder", "subfolder", "copy"])
+def test_queries_overlapping_mapping_images(tmp_path, layout):
+    import shutil
+
+    import extract_query_features
+
+    write_noise_images(tmp_path / "images", 3)
+    if layout == "same folder":
+        queries = tmp_path / "images"
+    elif layout == "subfolder":
+        queries = tmp_path / "images" / "queries"
+        write_noise_images(queries, 1, seed=5)
+    else:
+        queries = tmp_path / "queries"
+        queries.mkdir()
+        shutil.copy(tmp_path / "images" / "img_1.jpg", queries / "q.jpg")
+        write_noise_images(queries, 1, seed=7)  # one genuine query beside the copy
+    message = r"scene s1: 1 query photo\(s\)|scene s1: \d query photo\(s\)"
+    with pytest.raises(StageError, match=rf"({message}) in .* are also mapping photos: .*; a map must not be scored"):
+        run_main(tmp_path, queries=queries)
+    with pytest.raises(StageError, match=rf"({message}) in .* are also mapping photos"):
+        extract_query_features.query_images("s1", queries, tmp_path / "images")
+
+
+def test_distinct_query_folder_passes(tmp_path):
+    import extract_query_features
+
+    write_noise_images(tmp_path / "images", 3)
+    write_noise_images(tmp_path / "queries", 2, seed=9)
+    folder, names = extract_query_features.query_images("s1", tmp_path / "queries", tmp_path / "images")
+    assert folder == tmp_path / "queries" and names == ["img_0.jpg", "img_1.jpg"]
+
+
+# ---- case 6: EXIF orientation -----------------------------------------------
+
+
+def rotate_tag(path: Path, orientation: int = 6) -> None:
+    image = Image.open(path)
+    exif = Image.Exif()
+    exif[0x0112] = orientation
+    image.save(path, exif=exif.tobytes())
+
+
+def test_rotated_mapping_photo_is_refused(tmp_path):
+    write_noise_images(tmp_path / "images", 3)
+    rotate_tag(tmp_path / "images" / "img_1.jpg")
+    with pytest.raises(StageError, match=r"scene s1: 1 photo\(s\) have an EXIF orientation that rotates or mirrors "
+                                         r"them: .*images/img_1.jpg \(orientation 6\); COLMAP ignores the tag"):
+        run_main(tmp_path)
+
+
+def test_rotated_query_photo_is_refused(tmp_path):
+    import extract_query_features
+
+    write_noise_images(tmp_path / "images", 3)
+    write_noise_images(tmp_path / "queries", 2, seed=3)
+    rotate_tag(tmp_path / "queries" / "img_0.jpg", 8)
+    setup_logging()
+    with pytest.raises(StageError, match=r"scene s1: 1 photo\(s\) have an EXIF orientation .*queries/img_0.jpg \(orientation 8\)"):
+        extract_query_features.extract_query_features(
+            "s1", tmp_path / "queries", tmp_path / "queries.h5", SfmOptions.from_config({}), tmp_path / "images")
+    assert not (tmp_path / "queries.h5").exists()
+
+
+def test_upright_exif_tag_is_accepted(tmp_path):
+    write_noise_images(tmp_path / "images", 2)
+    rotate_tag(tmp_path / "images" / "img_0.jpg", 1)
+    assert run_sfm.readable_images("s1", tmp_path / "images", ["img_0.jpg", "img_1.jpg"]) == ["img_0.jpg", "img_1.jpg"]

@@ -51,20 +51,71 @@ class SfmOptions:
         return cls(**{**block_defaults("sfm"), **block})
 
 
+EXIF_ORIENTATION = 0x0112
+
+
 def readable_images(scene: str, folder: Path, names: list[str]) -> list[str]:
-    """Drops images that do not decode, with a warning naming each."""
+    """Drops images that do not decode, with a warning naming each. Photos
+    whose EXIF orientation asks for a rotation or mirroring are refused:
+    COLMAP reads the stored pixels and ignores the tag, so a pose (and a
+    known camera) would refer to the unrotated image, not the photo as shown."""
     from PIL import Image
 
     logger = get_logger()
-    good = []
+    good, rotated = [], []
     for name in names:
         try:
             with Image.open(folder / name) as image:
                 image.load()
+                orientation = image.getexif().get(EXIF_ORIENTATION, 1)
             good.append(name)
         except Exception as err:  # PIL raises many types for corrupt data
             logger.warning("scene %s: skipping unreadable image %s: %s", scene, folder / name, err)
+            continue
+        if orientation not in (0, 1):
+            rotated.append(f"{folder / name} (orientation {orientation})")
+    if rotated:
+        raise StageError(
+            f"scene {scene}: {len(rotated)} photo(s) have an EXIF orientation that rotates or mirrors them: "
+            f"{_some(rotated, 3)}; COLMAP ignores the tag, so poses would refer to the stored pixels. "
+            "Rotate the pixels and reset the tag first (e.g. `exiftran -ai` or `mogrify -auto-orient`)"
+        )
     return good
+
+
+def file_digests(folder: Path, names: list[str]) -> dict[str, str]:
+    """SHA-256 of each file's content, by name."""
+    digests = {}
+    for name in names:
+        with open(folder / name, "rb") as handle:
+            digests[name] = hashlib.file_digest(handle, "sha256").hexdigest()
+    return digests
+
+
+def check_query_overlap(scene: str, images: Path, image_names: list[str], queries: Path, query_names: list[str]) -> None:
+    """Query photos must not be mapping photos (the same file, or the same
+    content under another name): a map scored on its own photos looks perfect."""
+    mapping = {(images / name).resolve(): name for name in image_names}
+    same = [f"{queries / name} = {images / mapping[(queries / name).resolve()]}"
+            for name in query_names if (queries / name).resolve() in mapping]
+    if not same:
+        by_size: dict[int, list[str]] = {}
+        for name in image_names:
+            by_size.setdefault((images / name).stat().st_size, []).append(name)
+        candidates = [name for name in query_names if (queries / name).stat().st_size in by_size]
+        if candidates:
+            query_digests = file_digests(queries, candidates)
+            sizes = {(queries / name).stat().st_size for name in candidates}
+            same_size = [name for size in sizes for name in by_size[size]]
+            mapping_digests = {digest: name for name, digest in file_digests(images, same_size).items()}
+            same = [f"{queries / name} = {images / mapping_digests[digest]}"
+                    for name, digest in query_digests.items() if digest in mapping_digests]
+    if same:
+        raise StageError(
+            f"scene {scene}: {len(same)} query photo(s) in {queries} are also mapping photos: {_some(same, 3)}; "
+            "a map must not be scored on the photos it was built from (to hold some out, list their names "
+            "in a `queries` text file)"
+        )
 
 
 def check_image_folder(scene: str, folder: Path | None) -> list[str]:
@@ -324,6 +375,8 @@ def main(
     pycolmap.set_random_seed(options.seed)
     all_names = check_image_folder(scene, images)
     held_out = set(held_out_names(scene, queries, all_names))
+    if queries is not None and queries.is_dir():
+        check_query_overlap(scene, images, all_names, queries, list_images(queries))
     names = readable_images(scene, images, [n for n in all_names if n not in held_out])
     if len(names) < 2:
         raise StageError(f"scene {scene}: {len(names)} readable mapping image(s) in {images}; SfM needs at least 2")
