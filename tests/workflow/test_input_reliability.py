@@ -323,3 +323,61 @@ def test_upright_exif_tag_is_accepted(tmp_path):
     write_noise_images(tmp_path / "images", 2)
     rotate_tag(tmp_path / "images" / "img_0.jpg", 1)
     assert run_sfm.readable_images("s1", tmp_path / "images", ["img_0.jpg", "img_1.jpg"]) == ["img_0.jpg", "img_1.jpg"]
+
+
+# ---- case 1: a mapping photo replaced under the same name ------------------
+
+
+def test_replaced_photo_is_a_change(tiny_workflow, tmp_path, caplog):
+    """A rerun used to log "continuing the previous model: 0 new image(s)" and
+    keep the old photo's features and pose."""
+    import shutil
+
+    import pycolmap
+
+    data = tiny_workflow / "results" / "tiny" / "data"
+    photos = tmp_path / "images"
+    photos.mkdir()
+    names = run_sfm.list_images(data / "images")[:6]
+    for name in names:
+        shutil.copy(data / "images" / name, photos / name)
+    logger = setup_logging()
+    logger.propagate = True
+    options = SfmOptions.from_config({"max_image_size": 400})
+    out = tmp_path / "out"
+
+    def run():
+        caplog.clear()
+        with caplog.at_level("INFO", logger="hybridmap"):
+            run_sfm.main("grow", photos, out / "model", out / "database.db", options,
+                         intrinsics=data / "gt" / "intrinsics.txt", reference_poses=data / "gt" / "poses.txt")
+        return caplog.text
+
+    assert "full reconstruction: no previous run" in run()
+    assert "continuing the previous model: 0 new image(s)" in run()
+    # Another photo of the scene (a query view) under the name of a mapping photo.
+    query = data / "queries" / run_sfm.list_images(data / "queries")[0]
+    shutil.copy(query, photos / names[2])
+    text = run()
+    assert f"full reconstruction: 1 image(s) changed content since the previous run: {names[2]}" in text
+    with pycolmap.Database.open(out / "database.db") as db:
+        image = next(img for img in db.read_all_images() if img.name == names[2])
+        keypoints = db.read_keypoints(image.image_id)
+    fresh = tmp_path / "fresh.db"
+    run_sfm.extract_features(fresh, photos, [names[2]], options, 1, per_image_cameras=True)
+    with pycolmap.Database.open(fresh) as db:
+        assert np.array_equal(db.read_keypoints(db.read_all_images()[0].image_id), keypoints)
+
+
+def test_state_without_content_hashes_rebuilds(tmp_path):
+    import json
+
+    (tmp_path / "model").mkdir()
+    (tmp_path / "model" / "images.bin").write_bytes(b"")
+    (tmp_path / "database.db").write_bytes(b"")
+    (tmp_path / "state.json").write_text(json.dumps({"fingerprint": "f", "images": ["a.jpg"]}))
+    assert run_sfm.previous_state(tmp_path, "f", {"a.jpg": "0" * 64}, False) == (
+        None, "previous run has no content hashes of its images")
+    (tmp_path / "state.json").write_text(json.dumps({"fingerprint": "f", "images": {"a.jpg": "0" * 64}}))
+    assert run_sfm.previous_state(tmp_path, "f", {"a.jpg": "0" * 64, "b.jpg": "1" * 64}, False) == (
+        ["a.jpg"], "previous run reusable")

@@ -10,8 +10,9 @@ Adding photos: a copy of the last database and model is kept in
 When the new image set contains the old one and the feature and matching
 settings are unchanged, only the new photos are extracted, only pairs that
 involve them are matched (COLMAP skips pairs already in the database), and
-mapping continues from the previous model. `sfm.full_rebuild: true` forces a
-rebuild from scratch.
+mapping continues from the previous model. A photo replaced by another under
+the same name (the state keeps the SHA-256 of every photo) or a removed photo
+rebuilds from scratch, as `sfm.full_rebuild: true` does.
 """
 
 
@@ -328,8 +329,13 @@ def sfm_fingerprint(options: SfmOptions, intrinsics: Path | None) -> str:
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
 
 
-def previous_state(state_dir: Path, fingerprint: str, names: list[str], full_rebuild: bool) -> tuple[list[str] | None, str]:
-    """The image names of a reusable previous run (or None) and why."""
+def previous_state(state_dir: Path, fingerprint: str, digests: dict[str, str],
+                   full_rebuild: bool) -> tuple[list[str] | None, str]:
+    """The image names of a reusable previous run (or None) and why.
+    `digests` are the SHA-256 of the current mapping photos by name: a photo
+    replaced under the same name is a change, and (like a removed photo)
+    makes the run rebuild from scratch, since COLMAP cannot swap an image's
+    features and pose in place."""
     if full_rebuild:
         return None, "full rebuild requested (sfm.full_rebuild)"
     try:
@@ -340,17 +346,23 @@ def previous_state(state_dir: Path, fingerprint: str, names: list[str], full_reb
         return None, "previous run incomplete"
     if state.get("fingerprint") != fingerprint:
         return None, "feature or matching settings changed"
-    removed = sorted(set(state["images"]) - set(names))
+    previous = state.get("images")
+    if not isinstance(previous, dict):
+        return None, "previous run has no content hashes of its images"
+    removed = sorted(set(previous) - set(digests))
     if removed:
         return None, f"{len(removed)} image(s) removed since the previous run"
-    return state["images"], "previous run reusable"
+    changed = sorted(name for name, digest in previous.items() if digests[name] != digest)
+    if changed:
+        return None, f"{len(changed)} image(s) changed content since the previous run: {_some(changed)}"
+    return list(previous), "previous run reusable"
 
 
-def save_state(state_dir: Path, database: Path, model: Path, fingerprint: str, names: list[str]) -> None:
+def save_state(state_dir: Path, database: Path, model: Path, fingerprint: str, digests: dict[str, str]) -> None:
     with atomic_output(state_dir, is_dir=True) as tmp:
         shutil.copyfile(database, tmp / "database.db")
         shutil.copytree(model, tmp / "model")
-        (tmp / STATE_FILE).write_text(json.dumps({"fingerprint": fingerprint, "images": names}, indent=1))
+        (tmp / STATE_FILE).write_text(json.dumps({"fingerprint": fingerprint, "images": digests}, indent=1))
 
 
 def main(
@@ -393,7 +405,8 @@ def main(
         check_reference_poses(scene, reference_poses, reference, names)
 
     fingerprint = sfm_fingerprint(options, intrinsics)
-    previous, reason = previous_state(state_dir, fingerprint, names, options.full_rebuild)
+    digests = file_digests(images, names)
+    previous, reason = previous_state(state_dir, fingerprint, digests, options.full_rebuild)
     new_names = [n for n in names if previous is None or n not in set(previous)]
     if previous is None:
         logger.info("full reconstruction: %s", reason)
@@ -444,7 +457,7 @@ def main(
                 logger.info("Sim3-aligned to %s: RMS camera-centre residual %.6g", reference_poses, rms)
             shutil.rmtree(mapping_dir)
             rec.write(model_tmp)
-            save_state(state_dir, database_tmp, model_tmp, fingerprint, names)
+            save_state(state_dir, database_tmp, model_tmp, fingerprint, digests)
     logger.info("scene %s: SfM done in %.1f s", scene, time.time() - start)
 
 
