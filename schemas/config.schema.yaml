@@ -3,7 +3,9 @@ description: >
   Configuration of the hybrid-map workflow. Every field has a default here, and
   this file is the one place defaults live: the Python stages read them from
   the validated config and the native binaries' own defaults are tested
-  against them (tests/contracts/test_binary_defaults.py).
+  against them (tests/contracts/test_binary_defaults.py). Beyond this schema,
+  workflow/lib/config_check.py requires `integer` keys to be integers (not
+  100.0) within 32 bits, and refuses duplicated keys in the config files.
 type: object
 additionalProperties: false
 required: [scenes]
@@ -77,15 +79,19 @@ definitions:
         $ref: "#/definitions/path"
         description: >
           Folder of query photos, or a text file listing names inside `images`
-          to hold out as queries (held-out images never enter the map).
+          to hold out as queries (held-out images never enter the map). A
+          folder that is, lies inside, or holds copies of the mapping photos
+          is an error.
       intrinsics:
         $ref: "#/definitions/path"
         description: Known cameras, `name MODEL width height params...`.
       reference_poses:
         $ref: "#/definitions/path"
         description: >
-          Poses `name qw qx qy qz tx ty tz` (cam_from_world) of some mapping
-          images in a reference frame; the SfM model is Sim3-aligned to them.
+          Poses `name qw qx qy qz tx ty tz` (cam_from_world) of at least 3
+          mapping images in a reference frame; the SfM model is Sim3-aligned to
+          their centres and (unless every rotation is the identity, i.e.
+          positions only) their orientations. An empty file is an error.
       ground_truth:
         $ref: "#/definitions/path"
         description: Query poses in the same format, used only for scoring.
@@ -139,7 +145,7 @@ properties:
       vocab_tree_path:
         type: [string, "null"]
         default: null
-        description: COLMAP vocabulary tree file for the vocab_tree matcher.
+        description: COLMAP vocabulary tree file for the vocab_tree matcher (required by it).
       min_registered_fraction:
         type: number
         minimum: 0
@@ -160,6 +166,26 @@ properties:
         type: integer
         default: 0
         description: Random seed of COLMAP's RANSAC and mapper.
+      max_alignment_error:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.05
+        description: >
+          With `reference_poses`: fail the scene when the RMS distance between
+          the Sim3-aligned SfM camera centres and the reference centres exceeds
+          this fraction of the reference cameras' extent (largest distance
+          between two of them); the message names the residual and the worst
+          images. A good model is far below (about 1e-4 on the synthetic scene,
+          6e-4 on the Strecha fountain).
+      max_alignment_rotation_error:
+        type: number
+        exclusiveMinimum: 0
+        default: 5.0
+        description: >
+          With `reference_poses` that carry orientations (not all identity):
+          fail the scene when an aligned camera's orientation differs from its
+          reference by more than this many degrees. The alignment uses the
+          orientations as well as the centres.
 
   publish:
     type: object

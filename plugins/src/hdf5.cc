@@ -334,6 +334,69 @@ std::string AttrWhere(const std::string& name, const std::string& object,
   return "attribute '" + name + "' of '" + object + "' in '" + path + "'";
 }
 
+// Offset of the first byte of `text` that is not valid UTF-8 or is a control
+// character, or npos. String attributes end up in messages and outputs.
+size_t FirstNonTextByte(const std::string& text) {
+  const auto* b = reinterpret_cast<const unsigned char*>(text.data());
+  const size_t n = text.size();
+  for (size_t i = 0; i < n;) {
+    const unsigned char c = b[i];
+    if (c < 0x80) {
+      if (c < 0x20 || c == 0x7f) return i;
+      ++i;
+      continue;
+    }
+    size_t len = 0;
+    unsigned char lo = 0x80, hi = 0xbf;  // allowed range of the second byte
+    if (c >= 0xc2 && c <= 0xdf) {
+      len = 2;
+    } else if (c >= 0xe0 && c <= 0xef) {
+      len = 3;
+      if (c == 0xe0) lo = 0xa0;  // overlong
+      if (c == 0xed) hi = 0x9f;  // surrogates
+    } else if (c >= 0xf0 && c <= 0xf4) {
+      len = 4;
+      if (c == 0xf0) lo = 0x90;  // overlong
+      if (c == 0xf4) hi = 0x8f;  // above U+10FFFF
+    } else {
+      return i;
+    }
+    if (i + len > n || b[i + 1] < lo || b[i + 1] > hi) return i;
+    for (size_t k = 2; k < len; ++k) {
+      if (b[i + k] < 0x80 || b[i + k] > 0xbf) return i;
+    }
+    i += len;
+  }
+  return std::string::npos;
+}
+
+// `text` with bytes outside printable ASCII as \xNN, at most 64 bytes.
+std::string EscapedBytes(const std::string& text) {
+  static const char* kHex = "0123456789abcdef";
+  std::string out;
+  for (size_t i = 0; i < text.size() && i < 64; ++i) {
+    const auto c = static_cast<unsigned char>(text[i]);
+    if (c >= 0x20 && c < 0x7f && c != '\\') {
+      out += static_cast<char>(c);
+    } else {
+      out += "\\x";
+      out += kHex[c >> 4];
+      out += kHex[c & 15];
+    }
+  }
+  return text.size() > 64 ? out + "..." : out;
+}
+
+// `text`, or an InputError naming the attribute when it is not UTF-8 text.
+std::string CheckedText(std::string text, const std::string& where) {
+  const size_t bad = FirstNonTextByte(text);
+  if (bad != std::string::npos) {
+    throw InputError(where + " is not UTF-8 text without control characters (byte " +
+                     std::to_string(bad) + "): \"" + EscapedBytes(text) + "\"");
+  }
+  return text;
+}
+
 }  // namespace
 
 Handle File::OpenScalarAttribute(const std::string& name, const std::string& object,
@@ -392,7 +455,7 @@ std::string File::ReadStringAttribute(const std::string& name,
     }
     std::string out = value != nullptr ? value : "";
     H5free_memory(value);
-    return out;
+    return CheckedText(std::move(out), AttrWhere(name, object, path_));
   }
   const size_t size = H5Tget_size(type.get());
   std::vector<char> buffer(size + 1, '\0');
@@ -401,7 +464,7 @@ std::string File::ReadStringAttribute(const std::string& name,
   if (H5Aread(attr.get(), mem.get(), buffer.data()) < 0) {
     throw InputError(WithHdf5Detail("cannot read " + AttrWhere(name, object, path_)));
   }
-  return std::string(buffer.data());
+  return CheckedText(std::string(buffer.data()), AttrWhere(name, object, path_));
 }
 
 void File::RequireFormatVersion(int64_t expected) const {

@@ -59,6 +59,28 @@ TEST(Hdf5, RoundTripAndShapeChecks) {
   ExpectThrowWith<InputError>([&] { f.ReadIntAttribute("name"); }, {"expected a scalar integer"});
 }
 
+TEST(Hdf5, NonUtf8StringAttributesAreRejectedEscaped) {
+  TempDir dir;
+  const std::string path = dir.File("x.h5");
+  {
+    h5::File f = h5::File::Create(path);
+    f.WriteAttribute("scene", std::string("ab\xff\xfe"));
+    f.WriteAttribute("line", std::string("fake\npose"));
+    f.WriteAttribute("utf8", std::string("caf\xc3\xa9 \xe2\x82\xac"));
+    f.Close();
+  }
+  const h5::File f = h5::File::Open(path);
+  EXPECT_EQ(f.ReadStringAttribute("utf8"), "caf\xc3\xa9 \xe2\x82\xac");
+  ExpectThrowWith<InputError>([&] { f.ReadStringAttribute("scene"); },
+                              {path, "'scene'", "not UTF-8 text", "(byte 2)", "\"ab\\xff\\xfe\""});
+  ExpectThrowWith<InputError>([&] { f.ReadStringAttribute("line"); }, {"'line'", "\"fake\\x0apose\""});
+  try {
+    f.ReadStringAttribute("scene");
+  } catch (const InputError& err) {
+    EXPECT_EQ(std::string(err.what()).find('\xff'), std::string::npos) << "raw byte in the message";
+  }
+}
+
 TEST(Hdf5, NonFiniteFloatsAreRejected) {
   TempDir dir;
   const std::string path = dir.File("x.h5");

@@ -349,8 +349,9 @@ def test_replaced_photo_is_a_change(tiny_workflow, tmp_path, caplog):
     def run():
         caplog.clear()
         with caplog.at_level("INFO", logger="hybridmap"):
+            # (no reference poses: the replaced photo no longer has the pose of its name)
             run_sfm.main("grow", photos, out / "model", out / "database.db", options,
-                         intrinsics=data / "gt" / "intrinsics.txt", reference_poses=data / "gt" / "poses.txt")
+                         intrinsics=data / "gt" / "intrinsics.txt")
         return caplog.text
 
     assert "full reconstruction: no previous run" in run()
@@ -381,3 +382,99 @@ def test_state_without_content_hashes_rebuilds(tmp_path):
     (tmp_path / "state.json").write_text(json.dumps({"fingerprint": "f", "images": {"a.jpg": "0" * 64}}))
     assert run_sfm.previous_state(tmp_path, "f", {"a.jpg": "0" * 64, "b.jpg": "1" * 64}, False) == (
         ["a.jpg"], "previous run reusable")
+
+
+# ---- case 2 (alignment) and #13: Sim3 with orientations, residual thresholds
+
+
+def random_rotation(rng):
+    from text_formats import quaternion_to_rotation
+
+    q = rng.normal(size=4)
+    return quaternion_to_rotation(q / np.linalg.norm(q))
+
+
+def test_sim3_from_poses_fixes_the_roll_about_collinear_centres():
+    rng = np.random.default_rng(4)
+    # Centres nearly on a line (x axis): the rotation about it is barely seen by centres.
+    tgt = np.stack([np.linspace(-5, 5, 8), 1e-3 * rng.normal(size=8), 1e-3 * rng.normal(size=8)], axis=1)
+    tgt_rotations = np.array([random_rotation(rng) for _ in tgt])
+    s_true, R_true, t_true = 2.5, random_rotation(rng), np.array([1.0, -2.0, 0.5])
+    src = (tgt - t_true) @ R_true / s_true  # x = R^T (y - t) / s
+    src_rotations = tgt_rotations @ R_true  # Rsrc R^T = Rtgt
+    src += 1e-3 * rng.normal(size=src.shape)  # noise, relatively larger than the off-line spread
+    s, R, t = run_sfm.sim3_from_poses(src, tgt, src_rotations, tgt_rotations)
+    angle = run_sfm.rotation_angles_deg(R[None], R_true[None])[0]
+    assert angle < 0.05 and abs(s - s_true) < 1e-2 * s_true, (angle, s)
+    _, R_centres, _ = run_sfm.sim3_from_poses(src, tgt)
+    assert run_sfm.rotation_angles_deg(R_centres[None], R_true[None])[0] > 1.0  # centres alone: the roll is lost
+
+
+@pytest.fixture
+def tiny_model(tiny_workflow):
+    import pycolmap
+
+    data = tiny_workflow / "results" / "tiny"
+    return pycolmap.Reconstruction(data / "sfm" / "model"), read_poses(data / "data" / "gt" / "poses.txt")
+
+
+def test_alignment_with_orientations_is_exact_on_the_tiny_scene(tiny_model):
+    rec, gt = tiny_model
+    setup_logging()
+    rms = run_sfm.align_to_reference("tiny", rec, gt, Path("gt/poses.txt"))
+    angles = [run_sfm.rotation_angles_deg(img.cam_from_world().rotation.matrix()[None], gt[img.name].rotation()[None])[0]
+              for img in rec.images.values() if img.has_pose]
+    assert max(angles) < 0.1 and rms < 1e-3 * 10, (angles, rms)
+
+
+def test_alignment_residual_threshold_names_the_worst_images(tiny_model):
+    from text_formats import Pose
+
+    rec, gt = tiny_model
+    name = sorted(img.name for img in rec.images.values() if img.has_pose)[3]
+    moved = dict(gt)
+    R = gt[name].rotation()
+    moved[name] = Pose(gt[name].qvec, -R @ (gt[name].center() + np.array([3.0, 0.0, 0.0])))
+    setup_logging()
+    with pytest.raises(StageError, match=rf"scene tiny: the model does not fit reference_poses gt/poses.txt: RMS "
+                                         rf"camera-centre residual .* of the cameras' extent .* \(sfm.max_alignment_error "
+                                         rf"= 0.05\); worst: {name} "):
+        run_sfm.align_to_reference("tiny", rec, moved, Path("gt/poses.txt"))
+
+
+def test_alignment_rotation_threshold_names_the_worst_images(tiny_model):
+    from text_formats import Pose, rotation_to_quaternion
+
+    rec, gt = tiny_model
+    name = sorted(img.name for img in rec.images.values() if img.has_pose)[1]
+    turned = dict(gt)
+    c, s = np.cos(np.radians(40)), np.sin(np.radians(40))
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ gt[name].rotation()
+    turned[name] = Pose(rotation_to_quaternion(R), -R @ gt[name].center())
+    setup_logging()
+    with pytest.raises(StageError, match=rf"orientation residual up to .* deg after Sim3 alignment "
+                                         rf"\(sfm.max_alignment_rotation_error = 5\); worst: {name} "):
+        run_sfm.align_to_reference("tiny", rec, turned, Path("gt/poses.txt"))
+
+
+def test_positions_only_reference_aligns_centres(tiny_model):
+    from text_formats import Pose
+
+    rec, gt = tiny_model
+    positions = {name: Pose(np.array([1.0, 0, 0, 0]), -pose.center()) for name, pose in gt.items()}
+    setup_logging()
+    assert run_sfm.align_to_reference("tiny", rec, positions, Path("gps.txt")) < 0.05
+
+
+def test_non_utf8_query_name_is_one_line_error(tmp_path):
+    import h5py
+
+    import evaluate
+
+    with h5py.File(tmp_path / "queries.h5", "w") as f:
+        f.create_dataset("queries/name", data=np.array([b"ok.jpg", b"bad\xff.jpg"], dtype=object), dtype=h5py.string_dtype("ascii"))
+    (tmp_path / "poses.txt").write_text("")
+    (tmp_path / "gt.txt").write_text("ok.jpg 1 0 0 0 0 0 0\n")
+    with pytest.raises(StageError, match=r"scene s1: .*queries.h5: /queries/name\[1\] is not UTF-8 text: b'bad\\xff.jpg'"):
+        evaluate.evaluate("s1", tmp_path / "poses.txt", tmp_path / "gt.txt", tmp_path / "queries.h5",
+                          tmp_path / "l.csv", None, [[1, 1]])

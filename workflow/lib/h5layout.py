@@ -20,7 +20,18 @@ def write_strings(group: h5py.Group, name: str, values) -> None:
 
 
 def read_strings(group: h5py.Group, name: str) -> list[str]:
-    return [v.decode() if isinstance(v, bytes) else str(v) for v in group[name][()]]
+    """A string dataset as str; non-UTF-8 bytes are a LayoutError that shows them escaped."""
+    values = []
+    for index, value in enumerate(group[name][()]):
+        if isinstance(value, bytes):
+            try:
+                value = value.decode()
+            except UnicodeDecodeError:
+                raise LayoutError(
+                    f"{group.file.filename}: {group.name.rstrip('/')}/{name}[{index}] is not UTF-8 text: {value!r}"
+                ) from None
+        values.append(str(value))
+    return values
 
 
 def padded_params(params_list) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from h5layout import read_strings
+from h5layout import LayoutError, read_strings
 from pose_metrics import percentiles, pose_errors, recall
 from stage_io import StageError, get_logger, run_stage, setup_logging
 from text_formats import FormatError, atomic_write_text, read_poses
@@ -58,8 +58,11 @@ def evaluate(scene: str, poses_path: Path, ground_truth: Path, queries_h5: Path,
         truth = read_poses(ground_truth)
     except FormatError as err:
         raise StageError(f"scene {scene}: {err}") from err
-    with h5py.File(queries_h5, "r") as f:
-        names = read_strings(f["queries"], "name")
+    try:
+        with h5py.File(queries_h5, "r") as f:
+            names = read_strings(f["queries"], "name")
+    except LayoutError as err:
+        raise StageError(f"scene {scene}: {err}") from err
     missing = [name for name in names if name not in truth]
     if missing:
         raise StageError(f"scene {scene}: {ground_truth} has no pose for {len(missing)} queries, e.g. {missing[0]}")

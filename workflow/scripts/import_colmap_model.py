@@ -31,8 +31,7 @@ def main(scene: str, colmap_model: Path, database: Path, model_out: Path, databa
         except FormatError as err:
             raise StageError(f"scene {scene}: {err}") from err
         check_reference_poses(scene, reference_poses, reference, [img.name for img in rec.images.values() if img.has_pose])
-        rms = align_to_reference(scene, rec, reference, reference_poses)
-        logger.info("Sim3-aligned to %s: RMS camera-centre residual %.6g", reference_poses, rms)
+        align_to_reference(scene, rec, reference, reference_poses)
     with atomic_output(database_out) as tmp_db:
         shutil.copyfile(database, tmp_db)
     with atomic_output(model_out, is_dir=True) as tmp_model:

@@ -46,6 +46,8 @@ class SfmOptions:
     refine_known_intrinsics: bool
     full_rebuild: bool
     seed: int
+    max_alignment_error: float
+    max_alignment_rotation_error: float
 
     @classmethod
     def from_config(cls, block: dict) -> "SfmOptions":
@@ -295,10 +297,65 @@ def camera_centers(rec, names: list[str]) -> np.ndarray:
     return np.array([by_name[name].projection_center() for name in names])
 
 
-def align_to_reference(scene: str, rec, reference: dict[str, Pose], reference_path: Path) -> float:
-    """Sim3-aligns `rec` to the reference camera centres; returns the RMS residual."""
+def camera_rotations(rec, names: list[str]) -> np.ndarray:
+    """cam_from_world rotation matrices of the named images."""
+    by_name = {image.name: image for image in rec.images.values()}
+    return np.array([by_name[name].cam_from_world().rotation.matrix() for name in names])
+
+
+def rotation_angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle of a_i b_i^T for stacks of rotation matrices, degrees."""
+    cos = (np.einsum("nij,nij->n", a, b) - 1) / 2
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def sim3_from_poses(src_centers, tgt_centers, src_rotations=None, tgt_rotations=None, iterations=10):
+    """tgt_from_src similarity (s, R, t) from camera centres, and from the
+    cameras' orientations too when given: least squares over
+    sum |s R x_i + t - y_i|^2 + w sum |Rsrc_i R^T - Rtgt_i|_F^2, with w half
+    the mean squared distance of the target centres from their centroid, so
+    that an orientation weighs about as much as a centre at that distance.
+    Centres alone leave the rotation about near-collinear centres weakly
+    determined; the orientations fix it. Closed form in R for a given s
+    (Umeyama / Kabsch with the orientation term added to the correlation
+    matrix), alternated with the closed-form scale."""
+    x0, y0 = src_centers.mean(axis=0), tgt_centers.mean(axis=0)
+    x, y = src_centers - x0, tgt_centers - y0
+    orientation = np.zeros((3, 3))
+    weight = 0.0
+    if src_rotations is not None:
+        weight = 0.5 * np.mean(np.sum(y**2, axis=1))
+        orientation = np.einsum("nji,njk->ik", src_rotations, tgt_rotations)  # sum Rsrc_i^T Rtgt_i
+    correlation = x.T @ y  # sum x_i y_i^T
+    scale = np.sqrt(np.sum(y**2) / max(np.sum(x**2), 1e-300))
+    for _ in range(iterations):
+        u, _, vt = np.linalg.svd(scale * correlation + weight * orientation)
+        d = np.sign(np.linalg.det(vt.T @ u.T))
+        rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T  # maximises tr(R H)
+        scale = max(np.sum(y * (x @ rotation.T)) / max(np.sum(x**2), 1e-300), 1e-300)
+    return scale, rotation, y0 - scale * rotation @ x0
+
+
+def has_orientations(poses: list[Pose]) -> bool:
+    """Reference poses with every rotation the identity give only positions
+    (e.g. GPS), not orientations."""
+    return any(not np.allclose(pose.qvec, [1.0, 0.0, 0.0, 0.0]) for pose in poses)
+
+
+def align_to_reference(scene: str, rec, reference: dict[str, Pose], reference_path: Path,
+                       max_error: float | None = None, max_rotation_error: float | None = None) -> float:
+    """Sim3-aligns `rec` to the reference poses (camera centres, and
+    orientations when the file has them); returns the RMS centre residual.
+    Fails the scene when the RMS centre residual exceeds `max_error` x the
+    reference cameras' extent (largest distance between two of their
+    centres) or the largest orientation residual exceeds `max_rotation_error`
+    degrees: the model does not fit the reference (defaults: the schema's
+    sfm.max_alignment_error and sfm.max_alignment_rotation_error)."""
     import pycolmap
 
+    defaults = block_defaults("sfm")
+    max_error = defaults["max_alignment_error"] if max_error is None else max_error
+    max_rotation_error = defaults["max_alignment_rotation_error"] if max_rotation_error is None else max_rotation_error
     registered = {image.name for image in rec.images.values() if image.has_pose}
     common = sorted(registered & set(reference))
     if len(common) < 3:
@@ -308,12 +365,40 @@ def align_to_reference(scene: str, rec, reference: dict[str, Pose], reference_pa
         )
     src = camera_centers(rec, common)
     tgt = np.array([reference[name].center() for name in common])
-    tgt_from_src = pycolmap.estimate_sim3d(src, tgt)
-    if tgt_from_src is None:
+    extent = max(np.linalg.norm(a - b) for a in tgt for b in tgt)
+    if not extent > 0 or pycolmap.estimate_sim3d(src, tgt) is None:
         raise StageError(f"scene {scene}: Sim3 alignment to {reference_path} failed (degenerate camera centres?)")
-    rec.transform(tgt_from_src)
-    residual = camera_centers(rec, common) - tgt
-    return float(np.sqrt(np.mean(np.sum(residual**2, axis=1))))
+    oriented = has_orientations([reference[name] for name in common])
+    tgt_rotations = np.array([reference[name].rotation() for name in common])
+    scale, rotation, translation = sim3_from_poses(
+        src, tgt, camera_rotations(rec, common) if oriented else None, tgt_rotations if oriented else None
+    )
+    rec.transform(pycolmap.Sim3d(scale, pycolmap.Rotation3d(rotation), translation))
+    errors = np.linalg.norm(camera_centers(rec, common) - tgt, axis=1)
+    angles = rotation_angles_deg(camera_rotations(rec, common), tgt_rotations)
+    rms = float(np.sqrt(np.mean(errors**2)))
+    logger = get_logger()
+    logger.info(
+        "Sim3-aligned %d images to %s (%s): RMS camera-centre residual %.6g (%.3g of the cameras' extent %.6g), "
+        "orientation residual median %.3g deg, max %.3g deg",
+        len(common), reference_path, "centres and orientations" if oriented else "centres only",
+        rms, rms / extent, extent, float(np.median(angles)), float(np.max(angles)),
+    )
+    worst = ", ".join(f"{common[i]} {errors[i]:.3g}" for i in np.argsort(-errors)[:3])
+    if rms > max_error * extent:
+        raise StageError(
+            f"scene {scene}: the model does not fit reference_poses {reference_path}: RMS camera-centre residual "
+            f"{rms:.3g} after Sim3 alignment is {rms / extent:.3g} of the cameras' extent {extent:.3g} "
+            f"(sfm.max_alignment_error = {max_error:g}); worst: {worst}"
+        )
+    if oriented and np.max(angles) > max_rotation_error:
+        worst = ", ".join(f"{common[i]} {angles[i]:.3g} deg" for i in np.argsort(-angles)[:3])
+        raise StageError(
+            f"scene {scene}: the model does not fit reference_poses {reference_path}: orientation residual up to "
+            f"{np.max(angles):.3g} deg after Sim3 alignment (sfm.max_alignment_rotation_error = "
+            f"{max_rotation_error:g}); worst: {worst}"
+        )
+    return rms
 
 
 STATE_FILE = "state.json"
@@ -453,8 +538,8 @@ def main(
                     f"(sfm.min_registered_fraction = {options.min_registered_fraction})"
                 )
             if reference:
-                rms = align_to_reference(scene, rec, reference, reference_poses)
-                logger.info("Sim3-aligned to %s: RMS camera-centre residual %.6g", reference_poses, rms)
+                align_to_reference(scene, rec, reference, reference_poses,
+                                   options.max_alignment_error, options.max_alignment_rotation_error)
             shutil.rmtree(mapping_dir)
             rec.write(model_tmp)
             save_state(state_dir, database_tmp, model_tmp, fingerprint, digests)
