@@ -272,10 +272,11 @@ def test_queries_overlapping_mapping_images(tmp_path, layout):
         queries.mkdir()
         shutil.copy(tmp_path / "images" / "img_1.jpg", queries / "q.jpg")
         write_noise_images(queries, 1, seed=7)  # one genuine query beside the copy
-    message = r"scene s1: 1 query photo\(s\)|scene s1: \d query photo\(s\)"
-    with pytest.raises(StageError, match=rf"({message}) in .* are also mapping photos: .*; a map must not be scored"):
+    count = {"same folder": 3, "subfolder": 1, "copy": 1}[layout]
+    message = rf"scene s1: {count} query photo\(s\) in .*{queries.name} are also mapping photos: "
+    with pytest.raises(StageError, match=message + ".*; a map must not be scored on the photos it was built from"):
         run_main(tmp_path, queries=queries)
-    with pytest.raises(StageError, match=rf"({message}) in .* are also mapping photos"):
+    with pytest.raises(StageError, match=message):
         extract_query_features.query_images("s1", queries, tmp_path / "images")
 
 

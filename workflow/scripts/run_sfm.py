@@ -15,7 +15,6 @@ the same name (the state keeps the SHA-256 of every photo) or a removed photo
 rebuilds from scratch, as `sfm.full_rebuild: true` does.
 """
 
-
 import argparse
 import hashlib
 import json
