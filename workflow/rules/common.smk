@@ -17,12 +17,13 @@ WORKFLOW_LIB = os.path.join(workflow.basedir, "workflow", "lib")
 sys.path.insert(0, WORKFLOW_LIB)
 os.environ.update(PYTHONPATH=os.pathsep.join(p for p in (WORKFLOW_LIB, os.environ.get("PYTHONPATH")) if p))
 import scene_sources as scenes
-from config_check import config_errors
+from config_check import config_errors, duplicate_key_errors
 
 SCHEMA = os.path.join(workflow.basedir, "schemas", "config.schema.yaml")
 PLUGIN_BIN = os.path.join(workflow.basedir, "plugins", "build", "bin")
 
-_config_errors = config_errors(config, SCHEMA)
+# The config files as written (Snakemake's loader keeps the last of duplicated keys), then the config.
+_config_errors = duplicate_key_errors(workflow.configfiles) or config_errors(config, SCHEMA)
 if _config_errors:
     raise WorkflowError("\n".join(_config_errors))
 validate(config, SCHEMA)  # fills in the schema's defaults
@@ -92,6 +93,16 @@ def query_inputs(wildcards):
 
 def import_inputs(wildcards):
     return existing_inputs(wildcards.scene, ["colmap_model", "database", "reference_poses"])
+
+
+def ground_truth_input(wildcards):
+    """The scene's ground truth, as an input when it exists: a missing file is
+    reported by the evaluation of that scene alone (params.ground_truth)."""
+    return existing_inputs(wildcards.scene, ["ground_truth"])
+
+
+def ground_truth_path(wildcards):
+    return scene_sources(wildcards.scene)["ground_truth"]
 
 
 def scene_targets(scene):

@@ -10,7 +10,7 @@ import shutil
 from pathlib import Path
 
 from export_scene import read_model
-from run_sfm import align_to_reference
+from run_sfm import align_to_reference, check_reference_poses
 from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging
 from text_formats import FormatError, read_poses
 
@@ -37,8 +37,8 @@ def main(
             reference = read_poses(reference_poses)
         except FormatError as err:
             raise StageError(f"scene {scene}: {err}") from err
-        rms = align_to_reference(scene, rec, reference, reference_poses)
-        logger.info("Sim3-aligned to %s: RMS camera-centre residual %.6g", reference_poses, rms)
+        check_reference_poses(scene, reference_poses, reference, [img.name for img in rec.images.values() if img.has_pose])
+        align_to_reference(scene, rec, reference, reference_poses)
     with atomic_output(database_out) as tmp_db:
         shutil.copyfile(database, tmp_db)
     with atomic_output(model_out, is_dir=True) as tmp_model:

@@ -10,8 +10,9 @@ Adding photos: a copy of the last database and model is kept in
 When the new image set contains the old one and the feature and matching
 settings are unchanged, only the new photos are extracted, only pairs that
 involve them are matched (COLMAP skips pairs already in the database), and
-mapping continues from the previous model. `sfm.full_rebuild: true` forces a
-rebuild from scratch.
+mapping continues from the previous model. A photo replaced by another under
+the same name (the state keeps the SHA-256 of every photo) or a removed photo
+rebuilds from scratch, as `sfm.full_rebuild: true` does.
 """
 
 import argparse
@@ -27,7 +28,7 @@ import numpy as np
 
 from config_defaults import block_defaults
 from scene_sources import IMAGE_EXTENSIONS, list_images
-from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging
+from stage_io import StageError, atomic_output, get_logger, remove_stale_temporaries, run_stage, setup_logging
 from text_formats import Camera, FormatError, Pose, read_intrinsics, read_name_list, read_poses
 
 
@@ -44,26 +45,79 @@ class SfmOptions:
     refine_known_intrinsics: bool
     full_rebuild: bool
     seed: int
+    max_alignment_error: float
+    max_alignment_rotation_error: float
 
     @classmethod
     def from_config(cls, block: dict) -> "SfmOptions":
         return cls(**{**block_defaults("sfm"), **block})
 
 
+EXIF_ORIENTATION = 0x0112
+
+
 def readable_images(scene: str, folder: Path, names: list[str]) -> list[str]:
-    """Drops images that do not decode, with a warning naming each."""
+    """Drops images that do not decode, with a warning naming each. Photos
+    whose EXIF orientation asks for a rotation or mirroring are refused:
+    COLMAP reads the stored pixels and ignores the tag, so a pose (and a
+    known camera) would refer to the unrotated image, not the photo as shown."""
     from PIL import Image
 
     logger = get_logger()
-    good = []
+    good, rotated = [], []
     for name in names:
         try:
             with Image.open(folder / name) as image:
                 image.load()
+                orientation = image.getexif().get(EXIF_ORIENTATION, 1)
             good.append(name)
         except Exception as err:  # PIL raises many types for corrupt data
             logger.warning("scene %s: skipping unreadable image %s: %s", scene, folder / name, err)
+            continue
+        if orientation not in (0, 1):
+            rotated.append(f"{folder / name} (orientation {orientation})")
+    if rotated:
+        raise StageError(
+            f"scene {scene}: {len(rotated)} photo(s) have an EXIF orientation that rotates or mirrors them: "
+            f"{_some(rotated, 3)}; COLMAP ignores the tag, so poses would refer to the stored pixels. "
+            "Rotate the pixels and reset the tag first (e.g. `exiftran -ai` or `mogrify -auto-orient`)"
+        )
     return good
+
+
+def file_digests(folder: Path, names: list[str]) -> dict[str, str]:
+    """SHA-256 of each file's content, by name."""
+    digests = {}
+    for name in names:
+        with open(folder / name, "rb") as handle:
+            digests[name] = hashlib.file_digest(handle, "sha256").hexdigest()
+    return digests
+
+
+def check_query_overlap(scene: str, images: Path, image_names: list[str], queries: Path, query_names: list[str]) -> None:
+    """Query photos must not be mapping photos (the same file, or the same
+    content under another name): a map scored on its own photos looks perfect."""
+    mapping = {(images / name).resolve(): name for name in image_names}
+    same = [f"{queries / name} = {images / mapping[(queries / name).resolve()]}"
+            for name in query_names if (queries / name).resolve() in mapping]
+    if not same:
+        by_size: dict[int, list[str]] = {}
+        for name in image_names:
+            by_size.setdefault((images / name).stat().st_size, []).append(name)
+        candidates = [name for name in query_names if (queries / name).stat().st_size in by_size]
+        if candidates:
+            query_digests = file_digests(queries, candidates)
+            sizes = {(queries / name).stat().st_size for name in candidates}
+            same_size = [name for size in sizes for name in by_size[size]]
+            mapping_digests = {digest: name for name, digest in file_digests(images, same_size).items()}
+            same = [f"{queries / name} = {images / mapping_digests[digest]}"
+                    for name, digest in query_digests.items() if digest in mapping_digests]
+    if same:
+        raise StageError(
+            f"scene {scene}: {len(same)} query photo(s) in {queries} are also mapping photos: {_some(same, 3)}; "
+            "a map must not be scored on the photos it was built from (to hold some out, list their names "
+            "in a `queries` text file)"
+        )
 
 
 def check_image_folder(scene: str, folder: Path | None) -> list[str]:
@@ -97,6 +151,38 @@ def held_out_names(scene: str, queries: Path | None, image_names: list[str]) -> 
             f"scene {scene}: query list {queries} names {len(missing)} image(s) not in the image folder: {shown}"
         )
     return names
+
+
+def _some(names: list[str], limit: int = 5) -> str:
+    return ", ".join(names[:limit]) + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
+def check_intrinsics_cover(scene: str, path: Path, known: dict[str, Camera], names: list[str]) -> None:
+    """Every mapping image must have a camera in `intrinsics` (known cameras
+    are held fixed for all images or for none; a partial list is a mistake,
+    typically a name spelt differently, such as .JPG for .jpg)."""
+    missing = [name for name in names if name not in known]
+    if not missing:
+        return
+    by_folded = {name.casefold(): name for name in known}
+    hints = [f"{name} (listed as {by_folded[name.casefold()]})" for name in missing if name.casefold() in by_folded]
+    raise StageError(
+        f"scene {scene}: {path} has no camera for {len(missing)} of {len(names)} mapping image(s): "
+        f"{_some(missing)}" + (f"; names differ only in case: {_some(hints, 3)}" if hints else "")
+    )
+
+
+def check_reference_poses(scene: str, path: Path, reference: dict[str, Pose], names: list[str]) -> None:
+    """reference_poses must hold poses of at least 3 mapping images (Sim3)."""
+    if not reference:
+        raise StageError(f"scene {scene}: reference_poses {path} holds no poses (empty file?)")
+    matched = set(reference) & set(names)
+    if len(matched) < 3:
+        unmatched = sorted(set(reference) - set(names))
+        raise StageError(
+            f"scene {scene}: reference_poses {path} names only {len(matched)} of the {len(names)} mapping "
+            f"image(s); Sim3 alignment needs at least 3 (unmatched names: {_some(unmatched)})"
+        )
 
 
 def extraction_options(options: SfmOptions, num_threads: int):
@@ -225,10 +311,65 @@ def camera_centers(rec, names: list[str]) -> np.ndarray:
     return np.array([by_name[name].projection_center() for name in names])
 
 
-def align_to_reference(scene: str, rec, reference: dict[str, Pose], reference_path: Path) -> float:
-    """Sim3-aligns `rec` to the reference camera centres; returns the RMS residual."""
+def camera_rotations(rec, names: list[str]) -> np.ndarray:
+    """cam_from_world rotation matrices of the named images."""
+    by_name = {image.name: image for image in rec.images.values()}
+    return np.array([by_name[name].cam_from_world().rotation.matrix() for name in names])
+
+
+def rotation_angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle of a_i b_i^T for stacks of rotation matrices, degrees."""
+    cos = (np.einsum("nij,nij->n", a, b) - 1) / 2
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def sim3_from_poses(src_centers, tgt_centers, src_rotations=None, tgt_rotations=None, iterations=10):
+    """tgt_from_src similarity (s, R, t) from camera centres, and from the
+    cameras' orientations too when given: least squares over
+    sum |s R x_i + t - y_i|^2 + w sum |Rsrc_i R^T - Rtgt_i|_F^2, with w half
+    the mean squared distance of the target centres from their centroid, so
+    that an orientation weighs about as much as a centre at that distance.
+    Centres alone leave the rotation about near-collinear centres weakly
+    determined; the orientations fix it. Closed form in R for a given s
+    (Umeyama / Kabsch with the orientation term added to the correlation
+    matrix), alternated with the closed-form scale."""
+    x0, y0 = src_centers.mean(axis=0), tgt_centers.mean(axis=0)
+    x, y = src_centers - x0, tgt_centers - y0
+    orientation = np.zeros((3, 3))
+    weight = 0.0
+    if src_rotations is not None:
+        weight = 0.5 * np.mean(np.sum(y**2, axis=1))
+        orientation = np.einsum("nji,njk->ik", src_rotations, tgt_rotations)  # sum Rsrc_i^T Rtgt_i
+    correlation = x.T @ y  # sum x_i y_i^T
+    scale = np.sqrt(np.sum(y**2) / max(np.sum(x**2), 1e-300))
+    for _ in range(iterations):
+        u, _, vt = np.linalg.svd(scale * correlation + weight * orientation)
+        d = np.sign(np.linalg.det(vt.T @ u.T))
+        rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T  # maximises tr(R H)
+        scale = max(np.sum(y * (x @ rotation.T)) / max(np.sum(x**2), 1e-300), 1e-300)
+    return scale, rotation, y0 - scale * rotation @ x0
+
+
+def has_orientations(poses: list[Pose]) -> bool:
+    """Reference poses with every rotation the identity give only positions
+    (e.g. GPS), not orientations."""
+    return any(not np.allclose(pose.qvec, [1.0, 0.0, 0.0, 0.0]) for pose in poses)
+
+
+def align_to_reference(scene: str, rec, reference: dict[str, Pose], reference_path: Path,
+                       max_error: float | None = None, max_rotation_error: float | None = None) -> float:
+    """Sim3-aligns `rec` to the reference poses (camera centres, and
+    orientations when the file has them); returns the RMS centre residual.
+    Fails the scene when the RMS centre residual exceeds `max_error` x the
+    reference cameras' extent (largest distance between two of their
+    centres) or the largest orientation residual exceeds `max_rotation_error`
+    degrees: the model does not fit the reference (defaults: the schema's
+    sfm.max_alignment_error and sfm.max_alignment_rotation_error)."""
     import pycolmap
 
+    defaults = block_defaults("sfm")
+    max_error = defaults["max_alignment_error"] if max_error is None else max_error
+    max_rotation_error = defaults["max_alignment_rotation_error"] if max_rotation_error is None else max_rotation_error
     registered = {image.name for image in rec.images.values() if image.has_pose}
     common = sorted(registered & set(reference))
     if len(common) < 3:
@@ -238,12 +379,40 @@ def align_to_reference(scene: str, rec, reference: dict[str, Pose], reference_pa
         )
     src = camera_centers(rec, common)
     tgt = np.array([reference[name].center() for name in common])
-    tgt_from_src = pycolmap.estimate_sim3d(src, tgt)
-    if tgt_from_src is None:
+    extent = max(np.linalg.norm(a - b) for a in tgt for b in tgt)
+    if not extent > 0 or pycolmap.estimate_sim3d(src, tgt) is None:
         raise StageError(f"scene {scene}: Sim3 alignment to {reference_path} failed (degenerate camera centres?)")
-    rec.transform(tgt_from_src)
-    residual = camera_centers(rec, common) - tgt
-    return float(np.sqrt(np.mean(np.sum(residual**2, axis=1))))
+    oriented = has_orientations([reference[name] for name in common])
+    tgt_rotations = np.array([reference[name].rotation() for name in common])
+    scale, rotation, translation = sim3_from_poses(
+        src, tgt, camera_rotations(rec, common) if oriented else None, tgt_rotations if oriented else None
+    )
+    rec.transform(pycolmap.Sim3d(scale, pycolmap.Rotation3d(rotation), translation))
+    errors = np.linalg.norm(camera_centers(rec, common) - tgt, axis=1)
+    angles = rotation_angles_deg(camera_rotations(rec, common), tgt_rotations)
+    rms = float(np.sqrt(np.mean(errors**2)))
+    logger = get_logger()
+    logger.info(
+        "Sim3-aligned %d images to %s (%s): RMS camera-centre residual %.6g (%.3g of the cameras' extent %.6g), "
+        "orientation residual median %.3g deg, max %.3g deg",
+        len(common), reference_path, "centres and orientations" if oriented else "centres only",
+        rms, rms / extent, extent, float(np.median(angles)), float(np.max(angles)),
+    )
+    worst = ", ".join(f"{common[i]} {errors[i]:.3g}" for i in np.argsort(-errors)[:3])
+    if rms > max_error * extent:
+        raise StageError(
+            f"scene {scene}: the model does not fit reference_poses {reference_path}: RMS camera-centre residual "
+            f"{rms:.3g} after Sim3 alignment is {rms / extent:.3g} of the cameras' extent {extent:.3g} "
+            f"(sfm.max_alignment_error = {max_error:g}); worst: {worst}"
+        )
+    if oriented and np.max(angles) > max_rotation_error:
+        worst = ", ".join(f"{common[i]} {angles[i]:.3g} deg" for i in np.argsort(-angles)[:3])
+        raise StageError(
+            f"scene {scene}: the model does not fit reference_poses {reference_path}: orientation residual up to "
+            f"{np.max(angles):.3g} deg after Sim3 alignment (sfm.max_alignment_rotation_error = "
+            f"{max_rotation_error:g}); worst: {worst}"
+        )
+    return rms
 
 
 STATE_FILE = "state.json"
@@ -259,10 +428,13 @@ def sfm_fingerprint(options: SfmOptions, intrinsics: Path | None) -> str:
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
 
 
-def previous_state(
-    state_dir: Path, fingerprint: str, names: list[str], full_rebuild: bool
-) -> tuple[list[str] | None, str]:
-    """The image names of a reusable previous run (or None) and why."""
+def previous_state(state_dir: Path, fingerprint: str, digests: dict[str, str],
+                   full_rebuild: bool) -> tuple[list[str] | None, str]:
+    """The image names of a reusable previous run (or None) and why.
+    `digests` are the SHA-256 of the current mapping photos by name: a photo
+    replaced under the same name is a change, and (like a removed photo)
+    makes the run rebuild from scratch, since COLMAP cannot swap an image's
+    features and pose in place."""
     if full_rebuild:
         return None, "full rebuild requested (sfm.full_rebuild)"
     try:
@@ -273,17 +445,23 @@ def previous_state(
         return None, "previous run incomplete"
     if state.get("fingerprint") != fingerprint:
         return None, "feature or matching settings changed"
-    removed = sorted(set(state["images"]) - set(names))
+    previous = state.get("images")
+    if not isinstance(previous, dict):
+        return None, "previous run has no content hashes of its images"
+    removed = sorted(set(previous) - set(digests))
     if removed:
         return None, f"{len(removed)} image(s) removed since the previous run"
-    return state["images"], "previous run reusable"
+    changed = sorted(name for name, digest in previous.items() if digests[name] != digest)
+    if changed:
+        return None, f"{len(changed)} image(s) changed content since the previous run: {_some(changed)}"
+    return list(previous), "previous run reusable"
 
 
-def save_state(state_dir: Path, database: Path, model: Path, fingerprint: str, names: list[str]) -> None:
+def save_state(state_dir: Path, database: Path, model: Path, fingerprint: str, digests: dict[str, str]) -> None:
     with atomic_output(state_dir, is_dir=True) as tmp:
         shutil.copyfile(database, tmp / "database.db")
         shutil.copytree(model, tmp / "model")
-        (tmp / STATE_FILE).write_text(json.dumps({"fingerprint": fingerprint, "images": names}, indent=1))
+        (tmp / STATE_FILE).write_text(json.dumps({"fingerprint": fingerprint, "images": digests}, indent=1))
 
 
 def main(
@@ -301,9 +479,15 @@ def main(
 
     logger = get_logger()
     start = time.time()
+    state_dir = model_out.parent / "state"
+    for output in (database_out, model_out, state_dir):
+        for stale in remove_stale_temporaries(output):
+            logger.info("removed %s left behind by an interrupted run", stale)
     pycolmap.set_random_seed(options.seed)
     all_names = check_image_folder(scene, images)
     held_out = set(held_out_names(scene, queries, all_names))
+    if queries is not None and queries.is_dir():
+        check_query_overlap(scene, images, all_names, queries, list_images(queries))
     names = readable_images(scene, images, [n for n in all_names if n not in held_out])
     if len(names) < 2:
         raise StageError(f"scene {scene}: {len(names)} readable mapping image(s) in {images}; SfM needs at least 2")
@@ -313,11 +497,15 @@ def main(
         reference = read_poses(reference_poses) if reference_poses else {}
     except FormatError as err:
         raise StageError(f"scene {scene}: {err}") from err
+    if intrinsics:
+        check_intrinsics_cover(scene, intrinsics, known, names)
     known = {name: cam for name, cam in known.items() if name in set(names)}
+    if reference_poses:
+        check_reference_poses(scene, reference_poses, reference, names)
 
-    state_dir = model_out.parent / "state"
     fingerprint = sfm_fingerprint(options, intrinsics)
-    previous, reason = previous_state(state_dir, fingerprint, names, options.full_rebuild)
+    digests = file_digests(images, names)
+    previous, reason = previous_state(state_dir, fingerprint, digests, options.full_rebuild)
     new_names = [n for n in names if previous is None or n not in set(previous)]
     if previous is None:
         logger.info("full reconstruction: %s", reason)
@@ -384,11 +572,11 @@ def main(
                     f"(sfm.min_registered_fraction = {options.min_registered_fraction})"
                 )
             if reference:
-                rms = align_to_reference(scene, rec, reference, reference_poses)
-                logger.info("Sim3-aligned to %s: RMS camera-centre residual %.6g", reference_poses, rms)
+                align_to_reference(scene, rec, reference, reference_poses,
+                                   options.max_alignment_error, options.max_alignment_rotation_error)
             shutil.rmtree(mapping_dir)
             rec.write(model_tmp)
-            save_state(state_dir, database_tmp, model_tmp, fingerprint, names)
+            save_state(state_dir, database_tmp, model_tmp, fingerprint, digests)
     logger.info("scene %s: SfM done in %.1f s", scene, time.time() - start)
 
 
