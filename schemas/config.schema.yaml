@@ -388,15 +388,35 @@ properties:
       against its compressed points, and multi-match RANSAC with co-visibility
       sampling (Camposeco et al., CVPR 2019, Sec. 4): P3P for known / EXIF
       cameras, P4Pf for guessed ones, then Ceres refinement. Query word
-      assignment uses the map's kd-forest (vocabulary.trees / seed) with its
-      own search effort (query_checks).
+      assignment descends the vocabulary tree by default (query_assignment).
     properties:
+      query_assignment:
+        type: string
+        enum: [tree, forest, exact]
+        default: tree
+        description: >
+          Word assignment of the query features. tree: descent of the
+          vocabulary tree of vocabulary.h5 (Nister & Stewenius; what Active
+          Search uses), keeping query_tree_beam nodes per level, then the
+          nearest of the words under the kept leaves (~70 comparisons per
+          feature instead of 6,000 at 6K words with branching 10, 3 levels);
+          forest: the kd-forest of the map's words (vocabulary.trees / seed)
+          with query_checks; exact: the exact scan of all words (the map's
+          words are assigned this way). Measured on the shared scenes in
+          tests/benchmarks/bench_matching.py.
+      query_tree_beam:
+        type: integer
+        minimum: 1
+        default: 2
+        description: >
+          query_assignment tree: nodes kept per tree level (1 = greedy
+          descent); more finds the exact word more often at proportional cost.
       query_checks:
         type: integer
         minimum: 1
         default: 64
         description: >
-          Word centres compared per query descriptor. The map's words use
+          query_assignment forest: word centres compared per query descriptor. The map's words use
           vocabulary.checks (exact or near-exact, once per map); a query must
           be fast, and a query feature put in a neighbouring word only loses
           its match (Active Search visits 10 leaves of a 100K vocabulary). As
@@ -490,6 +510,20 @@ properties:
         maximum: 1
         default: 0.7
         description: tau, Lowe's ratio test on descriptor distances (VPS).
+      ratio_test_scope:
+        type: string
+        enum: [global, word]
+        default: global
+        description: >
+          Where the two neighbours of the ratio test come from (mode hybrid).
+          global: the two nearest full points of the whole map (exact integer
+          scan of the full points; the word of a feature only orders the
+          search: ascending full points in its word, empty words last), so a
+          second neighbour exists at any density of full points, including
+          compressed maps whose words hold zero or one full point; word: the
+          two nearest in the feature's word (VPS of Sattler et al.; needs
+          words holding two full points, see accept_single_candidate). Active
+          Search always uses word.
       max_num_matches:
         type: integer
         default: 100
@@ -500,7 +534,7 @@ properties:
         type: boolean
         default: false
         description: >
-          Accept, untested, the match of a feature whose word holds a single
+          ratio_test_scope word only: accept, untested, the match of a feature whose word holds a single
           full point (no second neighbour for the ratio test). The paper needs
           two points per word; accepting lets the cheapest (single-point)
           words fill N_t with untested matches.

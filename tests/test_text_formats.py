@@ -32,6 +32,13 @@ def test_poses_round_trip(tmp_path):
     for name, pose in poses.items():
         assert np.allclose(back[name].qvec, pose.qvec, atol=1e-11)
         assert np.allclose(back[name].tvec, pose.tvec, atol=1e-11)
+    # No header line: hloc's readers take every line as `name qw qx qy qz tx ty tz`.
+    for line in (tmp_path / "poses.txt").read_text().splitlines():
+        name, *values = line.split()
+        assert len(values) == 7 and name in poses
+        [float(v) for v in values]
+    write_poses(tmp_path / "empty.txt", {})
+    assert (tmp_path / "empty.txt").read_text() == ""
 
 
 def test_pose_center_is_minus_rt_t():

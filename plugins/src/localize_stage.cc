@@ -34,8 +34,11 @@ double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
-WordAssignerOptions SingleThreaded(WordAssignerOptions o) {
+WordAssignerOptions QueryWords(const LocalizationOptions& options) {
+  WordAssignerOptions o = options.words;
   o.threads = 1;  // parallelism is across queries
+  // Only "forest" searches the kd-forest; the others need no forest built.
+  if (options.query_assignment != "forest") o.search = SearchMethod::kExact;
   return o;
 }
 
@@ -60,6 +63,10 @@ std::string Fixed(double v, int digits) {
 void LocalizationOptions::Check() const {
   if (mode != "hybrid" && mode != "active_search")
     throw std::invalid_argument("localization.mode must be 'hybrid' or 'active_search', got '" + mode + "'");
+  if (query_assignment != "tree" && query_assignment != "forest" && query_assignment != "exact")
+    throw std::invalid_argument("localization.query_assignment must be 'tree', 'forest' or 'exact', got '" +
+                                query_assignment + "'");
+  tree_words.Check();
   matching.Check();
   active_search.Check();
   pose.Check();
@@ -79,7 +86,7 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
                      const LocalizationOptions& options, const VocabularyTree* tree)
     : map_(map),
       options_(options),
-      assigner_((options.Check(), vocabulary), SingleThreaded(options.words)),
+      assigner_((options.Check(), vocabulary), QueryWords(options)),
       matcher_(map.full_descriptor, map.full_word, map.compressed_word,
                std::max<int64_t>(1, vocabulary.rows())) {
   if (map.NumFullPoints() == 0)
@@ -88,12 +95,26 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
     throw InputError("the vocabulary has " + std::to_string(vocabulary.rows()) + " words but the map's words use " +
                      std::to_string(map.attributes.vocabulary_num_words));
   options_.pose.ransac.min_num_inliers = options_.min_num_inliers;
+  if (options_.query_assignment == "tree") {
+    const VocabularyTree* query_tree = tree;
+    if (query_tree == nullptr || query_tree->num_levels() < 1) {
+      own_tree_ = std::make_unique<VocabularyTree>(BuildVocabularyTree(vocabulary, 10, 3, 0));
+      query_tree = own_tree_.get();
+    }
+    tree_assigner_ = std::make_unique<TreeWordAssigner>(vocabulary, *query_tree, options_.tree_words);
+  }
+  if (options_.mode == "hybrid" && options_.matching.ratio_test_scope == "global") matcher_.BuildGlobalIndex();
   if (options_.mode == "active_search") {
     if (tree == nullptr || tree->num_levels() < 1)
       throw std::invalid_argument(
           "localization.mode active_search needs the vocabulary tree (tree/* of vocabulary.h5) passed to Localizer");
     active_search_ = std::make_unique<ActiveSearchMatcher>(map_, matcher_, *tree, options_.active_search);
   }
+}
+
+std::vector<int32_t> Localizer::AssignWords(const uint8_t* descriptors, int64_t n) const {
+  if (tree_assigner_) return tree_assigner_->Assign(descriptors, n);
+  return assigner_.Assign(descriptors, n);
 }
 
 QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
@@ -135,7 +156,7 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   const int64_t begin = queries.feature_offsets[q];
   const uint8_t* descriptors = queries.descriptor.row(begin).data();
   const auto t1 = Clock::now();
-  const std::vector<int32_t> words = assigner_.Assign(descriptors, r.num_features);
+  const std::vector<int32_t> words = AssignWords(descriptors, r.num_features);
   const auto t2 = Clock::now();
   r.ms_words = Ms(t1, t2);
   if (active_search_) return LocalizeActiveSearch(queries, q, camera, words, t0, t2, r);
@@ -228,7 +249,6 @@ void WritePoses(const std::string& path, const std::vector<QueryResult>& results
   {
     std::ofstream f(out.temp_path());
     if (!f) throw OutputError("cannot write '" + out.temp_path() + "'");
-    f << "# name qw qx qy qz tx ty tz (cam_from_world; registered queries only)\n";
     char buf[512];
     for (const QueryResult& r : results) {
       if (!r.registered) continue;

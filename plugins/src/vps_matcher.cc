@@ -8,6 +8,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "hybridmap/quantized_words.h"
+
 namespace hybridmap {
 namespace {
 
@@ -28,11 +30,38 @@ void BuildInvertedFile(const std::vector<int32_t>& words, int64_t num_words, con
   for (size_t i = 0; i < words.size(); ++i) (*points)[fill[words[i]]++] = static_cast<int32_t>(i);
 }
 
+// Point -> its unique match; a point keeps its closest feature (VPS).
+class UniqueMatches {
+ public:
+  explicit UniqueMatches(std::vector<UniqueMatch>* unique) : unique_(unique) {}
+  void Offer(int32_t feature, int32_t point, int64_t d1) {
+    const float distance = static_cast<float>(std::sqrt(static_cast<double>(d1)));
+    auto it = std::lower_bound(slots_.begin(), slots_.end(), std::make_pair(point, -1));
+    if (it != slots_.end() && it->first == point) {
+      UniqueMatch& m = (*unique_)[it->second];
+      if (distance < m.distance) {
+        m.feature = feature;
+        m.distance = distance;
+      }
+      return;
+    }
+    slots_.insert(it, std::make_pair(point, static_cast<int32_t>(unique_->size())));
+    unique_->push_back({feature, point, distance});
+  }
+
+ private:
+  std::vector<UniqueMatch>* unique_;
+  std::vector<std::pair<int32_t, int32_t>> slots_;  // (point, index into unique_), sorted
+};
+
 }  // namespace
 
 void VPSOptions::Check() const {
   if (!(ratio_test > 0.0 && ratio_test <= 1.0))
     throw std::invalid_argument("VPSOptions: ratio_test must be in (0, 1], got " + std::to_string(ratio_test));
+  if (ratio_test_scope != "global" && ratio_test_scope != "word")
+    throw std::invalid_argument("VPSOptions: ratio_test_scope must be 'global' or 'word', got '" +
+                                ratio_test_scope + "'");
   if (max_multi_matches_per_feature < 0)
     throw std::invalid_argument("VPSOptions: max_multi_matches_per_feature must be >= 0, got " +
                                 std::to_string(max_multi_matches_per_feature));
@@ -73,16 +102,73 @@ bool VPSMatcher::PassesRatioTest(int64_t d1, int64_t d2, const VPSOptions& optio
   return static_cast<double>(d1) < tau2 * static_cast<double>(d2);
 }
 
+void VPSMatcher::BuildGlobalIndex() {
+  if (full_descriptors_.rows() > 0) {
+    // uint8 descriptors are exact in QuantizedWords' int16 grid (64 x value),
+    // so its scores give exact squared distances: |x - c|^2 = s / 64 + |x|^2.
+    global_ = std::make_shared<const QuantizedWords>(full_descriptors_.cast<float>());
+  }
+  global_built_ = true;
+}
+
+void VPSMatcher::NearestTwoGlobal(const uint8_t* const* descriptors, int count, int32_t* best, int64_t* d1,
+                                  int64_t* d2, std::vector<int32_t>* scores) const {
+  constexpr int kGroup = 8;
+  if (!global_built_) throw std::logic_error("VPSMatcher::NearestTwoGlobal: BuildGlobalIndex() was not called");
+  if (count < 0 || count > kGroup)
+    throw std::invalid_argument("VPSMatcher::NearestTwoGlobal: count must be in [0, 8], got " + std::to_string(count));
+  constexpr int64_t kNone = std::numeric_limits<int64_t>::max();
+  for (int i = 0; i < count; ++i) {
+    best[i] = -1;
+    d1[i] = d2[i] = kNone;
+  }
+  if (global_ == nullptr || count == 0) return;
+  ScoreQuery queries[kGroup];
+  int32_t least[kGroup];
+  for (int i = 0; i < count; ++i) queries[i].Set(descriptors[i]);
+  const int64_t padded = global_->padded_size(), n = global_->size();
+  scores->resize(static_cast<size_t>(kGroup * padded));
+  global_->ScoreAll(queries, count, scores->data(), least);
+  for (int i = 0; i < count; ++i) {
+    const int32_t* s = scores->data() + i * padded;
+    int32_t s1 = std::numeric_limits<int32_t>::max(), s2 = s1, b = -1;
+    for (int64_t p = 0; p < n; ++p) {
+      if (s[p] < s2) {
+        if (s[p] < s1) {
+          s2 = s1;
+          s1 = s[p];
+          b = static_cast<int32_t>(p);
+        } else {
+          s2 = s[p];
+        }
+      }
+    }
+    best[i] = b;
+    const int64_t norm2 = queries[i].norm2;
+    d1[i] = static_cast<int64_t>(s1) / QuantizedWords::kScale + norm2;
+    if (n >= 2) d2[i] = static_cast<int64_t>(s2) / QuantizedWords::kScale + norm2;
+  }
+}
+
 VPSResult VPSMatcher::Match(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
                             const VPSOptions& options) const {
   options.Check();
-  VPSResult result;
   const int64_t n = static_cast<int64_t>(query_words.size());
   for (int64_t i = 0; i < n; ++i) {
     if (query_words[i] < 0 || query_words[i] >= num_words_)
       throw std::invalid_argument("VPSMatcher::Match: query feature " + std::to_string(i) + " has word " +
                                   std::to_string(query_words[i]) + " outside the vocabulary");
   }
+  VPSResult result = options.ratio_test_scope == "global" ? MatchGlobal(descriptors, query_words, options)
+                                                          : MatchInWords(descriptors, query_words, options);
+  AddMultiMatches(query_words, options, &result);
+  return result;
+}
+
+VPSResult VPSMatcher::MatchInWords(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
+                                   const VPSOptions& options) const {
+  VPSResult result;
+  const int64_t n = static_cast<int64_t>(query_words.size());
   // Prioritisation: ascending search cost, ties by feature index.
   std::vector<int32_t> order;
   order.reserve(n);
@@ -95,12 +181,7 @@ VPSResult VPSMatcher::Match(const uint8_t* descriptors, const std::vector<int32_
 
   const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
                                                    : std::numeric_limits<size_t>::max();
-  // point -> index into result.unique (sparse: only touched points).
-  std::vector<std::pair<int32_t, int32_t>> point_slot;  // (point, slot), kept sorted
-  auto find_slot = [&](int32_t point) -> int32_t {
-    auto it = std::lower_bound(point_slot.begin(), point_slot.end(), std::make_pair(point, -1));
-    return (it != point_slot.end() && it->first == point) ? it->second : -1;
-  };
+  UniqueMatches matches(&result.unique);
   for (const int32_t f : order) {
     if (result.unique.size() >= limit) break;
     const int32_t w = query_words[f];
@@ -111,34 +192,63 @@ VPSResult VPSMatcher::Match(const uint8_t* descriptors, const std::vector<int32_
     ++result.num_features_searched;
     if (best < 0) continue;
     if (!PassesRatioTest(d1, d2, options)) continue;
-    const float distance = static_cast<float>(std::sqrt(static_cast<double>(d1)));
-    const int32_t slot = find_slot(best);
-    if (slot >= 0) {
-      UniqueMatch& m = result.unique[slot];
-      if (distance < m.distance) {
-        m.feature = f;
-        m.distance = distance;
-      }
-      continue;
-    }
-    const int32_t new_slot = static_cast<int32_t>(result.unique.size());
-    result.unique.push_back({f, best, distance});
-    point_slot.insert(std::lower_bound(point_slot.begin(), point_slot.end(), std::make_pair(best, -1)),
-                      std::make_pair(best, new_slot));
+    matches.Offer(f, best, d1);
   }
+  return result;
+}
 
-  if (options.multi_matches) {
-    for (int64_t i = 0; i < n; ++i) {
-      const int32_t w = query_words[i];
-      const int64_t count = NumCompressedPointsInWord(w);
-      if (count == 0) continue;
-      if (options.max_multi_matches_per_feature > 0 && count > options.max_multi_matches_per_feature) continue;
-      for (int64_t k = compressed_offsets_[w]; k < compressed_offsets_[w + 1]; ++k) {
-        result.multi.push_back({static_cast<int32_t>(i), compressed_points_[k]});
-      }
+VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
+                                  const VPSOptions& options) const {
+  if (!global_built_)
+    throw std::logic_error("VPSMatcher::Match: ratio_test_scope 'global' needs BuildGlobalIndex()");
+  VPSResult result;
+  const int64_t n = static_cast<int64_t>(query_words.size());
+  // Prioritisation: ascending number of full points in the feature's word
+  // (ties by feature index), features of empty words last.
+  auto rank = [&](int32_t f) {
+    const int64_t k = NumFullPointsInWord(query_words[f]);
+    return k > 0 ? k : std::numeric_limits<int64_t>::max();
+  };
+  std::vector<int32_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int32_t a, int32_t b) { return rank(a) < rank(b); });
+
+  const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
+                                                   : std::numeric_limits<size_t>::max();
+  UniqueMatches matches(&result.unique);
+  constexpr int kGroup = 8;
+  std::vector<int32_t> scores;
+  const uint8_t* group[kGroup];
+  int32_t best[kGroup];
+  int64_t d1[kGroup], d2[kGroup];
+  for (size_t begin = 0; begin < order.size() && result.unique.size() < limit; begin += kGroup) {
+    const int count = static_cast<int>(std::min<size_t>(kGroup, order.size() - begin));
+    for (int i = 0; i < count; ++i) group[i] = descriptors + static_cast<int64_t>(order[begin + i]) * kDescriptorDim;
+    NearestTwoGlobal(group, count, best, d1, d2, &scores);
+    // Decided one feature at a time, so N_t stops exactly as in sequence.
+    for (int i = 0; i < count && result.unique.size() < limit; ++i) {
+      ++result.num_features_searched;
+      result.num_distance_computations += num_full_points();
+      if (best[i] < 0 || !PassesRatioTest(d1[i], d2[i], options)) continue;
+      matches.Offer(order[begin + i], best[i], d1[i]);
     }
   }
   return result;
+}
+
+void VPSMatcher::AddMultiMatches(const std::vector<int32_t>& query_words, const VPSOptions& options,
+                                 VPSResult* result) const {
+  if (!options.multi_matches) return;
+  const int64_t n = static_cast<int64_t>(query_words.size());
+  for (int64_t i = 0; i < n; ++i) {
+    const int32_t w = query_words[i];
+    const int64_t count = NumCompressedPointsInWord(w);
+    if (count == 0) continue;
+    if (options.max_multi_matches_per_feature > 0 && count > options.max_multi_matches_per_feature) continue;
+    for (int64_t k = compressed_offsets_[w]; k < compressed_offsets_[w + 1]; ++k) {
+      result->multi.push_back({static_cast<int32_t>(i), compressed_points_[k]});
+    }
+  }
 }
 
 }  // namespace hybridmap

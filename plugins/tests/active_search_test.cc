@@ -285,6 +285,8 @@ TEST(ActiveSearchLocalizer, RegistersAtLeastAsManyAsVPSWhenMatchesFallIntoNeighb
   const World w = MakeWorld(moved);
   LocalizationOptions vps;  // mode hybrid on a map without compressed points = VPS
   vps.seed = 1;
+  vps.query_assignment = "exact";         // the test tree has no centres to descend
+  vps.matching.ratio_test_scope = "word";  // VPS as Sattler et al. compare it (in-word ratio test)
   const int n_vps = CountRegistered(Localizer(w.map, w.words, vps).LocalizeAll(w.queries), w.gt, "VPS");
   int n_as_by_strategy[3];
   const char* strategies[3] = {"combined", "direct", "afterwards"};
@@ -309,6 +311,7 @@ TEST(ActiveSearchLocalizer, NeedsTheTreeAndIsDeterministicAcrossThreads) {
   const World w = MakeWorld({0.5, 0.9});
   LocalizationOptions as;
   as.mode = "active_search";
+  as.query_assignment = "exact";  // the test tree has no centres to descend
   EXPECT_THROW(Localizer(w.map, w.words, as), std::invalid_argument);  // no tree
   as.threads = 1;
   const auto a = Localizer(w.map, w.words, as, &w.tree).LocalizeAll(w.queries);

@@ -295,7 +295,8 @@ TEST(LocalizeTool, WritesPosesAndCsv) {
   std::string line;
   int pose_lines = 0;
   while (std::getline(p, line)) {
-    if (line.empty() || line[0] == '#') continue;
+    // No header or comment lines (hloc's readers take every line as a pose).
+    ASSERT_FALSE(line.empty() || line[0] == '#') << line;
     std::istringstream l(line);
     std::string name;
     double v[7];

@@ -2,8 +2,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <random>
 
 #include "hybridmap/localization/vps_matcher.h"
+#include "hybridmap/word_assigner.h"
 
 namespace hybridmap {
 namespace {
@@ -52,6 +55,8 @@ TEST(VPSMatcher, RatioTestAndOrder) {
   for (int i = 0; i < 6; ++i) SetDescriptor(q.row(i).data(), qa[i]);
   const std::vector<int32_t> words = {2, 0, 0, 1, 3, 2};
   VPSOptions options;
+  EXPECT_EQ(options.ratio_test_scope, "global");
+  options.ratio_test_scope = "word";              // VPS's in-word test
   EXPECT_FALSE(options.accept_single_candidate);  // the paper's two-neighbour test
   options.accept_single_candidate = true;
   const VPSResult r = matcher.Match(q.data(), words, options);
@@ -96,6 +101,7 @@ TEST(VPSMatcher, EarlyTerminationAtNt) {
   SetDescriptor(q.row(2).data(), 95);   // word 0 -> point 0 (cost 2)
   const std::vector<int32_t> words = {2, 1, 0};
   VPSOptions options;
+  options.ratio_test_scope = "word";
   options.accept_single_candidate = true;  // word 1 holds a single point
   options.max_num_matches = 2;
   VPSResult r = matcher.Match(q.data(), words, options);
@@ -123,6 +129,7 @@ TEST(VPSMatcher, PointKeepsOnlyItsBestFeature) {
   SetDescriptor(q.row(1).data(), 205);
   SetDescriptor(q.row(2).data(), 180);
   VPSOptions options;
+  options.ratio_test_scope = "word";
   options.multi_matches = false;
   const VPSResult r = matcher.Match(q.data(), {0, 0, 0}, options);
   ASSERT_EQ(r.unique.size(), 1u);
@@ -145,6 +152,7 @@ TEST(VPSMatcher, MultiMatchCapAndErrors) {
   SetDescriptor(q.row(0).data(), 1);
   SetDescriptor(q.row(1).data(), 2);
   VPSOptions options;
+  options.ratio_test_scope = "word";
   options.max_multi_matches_per_feature = 2;  // word 3 has 3 compressed points
   VPSResult r = matcher.Match(q.data(), {3, 2}, options);
   ASSERT_EQ(r.multi.size(), 1u);
@@ -162,12 +170,138 @@ TEST(VPSMatcher, MultiMatchCapAndErrors) {
   EXPECT_THROW(VPSMatcher(fx.full, {0, 0}, fx.compressed_word, 4), std::invalid_argument);
   options.ratio_test = 0.0;
   EXPECT_THROW(options.Check(), std::invalid_argument);
+  options.ratio_test = 0.7;
   // A map without full points matches nothing (the localizer rejects it).
   DescriptorMatrix none(0, kDescriptorDim);
   VPSMatcher empty(none, {}, {0}, 1);
+  r = empty.Match(q.data(), {0, 0}, options);
+  EXPECT_TRUE(r.unique.empty());
+  EXPECT_EQ(r.multi.size(), 2u);
+  // Scope global needs the index; then an empty map matches nothing either.
+  EXPECT_THROW(empty.Match(q.data(), {0, 0}, VPSOptions()), std::logic_error);
+  empty.BuildGlobalIndex();
   r = empty.Match(q.data(), {0, 0}, VPSOptions());
   EXPECT_TRUE(r.unique.empty());
   EXPECT_EQ(r.multi.size(), 2u);
+  options.ratio_test_scope = "kd-tree";
+  EXPECT_THROW(options.Check(), std::invalid_argument);
+}
+
+// ---------------------------------------------------------------- operating point
+
+uint8_t Clamp255(double v) { return static_cast<uint8_t>(std::max(0.0, std::min(255.0, std::round(v)))); }
+
+// A compressed map at a small budget: K words, F full points each alone in
+// its word (the occupancy penalty spreads them), most words empty. SIFT-like
+// magnitudes: word centres uniform in [0, 100] (unrelated descriptors ~460
+// apart), a point = its centre + N(0, 10), a query feature of a point = the
+// point + N(0, sigma) per dimension (sigma 18: ~200 apart, ratio ~0.45 to an
+// unrelated point, like real SIFT matches), not +-2. Outlier features are
+// descriptors of words without full points. Query words: exact nearest word.
+struct SparseWorld {
+  FloatDescriptorMatrix words;
+  DescriptorMatrix full;
+  std::vector<int32_t> full_word;
+  DescriptorMatrix query;
+  std::vector<int32_t> query_words;
+  std::vector<int32_t> truth;  // full point of each query feature, -1 outlier
+};
+
+SparseWorld MakeSparseWorld(int num_words, int num_full, int num_seen, int num_outliers, double sigma,
+                            uint64_t seed) {
+  SparseWorld w;
+  std::mt19937 rng(static_cast<uint32_t>(seed));
+  std::uniform_real_distribution<double> centre(0.0, 100.0);
+  std::normal_distribution<double> point_noise(0.0, 10.0), query_noise(0.0, sigma);
+  w.words.resize(num_words, kDescriptorDim);
+  for (int k = 0; k < num_words; ++k)
+    for (int d = 0; d < kDescriptorDim; ++d) w.words(k, d) = static_cast<float>(centre(rng));
+  w.full.resize(num_full, kDescriptorDim);
+  for (int i = 0; i < num_full; ++i) {
+    const int word = (i * 7919) % num_words;  // distinct words (num_words prime to 7919)
+    w.full_word.push_back(word);
+    for (int d = 0; d < kDescriptorDim; ++d) w.full(i, d) = Clamp255(w.words(word, d) + point_noise(rng));
+  }
+  w.query.resize(num_seen + num_outliers, kDescriptorDim);
+  std::uniform_int_distribution<int> any_word(0, num_words - 1);
+  for (int i = 0; i < num_seen + num_outliers; ++i) {
+    const bool inlier = i < num_seen;
+    int word = any_word(rng);
+    while (std::find(w.full_word.begin(), w.full_word.end(), word) != w.full_word.end()) word = any_word(rng);
+    for (int d = 0; d < kDescriptorDim; ++d)
+      w.query(i, d) = inlier ? Clamp255(w.full(i, d) + query_noise(rng)) : Clamp255(w.words(word, d) + point_noise(rng));
+    w.truth.push_back(inlier ? i : -1);
+  }
+  w.query_words = AssignWordsExact(w.words, w.query.data(), w.query.rows());
+  return w;
+}
+
+TEST(VPSMatcher, GlobalRatioTestMatchesWhenWordsHoldAtMostOneFullPoint) {
+  // 1.5% of a 2 MB map with 6K words: ~32 full points, none sharing a word.
+  const SparseWorld w = MakeSparseWorld(1000, 40, 30, 300, 18.0, 1);
+  VPSMatcher matcher(w.full, w.full_word, {}, 1000);
+  for (int word = 0; word < 1000; ++word) ASSERT_LE(matcher.NumFullPointsInWord(word), 1);
+  matcher.BuildGlobalIndex();
+  VPSOptions options;  // defaults: global scope, tau 0.7, N_t 100
+  const VPSResult r = matcher.Match(w.query.data(), w.query_words, options);
+  int correct = 0, wrong = 0;
+  for (const UniqueMatch& m : r.unique) (w.truth[m.feature] == m.point ? correct : wrong)++;
+  std::printf("global: %zu unique matches (%d correct, %d wrong), %ld features searched\n", r.unique.size(), correct,
+              wrong, static_cast<long>(r.num_features_searched));
+  EXPECT_GE(correct, 27);  // of 30 seen points
+  EXPECT_LE(wrong, 1);
+  // The in-word test (the code before the global scope) finds nothing here:
+  // no word has a second full point.
+  options.ratio_test_scope = "word";
+  EXPECT_TRUE(matcher.Match(w.query.data(), w.query_words, options).unique.empty());
+}
+
+TEST(VPSMatcher, GlobalScanIsExactAndKeepsPrioritisationAndEarlyStop) {
+  const SparseWorld w = MakeSparseWorld(500, 120, 100, 100, 18.0, 2);
+  VPSMatcher matcher(w.full, w.full_word, {}, 500);
+  matcher.BuildGlobalIndex();
+  // Exact two nearest by brute force, including ties to the lower index.
+  std::vector<int32_t> scores;
+  for (int64_t f = 0; f < w.query.rows(); f += 8) {
+    const int count = static_cast<int>(std::min<int64_t>(8, w.query.rows() - f));
+    const uint8_t* group[8];
+    for (int i = 0; i < count; ++i) group[i] = w.query.row(f + i).data();
+    int32_t best[8];
+    int64_t d1[8], d2[8];
+    matcher.NearestTwoGlobal(group, count, best, d1, d2, &scores);
+    for (int i = 0; i < count; ++i) {
+      int64_t e1 = INT64_MAX, e2 = INT64_MAX;
+      int32_t eb = -1;
+      for (int p = 0; p < w.full.rows(); ++p) {
+        const int64_t d = DescriptorDistanceSquared(group[i], w.full.row(p).data());
+        if (d < e1) {
+          e2 = e1;
+          e1 = d;
+          eb = p;
+        } else if (d < e2) {
+          e2 = d;
+        }
+      }
+      ASSERT_EQ(best[i], eb);
+      ASSERT_EQ(d1[i], e1);
+      ASSERT_EQ(d2[i], e2);
+    }
+  }
+  // Prioritisation: features of words holding full points first (all hold
+  // one here), in feature order; N_t stops exactly.
+  VPSOptions options;
+  options.max_num_matches = 10;
+  const VPSResult r = matcher.Match(w.query.data(), w.query_words, options);
+  ASSERT_EQ(r.unique.size(), 10u);
+  for (size_t k = 1; k < r.unique.size(); ++k) EXPECT_LT(r.unique[k - 1].feature, r.unique[k].feature);
+  for (const UniqueMatch& m : r.unique) EXPECT_GT(matcher.NumFullPointsInWord(w.query_words[m.feature]), 0);
+  EXPECT_EQ(r.num_distance_computations, r.num_features_searched * w.full.rows());
+  // A map with one full point: no second neighbour, decided by
+  // accept_single_candidate as in the word scope.
+  DescriptorMatrix one = w.full.topRows(1);
+  VPSMatcher single(one, {w.full_word[0]}, {}, 500);
+  single.BuildGlobalIndex();
+  EXPECT_TRUE(single.Match(w.query.data(), w.query_words, VPSOptions()).unique.empty());
 }
 
 }  // namespace

@@ -61,10 +61,14 @@ void RunLocalizeTool(int argc, char** argv) {
            "maximal viewing-direction difference inside a camera set, degrees",
            "localization.active_search_camera_set_max_angle");
   args.Add("ratio_test", &o.matching.ratio_test, "tau, Lowe ratio test of VPS matching", "localization.ratio_test");
+  args.Add("ratio_test_scope", &o.matching.ratio_test_scope,
+           "neighbours of the ratio test: global (two nearest full points of the map, exact scan) or word "
+           "(two nearest in the feature's word)",
+           "localization.ratio_test_scope");
   args.Add("max_num_matches", &o.matching.max_num_matches,
            "N_t, stop VPS matching after this many matched points (<= 0: no limit)", "localization.max_num_matches");
   args.Add("accept_single_candidate", &o.matching.accept_single_candidate,
-           "accept matches in words with a single full point (no ratio test possible)",
+           "ratio_test_scope word: accept matches in words with a single full point (no ratio test possible)",
            "localization.accept_single_candidate");
   args.Add("max_multi_matches_per_feature", &o.matching.max_multi_matches_per_feature,
            "features whose word holds more compressed points get no multi-matches (0: no cap)",
@@ -107,8 +111,15 @@ void RunLocalizeTool(int argc, char** argv) {
   args.Add("p4pf_focal_samples", &o.pose.p4pf.num_focal_samples, "P4Pf focal samples seeding the P3P + LM search",
            "localization.p4pf_focal_samples");
   args.Add("seed", &o.seed, "base seed of the per-query RANSAC seeds", "localization.seed");
+  args.Add("query_assignment", &o.query_assignment,
+           "query word assignment: tree (vocabulary-tree descent), forest (kd-forest, query_checks) or exact (scan "
+           "of all words)",
+           "localization.query_assignment");
+  args.Add("query_tree_beam", &o.tree_words.beam, "query_assignment tree: nodes kept per tree level",
+           "localization.query_tree_beam");
   args.Add("trees", &o.words.trees, "kd-trees of the query word assignment", "vocabulary.trees");
-  args.Add("query_checks", &o.words.checks, "word centres compared per query descriptor", "localization.query_checks");
+  args.Add("query_checks", &o.words.checks, "query_assignment forest: word centres compared per query descriptor",
+           "localization.query_checks");
   args.Add("word_seed", &o.words.seed, "seed of the word-assignment kd-forest", "vocabulary.seed");
   args.Add("threads", &o.threads, "queries localized in parallel (<= 0: all cores); results do not depend on it");
   if (!args.Parse(argc, argv)) return;

@@ -163,11 +163,13 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def format_poses(poses: dict[str, Pose]) -> str:
-    lines = ["# name qw qx qy qz tx ty tz (cam_from_world)"]
+    """`name qw qx qy qz tx ty tz` lines, no header: hloc's and
+    visuallocalization.net's readers take every line as a pose."""
+    lines = []
     for name, pose in poses.items():
         values = " ".join(f"{v:.12g}" for v in (*pose.qvec, *pose.tvec))
         lines.append(f"{name} {values}")
-    return "\n".join(lines) + "\n"
+    return "".join(line + "\n" for line in lines)
 
 
 def format_intrinsics(cameras: dict[str, Camera]) -> str:

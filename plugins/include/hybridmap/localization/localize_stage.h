@@ -3,10 +3,14 @@
 // arguments and calls RunLocalize.
 //
 // Per query (mode "hybrid", Camposeco et al. CVPR 2019 on top of VPS):
-//   1. word assignment of the query descriptors (WordAssigner, the map's
-//      vocabulary, the same trees/checks/seed as the map's words);
-//   2. VPS matching against the full points (unique matches U) and
-//      multi-matches against the compressed points (W), vps_matcher.h;
+//   1. word assignment of the query descriptors with the map's vocabulary
+//      (localization.query_assignment): by default a descent of the
+//      vocabulary tree (tree_word_assigner.h, beam query_tree_beam), or the
+//      kd-forest with query_checks, or the exact scan (word_assigner.h);
+//   2. VPS matching against the full points (unique matches U; ratio test
+//      against the two nearest full points of the map by default,
+//      localization.ratio_test_scope) and multi-matches against the
+//      compressed points (W), vps_matcher.h;
 //   3. RANSAC with hypotheses from U (co-visibility guided sampling) scored on
 //      U and W (MultiMatchSupportMeasurer): P3P when the camera is known
 //      (camera_source known / exif), P4Pf when it is guessed;
@@ -34,6 +38,7 @@
 #include "hybridmap/localization/active_search.h"
 #include "hybridmap/localization/vps_matcher.h"
 #include "hybridmap/map_file.h"
+#include "hybridmap/tree_word_assigner.h"
 #include "hybridmap/word_assigner.h"
 
 namespace hybridmap {
@@ -56,11 +61,18 @@ struct LocalizationOptions {
   // A query is registered with at least this many inlier features (the 12 of
   // Sattler et al.); also the 12 in RANSAC's max(R, 12 / |M|) bound.
   int min_num_inliers = 12;
-  // Word assignment of query descriptors: the same kd-forest as the map's
-  // words (vocabulary.trees / seed), but its own search effort
-  // (localization.query_checks): the mapping side runs once and can afford
-  // near-exact assignment, a query has to be fast (Active Search visits 10
-  // leaves); a wrong word costs a match, not the query.
+  // Word assignment of query descriptors (localization.query_assignment):
+  // "tree" (default): descent of the vocabulary tree keeping `tree_words.beam`
+  // nodes per level (localization.query_tree_beam); "forest": the same
+  // kd-forest as the map's words (vocabulary.trees / seed) with its own
+  // search effort `words.checks` (localization.query_checks); "exact": the
+  // exact scan of all words. The mapping side runs once and can afford exact
+  // assignment, a query has to be fast (Active Search descends its tree); a
+  // wrong word costs a match, not the query. Measured on the real scenes
+  // (tests/benchmarks/bench_matching.py): the tree registers as the exact
+  // scan at a fraction of its time.
+  std::string query_assignment = "tree";
+  TreeWordAssignerOptions tree_words;
   WordAssignerOptions words = QueryWordAssignerOptions();
   // Base seed of the per-query RANSAC seeds.
   uint64_t seed = 0;
@@ -92,7 +104,9 @@ class Localizer {
   // Throws InputError if the map cannot be used (no full points, vocabulary
   // size differs from the map's words) and std::invalid_argument for options.
   // `tree` (the vocabulary's tree) is required by mode active_search (else
-  // std::invalid_argument) and must outlive the localizer.
+  // std::invalid_argument) and must outlive the localizer; query_assignment
+  // "tree" without a tree builds one over the words (branching 10, 3 levels,
+  // seed 0; tests), RunLocalize passes vocabulary.h5's.
   Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabulary, const LocalizationOptions& options,
             const VocabularyTree* tree = nullptr);
   // Never throws for a bad query: the problem goes to QueryResult::error.
@@ -104,9 +118,13 @@ class Localizer {
                                    const std::vector<int32_t>& words, std::chrono::steady_clock::time_point t0,
                                    std::chrono::steady_clock::time_point t2, QueryResult r) const;
 
+  std::vector<int32_t> AssignWords(const uint8_t* descriptors, int64_t n) const;
+
   const HybridMap& map_;
   LocalizationOptions options_;
   WordAssigner assigner_;
+  std::unique_ptr<VocabularyTree> own_tree_;  // query_assignment "tree" without a given tree
+  std::unique_ptr<TreeWordAssigner> tree_assigner_;
   VPSMatcher matcher_;
   std::unique_ptr<ActiveSearchMatcher> active_search_;
 };
@@ -114,7 +132,8 @@ class Localizer {
 // Per-query RANSAC seed (SplitMix64 of the base seed and the index).
 uint64_t QuerySeed(uint64_t seed, int64_t index);
 
-// `name qw qx qy qz tx ty tz` per registered query (cam_from_world), atomic.
+// `name qw qx qy qz tx ty tz` per registered query (cam_from_world), no
+// header line (hloc / visuallocalization.net readers take every line), atomic.
 void WritePoses(const std::string& path, const std::vector<QueryResult>& results);
 // One row per query, atomic; columns:
 // name,registered,features,unique_matches,multi_matches,inliers,

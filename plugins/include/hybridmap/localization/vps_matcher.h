@@ -5,24 +5,46 @@
 // VPS (Sattler, Leibe, Kobbelt, TPAMI 2017, Sec. 3): every query feature is
 // assigned to a visual word; its search cost is the number of full points in
 // that word. Features are considered in ascending order of search cost (ties:
-// ascending feature index, so the order is deterministic). For each feature
-// the two nearest full-point descriptors in its word are found by linear
-// search (squared L2 on uint8 SIFT), and a match to the nearest is accepted if
-// Lowe's ratio test ||d - d1|| < tau ||d - d2|| passes (tau = 0.7). A 3D point
-// keeps only its best feature (smallest descriptor distance): a later, closer
-// feature replaces the earlier one. The search stops once N_t distinct points
-// are matched (N_t = 100; <= 0 means no limit). Features whose word has no
-// full point cost nothing and are skipped.
+// ascending feature index, so the order is deterministic). A match to the
+// nearest full point is accepted if Lowe's ratio test ||d - d1|| < tau
+// ||d - d2|| passes (tau = 0.7). A 3D point keeps only its best feature
+// (smallest descriptor distance): a later, closer feature replaces the
+// earlier one. The search stops once N_t distinct points are matched (N_t =
+// 100; <= 0 means no limit).
 //
-// Multi-matches (Camposeco et al., CVPR 2019, Sec. 3.2 and 4): every query
-// feature is matched to every compressed point in its word (a compressed point
-// stores only its word), independently of the unique matching. Features whose
-// word holds more than `max_multi_matches_per_feature` compressed points get
-// no multi-matches (0 = no cap): such words are too ambiguous to verify and
-// would dominate the scoring time.
+// Where d1 and d2 come from (VPSOptions::ratio_test_scope):
+//   * "global" (default): the two nearest full points of the whole map, by an
+//     exact scan of all full points with the int16 score kernels of
+//     quantized_words.h (exact integer distances for uint8 descriptors;
+//     queries scored 8 at a time). The word only orders the search: features
+//     whose word holds k >= 1 full points in ascending k, then features whose
+//     word holds none (searched only while fewer than N_t points are matched).
+//     The second neighbour exists whenever the map has two full points, so
+//     the test works at any density of full points. This is the "standard
+//     ratio test against the full points" of Camposeco et al. (Sec. 4).
+//     Compressed maps at small budgets hold 30-1,000 full points spread over
+//     distinct words by the occupancy penalty (at 1.5% of 6K words no word
+//     holds two), where the in-word test finds 0-1 matches per query; the
+//     scan costs ~0.2 ns per point and feature (tests/benchmarks/
+//     bench_matching.py has the measurements).
+//   * "word": VPS's in-word test: the two nearest full points of the
+//     feature's word by linear search; features whose word holds no full
+//     point are skipped; a word with a single full point has no second
+//     neighbour (accept_single_candidate). Needs dense full points (words
+//     with >= 2 points); Active Search (active_search.h) uses this form.
+//
+// Multi-matches (Camposeco et al., CVPR 2019, Sec. 3.2 and 4, Algorithm 1's
+// W): every query feature is matched to every compressed point in its word (a
+// compressed point stores only its word), independently of the unique
+// matching. Features whose word holds more than
+// `max_multi_matches_per_feature` compressed points get no multi-matches (0 =
+// no cap): such words are too ambiguous to verify and would dominate the
+// scoring time.
 #pragma once
 
 #include <cstdint>
+#include <memory>
+#include <string>
 #include <vector>
 
 #include "hybridmap/types.h"
@@ -32,10 +54,13 @@ namespace hybridmap {
 struct VPSOptions {
   // tau: Lowe ratio test threshold on descriptor distances (not squared).
   double ratio_test = 0.7;
+  // Neighbours of the ratio test: "global" (the two nearest full points of
+  // the map) or "word" (the two nearest in the feature's word); see above.
+  std::string ratio_test_scope = "global";
   // N_t: stop after this many matched 3D points; 0 or negative = no limit.
   int max_num_matches = 100;
-  // A word with a single full point offers no second neighbour for the ratio
-  // test; false (the paper: two nearest points p1 != p2 are needed): no match,
+  // Scope "word" only: a word with a single full point offers no second
+  // neighbour for the ratio test; false (the paper: two nearest points p1 != p2 are needed): no match,
   // true: accept it untested. Accepting is harmful with VPS: single-point
   // words are the cheapest, so they are searched first and fill N_t with
   // untested matches (fountain scene, 10% map: 0/3 registered with true,
@@ -68,6 +93,8 @@ struct VPSResult {
 };
 
 // Inverted files of a map: full and compressed points per word.
+class QuantizedWords;
+
 class VPSMatcher {
  public:
   // `full_descriptors` (F x 128) and `full_word` (F) describe the full points,
@@ -77,8 +104,15 @@ class VPSMatcher {
   VPSMatcher(const DescriptorMatrix& full_descriptors, const std::vector<int32_t>& full_word,
              const std::vector<int32_t>& compressed_word, int64_t num_words);
 
+  // Prepares the exact global scan of the full points (int16 copies, ~0.8 KB
+  // per full point) that ratio_test_scope "global" needs. Not thread-safe;
+  // call once before matching.
+  void BuildGlobalIndex();
+  bool has_global_index() const { return global_built_; }
+
   // Matches `num_features` query descriptors (row-major, 128 uint8 each)
-  // with words `query_words`. Thread-safe (const, no shared scratch).
+  // with words `query_words`. Thread-safe (const, no shared scratch). Scope
+  // "global" without BuildGlobalIndex() throws std::logic_error.
   VPSResult Match(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
                   const VPSOptions& options) const;
 
@@ -92,6 +126,13 @@ class VPSMatcher {
   // Lowe's ratio test of VPS on squared distances d1 <= d2 (single candidate:
   // d2 == INT64_MAX, decided by options.accept_single_candidate).
   static bool PassesRatioTest(int64_t d1, int64_t d2, const VPSOptions& options);
+  // The two nearest full points of the whole map for `count` <= 8 descriptors
+  // (row-major) by the exact scan: best[i] (-1 without full points), d1[i] /
+  // d2[i] squared distances (INT64_MAX when absent); ties go to the lower
+  // point index. Needs BuildGlobalIndex(). `scores` is scratch space.
+  void NearestTwoGlobal(const uint8_t* const* descriptors, int count, int32_t* best, int64_t* d1,
+                        int64_t* d2, std::vector<int32_t>* scores) const;
+  int64_t num_full_points() const { return full_descriptors_.rows(); }
 
   int64_t num_words() const { return num_words_; }
   int64_t NumFullPointsInWord(int32_t word) const { return full_offsets_[word + 1] - full_offsets_[word]; }
@@ -106,6 +147,15 @@ class VPSMatcher {
   std::vector<int32_t> full_points_;
   std::vector<int64_t> compressed_offsets_;
   std::vector<int32_t> compressed_points_;
+  std::shared_ptr<const QuantizedWords> global_;  // full descriptors as int16 "words"
+  bool global_built_ = false;
+
+  VPSResult MatchInWords(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
+                         const VPSOptions& options) const;
+  VPSResult MatchGlobal(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
+                        const VPSOptions& options) const;
+  void AddMultiMatches(const std::vector<int32_t>& query_words, const VPSOptions& options,
+                       VPSResult* result) const;
 };
 
 }  // namespace hybridmap

@@ -1,0 +1,64 @@
+// Query word assignment by descending the vocabulary tree (Nister & Stewenius
+// 2006; what Active Search uses for its query features, Sattler et al. PAMI
+// 2017 Sec. 4): at each level the query is compared with the children of the
+// `beam` nodes kept from the level above (level 1: the root's children) and
+// the `beam` nearest are kept; at the leaves (the tree's last level) the
+// words under the kept nodes are compared and the nearest of them wins (exact
+// float comparison among the candidates, as WordAssigner: first word of least
+// distance, ties to the lower id). Node and word comparisons use the int16
+// score kernels of quantized_words.h.
+//
+// Cost per descriptor with branching b, L levels and K words: about
+// beam x (b x L + K / b^L) comparisons (b = 10, L = 3, K = 6,000, beam 1: ~36
+// of the exact scan's 6,000). It is approximate: a descriptor near a node
+// boundary may descend into the wrong branch; a larger beam finds the exact
+// word more often. The map's words come from the exact scan (or a kd-forest),
+// so a wrongly descended feature loses its match; measurements on the real
+// scenes are in tests/benchmarks/bench_matching.py.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "hybridmap/quantized_words.h"
+#include "hybridmap/types.h"
+#include "hybridmap/vocabulary.h"
+
+namespace hybridmap {
+
+struct TreeWordAssignerOptions {
+  // Nodes kept per level (config localization.query_tree_beam).
+  int beam = 2;
+  // Integer score kernel (quantized_words.h); every kernel gives the same words.
+  ScoreKernel kernel = ScoreKernel::kAuto;
+
+  void Check() const;  // throws std::invalid_argument naming the field
+};
+
+class TreeWordAssigner {
+ public:
+  // `words` [K, 128] and their tree (`tree.fine_to_coarse` K x L). Throws
+  // std::invalid_argument if the tree does not cover the words. A tree
+  // without levels makes every word a candidate (the exact scan).
+  TreeWordAssigner(const FloatDescriptorMatrix& words, const VocabularyTree& tree,
+                   const TreeWordAssignerOptions& options);
+
+  // Word of each of the n descriptors (row-major n x 128 uint8). Thread-safe.
+  std::vector<int32_t> Assign(const uint8_t* descriptors, int64_t n) const;
+  int64_t num_words() const { return words_->size(); }
+
+ private:
+  TreeWordAssignerOptions options_;
+  std::unique_ptr<QuantizedWords> words_;
+  // Per level l = 1..L (index l - 1): node centres as int16, the non-empty
+  // children of each node of the level above (CSR; level 1: one parent).
+  std::vector<std::unique_ptr<QuantizedWords>> levels_;
+  std::vector<std::vector<int64_t>> child_offsets_;
+  std::vector<std::vector<int32_t>> children_;
+  // Words under each node of the last level (CSR).
+  std::vector<int64_t> leaf_offsets_;
+  std::vector<int32_t> leaf_words_;
+};
+
+}  // namespace hybridmap

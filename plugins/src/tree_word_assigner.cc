@@ -1,0 +1,112 @@
+// Vocabulary-tree descent for query words; see hybridmap/tree_word_assigner.h.
+#include "hybridmap/tree_word_assigner.h"
+
+#include <algorithm>
+#include <limits>
+#include <numeric>
+#include <stdexcept>
+#include <string>
+
+namespace hybridmap {
+namespace {
+
+// CSR of `count` items grouped by key(i) in [0, num_keys); items ascending.
+template <typename Key>
+void Group(int64_t count, int64_t num_keys, Key key, std::vector<int64_t>* offsets,
+           std::vector<int32_t>* items) {
+  offsets->assign(num_keys + 1, 0);
+  for (int64_t i = 0; i < count; ++i) ++(*offsets)[key(i) + 1];
+  for (int64_t k = 0; k < num_keys; ++k) (*offsets)[k + 1] += (*offsets)[k];
+  items->assign(count, 0);
+  std::vector<int64_t> fill(offsets->begin(), offsets->end() - 1);
+  for (int64_t i = 0; i < count; ++i) (*items)[fill[key(i)]++] = static_cast<int32_t>(i);
+}
+
+}  // namespace
+
+void TreeWordAssignerOptions::Check() const {
+  if (beam < 1) throw std::invalid_argument("localization.query_tree_beam must be >= 1, got " + std::to_string(beam));
+}
+
+TreeWordAssigner::TreeWordAssigner(const FloatDescriptorMatrix& words, const VocabularyTree& tree,
+                                   const TreeWordAssignerOptions& options)
+    : options_(options) {
+  options.Check();
+  words_ = std::make_unique<QuantizedWords>(words, options.kernel);
+  const int64_t K = words.rows();
+  const int L = tree.num_levels();
+  if (L > 0 && (tree.fine_to_coarse.rows() != K || tree.fine_to_coarse.cols() != L ||
+                static_cast<int>(tree.num_words.size()) != L))
+    throw std::invalid_argument("TreeWordAssigner: the vocabulary tree (" + std::to_string(tree.fine_to_coarse.rows()) +
+                                " words, " + std::to_string(L) + " levels) does not cover the " + std::to_string(K) +
+                                " words");
+  const int64_t b = tree.branching;
+  int64_t parents = 1;
+  for (int l = 1; l <= L; ++l) {
+    const int64_t nodes = tree.centres[l - 1].rows();
+    if (nodes != parents * b || static_cast<int64_t>(tree.num_words[l - 1].size()) != nodes)
+      throw std::invalid_argument("TreeWordAssigner: tree level " + std::to_string(l) + " has " +
+                                  std::to_string(nodes) + " nodes, expected " + std::to_string(parents * b));
+    levels_.push_back(std::make_unique<QuantizedWords>(tree.centres[l - 1], options.kernel));
+    std::vector<int32_t> nonempty;
+    for (int64_t n = 0; n < nodes; ++n)
+      if (tree.num_words[l - 1][n] > 0) nonempty.push_back(static_cast<int32_t>(n));
+    std::vector<int64_t> offsets;
+    std::vector<int32_t> index;
+    Group(static_cast<int64_t>(nonempty.size()), parents, [&](int64_t i) { return nonempty[i] / b; }, &offsets,
+          &index);
+    for (int32_t& i : index) i = nonempty[i];
+    child_offsets_.push_back(std::move(offsets));
+    children_.push_back(std::move(index));
+    parents = nodes;
+  }
+  for (int64_t w = 0; w < K; ++w) {
+    const int64_t leaf = L > 0 ? tree.fine_to_coarse(w, L - 1) : 0;
+    if (leaf < 0 || leaf >= parents)
+      throw std::invalid_argument("TreeWordAssigner: word " + std::to_string(w) + " has leaf node " +
+                                  std::to_string(leaf) + " outside [0, " + std::to_string(parents) + ")");
+  }
+  Group(K, parents, [&](int64_t w) { return L > 0 ? tree.fine_to_coarse(w, L - 1) : 0; }, &leaf_offsets_,
+        &leaf_words_);
+}
+
+std::vector<int32_t> TreeWordAssigner::Assign(const uint8_t* descriptors, int64_t n) const {
+  std::vector<int32_t> out(static_cast<size_t>(n));
+  const int beam = options_.beam;
+  ScoreQuery query;
+  std::vector<int32_t> kept{0}, candidates, scores;
+  std::vector<std::pair<int32_t, int32_t>> ranked;  // (score, node)
+  for (int64_t i = 0; i < n; ++i) {
+    query.Set(descriptors + i * kDescriptorDim);
+    kept.assign(1, 0);
+    for (size_t l = 0; l < levels_.size(); ++l) {
+      candidates.clear();
+      for (const int32_t parent : kept)
+        candidates.insert(candidates.end(), children_[l].begin() + child_offsets_[l][parent],
+                          children_[l].begin() + child_offsets_[l][parent + 1]);
+      scores.resize(candidates.size());
+      levels_[l]->ScoreWords(query, candidates.data(), static_cast<int>(candidates.size()), scores.data());
+      ranked.clear();
+      for (size_t k = 0; k < candidates.size(); ++k) ranked.emplace_back(scores[k], candidates[k]);
+      const size_t keep = std::min<size_t>(beam, ranked.size());
+      std::partial_sort(ranked.begin(), ranked.begin() + keep, ranked.end());
+      kept.clear();
+      for (size_t k = 0; k < keep; ++k) kept.push_back(ranked[k].second);
+    }
+    candidates.clear();
+    for (const int32_t leaf : kept)
+      candidates.insert(candidates.end(), leaf_words_.begin() + leaf_offsets_[leaf],
+                        leaf_words_.begin() + leaf_offsets_[leaf + 1]);
+    scores.resize(candidates.size());
+    words_->ScoreWords(query, candidates.data(), static_cast<int>(candidates.size()), scores.data());
+    const int32_t least = *std::min_element(scores.begin(), scores.end());
+    const int32_t threshold = CandidateThreshold(query, least);
+    size_t count = 0;
+    for (size_t k = 0; k < candidates.size(); ++k)
+      if (scores[k] <= threshold) candidates[count++] = candidates[k];
+    out[i] = NearestCandidate(*words_, query, candidates.data(), count, nullptr);
+  }
+  return out;
+}
+
+}  // namespace hybridmap

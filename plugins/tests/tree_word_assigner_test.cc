@@ -1,0 +1,104 @@
+// Vocabulary-tree descent for query words: exact with a beam covering the
+// tree, its agreement with the exact scan and its speed at the defaults on a
+// 6K-word vocabulary, bad trees.
+#include "hybridmap/tree_word_assigner.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstdio>
+
+#include "hybridmap/descriptors.h"
+#include "hybridmap/synthetic_scene.h"
+#include "hybridmap/vocabulary.h"
+#include "hybridmap/word_assigner.h"
+
+namespace hybridmap {
+namespace {
+
+// Words = integer means of synthetic points (smooth, like k-means centres);
+// queries = raw observation descriptors of other points (as query features).
+struct Problem {
+  FloatDescriptorMatrix words;
+  DescriptorMatrix queries;
+};
+
+Problem MakeProblem(int num_words, int num_queries, uint64_t seed) {
+  SyntheticSceneOptions o = SyntheticSceneOptions::Small(num_words + num_queries, 40);
+  o.num_appearance_clusters = num_words / 2;
+  o.seed = seed;
+  o.threads = 2;
+  const Scene scene = GenerateSyntheticScene(o);
+  const PointDescriptors means = ComputeIntegerMeans(scene.tracks.offsets, scene.tracks.descriptor);
+  Problem p;
+  p.words = means.descriptor.topRows(num_words).cast<float>();
+  p.queries.resize(num_queries, kDescriptorDim);
+  for (int q = 0; q < num_queries; ++q) p.queries.row(q) = scene.tracks.descriptor.row(scene.tracks.offsets[num_words + q]);
+  return p;
+}
+
+double Agreement(const std::vector<int32_t>& a, const std::vector<int32_t>& b) {
+  int64_t same = 0;
+  for (size_t i = 0; i < a.size(); ++i) same += a[i] == b[i];
+  return static_cast<double>(same) / static_cast<double>(a.size());
+}
+
+TEST(TreeWordAssigner, BeamCoveringTheTreeIsExact) {
+  const Problem p = MakeProblem(300, 500, 3);
+  const VocabularyTree tree = BuildVocabularyTree(p.words, 10, 2, 0);
+  const std::vector<int32_t> exact = AssignWordsExact(p.words, p.queries.data(), p.queries.rows());
+  TreeWordAssignerOptions options;
+  options.beam = 100;  // every node of both levels
+  EXPECT_EQ(TreeWordAssigner(p.words, tree, options).Assign(p.queries.data(), p.queries.rows()), exact);
+  // A tree without levels: every word is a candidate.
+  EXPECT_EQ(TreeWordAssigner(p.words, VocabularyTree(), options).Assign(p.queries.data(), p.queries.rows()), exact);
+  // Every kernel gives the same words.
+  TreeWordAssignerOptions portable;
+  portable.kernel = ScoreKernel::kPortable;
+  EXPECT_EQ(TreeWordAssigner(p.words, tree, portable).Assign(p.queries.data(), p.queries.rows()),
+            TreeWordAssigner(p.words, tree, TreeWordAssignerOptions()).Assign(p.queries.data(), p.queries.rows()));
+}
+
+TEST(TreeWordAssigner, DefaultBeamOn6KWordsAgreesMostlyAndIsFast) {
+  const Problem p = MakeProblem(6000, 4000, 11);
+  const VocabularyTree tree = BuildVocabularyTree(p.words, 10, 3, 0);  // the vocabulary defaults
+  const int64_t n = p.queries.rows();
+  WordAssignerOptions exact_options;
+  exact_options.search = SearchMethod::kExact;
+  const WordAssigner exact(p.words, exact_options);
+  auto t0 = std::chrono::steady_clock::now();
+  const std::vector<int32_t> reference = exact.Assign(p.queries.data(), n);
+  auto t1 = std::chrono::steady_clock::now();
+  const double exact_us = std::chrono::duration<double, std::micro>(t1 - t0).count() / n;
+  for (int beam : {1, 2, 3}) {
+    TreeWordAssignerOptions options;
+    options.beam = beam;
+    const TreeWordAssigner assigner(p.words, tree, options);
+    t0 = std::chrono::steady_clock::now();
+    const std::vector<int32_t> words = assigner.Assign(p.queries.data(), n);
+    t1 = std::chrono::steady_clock::now();
+    const double us = std::chrono::duration<double, std::micro>(t1 - t0).count() / n;
+    const double agreement = Agreement(words, reference);
+    std::printf("6000 words, beam %d: %.1f%% exact, %.2f us per descriptor (exact scan %.2f us)\n", beam,
+                100.0 * agreement, us, exact_us);
+    if (beam == TreeWordAssignerOptions().beam) {
+      EXPECT_GT(agreement, 0.6);
+      EXPECT_LT(us, exact_us);
+    }
+  }
+}
+
+TEST(TreeWordAssigner, RejectsTreesThatDoNotCoverTheWords) {
+  const Problem p = MakeProblem(100, 10, 5);
+  VocabularyTree tree = BuildVocabularyTree(p.words, 10, 2, 0);
+  const FloatDescriptorMatrix fewer = p.words.topRows(90);
+  EXPECT_THROW(TreeWordAssigner(fewer, tree, TreeWordAssignerOptions()), std::invalid_argument);
+  tree.centres[1] = tree.centres[1].topRows(50);
+  EXPECT_THROW(TreeWordAssigner(p.words, tree, TreeWordAssignerOptions()), std::invalid_argument);
+  TreeWordAssignerOptions bad;
+  bad.beam = 0;
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace hybridmap
