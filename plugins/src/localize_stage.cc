@@ -9,6 +9,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include <time.h>
+
 #include "hybridmap/localization/query_camera.h"
 #include "hybridmap/util/atomic_file.h"
 #include "hybridmap/util/errors.h"
@@ -32,6 +34,13 @@ using Clock = std::chrono::steady_clock;
 
 double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+// CPU time of the calling thread, milliseconds.
+double ThreadCpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
 }
 
 WordAssignerOptions QueryWords(const LocalizationOptions& options) {
@@ -119,11 +128,13 @@ std::vector<int32_t> Localizer::AssignWords(const uint8_t* descriptors, int64_t 
 
 QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   const auto t0 = Clock::now();
+  const double cpu0 = ThreadCpuMs();
   QueryResult r;
   r.name = queries.name[q];
   r.num_features = queries.NumFeatures(q);
   auto finish = [&]() {
     r.ms_total = Ms(t0, Clock::now());
+    r.cpu_ms_total = ThreadCpuMs() - cpu0;
     return r;
   };
   // Camera: problems with it make this query bad, never the run.
@@ -159,7 +170,11 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   const std::vector<int32_t> words = AssignWords(descriptors, r.num_features);
   const auto t2 = Clock::now();
   r.ms_words = Ms(t1, t2);
-  if (active_search_) return LocalizeActiveSearch(queries, q, camera, words, t0, t2, r);
+  if (active_search_) {
+    r = LocalizeActiveSearch(queries, q, camera, words, t0, t2, r);
+    r.cpu_ms_total = ThreadCpuMs() - cpu0;
+    return r;
+  }
   // Matching.
   const VPSResult matches = matcher_.Match(descriptors, words, options_.matching);
   HybridMatches hm;
@@ -270,12 +285,13 @@ void WriteLocalizationCsv(const std::string& path, const std::vector<QueryResult
     std::ofstream f(out.temp_path());
     if (!f) throw OutputError("cannot write '" + out.temp_path() + "'");
     f << "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations,"
-         "ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,focal_px,error\n";
+         "ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,cpu_ms_total,focal_px,error\n";
     for (const QueryResult& r : results) {
       f << CsvField(r.name) << ',' << (r.registered ? 1 : 0) << ',' << r.num_features << ','
         << r.num_unique_matches << ',' << r.num_multi_matches << ',' << r.num_inliers << ','
         << r.num_ransac_iterations << ',' << Fixed(r.ms_words, 3) << ',' << Fixed(r.ms_matching, 3) << ','
         << Fixed(r.ms_ransac, 3) << ',' << Fixed(r.ms_refinement, 3) << ',' << Fixed(r.ms_total, 3) << ','
+        << Fixed(r.cpu_ms_total, 3) << ','
         << (r.registered ? Fixed(r.focal_px, 2) : std::string()) << ',' << CsvField(r.error) << '\n';
     }
     f.flush();

@@ -2,6 +2,7 @@
 #include "hybridmap/tree_word_assigner.h"
 
 #include <algorithm>
+
 #include <limits>
 #include <numeric>
 #include <stdexcept>
@@ -72,26 +73,40 @@ TreeWordAssigner::TreeWordAssigner(const FloatDescriptorMatrix& words, const Voc
 
 std::vector<int32_t> TreeWordAssigner::Assign(const uint8_t* descriptors, int64_t n) const {
   std::vector<int32_t> out(static_cast<size_t>(n));
-  const int beam = options_.beam;
+  const size_t beam = static_cast<size_t>(options_.beam);
   ScoreQuery query;
-  std::vector<int32_t> kept{0}, candidates, scores;
-  std::vector<std::pair<int32_t, int32_t>> ranked;  // (score, node)
+  std::vector<int32_t> kept, next, candidates, scores;
+  std::vector<int32_t> kept_scores;
+  // Keeps the `beam` least (score, node) pairs of a level in kept / kept_scores
+  // (ascending; ties to the lower node id, as candidates come in id order).
+  auto offer = [&](int32_t score, int32_t node) {
+    if (next.size() == beam && score >= kept_scores.back()) return;
+    size_t pos = next.size() < beam ? next.size() : beam - 1;
+    if (next.size() < beam) {
+      next.push_back(node);
+      kept_scores.push_back(score);
+    }
+    while (pos > 0 && kept_scores[pos - 1] > score) {
+      next[pos] = next[pos - 1];
+      kept_scores[pos] = kept_scores[pos - 1];
+      --pos;
+    }
+    next[pos] = node;
+    kept_scores[pos] = score;
+  };
   for (int64_t i = 0; i < n; ++i) {
     query.Set(descriptors + i * kDescriptorDim);
     kept.assign(1, 0);
     for (size_t l = 0; l < levels_.size(); ++l) {
-      candidates.clear();
-      for (const int32_t parent : kept)
-        candidates.insert(candidates.end(), children_[l].begin() + child_offsets_[l][parent],
-                          children_[l].begin() + child_offsets_[l][parent + 1]);
-      scores.resize(candidates.size());
-      levels_[l]->ScoreWords(query, candidates.data(), static_cast<int>(candidates.size()), scores.data());
-      ranked.clear();
-      for (size_t k = 0; k < candidates.size(); ++k) ranked.emplace_back(scores[k], candidates[k]);
-      const size_t keep = std::min<size_t>(beam, ranked.size());
-      std::partial_sort(ranked.begin(), ranked.begin() + keep, ranked.end());
-      kept.clear();
-      for (size_t k = 0; k < keep; ++k) kept.push_back(ranked[k].second);
+      next.clear();
+      kept_scores.clear();
+      for (const int32_t parent : kept) {
+        const int64_t begin = child_offsets_[l][parent], count = child_offsets_[l][parent + 1] - begin;
+        scores.resize(static_cast<size_t>(count));
+        levels_[l]->ScoreWords(query, children_[l].data() + begin, static_cast<int>(count), scores.data());
+        for (int64_t k = 0; k < count; ++k) offer(scores[k], children_[l][begin + k]);
+      }
+      std::swap(kept, next);
     }
     candidates.clear();
     for (const int32_t leaf : kept)

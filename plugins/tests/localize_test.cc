@@ -235,6 +235,131 @@ TEST(Localizer, RejectsUnusableMaps) {
   EXPECT_THROW(Localizer(w.map, w.vocabulary, options), std::invalid_argument);
 }
 
+// ---------------------------------------------------------------- operating point
+
+// A hybrid map as compress makes it at a small budget: 2,000 words, 60 full
+// points each alone in its word (the occupancy penalty spreads them; most
+// words hold none), 800 compressed points in other words. SIFT-like
+// magnitudes: word centres uniform in [0, 100] (unrelated descriptors ~460
+// apart), a point's descriptor = its word centre + N(0, 10) per dimension, a
+// query feature of a point = that + N(0, 18) (~200 from the point's mean, a
+// ratio of ~0.45 to an unrelated point, like real SIFT matches; not +-2).
+// The query sees 40 full and 400 compressed points plus 400 outlier features
+// (descriptors of other words at random pixels); known camera.
+World MakeSparseWorld(uint64_t seed) {
+  constexpr int kSparseWords = 2000, kFull = 60, kCompressed = 800;
+  World w;
+  std::mt19937 rng(static_cast<uint32_t>(seed));
+  std::uniform_real_distribution<double> centre(0.0, 100.0);
+  std::normal_distribution<double> point_noise(0.0, 10.0), feature_noise(0.0, 18.0);
+  w.vocabulary.resize(kSparseWords, kDescriptorDim);
+  for (int k = 0; k < kSparseWords; ++k)
+    for (int d = 0; d < kDescriptorDim; ++d) w.vocabulary(k, d) = static_cast<float>(centre(rng));
+  auto problem = testing::MakePoseProblem(kFull + kCompressed, &rng, 1.0, 0.0, 0.35, 3.0, 12.0);
+  HybridMap& m = w.map;
+  m.full_xyz.resize(kFull, 3);
+  m.full_descriptor.resize(kFull, kDescriptorDim);
+  std::uniform_int_distribution<int> img(0, 7);
+  for (int i = 0; i < kFull; ++i) {
+    const int word = (i * 7919) % kSparseWords;  // distinct words
+    m.full_xyz.row(i) = problem.points3D[i].transpose();
+    m.full_word.push_back(word);
+    for (int d = 0; d < kDescriptorDim; ++d) m.full_descriptor(i, d) = Clamp(w.vocabulary(word, d) + point_noise(rng));
+    int a = img(rng), b = img(rng);
+    if (a > b) std::swap(a, b);
+    m.full_image_index.push_back(a);
+    if (b != a) m.full_image_index.push_back(b);
+    m.full_image_offsets.push_back(static_cast<int64_t>(m.full_image_index.size()));
+  }
+  // Compressed points: the words after the full points' (at most one per word).
+  std::vector<char> used(kSparseWords, 0);
+  for (int32_t word : m.full_word) used[word] = 1;
+  std::vector<int32_t> free_words;
+  for (int k = 0; k < kSparseWords; ++k)
+    if (!used[k]) free_words.push_back(k);
+  std::shuffle(free_words.begin(), free_words.end(), rng);
+  m.compressed_xyz.resize(kCompressed, 3);
+  for (int i = 0; i < kCompressed; ++i) {
+    m.compressed_xyz.row(i) = problem.points3D[kFull + i].transpose();
+    m.compressed_word.push_back(free_words[i]);
+  }
+  testing::SetTestImageTable(8, 0.0, &m);
+  m.attributes.vocabulary_num_words = kSparseWords;
+  m.attributes.scene_name = "sparse";
+
+  QuerySet& q = w.queries;
+  q.scene = "sparse";
+  std::vector<Eigen::Vector2f> kps;
+  std::vector<std::vector<uint8_t>> descs;
+  std::normal_distribution<double> px_noise(0.0, 0.5);
+  std::uniform_real_distribution<double> ux(0.0, 640.0), uy(0.0, 480.0);
+  auto add = [&](const Eigen::Vector2d& x, const std::function<double(int)>& value) {
+    kps.emplace_back(static_cast<float>(x.x()), static_cast<float>(x.y()));
+    std::vector<uint8_t> d(kDescriptorDim);
+    for (int k = 0; k < kDescriptorDim; ++k) d[k] = Clamp(value(k) + feature_noise(rng));
+    descs.push_back(d);
+  };
+  auto project = [&](int point) {
+    return Eigen::Vector2d(w.focal * problem.points2D[point] + Eigen::Vector2d(320 + px_noise(rng), 240 + px_noise(rng)));
+  };
+  for (int i = 0; i < 40; ++i) add(project(i), [&](int k) { return m.full_descriptor(i, k); });
+  for (int i = 0; i < 400; ++i) {
+    std::vector<double> mean(kDescriptorDim);
+    for (int k = 0; k < kDescriptorDim; ++k) mean[k] = w.vocabulary(m.compressed_word[i], k) + point_noise(rng);
+    add(project(kFull + i), [&](int k) { return mean[k]; });
+  }
+  for (int i = 0; i < 400; ++i) {
+    const int word = free_words[kCompressed + i % (static_cast<int>(free_words.size()) - kCompressed)];
+    add(Eigen::Vector2d(ux(rng), uy(rng)), [&](int k) { return w.vocabulary(word, k) + point_noise(rng); });
+  }
+  q.feature_offsets = {0};
+  q.name.push_back("query_sparse.jpg");
+  q.width.push_back(640);
+  q.height.push_back(480);
+  q.camera_model.push_back("PINHOLE");
+  q.camera_num_params.push_back(4);
+  std::vector<double> params = {800, 800, 320, 240};
+  params.resize(kMaxCameraParams, NAN);
+  q.camera_params.resize(1, kMaxCameraParams);
+  for (int k = 0; k < kMaxCameraParams; ++k) q.camera_params(0, k) = params[k];
+  q.camera_source.push_back("known");
+  q.feature_offsets.push_back(static_cast<int64_t>(kps.size()));
+  w.gt.push_back(problem.cam_from_world);
+  testing::SetTestFeatures(kps, descs, &q);
+  return w;
+}
+
+// The defaults register queries against maps whose words hold zero or one
+// full point. The in-word ratio test (the localizer before the global scope)
+// finds no unique match there, so nothing registers.
+TEST(Localizer, RegistersWhenWordsHoldAtMostOneFullPoint) {
+  int registered = 0, registered_word_scope = 0;
+  const int kTrials = 5;
+  for (int trial = 0; trial < kTrials; ++trial) {
+    const World w = MakeSparseWorld(100 + trial);
+    LocalizationOptions options;  // the defaults: tree descent, global ratio test
+    options.seed = static_cast<uint64_t>(trial);
+    const QueryResult r = Localizer(w.map, w.vocabulary, options).Localize(w.queries, 0);
+    const double rot = RotationErrorRad(r.cam_from_world.rotation, w.gt[0].rotation) * 180.0 / M_PI;
+    const double pos = (r.cam_from_world.Center() - w.gt[0].Center()).norm();
+    std::printf("[sparse %d] reg=%d unique=%ld multi=%ld inl=%ld it=%ld rot=%.3f deg pos=%.4f ms=%.2f\n", trial,
+                r.registered, static_cast<long>(r.num_unique_matches), static_cast<long>(r.num_multi_matches),
+                static_cast<long>(r.num_inliers), static_cast<long>(r.num_ransac_iterations), rot, pos, r.ms_total);
+    EXPECT_GE(r.num_unique_matches, 25) << trial;  // of 40 seen full points
+    if (r.registered) {
+      EXPECT_LT(rot, 0.5) << trial;
+      EXPECT_LT(pos, 0.1) << trial;
+      ++registered;
+    }
+    options.matching.ratio_test_scope = "word";
+    const QueryResult old = Localizer(w.map, w.vocabulary, options).Localize(w.queries, 0);
+    EXPECT_EQ(old.num_unique_matches, 0) << trial;
+    registered_word_scope += old.registered ? 1 : 0;
+  }
+  EXPECT_EQ(registered, kTrials);
+  EXPECT_EQ(registered_word_scope, 0);
+}
+
 // ---------------------------------------------------------------- files / CLI
 
 // Unique per test and process: ctest runs test cases in parallel processes.
@@ -315,7 +440,7 @@ TEST(LocalizeTool, WritesPosesAndCsv) {
   ASSERT_EQ(rows.size(), 6u);
   EXPECT_EQ(rows[0],
             "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations,ms_words,"
-            "ms_matching,ms_ransac,ms_refinement,ms_total,focal_px,error");
+            "ms_matching,ms_ransac,ms_refinement,ms_total,cpu_ms_total,focal_px,error");
   EXPECT_EQ(rows[1].rfind("query_known.jpg,1,", 0), 0u);
   EXPECT_EQ(rows[3].rfind("query_empty.jpg,0,0,", 0), 0u);
   EXPECT_NE(rows[3].find("no features"), std::string::npos);

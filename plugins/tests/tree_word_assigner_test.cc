@@ -5,7 +5,8 @@
 
 #include <gtest/gtest.h>
 
-#include <chrono>
+#include <time.h>
+
 #include <cstdio>
 
 #include "hybridmap/descriptors.h"
@@ -37,6 +38,13 @@ Problem MakeProblem(int num_words, int num_queries, uint64_t seed) {
   return p;
 }
 
+// CPU time of this thread, microseconds (the machine may be shared).
+double ThreadMicros() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e6 + ts.tv_nsec * 1e-3;
+}
+
 double Agreement(const std::vector<int32_t>& a, const std::vector<int32_t>& b) {
   int64_t same = 0;
   for (size_t i = 0; i < a.size(); ++i) same += a[i] == b[i];
@@ -66,20 +74,18 @@ TEST(TreeWordAssigner, DefaultBeamOn6KWordsAgreesMostlyAndIsFast) {
   WordAssignerOptions exact_options;
   exact_options.search = SearchMethod::kExact;
   const WordAssigner exact(p.words, exact_options);
-  auto t0 = std::chrono::steady_clock::now();
+  double t0 = ThreadMicros();
   const std::vector<int32_t> reference = exact.Assign(p.queries.data(), n);
-  auto t1 = std::chrono::steady_clock::now();
-  const double exact_us = std::chrono::duration<double, std::micro>(t1 - t0).count() / n;
+  const double exact_us = (ThreadMicros() - t0) / n;
   for (int beam : {1, 2, 3}) {
     TreeWordAssignerOptions options;
     options.beam = beam;
     const TreeWordAssigner assigner(p.words, tree, options);
-    t0 = std::chrono::steady_clock::now();
+    t0 = ThreadMicros();
     const std::vector<int32_t> words = assigner.Assign(p.queries.data(), n);
-    t1 = std::chrono::steady_clock::now();
-    const double us = std::chrono::duration<double, std::micro>(t1 - t0).count() / n;
+    const double us = (ThreadMicros() - t0) / n;
     const double agreement = Agreement(words, reference);
-    std::printf("6000 words, beam %d: %.1f%% exact, %.2f us per descriptor (exact scan %.2f us)\n", beam,
+    std::printf("6000 words, beam %d: %.1f%% exact, %.2f us CPU per descriptor (exact scan %.2f us)\n", beam,
                 100.0 * agreement, us, exact_us);
     if (beam == TreeWordAssignerOptions().beam) {
       EXPECT_GT(agreement, 0.6);

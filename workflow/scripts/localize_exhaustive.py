@@ -26,7 +26,7 @@ from text_formats import Pose, atomic_write_text, format_poses, rotation_to_quat
 # The native localizer's columns (schemas/text_formats.md), so evaluation reads both.
 CSV_COLUMNS = [
     "name", "registered", "features", "unique_matches", "multi_matches", "inliers", "ransac_iterations",
-    "ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total", "focal_px", "error",
+    "ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total", "cpu_ms_total", "focal_px", "error",
 ]
 
 
@@ -98,7 +98,7 @@ def localize_exhaustive(map_path: Path, queries_path: Path, poses_out: Path, csv
         sources = read_strings(f["queries"], "camera_source")
         offsets = f["features/offsets"][()]
         for row, name in enumerate(names):
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), time.thread_time()
             record = dict.fromkeys(CSV_COLUMNS, 0)
             record.update(name=name, error="")
             try:
@@ -136,6 +136,7 @@ def localize_exhaustive(map_path: Path, queries_path: Path, poses_out: Path, csv
                 record["error"] = str(err)
                 logger.warning("query %s: %s", name, err)
             record["ms_total"] = 1e3 * (time.perf_counter() - start)
+            record["cpu_ms_total"] = 1e3 * (time.thread_time() - cpu_start)
             rows.append(record)
             logger.info("query %d/%d %s: %s (%d inliers)", row + 1, len(names), name,
                         "registered" if record["registered"] else "not registered", record["inliers"])

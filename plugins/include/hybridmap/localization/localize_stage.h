@@ -93,6 +93,7 @@ struct QueryResult {
   int64_t num_inliers = 0;
   int64_t num_ransac_iterations = 0;
   double ms_words = 0, ms_matching = 0, ms_ransac = 0, ms_refinement = 0, ms_total = 0;
+  double cpu_ms_total = 0;  // CPU time of the thread for the whole query (shared machines)
   CameraPose cam_from_world;
   double focal_px = 0.0;
   bool focal_known = true;
@@ -138,7 +139,7 @@ void WritePoses(const std::string& path, const std::vector<QueryResult>& results
 // One row per query, atomic; columns:
 // name,registered,features,unique_matches,multi_matches,inliers,
 // ransac_iterations,ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,
-// focal_px (registered queries: the given focal, or P4Pf's estimate for
+// cpu_ms_total,focal_px (registered queries: the given focal, or P4Pf's estimate for
 // guessed cameras; empty otherwise),error
 void WriteLocalizationCsv(const std::string& path, const std::vector<QueryResult>& results);
 
