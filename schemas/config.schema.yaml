@@ -524,6 +524,14 @@ properties:
           two nearest in the feature's word (VPS of Sattler et al.; needs
           words holding two full points, see accept_single_candidate). Active
           Search always uses word.
+      search_empty_words:
+        type: boolean
+        default: true
+        description: >
+          ratio_test_scope global: also search the query features whose word
+          holds no full point (after the others, while fewer than
+          max_num_matches points are matched); false: only features of words
+          holding full points (VPS's candidates).
       max_num_matches:
         type: integer
         default: 100

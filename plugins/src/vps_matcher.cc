@@ -209,8 +209,10 @@ VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors, const std::vector<
     const int64_t k = NumFullPointsInWord(query_words[f]);
     return k > 0 ? k : std::numeric_limits<int64_t>::max();
   };
-  std::vector<int32_t> order(n);
-  std::iota(order.begin(), order.end(), 0);
+  std::vector<int32_t> order;
+  order.reserve(n);
+  for (int64_t i = 0; i < n; ++i)
+    if (options.search_empty_words || NumFullPointsInWord(query_words[i]) > 0) order.push_back(static_cast<int32_t>(i));
   std::stable_sort(order.begin(), order.end(), [&](int32_t a, int32_t b) { return rank(a) < rank(b); });
 
   const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)

@@ -250,6 +250,14 @@ TEST(VPSMatcher, GlobalRatioTestMatchesWhenWordsHoldAtMostOneFullPoint) {
               wrong, static_cast<long>(r.num_features_searched));
   EXPECT_GE(correct, 27);  // of 30 seen points
   EXPECT_LE(wrong, 1);
+  // Only the features VPS searches (words holding a full point).
+  options.search_empty_words = false;
+  const VPSResult vps_only = matcher.Match(w.query.data(), w.query_words, options);
+  int64_t in_full_words = 0;
+  for (int32_t word : w.query_words) in_full_words += matcher.NumFullPointsInWord(word) > 0 ? 1 : 0;
+  EXPECT_EQ(vps_only.num_features_searched, in_full_words);
+  EXPECT_LE(vps_only.unique.size(), r.unique.size());
+  options.search_empty_words = true;
   // The in-word test (the code before the global scope) finds nothing here:
   // no word has a second full point.
   options.ratio_test_scope = "word";

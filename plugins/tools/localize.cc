@@ -65,6 +65,9 @@ void RunLocalizeTool(int argc, char** argv) {
            "neighbours of the ratio test: global (two nearest full points of the map, exact scan) or word "
            "(two nearest in the feature's word)",
            "localization.ratio_test_scope");
+  args.Add("search_empty_words", &o.matching.search_empty_words,
+           "ratio_test_scope global: also search features whose word holds no full point (last, until N_t)",
+           "localization.search_empty_words");
   args.Add("max_num_matches", &o.matching.max_num_matches,
            "N_t, stop VPS matching after this many matched points (<= 0: no limit)", "localization.max_num_matches");
   args.Add("accept_single_candidate", &o.matching.accept_single_candidate,

@@ -18,6 +18,8 @@ once per variant on the same map files:
   tree1          ratio_test_scope global, tree descent, beam 1
   default        the defaults (global ratio test, tree descent, beam 2)
   tree3          ratio_test_scope global, tree descent, beam 3
+  no_empty       the defaults, but only features whose word holds full points
+                 are searched (search_empty_words false)
 
 Per scene, budget and variant it prints registered queries (and how many of
 them are off the ground truth by more than 5 degrees), the median unique
@@ -63,6 +65,7 @@ VARIANTS = {
     "tree1": ["--query_tree_beam", "1"],
     "default": [],
     "tree3": ["--query_tree_beam", "3"],
+    "no_empty": ["--search_empty_words=false"],
 }
 
 

@@ -18,7 +18,8 @@
 //     quantized_words.h (exact integer distances for uint8 descriptors;
 //     queries scored 8 at a time). The word only orders the search: features
 //     whose word holds k >= 1 full points in ascending k, then features whose
-//     word holds none (searched only while fewer than N_t points are matched).
+//     word holds none (searched only while fewer than N_t points are matched;
+//     search_empty_words).
 //     The second neighbour exists whenever the map has two full points, so
 //     the test works at any density of full points. This is the "standard
 //     ratio test against the full points" of Camposeco et al. (Sec. 4).
@@ -57,6 +58,10 @@ struct VPSOptions {
   // Neighbours of the ratio test: "global" (the two nearest full points of
   // the map) or "word" (the two nearest in the feature's word); see above.
   std::string ratio_test_scope = "global";
+  // Scope "global": also search the features whose word holds no full point
+  // (after all others, while fewer than N_t points are matched); false:
+  // only the features VPS searches (words holding full points).
+  bool search_empty_words = true;
   // N_t: stop after this many matched 3D points; 0 or negative = no limit.
   int max_num_matches = 100;
   // Scope "word" only: a word with a single full point offers no second
