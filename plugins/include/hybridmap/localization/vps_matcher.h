@@ -25,9 +25,14 @@
 //     ratio test against the full points" of Camposeco et al. (Sec. 4).
 //     Compressed maps at small budgets hold 30-1,000 full points spread over
 //     distinct words by the occupancy penalty (at 1.5% of 6K words no word
-//     holds two), where the in-word test finds 0-1 matches per query; the
-//     scan costs ~0.2 ns per point and feature (tests/benchmarks/
-//     bench_matching.py has the measurements).
+//     holds two), where the in-word test finds 0-1 matches per query.
+//     Measured (tests/benchmarks/bench_matching.py, hybrid maps of the four
+//     shared scenes at 1-5%, 106 localizations of 10 maps): word scope 8
+//     registered, median 0 unique matches per query; global 82 registered,
+//     median 51; DTU scan37 at 1.5% (61 full points): 0/16 -> 15/16, 32
+//     unique matches. The scan costs a few ms per query at 13K features
+//     (all features searched when N_t is not reached); a kd-forest over the
+//     full points would serve maps with many thousands of full points.
 //   * "word": VPS's in-word test: the two nearest full points of the
 //     feature's word by linear search; features whose word holds no full
 //     point are skipped; a word with a single full point has no second
