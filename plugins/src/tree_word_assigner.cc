@@ -73,51 +73,59 @@ TreeWordAssigner::TreeWordAssigner(const FloatDescriptorMatrix& words, const Voc
 
 std::vector<int32_t> TreeWordAssigner::Assign(const uint8_t* descriptors, int64_t n) const {
   std::vector<int32_t> out(static_cast<size_t>(n));
-  const size_t beam = static_cast<size_t>(options_.beam);
+  const int beam = options_.beam;
+  // Scratch sized once: the largest group of children / leaf words times the beam.
+  int64_t max_group = 1;
+  for (const std::vector<int64_t>& offsets : child_offsets_)
+    for (size_t g = 0; g + 1 < offsets.size(); ++g) max_group = std::max(max_group, offsets[g + 1] - offsets[g]);
+  for (size_t g = 0; g + 1 < leaf_offsets_.size(); ++g)
+    max_group = std::max(max_group, leaf_offsets_[g + 1] - leaf_offsets_[g]);
+  std::vector<int32_t> kept_buf(beam), next_buf(beam), next_scores(beam);
+  std::vector<int32_t> scores(static_cast<size_t>(beam * max_group)), candidates(scores.size());
   ScoreQuery query;
-  std::vector<int32_t> kept, next, candidates, scores;
-  std::vector<int32_t> kept_scores;
-  // Keeps the `beam` least (score, node) pairs of a level in kept / kept_scores
-  // (ascending; ties to the lower node id, as candidates come in id order).
-  auto offer = [&](int32_t score, int32_t node) {
-    if (next.size() == beam && score >= kept_scores.back()) return;
-    size_t pos = next.size() < beam ? next.size() : beam - 1;
-    if (next.size() < beam) {
-      next.push_back(node);
-      kept_scores.push_back(score);
-    }
-    while (pos > 0 && kept_scores[pos - 1] > score) {
-      next[pos] = next[pos - 1];
-      kept_scores[pos] = kept_scores[pos - 1];
-      --pos;
-    }
-    next[pos] = node;
-    kept_scores[pos] = score;
-  };
   for (int64_t i = 0; i < n; ++i) {
     query.Set(descriptors + i * kDescriptorDim);
-    kept.assign(1, 0);
+    int32_t* kept = kept_buf.data();
+    int32_t* next = next_buf.data();
+    int num_kept = 1;
+    kept[0] = 0;
     for (size_t l = 0; l < levels_.size(); ++l) {
-      next.clear();
-      kept_scores.clear();
-      for (const int32_t parent : kept) {
-        const int64_t begin = child_offsets_[l][parent], count = child_offsets_[l][parent + 1] - begin;
-        scores.resize(static_cast<size_t>(count));
-        levels_[l]->ScoreWords(query, children_[l].data() + begin, static_cast<int>(count), scores.data());
-        for (int64_t k = 0; k < count; ++k) offer(scores[k], children_[l][begin + k]);
+      const int64_t* offsets = child_offsets_[l].data();
+      const int32_t* children = children_[l].data();
+      int num_next = 0;
+      for (int k = 0; k < num_kept; ++k) {
+        const int64_t begin = offsets[kept[k]];
+        const int count = static_cast<int>(offsets[kept[k] + 1] - begin);
+        levels_[l]->ScoreWords(query, children + begin, count, scores.data());
+        // Keep the `beam` least (score, node), ascending; ties to the lower
+        // node id (children come in id order, parents in kept order).
+        for (int c = 0; c < count; ++c) {
+          const int32_t score = scores[c];
+          if (num_next == beam && score >= next_scores[beam - 1]) continue;
+          int pos = num_next < beam ? num_next++ : beam - 1;
+          while (pos > 0 && next_scores[pos - 1] > score) {
+            next[pos] = next[pos - 1];
+            next_scores[pos] = next_scores[pos - 1];
+            --pos;
+          }
+          next[pos] = children[begin + c];
+          next_scores[pos] = score;
+        }
       }
       std::swap(kept, next);
+      num_kept = num_next;
     }
-    candidates.clear();
-    for (const int32_t leaf : kept)
-      candidates.insert(candidates.end(), leaf_words_.begin() + leaf_offsets_[leaf],
-                        leaf_words_.begin() + leaf_offsets_[leaf + 1]);
-    scores.resize(candidates.size());
-    words_->ScoreWords(query, candidates.data(), static_cast<int>(candidates.size()), scores.data());
-    const int32_t least = *std::min_element(scores.begin(), scores.end());
+    size_t num_candidates = 0;
+    for (int k = 0; k < num_kept; ++k) {
+      const int64_t begin = leaf_offsets_[kept[k]], end = leaf_offsets_[kept[k] + 1];
+      std::copy(leaf_words_.data() + begin, leaf_words_.data() + end, candidates.data() + num_candidates);
+      num_candidates += static_cast<size_t>(end - begin);
+    }
+    words_->ScoreWords(query, candidates.data(), static_cast<int>(num_candidates), scores.data());
+    const int32_t least = *std::min_element(scores.data(), scores.data() + num_candidates);
     const int32_t threshold = CandidateThreshold(query, least);
     size_t count = 0;
-    for (size_t k = 0; k < candidates.size(); ++k)
+    for (size_t k = 0; k < num_candidates; ++k)
       if (scores[k] <= threshold) candidates[count++] = candidates[k];
     out[i] = NearestCandidate(*words_, query, candidates.data(), count, nullptr);
   }
