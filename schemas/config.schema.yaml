@@ -523,7 +523,12 @@ properties:
           compressed maps whose words hold zero or one full point; word: the
           two nearest in the feature's word (VPS of Sattler et al.; needs
           words holding two full points, see accept_single_candidate). Active
-          Search always uses word.
+          Search always uses word. Measured (tests/benchmarks/bench_matching.py,
+          hybrid maps of the four shared scenes at 1-5%): word registers 8 of
+          106, global 82. The global scan costs a few ms per query at a few
+          hundred full points; on a dense map (method none, DTU: 16K full
+          points) word is as good (16/16) and cheaper (matching ~1.5 ms
+          instead of ~60 ms).
       search_empty_words:
         type: boolean
         default: true
