@@ -37,6 +37,7 @@ CSV_COLUMNS = [
     "ms_ransac",
     "ms_refinement",
     "ms_total",
+    "cpu_ms_total",
     "focal_px",
     "error",
 ]
@@ -107,7 +108,7 @@ def localize_query(
     import pycolmap
 
     xyz, points, points_sq = map_points
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.thread_time()
     record = dict.fromkeys(CSV_COLUMNS, 0)
     record.update(name=name, error="")
     pose = None
@@ -147,6 +148,7 @@ def localize_query(
         record["error"] = str(err)
         get_logger().warning("query %s: %s", name, err)
     record["ms_total"] = 1e3 * (time.perf_counter() - start)
+    record["cpu_ms_total"] = 1e3 * (time.thread_time() - cpu_start)
     return record, pose
 
 

@@ -1,5 +1,7 @@
 #include "hybridmap/localization/localizer.h"
 
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -29,8 +31,18 @@ double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
-WordAssignerOptions SingleThreaded(WordAssignerOptions o) {
+// CPU time of the calling thread, milliseconds.
+double ThreadCpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
+}
+
+WordAssignerOptions QueryWords(const LocalizationOptions& options) {
+  WordAssignerOptions o = options.words;
   o.threads = 1;  // parallelism is across queries
+  // Only "forest" searches the kd-forest; the others need no forest built.
+  if (options.query_assignment != "forest") o.search = SearchMethod::kExact;
   return o;
 }
 
@@ -40,6 +52,11 @@ void LocalizationOptions::Check() const {
   if (mode != "hybrid" && mode != "active_search")
     throw std::invalid_argument("localization.mode must be 'hybrid' or 'active_search', got '" +
                                 mode + "'");
+  if (query_assignment != "tree" && query_assignment != "forest" && query_assignment != "exact")
+    throw std::invalid_argument(
+        "localization.query_assignment must be 'tree', 'forest' or 'exact', got '" +
+        query_assignment + "'");
+  tree_words.Check();
   matching.Check();
   active_search.Check();
   pose.Check();
@@ -60,7 +77,7 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
                      const LocalizationOptions& options, const VocabularyTree* tree)
     : map_(map),
       options_(options),
-      assigner_((options.Check(), vocabulary), SingleThreaded(options.words)),
+      assigner_((options.Check(), vocabulary), QueryWords(options)),
       matcher_(map.full_descriptor, map.full_word, map.compressed_word,
                std::max<int64_t>(1, vocabulary.rows())) {
   if (map.NumFullPoints() == 0)
@@ -70,6 +87,17 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
                      " words but the map's words use " +
                      std::to_string(map.attributes.vocabulary_num_words));
   options_.pose.ransac.min_num_inliers = options_.min_num_inliers;
+  if (options_.query_assignment == "tree") {
+    const VocabularyTree* query_tree = tree;
+    if (query_tree == nullptr || query_tree->num_levels() < 1) {
+      own_tree_ = std::make_unique<VocabularyTree>(BuildVocabularyTree(vocabulary, 10, 3, 0));
+      query_tree = own_tree_.get();
+    }
+    tree_assigner_ =
+        std::make_unique<TreeWordAssigner>(vocabulary, *query_tree, options_.tree_words);
+  }
+  if (options_.mode == "hybrid" && options_.matching.ratio_test_scope == "global")
+    matcher_.BuildGlobalIndex();
   if (options_.mode == "active_search") {
     if (tree == nullptr || tree->num_levels() < 1)
       throw std::invalid_argument(
@@ -80,13 +108,20 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
   }
 }
 
+std::vector<int32_t> Localizer::AssignWords(const uint8_t* descriptors, int64_t n) const {
+  if (tree_assigner_) return tree_assigner_->Assign(descriptors, n);
+  return assigner_.Assign(descriptors, n);
+}
+
 QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   const auto t0 = Clock::now();
+  const double cpu0 = ThreadCpuMs();
   QueryResult r;
   r.name = queries.name[q];
   r.num_features = queries.NumFeatures(q);
   auto finish = [&]() {
     r.ms_total = Ms(t0, Clock::now());
+    r.cpu_ms_total = ThreadCpuMs() - cpu0;
     return r;
   };
   // Camera: problems with it make this query bad, never the run.
@@ -122,10 +157,14 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   const int64_t begin = queries.feature_offsets[q];
   const uint8_t* descriptors = queries.descriptor.row(begin).data();
   const auto t1 = Clock::now();
-  const std::vector<int32_t> words = assigner_.Assign(descriptors, r.num_features);
+  const std::vector<int32_t> words = AssignWords(descriptors, r.num_features);
   const auto t2 = Clock::now();
   r.ms_words = Ms(t1, t2);
-  if (active_search_) return LocalizeActiveSearch(queries, q, camera, words, t0, t2, r);
+  if (active_search_) {
+    r = LocalizeActiveSearch(queries, q, camera, words, t0, t2, r);
+    r.cpu_ms_total = ThreadCpuMs() - cpu0;
+    return r;
+  }
   // Matching.
   const VPSResult matches = matcher_.Match(descriptors, words, options_.matching);
   HybridMatches hm;

@@ -11,12 +11,13 @@
 
 namespace hybridmap {
 
-// `name qw qx qy qz tx ty tz` per registered query (cam_from_world), atomic.
+// `name qw qx qy qz tx ty tz` per registered query (cam_from_world), no
+// header line (hloc / visuallocalization.net readers take every line), atomic.
 void WritePoses(const std::string& path, const std::vector<QueryResult>& results);
 // One row per query, atomic; columns:
 // name,registered,features,unique_matches,multi_matches,inliers,
 // ransac_iterations,ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,
-// focal_px (registered queries: the given focal, or P4Pf's estimate for
+// cpu_ms_total,focal_px (registered queries: the given focal, or P4Pf's estimate for
 // guessed cameras; empty otherwise),error
 void WriteLocalizationCsv(const std::string& path, const std::vector<QueryResult>& results);
 
