@@ -27,7 +27,7 @@ std::vector<Eigen::Vector2i> ImageSizes(const SceneCameras& cameras,
 ByteBudget ComputeByteBudget(const CompressionProblem& problem,
                              const CompressionOptions& options,
                              int64_t fixed_bytes) {
-  const PointCosts costs = MapPointCosts();
+  const PointCosts costs = MapPointCosts(problem);
   ByteBudget b;
   b.fixed_bytes = fixed_bytes;
   b.uncompressed_bytes = fixed_bytes;
@@ -35,14 +35,15 @@ ByteBudget ComputeByteBudget(const CompressionProblem& problem,
     b.uncompressed_bytes += costs.full_point_bytes + costs.image_ref_bytes * n;
   }
   b.budget_bytes =
-      options.method == CompressionMethod::kNone
-          ? b.uncompressed_bytes
-          : static_cast<int64_t>(std::floor(
-                options.budget * static_cast<double>(b.uncompressed_bytes)));
+      options.method == CompressionMethod::kNone ? b.uncompressed_bytes
+      : options.budget_size_bytes > 0            ? options.budget_size_bytes
+                                                 : static_cast<int64_t>(std::floor(
+                                                       options.budget *
+                                                       static_cast<double>(b.uncompressed_bytes)));
   b.point_budget_bytes = b.budget_bytes - fixed_bytes;
   if (b.point_budget_bytes < 0) {
     throw InputError(
-        "budget " + std::to_string(options.budget) + " of the uncompressed " +
+        "compression.budget " + options.BudgetText() + " of the uncompressed " +
         std::to_string(b.uncompressed_bytes) + " bytes is " +
         std::to_string(b.budget_bytes) +
         " bytes, less than the map's fixed bytes (image table, attributes, "
@@ -74,6 +75,7 @@ HybridMap BuildMap(const CompressionProblem& problem,
   map.attributes = provenance;
   map.attributes.options = options;
   map.attributes.vocabulary_num_words = problem.num_words;
+  map.attributes.scene_num_points = problem.NumPoints();
 
   const int64_t fixed = MeasureFixedMapBytes(map, scratch_dir);
   const ByteBudget budget = ComputeByteBudget(problem, options, fixed);
@@ -81,7 +83,7 @@ HybridMap BuildMap(const CompressionProblem& problem,
                        " bytes of " + std::to_string(budget.uncompressed_bytes) +
                        " uncompressed (fixed " + std::to_string(fixed) + ")");
 
-  const PointCosts costs = MapPointCosts();
+  const PointCosts costs = MapPointCosts(problem);
   CompressionResult result =
       SelectPoints(problem, options, costs, budget.point_budget_bytes);
   Report(progress, CompressionMethodName(options.method) + ": " +
@@ -100,7 +102,8 @@ HybridMap BuildMap(const CompressionProblem& problem,
   const auto& image = problem.tracks.image_index;
   for (int64_t k = 0; k < num_full; ++k) {
     const int64_t p = result.full_points[k];
-    map.full_xyz.row(k) = xyz.row(p);
+    map.full_xyz.row(k) = xyz.row(p).cast<float>().cast<double>();  // stored as float32
+    map.full_point_id.push_back(p);
     map.full_descriptor.row(k) = problem.point_descriptor.row(p);
     map.full_word[k] = problem.point_word[p];
     for (int64_t o = offsets[p]; o < offsets[p + 1]; ++o) {
@@ -117,7 +120,8 @@ HybridMap BuildMap(const CompressionProblem& problem,
   map.compressed_word.resize(num_compressed);
   for (int64_t k = 0; k < num_compressed; ++k) {
     const int64_t p = result.compressed_points[k];
-    map.compressed_xyz.row(k) = xyz.row(p);
+    map.compressed_xyz.row(k) = xyz.row(p).cast<float>().cast<double>();
+    map.compressed_point_id.push_back(p);
     map.compressed_word[k] = problem.point_word[p];
   }
 

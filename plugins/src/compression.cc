@@ -1,6 +1,7 @@
 #include "hybridmap/compression.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -250,8 +251,18 @@ CompressionMethod CompressionMethodFromName(const std::string& name) {
 }
 
 void CompressionOptions::Check() const {
-  if (!(budget > 0 && budget < 1)) {
-    ThrowField("budget", budget, "must satisfy 0 < budget < 1");
+  if (budget_size_bytes < 0) {
+    ThrowField("compression.budget", std::to_string(budget_size_bytes) + "B",
+               "a size must be positive");
+  }
+  if (budget_size_bytes > 0 && budget != 0) {
+    ThrowField("compression.budget", budget,
+               "give a fraction or a size (" + std::to_string(budget_size_bytes) +
+                   "B), not both");
+  }
+  if (budget_size_bytes == 0 && !(budget > 0 && budget < 1)) {
+    ThrowField("compression.budget", budget,
+               "must satisfy 0 < budget < 1 (a fraction) or be a size such as 50kB");
   }
   if (cells_per_image < 1) {
     ThrowField("cells_per_image", cells_per_image, "must be positive");
@@ -264,6 +275,91 @@ void CompressionOptions::Check() const {
   if (!(kcd_distance > 0)) {
     ThrowField("kcd_distance", kcd_distance, "must be positive");
   }
+}
+
+BudgetSpec ParseBudget(const std::string& text) {
+  const auto fail = [&](const std::string& why) -> BudgetSpec {
+    throw std::invalid_argument("compression.budget = '" + text + "': " + why +
+                                " (a fraction 0 < b < 1, a percentage such as 1.5%, or a "
+                                "size such as 200000B, 50kB, 1.5MB, 64KiB)");
+  };
+  size_t begin = 0, end = text.size();
+  while (begin < end && std::isspace(static_cast<unsigned char>(text[begin]))) ++begin;
+  while (end > begin && std::isspace(static_cast<unsigned char>(text[end - 1]))) --end;
+  const std::string body = text.substr(begin, end - begin);
+  if (body.empty()) return fail("empty");
+  // The number: digits, '.', exponent; no sign (a budget is positive).
+  size_t n = 0;
+  while (n < body.size() && (std::isdigit(static_cast<unsigned char>(body[n])) ||
+                             body[n] == '.' || body[n] == 'e' || body[n] == 'E' ||
+                             ((body[n] == '-' || body[n] == '+') && n > 0 &&
+                              (body[n - 1] == 'e' || body[n - 1] == 'E')))) {
+    ++n;
+  }
+  const std::string number = body.substr(0, n);
+  size_t unit_begin = n;
+  while (unit_begin < body.size() && body[unit_begin] == ' ') ++unit_begin;
+  const std::string unit = body.substr(unit_begin);
+  if (number.empty() || (!std::isdigit(static_cast<unsigned char>(number[0])) &&
+                         number[0] != '.')) {
+    return fail("not a positive number");
+  }
+  double value = 0;
+  try {
+    size_t used = 0;
+    value = std::stod(number, &used);
+    if (used != number.size()) return fail("not a number");
+  } catch (const std::exception&) {
+    return fail("not a number");
+  }
+  if (!std::isfinite(value) || !(value > 0)) return fail("must be positive");
+  BudgetSpec spec;
+  if (unit.empty()) {
+    if (value >= 1) return fail("a number >= 1 needs a unit: it is a size, not a fraction");
+    spec.fraction = value;
+    return spec;
+  }
+  if (unit == "%") {
+    if (value >= 100) return fail("a percentage must be below 100");
+    spec.fraction = value / 100;
+    return spec;
+  }
+  struct Unit {
+    const char* name;
+    double bytes;
+  };
+  static const Unit kUnits[] = {{"B", 1},        {"kB", 1e3},          {"KB", 1e3},
+                                {"MB", 1e6},     {"GB", 1e9},          {"KiB", 1024.0},
+                                {"MiB", 1048576.0}, {"GiB", 1073741824.0}};
+  for (const Unit& u : kUnits) {
+    if (unit != u.name) continue;
+    const double bytes = std::floor(value * u.bytes);
+    if (bytes < 1) return fail("less than one byte");
+    if (bytes > 9.0e18) return fail("too large");
+    spec.bytes = static_cast<int64_t>(bytes);
+    return spec;
+  }
+  return fail("unknown unit '" + unit + "'");
+}
+
+void CompressionOptions::SetBudget(const std::string& text) {
+  const BudgetSpec spec = ParseBudget(text);
+  budget = spec.fraction;
+  budget_size_bytes = spec.bytes;
+}
+
+std::string CompressionOptions::BudgetText() const {
+  if (budget_size_bytes > 0) return std::to_string(budget_size_bytes) + "B";
+  for (int precision = 1; precision <= 17; ++precision) {
+    std::ostringstream s;
+    s.precision(precision);
+    s << budget;
+    if (std::stod(s.str()) == budget) return s.str();
+  }
+  std::ostringstream s;
+  s.precision(17);
+  s << budget;
+  return s.str();
 }
 
 void CompressionProblem::Check() const {

@@ -2,11 +2,16 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
+#include <limits>
+#include <map>
+#include <sstream>
 #include <filesystem>
 #include <fstream>
 
 #include "hybridmap/io/hdf5.h"
+#include "hybridmap/io/hdf5_small.h"
 #include "hybridmap/util/atomic_file.h"
 #include "hybridmap/util/errors.h"
 
@@ -15,62 +20,166 @@ namespace {
 
 int64_t Size(size_t n) { return static_cast<int64_t>(n); }
 
-void WriteMapContents(const HybridMap& map, h5::File* file) {
+// Shortest decimal text that reads back as exactly `value`.
+std::string ExactDouble(double value) {
+  for (int precision = 1; precision <= 17; ++precision) {
+    std::ostringstream s;
+    s.precision(precision);
+    s << value;
+    if (std::stod(s.str()) == value) return s.str();
+  }
+  return std::to_string(value);
+}
+
+// "key=value key=value ..." (values without blanks): several small
+// attributes packed into one string attribute (each attribute costs ~45
+// bytes of header on its own).
+std::string PackPairs(const std::vector<std::pair<std::string, std::string>>& pairs) {
+  std::string out;
+  for (const auto& [key, value] : pairs) out += (out.empty() ? "" : " ") + key + "=" + value;
+  return out;
+}
+
+std::map<std::string, std::string> UnpackPairs(const std::string& text) {
+  std::map<std::string, std::string> pairs;
+  std::istringstream in(text);
+  std::string item;
+  while (in >> item) {
+    const size_t eq = item.find('=');
+    if (eq == std::string::npos) continue;
+    pairs[item.substr(0, eq)] = item.substr(eq + 1);
+  }
+  return pairs;
+}
+
+// Largest value an unsigned dataset must hold: n - 1 for indices into n rows.
+uint64_t MaxIndex(int64_t n) { return n > 0 ? static_cast<uint64_t>(n - 1) : 0; }
+
+void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path) {
+  using h5::WriteSmallAttribute;
+  using h5::WriteSmallDataset;
   const MapAttributes& a = map.attributes;
   const CompressionOptions& o = a.options;
-  file->WriteAttribute("format_version", kMapFormatVersion);
-  file->WriteAttribute("method", CompressionMethodName(o.method));
-  file->WriteAttribute("budget", o.budget);
-  file->WriteAttribute("cells_per_image", int64_t{o.cells_per_image});
-  file->WriteAttribute("K", int64_t{o.K});
-  file->WriteAttribute("beta", int64_t{o.beta});
-  file->WriteAttribute("full_share", o.full_share);
-  file->WriteAttribute("kcd_distance", o.kcd_distance);
-  file->WriteAttribute("seed", static_cast<int64_t>(o.seed));
-  file->WriteAttribute("budget_bytes", a.budget_bytes);
-  file->WriteAttribute("uncompressed_bytes", a.uncompressed_bytes);
-  file->WriteAttribute("fixed_bytes", a.fixed_bytes);
-  file->WriteAttribute("full_bytes", a.full_bytes);
-  file->WriteAttribute("compressed_bytes", a.compressed_bytes);
-  file->WriteAttribute("bytes_used", a.bytes_used);
-  file->WriteAttribute("num_full_points", map.NumFullPoints());
-  file->WriteAttribute("num_compressed_points", map.NumCompressedPoints());
-  file->WriteAttribute("num_images", map.images.size());
-  file->WriteAttribute("scene", a.scene_name);
-  file->WriteAttribute("scene_checksum", a.scene_checksum);
-  file->WriteAttribute("descriptors_checksum", a.descriptors_checksum);
-  file->WriteAttribute("words_checksum", a.words_checksum);
-  file->WriteAttribute("vocabulary_path", a.vocabulary_path);
-  file->WriteAttribute("vocabulary_checksum", a.vocabulary_checksum);
-  file->WriteAttribute("vocabulary_id", a.vocabulary_id);
-  file->WriteAttribute("vocabulary_num_words", a.vocabulary_num_words);
-  file->WriteAttribute("vocabulary_bytes", a.vocabulary_bytes);
+  const auto attr = [&](const char* name, const auto& value) {
+    WriteSmallAttribute(file, path, name, value);
+  };
+  attr("format_version", kMapFormatVersion);
+  attr("method", CompressionMethodName(o.method));
+  // Fraction requested, or for a size the fraction it amounts to.
+  const double fraction =
+      o.budget_size_bytes > 0 && a.uncompressed_bytes > 0
+          ? static_cast<double>(o.budget_size_bytes) / static_cast<double>(a.uncompressed_bytes)
+          : o.budget;
+  attr("budget", fraction);
+  attr("compression", PackPairs({{"budget", o.BudgetText()},
+                                 {"cells_per_image", std::to_string(o.cells_per_image)},
+                                 {"K", std::to_string(o.K)},
+                                 {"beta", std::to_string(o.beta)},
+                                 {"full_share", ExactDouble(o.full_share)},
+                                 {"kcd_distance", ExactDouble(o.kcd_distance)},
+                                 {"seed", std::to_string(o.seed)}}));
+  attr("budget_bytes", a.budget_bytes);
+  attr("uncompressed_bytes", a.uncompressed_bytes);
+  attr("fixed_bytes", a.fixed_bytes);
+  attr("full_bytes", a.full_bytes);
+  attr("compressed_bytes", a.compressed_bytes);
+  attr("bytes_used", a.bytes_used);
+  attr("num_full_points", map.NumFullPoints());
+  attr("num_compressed_points", map.NumCompressedPoints());
+  attr("num_images", map.images.size());
+  attr("scene_num_points", a.scene_num_points);
+  attr("scene", a.scene_name);
+  attr("checksums", PackPairs({{"scene", a.scene_checksum},
+                               {"descriptors", a.descriptors_checksum},
+                               {"words", a.words_checksum},
+                               {"vocabulary", a.vocabulary_checksum}}));
+  attr("vocabulary_path", a.vocabulary_path);
+  attr("vocabulary_id", a.vocabulary_id);
+  attr("vocabulary_num_words", a.vocabulary_num_words);
+  attr("vocabulary_bytes", a.vocabulary_bytes);
 
+  // Groups sized for their links (no continuation chunks).
+  h5::CreateSmallGroup(file, path, "full", 6, 11);
+  h5::CreateSmallGroup(file, path, "compressed", 3, 8);
+  h5::CreateSmallGroup(file, path, "images", 7, 13);
+  const MapLayout layout =
+      ChooseMapLayout(a.vocabulary_num_words, map.images.size(), a.scene_num_points);
+  const hid_t word_type = h5::SmallestUnsigned(MaxIndex(a.vocabulary_num_words));
+  const hid_t image_type = h5::SmallestUnsigned(MaxIndex(map.images.size()));
+  const hid_t count_type =
+      h5::SmallestUnsigned(static_cast<uint64_t>(std::max<int64_t>(map.images.size(), 0)));
+  const hid_t point_type = h5::SmallestUnsigned(MaxIndex(a.scene_num_points));
   const int64_t num_full = map.NumFullPoints();
-  file->Write<double>("full/xyz", {num_full, 3}, map.full_xyz.data());
-  file->Write<uint8_t>("full/descriptor", {num_full, kDescriptorDim},
-                       map.full_descriptor.data());
-  file->Write("full/word", map.full_word);
-  file->Write("full/image_offsets", map.full_image_offsets);
-  file->Write("full/image_index", map.full_image_index);
+  const int64_t num_ids = layout.point_id_bytes > 0 ? num_full : 0;
+  WriteSmallDataset<double>(file, path, "full/xyz", {num_full, 3}, H5T_IEEE_F32LE,
+                            map.full_xyz.data());
+  WriteSmallDataset<uint8_t>(file, path, "full/descriptor", {num_full, kDescriptorDim},
+                             H5T_NATIVE_UINT8, map.full_descriptor.data());
+  WriteSmallDataset<int32_t>(file, path, "full/word", {num_full}, word_type,
+                             map.full_word.data());
+  std::vector<int64_t> counts(static_cast<size_t>(num_full));
+  for (int64_t k = 0; k < num_full; ++k) {
+    counts[k] = map.full_image_offsets[k + 1] - map.full_image_offsets[k];
+  }
+  WriteSmallDataset<int64_t>(file, path, "full/num_images", {num_full}, count_type,
+                             counts.data());
+  WriteSmallDataset<int32_t>(file, path, "full/image_index",
+                             {Size(map.full_image_index.size())}, image_type,
+                             map.full_image_index.data());
+  WriteSmallDataset<int64_t>(file, path, "full/point_id", {num_ids}, point_type,
+                             map.full_point_id.data());
   const int64_t num_compressed = map.NumCompressedPoints();
-  file->Write<double>("compressed/xyz", {num_compressed, 3},
-                      map.compressed_xyz.data());
-  file->Write("compressed/word", map.compressed_word);
+  WriteSmallDataset<double>(file, path, "compressed/xyz", {num_compressed, 3},
+                            H5T_IEEE_F32LE, map.compressed_xyz.data());
+  WriteSmallDataset<int32_t>(file, path, "compressed/word", {num_compressed}, word_type,
+                             map.compressed_word.data());
+  WriteSmallDataset<int64_t>(file, path, "compressed/point_id",
+                             {layout.point_id_bytes > 0 ? num_compressed : 0}, point_type,
+                             map.compressed_point_id.data());
 
   const SceneCameras& c = map.cameras;
   const SceneImages& i = map.images;
-  file->WriteStrings("cameras/model", c.model);
-  file->Write("cameras/width", c.width);
-  file->Write("cameras/height", c.height);
-  file->Write<double>("cameras/params", {c.size(), kMaxCameraParams},
-                      c.params.data());
-  file->Write("cameras/num_params", c.num_params);
-  file->WriteStrings("images/name", i.name);
-  file->Write("images/camera_index", i.camera_index);
-  file->Write<double>("images/qvec", {i.size(), 4}, i.qvec.data());
-  file->Write<double>("images/tvec", {i.size(), 3}, i.tvec.data());
-  file->Write("images/image_id", i.image_id);
+  h5::WriteFixedStrings(file, path, "images/camera_model", c.model);
+  // The camera table lives in the images group (one group less: ~140 bytes).
+  // images/camera_size: width, height, num_params per camera.
+  int64_t max_size = 0, max_params = 1;
+  std::vector<int64_t> size(static_cast<size_t>(3 * c.size()));
+  for (int64_t k = 0; k < c.size(); ++k) {
+    size[3 * k] = c.width[k];
+    size[3 * k + 1] = c.height[k];
+    size[3 * k + 2] = c.num_params[k];
+    max_size = std::max<int64_t>({max_size, c.width[k], c.height[k]});
+    max_params = std::max<int64_t>(max_params, c.num_params[k]);
+  }
+  WriteSmallDataset<int64_t>(file, path, "images/camera_size", {c.size(), 3},
+                             h5::SmallestUnsigned(static_cast<uint64_t>(max_size)),
+                             size.data());
+  const RowMatrix<double, Eigen::Dynamic> params = c.params.leftCols(max_params);
+  WriteSmallDataset<double>(file, path, "images/camera_params", {c.size(), max_params},
+                            H5T_IEEE_F64LE, params.data());
+  h5::WriteFixedStrings(file, path, "images/name", i.name);
+  WriteSmallDataset<double>(file, path, "images/qvec", {i.size(), 4}, H5T_IEEE_F64LE,
+                            i.qvec.data());
+  WriteSmallDataset<double>(file, path, "images/tvec", {i.size(), 3}, H5T_IEEE_F64LE,
+                            i.tvec.data());
+  // images/ids: camera row and COLMAP image id per image (one dataset less).
+  int64_t max_id = c.size();
+  std::vector<int64_t> ids(static_cast<size_t>(2 * i.size()));
+  for (int64_t k = 0; k < i.size(); ++k) {
+    ids[2 * k] = i.camera_index[k];
+    ids[2 * k + 1] = i.image_id[k];
+    max_id = std::max(max_id, i.image_id[k]);
+  }
+  WriteSmallDataset<int64_t>(file, path, "images/ids", {i.size(), 2},
+                             h5::SmallestUnsigned(static_cast<uint64_t>(max_id)), ids.data());
+}
+
+void WriteMapFile(const HybridMap& map, const std::string& path) {
+  h5::Handle file = h5::CreateSmallFile(path, 3, 10);
+  WriteMapContents(map, file.get(), path);
+  if (H5Fflush(file.get(), H5F_SCOPE_GLOBAL) < 0 || H5Fclose(file.Release()) < 0) {
+    throw OutputError("cannot write '" + path + "' (HDF5: " + h5::LastHdf5Error() + ")");
+  }
 }
 
 void CheckMapShapes(const HybridMap& map) {
@@ -97,6 +206,52 @@ void CheckMapShapes(const HybridMap& map) {
       i.tvec.rows() != i.size() || Size(i.image_id.size()) != i.size()) {
     fail("image table columns differ in length");
   }
+  // Values must fit the unsigned layout (HDF5 would clamp them silently).
+  const MapAttributes& a = map.attributes;
+  const auto check_range = [&](const auto& values, int64_t end, const char* what,
+                               const char* range) {
+    for (const auto v : values) {
+      if (v < 0 || v >= end) {
+        fail(std::string(what) + " value " + std::to_string(v) + " is outside " + range);
+      }
+    }
+  };
+  if (f + map.NumCompressedPoints() > 0) {
+    check_range(map.full_word, a.vocabulary_num_words, "full_word", "[0, vocabulary_num_words)");
+    check_range(map.compressed_word, a.vocabulary_num_words, "compressed_word",
+                "[0, vocabulary_num_words)");
+  }
+  check_range(map.full_image_index, i.size(), "full_image_index", "[0, num_images)");
+  check_range(i.camera_index, c.size(), "images.camera_index", "[0, number of cameras)");
+  for (int64_t k = 0; k < f; ++k) {
+    if (map.full_image_offsets[k + 1] < map.full_image_offsets[k]) {
+      fail("full_image_offsets decreases at row " + std::to_string(k));
+    }
+  }
+  for (const int64_t id : i.image_id) {
+    if (id < 0) fail("images.image_id must be >= 0, got " + std::to_string(id));
+  }
+  for (int64_t k = 0; k < c.size(); ++k) {
+    if (c.width[k] < 0 || c.height[k] < 0) fail("camera sizes must be >= 0");
+    if (c.num_params[k] < 0 || c.num_params[k] > kMaxCameraParams) {
+      fail("cameras.num_params must be in [0, " + std::to_string(kMaxCameraParams) + "]");
+    }
+  }
+  if (a.scene_num_points < 0) fail("scene_num_points must be >= 0");
+  if (a.scene_num_points == 0) {
+    if (!map.full_point_id.empty() || !map.compressed_point_id.empty()) {
+      fail("point ids given but attributes.scene_num_points is 0");
+    }
+  } else {
+    if (Size(map.full_point_id.size()) != f ||
+        Size(map.compressed_point_id.size()) != map.NumCompressedPoints()) {
+      fail("full_point_id / compressed_point_id must have one entry per point");
+    }
+    check_range(map.full_point_id, a.scene_num_points, "full_point_id",
+                "[0, scene_num_points)");
+    check_range(map.compressed_point_id, a.scene_num_points, "compressed_point_id",
+                "[0, scene_num_points)");
+  }
 }
 
 template <int C, typename T>
@@ -106,23 +261,35 @@ RowMatrix<T, C> ToMatrix(std::vector<T> flat) {
 
 }  // namespace
 
-PointCosts MapPointCosts() {
+MapLayout ChooseMapLayout(int64_t num_words, int64_t num_images, int64_t scene_num_points) {
+  MapLayout layout;
+  layout.word_bytes = h5::SmallestUnsignedBytes(MaxIndex(num_words));
+  layout.image_bytes = h5::SmallestUnsignedBytes(MaxIndex(num_images));
+  layout.image_count_bytes =
+      h5::SmallestUnsignedBytes(static_cast<uint64_t>(std::max<int64_t>(num_images, 0)));
+  layout.point_id_bytes =
+      scene_num_points > 0 ? h5::SmallestUnsignedBytes(MaxIndex(scene_num_points)) : 0;
+  return layout;
+}
+
+PointCosts MapPointCosts(const MapLayout& layout) {
   PointCosts costs;
-  costs.full_point_bytes = 3 * sizeof(double) + kDescriptorDim +
-                           sizeof(int32_t) + sizeof(int64_t);
-  costs.image_ref_bytes = sizeof(int32_t);
-  costs.compressed_point_bytes = 3 * sizeof(double) + sizeof(int32_t);
+  costs.full_point_bytes = 3 * sizeof(float) + kDescriptorDim + layout.word_bytes +
+                           layout.image_count_bytes + layout.point_id_bytes;
+  costs.image_ref_bytes = layout.image_bytes;
+  costs.compressed_point_bytes = 3 * sizeof(float) + layout.word_bytes + layout.point_id_bytes;
   return costs;
+}
+
+PointCosts MapPointCosts(const CompressionProblem& problem) {
+  return MapPointCosts(
+      ChooseMapLayout(problem.num_words, problem.NumImages(), problem.NumPoints()));
 }
 
 void WriteMap(const HybridMap& map, const std::string& path) {
   CheckMapShapes(map);
   AtomicOutput out(path);
-  {
-    h5::File file = h5::File::Create(out.temp_path());
-    WriteMapContents(map, &file);
-    file.Close();
-  }
+  WriteMapFile(map, out.temp_path());
   out.Commit();
 }
 
@@ -141,11 +308,7 @@ int64_t MeasureFixedMapBytes(const HybridMap& map,
                        (".map_fixed_bytes." + std::to_string(::getpid()) +
                         ".h5.tmp");
   try {
-    {
-      h5::File file = h5::File::Create(tmp.string());
-      WriteMapContents(empty, &file);
-      file.Close();
-    }
+    WriteMapFile(empty, tmp.string());
     const int64_t size = static_cast<int64_t>(fs::file_size(tmp));
     fs::remove(tmp);
     return size + kHdf5AllocationSlack;
@@ -158,7 +321,8 @@ int64_t MeasureFixedMapBytes(const HybridMap& map,
 
 HybridMap ReadMap(const std::string& path) {
   h5::File file = h5::File::Open(path);
-  file.RequireFormatVersion(kMapFormatVersion);
+  h5::RequireFormatVersion(file, kMapFormatVersion, "map file",
+                           "rebuild it with this version of `compress`");
   const auto fail = [&](const std::string& what) {
     throw InputError("map file '" + path + "': " + what);
   };
@@ -167,16 +331,28 @@ HybridMap ReadMap(const std::string& path) {
   CompressionOptions& o = a.options;
   try {
     o.method = CompressionMethodFromName(file.ReadStringAttribute("method"));
+    const std::map<std::string, std::string> c =
+        UnpackPairs(file.ReadStringAttribute("compression"));
+    const auto get = [&](const std::string& key) {
+      const auto it = c.find(key);
+      if (it == c.end()) {
+        throw InputError("map file '" + path + "': attribute compression has no " + key +
+                         "=...");
+      }
+      return it->second;
+    };
+    o.SetBudget(get("budget"));
+    o.cells_per_image = std::stoi(get("cells_per_image"));
+    o.K = std::stoi(get("K"));
+    o.beta = std::stoi(get("beta"));
+    o.full_share = std::stod(get("full_share"));
+    o.kcd_distance = std::stod(get("kcd_distance"));
+    o.seed = std::stoull(get("seed"));
   } catch (const std::invalid_argument& e) {
-    fail(std::string("attribute ") + e.what());
+    fail(std::string("attribute method or compression: ") + e.what());
+  } catch (const std::out_of_range&) {
+    fail("attribute compression: a value is out of range");
   }
-  o.budget = file.ReadDoubleAttribute("budget");
-  o.cells_per_image = static_cast<int>(file.ReadIntAttribute("cells_per_image"));
-  o.K = static_cast<int>(file.ReadIntAttribute("K"));
-  o.beta = static_cast<int>(file.ReadIntAttribute("beta"));
-  o.full_share = file.ReadDoubleAttribute("full_share");
-  o.kcd_distance = file.ReadDoubleAttribute("kcd_distance");
-  o.seed = static_cast<uint64_t>(file.ReadIntAttribute("seed"));
   a.budget_bytes = file.ReadIntAttribute("budget_bytes");
   a.uncompressed_bytes = file.ReadIntAttribute("uncompressed_bytes");
   a.fixed_bytes = file.ReadIntAttribute("fixed_bytes");
@@ -184,51 +360,93 @@ HybridMap ReadMap(const std::string& path) {
   a.compressed_bytes = file.ReadIntAttribute("compressed_bytes");
   a.bytes_used = file.ReadIntAttribute("bytes_used");
   a.scene_name = file.ReadStringAttribute("scene");
-  a.scene_checksum = file.ReadStringAttribute("scene_checksum");
-  a.descriptors_checksum = file.ReadStringAttribute("descriptors_checksum");
-  a.words_checksum = file.ReadStringAttribute("words_checksum");
+  {
+    std::map<std::string, std::string> c = UnpackPairs(file.ReadStringAttribute("checksums"));
+    a.scene_checksum = c["scene"];
+    a.descriptors_checksum = c["descriptors"];
+    a.words_checksum = c["words"];
+    a.vocabulary_checksum = c["vocabulary"];
+  }
   a.vocabulary_path = file.ReadStringAttribute("vocabulary_path");
-  a.vocabulary_checksum = file.ReadStringAttribute("vocabulary_checksum");
   a.vocabulary_id = file.ReadStringAttribute("vocabulary_id");
   a.vocabulary_num_words = file.ReadIntAttribute("vocabulary_num_words");
   a.vocabulary_bytes = file.ReadIntAttribute("vocabulary_bytes");
+  a.scene_num_points = file.ReadIntAttribute("scene_num_points");
+  if (a.scene_num_points < 0) fail("attribute scene_num_points is negative");
 
-  map.full_xyz = ToMatrix<3>(file.Read<double>("full/xyz", {h5::kAny, 3}));
+  const std::vector<int> k32 = {1, 2, 4};  // widths of indices read into int32
+  const auto read_xyz = [&](const char* name) {
+    std::vector<float> flat = file.Read<float>(name, {h5::kAny, 3});
+    std::vector<double> wide(flat.begin(), flat.end());
+    return ToMatrix<3>(std::move(wide));
+  };
+  map.full_xyz = read_xyz("full/xyz");
   const int64_t f = map.NumFullPoints();
   map.full_descriptor = ToMatrix<kDescriptorDim>(
       file.Read<uint8_t>("full/descriptor", {f, kDescriptorDim}));
-  map.full_word = file.Read<int32_t>("full/word", {f});
-  map.full_image_offsets = file.Read<int64_t>("full/image_offsets", {f + 1});
-  map.full_image_index = file.Read<int32_t>("full/image_index", {h5::kAny});
-  map.compressed_xyz =
-      ToMatrix<3>(file.Read<double>("compressed/xyz", {h5::kAny, 3}));
-  map.compressed_word =
-      file.Read<int32_t>("compressed/word", {map.NumCompressedPoints()});
+  map.full_word = h5::ReadUnsigned<int32_t>(file, "full/word", {f}, k32);
+  const std::vector<int64_t> counts =
+      h5::ReadUnsigned<int64_t>(file, "full/num_images", {f}, {1, 2, 4});
+  map.full_image_offsets.assign(1, 0);
+  map.full_image_offsets.reserve(f + 1);
+  for (const int64_t n : counts) map.full_image_offsets.push_back(map.full_image_offsets.back() + n);
+  map.full_image_index = h5::ReadUnsigned<int32_t>(file, "full/image_index",
+                                                   {map.full_image_offsets.back()}, k32);
+  const int64_t ids = a.scene_num_points > 0 ? f : 0;
+  map.full_point_id = h5::ReadUnsigned<int64_t>(file, "full/point_id", {ids}, {1, 2, 4, 8});
+  map.compressed_xyz = read_xyz("compressed/xyz");
+  const int64_t c_points = map.NumCompressedPoints();
+  map.compressed_word = h5::ReadUnsigned<int32_t>(file, "compressed/word", {c_points}, k32);
+  map.compressed_point_id = h5::ReadUnsigned<int64_t>(
+      file, "compressed/point_id", {a.scene_num_points > 0 ? c_points : 0}, {1, 2, 4, 8});
 
   SceneCameras& c = map.cameras;
-  c.model = file.ReadStrings("cameras/model");
+  c.model = file.ReadStrings("images/camera_model");
   const int64_t nc = c.size();
-  c.width = file.Read<int32_t>("cameras/width", {nc});
-  c.height = file.Read<int32_t>("cameras/height", {nc});
-  c.params = ToMatrix<kMaxCameraParams>(file.Read<double>(
-      "cameras/params", {nc, kMaxCameraParams}, nullptr, h5::Finite::kAllowNonFinite));
-  c.num_params = file.Read<int32_t>("cameras/num_params", {nc});
+  const std::vector<int32_t> size = h5::ReadUnsigned<int32_t>(file, "images/camera_size", {nc, 3}, k32);
+  c.width.resize(nc);
+  c.height.resize(nc);
+  c.num_params.resize(nc);
+  for (int64_t k = 0; k < nc; ++k) {
+    c.width[k] = size[3 * k];
+    c.height[k] = size[3 * k + 1];
+    c.num_params[k] = size[3 * k + 2];
+  }
+  std::vector<int64_t> params_shape;
+  const std::vector<double> params = file.Read<double>(
+      "images/camera_params", {nc, h5::kAny}, &params_shape, h5::Finite::kAllowNonFinite);
+  const int64_t stored = params_shape[1];
+  if (stored < 1 || stored > kMaxCameraParams) {
+    fail("images/camera_params has " + std::to_string(stored) + " columns, expected 1 to " +
+         std::to_string(kMaxCameraParams));
+  }
+  c.params.setConstant(nc, kMaxCameraParams, std::numeric_limits<double>::quiet_NaN());
+  for (int64_t k = 0; k < nc; ++k) {
+    for (int64_t j = 0; j < stored; ++j) c.params(k, j) = params[k * stored + j];
+  }
+  for (const int32_t n : c.num_params) {
+    if (n > stored) fail("images/camera_size num_params value " + std::to_string(n) +
+                         " exceeds the columns of images/camera_params");
+  }
   SceneImages& im = map.images;
   im.name = file.ReadStrings("images/name");
   const int64_t ni = im.size();
-  im.camera_index = file.Read<int32_t>("images/camera_index", {ni});
   im.qvec = ToMatrix<4>(file.Read<double>("images/qvec", {ni, 4}));
   im.tvec = ToMatrix<3>(file.Read<double>("images/tvec", {ni, 3}));
-  im.image_id = file.Read<int64_t>("images/image_id", {ni});
+  const std::vector<int64_t> image_ids =
+      h5::ReadUnsigned<int64_t>(file, "images/ids", {ni, 2}, {1, 2, 4, 8});
+  im.camera_index.resize(ni);
+  im.image_id.resize(ni);
+  for (int64_t k = 0; k < ni; ++k) {
+    if (image_ids[2 * k] >= nc) {
+      fail("images/ids camera row " + std::to_string(image_ids[2 * k]) +
+           " is not a row of the camera table");
+    }
+    im.camera_index[k] = static_cast<int32_t>(image_ids[2 * k]);
+    im.image_id[k] = image_ids[2 * k + 1];
+  }
 
   // Cross-field validation.
-  const auto& off = map.full_image_offsets;
-  if (off.front() != 0 || off.back() != Size(map.full_image_index.size())) {
-    fail("full/image_offsets must start at 0 and end at the length of full/image_index");
-  }
-  for (int64_t k = 0; k < f; ++k) {
-    if (off[k + 1] < off[k]) fail("full/image_offsets decreases at row " + std::to_string(k));
-  }
   for (const int32_t image : map.full_image_index) {
     if (image < 0 || image >= ni) {
       fail("full/image_index value " + std::to_string(image) +
@@ -237,8 +455,8 @@ HybridMap ReadMap(const std::string& path) {
   }
   for (const int32_t camera : im.camera_index) {
     if (camera < 0 || camera >= nc) {
-      fail("images/camera_index value " + std::to_string(camera) +
-           " is not a row of cameras/*");
+      fail("images/ids camera row " + std::to_string(camera) +
+           " is not a row of the camera table");
     }
   }
   const auto check_words = [&](const std::vector<int32_t>& words,
@@ -252,6 +470,16 @@ HybridMap ReadMap(const std::string& path) {
   };
   check_words(map.full_word, "full/word");
   check_words(map.compressed_word, "compressed/word");
+  const auto check_ids = [&](const std::vector<int64_t>& ids, const char* name) {
+    for (const int64_t id : ids) {
+      if (id < 0 || id >= a.scene_num_points) {
+        fail(std::string(name) + " value " + std::to_string(id) +
+             " is outside [0, scene_num_points)");
+      }
+    }
+  };
+  check_ids(map.full_point_id, "full/point_id");
+  check_ids(map.compressed_point_id, "compressed/point_id");
   return map;
 }
 

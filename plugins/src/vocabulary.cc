@@ -131,11 +131,15 @@ void TrainVocabularyOptions::Check() const {
 }
 
 std::string VocabularyId(const FloatDescriptorMatrix& words) {
-  uint64_t h = 1469598103934665603ULL;
-  const auto* bytes = reinterpret_cast<const unsigned char*>(words.data());
-  const size_t n = static_cast<size_t>(words.size()) * sizeof(float);
+  // FNV-1a 64 (offset basis 14695981039346656037, prime 1099511628211) over
+  // the centres as stored in vocabulary.h5: uint8, row-major, each value
+  // rounded by RoundCentre (io/vocabulary_io.h). Unrounded and rounded
+  // centres therefore get the same id, the id of the file.
+  uint64_t h = 14695981039346656037ULL;
+  const float* values = words.data();
+  const size_t n = static_cast<size_t>(words.size());
   for (size_t i = 0; i < n; ++i) {
-    h ^= bytes[i];
+    h ^= RoundCentre(values[i]);
     h *= 1099511628211ULL;
   }
   char buffer[17];

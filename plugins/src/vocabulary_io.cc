@@ -1,8 +1,11 @@
 #include "hybridmap/io/vocabulary_io.h"
 
+#include <algorithm>
 #include <numeric>
+#include <stdexcept>
 
 #include "hybridmap/io/hdf5.h"
+#include "hybridmap/io/hdf5_small.h"
 #include "hybridmap/util/atomic_file.h"
 
 namespace hybridmap {
@@ -20,49 +23,78 @@ int64_t Power(int base, int exp) {
 
 void WriteVocabulary(const std::string& path, const Vocabulary& v) {
   v.Validate(path);
+  if (VocabularyId(v.words) != v.id) {
+    throw std::invalid_argument("WriteVocabulary: id " + v.id + " is not VocabularyId(words) " +
+                                VocabularyId(v.words));
+  }
   AtomicOutput out(path);
   {
-    h5::File file = h5::File::Create(out.temp_path());
+    h5::Handle handle = h5::CreateSmallFile(out.temp_path());
+    const hid_t file = handle.get();
+    const std::string& where = out.temp_path();
     const int64_t K = v.size();
     const int L = v.tree.num_levels();
     const TrainVocabularyOptions& o = v.options;
-    file.WriteAttribute("format_version", kVocabularyFormatVersion);
-    file.WriteAttribute("num_words", K);
-    file.WriteAttribute("descriptor_dim", int64_t{kDescriptorDim});
-    file.WriteAttribute("vocabulary_id", v.id);
-    file.WriteAttribute("tree_branching", int64_t{v.tree.branching});
-    file.WriteAttribute("tree_levels", int64_t{L});
-    file.WriteAttribute("training_source", "observations");
-    file.WriteAttribute("num_training_descriptors",
-                        std::accumulate(v.training_count.begin(), v.training_count.end(),
-                                        int64_t{0}));
-    file.WriteAttribute("max_training_descriptors", o.max_training_descriptors);
-    file.WriteAttribute("iterations", int64_t{o.iterations});
-    file.WriteAttribute("iterations_run", int64_t{v.iterations_run});
-    file.WriteAttribute("init", o.init);
-    file.WriteAttribute("seed", static_cast<int64_t>(o.seed));
-    file.WriteAttribute("trees", int64_t{o.trees});
-    file.WriteAttribute("training_checks", int64_t{o.training_checks});
-    file.WriteAttribute("mean_squared_error", v.mean_squared_error);
+    const auto attr = [&](const char* name, const auto& value) {
+      h5::WriteSmallAttribute(file, where, name, value);
+    };
+    attr("format_version", kVocabularyFormatVersion);
+    attr("num_words", K);
+    attr("descriptor_dim", int64_t{kDescriptorDim});
+    attr("vocabulary_id", v.id);
+    attr("tree_branching", int64_t{v.tree.branching});
+    attr("tree_levels", int64_t{L});
+    attr("training_source", std::string("observations"));
+    attr("num_training_descriptors",
+         std::accumulate(v.training_count.begin(), v.training_count.end(), int64_t{0}));
+    attr("max_training_descriptors", o.max_training_descriptors);
+    attr("iterations", int64_t{o.iterations});
+    attr("iterations_run", int64_t{v.iterations_run});
+    attr("init", o.init);
+    attr("seed", static_cast<int64_t>(o.seed));
+    attr("trees", int64_t{o.trees});
+    attr("training_checks", int64_t{o.training_checks});
+    attr("mean_squared_error", v.mean_squared_error);
 
-    file.Write<float>("words/centre", {K, kDescriptorDim}, v.words.data());
-    file.Write("words/num_training_descriptors", v.training_count);
-    file.Write<int32_t>("tree/fine_to_coarse", {K, L}, v.tree.fine_to_coarse.data());
+    const auto write_centres = [&](const std::string& name, const FloatDescriptorMatrix& c) {
+      DescriptorMatrix rounded(c.rows(), kDescriptorDim);
+      for (int64_t i = 0; i < c.size(); ++i) rounded.data()[i] = RoundCentre(c.data()[i]);
+      h5::WriteSmallDataset<uint8_t>(file, where, name, {c.rows(), kDescriptorDim},
+                                     H5T_NATIVE_UINT8, rounded.data());
+    };
+    write_centres("words/centre", v.words);
+    int64_t max_count = 0;
+    for (const int64_t n : v.training_count) max_count = std::max(max_count, n);
+    h5::WriteSmallDataset<int64_t>(file, where, "words/num_training_descriptors", {K},
+                                   h5::SmallestUnsigned(static_cast<uint64_t>(max_count)),
+                                   v.training_count.data());
+    h5::WriteSmallDataset<int32_t>(
+        file, where, "tree/fine_to_coarse", {K, L},
+        h5::SmallestUnsigned(static_cast<uint64_t>(Power(v.tree.branching, L) - 1)),
+        v.tree.fine_to_coarse.data());
     for (int l = 1; l <= L; ++l) {
-      const FloatDescriptorMatrix& c = v.tree.centres[l - 1];
-      file.Write<float>(LevelGroup(l) + "/centre", {c.rows(), kDescriptorDim}, c.data());
-      file.Write(LevelGroup(l) + "/num_words", v.tree.num_words[l - 1]);
+      write_centres(LevelGroup(l) + "/centre", v.tree.centres[l - 1]);
+      h5::WriteSmallDataset<int32_t>(file, where, LevelGroup(l) + "/num_words",
+                                     {Power(v.tree.branching, l)},
+                                     h5::SmallestUnsigned(static_cast<uint64_t>(K)),
+                                     v.tree.num_words[l - 1].data());
     }
-    file.WriteStrings("training/scene", v.source_scenes);
-    file.Write("training/num_descriptors", v.source_num_descriptors);
-    file.Close();
+    h5::WriteFixedStrings(file, where, "training/scene", v.source_scenes);
+    h5::WriteSmallDataset<int64_t>(file, where, "training/num_descriptors",
+                                   {static_cast<int64_t>(v.source_num_descriptors.size())},
+                                   H5T_NATIVE_INT64, v.source_num_descriptors.data());
+    if (H5Fflush(file, H5F_SCOPE_GLOBAL) < 0 || H5Fclose(handle.Release()) < 0) {
+      throw OutputError("cannot write '" + where + "' (HDF5: " + h5::LastHdf5Error() + ")");
+    }
   }
   out.Commit();
 }
 
 Vocabulary ReadVocabulary(const std::string& path) {
   const h5::File file = h5::File::Open(path);
-  file.RequireFormatVersion(kVocabularyFormatVersion);
+  h5::RequireFormatVersion(file, kVocabularyFormatVersion, "vocabulary file",
+                           "train it again with this version of `train_vocabulary` "
+                           "(format_version 2 stores uint8 centres and a new vocabulary id)");
   Vocabulary v;
   const int64_t K = file.ReadIntAttribute("num_words");
   if (K < 1) throw InputError("'" + path + "': num_words must be >= 1");
@@ -89,19 +121,26 @@ Vocabulary ReadVocabulary(const std::string& path) {
   v.iterations_run = static_cast<int>(file.ReadIntAttribute("iterations_run"));
   v.mean_squared_error = file.ReadDoubleAttribute("mean_squared_error");
 
-  v.words.resize(K, kDescriptorDim);
-  file.ReadInto<float>("words/centre", {K, kDescriptorDim}, v.words.data(), v.words.size());
-  v.training_count = file.Read<int64_t>("words/num_training_descriptors", {K});
+  const auto read_centres = [&](const std::string& name, int64_t rows) {
+    const std::vector<uint8_t> bytes = file.Read<uint8_t>(name, {rows, kDescriptorDim});
+    FloatDescriptorMatrix c(rows, kDescriptorDim);
+    for (int64_t i = 0; i < c.size(); ++i) c.data()[i] = static_cast<float>(bytes[i]);
+    return c;
+  };
+  v.words = read_centres("words/centre", K);
+  v.training_count =
+      h5::ReadUnsigned<int64_t>(file, "words/num_training_descriptors", {K}, {1, 2, 4, 8});
   v.tree.branching = static_cast<int>(b);
-  v.tree.fine_to_coarse.resize(K, L);
-  file.ReadInto<int32_t>("tree/fine_to_coarse", {K, L}, v.tree.fine_to_coarse.data(),
-                         v.tree.fine_to_coarse.size());
+  const std::vector<int32_t> f2c =
+      h5::ReadUnsigned<int32_t>(file, "tree/fine_to_coarse", {K, L}, {1, 2, 4});
+  v.tree.fine_to_coarse =
+      Eigen::Map<const Eigen::Matrix<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+          f2c.data(), K, L);
   for (int l = 1; l <= L; ++l) {
     const int64_t nodes = Power(static_cast<int>(b), l);
-    FloatDescriptorMatrix c(nodes, kDescriptorDim);
-    file.ReadInto<float>(LevelGroup(l) + "/centre", {nodes, kDescriptorDim}, c.data(), c.size());
-    v.tree.centres.push_back(std::move(c));
-    v.tree.num_words.push_back(file.Read<int32_t>(LevelGroup(l) + "/num_words", {nodes}));
+    v.tree.centres.push_back(read_centres(LevelGroup(l) + "/centre", nodes));
+    v.tree.num_words.push_back(
+        h5::ReadUnsigned<int32_t>(file, LevelGroup(l) + "/num_words", {nodes}, {1, 2, 4}));
   }
   v.source_scenes = file.ReadStrings("training/scene");
   v.source_num_descriptors = file.Read<int64_t>(

@@ -16,6 +16,8 @@
 
 #include "hybridmap/compress_stage.h"
 #include "hybridmap/descriptors.h"
+#include "hybridmap/io/hdf5.h"
+#include "hybridmap/io/hdf5_small.h"
 #include "hybridmap/io/scene_io.h"
 #include "hybridmap/map_file.h"
 #include "hybridmap/synthetic_scene.h"
@@ -160,6 +162,62 @@ TEST(CompressionOptions, CheckNamesField) {
   expect_field(o, "kcd_distance");
   EXPECT_THROW(CompressionMethodFromName("bogus"), std::invalid_argument);
   EXPECT_EQ(CompressionMethodFromName("kcd"), CompressionMethod::kKCD);
+}
+
+// compression.budget: a fraction, a percentage or a size (decimal kB/MB/GB,
+// binary KiB/MiB/GiB).
+TEST(CompressionBudget, ParsesFractionsPercentagesAndSizes) {
+  const auto fraction = [](const std::string& text) { return ParseBudget(text).fraction; };
+  const auto bytes = [](const std::string& text) { return ParseBudget(text).bytes; };
+  EXPECT_DOUBLE_EQ(fraction("0.015"), 0.015);
+  EXPECT_DOUBLE_EQ(fraction(" 1.5e-2 "), 0.015);
+  EXPECT_DOUBLE_EQ(fraction(".5"), 0.5);
+  EXPECT_DOUBLE_EQ(fraction("1.5%"), 0.015);
+  EXPECT_EQ(ParseBudget("0.015").bytes, 0);
+  EXPECT_EQ(bytes("200000B"), 200000);
+  EXPECT_EQ(bytes("50kB"), 50000);
+  EXPECT_EQ(bytes("50KB"), 50000);
+  EXPECT_EQ(bytes("50 kB"), 50000);
+  EXPECT_EQ(bytes("1.5MB"), 1500000);
+  EXPECT_EQ(bytes("2GB"), 2000000000);
+  EXPECT_EQ(bytes("64KiB"), 65536);
+  EXPECT_EQ(bytes("1.5MiB"), 1572864);
+  EXPECT_EQ(bytes("1GiB"), 1073741824);
+  EXPECT_EQ(ParseBudget("50kB").fraction, 0);
+  CompressionOptions o;
+  o.SetBudget("50kB");
+  EXPECT_EQ(o.budget_size_bytes, 50000);
+  EXPECT_EQ(o.budget, 0);
+  o.Check();
+  EXPECT_EQ(o.BudgetText(), "50000B");
+  o.SetBudget("0.015");
+  EXPECT_EQ(o.BudgetText(), "0.015");
+  EXPECT_EQ(o.budget_size_bytes, 0);
+  o.Check();
+}
+
+TEST(CompressionBudget, ErrorsNameTheFieldAndTheText) {
+  for (const std::string bad : {"", "0", "1", "1.5", "200000", "-0.1", "-5kB", "0%", "100%",
+                                "50kb", "50 mb", "5 bits", "1.5.2MB", "MB", "0.4B", "1e", "nan",
+                                "inf", "1e30GB", "50KB extra"}) {
+    try {
+      ParseBudget(bad);
+      ADD_FAILURE() << "accepted '" << bad << "'";
+    } catch (const std::invalid_argument& e) {
+      const std::string message = e.what();
+      EXPECT_NE(message.find("compression.budget = '" + bad + "'"), std::string::npos) << message;
+    }
+  }
+  CompressionOptions o;
+  o.budget = 0;
+  o.budget_size_bytes = 0;
+  EXPECT_THROW(o.Check(), std::invalid_argument);
+  o.budget = 0.5;
+  o.budget_size_bytes = 1000;  // both
+  EXPECT_THROW(o.Check(), std::invalid_argument);
+  o.budget = 0;
+  o.budget_size_bytes = -1;
+  EXPECT_THROW(o.Check(), std::invalid_argument);
 }
 
 TEST(CompressionProblem, CheckRejectsInconsistentInput) {
@@ -499,6 +557,14 @@ std::string TempPath(const std::string& name) {
       .string();
 }
 
+// Documented per-image cost of the fixed part (schemas/map_h5.md "Bytes"):
+// qvec + tvec (56), the longest name + 1, camera index and image id widths.
+int64_t FixedBytesPerImage(const SceneImages& images) {
+  size_t name = 0;
+  for (const std::string& n : images.name) name = std::max(name, n.size());
+  return 56 + static_cast<int64_t>(name) + 1 + 4 + 4;
+}
+
 class MapFile : public ::testing::TestWithParam<CompressionMethod> {};
 
 // The file on disk is within 10% of the declared budget, never above it, and
@@ -518,7 +584,10 @@ TEST_P(MapFile, SizeOnDiskMatchesBudget) {
     const int64_t size = static_cast<int64_t>(std::filesystem::file_size(path));
     const MapAttributes& a = map.attributes;
     EXPECT_LE(size, a.bytes_used) << "budget " << budget;
-    EXPECT_GE(size, a.bytes_used - 2 * kHdf5AllocationSlack) << "budget " << budget;
+    EXPECT_GE(size, a.bytes_used - kHdf5AllocationSlack) << "budget " << budget;
+    // The fixed part, measured: <= 4 KB plus the documented per-image cost
+    // (schemas/map_h5.md "Bytes").
+    EXPECT_LE(a.fixed_bytes, 4096 + FixedBytesPerImage(t.images) * t.images.size());
     if (GetParam() == CompressionMethod::kNone) {
       EXPECT_EQ(a.bytes_used, a.uncompressed_bytes);
       break;
@@ -568,13 +637,72 @@ TEST(MapFileRoundTrip, ReadBackWhatWasWritten) {
   EXPECT_EQ(back.attributes.scene_checksum, provenance.scene_checksum);
   // Full point k is scene point selection.full_points[k], with its images.
   const int64_t p = selection.full_points[0];
-  EXPECT_EQ(back.full_xyz.row(0), t.xyz.row(p));
+  EXPECT_EQ(back.full_xyz.row(0), t.xyz.row(p).cast<float>().cast<double>());
+  EXPECT_LE((back.full_xyz.row(0) - t.xyz.row(p)).cwiseAbs().maxCoeff(), 1e-7);
+  // Point ids link every map point back to its scene row.
+  EXPECT_EQ(back.attributes.scene_num_points, problem.NumPoints());
+  EXPECT_EQ(back.full_point_id, selection.full_points);
+  EXPECT_EQ(back.compressed_point_id, selection.compressed_points);
+  for (int64_t k = 0; k < back.NumCompressedPoints(); ++k) {
+    const int64_t q = back.compressed_point_id[k];
+    ASSERT_EQ(back.compressed_xyz.row(k), t.xyz.row(q).cast<float>().cast<double>());
+    ASSERT_EQ(back.compressed_word[k], problem.point_word[q]);
+  }
   const std::vector<int32_t> images(
       problem.tracks.image_index.begin() + problem.tracks.offsets[p],
       problem.tracks.image_index.begin() + problem.tracks.offsets[p + 1]);
   EXPECT_EQ(std::vector<int32_t>(back.full_image_index.begin(),
                                  back.full_image_index.begin() + back.full_image_offsets[1]),
             images);
+}
+
+// Integer widths follow the counts: 300 words -> uint16 word ids, 40 images
+// -> uint8 image references, 5000 points -> uint16 point ids; positions are
+// float32. An old file names the file and both versions.
+TEST(MapFileRoundTrip, SmallestTypesAndOldFormatError) {
+  const CompressionProblem problem = RandomProblem(5000, 40, 300, 4);
+  const SceneTables t = MakeTables(problem);
+  CompressionOptions options;
+  options.budget = 0.2;
+  const HybridMap map = BuildMap(problem, t.xyz, t.cameras, t.images, options, {},
+                                 ::testing::TempDir());
+  const std::string path = TempPath("map_types.h5");
+  WriteMap(map, path);
+  {
+    const h5::File file = h5::File::Open(path);
+    const auto width = [&](const std::string& name, int64_t rows) {
+      int bytes = 0;
+      h5::ReadUnsigned<int64_t>(file, name, {rows}, {1, 2, 4, 8}, nullptr, &bytes);
+      return bytes;
+    };
+    const int64_t f = map.NumFullPoints(), c = map.NumCompressedPoints();
+    EXPECT_EQ(width("full/word", f), 2);
+    EXPECT_EQ(width("compressed/word", c), 2);
+    EXPECT_EQ(width("full/image_index", map.full_image_offsets.back()), 1);
+    EXPECT_EQ(width("full/num_images", f), 1);
+    EXPECT_EQ(width("full/point_id", f), 2);
+    EXPECT_EQ(width("compressed/point_id", c), 2);
+    file.RequireShape<float>("full/xyz", {f, 3});
+    file.RequireShape<float>("compressed/xyz", {c, 3});
+    const PointCosts costs = MapPointCosts(problem);
+    EXPECT_EQ(costs.full_point_bytes, 12 + 128 + 2 + 1 + 2);
+    EXPECT_EQ(costs.image_ref_bytes, 1);
+    EXPECT_EQ(costs.compressed_point_bytes, 12 + 2 + 2);
+  }
+  {
+    h5::File f = h5::File::OpenReadWrite(path);
+    f.WriteAttribute("format_version", int64_t{1});
+    f.Close();
+  }
+  try {
+    ReadMap(path);
+    ADD_FAILURE() << "old map accepted";
+  } catch (const InputError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find(path), std::string::npos) << message;
+    EXPECT_NE(message.find("format_version 1"), std::string::npos) << message;
+    EXPECT_NE(message.find("format_version 2"), std::string::npos) << message;
+  }
 }
 
 TEST(MapFileRoundTrip, BudgetBelowFixedBytesIsAnInputError) {
@@ -666,6 +794,24 @@ TEST_F(CompressTool, WritesAMapWithinBudget) {
   EXPECT_EQ(map.images.size(), 60);
 }
 
+// A budget in bytes: the file is at most that size and fills it.
+TEST_F(CompressTool, BudgetAsASize) {
+  const std::string out = dir_ + "/map_kb.h5";
+  std::string err;
+  ASSERT_EQ(Compress(Inputs("a", "a", "a", "a") + " --budget 60kB --output " + out, &err), 0)
+      << err;
+  const HybridMap map = ReadMap(out);
+  const MapAttributes& a = map.attributes;
+  EXPECT_EQ(a.options.budget_size_bytes, 60000);
+  EXPECT_EQ(a.budget_bytes, 60000);
+  const int64_t size = static_cast<int64_t>(std::filesystem::file_size(out));
+  EXPECT_LE(size, 60000);
+  EXPECT_GE(size, 0.9 * 60000);
+  EXPECT_EQ(size, a.bytes_used);
+  EXPECT_GT(map.NumFullPoints(), 0);
+  EXPECT_GT(map.NumCompressedPoints(), 0);
+}
+
 TEST_F(CompressTool, BadInputFailsAndWritesNothing) {
   const std::string out = dir_ + "/bad_map.h5";
   const auto expect_failure = [&](const std::string& args, const std::string& mention) {
@@ -678,6 +824,9 @@ TEST_F(CompressTool, BadInputFailsAndWritesNothing) {
   expect_failure(good + " --budget 0", "budget");
   expect_failure(good + " --budget 1", "budget");
   expect_failure(good + " --budget -0.5", "budget");
+  expect_failure(good + " --budget 50kb", "compression.budget = '50kb'");
+  expect_failure(good + " --budget 20000", "needs a unit");
+  expect_failure(good + " --budget 100B", "fixed bytes");
   expect_failure(good + " --cells_per_image 0", "cells_per_image");
   expect_failure(good + " --K 0", "K");
   expect_failure(good + " --method fancy", "method");

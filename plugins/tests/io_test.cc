@@ -8,11 +8,13 @@
 #include "hybridmap/descriptors.h"
 #include "hybridmap/io/descriptors_io.h"
 #include "hybridmap/io/hdf5.h"
+#include "hybridmap/io/hdf5_small.h"
 #include "hybridmap/io/scene_io.h"
 #include "hybridmap/io/vocabulary_io.h"
 #include "hybridmap/io/words_io.h"
 #include "hybridmap/util/errors.h"
 #include "hybridmap/vocabulary.h"
+#include "hybridmap/word_assigner.h"
 #include "hybridmap/words.h"
 #include "test_util.h"
 
@@ -227,14 +229,15 @@ TEST_F(PipelineIoTest, PerWordDescriptorsKeepTheirWordAndNeedTheirVocabulary) {
 }
 
 TEST_F(PipelineIoTest, AssignWordsBadInputsLeaveNoOutput) {
-  // NaN in the vocabulary.
+  // Float centres (format_version 1 layout) in a version 2 file: the dtype
+  // is named (uint8 centres cannot be NaN or inf).
   std::vector<float> centres(40 * 128, 3.f);
   centres[100] = std::numeric_limits<float>::infinity();
   const std::string bad = dir_.File("bad_vocabulary.h5");
   std::filesystem::copy_file(vocabulary_, bad);
   testing::ReplaceDataset<float>(bad, "words/centre", {40, 128}, centres);
   ExpectThrowWith<InputError>([&] { RunAssignWords(descriptors_, bad, words_, AssignWordsOptions()); },
-                              {bad, "words/centre", "non-finite"});
+                              {bad, "words/centre", "float32", "uint8"});
   std::filesystem::remove(bad);
   ExpectNoWords();
   // Truncated descriptors.
@@ -257,10 +260,77 @@ TEST_F(PipelineIoTest, AssignWordsBadInputsLeaveNoOutput) {
 
 TEST_F(PipelineIoTest, ModifiedVocabularyIsDetected) {
   const Vocabulary v = ReadVocabulary(vocabulary_);
-  std::vector<float> centres(v.words.data(), v.words.data() + v.words.size());
-  centres[0] += 1.f;
-  testing::ReplaceDataset<float>(vocabulary_, "words/centre", {40, 128}, centres);
+  std::vector<uint8_t> centres(v.words.size());
+  for (size_t i = 0; i < centres.size(); ++i) centres[i] = RoundCentre(v.words.data()[i]);
+  centres[0] = static_cast<uint8_t>(centres[0] ^ 1);
+  testing::ReplaceDataset<uint8_t>(vocabulary_, "words/centre", {40, 128}, centres);
   ExpectThrowWith<InputError>([&] { ReadVocabulary(vocabulary_); }, {vocabulary_, "vocabulary_id"});
+}
+
+// FNV-1a 64 with the standard offset basis 14695981039346656037 over the
+// uint8 centres (format_version 2).
+TEST(VocabularyId, IsFnv1a64OfTheRoundedCentres) {
+  EXPECT_EQ(VocabularyId(FloatDescriptorMatrix(0, kDescriptorDim)), "cbf29ce484222325");
+  FloatDescriptorMatrix words(2, kDescriptorDim);
+  words.row(0).setZero();
+  words.row(1).setConstant(255.f);
+  EXPECT_EQ(VocabularyId(words), "56f481fd97a504a5");  // computed independently
+  // Unrounded centres get the id of their rounded (stored) values.
+  FloatDescriptorMatrix near = words;
+  near.row(0).setConstant(0.49f);
+  near.row(1).setConstant(254.5f);
+  EXPECT_EQ(VocabularyId(near), "56f481fd97a504a5");
+  near(0, 0) = 0.5f;  // rounds up to 1
+  EXPECT_NE(VocabularyId(near), "56f481fd97a504a5");
+  EXPECT_EQ(RoundCentre(0.5f), 1);
+  EXPECT_EQ(RoundCentre(254.49f), 254);
+  EXPECT_EQ(RoundCentre(255.f), 255);
+  EXPECT_EQ(RoundCentre(-1.f), 0);
+}
+
+// uint8 centres (128 B a word), small integer types, and every reader gets
+// the same rounded centres the trained vocabulary's id stands for.
+TEST_F(PipelineIoTest, VocabularyIsStoredAsRoundedUint8) {
+  const Scene scene = ReadScene(scene_);
+  TrainVocabularyOptions vo;
+  vo.size = 40;
+  vo.iterations = 3;
+  const Vocabulary trained = TrainVocabulary(scene.tracks.descriptor, vo);
+  const std::string path = dir_.File("rounded.h5");
+  WriteVocabulary(path, trained);
+  const h5::File file = h5::File::Open(path);
+  file.RequireShape<uint8_t>("words/centre", {40, kDescriptorDim});
+  file.RequireShape<uint8_t>("tree/level_1/centre", {10, kDescriptorDim});
+  int width = 0;
+  h5::ReadUnsigned<int32_t>(file, "tree/fine_to_coarse", {40, 3}, {1, 2, 4}, nullptr, &width);
+  EXPECT_EQ(width, 2);  // 1000 nodes on level 3: uint16
+  h5::ReadUnsigned<int32_t>(file, "tree/level_3/num_words", {1000}, {1, 2, 4}, nullptr, &width);
+  EXPECT_EQ(width, 1);  // at most 40 words below a node
+  const Vocabulary back = ReadVocabulary(path);
+  EXPECT_EQ(back.id, trained.id);
+  for (int64_t i = 0; i < back.words.size(); ++i) {
+    ASSERT_EQ(back.words.data()[i], RoundCentre(trained.words.data()[i])) << i;
+  }
+  EXPECT_EQ(VocabularyId(back.words), back.id);
+  EXPECT_EQ(back.tree.fine_to_coarse, trained.tree.fine_to_coarse);
+  EXPECT_EQ(back.tree.num_words, trained.tree.num_words);
+  EXPECT_EQ(back.training_count, trained.training_count);
+  // Word assignment of the map (assign_words) uses the file's centres.
+  RunAssignWords(descriptors_, path, words_, AssignWordsOptions());
+  const WordAssignment a = ReadWords(words_);
+  const DescriptorsFile d = ReadDescriptorsFile(descriptors_);
+  EXPECT_EQ(a.vocabulary_id, trained.id);
+  EXPECT_EQ(a.word, WordAssigner(back.words, WordAssignerOptions()).Assign(d.descriptors.descriptor));
+}
+
+TEST_F(PipelineIoTest, OldVocabularyFormatIsNamed) {
+  {
+    h5::File f = h5::File::OpenReadWrite(vocabulary_);
+    f.WriteAttribute("format_version", int64_t{1});
+    f.Close();
+  }
+  ExpectThrowWith<InputError>([&] { ReadVocabulary(vocabulary_); },
+                              {vocabulary_, "format_version 1", "format_version 2"});
 }
 
 }  // namespace

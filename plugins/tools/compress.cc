@@ -24,8 +24,10 @@ void Run(int argc, const char* const* argv) {
   args.Add("output", &output, "map.h5 to write (atomically)", "", true);
   args.Add("method", &method, "hybrid | kcover | kcd | random | none",
            "compression.method");
-  args.Add("budget", &options.budget,
-           "map bytes as a fraction of the uncompressed map, 0 < b < 1",
+  std::string budget = options.BudgetText();
+  args.Add("budget", &budget,
+           "map bytes: a fraction of the uncompressed map (0 < b < 1, or 1.5%) or a "
+           "size (200000B, 50kB = 50,000 B, 1.5MB, 64KiB)",
            "compression.budget");
   args.Add("cells_per_image", &options.cells_per_image,
            "q, grid cells per image (hybrid)", "compression.cells_per_image");
@@ -42,6 +44,7 @@ void Run(int argc, const char* const* argv) {
   args.Add("seed", &options.seed, "tie-breaking / random seed", "compression.seed");
   if (!args.Parse(argc, argv)) return;
   options.method = CompressionMethodFromName(method);
+  options.SetBudget(budget);
   options.Check();
   RunCompress(inputs, options, output, StderrProgress("compress"));
 }

@@ -70,8 +70,13 @@ struct CompressionOptions {
   // Selection method.
   CompressionMethod method = CompressionMethod::kHybrid;
   // Map bytes as a fraction of the uncompressed map's bytes (every point
-  // full), 0 < budget < 1. Ignored by kNone.
+  // full), 0 < budget < 1; 0 when the budget is a size (budget_size_bytes).
+  // Ignored by kNone. Config `compression.budget` sets this field or the
+  // next one through SetBudget (ParseBudget).
   double budget = 0.015;
+  // Map bytes as an absolute size of the whole file (> 0), or 0 when the
+  // budget is a fraction.
+  int64_t budget_size_bytes = 0;
   // q: equal-area cells per database image, laid out as rows x cols with rows
   // the largest divisor of q not above sqrt(q) (4 -> 2x2, 6 -> 2x3).
   int cells_per_image = 4;
@@ -91,7 +96,31 @@ struct CompressionOptions {
 
   // Throws std::invalid_argument naming the field and its value.
   void Check() const;
+
+  // Sets budget / budget_size_bytes from the config text (ParseBudget).
+  void SetBudget(const std::string& text);
+  // The budget as config text: "0.015" (fraction, shortest exact decimal)
+  // or "50000B" (size); ParseBudget(BudgetText()) gives the same budget.
+  std::string BudgetText() const;
 };
+
+// `compression.budget` parsed: exactly one of the two is set.
+struct BudgetSpec {
+  double fraction = 0;  // 0 < fraction < 1, or 0
+  int64_t bytes = 0;    // > 0, or 0
+};
+
+// Parses `compression.budget`:
+//  - a fraction of the uncompressed map, 0 < b < 1: "0.015", "1.5e-2";
+//  - a percentage, 0 < p < 100: "1.5%";
+//  - a size, a non-negative decimal number and a unit: "200000B", "50kB" /
+//    "50KB" (decimal: 1 kB = 1000 B), "1.5MB" (10^6 B), "1GB" (10^9 B), or
+//    binary "64KiB" (1024 B), "MiB" (2^20), "GiB" (2^30); fractional bytes
+//    are rounded down, at least 1 byte. Units are case-sensitive (b is not
+//    accepted: bits are not bytes); blanks around the number and unit are
+//    allowed. A bare number >= 1 is rejected (a size needs a unit).
+// Throws std::invalid_argument "compression.budget = '<text>': <why>".
+BudgetSpec ParseBudget(const std::string& text);
 
 // Bytes per point in the map file (derived from its layout, map_file.h).
 struct PointCosts {

@@ -3,17 +3,16 @@
 // Byte accounting. The map's size on disk is
 //   fixed_bytes + sum(full point costs) + sum(compressed point costs)
 // where the point costs come from the layout (MapPointCosts: every point
-// dataset is contiguous and uncompressed, so each point adds exactly its raw
-// bytes) and fixed_bytes is everything else (image table, attributes, HDF5
+// dataset is contiguous and uncompressed, its integer widths are fixed by the
+// counts known before selection, so each point adds exactly its raw bytes)
+// and fixed_bytes is everything else (image table, attributes, HDF5
 // metadata), measured by writing the same map without points
-// (MeasureFixedMapBytes). HDF5 places small raw data in 2 KiB aggregation
-// blocks, so the size is linear in the points only up to a few KiB; the
-// fixed bytes therefore include a reserve of kHdf5AllocationSlack, which
-// makes `bytes_used` an upper bound of the size on disk: the file is at most
-// bytes_used and at least bytes_used - 2 * kHdf5AllocationSlack. The
-// uncompressed reference map
-// stores every scene point as a full point; the budget is a fraction of its
-// size.
+// (MeasureFixedMapBytes). The file is written without HDF5's metadata and
+// small-data aggregation blocks (io/hdf5_small.h), so its size is exactly the
+// sum of its parts; kHdf5AllocationSlack is kept as a small reserve so that
+// `bytes_used` stays an upper bound of the size on disk whatever HDF5 version
+// writes it. The uncompressed reference map stores every scene point as a
+// full point; a fractional budget is a fraction of its size.
 #pragma once
 
 #include <cstdint>
@@ -28,17 +27,36 @@
 
 namespace hybridmap {
 
-constexpr int64_t kMapFormatVersion = 1;
+constexpr int64_t kMapFormatVersion = 2;
 
-// Reserve for HDF5's small-data and metadata aggregation blocks (2 x 2 KiB).
-constexpr int64_t kHdf5AllocationSlack = 4096;
+// Reserve on top of the measured fixed bytes (the measured file size is
+// exact with the writer's settings; the reserve covers HDF5 versions that
+// place objects differently).
+constexpr int64_t kHdf5AllocationSlack = 0;
 
-// Per-point bytes of map.h5 (format_version 1): a full point stores
-// full/xyz (3 x float64) + full/descriptor (128 x uint8) + full/word (int32)
-// + one full/image_offsets entry (int64) = 164 bytes, plus one
-// full/image_index entry (int32, 4 bytes) per observing image; a compressed
-// point stores compressed/xyz (3 x float64) + compressed/word (int32) = 28.
-PointCosts MapPointCosts();
+// Integer widths (bytes) of map.h5 (format_version 2), the smallest unsigned
+// type holding the largest possible value, chosen per file from counts known
+// before the selection: word ids from vocabulary_num_words, image references
+// from num_images, point ids from scene_num_points (0 when the map is not
+// linked to a scene).
+struct MapLayout {
+  int word_bytes = 4;        // full/word, compressed/word: max num_words - 1
+  int image_bytes = 4;       // full/image_index: max num_images - 1
+  int image_count_bytes = 4; // full/num_images: max num_images
+  int point_id_bytes = 4;    // */point_id: max scene_num_points - 1; 0 = none
+};
+MapLayout ChooseMapLayout(int64_t num_words, int64_t num_images, int64_t scene_num_points);
+
+// Per-point bytes of map.h5 (format_version 2) for a layout: a full point
+// stores full/xyz (3 x float32) + full/descriptor (128 x uint8) + full/word
+// + full/num_images + full/point_id, i.e. 140 + word + count + point id bytes,
+// plus one full/image_index entry per observing image; a compressed point
+// stores compressed/xyz (3 x float32) + compressed/word + compressed/point_id.
+// With 6K words, <= 255 images and <= 65,536 scene points: 145 + 1 per image,
+// and 16.
+PointCosts MapPointCosts(const MapLayout& layout);
+// The costs for a compression problem (its words, images and points).
+PointCosts MapPointCosts(const CompressionProblem& problem);
 
 // Provenance and accounting, stored as root attributes.
 struct MapAttributes {
@@ -58,10 +76,15 @@ struct MapAttributes {
   std::string vocabulary_id;         // VocabularyId of its centres
   int64_t vocabulary_num_words = 0;
   int64_t vocabulary_bytes = 0;      // size of vocabulary.h5, not in budget
+  // Points of scene.h5 (point ids are rows in [0, scene_num_points)); 0 for
+  // a map not linked to a scene (hand-made maps in tests: no point ids).
+  int64_t scene_num_points = 0;
 };
 
 struct HybridMap {
   // Full points: position, mean descriptor, word, observing images (CSR).
+  // Positions are stored as float32: values written are read back rounded
+  // to float (BuildMap rounds them before writing, so a map equals its file).
   RowMatrix<double, 3> full_xyz;
   DescriptorMatrix full_descriptor;
   std::vector<int32_t> full_word;
@@ -70,6 +93,10 @@ struct HybridMap {
   // Compressed points: position and word.
   RowMatrix<double, 3> compressed_xyz;
   std::vector<int32_t> compressed_word;
+  // Row of each point in scene.h5 ([F] / [C]); empty when
+  // attributes.scene_num_points is 0.
+  std::vector<int64_t> full_point_id;
+  std::vector<int64_t> compressed_point_id;
 
   // Image table, copied from scene.h5 (same datasets and meaning).
   SceneCameras cameras;
@@ -86,11 +113,13 @@ struct HybridMap {
 void WriteMap(const HybridMap& map, const std::string& path);
 
 // Reads and validates a map (format_version, dtypes, shapes, CSR offsets,
-// indices in range). Throws InputError naming the file and the field.
+// indices in range). Integer datasets may have any of the widths the layout
+// allows (uint8/16/32). Throws InputError naming the file and the field; an
+// old file (format_version 1) names the file and both versions.
 HybridMap ReadMap(const std::string& path);
 
-// Bytes on disk of `map` written without its points (point datasets empty),
-// plus kHdf5AllocationSlack: the part of the size that does not depend on
+// Bytes on disk of `map` written without its points (point datasets empty,
+// same layout and attributes), plus kHdf5AllocationSlack: the part of the size that does not depend on
 // the selection. Writes a temporary file in `scratch_dir`, measures and
 // removes it.
 int64_t MeasureFixedMapBytes(const HybridMap& map,
