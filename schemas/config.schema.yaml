@@ -329,13 +329,22 @@ properties:
           random full points. none: every point full (uncompressed
           reference). All but none spend the same byte budget.
       budget:
-        type: number
+        # A number (the numeric bounds apply) or a string (the pattern applies).
+        type: [number, string]
         exclusiveMinimum: 0
         exclusiveMaximum: 1
+        pattern: '^\s*([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*(%|B|kB|KB|MB|GB|KiB|MiB|GiB)\s*$'
         default: 0.015
         description: >
-          Map size as a fraction of the uncompressed map's bytes (every point
-          stored full); ignored by method none.
+          Map size (the whole map.h5 file): a fraction of the uncompressed
+          map's bytes (every point stored full), 0 < b < 1, e.g. 0.015; a
+          percentage, e.g. "1.5%"; or a size with a unit: "200000B", "50kB" or
+          "50KB" (decimal, 1 kB = 1000 B), "1.5MB" (10^6 B), "1GB", or binary
+          "64KiB" (1024 B), "MiB", "GiB". Units are case-sensitive ("50kb" is
+          refused: b would be bits); a bare number >= 1 is refused (a size
+          needs a unit). Parsed by `compress` (ParseBudget in
+          plugins/include/hybridmap/compression.h), which also refuses a
+          budget below the map's fixed bytes. Ignored by method none.
       cells_per_image:
         type: integer
         minimum: 1

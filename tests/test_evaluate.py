@@ -135,3 +135,34 @@ def test_points_basis_budget(tmp_path):
     command = with_points_basis(["compress", "--budget=0.01", "--method=hybrid"], tmp_path / "ref.h5")
     assert command[0] == "compress" and command[2] == "--method=hybrid"
     assert float(command[1].split("=")[1]) == pytest.approx(b)
+
+
+# ---- device bytes: map plus the vocabulary share ----------------------------
+
+
+def test_device_bytes_count_the_vocabulary_whole_or_shared(fake_run):
+    from evaluate import device_bytes, vocabulary_scenes_of_config
+
+    result = run_evaluate(fake_run)
+    d = result["device_bytes"]
+    assert d == {"total": 30064 + 512000, "map": 30064, "vocabulary": 512000, "vocabulary_file": 512000,
+                 "vocabulary_shared_by": 1}
+    assert result["map_bytes"]["total"] == 30064 and result["map_bytes"]["vocabulary"] == 512000
+    shared = evaluate("fake", fake_run / "poses.txt", fake_run / "gt.txt", fake_run / "queries.h5",
+                      fake_run / "localization.csv", fake_run / "map.h5", [[0.5, 5]], vocabulary_scenes=4)
+    assert shared["device_bytes"]["vocabulary"] == 128000
+    assert shared["device_bytes"]["total"] == 30064 + 128000
+    assert shared["device_bytes"]["vocabulary_shared_by"] == 4
+    assert device_bytes(10, 3, 2)["total"] == 12  # 10 + 1.5, rounded half to even
+    with pytest.raises(ValueError):
+        device_bytes(10, 3, 0)
+    scenes = {"a": {}, "b": {}, "c": {}}
+    assert vocabulary_scenes_of_config({"scenes": scenes, "vocabulary": {}}) == 1
+    assert vocabulary_scenes_of_config({"scenes": scenes, "vocabulary": {"train_scenes": ["a"]}}) == 3
+    assert vocabulary_scenes_of_config({"scenes": scenes, "vocabulary": {"path": "v.h5"}}) == 3
+
+
+def test_fixed_length_string_attributes_are_decoded(fake_run):
+    with h5py.File(fake_run / "map.h5", "a") as f:
+        f.attrs["method"] = np.bytes_(b"hybrid")
+    assert run_evaluate(fake_run)["map_bytes"]["method"] == "hybrid"

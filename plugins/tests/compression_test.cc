@@ -557,12 +557,26 @@ std::string TempPath(const std::string& name) {
       .string();
 }
 
-// Documented per-image cost of the fixed part (schemas/map_h5.md "Bytes"):
-// qvec + tvec (56), the longest name + 1, camera index and image id widths.
-int64_t FixedBytesPerImage(const SceneImages& images) {
-  size_t name = 0;
+// Documented bound of the fixed part (schemas/map_h5.md "Bytes"): 4,096
+// bytes plus, per image, qvec + tvec (56), the longest name + 1 and two ids
+// of the ids width, plus, per camera, the longest model + 1, three sizes and
+// 8 bytes per parameter column.
+int64_t FixedBytesBound(const SceneCameras& cameras, const SceneImages& images) {
+  size_t name = 0, model = 0;
   for (const std::string& n : images.name) name = std::max(name, n.size());
-  return 56 + static_cast<int64_t>(name) + 1 + 4 + 4;
+  for (const std::string& m : cameras.model) model = std::max(model, m.size());
+  int64_t max_id = cameras.size(), max_size = 0, max_params = 1;
+  for (const int64_t id : images.image_id) max_id = std::max(max_id, id);
+  for (int64_t c = 0; c < cameras.size(); ++c) {
+    max_size = std::max<int64_t>({max_size, cameras.width[c], cameras.height[c]});
+    max_params = std::max<int64_t>(max_params, cameras.num_params[c]);
+  }
+  const int64_t per_image = 56 + static_cast<int64_t>(name) + 1 +
+                            2 * h5::SmallestUnsignedBytes(static_cast<uint64_t>(max_id));
+  const int64_t per_camera = static_cast<int64_t>(model) + 1 +
+                             3 * h5::SmallestUnsignedBytes(static_cast<uint64_t>(max_size)) +
+                             8 * max_params;
+  return 4096 + per_image * images.size() + per_camera * cameras.size();
 }
 
 class MapFile : public ::testing::TestWithParam<CompressionMethod> {};
@@ -575,8 +589,13 @@ TEST_P(MapFile, SizeOnDiskMatchesBudget) {
   for (const double budget : {0.015, 0.05}) {
     CompressionOptions options = Options(GetParam());
     options.budget = budget;
+    // Strings as the workflow writes them.
     MapAttributes provenance;
-    provenance.scene_name = "synthetic";
+    provenance.scene_name = "synthetic_scene";
+    provenance.scene_checksum = provenance.descriptors_checksum = provenance.words_checksum =
+        provenance.vocabulary_checksum = "fnv1a64:0123456789abcdef";
+    provenance.vocabulary_path = "results/_shared/vocabulary.h5";
+    provenance.vocabulary_id = "0123456789abcdef";
     const HybridMap map = BuildMap(problem, t.xyz, t.cameras, t.images, options,
                                    provenance, ::testing::TempDir());
     const std::string path = TempPath("map_size.h5");
@@ -587,7 +606,8 @@ TEST_P(MapFile, SizeOnDiskMatchesBudget) {
     EXPECT_GE(size, a.bytes_used - kHdf5AllocationSlack) << "budget " << budget;
     // The fixed part, measured: <= 4 KB plus the documented per-image cost
     // (schemas/map_h5.md "Bytes").
-    EXPECT_LE(a.fixed_bytes, 4096 + FixedBytesPerImage(t.images) * t.images.size());
+    EXPECT_LE(a.fixed_bytes, FixedBytesBound(t.cameras, t.images));
+    EXPECT_EQ(size, a.bytes_used) << "the compact layout is exact";
     if (GetParam() == CompressionMethod::kNone) {
       EXPECT_EQ(a.bytes_used, a.uncompressed_bytes);
       break;

@@ -269,13 +269,15 @@ std::string VocabularyWithCentreValue(const testing::TempDir& dir, const std::st
 TEST_F(AverageStageTest, NonFiniteVocabulary) {
   const std::string vocabulary_path =
       VocabularyWithCentreValue(dir_, scene_path_, 5, std::numeric_limits<float>::quiet_NaN());
-  ExpectInputError({vocabulary_path, "words/centre", "non-finite"}, vocabulary_path,
+  // vocabulary.h5 format 2 stores uint8 centres: a float dataset (which could
+  // hold NaN) is refused by its dtype.
+  ExpectInputError({vocabulary_path, "words/centre", "float32", "uint8"}, vocabulary_path,
                    "integer_mean_per_word");
 }
 
 TEST_F(AverageStageTest, VocabularyOutsideTheSiftRange) {
   const std::string vocabulary_path = VocabularyWithCentreValue(dir_, scene_path_, 3 * 128 + 7, 300.f);
-  ExpectInputError({vocabulary_path, "words/centre", "[0, 255]", "300", "word 3"}, vocabulary_path,
+  ExpectInputError({vocabulary_path, "words/centre", "float32", "uint8"}, vocabulary_path,
                    "integer_mean_per_word");
 }
 

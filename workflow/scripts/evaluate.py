@@ -6,6 +6,13 @@ error percentiles over registered queries, recall at the configured
 every threshold), per-query time (median, 90th percentile, from
 localization.csv), and the map's bytes (full points, compressed points, fixed
 part, vocabulary) with the compression ratio against the uncompressed map.
+
+Device bytes (`device_bytes`): what a device needs to localize with the map,
+i.e. the map (`bytes_used`, an upper bound of its file size) plus its share
+of the vocabulary file (needed for the query words): the whole file when one
+scene uses the vocabulary, 1/N of it when N scenes share it (the config's
+`vocabulary.path` or `vocabulary.train_scenes`: every scene of the config uses
+the shared one). Layout of eval.json: schemas/eval_json.md.
 """
 
 import argparse
@@ -31,12 +38,44 @@ def read_times(csv_path: Path) -> list[float]:
         return [float(row["ms_total"]) for row in csv.DictReader(handle)]
 
 
+def _text(value) -> str:
+    """An HDF5 string attribute (fixed-length ones arrive as bytes)."""
+    if isinstance(value, (bytes, np.bytes_)):
+        return value.decode("utf-8")
+    return str(value)
+
+
+def vocabulary_scenes_of_config(config: dict) -> int:
+    """Scenes sharing a scene's vocabulary under the workflow's rule
+    (workflow/rules/common.smk `vocabulary_file`): a given `vocabulary.path` or
+    one trained on `vocabulary.train_scenes` serves every scene of the config;
+    otherwise each scene has its own."""
+    vocabulary = config.get("vocabulary", {}) or {}
+    if vocabulary.get("path") or vocabulary.get("train_scenes"):
+        return max(1, len(config.get("scenes", {}) or {}))
+    return 1
+
+
+def device_bytes(bytes_used: int, vocabulary_file_bytes: int, vocabulary_scenes: int = 1) -> dict:
+    """Map bytes plus this scene's share of the vocabulary file."""
+    if vocabulary_scenes < 1:
+        raise ValueError(f"vocabulary_scenes must be >= 1, got {vocabulary_scenes}")
+    share = vocabulary_file_bytes / vocabulary_scenes
+    return {
+        "total": int(round(bytes_used + share)),
+        "map": bytes_used,
+        "vocabulary": int(round(share)),
+        "vocabulary_file": vocabulary_file_bytes,
+        "vocabulary_shared_by": vocabulary_scenes,
+    }
+
+
 def map_bytes(map_path: Path) -> dict:
     with h5py.File(map_path, "r") as f:
         attrs = {key: f.attrs[key] for key in f.attrs}
     used = int(attrs["bytes_used"])
     return {
-        "method": str(attrs["method"]),
+        "method": _text(attrs["method"]),
         "budget": float(attrs["budget"]),
         "full": int(attrs["full_bytes"]),
         "compressed": int(attrs["compressed_bytes"]),
@@ -52,7 +91,7 @@ def map_bytes(map_path: Path) -> dict:
 
 
 def evaluate(scene: str, poses_path: Path, ground_truth: Path, queries_h5: Path, csv_path: Path,
-             map_path: Path | None, thresholds: list[list[float]]) -> dict:
+             map_path: Path | None, thresholds: list[list[float]], vocabulary_scenes: int = 1) -> dict:
     try:
         estimates = read_poses(poses_path)
         truth = read_poses(ground_truth)
@@ -87,6 +126,8 @@ def evaluate(scene: str, poses_path: Path, ground_truth: Path, queries_h5: Path,
     }
     if map_path is not None:
         result["map_bytes"] = map_bytes(map_path)
+        b = result["map_bytes"]
+        result["device_bytes"] = device_bytes(b["total"], b["vocabulary"], vocabulary_scenes)
     return result
 
 
@@ -115,12 +156,19 @@ def summary_markdown(result: dict) -> str:
             f"{b['num_full_points']} full + {b['num_compressed_points']} compressed points, "
             f"compression ratio {_fmt(b['compression_ratio'])}"
         )
+    if "device_bytes" in result:
+        d = result["device_bytes"]
+        lines.append(
+            f"- device bytes (map + vocabulary share): {d['total'] / 1e6:.3f} MB "
+            f"(map {d['map'] / 1e6:.3f} + vocabulary {d['vocabulary'] / 1e6:.3f}: "
+            f"1/{d['vocabulary_shared_by']} of {d['vocabulary_file'] / 1e6:.3f} MB)"
+        )
     return "\n".join(lines) + "\n"
 
 
 def main(scene: str, poses: Path, ground_truth: Path, queries: Path, csv_path: Path, map_path: Path | None,
-         json_out: Path, markdown_out: Path, thresholds: list[list[float]]) -> dict:
-    result = evaluate(scene, poses, ground_truth, queries, csv_path, map_path, thresholds)
+         json_out: Path, markdown_out: Path, thresholds: list[list[float]], vocabulary_scenes: int = 1) -> dict:
+    result = evaluate(scene, poses, ground_truth, queries, csv_path, map_path, thresholds, vocabulary_scenes)
     atomic_write_text(json_out, json.dumps(result, indent=1) + "\n")
     atomic_write_text(markdown_out, summary_markdown(result))
     get_logger().info("%s", summary_markdown(result))
@@ -140,6 +188,8 @@ if "snakemake" in globals():
         Path(snakemake.output.json),  # noqa: F821
         Path(snakemake.output.markdown),  # noqa: F821
         snakemake.params.thresholds,  # noqa: F821
+        getattr(snakemake.params, "vocabulary_scenes", None)  # noqa: F821
+        or vocabulary_scenes_of_config(snakemake.config),  # noqa: F821
     )
 elif __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -152,7 +202,10 @@ elif __name__ == "__main__":
     parser.add_argument("--map", type=Path)
     parser.add_argument("--scene", default="scene")
     parser.add_argument("--threshold", type=float, nargs=2, action="append", metavar=("METRES", "DEGREES"))
+    parser.add_argument("--vocabulary-scenes", type=int, default=1,
+                        help="scenes sharing the map's vocabulary (device bytes count 1/N of it)")
     args = parser.parse_args()
     setup_logging()
     run_stage(main, args.scene, args.poses, args.ground_truth, args.queries, args.csv, args.map,
-              args.json_out, args.markdown_out, args.threshold or [[0.25, 2], [0.5, 5], [5, 10]])
+              args.json_out, args.markdown_out, args.threshold or [[0.25, 2], [0.5, 5], [5, 10]],
+              args.vocabulary_scenes)

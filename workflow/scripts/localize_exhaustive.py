@@ -40,8 +40,8 @@ class ExhaustiveOptions:
 
 def load_map_points(path: Path) -> tuple[np.ndarray, np.ndarray]:
     try:
-        with open_checked(path, 1, ["full/xyz", "full/descriptor"]) as f:
-            xyz = f["full/xyz"][()]
+        with open_checked(path, 2, ["full/xyz", "full/descriptor"]) as f:  # schemas/map_h5.md
+            xyz = f["full/xyz"][()].astype(np.float64)  # stored as float32
             descriptors = f["full/descriptor"][()]
     except LayoutError as err:
         raise StageError(str(err)) from err
