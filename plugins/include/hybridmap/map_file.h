@@ -9,9 +9,8 @@
 // metadata), measured by writing the same map without points
 // (MeasureFixedMapBytes). The file is written without HDF5's metadata and
 // small-data aggregation blocks (io/hdf5_small.h), so its size is exactly the
-// sum of its parts; kHdf5AllocationSlack is kept as a small reserve so that
-// `bytes_used` stays an upper bound of the size on disk whatever HDF5 version
-// writes it. The uncompressed reference map stores every scene point as a
+// sum of its parts and equals `bytes_used` (the tests check it);
+// kHdf5AllocationSlack, a reserve added to the measured fixed bytes, is 0. The uncompressed reference map stores every scene point as a
 // full point; a fractional budget is a fraction of its size.
 #pragma once
 
@@ -29,9 +28,10 @@ namespace hybridmap {
 
 constexpr int64_t kMapFormatVersion = 2;
 
-// Reserve on top of the measured fixed bytes (the measured file size is
-// exact with the writer's settings; the reserve covers HDF5 versions that
-// place objects differently).
+// Reserve on top of the measured fixed bytes: 0, because with the writer's
+// settings (no aggregation blocks, widths fixed before selection) the file
+// size is exactly fixed + point bytes. Raise it if an HDF5 version ever
+// places objects differently (compression_test checks size == bytes_used).
 constexpr int64_t kHdf5AllocationSlack = 0;
 
 // Integer widths (bytes) of map.h5 (format_version 2), the smallest unsigned
@@ -119,9 +119,9 @@ void WriteMap(const HybridMap& map, const std::string& path);
 HybridMap ReadMap(const std::string& path);
 
 // Bytes on disk of `map` written without its points (point datasets empty,
-// same layout and attributes), plus kHdf5AllocationSlack: the part of the size that does not depend on
-// the selection. Writes a temporary file in `scratch_dir`, measures and
-// removes it.
+// same layout and attributes), plus kHdf5AllocationSlack: the part of the
+// size that does not depend on the selection. Writes a temporary file in
+// `scratch_dir`, measures and removes it.
 int64_t MeasureFixedMapBytes(const HybridMap& map,
                              const std::string& scratch_dir);
 
