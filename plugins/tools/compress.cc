@@ -24,8 +24,10 @@ void Run(int argc, const char* const* argv) {
   args.Add("vocabulary", &inputs.vocabulary, "vocabulary.h5", true);
   args.Add("output", &output, "map.h5 to write (atomically)", true);
   args.AddConfig("compression.method", &method, "hybrid | kcover | kcd | random | none");
-  args.AddConfig("compression.budget", &options.budget,
-                 "map bytes as a fraction of the uncompressed map, 0 < b < 1");
+  std::string budget_text = options.BudgetText();
+  args.AddConfig("compression.budget", &budget_text,
+                 "map bytes: a fraction of the uncompressed map (0 < b < 1, or 1.5%) or a "
+                 "size (200000B, 50kB = 50,000 B, 1.5MB, 64KiB)");
   args.AddConfig("compression.cells_per_image", &options.cells_per_image,
                  "q, grid cells per image (hybrid)");
   args.AddConfig("compression.K", &options.K, "points each image should see (ceil(K/q) per cell)");
@@ -37,6 +39,7 @@ void Run(int argc, const char* const* argv) {
   args.AddConfig("compression.seed", &options.seed, "tie-breaking / random seed");
   if (!args.Parse(argc, argv)) return;
   options.method = CompressionMethodFromName(method);
+  options.SetBudget(budget_text);
   options.Check();
   RunCompress(inputs, options, output, StderrProgress("compress"));
 }

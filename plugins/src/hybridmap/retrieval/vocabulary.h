@@ -35,6 +35,7 @@
 // of word w on level l, so a fine assignment gives the coarse ones by lookup.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -105,8 +106,18 @@ struct Vocabulary {
   void Validate(const std::string& source) const;
 };
 
-// 16-hex-digit FNV-1a hash of the centres' bytes; stored in every file that
-// depends on the vocabulary, so mismatched inputs are detected.
+// A centre value as vocabulary.h5 stores it (uint8, format_version 2): round
+// half up, clamped to [0, 255] (centres are validated to lie in [0, 255]; NaN
+// maps to 0).
+inline uint8_t RoundCentre(float value) {
+  if (!(value > 0.f)) return 0;
+  if (value >= 255.f) return 255;
+  return static_cast<uint8_t>(std::floor(value + 0.5f));
+}
+
+// 16-hex-digit FNV-1a 64 hash of the centres as stored (RoundCentre, uint8,
+// row-major); stored in every file that depends on the vocabulary, so
+// mismatched inputs are detected.
 std::string VocabularyId(const FloatDescriptorMatrix& words);
 
 struct KMeansResult {
