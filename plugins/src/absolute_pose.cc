@@ -190,6 +190,53 @@ void AbsolutePoseOptions::Check() const {
   if (max_failed_draws < 1)
     throw std::invalid_argument("AbsolutePoseOptions: max_failed_draws must be >= 1, got " +
                                 std::to_string(max_failed_draws));
+  if (!(min_inlier_spread >= 0.0 && min_inlier_spread < 1.0))
+    throw std::invalid_argument("AbsolutePoseOptions: min_inlier_spread must be in [0, 1), got " +
+                                std::to_string(min_inlier_spread));
+  if (!(min_focal_ratio > 0.0 && max_focal_ratio > min_focal_ratio))
+    throw std::invalid_argument("AbsolutePoseOptions: need 0 < min_focal_ratio < max_focal_ratio, got " +
+                                std::to_string(min_focal_ratio) + ", " + std::to_string(max_focal_ratio));
+}
+
+std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,
+                                const std::vector<Eigen::Vector2d>& points2D_px,
+                                const std::vector<Eigen::Vector3d>& points3D, const std::vector<char>& inlier_mask,
+                                size_t num_inliers, int min_sample_size, const CameraPose& cam_from_world,
+                                double focal_ratio) {
+  const size_t min_inliers =
+      std::max<size_t>(static_cast<size_t>(std::max(0, options.ransac.min_num_inliers)), min_sample_size);
+  if (num_inliers < min_inliers)
+    return "inliers: " + std::to_string(num_inliers) + " < " + std::to_string(min_inliers);
+  const size_t n = std::min({inlier_mask.size(), points2D_px.size(), points3D.size()});
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  size_t count = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (!inlier_mask[i]) continue;
+    if (!(cam_from_world.Transform(points3D[i]).z() > 0.0)) return "cheirality: an inlier is behind the camera";
+    mean += points2D_px[i];
+    ++count;
+  }
+  if (count == 0) return "inliers: none";
+  mean /= static_cast<double>(count);
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    if (!inlier_mask[i]) continue;
+    const Eigen::Vector2d d = points2D_px[i] - mean;
+    cov += d * d.transpose();
+  }
+  cov /= static_cast<double>(count);
+  // Smaller eigenvalue of the symmetric 2x2 covariance.
+  const double half_trace = 0.5 * cov.trace();
+  const double det = cov.determinant();
+  const double lambda_min = half_trace - std::sqrt(std::max(0.0, half_trace * half_trace - det));
+  const double spread = std::sqrt(std::max(0.0, lambda_min));
+  const double min_spread = options.min_inlier_spread * static_cast<double>(std::min(camera.width, camera.height));
+  if (spread < min_spread)
+    return "spread: inlier keypoints spread " + std::to_string(spread) + " px < " + std::to_string(min_spread) + " px";
+  if (!(focal_ratio >= options.min_focal_ratio && focal_ratio <= options.max_focal_ratio))
+    return "focal: " + std::to_string(focal_ratio) + " x the prior, outside [" +
+           std::to_string(options.min_focal_ratio) + ", " + std::to_string(options.max_focal_ratio) + "]";
+  return "";
 }
 
 namespace {
@@ -210,16 +257,11 @@ RANSACReport<typename Estimator::M_t, InlierSupport> RunRansac(const AbsolutePos
   return ransac.Estimate();
 }
 
-CameraPose& PoseOf(CameraPose& m) { return m; }
-CameraPose& PoseOf(CameraPoseFocal& m) { return m.cam_from_world; }
-double* FocalOf(CameraPose&, double* unit) { return unit; }
-double* FocalOf(CameraPoseFocal& m, double*) { return &m.focal; }
-
 template <typename Estimator>
 void EstimateWith(const AbsolutePoseOptions& options, const HybridMatches& matches,
                   const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,
                   const Estimator& estimator, const MultiMatchSupportMeasurer& measurer, double scale,
-                  bool refine_focal, double prior_focal_px, AbsolutePoseResult* result) {
+                  bool refine_focal, double prior_focal_px, const QueryCamera& camera, AbsolutePoseResult* result) {
   const auto t0 = std::chrono::steady_clock::now();
   auto report = RunRansac(options, matches, estimator, measurer);
   const auto t1 = std::chrono::steady_clock::now();
@@ -236,40 +278,21 @@ void EstimateWith(const AbsolutePoseOptions& options, const HybridMatches& match
   auto mask = report.inlier_mask;
   if (options.refine) {
     const double max_sq = options.ransac.max_error * options.ransac.max_error;
-    std::vector<double> residuals;
-    std::vector<char> new_mask;
-    for (int round = 0; round < options.refinement.max_num_rounds; ++round) {
-      std::vector<Eigen::Vector2d> xi;
-      std::vector<Eigen::Vector3d> Xi;
-      for (size_t i = 0; i < mask.size(); ++i) {
-        if (!mask[i]) continue;
-        xi.push_back(x[i]);
-        Xi.push_back(X[i]);
-      }
-      auto refined = model;
-      double unit = 1.0;
-      if (!RefineAbsolutePose(options.refinement, xi, Xi, scale, refine_focal, &PoseOf(refined),
-                              FocalOf(refined, &unit))) {
-        break;
-      }
-      estimator.Residuals(refined, &residuals);
-      const auto new_support = measurer.Evaluate(residuals, max_sq, &new_mask);
-      if (new_support.num_inliers < support.num_inliers) break;
-      const bool grew = new_support.num_inliers > support.num_inliers;
-      model = refined;
-      support = new_support;
-      mask = new_mask;
-      if (!grew) break;
-    }
+    RefineAndRecount(options.refinement, max_sq, x, X, estimator, measurer, scale, refine_focal,
+                     /*support_is_current=*/true, &model, &support, &mask);
     result->refinement_ms = Ms(t1, std::chrono::steady_clock::now());
   }
-  result->cam_from_world = PoseOf(model);
+  result->cam_from_world = PoseOfModel(model);
   double unit = 1.0;
-  result->focal_px = refine_focal ? *FocalOf(model, &unit) * prior_focal_px : prior_focal_px;
+  result->focal_px = refine_focal ? *FocalOfModel(model, &unit) * prior_focal_px : prior_focal_px;
   result->num_inliers = support.num_inliers;
   result->inlier_mask = mask;
   result->num_unique_inliers = 0;
   for (size_t i = 0; i < std::min(matches.num_unique, mask.size()); ++i) result->num_unique_inliers += mask[i];
+  result->rejection = CheckPoseAcceptance(options, camera, matches.points2D, X, mask, support.num_inliers,
+                                          Estimator::kMinNumSamples, result->cam_from_world,
+                                          refine_focal ? result->focal_px / prior_focal_px : 1.0);
+  result->success = result->rejection.empty();
 }
 
 }  // namespace
@@ -292,13 +315,13 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
   if (focal_known) {
     for (size_t i = 0; i < n; ++i) x[i] = camera.ImageToNormalized(matches.points2D[i]);
     P3PEstimator estimator(x, X, focal);
-    EstimateWith(options, matches, x, X, estimator, measurer, focal, false, focal, &result);
+    EstimateWith(options, matches, x, X, estimator, measurer, focal, false, focal, camera, &result);
   } else {
     // Unknown focal: the camera's focal is only a prior; distortion ignored.
     const Eigen::Vector2d pp = camera.PrincipalPoint();
     for (size_t i = 0; i < n; ++i) x[i] = (matches.points2D[i] - pp) / focal;
     P4PfEstimator estimator(x, X, focal, options.p4pf);
-    EstimateWith(options, matches, x, X, estimator, measurer, focal, true, focal, &result);
+    EstimateWith(options, matches, x, X, estimator, measurer, focal, true, focal, camera, &result);
   }
   result.inlier_mask.resize(matches.points2D.size(), 0);
   return result;

@@ -487,7 +487,6 @@ ActiveSearchResult ActiveSearchMatcher::Match(const uint8_t* descriptors, const 
 // ---------------------------------------------------------------- pose
 
 namespace {
-constexpr double kBehind = std::numeric_limits<double>::max();
 double MsSince(std::chrono::steady_clock::time_point a) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count();
 }
@@ -541,56 +540,34 @@ AbsolutePoseResult EstimateAbsolutePoseActiveSearch(const AbsolutePoseOptions& o
   for (size_t i = 0; i < n; ++i) xs[i] = (points2D[i] - pp) / prior;
   double focal = 0.5 * (std::abs(K(0, 0)) + std::abs(K(1, 1))) / prior;
   if (!(focal > 0.0) || !std::isfinite(focal)) return result;
+  // Refinement and recount on the pinhole model (the same loop as the hybrid
+  // localizer's); the RANSAC support is the DLT's, so the first refinement is
+  // kept whatever its support, and without one the DLT pose is recounted.
   const double max_sq = options.ransac.max_error * options.ransac.max_error;
-  auto recount = [&](const CameraPose& cam, double f, std::vector<char>* mask) {
-    mask->assign(n, 0);
-    size_t count = 0;
-    for (size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3d p = cam.Transform(points3D[i]);
-      const double r = p.z() > 0.0 ? prior * prior * (f * p.head<2>() / p.z() - xs[i]).squaredNorm() : kBehind;
-      if (r <= max_sq) {
-        (*mask)[i] = 1;
-        ++count;
-      }
-    }
-    return count;
-  };
+  const P4PfEstimator pinhole(xs, points3D, prior, options.p4pf);
+  CameraPoseFocal model{pose, focal};
+  InlierSupport support;
+  support.num_inliers = report.support.num_inliers;
   std::vector<char> mask = report.inlier_mask;
-  size_t support = 0;
-  for (char m : mask) support += m ? 1 : 0;
-  bool have_pinhole = false;
   if (options.refine) {
-    for (int round = 0; round < options.refinement.max_num_rounds; ++round) {
-      std::vector<Eigen::Vector2d> xi;
-      std::vector<Eigen::Vector3d> Xi;
-      for (size_t i = 0; i < n; ++i)
-        if (mask[i]) {
-          xi.push_back(xs[i]);
-          Xi.push_back(points3D[i]);
-        }
-      CameraPose refined = pose;
-      double f = focal;
-      if (!RefineAbsolutePose(options.refinement, xi, Xi, prior, true, &refined, &f)) break;
-      std::vector<char> new_mask;
-      const size_t new_support = recount(refined, f, &new_mask);
-      if (have_pinhole && new_support < support) break;
-      const bool grew = new_support > support;
-      pose = refined;
-      focal = f;
-      support = new_support;
-      mask = new_mask;
-      have_pinhole = true;
-      if (!grew) break;
-    }
+    RefineAndRecount(options.refinement, max_sq, xs, points3D, pinhole, measurer, prior, /*refine_focal=*/true,
+                     /*support_is_current=*/false, &model, &support, &mask);
+  } else {
+    std::vector<double> residuals;
+    pinhole.Residuals(model, &residuals);
+    support = measurer.Evaluate(residuals, max_sq, &mask);
   }
-  if (!have_pinhole) support = recount(pose, focal, &mask);
+  pose = model.cam_from_world;
+  focal = model.focal;
   result.refinement_ms = MsSince(t1);
-  result.success = support >= static_cast<size_t>(P6PDLTEstimator::kMinNumSamples);
   result.cam_from_world = pose;
   result.focal_px = focal * prior;
-  result.num_inliers = support;
-  result.num_unique_inliers = support;
+  result.num_inliers = support.num_inliers;
+  result.num_unique_inliers = support.num_inliers;
   result.inlier_mask = mask;
+  result.rejection = CheckPoseAcceptance(options, camera, points2D, points3D, mask, support.num_inliers,
+                                         P6PDLTEstimator::kMinNumSamples, pose, focal);
+  result.success = result.rejection.empty();
   return result;
 }
 

@@ -154,6 +154,72 @@ inline SyntheticHybridProblem MakeHybridProblem(std::mt19937* rng, int num_uniqu
   return out;
 }
 
+// Realistic co-visibility (issue #13): the query looks at a region of the
+// model seen by the database images [0, num_near_images); a unique match is
+// correct with probability `inlier_ratio` (exactly round(ratio * n) are),
+// its point observed by 2-4 of the near images. Wrong matches are of two
+// kinds, as VPS produces them: a fraction `near_outlier_fraction` goes to
+// other points of the same region (seen by the same near images, so they
+// share images with the inliers and pass the co-visibility test), the rest to
+// points anywhere in the model (seen by 2-4 of all `num_images` images).
+// Wrong matches keep a real keypoint position (uniform in the image) and a
+// real scene point: the near ones in front of the camera at the same depths,
+// the far ones in a 40-unit box around the scene. No multi-matches.
+struct RealisticProblemOptions {
+  int num_matches = 200;
+  double inlier_ratio = 0.1;
+  double noise_px = 1.0;
+  double focal = 800.0;      // PINHOLE 640x480, principal point (320, 240)
+  int num_images = 60;
+  int num_near_images = 8;
+  double near_outlier_fraction = 0.5;
+};
+
+inline SyntheticHybridProblem MakeRealisticProblem(std::mt19937* rng, const RealisticProblemOptions& o) {
+  SyntheticHybridProblem out;
+  out.focal = o.focal;
+  const Eigen::Vector2d pp(320.0, 240.0);
+  const int n = o.num_matches;
+  // Points inside the image: |x / z| < 0.38, |y / z| < 0.28 at focal 800.
+  auto problem = MakePoseProblem(2 * n, rng, 1.0, 0.0, 0.28, 2.0, 10.0);
+  out.cam_from_world = problem.cam_from_world;
+  std::uniform_real_distribution<double> u01(0.0, 1.0), ux(0.0, 640.0), uy(0.0, 480.0), ubox(-20.0, 20.0);
+  std::normal_distribution<double> noise(0.0, o.noise_px);
+  std::uniform_int_distribution<int> near(0, o.num_near_images - 1), any(0, o.num_images - 1), count(2, 4);
+  const Eigen::Vector3d center = problem.cam_from_world.Center();
+  const int num_in = static_cast<int>(std::round(o.inlier_ratio * n));
+  std::vector<int> order(n);
+  for (int i = 0; i < n; ++i) order[i] = i;
+  std::shuffle(order.begin(), order.end(), *rng);
+  HybridMatches& m = out.matches;
+  m.covis_offsets.push_back(0);
+  for (int j = 0; j < n; ++j) {
+    const int i = order[j];
+    const bool inlier = i < num_in;
+    const bool near_point = inlier || u01(*rng) < o.near_outlier_fraction;
+    if (inlier) {
+      m.points2D.push_back(o.focal * problem.points2D[i] + pp + Eigen::Vector2d(noise(*rng), noise(*rng)));
+      m.points3D.push_back(problem.points3D[i]);
+    } else {
+      m.points2D.push_back(Eigen::Vector2d(ux(*rng), uy(*rng)));
+      // Another point of the region (index n + i: never an inlier's), or anywhere.
+      m.points3D.push_back(near_point ? problem.points3D[n + i]
+                                      : Eigen::Vector3d(center + Eigen::Vector3d(ubox(*rng), ubox(*rng), ubox(*rng))));
+    }
+    m.feature_index.push_back(j);
+    out.is_inlier.push_back(inlier);
+    std::vector<int32_t> images;
+    for (int k = count(*rng); k > 0; --k) images.push_back(near_point ? near(*rng) : any(*rng));
+    std::sort(images.begin(), images.end());
+    images.erase(std::unique(images.begin(), images.end()), images.end());
+    m.covis_images.insert(m.covis_images.end(), images.begin(), images.end());
+    m.covis_offsets.push_back(static_cast<int64_t>(m.covis_images.size()));
+  }
+  m.num_unique = n;
+  out.num_inlier_features = num_in;
+  return out;
+}
+
 inline QueryCamera MakePinhole(double focal) {
   QueryCamera c;
   c.model = "PINHOLE";

@@ -94,6 +94,66 @@ bool RefineAbsolutePose(const PoseRefinementOptions& options, const std::vector<
                         const std::vector<Eigen::Vector3d>& points3D, double residual_scale, bool refine_focal,
                         CameraPose* cam_from_world, double* focal);
 
+// Pose and focal of a model, for the refinement loop: CameraPose (known focal,
+// `unit` stands for the focal) or CameraPoseFocal.
+inline CameraPose& PoseOfModel(CameraPose& m) { return m; }
+inline CameraPose& PoseOfModel(CameraPoseFocal& m) { return m.cam_from_world; }
+inline double* FocalOfModel(CameraPose&, double* unit) { return unit; }
+inline double* FocalOfModel(CameraPoseFocal& m, double*) { return &m.focal; }
+
+// The refine-on-inliers-then-recount loop of both localizers (hybrid and
+// Active Search): up to options.max_num_rounds times, refine *model on the
+// data of *mask (RefineAbsolutePose on x, X with `residual_scale`, focal too
+// if refine_focal), recount with estimator.Residuals and measurer.Evaluate at
+// max_squared_error; keep the refined model unless its support is smaller,
+// stop when the support does not grow or Ceres fails.
+// `support_is_current`: *support and *mask are the support of *model under
+// (estimator, measurer), as RANSAC reports it. If false (Active Search's
+// DLT pose, counted by another model), the first successful refinement is
+// kept whatever its support (the loop goes on only if it grew beyond
+// *support), and if none succeeds *model is recounted.
+// Returns true if at least one refinement was kept.
+template <typename Estimator, typename SupportMeasurer>
+bool RefineAndRecount(const PoseRefinementOptions& options, double max_squared_error,
+                      const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,
+                      const Estimator& estimator, const SupportMeasurer& measurer, double residual_scale,
+                      bool refine_focal, bool support_is_current, typename Estimator::M_t* model,
+                      typename SupportMeasurer::Support* support, std::vector<char>* mask) {
+  std::vector<double> residuals;
+  std::vector<char> new_mask;
+  bool refined_any = false;
+  for (int round = 0; round < options.max_num_rounds; ++round) {
+    std::vector<Eigen::Vector2d> xi;
+    std::vector<Eigen::Vector3d> Xi;
+    for (size_t i = 0; i < mask->size(); ++i) {
+      if (!(*mask)[i]) continue;
+      xi.push_back(x[i]);
+      Xi.push_back(X[i]);
+    }
+    auto refined = *model;
+    double unit = 1.0;
+    if (!RefineAbsolutePose(options, xi, Xi, residual_scale, refine_focal, &PoseOfModel(refined),
+                            FocalOfModel(refined, &unit))) {
+      break;
+    }
+    estimator.Residuals(refined, &residuals);
+    const auto new_support = measurer.Evaluate(residuals, max_squared_error, &new_mask);
+    const bool current = support_is_current || refined_any;
+    if (current && new_support.num_inliers < support->num_inliers) break;
+    const bool grew = new_support.num_inliers > support->num_inliers;
+    *model = refined;
+    *support = new_support;
+    *mask = new_mask;
+    refined_any = true;
+    if (!grew) break;
+  }
+  if (!refined_any && !support_is_current) {
+    estimator.Residuals(*model, &residuals);
+    *support = measurer.Evaluate(residuals, max_squared_error, mask);
+  }
+  return refined_any;
+}
+
 // 2D-3D matches of one query for the hybrid method. Data [0, num_unique) are
 // the unique matches U, [num_unique, size) the multi-matches W.
 struct HybridMatches {
@@ -120,11 +180,19 @@ struct AbsolutePoseOptions {
   bool refine = true;
   PoseRefinementOptions refinement;
   P4PfOptions p4pf;
+  // Acceptance of the final pose (CheckPoseAcceptance): minimal spread of the
+  // inlier keypoints, as a fraction of the image's shorter side (standard
+  // deviation along their narrowest direction).
+  double min_inlier_spread = 0.02;
+  // Unknown focal: accepted focal range, in units of the camera's focal prior.
+  double min_focal_ratio = 0.05;
+  double max_focal_ratio = 20.0;
   void Check() const;
 };
 
 struct AbsolutePoseResult {
-  bool success = false;              // RANSAC found a model
+  bool success = false;              // RANSAC found a model and CheckPoseAcceptance accepted it
+  std::string rejection;             // why a found pose was not accepted ("" otherwise)
   CameraPose cam_from_world;
   double focal_px = 0.0;             // estimated (unknown focal) or given focal
   size_t num_inliers = 0;            // inlier query features (after refinement)
@@ -134,6 +202,29 @@ struct AbsolutePoseResult {
   std::vector<char> inlier_mask;     // per datum of HybridMatches
   double ransac_ms = 0.0, refinement_ms = 0.0;
 };
+
+// Acceptance of a pose estimate, after refinement (both localizers). A pose
+// is accepted, and "" returned, if
+//   1. support: num_inliers >= max(ransac.min_num_inliers, min_sample_size)
+//      inlier query features (the paper's 12 inliers to register);
+//   2. cheirality: every inlier's 3D point is in front of the camera (the
+//      residuals of points behind are infinite, so recounts already exclude
+//      them; checked again on the final pose);
+//   3. spread: the inlier keypoints are not concentrated in a small patch:
+//      the standard deviation along their narrowest direction (square root
+//      of the smaller eigenvalue of their 2x2 covariance, pixels) is at least
+//      min_inlier_spread times the image's shorter side. A pose supported by
+//      one patch is ill-conditioned, and wrong matches that agree with a
+//      wrong pose by chance concentrate where a wrong hypothesis projects
+//      many points (e.g. a far-away camera);
+//   4. focal (unknown focal only; focal_ratio = estimated / prior, 1 when
+//      known): within [min_focal_ratio, max_focal_ratio].
+// Otherwise the reason is returned. points2D_px are pixels, one per datum.
+std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,
+                                const std::vector<Eigen::Vector2d>& points2D_px,
+                                const std::vector<Eigen::Vector3d>& points3D, const std::vector<char>& inlier_mask,
+                                size_t num_inliers, int min_sample_size, const CameraPose& cam_from_world,
+                                double focal_ratio);
 
 // Hybrid pose estimation: P3P if `focal_known`, else P4Pf with the camera's
 // focal as prior; hypotheses from U, scored on U and W; refinement; recount.

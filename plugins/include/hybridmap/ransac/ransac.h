@@ -29,13 +29,22 @@
 // W only verify (Camposeco et al., CVPR 2019, Algorithm 1): order the data U
 // first, then W.
 //
-// Termination (Sattler et al., TPAMI 2017, Sec. 3 "Improving rejection
-// times"): the number of trials is bounded by
+// Termination: the trial bound adapts to the best hypothesis found so far,
 //   k = log(1 - confidence) / log(1 - eps^n),
 //   eps = max(best inlier ratio among the candidates, min_inlier_ratio,
 //             min_num_inliers / MaxSupport()),
-// and never exceeds max_num_trials (the hard cap T). Dropped samples count as
-// trials (Algorithm 1, line 12).
+// recomputed whenever the best hypothesis improves, and never exceeds
+// max_num_trials (the hard cap T of Camposeco et al., Algorithm 1). Dropped
+// samples count as trials (Algorithm 1, line 12). The floor
+// min_num_inliers / |M| is Sattler et al.'s (TPAMI 2017, Sec. 3, "Improving
+// rejection times"): a pose with fewer inliers would not register anyway, so
+// RANSAC need only be confident to find one with min_num_inliers. Their
+// second floor R (min_inlier_ratio) assumes every registrable query has at
+// least that inlier ratio; at R = 0.2 the bound is 373 P3P trials, which
+// finds a pose at 10% inliers in about a third of the queries (issue #13),
+// so R defaults to 0 here and the bound follows the data: until a hypothesis
+// with more than the floor's inliers is found, RANSAC runs the floor's
+// (usually T's) trials; once one is found, the bound for its ratio.
 #pragma once
 
 #include <algorithm>
@@ -56,8 +65,9 @@ struct RANSACOptions {
   // Probability of having drawn at least one all-inlier sample at termination.
   // 0.95 is the value of the k_max bound in Sattler et al. (log(0.05)).
   double confidence = 0.95;
-  // R: minimal assumed inlier ratio (Sattler et al. 2017, Sec. 6.1: R = 0.2).
-  double min_inlier_ratio = 0.2;
+  // R: minimal assumed inlier ratio (Sattler et al. 2017, Sec. 6.1, use 0.2);
+  // 0: the bound follows the best hypothesis (floor min_num_inliers / |M|).
+  double min_inlier_ratio = 0.0;
   // The 12 in max(R, 12 / |M|): inliers needed to register a query.
   int min_num_inliers = 12;
   // Lower bound on the number of trials.
