@@ -532,10 +532,14 @@ properties:
         type: number
         minimum: 0
         maximum: 1
-        default: 0.2
+        default: 0.0
         description: >
           R, the iteration bound assumes an inlier ratio of at least
-          max(R, min_num_inliers / |M|) so hopeless queries stop fast.
+          max(best hypothesis' inlier ratio, R, min_num_inliers / |M|). Sattler
+          et al. use R = 0.2 so hopeless queries stop fast, but that bound (373
+          P3P trials) gives up on queries with 10-15% inliers; at 0 the bound
+          follows the best hypothesis found, capped by max_ransac_iterations
+          (ransac.h).
       min_ransac_iterations:
         type: integer
         minimum: 0
@@ -562,6 +566,19 @@ properties:
         minimum: 0
         default: 12
         description: Inlier query features needed to register a query.
+      min_inlier_spread:
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0.02
+        description: >
+          Pose acceptance: the inlier keypoints' standard deviation along their
+          narrowest direction must be at least this fraction of the image's
+          shorter side (a pose supported by one small patch is ill-conditioned
+          or a chance agreement of wrong matches). The other checks: at least
+          min_num_inliers inliers, all in front of the camera, and for unknown
+          focal a focal within [p4pf_min_focal, p4pf_max_focal] of the prior
+          (CheckPoseAcceptance in estimators/absolute_pose.h).
       refine:
         type: boolean
         default: true

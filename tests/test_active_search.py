@@ -29,7 +29,7 @@ def test_paper_values_are_the_active_search_defaults():
     assert d["active_search_camera_set_k"] == 10
     assert d["active_search_camera_set_max_angle"] == 60
     # Shared with VPS: N_t, R, the registration threshold and sqrt(10) px.
-    assert (d["max_num_matches"], d["min_inlier_ratio"], d["min_num_inliers"]) == (100, 0.2, 12)
+    assert (d["max_num_matches"], d["min_inlier_ratio"], d["min_num_inliers"]) == (100, 0.0, 12)
     assert abs(d["inlier_threshold"] - 10 ** 0.5) < 1e-12
 
 

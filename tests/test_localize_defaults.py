@@ -32,7 +32,7 @@ def test_paper_values_are_the_defaults():
     assert d["mode"] == "hybrid"
     assert d["ratio_test"] == 0.7  # tau, Sattler et al. 2017
     assert d["max_num_matches"] == 100  # N_t
-    assert d["min_inlier_ratio"] == 0.2  # R
+    assert d["min_inlier_ratio"] == 0.0  # R: the bound follows the best hypothesis (issue #13)
     assert d["min_num_inliers"] == 12
     assert abs(d["inlier_threshold"] - 10 ** 0.5) < 1e-12
 

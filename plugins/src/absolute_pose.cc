@@ -193,9 +193,6 @@ void AbsolutePoseOptions::Check() const {
   if (!(min_inlier_spread >= 0.0 && min_inlier_spread < 1.0))
     throw std::invalid_argument("AbsolutePoseOptions: min_inlier_spread must be in [0, 1), got " +
                                 std::to_string(min_inlier_spread));
-  if (!(min_focal_ratio > 0.0 && max_focal_ratio > min_focal_ratio))
-    throw std::invalid_argument("AbsolutePoseOptions: need 0 < min_focal_ratio < max_focal_ratio, got " +
-                                std::to_string(min_focal_ratio) + ", " + std::to_string(max_focal_ratio));
 }
 
 std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,
@@ -233,9 +230,9 @@ std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryC
   const double min_spread = options.min_inlier_spread * static_cast<double>(std::min(camera.width, camera.height));
   if (spread < min_spread)
     return "spread: inlier keypoints spread " + std::to_string(spread) + " px < " + std::to_string(min_spread) + " px";
-  if (!(focal_ratio >= options.min_focal_ratio && focal_ratio <= options.max_focal_ratio))
-    return "focal: " + std::to_string(focal_ratio) + " x the prior, outside [" +
-           std::to_string(options.min_focal_ratio) + ", " + std::to_string(options.max_focal_ratio) + "]";
+  if (!(focal_ratio >= options.p4pf.min_focal && focal_ratio <= options.p4pf.max_focal))
+    return "focal: " + std::to_string(focal_ratio) + " x the prior, outside [" + std::to_string(options.p4pf.min_focal) +
+           ", " + std::to_string(options.p4pf.max_focal) + "]";
   return "";
 }
 

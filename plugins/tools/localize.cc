@@ -90,6 +90,9 @@ void RunLocalizeTool(int argc, char** argv) {
            "F, failed co-visibility draws before a sample is dropped", "localization.max_failed_draws");
   args.Add("min_num_inliers", &o.min_num_inliers, "inlier query features needed to register a query",
            "localization.min_num_inliers");
+  args.Add("min_inlier_spread", &o.pose.min_inlier_spread,
+           "pose acceptance: inlier keypoints' narrowest standard deviation, fraction of the shorter image side",
+           "localization.min_inlier_spread");
   args.Add("refine", &o.pose.refine, "Ceres refinement of the best pose on its inliers, then recount",
            "localization.refine");
   args.Add("refine_loss", &o.pose.refinement.loss, "robust loss of the refinement: cauchy, huber or trivial",

@@ -184,9 +184,6 @@ struct AbsolutePoseOptions {
   // inlier keypoints, as a fraction of the image's shorter side (standard
   // deviation along their narrowest direction).
   double min_inlier_spread = 0.02;
-  // Unknown focal: accepted focal range, in units of the camera's focal prior.
-  double min_focal_ratio = 0.05;
-  double max_focal_ratio = 20.0;
   void Check() const;
 };
 
@@ -218,7 +215,7 @@ struct AbsolutePoseResult {
 //      wrong pose by chance concentrate where a wrong hypothesis projects
 //      many points (e.g. a far-away camera);
 //   4. focal (unknown focal only; focal_ratio = estimated / prior, 1 when
-//      known): within [min_focal_ratio, max_focal_ratio].
+//      known): within [p4pf.min_focal, p4pf.max_focal].
 // Otherwise the reason is returned. points2D_px are pixels, one per datum.
 std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,
                                 const std::vector<Eigen::Vector2d>& points2D_px,
