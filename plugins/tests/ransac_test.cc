@@ -216,6 +216,175 @@ TEST(HybridRANSAC, HopelessQueryStopsFast) {
   EXPECT_THROW(EstimateAbsolutePoseHybrid(options, two, MakePinhole(800.0), true), std::invalid_argument);
 }
 
+// Realistic co-visibility (half of the wrong matches share images with the
+// inliers) at the low inlier ratios of compressed maps, default options
+// (co-visibility sampling, refinement, acceptance). Correct: rotation within
+// 1 deg, centre within 0.1 (scene depths 2-10). Before issue #13 the bound
+// assumed >= 20% inliers (373 trials): about 57% correct at 10%, 89% at 15%.
+struct RealisticStats {
+  int correct = 0, wrong = 0, failed = 0;
+  double mean_trials = 0.0;
+};
+
+RealisticStats RunRealistic(double ratio, int problems, uint32_t seed, int num_matches = 200) {
+  RealisticStats s;
+  std::mt19937 rng(seed);
+  testing::RealisticProblemOptions po;
+  po.inlier_ratio = ratio;
+  po.num_matches = num_matches;
+  AbsolutePoseOptions options;
+  for (int k = 0; k < problems; ++k) {
+    const auto p = testing::MakeRealisticProblem(&rng, po);
+    options.ransac.random_seed = static_cast<uint64_t>(k);
+    const auto r = EstimateAbsolutePoseHybrid(options, p.matches, MakePinhole(p.focal), true);
+    s.mean_trials += static_cast<double>(r.num_trials) / problems;
+    const bool registered = r.success && r.num_inliers >= static_cast<size_t>(options.ransac.min_num_inliers);
+    const double rot = RotationErrorRad(r.cam_from_world.rotation, p.cam_from_world.rotation) * 180.0 / M_PI;
+    if (!registered) {
+      ++s.failed;
+    } else if (rot <= 1.0 && CenterError(r.cam_from_world, p.cam_from_world) <= 0.1) {
+      ++s.correct;
+    } else {
+      ++s.wrong;
+    }
+  }
+  return s;
+}
+
+TEST(RealisticRANSAC, GeneratorSharesImagesBetweenInliersAndOutliers) {
+  std::mt19937 rng(4);
+  testing::RealisticProblemOptions po;
+  const auto p = testing::MakeRealisticProblem(&rng, po);
+  ASSERT_EQ(p.matches.points2D.size(), 200u);
+  CovisibilitySampler sampler(p.matches.covis_offsets, p.matches.covis_images);
+  size_t inliers = 0, outliers_covisible = 0, outliers = 0;
+  size_t first_inlier = 0;
+  while (!p.is_inlier[first_inlier]) ++first_inlier;
+  for (size_t i = 0; i < p.is_inlier.size(); ++i) {
+    if (p.is_inlier[i]) {
+      ++inliers;
+      continue;
+    }
+    ++outliers;
+    outliers_covisible += sampler.CoVisible(first_inlier, i) ? 1 : 0;
+  }
+  EXPECT_EQ(inliers, 20u);
+  // No oracle: a good share of the wrong matches passes the co-visibility test.
+  EXPECT_GT(outliers_covisible, outliers / 5);
+}
+
+TEST(RealisticRANSAC, LowInlierRatiosAtTheDefaults) {
+  for (const double ratio : {0.1, 0.15, 0.2, 0.3}) {
+    const int problems = 100;
+    const auto s = RunRealistic(ratio, problems, 500 + static_cast<uint32_t>(100 * ratio));
+    std::printf("[RealisticRANSAC] %.0f%% inliers of 200: %d correct, %d wrong, %d failed of %d; mean %.0f trials\n",
+                100 * ratio, s.correct, s.wrong, s.failed, problems, s.mean_trials);
+    EXPECT_GE(s.correct, 99) << "ratio " << ratio;
+    EXPECT_EQ(s.wrong, 0) << "ratio " << ratio;
+  }
+}
+
+TEST(RealisticRANSAC, NeverRegistersAWrongPose) {
+  // Too few correct matches to register (0, 6 and 10 of 200 < 12), and 100
+  // matches with none correct: every registration would be a wrong pose.
+  for (const double ratio : {0.0, 0.03, 0.05}) {
+    const auto s = RunRealistic(ratio, 30, 900 + static_cast<uint32_t>(100 * ratio));
+    EXPECT_EQ(s.correct + s.wrong, 0) << "ratio " << ratio;
+  }
+  const auto s = RunRealistic(0.0, 30, 977, 100);
+  EXPECT_EQ(s.correct + s.wrong, 0);
+  // Hybrid data: 100 unique matches with 6 correct, 200 features with 5
+  // multi-matches each, none correct (1,100 data for chance agreements), known
+  // and unknown focal.
+  int registered = 0;
+  for (int k = 0; k < 20; ++k) {
+    std::mt19937 rng(3000 + k);
+    const auto p = MakeHybridProblem(&rng, 100, 0.06, 200, 5, 0.0, 800.0, 1.0);
+    for (const bool known : {true, false}) {
+      AbsolutePoseOptions options;
+      options.ransac.random_seed = static_cast<uint64_t>(k);
+      const auto r = EstimateAbsolutePoseHybrid(options, p.matches, MakePinhole(p.focal), known);
+      registered += r.success && r.num_inliers >= 12 ? 1 : 0;
+      if (r.success) std::printf("[RealisticRANSAC] wrong pose accepted with %zu inliers\n", r.num_inliers);
+    }
+  }
+  EXPECT_EQ(registered, 0);
+}
+
+TEST(PoseAcceptance, SpreadCheiralityAndFocal) {
+  std::mt19937 rng(8);
+  auto problem = testing::MakePoseProblem(40, &rng, 800.0, 0.0, 0.28);
+  std::vector<Eigen::Vector2d> px(problem.points2D.size());
+  for (size_t i = 0; i < px.size(); ++i) px[i] = problem.points2D[i] + Eigen::Vector2d(320.0, 240.0);
+  const QueryCamera camera = MakePinhole(800.0);
+  AbsolutePoseOptions options;
+  std::vector<char> mask(px.size(), 1);
+  EXPECT_EQ(CheckPoseAcceptance(options, camera, px, problem.points3D, mask, 40, 3, problem.cam_from_world, 1.0), "");
+  // Too few inliers.
+  EXPECT_NE(CheckPoseAcceptance(options, camera, px, problem.points3D, mask, 11, 3, problem.cam_from_world, 1.0)
+                .find("inliers"),
+            std::string::npos);
+  // Inliers in one small patch (a line of keypoints 200 px long, 1 px wide).
+  std::vector<Eigen::Vector2d> patch = px;
+  for (size_t i = 0; i < patch.size(); ++i) patch[i] = Eigen::Vector2d(100.0 + 5.0 * i, 200.0 + (i % 2));
+  EXPECT_NE(CheckPoseAcceptance(options, camera, patch, problem.points3D, mask, 40, 3, problem.cam_from_world, 1.0)
+                .find("spread"),
+            std::string::npos);
+  options.min_inlier_spread = 0.0;
+  EXPECT_EQ(CheckPoseAcceptance(options, camera, patch, problem.points3D, mask, 40, 3, problem.cam_from_world, 1.0),
+            "");
+  // An inlier behind the camera.
+  std::vector<Eigen::Vector3d> behind = problem.points3D;
+  behind[3] = problem.cam_from_world.rotation.transpose() *
+              (Eigen::Vector3d(0.1, 0.1, -3.0) - problem.cam_from_world.translation);
+  EXPECT_NE(CheckPoseAcceptance(options, camera, px, behind, mask, 40, 3, problem.cam_from_world, 1.0)
+                .find("cheirality"),
+            std::string::npos);
+  // Focal outside [p4pf.min_focal, p4pf.max_focal] of the prior.
+  EXPECT_NE(CheckPoseAcceptance(options, camera, px, problem.points3D, mask, 40, 4, problem.cam_from_world,
+                                options.p4pf.max_focal * 1.5)
+                .find("focal"),
+            std::string::npos);
+  options.min_inlier_spread = 1.5;
+  EXPECT_THROW(options.Check(), std::invalid_argument);
+}
+
+TEST(RefineAndRecount, KeepsTheBetterModelAndRecountsForeignSupport) {
+  std::mt19937 rng(12);
+  auto problem = MakeHybridProblem(&rng, 100, 0.3, 0, 1, 0.0, 800.0, 1.0);
+  const QueryCamera camera = MakePinhole(800.0);
+  const auto& m = problem.matches;
+  std::vector<Eigen::Vector2d> x(m.points2D.size());
+  for (size_t i = 0; i < x.size(); ++i) x[i] = camera.ImageToNormalized(m.points2D[i]);
+  P3PEstimator estimator(x, m.points3D, 800.0);
+  InlierSupportMeasurer measurer(x.size());
+  const double max_sq = 10.0;
+  // A perturbed pose: RANSAC-like support on the true inliers, then refined.
+  CameraPose model = problem.cam_from_world;
+  model.translation += Eigen::Vector3d(0.01, -0.01, 0.02);
+  std::vector<double> residuals;
+  estimator.Residuals(model, &residuals);
+  std::vector<char> mask;
+  InlierSupport support = measurer.Evaluate(residuals, max_sq, &mask);
+  const size_t before = support.num_inliers;
+  PoseRefinementOptions refinement;
+  EXPECT_TRUE(RefineAndRecount(refinement, max_sq, x, m.points3D, estimator, measurer, 800.0, false, true, &model,
+                               &support, &mask));
+  EXPECT_GE(support.num_inliers, before);
+  EXPECT_GE(support.num_inliers, 28u);
+  EXPECT_LT(CenterError(model, problem.cam_from_world), 0.05);
+  // Foreign support (support_is_current = false) with a mask too small to
+  // refine on: the model is recounted.
+  std::vector<char> tiny(x.size(), 0);
+  tiny[0] = 1;
+  InlierSupport foreign;
+  foreign.num_inliers = 99;
+  CameraPose same = model;
+  EXPECT_FALSE(RefineAndRecount(refinement, max_sq, x, m.points3D, estimator, measurer, 800.0, false, false, &same,
+                                &foreign, &tiny));
+  EXPECT_EQ(foreign.num_inliers, support.num_inliers);
+}
+
 TEST(HybridRANSAC, GenericDLTEstimatorWithInlierSupport) {
   std::mt19937 rng(21);
   auto problem = testing::MakePoseProblem(60, &rng, 700.0, 0.3);
