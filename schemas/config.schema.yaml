@@ -603,21 +603,34 @@ properties:
         minimum: 1
         default: 2
         description: Refine / recount rounds, repeated while the inliers grow.
+      p4pf_closed_form:
+        type: boolean
+        default: true
+        description: >
+          Unknown focal: the closed-form P4Pf (depths from a degree-4 Macaulay
+          matrix, one solution, ~18 us, any focal within p4pf_min_focal ..
+          p4pf_max_focal; solvers/p4pf.h P4PfClosedForm); false: the focal
+          search over p4pf_focal_samples P3P seeds plus Levenberg-Marquardt
+          (~60 us, misses focals far from the prior).
       p4pf_min_focal:
         type: number
         exclusiveMinimum: 0
-        default: 0.2
-        description: P4Pf focal search range, lower end, in units of the guessed focal.
+        default: 0.05
+        description: >
+          Lower end of the focal range, in units of the guessed focal: the
+          closed-form solver's solutions and accepted poses (also for Active
+          Search's DLT) outside it are dropped; the search range of the
+          focal-search solver.
       p4pf_max_focal:
         type: number
         exclusiveMinimum: 0
-        default: 5.0
-        description: P4Pf focal search range, upper end, in units of the guessed focal.
+        default: 20.0
+        description: Upper end of the focal range, in units of the guessed focal.
       p4pf_focal_samples:
         type: integer
         minimum: 2
         default: 32
-        description: Focal samples seeding P4Pf's P3P + Levenberg-Marquardt search.
+        description: Focal samples seeding the focal-search solver (p4pf_closed_form false).
       seed:
         type: integer
         minimum: 0

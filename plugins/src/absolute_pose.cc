@@ -80,7 +80,11 @@ void P4PfEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>
     x[i] = x_[sample[i]];
     X[i] = points3D_[sample[i]];
   }
-  P4Pf(x, X, models, options_);
+  if (options_.closed_form) {
+    P4PfClosedForm(x, X, models, options_);
+  } else {
+    P4Pf(x, X, models, options_);
+  }
 }
 
 void P4PfEstimator::Residuals(const M_t& model, std::vector<double>* r) const {

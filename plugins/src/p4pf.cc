@@ -51,6 +51,7 @@ void P4PfOptions::Check() const {
     fail("max_refined_seeds must be >= 1, got " + std::to_string(max_refined_seeds));
   if (max_iterations < 1) fail("max_iterations must be >= 1, got " + std::to_string(max_iterations));
   if (!(max_residual > 0.0)) fail("max_residual must be > 0, got " + std::to_string(max_residual));
+  if (polish_iterations < 0) fail("polish_iterations must be >= 0, got " + std::to_string(polish_iterations));
 }
 
 double RefinePoseFocal(const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,

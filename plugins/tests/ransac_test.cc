@@ -311,6 +311,32 @@ TEST(RealisticRANSAC, NeverRegistersAWrongPose) {
   EXPECT_EQ(registered, 0);
 }
 
+TEST(RealisticRANSAC, UnknownFocalFarFromThePrior) {
+  // Guessed camera whose focal is 0.1x-10x off (the closed-form P4Pf has no
+  // search range), 30% inliers of 200, realistic co-visibility.
+  for (const double factor : {0.1, 0.5, 2.0, 10.0}) {
+    std::mt19937 rng(7000 + static_cast<uint32_t>(10 * factor));
+    testing::RealisticProblemOptions po;
+    po.inlier_ratio = 0.3;
+    int correct = 0, wrong = 0;
+    const int problems = 20;
+    for (int k = 0; k < problems; ++k) {
+      const auto p = testing::MakeRealisticProblem(&rng, po);
+      AbsolutePoseOptions options;
+      options.ransac.random_seed = static_cast<uint64_t>(k);
+      const auto r = EstimateAbsolutePoseHybrid(options, p.matches, MakePinhole(p.focal / factor), false);
+      const bool ok = RotationErrorRad(r.cam_from_world.rotation, p.cam_from_world.rotation) < M_PI / 180 &&
+                      CenterError(r.cam_from_world, p.cam_from_world) < 0.1 &&
+                      std::abs(r.focal_px - p.focal) < 0.02 * p.focal;
+      if (r.success) (ok ? correct : wrong) += 1;
+    }
+    std::printf("[RealisticRANSAC] unknown focal, prior = true / %.1f: %d correct, %d wrong of %d\n", factor, correct,
+                wrong, problems);
+    EXPECT_GE(correct, problems - 1) << "factor " << factor;
+    EXPECT_EQ(wrong, 0) << "factor " << factor;
+  }
+}
+
 TEST(PoseAcceptance, SpreadCheiralityAndFocal) {
   std::mt19937 rng(8);
   auto problem = testing::MakePoseProblem(40, &rng, 800.0, 0.0, 0.28);

@@ -126,7 +126,10 @@ TEST(P4Pf, RandomExactConfigurations) {
     const auto problem = MakePoseProblem(4, &rng, focal);
     std::vector<CameraPoseFocal> solutions;
     const auto t0 = std::chrono::steady_clock::now();
-    const int n = P4Pf(problem.points2D, problem.points3D, &solutions);
+    P4PfOptions search_range;  // the focal search's range before issue #13
+    search_range.min_focal = 0.2;
+    search_range.max_focal = 5.0;
+    const int n = P4Pf(problem.points2D, problem.points3D, &solutions, search_range);
     time += Seconds(t0, std::chrono::steady_clock::now());
     total_solutions += n;
     for (const auto& s : solutions) {
@@ -157,9 +160,85 @@ TEST(P4Pf, DegenerateInputAndOptions) {
   EXPECT_EQ(P4Pf(nan2D, problem.points3D, &solutions), 0);
   EXPECT_EQ(P4Pf({problem.points2D[0]}, {problem.points3D[0]}, &solutions), 0);
   P4PfOptions options;
-  options.max_focal = 0.1;
+  options.max_focal = 0.01;  // below min_focal
   EXPECT_THROW(options.Check(), std::invalid_argument);
   P4PfOptions().Check();
+}
+
+// Closed-form P4Pf over the focal range of issue #13: true focal 0.1x-10x
+// the prior, a fixed image (half-width 0.42 priors, as for COLMAP's guess
+// 1.2 max(w, h)) so that the field of view follows the focal.
+TEST(P4PfClosedForm, FocalsFromATenthToTenTimesThePrior) {
+  std::mt19937 rng(47);
+  std::uniform_real_distribution<double> ulog(std::log(0.1), std::log(10.0));
+  const int kTrials = 4000;
+  int success = 0;
+  double time = 0.0;
+  for (int trial = 0; trial < kTrials; ++trial) {
+    const double focal = std::exp(ulog(rng));
+    const auto problem = MakePoseProblem(4, &rng, focal, 0.0, std::min(0.42 / focal, 1.5));
+    std::vector<CameraPoseFocal> solutions;
+    const auto t0 = std::chrono::steady_clock::now();
+    P4PfClosedForm(problem.points2D, problem.points3D, &solutions);
+    time += Seconds(t0, std::chrono::steady_clock::now());
+    for (const auto& s : solutions) {
+      if (RotationErrorRad(s.cam_from_world.rotation, problem.cam_from_world.rotation) < 1e-4 &&
+          std::abs(s.focal - focal) < 1e-4 * focal) {
+        ++success;
+        break;
+      }
+    }
+  }
+  const double rate = static_cast<double>(success) / kTrials;
+  std::printf("[P4PfClosedForm] ground truth (rotation 1e-4 rad, focal 1e-4) in %d / %d (%.2f%%), mean %.1f us\n",
+              success, kTrials, 100.0 * rate, 1e6 * time / kTrials);
+  EXPECT_GE(rate, 0.995);
+}
+
+TEST(P4PfClosedForm, NoisyPointsAndDegenerateInput) {
+  std::mt19937 rng(5);
+  // 1 px noise at a 800 px prior: the pose is close, not exact; as often as
+  // with the focal search (the minimal problem's own noise sensitivity).
+  int close = 0, close_search = 0;
+  auto is_close = [](const std::vector<CameraPoseFocal>& sols, const testing::SyntheticPoseProblem& p) {
+    for (const auto& s : sols) {
+      if (std::abs(s.focal - p.focal) < 0.1 * p.focal &&
+          RotationErrorRad(s.cam_from_world.rotation, p.cam_from_world.rotation) < 0.05)
+        return true;
+    }
+    return false;
+  };
+  for (int trial = 0; trial < 200; ++trial) {
+    const auto problem = MakePoseProblem(4, &rng, 1.3, 1.0 / 800.0, 0.35);
+    std::vector<CameraPoseFocal> solutions;
+    P4PfClosedForm(problem.points2D, problem.points3D, &solutions);
+    close += is_close(solutions, problem);
+    P4Pf(problem.points2D, problem.points3D, &solutions);
+    close_search += is_close(solutions, problem);
+  }
+  // The least-squares null vector of the 4-quadric system is sensitive to
+  // noise (its gap to the next singular value is 1e-5..1e-7): about half the
+  // noisy minimal samples give a close pose, where the focal search gives 95%.
+  // RANSAC pays with about twice the trials (ransac_test: HybridRANSAC,
+  // RealisticRANSAC.UnknownFocalFarFromThePrior).
+  std::printf("[P4PfClosedForm] 1 px noise: close (focal 10%%, rotation 0.05 rad) in %d / 200, focal search %d\n",
+              close, close_search);
+  EXPECT_GE(close, 80);
+  auto problem = MakePoseProblem(4, &rng, 1.3);
+  std::vector<CameraPoseFocal> solutions;
+  auto collinear = problem.points3D;
+  for (int i = 1; i < 4; ++i) collinear[i] = collinear[0] + i * Eigen::Vector3d(1, 2, 3);
+  EXPECT_EQ(P4PfClosedForm(problem.points2D, collinear, &solutions), 0);
+  auto nan2D = problem.points2D;
+  nan2D[3].y() = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(P4PfClosedForm(nan2D, problem.points3D, &solutions), 0);
+  EXPECT_EQ(P4PfClosedForm({problem.points2D[0]}, {problem.points3D[0]}, &solutions), 0);
+  // Outside the accepted focal range: dropped.
+  P4PfOptions narrow;
+  narrow.min_focal = 2.0;
+  narrow.max_focal = 3.0;
+  EXPECT_EQ(P4PfClosedForm(problem.points2D, problem.points3D, &solutions, narrow), 0);
+  EXPECT_EQ(P4PfClosedForm(problem.points2D, problem.points3D, &solutions), 1);
 }
 
 TEST(P6PDLT, RandomExactConfigurations) {

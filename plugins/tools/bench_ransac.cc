@@ -148,7 +148,7 @@ void RunBench(int argc, char** argv) {
     std::vector<CameraPoseFocal> sols;
     const int reps = 5;
     const auto t0 = std::chrono::steady_clock::now();
-    for (int r = 0; r < reps; ++r) P4Pf(p.points2D, p.points3D, &sols, p4pf_options);
+    for (int r = 0; r < reps; ++r) P4PfClosedForm(p.points2D, p.points3D, &sols, p4pf_options);
     const double t_us = 1000.0 * Ms(t0) / reps;
     bool hit = false;
     for (const auto& s : sols) {

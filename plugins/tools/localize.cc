@@ -103,6 +103,8 @@ void RunLocalizeTool(int argc, char** argv) {
            "localization.refine_max_iterations");
   args.Add("refine_rounds", &o.pose.refinement.max_num_rounds,
            "refine / recount rounds (repeated while the inliers grow)", "localization.refine_rounds");
+  args.Add("p4pf_closed_form", &o.pose.p4pf.closed_form,
+           "unknown focal: closed-form P4Pf (false: the focal search + LM solver)", "localization.p4pf_closed_form");
   args.Add("p4pf_min_focal", &o.pose.p4pf.min_focal,
            "P4Pf focal search range, lower end, in units of the guessed focal", "localization.p4pf_min_focal");
   args.Add("p4pf_max_focal", &o.pose.p4pf.max_focal,

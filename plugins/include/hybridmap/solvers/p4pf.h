@@ -38,9 +38,12 @@
 namespace hybridmap {
 
 struct P4PfOptions {
-  // Focal search range, in units of the prior focal used for normalisation.
-  double min_focal = 0.2;
-  double max_focal = 5.0;
+  // P4PfEstimator uses P4PfClosedForm (default) or the search solver P4Pf.
+  bool closed_form = true;
+  // Focal range, in units of the prior focal used for normalisation: the
+  // search range of P4Pf, the accepted range of P4PfClosedForm's solutions.
+  double min_focal = 0.05;
+  double max_focal = 20.0;
   // Number of logarithmically spaced focal samples for the P3P seeds.
   int num_focal_samples = 32;
   // Seeds refined by Levenberg-Marquardt (best residuals first).
@@ -51,6 +54,9 @@ struct P4PfOptions {
   // With noisy minimal samples the 8x7 system has no exact solution; RANSAC's
   // verification decides, so this only drops non-converged seeds.
   double max_residual = 1e-2;
+  // P4PfClosedForm: Levenberg-Marquardt iterations polishing its solution on
+  // the 8 equations (0: none).
+  int polish_iterations = 1;
 
   void Check() const;  // throws std::invalid_argument naming the field
 };
@@ -59,6 +65,36 @@ int P4Pf(const std::vector<Eigen::Vector2d>& points2D,
          const std::vector<Eigen::Vector3d>& points3D,
          std::vector<CameraPoseFocal>* solutions,
          const P4PfOptions& options = P4PfOptions());
+
+// Closed-form P4Pf, no search. Unknowns: the depths lambda_i of the four
+// points along the rays x~_i = (x_i, y_i, 1) of the image points (image
+// units, focal f unknown), K = diag(f, f, 1). The camera-frame edges
+// K^-1 c_j, c_j = lambda_{j+1} x~_{j+1} - lambda_1 x~_1 (j = 1..3), must have
+// the Gram matrix G = E^T E of the world edges E = [X_2 - X_1, X_3 - X_1,
+// X_4 - X_1], i.e. with C = [c_1 c_2 c_3]:
+//   H(lambda) = C G^-1 C^T = K^2 = diag(f^2, f^2, 1).
+// H is quadratic in lambda; its four focal-free conditions
+//   H_12 = H_13 = H_23 = 0,  H_11 = H_22
+// are four quadrics in lambda in P^3, one more than the three unknowns (the
+// 4-point problem is over-determined by one equation). Multiplied by the 10
+// monomials of degree 2 they give a 40 x 35 Macaulay matrix at degree 4
+// whose null space is one-dimensional (40 products less 6 Koszul syzygies =
+// 34 independent rows): the degree-4 monomial vector of the solution. It is
+// found by least squares with the coefficient of lambda_1^4 fixed to 1
+// (lambda_1 > 0: a depth); lambda_k = the coefficient of lambda_1^3 lambda_k;
+// then f^2 = (H_11 + H_22) / 2 H_33 and the depth scale from H_33 = 1. The
+// pose follows from the camera points lambda_i K^-1 x~_i by the orthogonal
+// Procrustes (Kabsch) alignment with X_i, then polish_iterations of
+// RefinePoseFocal on the 8 equations. With noisy points the least-squares
+// null vector averages the 8 equations (what RANSAC needs). One solution;
+// none if the points are coplanar, a depth is not positive, a point is
+// behind the camera or f lies outside [min_focal, max_focal].
+// Input normalisation as for P4Pf (pixels minus principal point over a focal
+// prior, so f is O(1)); options' search fields are unused.
+int P4PfClosedForm(const std::vector<Eigen::Vector2d>& points2D,
+                   const std::vector<Eigen::Vector3d>& points3D,
+                   std::vector<CameraPoseFocal>* solutions,
+                   const P4PfOptions& options = P4PfOptions());
 
 // Levenberg-Marquardt polishing of (R, t, f) on N >= 4 correspondences, as
 // used in step 2. Returns the final RMS residual (inf on failure).
