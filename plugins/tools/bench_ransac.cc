@@ -10,7 +10,7 @@
 // Correct: rotation error <= 1 deg and camera centre error <= 0.1 (scene
 // depths 2-10). Registered: success with >= min_num_inliers (12) inliers.
 //
-// P4Pf problems: 4 exact correspondences in units of the prior focal (image
+// P4Pf problems (P4PfClosedForm, default options): 4 exact correspondences in units of the prior focal (image
 // half-width 0.42 prior focals, as for COLMAP's guess 1.2 max(w, h)), true
 // focal log-uniform in [0.1, 10] priors, field of view following it.
 // Success: a solution with focal within 1e-4 (relative) and rotation within
