@@ -29,13 +29,22 @@
 // W only verify (Camposeco et al., CVPR 2019, Algorithm 1): order the data U
 // first, then W.
 //
-// Termination (Sattler et al., TPAMI 2017, Sec. 3 "Improving rejection
-// times"): the number of trials is bounded by
+// Termination: the trial bound adapts to the best hypothesis found so far,
 //   k = log(1 - confidence) / log(1 - eps^n),
 //   eps = max(best inlier ratio among the candidates, min_inlier_ratio,
 //             min_num_inliers / MaxSupport()),
-// and never exceeds max_num_trials (the hard cap T). Dropped samples count as
-// trials (Algorithm 1, line 12).
+// recomputed whenever the best hypothesis improves, and never exceeds
+// max_num_trials (the hard cap T of Camposeco et al., Algorithm 1). Dropped
+// samples count as trials (Algorithm 1, line 12). The floor
+// min_num_inliers / |M| is Sattler et al.'s (TPAMI 2017, Sec. 3, "Improving
+// rejection times"): a pose with fewer inliers would not register anyway, so
+// RANSAC need only be confident to find one with min_num_inliers. Their
+// second floor R (min_inlier_ratio) assumes every registrable query has at
+// least that inlier ratio; at R = 0.2 the bound is 373 P3P trials, which
+// finds a pose at 10% inliers in about a third of the queries (issue #13),
+// so R defaults to 0 here and the bound follows the data: until a hypothesis
+// with more than the floor's inliers is found, RANSAC runs the floor's
+// (usually T's) trials; once one is found, the bound for its ratio.
 #pragma once
 
 #include <algorithm>
@@ -56,8 +65,9 @@ struct RANSACOptions {
   // Probability of having drawn at least one all-inlier sample at termination.
   // 0.95 is the value of the k_max bound in Sattler et al. (log(0.05)).
   double confidence = 0.95;
-  // R: minimal assumed inlier ratio (Sattler et al. 2017, Sec. 6.1: R = 0.2).
-  double min_inlier_ratio = 0.2;
+  // R: minimal assumed inlier ratio (Sattler et al. 2017, Sec. 6.1, use 0.2);
+  // 0: the bound follows the best hypothesis (floor min_num_inliers / |M|).
+  double min_inlier_ratio = 0.0;
   // The 12 in max(R, 12 / |M|): inliers needed to register a query.
   int min_num_inliers = 12;
   // Lower bound on the number of trials.
@@ -74,26 +84,30 @@ struct RANSACOptions {
       fail("confidence must be in (0, 1), got " + std::to_string(confidence));
     if (!(min_inlier_ratio >= 0.0 && min_inlier_ratio <= 1.0))
       fail("min_inlier_ratio must be in [0, 1], got " + std::to_string(min_inlier_ratio));
-    if (min_num_inliers < 0) fail("min_num_inliers must be >= 0, got " + std::to_string(min_num_inliers));
-    if (min_num_trials < 0) fail("min_num_trials must be >= 0, got " + std::to_string(min_num_trials));
+    if (min_num_inliers < 0)
+      fail("min_num_inliers must be >= 0, got " + std::to_string(min_num_inliers));
+    if (min_num_trials < 0)
+      fail("min_num_trials must be >= 0, got " + std::to_string(min_num_trials));
     if (max_num_trials < 1 || max_num_trials < min_num_trials)
-      fail("max_num_trials must be >= max(1, min_num_trials), got " + std::to_string(max_num_trials));
+      fail("max_num_trials must be >= max(1, min_num_trials), got " +
+           std::to_string(max_num_trials));
   }
 };
 
 template <typename Model, typename Support>
 struct RANSACReport {
-  bool success = false;       // a model with at least kMinNumSamples inliers was found
-  size_t num_trials = 0;      // iterations run, dropped samples included
+  bool success = false;   // a model with at least kMinNumSamples inliers was found
+  size_t num_trials = 0;  // iterations run, dropped samples included
   size_t num_dropped_samples = 0;
-  Support support;            // of the best model
+  Support support;                // of the best model
   std::vector<char> inlier_mask;  // per datum (Estimator::NumData())
   Model model;
 };
 
 // Trials needed to draw an all-inlier sample of size n with probability
 // `confidence` when the inlier ratio is `inlier_ratio`.
-inline size_t RANSACNumTrials(double inlier_ratio, int sample_size, double confidence, size_t max_trials) {
+inline size_t RANSACNumTrials(double inlier_ratio, int sample_size, double confidence,
+                              size_t max_trials) {
   if (inlier_ratio >= 1.0) return 1;
   if (inlier_ratio <= 0.0) return max_trials;
   const double p_good = std::pow(inlier_ratio, sample_size);
@@ -122,16 +136,18 @@ class RANSAC {
     const size_t num_data = estimator_.NumData();
     const size_t num_candidates = sampler_.NumCandidates();
     report.inlier_mask.assign(num_data, 0);
-    if (num_candidates > num_data) throw std::invalid_argument("RANSAC: sampler has more candidates than data");
+    if (num_candidates > num_data)
+      throw std::invalid_argument("RANSAC: sampler has more candidates than data");
     if (num_candidates < static_cast<size_t>(Estimator::kMinNumSamples)) return report;
 
     const double max_sq = options_.max_error * options_.max_error;
     const size_t max_trials = static_cast<size_t>(options_.max_num_trials);
     const size_t max_support = std::max<size_t>(1, measurer_.MaxSupport());
-    const double ratio_floor =
-        std::min(1.0, std::max(options_.min_inlier_ratio,
-                               static_cast<double>(options_.min_num_inliers) / static_cast<double>(max_support)));
-    size_t dyn_max_trials = RANSACNumTrials(ratio_floor, Estimator::kMinNumSamples, options_.confidence, max_trials);
+    const double ratio_floor = std::min(
+        1.0, std::max(options_.min_inlier_ratio, static_cast<double>(options_.min_num_inliers) /
+                                                     static_cast<double>(max_support)));
+    size_t dyn_max_trials =
+        RANSACNumTrials(ratio_floor, Estimator::kMinNumSamples, options_.confidence, max_trials);
 
     std::mt19937_64 rng(options_.random_seed);
     std::vector<size_t> sample;
@@ -160,13 +176,15 @@ class RANSAC {
           report.inlier_mask = mask;
           size_t candidate_inliers = 0;
           for (size_t i = 0; i < num_candidates; ++i) candidate_inliers += mask[i] ? 1 : 0;
-          const double ratio = static_cast<double>(candidate_inliers) / static_cast<double>(num_candidates);
+          const double ratio =
+              static_cast<double>(candidate_inliers) / static_cast<double>(num_candidates);
           dyn_max_trials = RANSACNumTrials(std::max(ratio, ratio_floor), Estimator::kMinNumSamples,
                                            options_.confidence, max_trials);
         }
       }
     }
-    report.success = have_best && report.support.num_inliers >= static_cast<size_t>(Estimator::kMinNumSamples);
+    report.success =
+        have_best && report.support.num_inliers >= static_cast<size_t>(Estimator::kMinNumSamples);
     if (!have_best) report.inlier_mask.assign(num_data, 0);
     return report;
   }

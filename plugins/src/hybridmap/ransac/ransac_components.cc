@@ -22,18 +22,22 @@ bool RandomSampler::Sample(size_t sample_size, std::mt19937_64* rng, std::vector
 
 CovisibilitySampler::CovisibilitySampler(std::vector<int64_t> offsets, std::vector<int32_t> images,
                                          int max_failed_draws)
-    : offsets_(std::move(offsets)), images_(std::move(images)), max_failed_draws_(max_failed_draws) {
+    : offsets_(std::move(offsets)),
+      images_(std::move(images)),
+      max_failed_draws_(max_failed_draws) {
   if (max_failed_draws_ < 1)
     throw std::invalid_argument("CovisibilitySampler: max_failed_draws must be >= 1, got " +
                                 std::to_string(max_failed_draws_));
-  if (offsets_.empty() || offsets_.front() != 0 || offsets_.back() != static_cast<int64_t>(images_.size()))
-    throw std::invalid_argument("CovisibilitySampler: offsets must start at 0 and end at images.size()");
+  if (offsets_.empty() || offsets_.front() != 0 ||
+      offsets_.back() != static_cast<int64_t>(images_.size()))
+    throw std::invalid_argument(
+        "CovisibilitySampler: offsets must start at 0 and end at images.size()");
   for (size_t i = 0; i + 1 < offsets_.size(); ++i) {
     if (offsets_[i + 1] < offsets_[i])
       throw std::invalid_argument("CovisibilitySampler: offsets must be non-decreasing");
     if (!std::is_sorted(images_.begin() + offsets_[i], images_.begin() + offsets_[i + 1]))
-      throw std::invalid_argument("CovisibilitySampler: observing images of candidate " + std::to_string(i) +
-                                  " are not sorted");
+      throw std::invalid_argument("CovisibilitySampler: observing images of candidate " +
+                                  std::to_string(i) + " are not sorted");
   }
 }
 
@@ -52,7 +56,8 @@ bool CovisibilitySampler::CoVisible(size_t a, size_t b) const {
   return false;
 }
 
-bool CovisibilitySampler::Sample(size_t sample_size, std::mt19937_64* rng, std::vector<size_t>* sample) {
+bool CovisibilitySampler::Sample(size_t sample_size, std::mt19937_64* rng,
+                                 std::vector<size_t>* sample) {
   sample->clear();
   const size_t n = NumCandidates();
   if (sample_size == 0) return true;
@@ -99,7 +104,8 @@ MultiMatchSupportMeasurer::MultiMatchSupportMeasurer(std::vector<int32_t> featur
                                                      std::vector<char> is_unique)
     : feature_of_datum_(std::move(feature_of_datum)), is_unique_(std::move(is_unique)) {
   if (feature_of_datum_.size() != is_unique_.size())
-    throw std::invalid_argument("MultiMatchSupportMeasurer: feature_of_datum and is_unique differ in size");
+    throw std::invalid_argument(
+        "MultiMatchSupportMeasurer: feature_of_datum and is_unique differ in size");
   for (int32_t f : feature_of_datum_) {
     if (f < 0) throw std::invalid_argument("MultiMatchSupportMeasurer: negative feature index");
     num_features_ = std::max(num_features_, f + 1);

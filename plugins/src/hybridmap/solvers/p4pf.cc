@@ -1,13 +1,12 @@
 // Focal search + LM P4Pf; see hybridmap/solvers/p4pf.h.
 #include "hybridmap/solvers/p4pf.h"
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
 #include <string>
-
-#include <Eigen/Dense>
 
 #include "hybridmap/solvers/p3p.h"
 
@@ -49,8 +48,11 @@ void P4PfOptions::Check() const {
     fail("num_focal_samples must be >= 2, got " + std::to_string(num_focal_samples));
   if (max_refined_seeds < 1)
     fail("max_refined_seeds must be >= 1, got " + std::to_string(max_refined_seeds));
-  if (max_iterations < 1) fail("max_iterations must be >= 1, got " + std::to_string(max_iterations));
+  if (max_iterations < 1)
+    fail("max_iterations must be >= 1, got " + std::to_string(max_iterations));
   if (!(max_residual > 0.0)) fail("max_residual must be > 0, got " + std::to_string(max_residual));
+  if (polish_iterations < 0)
+    fail("polish_iterations must be >= 0, got " + std::to_string(polish_iterations));
 }
 
 double RefinePoseFocal(const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,
@@ -152,8 +154,7 @@ int P4Pf(const std::vector<Eigen::Vector2d>& points2D, const std::vector<Eigen::
     if (s.residual != best_at[k]) continue;
     const bool left_ok = k == 0 || best_at[k - 1] >= s.residual;
     const bool right_ok = k == K - 1 || best_at[k + 1] >= s.residual;
-    if (left_ok && right_ok &&
-        std::find(chosen.begin(), chosen.end(), &s) == chosen.end() &&
+    if (left_ok && right_ok && std::find(chosen.begin(), chosen.end(), &s) == chosen.end() &&
         static_cast<int>(chosen.size()) < 2 * options.max_refined_seeds) {
       chosen.push_back(&s);
     }
