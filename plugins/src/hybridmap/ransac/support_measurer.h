@@ -1,6 +1,7 @@
 // Support measurers for hybridmap::RANSAC (see ransac.h for the concept).
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
