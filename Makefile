@@ -7,6 +7,7 @@
 #   make build  set up and build the native plugins only
 #   make nightly      rebuild every scene and publish the maps (README)
 #   make test-slurm   the pipeline on a local one-node SLURM cluster (root)
+#   make serve        the localization service on maps/ (MAPS=..., PORT=...; README "Serving maps")
 
 SHELL := /bin/bash
 CORES ?= 2
@@ -39,9 +40,12 @@ $(VENV_STAMP): $(APT_STAMP) $(ENVS)/requirements.txt $(ENVS)/constraints.txt
 		-r $(ENVS)/requirements.txt -c $(ENVS)/constraints.txt
 	@touch $@
 
-build: $(APT_STAMP)
+# The Python bindings (plugins/python, nanobind from the venv) are part of it.
+build: $(APT_STAMP) $(VENV_STAMP)
 	@test -f $(BUILD_DIR)/CMakeCache.txt || \
 		cmake -S plugins -B $(BUILD_DIR) -DCMAKE_BUILD_TYPE=Release
+	@grep -q '^HYBRIDMAP_BUILD_PYTHON:BOOL=ON' $(BUILD_DIR)/CMakeCache.txt || \
+		cmake -S plugins -B $(BUILD_DIR) -DHYBRIDMAP_BUILD_PYTHON=ON -DPython_EXECUTABLE=$(abspath $(PY))
 	cmake --build $(BUILD_DIR) -j $(CORES)
 
 run: setup
@@ -73,3 +77,14 @@ nightly: setup
 .PHONY: test-slurm
 test-slurm: setup
 	HYBRIDMAP_SLURM=1 $(PY) -m pytest tests/ops/test_slurm_cluster.py -ra -s
+
+# The localization service and web page on the published maps (README
+# "Serving maps"): http://127.0.0.1:$(PORT)/
+MAPS ?= maps
+HOST ?= 127.0.0.1
+PORT ?= 8000
+SERVE_ARGS ?=
+
+.PHONY: serve
+serve: setup
+	PYTHONPATH=python $(PY) -m hybridmap serve --maps $(MAPS) --host $(HOST) --port $(PORT) $(SERVE_ARGS)

@@ -28,6 +28,7 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 option(HYBRIDMAP_BUILD_TESTS "Build the GoogleTest tests" ON)
+option(HYBRIDMAP_BUILD_PYTHON "Build the Python bindings (python/, nanobind; `make build` turns it on)" OFF)
 
 # ---------------------------------------------------------------- dependencies
 find_package(Threads REQUIRED)
@@ -79,6 +80,11 @@ foreach(tool_source ${HYBRIDMAP_TOOL_SOURCES})
   add_executable(${tool_name} ${tool_source})
   target_link_libraries(${tool_name} PRIVATE hybridmap_core hybridmap_warnings)
 endforeach()
+
+# ---------------------------------------------------------------- Python bindings
+if(HYBRIDMAP_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 
 # ---------------------------------------------------------------- tests
 if(HYBRIDMAP_BUILD_TESTS)

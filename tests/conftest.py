@@ -14,7 +14,7 @@ SNAKEFILE = ROOT / "Snakefile"
 SHARED_DATA = ROOT.parent / "shared" / "data"
 # Stage scripts, shared helpers and ops tools are imported by name; scripts
 # run as subprocesses find the helpers through PYTHONPATH, as under Snakemake.
-for _path in ("ops", "workflow/scripts", "workflow/lib"):
+for _path in ("ops", "workflow/scripts", "workflow/lib", "python"):
     sys.path.insert(0, str(ROOT / _path))
 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT / "workflow" / "lib"), os.environ.get("PYTHONPATH")) if p)
 

@@ -28,6 +28,22 @@ void RecordPose(const AbsolutePoseResult& pose, int64_t min_num_inliers, QueryRe
   r->registered = pose.success && r->num_inliers >= min_num_inliers;
 }
 
+// The inlier features of the final pose and their matched world points (the
+// first inlier datum of every feature).
+void RecordInliers(const std::vector<char>& mask, const std::vector<int32_t>& feature,
+                   const std::vector<Eigen::Vector3d>& xyz, QueryResult* r) {
+  const size_t n = std::min(mask.size(), feature.size());
+  int32_t max_feature = -1;
+  for (size_t i = 0; i < n; ++i) max_feature = std::max(max_feature, feature[i]);
+  std::vector<char> seen(static_cast<size_t>(max_feature + 1), 0);
+  for (size_t i = 0; i < n; ++i) {
+    if (!mask[i] || seen[feature[i]]) continue;
+    seen[feature[i]] = 1;
+    r->inlier_feature.push_back(feature[i]);
+    r->inlier_xyz.push_back(xyz[i]);
+  }
+}
+
 using Clock = std::chrono::steady_clock;
 
 double Ms(Clock::time_point a, Clock::time_point b) {
@@ -180,6 +196,7 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
   const AbsolutePoseResult pose = EstimateAbsolutePoseHybrid(pose_options, hm, camera, r.focal_known);
   RecordPose(pose, options_.min_num_inliers, &r);
+  RecordInliers(pose.inlier_mask, hm.feature_index, hm.points3D, &r);
   return finish();
 }
 
@@ -211,6 +228,10 @@ QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q, 
   pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
   const AbsolutePoseResult pose = EstimateAbsolutePoseActiveSearch(pose_options, x, X, camera, r.focal_known);
   RecordPose(pose, options_.min_num_inliers, &r);
+  std::vector<int32_t> features;
+  features.reserve(matches.matches.size());
+  for (const ActiveSearchMatch& m : matches.matches) features.push_back(m.feature);
+  RecordInliers(pose.inlier_mask, features, X, &r);
   r.ms_total = Ms(t0, Clock::now());
   return r;
 }

@@ -85,6 +85,11 @@ struct QueryResult {
   double focal_px = 0.0;
   bool focal_known = true;
   std::string error;  // non-empty for a bad query (no features, unusable camera)
+  // Inliers of the final pose, one per inlier query feature (its first inlier
+  // match, unique matches first): the feature's row within the query and the
+  // world position of the matched point. Empty when RANSAC found no model.
+  std::vector<int32_t> inlier_feature;
+  std::vector<Eigen::Vector3d> inlier_xyz;
 };
 
 class Localizer {
