@@ -449,6 +449,10 @@ def _top_down_view(native: Any, max_points: int) -> dict[str, Any]:
     everything = np.concatenate([full, compressed]) if len(compressed) else full
     projected = everything @ basis if len(everything) else np.zeros((0, 2))
     lo, hi = (np.percentile(projected, [1, 99], axis=0) if len(projected) else (np.zeros(2), np.ones(2)))
+    if len(centres):  # the mapping cameras stay in view
+        lo, hi = np.minimum(lo, (centres @ basis).min(axis=0)), np.maximum(hi, (centres @ basis).max(axis=0))
+    margin = 0.05 * max(float((hi - lo).max()), 1e-9)
+    lo, hi = lo - margin, hi + margin
     directions = np.array([R[2] for R in rotations]).reshape(-1, 3) @ basis  # viewing direction (camera z)
     return {
         "basis": basis.T.round(6).tolist(),  # 2 x 3: world -> view

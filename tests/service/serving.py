@@ -1,0 +1,65 @@
+"""Helpers of the service tests: publishing as ops/publish_map.py does, and
+`hybridmap serve` started on 127.0.0.1 (a free port) as a subprocess, stopped
+at the end; everything bounded in time."""
+
+import contextlib
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+STARTUP_SECONDS = 120
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def publish(root: Path, scene: str, map_path: Path, force: bool = False) -> str:
+    """Publishes `map_path` under root/maps as the nightly rebuild does; returns the version."""
+    from publish_map import PublishOptions, publish as publish_map
+
+    result = publish_map(scene, map_path, None, PublishOptions.from_config({}), root=root, force=force)
+    assert result.published, result.reason
+    return result.current
+
+
+@contextlib.contextmanager
+def running_server(maps: Path, *args: str, log: Path):
+    port = free_port()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "python"), os.environ.get("PYTHONPATH", "")])}
+    with open(log, "w") as handle:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "hybridmap", "serve", "--maps", str(maps), "--host", "127.0.0.1",
+             "--port", str(port), "--workers", "2", "--poll-interval", "0.2", *args],
+            stdout=handle, stderr=subprocess.STDOUT, env=env, cwd=maps.parent)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + STARTUP_SECONDS
+        while True:
+            if process.poll() is not None:
+                pytest.fail(f"server exited ({process.returncode}):\n{log.read_text()[-3000:]}")
+            with contextlib.suppress(httpx.HTTPError):
+                if httpx.get(f"{url}/healthz", timeout=2).status_code == 200:
+                    break
+            if time.monotonic() > deadline:
+                pytest.fail(f"server not healthy after {STARTUP_SECONDS} s:\n{log.read_text()[-3000:]}")
+            time.sleep(0.2)
+        yield url
+    finally:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=10)
