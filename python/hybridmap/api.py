@@ -422,7 +422,7 @@ class Map:
     # ------------------------------------------------------------ top-down view
     def top_down(self, max_points: int = 4000) -> dict[str, Any]:
         """The map's top-down view as the map plot draws it
-        (workflow/scripts/plot_map.py): a 3x2 basis along the mean camera up,
+        (workflow/lib/top_down.py, workflow/scripts/plot_map.py): a 3x2 basis along the mean camera up,
         a sample of full and compressed points and the mapping cameras, all
         projected to 2D. Cached."""
         if self._top_down is None:
@@ -431,8 +431,7 @@ class Map:
 
 
 def _top_down_view(native: Any, max_points: int) -> dict[str, Any]:
-    sys.path.insert(0, str(_REPO / "workflow" / "scripts"))
-    from plot_map import top_down_basis  # noqa: E402 - the map plot's own projection
+    from top_down import top_down_basis  # workflow/lib: the map plot's own projection
 
     qvec, tvec = np.asarray(native.image_qvec), np.asarray(native.image_tvec)
     rotations = [Pose(q, t).rotation for q, t in zip(qvec, tvec)]
