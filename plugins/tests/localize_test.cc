@@ -16,6 +16,7 @@
 #include "hybridmap/io/hdf5.h"
 #include "hybridmap/io/queries_io.h"
 #include "hybridmap/io/vocabulary_io.h"
+#include "hybridmap/localization/localize_query.h"
 #include "hybridmap/localization/localize_stage.h"
 #include "hybridmap/localization/query_camera.h"
 #include "hybridmap/map_file.h"
@@ -399,6 +400,57 @@ TEST(LocalizeTool, BadInputsFailClearly) {
   EXPECT_NE(out.find("localization:\n  mode: hybrid\n"), std::string::npos) << out;
   EXPECT_NE(out.find("  max_num_matches: 100\n"), std::string::npos);
   EXPECT_NE(out.find("  min_num_inliers: 12\n"), std::string::npos);
+}
+
+// The in-memory entry (localize_query.h) on one query at a time equals the
+// stage's LocalizeAll on the query set, and records one inlier per inlier
+// feature with its matched world point.
+TEST(LocalizeQuery, EqualsTheStageAndRecordsInliers) {
+  const World w = MakeWorld();
+  const Localizer localizer(w.map, w.vocabulary, LocalizationOptions());
+  const auto expected = localizer.LocalizeAll(w.queries);
+  for (int64_t q = 0; q < w.queries.size(); ++q) {
+    QueryFeatures query;
+    query.name = w.queries.name[q];
+    query.camera.model = w.queries.camera_model[q];
+    query.camera.width = w.queries.width[q];
+    query.camera.height = w.queries.height[q];
+    const int np = std::max(0, w.queries.camera_num_params[q]);
+    for (int k = 0; k < np; ++k) query.camera.params.push_back(w.queries.camera_params(q, k));
+    query.camera_source = w.queries.camera_source[q];
+    const int64_t a = w.queries.feature_offsets[q], n = w.queries.NumFeatures(q);
+    query.keypoint = w.queries.keypoint.middleRows(a, n);
+    query.descriptor = w.queries.descriptor.middleRows(a, n);
+    const QueryResult r = LocalizeQuery(localizer, query, q);
+    const QueryResult& e = expected[q];
+    EXPECT_EQ(r.name, e.name);
+    EXPECT_EQ(r.registered, e.registered) << q;
+    EXPECT_EQ(r.error, e.error);
+    EXPECT_EQ(r.num_inliers, e.num_inliers);
+    EXPECT_EQ(r.num_ransac_iterations, e.num_ransac_iterations);
+    EXPECT_EQ(r.cam_from_world.translation, e.cam_from_world.translation);
+    EXPECT_EQ(r.inlier_feature, e.inlier_feature);
+    ASSERT_EQ(r.inlier_xyz.size(), r.inlier_feature.size());
+    if (r.registered) {
+      EXPECT_EQ(static_cast<int64_t>(r.inlier_feature.size()), r.num_inliers);
+      for (size_t i = 0; i < r.inlier_feature.size(); ++i) {
+        EXPECT_LT(r.inlier_feature[i], n);
+        // Inliers reproject within the RANSAC threshold (known focal, query 0).
+        if (q == 0) {
+          const Eigen::Vector3d x = r.cam_from_world.Transform(r.inlier_xyz[i]);
+          const Eigen::Vector2d kp = query.keypoint.row(r.inlier_feature[i]).cast<double>().transpose();
+          QueryCamera camera = query.camera;
+          const Eigen::Vector2d projected = camera.NormalizedToImage(x.hnormalized());
+          EXPECT_LT((projected - kp).norm(), LocalizationOptions().pose.ransac.max_error + 1e-6);
+        }
+      }
+    }
+  }
+  QueryFeatures bad;
+  bad.keypoint.resize(3, 2);
+  bad.descriptor.resize(2, kDescriptorDim);
+  EXPECT_THROW(LocalizeQuery(localizer, bad, 0), std::invalid_argument);
+  EXPECT_THROW(LocalizeQuery(localizer, QueryFeatures(), -1), std::invalid_argument);
 }
 
 }  // namespace

@@ -20,7 +20,11 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from . import _native
+try:
+    from . import _native
+except ImportError as err:  # not built yet
+    raise ImportError(f"hybridmap's native module is not built ({err}); run `make build` "
+                      "(or set HYBRIDMAP_BUILD_DIR to the CMake build folder)") from err
 
 _REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(_REPO / "workflow" / "lib"))
@@ -30,6 +34,9 @@ InputError = _native.InputError
 LocalizationOptions = _native.LocalizationOptions
 
 DESCRIPTOR_SIZE = 128
+# Queries of one queries.h5 whose seeds `index` can reproduce (the native entry
+# pads a query set to the index).
+MAX_QUERY_INDEX = 1 << 20
 CAMERA_SOURCES = ("known", "exif", "guessed")
 # COLMAP's focal prior for a camera without EXIF focal length (x max side).
 GUESSED_FOCAL_FACTOR = 1.2
@@ -394,6 +401,8 @@ class Map:
 
         Raises ValueError with a one-line reason for malformed input; a query
         that does not register is a result with registered False."""
+        if not 0 <= int(index) < MAX_QUERY_INDEX:
+            raise ValueError(f"index must be in [0, {MAX_QUERY_INDEX}), got {index}")
         kp = _as_keypoints(keypoints)
         desc = _as_descriptors(descriptors)
         if len(kp) != len(desc):
