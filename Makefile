@@ -87,4 +87,4 @@ SERVE_ARGS ?=
 
 .PHONY: serve
 serve: setup
-	PYTHONPATH=python $(PY) -m hybridmap serve --maps $(MAPS) --host $(HOST) --port $(PORT) $(SERVE_ARGS)
+	HYBRIDMAP_PYTHON=$(abspath $(PY)) python/bin/hybridmap serve --maps $(MAPS) --host $(HOST) --port $(PORT) $(SERVE_ARGS)

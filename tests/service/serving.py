@@ -1,6 +1,8 @@
-"""Helpers of the service tests: publishing as ops/publish_map.py does, and
-`hybridmap serve` started on 127.0.0.1 (a free port) as a subprocess, stopped
-at the end; everything bounded in time."""
+"""Helpers and fixtures of the service tests: publishing as ops/publish_map.py
+does, `hybridmap serve` started on 127.0.0.1 (a free port) as a subprocess and
+stopped at the end, everything bounded in time. (Not a conftest.py: the
+workflow tests import the top-level tests/conftest.py by that name.) Test
+modules import the fixtures they use from here."""
 
 import contextlib
 import os
@@ -63,3 +65,24 @@ def running_server(maps: Path, *args: str, log: Path):
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait(timeout=10)
+
+@pytest.fixture(scope="session")
+def tiny_results(tiny_workflow) -> Path:
+    return tiny_workflow / "results" / "tiny"
+
+
+@pytest.fixture(scope="session")
+def published(tiny_workflow, tmp_path_factory) -> Path:
+    """A working directory whose maps/tiny/current is the tiny scene's map
+    (its vocabulary found through the map's vocabulary_path, relative to the
+    workflow's working directory recorded in the sidecar)."""
+    root = tmp_path_factory.mktemp("serve")
+    publish(root, "tiny", tiny_workflow / "results" / "tiny" / "map.h5")
+    return root
+
+
+@pytest.fixture(scope="session")
+def server(published, tmp_path_factory):
+    log = tmp_path_factory.mktemp("server-log") / "server.log"
+    with running_server(published / "maps", "--max-upload-mb", "1", "--max-pixels", "200000", log=log) as url:
+        yield url

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from serving import published, server, tiny_results  # noqa: F401 - fixtures
+
 CHROMIUM = next((p for p in ("/usr/bin/chromium", "/usr/lib/chromium/chromium") if Path(p).exists()), None)
 TIMEOUT_MS = 90_000
 

@@ -19,7 +19,7 @@ from PIL import Image
 import hybridmap
 from hybridmap.api import iter_queries
 
-from serving import publish, running_server
+from serving import published, publish, running_server, server, tiny_results  # noqa: F401 - fixtures
 
 TIMEOUT = httpx.Timeout(120.0)
 
@@ -244,3 +244,14 @@ def test_hot_reload_under_load(tiny_results, tmp_path, query):
         assert 'hybridmap_map_reloads_total{result="ok",scene="tiny"} 2.0' in metrics
         assert 'hybridmap_map_reloads_total{result="failed",scene="tiny"} 1.0' in metrics
         assert httpx.get(f"{url}/healthz", timeout=TIMEOUT).status_code == 200
+
+
+def test_serves_a_results_folder(tiny_workflow, tmp_path, query):
+    """`--maps results` (make run, then make serve MAPS=results): each
+    results/{scene}/map.h5 is served, its vocabulary found through the map's
+    vocabulary_path relative to the working directory."""
+    with running_server(tiny_workflow / "results", log=tmp_path / "server.log") as url:
+        scenes = httpx.get(f"{url}/v1/scenes", timeout=TIMEOUT).json()["scenes"]
+        assert [s["scene"] for s in scenes] == ["tiny"] and scenes[0]["version"].startswith("map.h5@")
+        response = post(url, json=features_json(query))
+        assert response.status_code == 200 and response.json()["registered"]
