@@ -139,11 +139,15 @@ NB_MODULE(_native, m) {
   HYBRIDMAP_OPTION("max_ransac_iterations", pose.ransac.max_num_trials, "T, cap on RANSAC iterations");
   HYBRIDMAP_OPTION("covisibility_sampling", pose.covisibility_sampling, "co-visibility guided sampling");
   HYBRIDMAP_OPTION("max_failed_draws", pose.max_failed_draws, "F, failed co-visibility draws per sample");
+  HYBRIDMAP_OPTION("min_inlier_spread", pose.min_inlier_spread,
+                   "pose acceptance: narrowest inlier spread, fraction of the shorter image side");
   HYBRIDMAP_OPTION("refine", pose.refine, "Ceres refinement of the best pose, then recount");
   HYBRIDMAP_OPTION("refine_loss", pose.refinement.loss, "cauchy, huber or trivial");
   HYBRIDMAP_OPTION("refine_loss_scale", pose.refinement.loss_scale, "robust loss scale, pixels");
   HYBRIDMAP_OPTION("refine_max_iterations", pose.refinement.max_num_iterations, "Ceres iterations");
   HYBRIDMAP_OPTION("refine_rounds", pose.refinement.max_num_rounds, "refine / recount rounds");
+  HYBRIDMAP_OPTION("p4pf_closed_form", pose.p4pf.closed_form,
+                   "unknown focal: closed-form P4Pf (false: focal search + LM)");
   HYBRIDMAP_OPTION("p4pf_min_focal", pose.p4pf.min_focal, "P4Pf focal range, lower end (x guessed focal)");
   HYBRIDMAP_OPTION("p4pf_max_focal", pose.p4pf.max_focal, "P4Pf focal range, upper end (x guessed focal)");
   HYBRIDMAP_OPTION("p4pf_focal_samples", pose.p4pf.num_focal_samples, "P4Pf focal samples");
