@@ -614,10 +614,14 @@ properties:
         type: number
         minimum: 0
         maximum: 1
-        default: 0.2
+        default: 0.0
         description: >
           R, the iteration bound assumes an inlier ratio of at least
-          max(R, min_num_inliers / |M|) so hopeless queries stop fast.
+          max(best hypothesis' inlier ratio, R, min_num_inliers / |M|). Sattler
+          et al. use R = 0.2 so hopeless queries stop fast, but that bound (373
+          P3P trials) gives up on queries with 10-15% inliers; at 0 the bound
+          follows the best hypothesis found, capped by max_ransac_iterations
+          (ransac.h).
       min_ransac_iterations:
         type: integer
         minimum: 0
@@ -644,6 +648,19 @@ properties:
         minimum: 0
         default: 12
         description: Inlier query features needed to register a query.
+      min_inlier_spread:
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0.02
+        description: >
+          Pose acceptance: the inlier keypoints' standard deviation along their
+          narrowest direction must be at least this fraction of the image's
+          shorter side (a pose supported by one small patch is ill-conditioned
+          or a chance agreement of wrong matches). The other checks: at least
+          min_num_inliers inliers, all in front of the camera, and for unknown
+          focal a focal within [p4pf_min_focal, p4pf_max_focal] of the prior
+          (CheckPoseAcceptance in estimators/absolute_pose.h).
       refine:
         type: boolean
         default: true
@@ -668,21 +685,34 @@ properties:
         minimum: 1
         default: 2
         description: Refine / recount rounds, repeated while the inliers grow.
+      p4pf_closed_form:
+        type: boolean
+        default: true
+        description: >
+          Unknown focal: the closed-form P4Pf (depths from a degree-4 Macaulay
+          matrix, one solution, ~18 us, any focal within p4pf_min_focal ..
+          p4pf_max_focal; solvers/p4pf.h P4PfClosedForm); false: the focal
+          search over p4pf_focal_samples P3P seeds plus Levenberg-Marquardt
+          (~60 us, misses focals far from the prior).
       p4pf_min_focal:
         type: number
         exclusiveMinimum: 0
-        default: 0.2
-        description: P4Pf focal search range, lower end, in units of the guessed focal.
+        default: 0.05
+        description: >
+          Lower end of the focal range, in units of the guessed focal: the
+          closed-form solver's solutions and accepted poses (also for Active
+          Search's DLT) outside it are dropped; the search range of the
+          focal-search solver.
       p4pf_max_focal:
         type: number
         exclusiveMinimum: 0
-        default: 5.0
-        description: P4Pf focal search range, upper end, in units of the guessed focal.
+        default: 20.0
+        description: Upper end of the focal range, in units of the guessed focal.
       p4pf_focal_samples:
         type: integer
         minimum: 2
         default: 32
-        description: Focal samples seeding P4Pf's P3P + Levenberg-Marquardt search.
+        description: Focal samples seeding the focal-search solver (p4pf_closed_form false).
       seed:
         type: integer
         minimum: 0

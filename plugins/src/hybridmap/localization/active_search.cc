@@ -1,6 +1,7 @@
 // Active Search; see hybridmap/localization/active_search.h.
 #include "hybridmap/localization/active_search.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -11,8 +12,6 @@
 #include <unordered_map>
 #include <unordered_set>
 
-#include <Eigen/Geometry>
-
 #include "hybridmap/ransac/ransac.h"
 #include "hybridmap/ransac/sampler.h"
 #include "hybridmap/ransac/support_measurer.h"
@@ -21,18 +20,22 @@
 namespace hybridmap {
 
 void ActiveSearchOptions::Check() const {
-  auto fail = [](const std::string& m) { throw std::invalid_argument("localization.active_search_" + m); };
+  auto fail = [](const std::string& m) {
+    throw std::invalid_argument("localization.active_search_" + m);
+  };
   if (strategy != "combined" && strategy != "direct" && strategy != "afterwards")
     fail("strategy must be combined, direct or afterwards, got '" + strategy + "'");
   if (num_neighbors < 0) fail("num_neighbors must be >= 0, got " + std::to_string(num_neighbors));
-  if (!(ratio_test > 0.0 && ratio_test <= 1.0)) fail("ratio_test must be in (0, 1], got " + std::to_string(ratio_test));
+  if (!(ratio_test > 0.0 && ratio_test <= 1.0))
+    fail("ratio_test must be in (0, 1], got " + std::to_string(ratio_test));
   if (level_small < 1) fail("level_small must be >= 1, got " + std::to_string(level_small));
   if (level_large < 1) fail("level_large must be >= 1, got " + std::to_string(level_large));
   if (level_feature_threshold < 0)
     fail("level_feature_threshold must be >= 0, got " + std::to_string(level_feature_threshold));
   if (camera_set_k < 0) fail("camera_set_k must be >= 0, got " + std::to_string(camera_set_k));
   if (!(camera_set_max_angle_deg >= 0.0 && camera_set_max_angle_deg <= 180.0))
-    fail("camera_set_max_angle must be in [0, 180], got " + std::to_string(camera_set_max_angle_deg));
+    fail("camera_set_max_angle must be in [0, 180], got " +
+         std::to_string(camera_set_max_angle_deg));
 }
 
 // ---------------------------------------------------------------- KdTree3D
@@ -136,7 +139,8 @@ SearchQueue::Item SearchQueue::Pop() {
 }
 
 int CoarseLevelFor(int64_t num_features, const ActiveSearchOptions& options, int num_tree_levels) {
-  const int level = num_features < options.level_feature_threshold ? options.level_small : options.level_large;
+  const int level =
+      num_features < options.level_feature_threshold ? options.level_small : options.level_large;
   return std::max(1, std::min(level, num_tree_levels));
 }
 
@@ -148,7 +152,8 @@ void ImageCentresAndDirections(const SceneImages& images, std::vector<Eigen::Vec
   centres->resize(n);
   directions->resize(n);
   for (int64_t i = 0; i < n; ++i) {
-    const Eigen::Quaterniond q(images.qvec(i, 0), images.qvec(i, 1), images.qvec(i, 2), images.qvec(i, 3));
+    const Eigen::Quaterniond q(images.qvec(i, 0), images.qvec(i, 1), images.qvec(i, 2),
+                               images.qvec(i, 3));
     const Eigen::Matrix3d R = q.normalized().toRotationMatrix();
     const Eigen::Vector3d t = images.tvec.row(i).transpose();
     (*centres)[i] = -R.transpose() * t;
@@ -157,9 +162,10 @@ void ImageCentresAndDirections(const SceneImages& images, std::vector<Eigen::Vec
 }
 
 std::vector<std::vector<int32_t>> BuildCameraSets(const std::vector<Eigen::Vector3d>& centres,
-                                                  const std::vector<Eigen::Vector3d>& directions, int k,
-                                                  double max_angle_deg) {
-  if (centres.size() != directions.size()) throw std::invalid_argument("BuildCameraSets: sizes differ");
+                                                  const std::vector<Eigen::Vector3d>& directions,
+                                                  int k, double max_angle_deg) {
+  if (centres.size() != directions.size())
+    throw std::invalid_argument("BuildCameraSets: sizes differ");
   const int32_t n = static_cast<int32_t>(centres.size());
   const double min_cos = std::cos(max_angle_deg * M_PI / 180.0);
   std::vector<std::vector<int32_t>> sim(n);
@@ -207,7 +213,10 @@ bool VisibilityGraph::Share(int32_t a, int32_t b) const {
   int64_t i = offsets[a], ie = offsets[a + 1], j = offsets[b], je = offsets[b + 1];
   while (i < ie && j < je) {
     if (nodes[i] == nodes[j]) return true;
-    if (nodes[i] < nodes[j]) ++i; else ++j;
+    if (nodes[i] < nodes[j])
+      ++i;
+    else
+      ++j;
   }
   return false;
 }
@@ -223,7 +232,8 @@ VisibilityGraph BuildVisibilityGraph(const std::vector<int64_t>& image_offsets,
     image_sets.resize(num_images);
     for (size_t s = 0; s < camera_sets.size(); ++s)
       for (int32_t im : camera_sets[s]) {
-        if (im < 0 || im >= num_images) throw std::invalid_argument("BuildVisibilityGraph: image out of range");
+        if (im < 0 || im >= num_images)
+          throw std::invalid_argument("BuildVisibilityGraph: image out of range");
         image_sets[im].push_back(static_cast<int32_t>(s));
       }
     g.num_nodes = static_cast<int32_t>(camera_sets.size());
@@ -236,7 +246,8 @@ VisibilityGraph BuildVisibilityGraph(const std::vector<int64_t>& image_offsets,
     nodes.clear();
     for (int64_t k = image_offsets[p]; k < image_offsets[p + 1]; ++k) {
       const int32_t im = image_index[k];
-      if (im < 0 || im >= num_images) throw std::invalid_argument("BuildVisibilityGraph: image out of range");
+      if (im < 0 || im >= num_images)
+        throw std::invalid_argument("BuildVisibilityGraph: image out of range");
       if (camera_sets.empty()) {
         nodes.push_back(im);
       } else {
@@ -251,7 +262,8 @@ VisibilityGraph BuildVisibilityGraph(const std::vector<int64_t>& image_offsets,
   return g;
 }
 
-std::vector<char> LargestVisibilityComponent(const VisibilityGraph& graph, const std::vector<int32_t>& points) {
+std::vector<char> LargestVisibilityComponent(const VisibilityGraph& graph,
+                                             const std::vector<int32_t>& points) {
   const size_t n = points.size();
   std::vector<int32_t> parent(n);
   std::iota(parent.begin(), parent.end(), 0);
@@ -284,13 +296,10 @@ std::vector<char> LargestVisibilityComponent(const VisibilityGraph& graph, const
 
 // ---------------------------------------------------------------- matcher
 
-ActiveSearchMatcher::ActiveSearchMatcher(const HybridMap& map, const VPSMatcher& matcher, const VocabularyTree& tree,
+ActiveSearchMatcher::ActiveSearchMatcher(const HybridMap& map, const VPSMatcher& matcher,
+                                         const VocabularyTree& tree,
                                          const ActiveSearchOptions& options)
-    : map_(map),
-      matcher_(matcher),
-      tree_(tree),
-      options_((options.Check(), options)),
-      kdtree_([&] {
+    : map_(map), matcher_(matcher), tree_(tree), options_((options.Check(), options)), kdtree_([&] {
         std::vector<Eigen::Vector3d> xyz(map.NumFullPoints());
         for (int64_t i = 0; i < map.NumFullPoints(); ++i) xyz[i] = map.full_xyz.row(i).transpose();
         return xyz;
@@ -306,7 +315,8 @@ ActiveSearchMatcher::ActiveSearchMatcher(const HybridMap& map, const VPSMatcher&
   if (options_.camera_sets && num_images > 0) {
     std::vector<Eigen::Vector3d> centres, directions;
     ImageCentresAndDirections(map.images, &centres, &directions);
-    sets = BuildCameraSets(centres, directions, options_.camera_set_k, options_.camera_set_max_angle_deg);
+    sets = BuildCameraSets(centres, directions, options_.camera_set_k,
+                           options_.camera_set_max_angle_deg);
   }
   num_camera_sets_ = sets.size();
   int32_t max_image = num_images;
@@ -323,7 +333,8 @@ struct FeaturesPerNode {
   std::vector<int32_t> features;
 };
 
-FeaturesPerNode GroupFeaturesByNode(const std::vector<int32_t>& words, const VocabularyTree& tree, int level) {
+FeaturesPerNode GroupFeaturesByNode(const std::vector<int32_t>& words, const VocabularyTree& tree,
+                                    int level) {
   const int32_t n = static_cast<int32_t>(words.size());
   const int64_t num_nodes = static_cast<int64_t>(tree.num_words[level - 1].size());
   FeaturesPerNode out;
@@ -340,8 +351,8 @@ FeaturesPerNode GroupFeaturesByNode(const std::vector<int32_t>& words, const Voc
 // then (ransac_prefilter) only those in the largest connected component of
 // their points' visibility subgraph.
 void CollectMatches(const std::vector<int32_t>& feat_point, const std::vector<float>& feat_dist,
-                    const std::vector<char>& feat_2d3d, bool ransac_prefilter, const VisibilityGraph& visibility,
-                    ActiveSearchResult* result) {
+                    const std::vector<char>& feat_2d3d, bool ransac_prefilter,
+                    const VisibilityGraph& visibility, ActiveSearchResult* result) {
   const int32_t n = static_cast<int32_t>(feat_point.size());
   std::vector<ActiveSearchMatch> all;
   std::vector<int32_t> points;
@@ -367,15 +378,17 @@ void CollectMatches(const std::vector<int32_t>& feat_point, const std::vector<fl
 
 }  // namespace
 
-ActiveSearchResult ActiveSearchMatcher::Match(const uint8_t* descriptors, const std::vector<int32_t>& words,
+ActiveSearchResult ActiveSearchMatcher::Match(const uint8_t* descriptors,
+                                              const std::vector<int32_t>& words,
                                               const VPSOptions& vps) const {
   vps.Check();
   ActiveSearchResult result;
   const int32_t n = static_cast<int32_t>(words.size());
   for (int32_t f = 0; f < n; ++f)
     if (words[f] < 0 || words[f] >= matcher_.num_words())
-      throw std::invalid_argument("ActiveSearchMatcher::Match: query feature " + std::to_string(f) + " has word " +
-                                  std::to_string(words[f]) + " outside the vocabulary");
+      throw std::invalid_argument("ActiveSearchMatcher::Match: query feature " + std::to_string(f) +
+                                  " has word " + std::to_string(words[f]) +
+                                  " outside the vocabulary");
   const int level = CoarseLevelFor(n, options_, tree_.num_levels());
   result.level = level;
   const FeaturesPerNode by_node = GroupFeaturesByNode(words, tree_, level);
@@ -434,14 +447,15 @@ ActiveSearchResult ActiveSearchMatcher::Match(const uint8_t* descriptors, const 
   auto search_feature = [&](int32_t f) {
     int32_t best = -1;
     int64_t d1 = 0, d2 = 0;
-    result.num_distance_computations +=
-        matcher_.NearestTwoInWord(descriptors + static_cast<int64_t>(f) * kDescriptorDim, words[f], &best, &d1, &d2);
+    result.num_distance_computations += matcher_.NearestTwoInWord(
+        descriptors + static_cast<int64_t>(f) * kDescriptorDim, words[f], &best, &d1, &d2);
     if (best < 0 || !VPSMatcher::PassesRatioTest(d1, d2, vps)) return;
     const float dist = static_cast<float>(std::sqrt(static_cast<double>(d1)));
     const auto it = point_feature.find(best);
     if (it != point_feature.end()) {
       const int32_t other = it->second;
-      if (feat_2d3d[other] && !(dist < feat_dist[other])) return;  // VPS: the closer feature keeps the point
+      if (feat_2d3d[other] && !(dist < feat_dist[other]))
+        return;             // VPS: the closer feature keeps the point
       remove_match(other);  // a farther 2D-to-3D match, or a 3D-to-2D match (superseded)
     }
     if (feat_point[f] >= 0) remove_match(f);  // a 3D-to-2D match of f (superseded)
@@ -465,7 +479,8 @@ ActiveSearchResult ActiveSearchMatcher::Match(const uint8_t* descriptors, const 
     int64_t d1 = std::numeric_limits<int64_t>::max(), d2 = d1;
     for (int64_t k = node_offsets[node]; k < node_offsets[node + 1]; ++k) {
       const int32_t f = node_features[k];
-      const int64_t dist = DescriptorDistanceSquared(d, descriptors + static_cast<int64_t>(f) * kDescriptorDim);
+      const int64_t dist =
+          DescriptorDistanceSquared(d, descriptors + static_cast<int64_t>(f) * kDescriptorDim);
       if (dist < d1) {
         d2 = d1;
         d1 = dist;
@@ -514,7 +529,6 @@ ActiveSearchResult ActiveSearchMatcher::Match(const uint8_t* descriptors, const 
 // ---------------------------------------------------------------- pose
 
 namespace {
-constexpr double kBehind = std::numeric_limits<double>::max();
 double MsSince(std::chrono::steady_clock::time_point a) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count();
 }
@@ -549,8 +563,8 @@ AbsolutePoseResult EstimateAbsolutePoseActiveSearch(const AbsolutePoseOptions& o
   P6PDLTEstimator estimator(points2D, points3D);
   InlierSupportMeasurer measurer(n);
   RandomSampler sampler(n);
-  RANSAC<P6PDLTEstimator, InlierSupportMeasurer, RandomSampler> ransac(options.ransac, estimator, measurer,
-                                                                       sampler);
+  RANSAC<P6PDLTEstimator, InlierSupportMeasurer, RandomSampler> ransac(options.ransac, estimator,
+                                                                       measurer, sampler);
   const auto report = ransac.Estimate();
   result.ransac_ms = MsSince(t0);
   result.num_trials = report.num_trials;
@@ -568,56 +582,36 @@ AbsolutePoseResult EstimateAbsolutePoseActiveSearch(const AbsolutePoseOptions& o
   for (size_t i = 0; i < n; ++i) xs[i] = (points2D[i] - pp) / prior;
   double focal = 0.5 * (std::abs(K(0, 0)) + std::abs(K(1, 1))) / prior;
   if (!(focal > 0.0) || !std::isfinite(focal)) return result;
+  // Refinement and recount on the pinhole model (the same loop as the hybrid
+  // localizer's); the RANSAC support is the DLT's, so the first refinement is
+  // kept whatever its support, and without one the DLT pose is recounted.
   const double max_sq = options.ransac.max_error * options.ransac.max_error;
-  auto recount = [&](const CameraPose& cam, double f, std::vector<char>* mask) {
-    mask->assign(n, 0);
-    size_t count = 0;
-    for (size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3d p = cam.Transform(points3D[i]);
-      const double r = p.z() > 0.0 ? prior * prior * (f * p.head<2>() / p.z() - xs[i]).squaredNorm() : kBehind;
-      if (r <= max_sq) {
-        (*mask)[i] = 1;
-        ++count;
-      }
-    }
-    return count;
-  };
+  const P4PfEstimator pinhole(xs, points3D, prior, options.p4pf);
+  CameraPoseFocal model{pose, focal};
+  InlierSupport support;
+  support.num_inliers = report.support.num_inliers;
   std::vector<char> mask = report.inlier_mask;
-  size_t support = 0;
-  for (char m : mask) support += m ? 1 : 0;
-  bool have_pinhole = false;
   if (options.refine) {
-    for (int round = 0; round < options.refinement.max_num_rounds; ++round) {
-      std::vector<Eigen::Vector2d> xi;
-      std::vector<Eigen::Vector3d> Xi;
-      for (size_t i = 0; i < n; ++i)
-        if (mask[i]) {
-          xi.push_back(xs[i]);
-          Xi.push_back(points3D[i]);
-        }
-      CameraPose refined = pose;
-      double f = focal;
-      if (!RefineAbsolutePose(options.refinement, xi, Xi, prior, true, &refined, &f)) break;
-      std::vector<char> new_mask;
-      const size_t new_support = recount(refined, f, &new_mask);
-      if (have_pinhole && new_support < support) break;
-      const bool grew = new_support > support;
-      pose = refined;
-      focal = f;
-      support = new_support;
-      mask = new_mask;
-      have_pinhole = true;
-      if (!grew) break;
-    }
+    RefineAndRecount(options.refinement, max_sq, xs, points3D, pinhole, measurer, prior,
+                     /*refine_focal=*/true,
+                     /*support_is_current=*/false, &model, &support, &mask);
+  } else {
+    std::vector<double> residuals;
+    pinhole.Residuals(model, &residuals);
+    support = measurer.Evaluate(residuals, max_sq, &mask);
   }
-  if (!have_pinhole) support = recount(pose, focal, &mask);
+  pose = model.cam_from_world;
+  focal = model.focal;
   result.refinement_ms = MsSince(t1);
-  result.success = support >= static_cast<size_t>(P6PDLTEstimator::kMinNumSamples);
   result.cam_from_world = pose;
   result.focal_px = focal * prior;
-  result.num_inliers = support;
-  result.num_unique_inliers = support;
+  result.num_inliers = support.num_inliers;
+  result.num_unique_inliers = support.num_inliers;
   result.inlier_mask = mask;
+  result.rejection =
+      CheckPoseAcceptance(options, camera, points2D, points3D, mask, support.num_inliers,
+                          P6PDLTEstimator::kMinNumSamples, pose, focal);
+  result.success = result.rejection.empty();
   return result;
 }
 

@@ -1,12 +1,11 @@
 // Grunert P3P; see hybridmap/solvers/p3p.h for the equations.
 #include "hybridmap/solvers/p3p.h"
 
+#include <Eigen/Dense>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <array>
 #include <cmath>
-
-#include <Eigen/Dense>
-#include <Eigen/Eigenvalues>
 
 namespace hybridmap {
 namespace {
@@ -48,8 +47,8 @@ double EvalDerivative(const std::vector<double>& c, double x) {
 bool AllFinite(const Eigen::Vector3d& v) { return v.allFinite(); }
 
 // Orthonormal frame of a triangle (columns e1, e2, n); false if degenerate.
-bool TriangleFrame(const Eigen::Vector3d& p1, const Eigen::Vector3d& p2,
-                   const Eigen::Vector3d& p3, Eigen::Matrix3d* frame) {
+bool TriangleFrame(const Eigen::Vector3d& p1, const Eigen::Vector3d& p2, const Eigen::Vector3d& p3,
+                   Eigen::Matrix3d* frame) {
   const Eigen::Vector3d d12 = p2 - p1;
   const Eigen::Vector3d d13 = p3 - p1;
   const Eigen::Vector3d n = d12.cross(d13);
@@ -186,8 +185,7 @@ int SolveRealPolynomialRoots(const std::vector<double>& coeffs_in, std::vector<d
 }
 
 int P3P(const std::vector<Eigen::Vector3d>& bearings_in,
-        const std::vector<Eigen::Vector3d>& points3D,
-        std::vector<CameraPose>* cam_from_world) {
+        const std::vector<Eigen::Vector3d>& points3D, std::vector<CameraPose>* cam_from_world) {
   cam_from_world->clear();
   if (bearings_in.size() < 3 || points3D.size() < 3) return 0;
   std::array<Eigen::Vector3d, 3> j;

@@ -1,13 +1,13 @@
 // Normalised 6-point DLT; see hybridmap/solvers/p6p_dlt.h.
 #include "hybridmap/solvers/p6p_dlt.h"
 
-#include <cmath>
-
 #include <Eigen/Dense>
+#include <cmath>
 
 namespace hybridmap {
 
-int P6PDLT(const std::vector<Eigen::Vector2d>& points2D, const std::vector<Eigen::Vector3d>& points3D,
+int P6PDLT(const std::vector<Eigen::Vector2d>& points2D,
+           const std::vector<Eigen::Vector3d>& points3D,
            std::vector<ProjectionMatrix>* projections) {
   projections->clear();
   const size_t n = points2D.size();
@@ -85,7 +85,8 @@ int P6PDLT(const std::vector<Eigen::Vector2d>& points2D, const std::vector<Eigen
   return 1;
 }
 
-bool DecomposeProjectionMatrix(const ProjectionMatrix& P, Eigen::Matrix3d* K, CameraPose* cam_from_world) {
+bool DecomposeProjectionMatrix(const ProjectionMatrix& P, Eigen::Matrix3d* K,
+                               CameraPose* cam_from_world) {
   Eigen::Matrix3d M = P.leftCols<3>();
   Eigen::Vector3d p4 = P.col(3);
   if (!(std::abs(M.determinant()) > 1e-14 * std::pow(M.norm(), 3))) return false;
