@@ -151,6 +151,12 @@ NB_MODULE(_native, m) {
   HYBRIDMAP_OPTION("p4pf_min_focal", pose.p4pf.min_focal, "P4Pf focal range, lower end (x guessed focal)");
   HYBRIDMAP_OPTION("p4pf_max_focal", pose.p4pf.max_focal, "P4Pf focal range, upper end (x guessed focal)");
   HYBRIDMAP_OPTION("p4pf_focal_samples", pose.p4pf.num_focal_samples, "P4Pf focal samples");
+  HYBRIDMAP_OPTION("ratio_test_scope", matching.ratio_test_scope,
+                   "global (two nearest full points of the map) or word (within the feature's word)");
+  HYBRIDMAP_OPTION("search_empty_words", matching.search_empty_words,
+                   "global scope: also search features whose word holds no full point");
+  HYBRIDMAP_OPTION("query_assignment", query_assignment, "tree, forest or exact");
+  HYBRIDMAP_OPTION("query_tree_beam", tree_words.beam, "tree: nodes kept per tree level");
   HYBRIDMAP_OPTION("query_checks", words.checks, "word centres compared per query descriptor");
   HYBRIDMAP_OPTION("vocabulary_trees", words.trees, "kd-trees of the query word assignment (vocabulary.trees)");
   HYBRIDMAP_OPTION("vocabulary_seed", words.seed, "seed of the word-assignment kd-forest (vocabulary.seed)");
