@@ -8,16 +8,16 @@
 // `localization`, plus `vocabulary.trees` / `vocabulary.seed` as
 // vocabulary_trees / vocabulary_seed); defaults are the C++ in-class defaults,
 // which tests/contracts check against the schema, as for the binaries.
-#include <cstring>
-#include <memory>
-#include <string>
-#include <vector>
-
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
+
+#include <cstring>
+#include <memory>
+#include <string>
+#include <vector>
 
 #include "hybridmap/stages/localize_query.h"
 #include "hybridmap/util/errors.h"
@@ -65,8 +65,9 @@ using Keypoints = nb::ndarray<const float, nb::shape<-1, 2>, nb::c_contig, nb::d
 using Descriptors = nb::ndarray<const uint8_t, nb::shape<-1, 128>, nb::c_contig, nb::device::cpu>;
 
 QueryResult Localize(const NativeLocalizer& self, Keypoints keypoints, Descriptors descriptors,
-                     const std::string& model, int width, int height, const std::vector<double>& params,
-                     const std::string& camera_source, const std::string& name, int64_t index) {
+                     const std::string& model, int width, int height,
+                     const std::vector<double>& params, const std::string& camera_source,
+                     const std::string& name, int64_t index) {
   QueryFeatures query;
   query.name = name;
   query.camera.model = model;
@@ -91,54 +92,71 @@ QueryResult Localize(const NativeLocalizer& self, Keypoints keypoints, Descripto
 
 NB_MODULE(_native, m) {
   using namespace hybridmap;
-  m.doc() = "Native core of hybridmap: maps, the localizer and its options (wrapped by the hybridmap package).";
+  m.doc() =
+      "Native core of hybridmap: maps, the localizer and its options (wrapped by the hybridmap "
+      "package).";
 
   nb::exception<InputError>(m, "InputError", PyExc_ValueError);
 
   // ------------------------------------------------------------ options
-  auto opts = nb::class_<LocalizationOptions>(
-      m, "LocalizationOptions",
-      "Options of stage `localize`; attribute names are the config keys of the `localization` block "
-      "(plus vocabulary_trees / vocabulary_seed = vocabulary.trees / vocabulary.seed), defaults the "
-      "schema's (schemas/config.schema.yaml).");
+  auto opts = nb::class_<LocalizationOptions>(m, "LocalizationOptions",
+                                              "Options of stage `localize`; attribute names are "
+                                              "the config keys of the `localization` block "
+                                              "(plus vocabulary_trees / vocabulary_seed = "
+                                              "vocabulary.trees / vocabulary.seed), defaults the "
+                                              "schema's (schemas/config.schema.yaml).");
   opts.def(nb::init<>())
-      .def("check", &LocalizationOptions::Check, "Raises ValueError naming the field of an invalid option.")
+      .def("check", &LocalizationOptions::Check,
+           "Raises ValueError naming the field of an invalid option.")
       .def_rw("mode", &LocalizationOptions::mode, "hybrid (VPS + multi-matches) or active_search")
       .def_rw("min_num_inliers", &LocalizationOptions::min_num_inliers,
               "inlier query features needed to register a query")
       .def_rw("seed", &LocalizationOptions::seed, "base seed of the per-query RANSAC seeds");
-#define HYBRIDMAP_OPTION(key, member, doc)                                                      \
-  opts.def_prop_rw(                                                                             \
-      key, [](const LocalizationOptions& o) { return o.member; },                               \
+#define HYBRIDMAP_OPTION(key, member, doc)                        \
+  opts.def_prop_rw(                                               \
+      key, [](const LocalizationOptions& o) { return o.member; }, \
       [](LocalizationOptions& o, decltype(LocalizationOptions().member) v) { o.member = v; }, doc)
-  HYBRIDMAP_OPTION("active_search_strategy", active_search.strategy, "combined, direct or afterwards");
+  HYBRIDMAP_OPTION("active_search_strategy", active_search.strategy,
+                   "combined, direct or afterwards");
   HYBRIDMAP_OPTION("active_search_num_neighbors", active_search.num_neighbors,
                    "N_3D, 3D neighbours proposed per 2D-to-3D match");
-  HYBRIDMAP_OPTION("active_search_ratio_test", active_search.ratio_test, "ratio test of 3D-to-2D matching");
-  HYBRIDMAP_OPTION("active_search_level_small", active_search.level_small, "coarse level, few features");
-  HYBRIDMAP_OPTION("active_search_level_large", active_search.level_large, "coarse level, many features");
+  HYBRIDMAP_OPTION("active_search_ratio_test", active_search.ratio_test,
+                   "ratio test of 3D-to-2D matching");
+  HYBRIDMAP_OPTION("active_search_level_small", active_search.level_small,
+                   "coarse level, few features");
+  HYBRIDMAP_OPTION("active_search_level_large", active_search.level_large,
+                   "coarse level, many features");
   HYBRIDMAP_OPTION("active_search_level_feature_threshold", active_search.level_feature_threshold,
                    "queries with at least this many features use level_large");
-  HYBRIDMAP_OPTION("active_search_point_filter", active_search.point_filter, "visibility filter of candidates");
+  HYBRIDMAP_OPTION("active_search_point_filter", active_search.point_filter,
+                   "visibility filter of candidates");
   HYBRIDMAP_OPTION("active_search_ransac_prefilter", active_search.ransac_prefilter,
                    "largest connected component of the visibility subgraph only");
-  HYBRIDMAP_OPTION("active_search_camera_sets", active_search.camera_sets, "filters on camera sets");
-  HYBRIDMAP_OPTION("active_search_camera_set_k", active_search.camera_set_k, "images per camera set");
+  HYBRIDMAP_OPTION("active_search_camera_sets", active_search.camera_sets,
+                   "filters on camera sets");
+  HYBRIDMAP_OPTION("active_search_camera_set_k", active_search.camera_set_k,
+                   "images per camera set");
   HYBRIDMAP_OPTION("active_search_camera_set_max_angle", active_search.camera_set_max_angle_deg,
                    "maximal viewing-direction difference in a camera set, degrees");
   HYBRIDMAP_OPTION("ratio_test", matching.ratio_test, "tau, Lowe ratio test of VPS matching");
-  HYBRIDMAP_OPTION("max_num_matches", matching.max_num_matches, "N_t, stop after this many matched points");
+  HYBRIDMAP_OPTION("max_num_matches", matching.max_num_matches,
+                   "N_t, stop after this many matched points");
   HYBRIDMAP_OPTION("accept_single_candidate", matching.accept_single_candidate,
                    "accept matches in words with a single full point");
   HYBRIDMAP_OPTION("max_multi_matches_per_feature", matching.max_multi_matches_per_feature,
                    "multi-match cap per feature (0: none)");
   HYBRIDMAP_OPTION("inlier_threshold", pose.ransac.max_error, "RANSAC inlier threshold, pixels");
   HYBRIDMAP_OPTION("confidence", pose.ransac.confidence, "RANSAC confidence");
-  HYBRIDMAP_OPTION("min_inlier_ratio", pose.ransac.min_inlier_ratio, "R, assumed minimal inlier ratio");
-  HYBRIDMAP_OPTION("min_ransac_iterations", pose.ransac.min_num_trials, "minimal RANSAC iterations");
-  HYBRIDMAP_OPTION("max_ransac_iterations", pose.ransac.max_num_trials, "T, cap on RANSAC iterations");
-  HYBRIDMAP_OPTION("covisibility_sampling", pose.covisibility_sampling, "co-visibility guided sampling");
-  HYBRIDMAP_OPTION("max_failed_draws", pose.max_failed_draws, "F, failed co-visibility draws per sample");
+  HYBRIDMAP_OPTION("min_inlier_ratio", pose.ransac.min_inlier_ratio,
+                   "R, assumed minimal inlier ratio");
+  HYBRIDMAP_OPTION("min_ransac_iterations", pose.ransac.min_num_trials,
+                   "minimal RANSAC iterations");
+  HYBRIDMAP_OPTION("max_ransac_iterations", pose.ransac.max_num_trials,
+                   "T, cap on RANSAC iterations");
+  HYBRIDMAP_OPTION("covisibility_sampling", pose.covisibility_sampling,
+                   "co-visibility guided sampling");
+  HYBRIDMAP_OPTION("max_failed_draws", pose.max_failed_draws,
+                   "F, failed co-visibility draws per sample");
   HYBRIDMAP_OPTION("min_inlier_spread", pose.min_inlier_spread,
                    "pose acceptance: narrowest inlier spread, fraction of the shorter image side");
   HYBRIDMAP_OPTION("refine", pose.refine, "Ceres refinement of the best pose, then recount");
@@ -148,18 +166,23 @@ NB_MODULE(_native, m) {
   HYBRIDMAP_OPTION("refine_rounds", pose.refinement.max_num_rounds, "refine / recount rounds");
   HYBRIDMAP_OPTION("p4pf_closed_form", pose.p4pf.closed_form,
                    "unknown focal: closed-form P4Pf (false: focal search + LM)");
-  HYBRIDMAP_OPTION("p4pf_min_focal", pose.p4pf.min_focal, "P4Pf focal range, lower end (x guessed focal)");
-  HYBRIDMAP_OPTION("p4pf_max_focal", pose.p4pf.max_focal, "P4Pf focal range, upper end (x guessed focal)");
+  HYBRIDMAP_OPTION("p4pf_min_focal", pose.p4pf.min_focal,
+                   "P4Pf focal range, lower end (x guessed focal)");
+  HYBRIDMAP_OPTION("p4pf_max_focal", pose.p4pf.max_focal,
+                   "P4Pf focal range, upper end (x guessed focal)");
   HYBRIDMAP_OPTION("p4pf_focal_samples", pose.p4pf.num_focal_samples, "P4Pf focal samples");
-  HYBRIDMAP_OPTION("ratio_test_scope", matching.ratio_test_scope,
-                   "global (two nearest full points of the map) or word (within the feature's word)");
+  HYBRIDMAP_OPTION(
+      "ratio_test_scope", matching.ratio_test_scope,
+      "global (two nearest full points of the map) or word (within the feature's word)");
   HYBRIDMAP_OPTION("search_empty_words", matching.search_empty_words,
                    "global scope: also search features whose word holds no full point");
   HYBRIDMAP_OPTION("query_assignment", query_assignment, "tree, forest or exact");
   HYBRIDMAP_OPTION("query_tree_beam", tree_words.beam, "tree: nodes kept per tree level");
   HYBRIDMAP_OPTION("query_checks", words.checks, "word centres compared per query descriptor");
-  HYBRIDMAP_OPTION("vocabulary_trees", words.trees, "kd-trees of the query word assignment (vocabulary.trees)");
-  HYBRIDMAP_OPTION("vocabulary_seed", words.seed, "seed of the word-assignment kd-forest (vocabulary.seed)");
+  HYBRIDMAP_OPTION("vocabulary_trees", words.trees,
+                   "kd-trees of the query word assignment (vocabulary.trees)");
+  HYBRIDMAP_OPTION("vocabulary_seed", words.seed,
+                   "seed of the word-assignment kd-forest (vocabulary.seed)");
 #undef HYBRIDMAP_OPTION
   // One switch for both sides, as the localize binary does.
   opts.def_prop_rw(
@@ -171,44 +194,75 @@ NB_MODULE(_native, m) {
       "score hypotheses on unique and multi-matches (hybrid); false: unique matches only");
 
   // ------------------------------------------------------------ map
-  nb::class_<LocalizationMap>(m, "LoadedMap",
-                              "A map.h5 and its vocabulary.h5, read and checked against each other; immutable.")
+  nb::class_<LocalizationMap>(
+      m, "LoadedMap",
+      "A map.h5 and its vocabulary.h5, read and checked against each other; immutable.")
       .def_static(
           "open",
           [](const std::string& map_path, const std::string& vocabulary_path) {
             nb::gil_scoped_release release;
-            return std::const_pointer_cast<LocalizationMap>(ReadLocalizationMap(map_path, vocabulary_path));
+            return std::const_pointer_cast<LocalizationMap>(
+                ReadLocalizationMap(map_path, vocabulary_path));
           },
           "map_path"_a, "vocabulary_path"_a = "",
-          "Reads and validates a map and its vocabulary (\"\": the map's vocabulary_path attribute). "
+          "Reads and validates a map and its vocabulary (\"\": the map's vocabulary_path "
+          "attribute). "
           "Raises InputError (a ValueError) naming the file and the problem.")
       .def_ro("map_path", &LocalizationMap::map_path)
       .def_ro("vocabulary_path", &LocalizationMap::vocabulary_path)
-      .def_prop_ro("num_full_points", [](const LocalizationMap& s) { return s.map.NumFullPoints(); })
-      .def_prop_ro("num_compressed_points", [](const LocalizationMap& s) { return s.map.NumCompressedPoints(); })
-      .def_prop_ro("num_images", [](const LocalizationMap& s) { return static_cast<int64_t>(s.map.images.name.size()); })
-      .def_prop_ro("vocabulary_num_words", [](const LocalizationMap& s) { return s.map.attributes.vocabulary_num_words; })
-      .def_prop_ro("bytes_used", [](const LocalizationMap& s) { return s.map.attributes.bytes_used; })
-      .def_prop_ro("vocabulary_bytes", [](const LocalizationMap& s) { return s.map.attributes.vocabulary_bytes; })
+      .def_prop_ro("num_full_points",
+                   [](const LocalizationMap& s) { return s.map.NumFullPoints(); })
+      .def_prop_ro("num_compressed_points",
+                   [](const LocalizationMap& s) { return s.map.NumCompressedPoints(); })
+      .def_prop_ro(
+          "num_images",
+          [](const LocalizationMap& s) { return static_cast<int64_t>(s.map.images.name.size()); })
+      .def_prop_ro("vocabulary_num_words",
+                   [](const LocalizationMap& s) { return s.map.attributes.vocabulary_num_words; })
+      .def_prop_ro("bytes_used",
+                   [](const LocalizationMap& s) { return s.map.attributes.bytes_used; })
+      .def_prop_ro("vocabulary_bytes",
+                   [](const LocalizationMap& s) { return s.map.attributes.vocabulary_bytes; })
       .def_prop_ro("scene", [](const LocalizationMap& s) { return s.map.attributes.scene_name; })
-      .def_prop_ro("method", [](const LocalizationMap& s) { return CompressionMethodName(s.map.attributes.options.method); })
-      .def_prop_ro("vocabulary_id", [](const LocalizationMap& s) { return s.map.attributes.vocabulary_id; })
-      .def_prop_ro("full_xyz", [](const LocalizationMap& s) {
-        return ToNumpy<double>(s.map.full_xyz.data(), {static_cast<size_t>(s.map.full_xyz.rows()), 3});
-      }, "[F, 3] world positions of the full points (a copy)")
-      .def_prop_ro("compressed_xyz", [](const LocalizationMap& s) {
-        return ToNumpy<double>(s.map.compressed_xyz.data(), {static_cast<size_t>(s.map.compressed_xyz.rows()), 3});
-      }, "[C, 3] world positions of the compressed points (a copy)")
+      .def_prop_ro("method",
+                   [](const LocalizationMap& s) {
+                     return CompressionMethodName(s.map.attributes.options.method);
+                   })
+      .def_prop_ro("vocabulary_id",
+                   [](const LocalizationMap& s) { return s.map.attributes.vocabulary_id; })
+      .def_prop_ro(
+          "full_xyz",
+          [](const LocalizationMap& s) {
+            return ToNumpy<double>(s.map.full_xyz.data(),
+                                   {static_cast<size_t>(s.map.full_xyz.rows()), 3});
+          },
+          "[F, 3] world positions of the full points (a copy)")
+      .def_prop_ro(
+          "compressed_xyz",
+          [](const LocalizationMap& s) {
+            return ToNumpy<double>(s.map.compressed_xyz.data(),
+                                   {static_cast<size_t>(s.map.compressed_xyz.rows()), 3});
+          },
+          "[C, 3] world positions of the compressed points (a copy)")
       .def_prop_ro("image_names", [](const LocalizationMap& s) { return s.map.images.name; })
-      .def_prop_ro("image_qvec", [](const LocalizationMap& s) {
-        return ToNumpy<double>(s.map.images.qvec.data(), {static_cast<size_t>(s.map.images.qvec.rows()), 4});
-      }, "[I, 4] cam_from_world rotations (w, x, y, z) of the mapping images")
-      .def_prop_ro("image_tvec", [](const LocalizationMap& s) {
-        return ToNumpy<double>(s.map.images.tvec.data(), {static_cast<size_t>(s.map.images.tvec.rows()), 3});
-      }, "[I, 3] cam_from_world translations of the mapping images");
+      .def_prop_ro(
+          "image_qvec",
+          [](const LocalizationMap& s) {
+            return ToNumpy<double>(s.map.images.qvec.data(),
+                                   {static_cast<size_t>(s.map.images.qvec.rows()), 4});
+          },
+          "[I, 4] cam_from_world rotations (w, x, y, z) of the mapping images")
+      .def_prop_ro(
+          "image_tvec",
+          [](const LocalizationMap& s) {
+            return ToNumpy<double>(s.map.images.tvec.data(),
+                                   {static_cast<size_t>(s.map.images.tvec.rows()), 3});
+          },
+          "[I, 3] cam_from_world translations of the mapping images");
 
   // ------------------------------------------------------------ result
-  nb::class_<QueryResult>(m, "QueryResult", "Native result of one query (see hybridmap.LocalizationResult).")
+  nb::class_<QueryResult>(m, "QueryResult",
+                          "Native result of one query (see hybridmap.LocalizationResult).")
       .def_ro("name", &QueryResult::name)
       .def_ro("registered", &QueryResult::registered)
       .def_ro("num_features", &QueryResult::num_features)
@@ -224,37 +278,53 @@ NB_MODULE(_native, m) {
       .def_ro("focal_px", &QueryResult::focal_px)
       .def_ro("focal_known", &QueryResult::focal_known)
       .def_ro("error", &QueryResult::error)
-      .def_prop_ro("qvec", [](const QueryResult& r) {
-        const Eigen::Quaterniond q = r.cam_from_world.Quaternion();
-        const double wxyz[4] = {q.w(), q.x(), q.y(), q.z()};
-        return ToNumpy<double>(wxyz, {4});
-      }, "cam_from_world rotation (w, x, y, z)")
-      .def_prop_ro("tvec", [](const QueryResult& r) {
-        return ToNumpy<double>(r.cam_from_world.translation.data(), {3});
-      }, "cam_from_world translation")
-      .def_prop_ro("inlier_feature", [](const QueryResult& r) {
-        return ToNumpy<int32_t>(r.inlier_feature.data(), {r.inlier_feature.size()});
-      }, "[N] query feature rows of the inliers")
-      .def_prop_ro("inlier_xyz", [](const QueryResult& r) {
-        std::vector<double> flat;
-        flat.reserve(3 * r.inlier_xyz.size());
-        for (const auto& p : r.inlier_xyz) flat.insert(flat.end(), {p.x(), p.y(), p.z()});
-        return ToNumpy<double>(flat.data(), {r.inlier_xyz.size(), 3});
-      }, "[N, 3] world positions of the inliers' matched points");
+      .def_prop_ro(
+          "qvec",
+          [](const QueryResult& r) {
+            const Eigen::Quaterniond q = r.cam_from_world.Quaternion();
+            const double wxyz[4] = {q.w(), q.x(), q.y(), q.z()};
+            return ToNumpy<double>(wxyz, {4});
+          },
+          "cam_from_world rotation (w, x, y, z)")
+      .def_prop_ro(
+          "tvec",
+          [](const QueryResult& r) {
+            return ToNumpy<double>(r.cam_from_world.translation.data(), {3});
+          },
+          "cam_from_world translation")
+      .def_prop_ro(
+          "inlier_feature",
+          [](const QueryResult& r) {
+            return ToNumpy<int32_t>(r.inlier_feature.data(), {r.inlier_feature.size()});
+          },
+          "[N] query feature rows of the inliers")
+      .def_prop_ro(
+          "inlier_xyz",
+          [](const QueryResult& r) {
+            std::vector<double> flat;
+            flat.reserve(3 * r.inlier_xyz.size());
+            for (const auto& p : r.inlier_xyz) flat.insert(flat.end(), {p.x(), p.y(), p.z()});
+            return ToNumpy<double>(flat.data(), {r.inlier_xyz.size(), 3});
+          },
+          "[N, 3] world positions of the inliers' matched points");
 
   // ------------------------------------------------------------ localizer
-  nb::class_<NativeLocalizer>(m, "Localizer",
-                              "The localize stage's Localizer on a LoadedMap with fixed options; thread-safe.")
+  nb::class_<NativeLocalizer>(
+      m, "Localizer",
+      "The localize stage's Localizer on a LoadedMap with fixed options; thread-safe.")
       .def(
           "__init__",
-          [](NativeLocalizer* self, std::shared_ptr<LocalizationMap> map, const LocalizationOptions& options) {
+          [](NativeLocalizer* self, std::shared_ptr<LocalizationMap> map,
+             const LocalizationOptions& options) {
             nb::gil_scoped_release release;
             new (self) NativeLocalizer(std::move(map), options);
           },
           "map"_a, "options"_a)
       .def_prop_ro("options", &NativeLocalizer::options)
-      .def("localize", &Localize, "keypoints"_a.noconvert(), "descriptors"_a.noconvert(), "model"_a, "width"_a,
-           "height"_a, "params"_a, "camera_source"_a, "name"_a = "query", "index"_a = 0,
-           "Localizes one query: keypoints float32 [N, 2] pixels (C-contiguous), descriptors uint8 [N, 128], "
-           "a COLMAP camera and its source (known / exif / guessed). The GIL is released meanwhile.");
+      .def("localize", &Localize, "keypoints"_a.noconvert(), "descriptors"_a.noconvert(), "model"_a,
+           "width"_a, "height"_a, "params"_a, "camera_source"_a, "name"_a = "query", "index"_a = 0,
+           "Localizes one query: keypoints float32 [N, 2] pixels (C-contiguous), descriptors uint8 "
+           "[N, 128], "
+           "a COLMAP camera and its source (known / exif / guessed). The GIL is released "
+           "meanwhile.");
 }

@@ -79,7 +79,8 @@ TEST(Hdf5, NonUtf8StringAttributesAreRejectedEscaped) {
   EXPECT_EQ(f.ReadStringAttribute("utf8"), "caf\xc3\xa9 \xe2\x82\xac");
   ExpectThrowWith<InputError>([&] { f.ReadStringAttribute("scene"); },
                               {path, "'scene'", "not UTF-8 text", "(byte 2)", "\"ab\\xff\\xfe\""});
-  ExpectThrowWith<InputError>([&] { f.ReadStringAttribute("line"); }, {"'line'", "\"fake\\x0apose\""});
+  ExpectThrowWith<InputError>([&] { f.ReadStringAttribute("line"); },
+                              {"'line'", "\"fake\\x0apose\""});
   try {
     f.ReadStringAttribute("scene");
   } catch (const InputError& err) {

@@ -595,7 +595,8 @@ TEST(LocalizeQuery, EqualsTheStageAndRecordsInliers) {
         // Inliers reproject within the RANSAC threshold (known focal, query 0).
         if (q == 0) {
           const Eigen::Vector3d x = r.cam_from_world.Transform(r.inlier_xyz[i]);
-          const Eigen::Vector2d kp = query.keypoint.row(r.inlier_feature[i]).cast<double>().transpose();
+          const Eigen::Vector2d kp =
+              query.keypoint.row(r.inlier_feature[i]).cast<double>().transpose();
           QueryCamera camera = query.camera;
           const Eigen::Vector2d projected = camera.NormalizedToImage(x.hnormalized());
           EXPECT_LT((projected - kp).norm(), LocalizationOptions().pose.ransac.max_error + 1e-6);

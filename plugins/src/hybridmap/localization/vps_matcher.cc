@@ -19,9 +19,9 @@ void BuildInvertedFile(const std::vector<int32_t>& words, int64_t num_words, con
   for (size_t i = 0; i < words.size(); ++i) {
     const int32_t w = words[i];
     if (w < 0 || w >= num_words)
-      throw std::invalid_argument(std::string("VPSMatcher: ") + what + " point " + std::to_string(i) +
-                                  " has word " + std::to_string(w) + " outside [0, " + std::to_string(num_words) +
-                                  ")");
+      throw std::invalid_argument(std::string("VPSMatcher: ") + what + " point " +
+                                  std::to_string(i) + " has word " + std::to_string(w) +
+                                  " outside [0, " + std::to_string(num_words) + ")");
     ++(*offsets)[w + 1];
   }
   for (int64_t w = 0; w < num_words; ++w) (*offsets)[w + 1] += (*offsets)[w];
@@ -58,7 +58,8 @@ class UniqueMatches {
 
 void VPSOptions::Check() const {
   if (!(ratio_test > 0.0 && ratio_test <= 1.0))
-    throw std::invalid_argument("VPSOptions: ratio_test must be in (0, 1], got " + std::to_string(ratio_test));
+    throw std::invalid_argument("VPSOptions: ratio_test must be in (0, 1], got " +
+                                std::to_string(ratio_test));
   if (ratio_test_scope != "global" && ratio_test_scope != "word")
     throw std::invalid_argument("VPSOptions: ratio_test_scope must be 'global' or 'word', got '" +
                                 ratio_test_scope + "'");
@@ -67,18 +68,22 @@ void VPSOptions::Check() const {
                                 std::to_string(max_multi_matches_per_feature));
 }
 
-VPSMatcher::VPSMatcher(const DescriptorMatrix& full_descriptors, const std::vector<int32_t>& full_word,
+VPSMatcher::VPSMatcher(const DescriptorMatrix& full_descriptors,
+                       const std::vector<int32_t>& full_word,
                        const std::vector<int32_t>& compressed_word, int64_t num_words)
     : full_descriptors_(full_descriptors), num_words_(num_words) {
   if (num_words < 1) throw std::invalid_argument("VPSMatcher: num_words must be >= 1");
   if (static_cast<int64_t>(full_word.size()) != full_descriptors.rows())
     throw std::invalid_argument("VPSMatcher: " + std::to_string(full_descriptors.rows()) +
-                                " full descriptors but " + std::to_string(full_word.size()) + " words");
+                                " full descriptors but " + std::to_string(full_word.size()) +
+                                " words");
   BuildInvertedFile(full_word, num_words, "full", &full_offsets_, &full_points_);
-  BuildInvertedFile(compressed_word, num_words, "compressed", &compressed_offsets_, &compressed_points_);
+  BuildInvertedFile(compressed_word, num_words, "compressed", &compressed_offsets_,
+                    &compressed_points_);
 }
 
-int64_t VPSMatcher::NearestTwoInWord(const uint8_t* d, int32_t w, int32_t* best, int64_t* d1, int64_t* d2) const {
+int64_t VPSMatcher::NearestTwoInWord(const uint8_t* d, int32_t w, int32_t* best, int64_t* d1,
+                                     int64_t* d2) const {
   *best = -1;
   *d1 = std::numeric_limits<int64_t>::max();
   *d2 = std::numeric_limits<int64_t>::max();
@@ -111,12 +116,14 @@ void VPSMatcher::BuildGlobalIndex() {
   global_built_ = true;
 }
 
-void VPSMatcher::NearestTwoGlobal(const uint8_t* const* descriptors, int count, int32_t* best, int64_t* d1,
-                                  int64_t* d2, std::vector<int32_t>* scores) const {
+void VPSMatcher::NearestTwoGlobal(const uint8_t* const* descriptors, int count, int32_t* best,
+                                  int64_t* d1, int64_t* d2, std::vector<int32_t>* scores) const {
   constexpr int kGroup = 8;
-  if (!global_built_) throw std::logic_error("VPSMatcher::NearestTwoGlobal: BuildGlobalIndex() was not called");
+  if (!global_built_)
+    throw std::logic_error("VPSMatcher::NearestTwoGlobal: BuildGlobalIndex() was not called");
   if (count < 0 || count > kGroup)
-    throw std::invalid_argument("VPSMatcher::NearestTwoGlobal: count must be in [0, 8], got " + std::to_string(count));
+    throw std::invalid_argument("VPSMatcher::NearestTwoGlobal: count must be in [0, 8], got " +
+                                std::to_string(count));
   constexpr int64_t kNone = std::numeric_limits<int64_t>::max();
   for (int i = 0; i < count; ++i) {
     best[i] = -1;
@@ -156,16 +163,19 @@ VPSResult VPSMatcher::Match(const uint8_t* descriptors, const std::vector<int32_
   const int64_t n = static_cast<int64_t>(query_words.size());
   for (int64_t i = 0; i < n; ++i) {
     if (query_words[i] < 0 || query_words[i] >= num_words_)
-      throw std::invalid_argument("VPSMatcher::Match: query feature " + std::to_string(i) + " has word " +
-                                  std::to_string(query_words[i]) + " outside the vocabulary");
+      throw std::invalid_argument("VPSMatcher::Match: query feature " + std::to_string(i) +
+                                  " has word " + std::to_string(query_words[i]) +
+                                  " outside the vocabulary");
   }
-  VPSResult result = options.ratio_test_scope == "global" ? MatchGlobal(descriptors, query_words, options)
-                                                          : MatchInWords(descriptors, query_words, options);
+  VPSResult result = options.ratio_test_scope == "global"
+                         ? MatchGlobal(descriptors, query_words, options)
+                         : MatchInWords(descriptors, query_words, options);
   AddMultiMatches(query_words, options, &result);
   return result;
 }
 
-VPSResult VPSMatcher::MatchInWords(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
+VPSResult VPSMatcher::MatchInWords(const uint8_t* descriptors,
+                                   const std::vector<int32_t>& query_words,
                                    const VPSOptions& options) const {
   VPSResult result;
   const int64_t n = static_cast<int64_t>(query_words.size());
@@ -197,7 +207,8 @@ VPSResult VPSMatcher::MatchInWords(const uint8_t* descriptors, const std::vector
   return result;
 }
 
-VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
+VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors,
+                                  const std::vector<int32_t>& query_words,
                                   const VPSOptions& options) const {
   if (!global_built_)
     throw std::logic_error("VPSMatcher::Match: ratio_test_scope 'global' needs BuildGlobalIndex()");
@@ -212,8 +223,10 @@ VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors, const std::vector<
   std::vector<int32_t> order;
   order.reserve(n);
   for (int64_t i = 0; i < n; ++i)
-    if (options.search_empty_words || NumFullPointsInWord(query_words[i]) > 0) order.push_back(static_cast<int32_t>(i));
-  std::stable_sort(order.begin(), order.end(), [&](int32_t a, int32_t b) { return rank(a) < rank(b); });
+    if (options.search_empty_words || NumFullPointsInWord(query_words[i]) > 0)
+      order.push_back(static_cast<int32_t>(i));
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int32_t a, int32_t b) { return rank(a) < rank(b); });
 
   const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
                                                    : std::numeric_limits<size_t>::max();
@@ -225,7 +238,8 @@ VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors, const std::vector<
   int64_t d1[kGroup], d2[kGroup];
   for (size_t begin = 0; begin < order.size() && result.unique.size() < limit; begin += kGroup) {
     const int count = static_cast<int>(std::min<size_t>(kGroup, order.size() - begin));
-    for (int i = 0; i < count; ++i) group[i] = descriptors + static_cast<int64_t>(order[begin + i]) * kDescriptorDim;
+    for (int i = 0; i < count; ++i)
+      group[i] = descriptors + static_cast<int64_t>(order[begin + i]) * kDescriptorDim;
     NearestTwoGlobal(group, count, best, d1, d2, &scores);
     // Decided one feature at a time, so N_t stops exactly as in sequence.
     for (int i = 0; i < count && result.unique.size() < limit; ++i) {
@@ -246,7 +260,8 @@ void VPSMatcher::AddMultiMatches(const std::vector<int32_t>& query_words, const 
     const int32_t w = query_words[i];
     const int64_t count = NumCompressedPointsInWord(w);
     if (count == 0) continue;
-    if (options.max_multi_matches_per_feature > 0 && count > options.max_multi_matches_per_feature) continue;
+    if (options.max_multi_matches_per_feature > 0 && count > options.max_multi_matches_per_feature)
+      continue;
     for (int64_t k = compressed_offsets_[w]; k < compressed_offsets_[w + 1]; ++k) {
       result->multi.push_back({static_cast<int32_t>(i), compressed_points_[k]});
     }

@@ -70,11 +70,10 @@ struct VPSOptions {
   // N_t: stop after this many matched 3D points; 0 or negative = no limit.
   int max_num_matches = 100;
   // Scope "word" only: a word with a single full point offers no second
-  // neighbour for the ratio test; false (the paper: two nearest points p1 != p2 are needed): no match,
-  // true: accept it untested. Accepting is harmful with VPS: single-point
-  // words are the cheapest, so they are searched first and fill N_t with
-  // untested matches (fountain scene, 10% map: 0/3 registered with true,
-  // 3/3 with false).
+  // neighbour for the ratio test; false (the paper: two nearest points p1 != p2 are needed): no
+  // match, true: accept it untested. Accepting is harmful with VPS: single-point words are the
+  // cheapest, so they are searched first and fill N_t with untested matches (fountain scene, 10%
+  // map: 0/3 registered with true, 3/3 with false).
   bool accept_single_candidate = false;
   // Cap on the compressed points of a feature's word (see above); 0 = no cap.
   int max_multi_matches_per_feature = 0;
@@ -96,8 +95,8 @@ struct MultiMatch {
 };
 
 struct VPSResult {
-  std::vector<UniqueMatch> unique;  // one per matched full point
-  std::vector<MultiMatch> multi;    // sorted by feature
+  std::vector<UniqueMatch> unique;    // one per matched full point
+  std::vector<MultiMatch> multi;      // sorted by feature
   int64_t num_features_searched = 0;  // features whose word was searched
   int64_t num_distance_computations = 0;
 };
@@ -145,7 +144,9 @@ class VPSMatcher {
   int64_t num_full_points() const { return full_descriptors_.rows(); }
 
   int64_t num_words() const { return num_words_; }
-  int64_t NumFullPointsInWord(int32_t word) const { return full_offsets_[word + 1] - full_offsets_[word]; }
+  int64_t NumFullPointsInWord(int32_t word) const {
+    return full_offsets_[word + 1] - full_offsets_[word];
+  }
   int64_t NumCompressedPointsInWord(int32_t word) const {
     return compressed_offsets_[word + 1] - compressed_offsets_[word];
   }

@@ -16,19 +16,24 @@ std::shared_ptr<const LocalizationMap> ReadLocalizationMap(const std::string& ma
   loaded->map_path = map_path;
   loaded->map = ReadMap(map_path);
   if (loaded->map.NumFullPoints() == 0)
-    throw InputError("map '" + map_path + "' has no full points (nothing to match query descriptors against)");
-  loaded->vocabulary_path = vocabulary_path.empty() ? loaded->map.attributes.vocabulary_path : vocabulary_path;
+    throw InputError("map '" + map_path +
+                     "' has no full points (nothing to match query descriptors against)");
+  loaded->vocabulary_path =
+      vocabulary_path.empty() ? loaded->map.attributes.vocabulary_path : vocabulary_path;
   if (loaded->vocabulary_path.empty())
     throw InputError("map '" + map_path + "' names no vocabulary (vocabulary_path); pass one");
-  loaded->vocabulary = ReadLocalizationVocabularyWithTree(loaded->vocabulary_path, loaded->map, map_path);
+  loaded->vocabulary =
+      ReadLocalizationVocabularyWithTree(loaded->vocabulary_path, loaded->map, map_path);
   return loaded;
 }
 
 QueryResult LocalizeQuery(const Localizer& localizer, const QueryFeatures& query, int64_t index) {
-  if (index < 0) throw std::invalid_argument("query index must be >= 0, got " + std::to_string(index));
+  if (index < 0)
+    throw std::invalid_argument("query index must be >= 0, got " + std::to_string(index));
   if (query.keypoint.rows() != query.descriptor.rows())
-    throw std::invalid_argument("keypoints (" + std::to_string(query.keypoint.rows()) + ") and descriptors (" +
-                                std::to_string(query.descriptor.rows()) + ") differ in number");
+    throw std::invalid_argument("keypoints (" + std::to_string(query.keypoint.rows()) +
+                                ") and descriptors (" + std::to_string(query.descriptor.rows()) +
+                                ") differ in number");
   // A query set whose row `index` is this query; rows before it are empty, so
   // that the Localizer derives the same per-query seed as for a queries.h5.
   const int64_t n = index + 1;
@@ -46,8 +51,9 @@ QueryResult LocalizeQuery(const Localizer& localizer, const QueryFeatures& query
   set.camera_params.setConstant(n, kMaxCameraParams, std::numeric_limits<double>::quiet_NaN());
   const int num_params = static_cast<int>(query.camera.params.size());
   if (num_params > kMaxCameraParams)
-    throw std::invalid_argument("camera has " + std::to_string(num_params) + " parameters, at most " +
-                                std::to_string(kMaxCameraParams) + " are supported");
+    throw std::invalid_argument("camera has " + std::to_string(num_params) +
+                                " parameters, at most " + std::to_string(kMaxCameraParams) +
+                                " are supported");
   for (int k = 0; k < num_params; ++k) set.camera_params(index, k) = query.camera.params[k];
   set.camera_num_params.assign(n, 0);
   set.camera_num_params[index] = num_params;

@@ -8,11 +8,11 @@
 #include <memory>
 #include <string>
 
-#include "hybridmap/localization/localizer.h"
-#include "hybridmap/estimators/query_camera.h"
 #include "hybridmap/compression/map_file.h"
-#include "hybridmap/util/types.h"
+#include "hybridmap/estimators/query_camera.h"
+#include "hybridmap/localization/localizer.h"
 #include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/util/types.h"
 
 namespace hybridmap {
 
@@ -35,9 +35,10 @@ std::shared_ptr<const LocalizationMap> ReadLocalizationMap(const std::string& ma
 struct QueryFeatures {
   std::string name = "query";
   QueryCamera camera;
-  std::string camera_source = "guessed";  // known / exif / guessed (guessed: the focal is only a prior)
-  RowMatrix<float, 2> keypoint;           // [F, 2] pixels
-  DescriptorMatrix descriptor;            // [F, 128] SIFT, uint8
+  std::string camera_source =
+      "guessed";                 // known / exif / guessed (guessed: the focal is only a prior)
+  RowMatrix<float, 2> keypoint;  // [F, 2] pixels
+  DescriptorMatrix descriptor;   // [F, 128] SIFT, uint8
 };
 
 // Localizes one query. `index` is its position in a query set: the RANSAC
@@ -45,6 +46,7 @@ struct QueryFeatures {
 // exactly that row's result of the `localize` binary. Never throws for a bad
 // query (QueryResult::error); throws std::invalid_argument if the keypoint
 // and descriptor counts differ or index < 0.
-QueryResult LocalizeQuery(const Localizer& localizer, const QueryFeatures& query, int64_t index = 0);
+QueryResult LocalizeQuery(const Localizer& localizer, const QueryFeatures& query,
+                          int64_t index = 0);
 
 }  // namespace hybridmap
