@@ -173,10 +173,56 @@ def snakemake_command(options: NightlyOptions, targets: list[str], configfile: P
     ]  # fmt: skip
 
 
+def snakemake_directory(argv: list[str], cwd: Path) -> Path:
+    """The working directory of a Snakemake command line started in `cwd`."""
+    directory = None
+    for index, arg in enumerate(argv):
+        if arg in ("-d", "--directory") and index + 1 < len(argv):
+            directory = argv[index + 1]
+        elif arg.startswith("--directory="):
+            directory = arg.split("=", 1)[1]
+    return (cwd / directory).resolve() if directory else cwd.resolve()
+
+
+def is_snakemake(argv: list[str]) -> bool:
+    """A Snakemake main process (`snakemake ...` or `python -m snakemake ...`),
+    not one of its job subprocesses (`python -m snakemake ... --mode subprocess`)."""
+    head = [Path(a).name for a in argv[:3]]
+    started = head[:1] == ["snakemake"] or (len(argv) > 1 and Path(argv[1]).name == "snakemake") or (
+        len(argv) > 2 and argv[1] == "-m" and argv[2] == "snakemake"
+    )
+    return started and "--mode" not in argv and "--unlock" not in argv
+
+
+def live_snakemake_runs(workdir: Path) -> list[str]:
+    """`pid N: command` of every live Snakemake process (other than ours) on
+    `workdir`, from /proc: the owners of a lock there, alive on this machine."""
+    workdir = workdir.resolve()
+    runs = []
+    for proc in Path("/proc").glob("[0-9]*"):
+        if int(proc.name) == os.getpid():
+            continue
+        try:
+            argv = [a.decode(errors="replace") for a in (proc / "cmdline").read_bytes().split(b"\0") if a]
+            if not is_snakemake(argv):
+                continue
+            if snakemake_directory(argv, Path(os.readlink(proc / "cwd"))) == workdir:
+                runs.append(f"pid {proc.name}: {' '.join(argv)[:120]}")
+        except (OSError, ValueError):
+            continue  # gone, or not ours to read
+    return runs
+
+
+class WorkdirInUse(RuntimeError):
+    pass
+
+
 def run_snakemake(command: list[str], log_path: Path, workdir: Path, logger) -> tuple[int, str]:
-    """Run Snakemake with its output in `log_path`; a lock left by a killed run
-    (we hold the nightly lock, so no other rebuild is running) is removed and
-    the run retried once."""
+    """Run Snakemake with its output in `log_path`. A Snakemake lock whose owner
+    is alive (a manual run in the same working directory) is never removed:
+    WorkdirInUse names it. A lock without a live owner (a killed run; we hold
+    the nightly lock, so no other rebuild is running) is removed and the run
+    retried once."""
     log_path.write_text("")
     for attempt in range(2):
         start = log_path.stat().st_size
@@ -187,6 +233,12 @@ def run_snakemake(command: list[str], log_path: Path, workdir: Path, logger) -> 
             output = log.read()
         if code == 0 or STALE_LOCK_MESSAGE not in output or attempt == 1:
             return code, output
+        owners = live_snakemake_runs(workdir)
+        if owners:
+            message = f"working directory {workdir} is locked by a running Snakemake ({owners[0]}); not unlocking it"
+            with open(log_path, "a") as log:
+                log.write(f"\n[nightly_rebuild] {message}\n")
+            raise WorkdirInUse(message)
         message = f"stale Snakemake lock (a killed run?): unlocking {workdir} and retrying"
         logger.warning("%s", message)
         unlock = [c for c in command if c not in ("--keep-going", "--rerun-incomplete", "--printshellcmds")]
@@ -207,7 +259,14 @@ def rebuild_scene(
     targets = [MAP_TARGET.format(scene=scene)] + ([EVAL_TARGET.format(scene=scene)] if eval_path else [])
     logger.info("scene %s: building %s", scene, " ".join(targets))
     started = time.monotonic()
-    code, output = run_snakemake(snakemake_command(options, targets, options.configfile), report.log, workdir, logger)
+    try:
+        code, output = run_snakemake(snakemake_command(options, targets, options.configfile), report.log, workdir, logger)
+    except WorkdirInUse as err:
+        report.duration_s = time.monotonic() - started
+        report.error = str(err)
+        report.current = current_version(workdir / publish_options.dir / scene)
+        logger.error("scene %s: not built: %s", scene, err)
+        return report
     report.duration_s = time.monotonic() - started
     report.jobs = rules_that_ran(output)
     report.built = code == 0 and map_path.is_file()

@@ -232,3 +232,38 @@ def test_snakemake_command():
     )
     command = nightly_rebuild.snakemake_command(on_cluster, ["t"], Path("c.yaml"))
     assert "--cores" not in command and command[-2:] == ["--profile", "profiles/slurm"]
+
+
+def test_nightly_never_unlocks_a_live_manual_run(workdir):
+    """Issue #14 case 10: a manual Snakemake run holds the working directory's
+    lock; the nightly must leave it alone (no --unlock, no parallel run) and
+    report the scene, naming the live run."""
+    write_scene(workdir, "alpha", "alpha manual")
+    manual = subprocess.Popen(
+        [sys.executable, "-m", "snakemake", "-s", str(workdir / "Snakefile"), "-d", str(workdir), "--cores", "1",
+         "results/alpha/map.h5"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env={**os.environ, "NIGHTLY_TEST_SLEEP": "8"},
+    )  # fmt: skip
+    try:
+        wait_for(workdir / "results" / "alpha.started", manual)
+        nightly = run_nightly(workdir, "--scene", "alpha")
+    finally:
+        output, _ = manual.communicate(timeout=120)
+    assert manual.returncode == 0, output
+    assert (workdir / "results" / "alpha" / "map.h5").read_text() == "alpha manual"
+    assert nightly.returncode == 1
+    row = [line for line in nightly.stdout.splitlines() if line.strip().startswith("alpha:")]
+    assert row and f"locked by a running Snakemake (pid {manual.pid}" in row[0], nightly.stdout
+    log = sorted((workdir / "logs" / "nightly").glob("*/alpha.log"))[-1].read_text()
+    assert "stale Snakemake lock" not in log and "not unlocking" in log
+
+
+def test_live_snakemake_runs_sees_only_main_processes_on_the_workdir(tmp_path):
+    assert nightly_rebuild.is_snakemake(["/v/bin/python", "-m", "snakemake", "-d", "w"])
+    assert nightly_rebuild.is_snakemake(["/v/bin/python3", "/v/bin/snakemake", "--cores", "1"])
+    assert not nightly_rebuild.is_snakemake(["/v/bin/python", "-m", "snakemake", "--mode", "subprocess"])
+    assert not nightly_rebuild.is_snakemake(["/v/bin/python", "-m", "snakemake", "--unlock"])
+    assert not nightly_rebuild.is_snakemake(["/v/bin/python", "x.py", "snakemake"])
+    assert nightly_rebuild.snakemake_directory(["snakemake", "--directory=w"], tmp_path) == tmp_path / "w"
+    assert nightly_rebuild.snakemake_directory(["snakemake", "-d", str(tmp_path)], Path("/")) == tmp_path
+    assert nightly_rebuild.live_snakemake_runs(tmp_path) == []
