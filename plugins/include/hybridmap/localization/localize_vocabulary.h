@@ -12,7 +12,7 @@ namespace hybridmap {
 
 // Reads the word centres (io/vocabulary_io.h ReadVocabulary) and checks them
 // against `map`: the file's checksum must equal the map's vocabulary_checksum
-// (when the map records one) and the number of words its
+// (a map that records none is refused) and the number of words its
 // vocabulary_num_words. Throws InputError naming both files.
 FloatDescriptorMatrix ReadLocalizationVocabulary(const std::string& vocabulary_path, const HybridMap& map,
                                                  const std::string& map_path);
