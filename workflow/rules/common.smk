@@ -152,17 +152,21 @@ def plugin_flags(tool, overrides=None):
 # and outputs, `params.flags` (plugin_flags) and `threads`. The stage rules run
 # it with their log, the sweep and ablation rules through sweep_variant.py, the
 # reference rows with other flags; a new option or file is added here once.
+# Every path is shell-quoted (`:q`, shlex.quote): a checkout, working directory,
+# scene name or config path with spaces, quotes, `$()` or backticks reaches the
+# binary as one argument and is never run (README, bad input). `params.*`
+# fragments (flags, --vocabulary, --points-basis) are quoted where they are built.
 _PLUGIN_COMMANDS = {
-    "average_descriptors": "{input.binary} --input {input.scene} --output {output.descriptors} {params.vocabulary}"
+    "average_descriptors": "{input.binary:q} --input {input.scene:q} --output {output.descriptors:q}"
+    " {params.vocabulary} {params.flags} --threads {threads}",
+    "train_vocabulary": "{input.binary:q} --input {input.scenes:q} --output {output.vocabulary:q}"
     " {params.flags} --threads {threads}",
-    "train_vocabulary": "{input.binary} --input {input.scenes} --output {output.vocabulary}"
-    " {params.flags} --threads {threads}",
-    "assign_words": "{input.binary} --input {input.descriptors} --vocabulary {input.vocabulary}"
-    " --output {output.words} {params.flags} --threads {threads}",
-    "compress": "{input.binary} --scene {input.scene} --descriptors {input.descriptors} --words {input.words}"
-    " --vocabulary {input.vocabulary} --output {output.map} {params.flags}",
-    "localize": "{input.binary} --map {input.map} --queries {input.queries} --vocabulary {input.vocabulary}"
-    " --poses {output.poses} --csv {output.csv} {params.flags} --threads {threads}",
+    "assign_words": "{input.binary:q} --input {input.descriptors:q} --vocabulary {input.vocabulary:q}"
+    " --output {output.words:q} {params.flags} --threads {threads}",
+    "compress": "{input.binary:q} --scene {input.scene:q} --descriptors {input.descriptors:q}"
+    " --words {input.words:q} --vocabulary {input.vocabulary:q} --output {output.map:q} {params.flags}",
+    "localize": "{input.binary:q} --map {input.map:q} --queries {input.queries:q} --vocabulary {input.vocabulary:q}"
+    " --poses {output.poses:q} --csv {output.csv:q} {params.flags} --threads {threads}",
 }
 
 
@@ -171,9 +175,14 @@ def plugin_command(tool):
     return _PLUGIN_COMMANDS[tool]
 
 
+def quoted_option(flag, path):
+    """`flag path` as a shell fragment for a params.* value (path quoted)."""
+    return f"{flag} {shlex.quote(str(path))}"
+
+
 def logged(command):
     """`command` with its output and errors going to the job's log."""
-    return f"{command} > {{log}} 2>&1"
+    return f"{command} > {{log:q}} 2>&1"
 
 
 # ---- vocabulary, maps, localization ---------------------------------------

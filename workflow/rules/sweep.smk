@@ -44,7 +44,7 @@ rule sweep_compress:
         python=sys.executable,
         script=SWEEP_SCRIPT,
         flags=lambda wildcards: plugin_flags("compress", variant_overrides(wildcards)),
-        basis=lambda wildcards, input: f"--points-basis {input.reference}" if "reference" in input.keys() else "",
+        basis=lambda wildcards, input: quoted_option("--points-basis", input.reference) if "reference" in input.keys() else "",
     log:
         "logs/sweep_compress/{scene}/{method}/{budget}.log",
     benchmark:
@@ -54,8 +54,8 @@ rule sweep_compress:
         mem_mb=8000,
         runtime=60,
     shell:
-        "{params.python} {params.script} run --stage compress --status {output.status} --log {log}"
-        " --output {output.map} {params.basis} -- " + plugin_command("compress")
+        "{params.python:q} {params.script:q} run --stage compress --status {output.status:q} --log {log:q}"
+        " --output {output.map:q} {params.basis} -- " + plugin_command("compress")
 
 
 rule sweep_localize:
@@ -82,8 +82,8 @@ rule sweep_localize:
         mem_mb=4000,
         runtime=60,
     shell:
-        "{params.python} {params.script} run --stage localize --status {output.status} --log {log}"
-        " --after {input.upstream} --output {output.poses} --output {output.csv} -- " + plugin_command("localize")
+        "{params.python:q} {params.script:q} run --stage localize --status {output.status:q} --log {log:q}"
+        " --after {input.upstream:q} --output {output.poses:q} --output {output.csv:q} -- " + plugin_command("localize")
 
 
 rule sweep_evaluate:
@@ -122,7 +122,7 @@ use rule sweep_compress as ablation_compress with:
         python=sys.executable,
         script=SWEEP_SCRIPT,
         flags=lambda wildcards: plugin_flags("compress", variant_overrides(wildcards)),
-        basis=lambda wildcards, input: f"--points-basis {input.reference}" if "reference" in input.keys() else "",
+        basis=lambda wildcards, input: quoted_option("--points-basis", input.reference) if "reference" in input.keys() else "",
     log:
         "logs/ablation_compress/{scene}/{budget}/{grid}.log",
     benchmark:

@@ -1,0 +1,121 @@
+"""Issue #14, cases 5, 8 and 9: paths that a shell would split or run, names
+that would corrupt a text output, and a map whose vocabulary cannot be checked.
+
+The native stages are rerun (`--forcerun average_descriptors`) on a copy of the
+tiny workflow's results, so no SfM is repeated."""
+
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import pytest
+import yaml
+
+from conftest import ROOT, tiny_config
+
+# A name a shell would split (space), unquote (quotes) or run ($(), backticks).
+HOSTILE = "a b 'q\" $(touch PWNED) `touch PWNED2`"
+
+
+def hostile_checkout(parent: Path) -> Path:
+    """The workflow's files under a folder whose name needs quoting; the plugin
+    binaries are reached through it (a symlink to this checkout's plugins/)."""
+    checkout = parent / f"check out {HOSTILE}"
+    checkout.mkdir(parents=True)
+    for name in ("Snakefile", "config.yaml"):
+        shutil.copy2(ROOT / name, checkout / name)
+    for name in ("workflow", "schemas"):
+        shutil.copytree(ROOT / name, checkout / name, ignore=shutil.ignore_patterns("__pycache__"))
+    (checkout / "plugins").symlink_to(ROOT / "plugins")
+    return checkout
+
+
+def test_hostile_checkout_workdir_and_vocabulary_path(tiny_workflow, tmp_path):
+    checkout = hostile_checkout(tmp_path)
+    workdir = tmp_path / f"work dir {HOSTILE}"
+    workdir.mkdir()
+    shutil.copytree(tiny_workflow / "results", workdir / "results", symlinks=True)
+    vocabulary = workdir / f"v {HOSTILE}.h5"
+    shutil.copy2(tiny_workflow / "results" / "tiny" / "vocabulary.h5", vocabulary)
+    config = tiny_config(vocabulary={"size": 100, "path": str(vocabulary)})
+    config_path = workdir / "config.yaml"
+    config_path.write_text(yaml.safe_dump(config))
+    result = subprocess.run(
+        [sys.executable, "-m", "snakemake", "-s", str(checkout / "Snakefile"), "-d", str(workdir),
+         "--configfile", str(config_path), "--cores", "2", "--forcerun", "average_descriptors",
+         "results/tiny/poses.txt"],
+        capture_output=True, text=True, cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert not list(tmp_path.rglob("PWNED*")), "a path was run as a command"
+    assert "Finished jobid" in result.stderr + result.stdout
+    for rule in ("average_descriptors", "assign_words", "compress", "localize"):
+        assert (workdir / "logs" / rule / "tiny.log").is_file(), rule
+    with h5py.File(workdir / "results" / "tiny" / "map.h5", "r") as f:
+        assert f.attrs["vocabulary_path"] == str(vocabulary)
+    lines = [line for line in (workdir / "results" / "tiny" / "poses.txt").read_text().splitlines()
+             if not line.startswith("#")]  # fmt: skip
+    assert len(lines) >= 2
+
+
+def test_sweep_commands_keep_hostile_paths_whole(tiny_workflow, tmp_path):
+    """The sweep rules run the plugin command through sweep_variant.py: every
+    argument of the printed shell command, split as the shell does, is whole."""
+    checkout = hostile_checkout(tmp_path)
+    workdir = tmp_path / f"work dir {HOSTILE}"
+    workdir.mkdir()
+    shutil.copytree(tiny_workflow / "results", workdir / "results", symlinks=True)
+    vocabulary = workdir / f"v {HOSTILE}.h5"
+    shutil.copy2(tiny_workflow / "results" / "tiny" / "vocabulary.h5", vocabulary)
+    config = tiny_config(
+        vocabulary={"size": 100, "path": str(vocabulary)},
+        sweep={"methods": ["hybrid"], "budgets": [0.2], "budget_basis": "points", "references": False,
+               "ablation_budget": None, "picture_budget": None},
+    )  # fmt: skip
+    config_path = workdir / "config.yaml"
+    config_path.write_text(yaml.safe_dump(config))
+    result = subprocess.run(
+        [sys.executable, "-m", "snakemake", "-s", str(checkout / "Snakefile"), "-d", str(workdir),
+         "--configfile", str(config_path), "--cores", "1", "--dry-run", "--printshellcmds", "--forceall",
+         "results/tiny/sweep/hybrid/0.2/localize.json"],
+        capture_output=True, text=True, cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    commands = [line.strip() for line in result.stdout.splitlines() if "sweep_variant.py" in line]
+    assert len(commands) == 2, result.stdout
+    for command in commands:
+        argv = shlex.split(command)
+        assert str(checkout / "workflow" / "scripts" / "sweep_variant.py") in argv, argv
+        assert str(vocabulary) in argv
+        assert os.path.join(str(checkout), "plugins", "build", "bin", argv[argv.index("--") + 1].rsplit("/", 1)[-1]) in argv
+
+
+PLUGIN_BIN = ROOT / "plugins" / "build" / "bin"
+
+
+def localize(tiny: Path, map_path: Path, out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [str(PLUGIN_BIN / "localize"), "--map", str(map_path), "--queries", str(tiny / "queries.h5"),
+         "--vocabulary", str(tiny / "vocabulary.h5"), "--poses", str(out / "poses.txt"),
+         "--csv", str(out / "localization.csv"), "--threads", "1"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+
+
+def test_map_without_vocabulary_checksum_is_refused(tiny_workflow, tmp_path):
+    """Case 5: a map whose vocabulary_checksum is empty cannot be checked
+    against the vocabulary given; localize fails naming the map."""
+    tiny = tiny_workflow / "results" / "tiny"
+    map_path = tmp_path / "map.h5"
+    shutil.copy2(tiny / "map.h5", map_path)
+    with h5py.File(map_path, "r+") as f:
+        f.attrs["vocabulary_checksum"] = ""
+    result = localize(tiny, map_path, tmp_path)
+    assert result.returncode != 0
+    assert not (tmp_path / "poses.txt").exists()
+    message = (result.stderr + result.stdout).strip().splitlines()[-1]
+    assert f"map '{map_path}' records no vocabulary_checksum" in message
