@@ -29,6 +29,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import socket
 import sys
@@ -134,9 +135,12 @@ def read_sidecar(directory: Path, version: str) -> dict[str, Any]:
     path = directory / f"{version}.json"
     try:
         with open(path) as handle:
-            return json.load(handle)
-    except (OSError, json.JSONDecodeError) as err:
+            sidecar = json.load(handle)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise StageError(f"{path}: unreadable sidecar ({err})") from err
+    if not isinstance(sidecar, dict) or not isinstance(sidecar.get("sha256"), str):
+        raise StageError(f"{path}: unreadable sidecar (not an object with a sha256)")
+    return sidecar
 
 
 def load_eval(path: str | os.PathLike | None) -> dict[str, Any] | None:
@@ -157,6 +161,73 @@ def load_eval(path: str | os.PathLike | None) -> dict[str, Any] | None:
     ):
         raise StageError(f"{path}: recall must map threshold names to numbers, got {recall!r}")
     return {"registered_fraction": float(fraction), "recall": {str(k): float(v) for k, v in recall.items()}}
+
+
+# The map layout publishing accepts (schemas/map_h5.md). A new format_version
+# (a parallel branch moves maps to 2) is added here, in map_problem() only.
+MAP_FORMAT_VERSIONS = (1,)
+MAP_DATASETS = {  # name: (dtype kind, itemsize, trailing shape)
+    "full/xyz": ("f", 8, (3,)), "full/descriptor": ("u", 1, (128,)), "full/word": ("i", 4, ()),
+    "full/image_offsets": ("i", 8, ()), "full/image_index": ("i", 4, ()),
+    "compressed/xyz": ("f", 8, (3,)), "compressed/word": ("i", 4, ()),
+    "cameras/model": ("O", None, ()), "cameras/width": ("i", 4, ()), "cameras/height": ("i", 4, ()),
+    "cameras/params": ("f", 8, (12,)), "cameras/num_params": ("i", 4, ()),
+    "images/name": ("O", None, ()), "images/camera_index": ("i", 4, ()), "images/qvec": ("f", 8, (4,)),
+    "images/tvec": ("f", 8, (3,)), "images/image_id": ("i", 8, ()),
+}  # fmt: skip
+MAP_CHECKSUM_ATTRIBUTES = ("scene_checksum", "descriptors_checksum", "words_checksum", "vocabulary_checksum")
+CHECKSUM_PATTERN = re.compile(r"fnv1a64:[0-9a-f]{16}")
+
+
+def map_problem(path: str | os.PathLike) -> str | None:
+    """Why `path` is not a map that localization can use (None: it is one): an
+    HDF5 file with a supported format_version, every dataset of
+    schemas/map_h5.md with its dtype and shape and fully readable (a truncated
+    file fails here), the input checksums and the vocabulary id recorded."""
+    import h5py
+    import numpy as np
+
+    path = Path(path)
+    try:
+        if not h5py.is_hdf5(path):
+            return f"{path} is not an HDF5 file (not a map, or truncated)"
+        with h5py.File(path, "r") as f:
+            version = f.attrs.get("format_version")
+            if version is None:
+                return f"{path} has no format_version attribute (not a map.h5)"
+            if int(version) not in MAP_FORMAT_VERSIONS:
+                return f"{path} has map format_version {int(version)}; supported: {MAP_FORMAT_VERSIONS}"
+            for name in (*MAP_CHECKSUM_ATTRIBUTES, "vocabulary_id"):
+                value = f.attrs.get(name)
+                value = value.decode(errors="replace") if isinstance(value, bytes) else value
+                if not isinstance(value, str) or not value:
+                    return f"{path}: attribute {name} is missing or empty"
+                if name != "vocabulary_id" and not CHECKSUM_PATTERN.fullmatch(value):
+                    return f"{path}: attribute {name} is {value!r}, expected fnv1a64:<16 hex>"
+            words = f.attrs.get("vocabulary_num_words")
+            if words is None or int(words) <= 0:
+                return f"{path}: attribute vocabulary_num_words is missing or not positive"
+            rows = {}
+            for name, (kind, size, trailing) in MAP_DATASETS.items():
+                dataset = f.get(name)
+                if not isinstance(dataset, h5py.Dataset):
+                    return f"{path}: missing dataset {name} (not a map.h5)"
+                if kind == "O":
+                    dtype_ok = h5py.check_string_dtype(dataset.dtype) is not None
+                else:
+                    dtype_ok = dataset.dtype.kind == kind and dataset.dtype.itemsize == size
+                if not dtype_ok or dataset.ndim != 1 + len(trailing) or dataset.shape[1:] != trailing:
+                    return f"{path}: dataset {name} has dtype {dataset.dtype} and shape {dataset.shape}"
+                rows[name] = dataset.shape[0]
+                dataset[()]  # reads every byte: truncation and corruption show here
+            if rows["full/image_offsets"] != rows["full/xyz"] + 1:
+                return f"{path}: full/image_offsets has {rows['full/image_offsets']} rows for {rows['full/xyz']} points"
+            offsets = f["full/image_offsets"][()]
+            if offsets[0] != 0 or offsets[-1] != rows["full/image_index"] or np.any(np.diff(offsets) < 0):
+                return f"{path}: full/image_offsets is not a CSR index of full/image_index"
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        return f"{path}: unreadable as a map ({err})"
+    return None
 
 
 def regressions(
@@ -256,6 +327,9 @@ def publish(
         if Path(eval_path).stat().st_mtime < map_path.stat().st_mtime:
             raise StageError(f"scene {scene}: {eval_path} is older than {map_path} (stale evaluation)")
     candidate_eval = load_eval(eval_path)
+    problem = map_problem(map_path)
+    if problem is not None:
+        raise StageError(f"scene {scene}: not a valid map, not published: {problem}")
     directory = scene_dir(Path(root) / options.dir, scene)
 
     with scene_lock(directory):
@@ -263,20 +337,26 @@ def publish(
         current = current_version(directory)
         published_eval = None
         if current is not None:
+            # A current version whose sidecar is unreadable cannot be compared
+            # against: publishing is blocked until it is resolved (rollback or
+            # --force), never downgraded to a warning.
             try:
                 sidecar = read_sidecar(directory, current)
             except StageError as err:
-                sidecar = None
-                logger.warning("scene %s: current map %s has no usable sidecar: %s", scene, current, err)
-            if sidecar is not None:
-                current_file = directory / f"{current}.h5"
-                intact = current_file.is_file() and sha256_of(current_file) == sidecar.get("sha256")
-                if sidecar.get("sha256") == checksum and intact:
-                    return PublishResult(scene, False, current, "unchanged (same checksum as current)")
-                if intact:
-                    published_eval = sidecar.get("eval")
-                else:
-                    logger.warning("scene %s: current map %s is corrupt; replacing it", scene, current)
+                if not force:
+                    raise StageError(
+                        f"scene {scene}: current version {current} is not verifiable ({err}); not publishing "
+                        "until it is resolved (rollback --scene, or publish --force)"
+                    ) from err
+                sidecar = {}
+            current_file = directory / f"{current}.h5"
+            intact = bool(sidecar) and current_file.is_file() and sha256_of(current_file) == sidecar.get("sha256")
+            if sidecar.get("sha256") == checksum and intact:
+                return PublishResult(scene, False, current, "unchanged (same checksum as current)")
+            if intact:
+                published_eval = sidecar.get("eval")
+            else:
+                logger.warning("scene %s: current map %s is corrupt; replacing it", scene, current)
         if not force:
             reasons = regressions(candidate_eval, published_eval, options)
             if reasons:
@@ -389,8 +469,14 @@ def describe(maps_dir: str | os.PathLike, scenes: list[str] | None = None) -> li
         directory = scene_dir(maps_dir, scene)
         current = current_version(directory)
         for version in list_versions(directory):
-            sidecar = read_sidecar(directory, version)
+            try:
+                sidecar = read_sidecar(directory, version)
+            except StageError as err:
+                lines.append(f"{'*' if version == current else ' '} {scene:<16} {version}  CORRUPT: {err}")
+                continue
             figures = sidecar.get("eval") or {}
+            if not isinstance(figures, dict):
+                figures = {}
             registered = figures.get("registered_fraction")
             lines.append(
                 f"{'*' if version == current else ' '} {scene:<16} {version}  {sidecar.get('size_bytes', 0):>12} B"
@@ -454,9 +540,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "rollback":
         print(f"{args.scene}: current {run_stage(rollback, maps_dir, args.scene, args.to)}")
         return 0
-    for line in describe(maps_dir, args.scene):
+    lines = describe(maps_dir, args.scene)
+    for line in lines:
         print(line)
-    return 0
+    return 1 if any(" CORRUPT: " in line for line in lines) else 0
 
 
 if __name__ == "__main__":

@@ -13,10 +13,15 @@ from pathlib import Path
 import pytest
 import yaml
 
+import map_stub
 import nightly_rebuild
 import publish_map
+from map_stub import stub_content
 
 SCRIPT = Path(nightly_rebuild.__file__)
+# The stand-in map rule writes a valid empty map.h5 carrying the photos' bytes.
+os.environ["MAP_STUB"] = map_stub.__file__
+os.environ["MAP_STUB_PYTHON"] = sys.executable
 
 # A map rule that writes part of its output, sleeps NIGHTLY_TEST_SLEEP seconds
 # (a stage in progress), then writes the whole map; eval.json copies the
@@ -33,7 +38,7 @@ rule map:
         "if [ -e data/{wildcards.scene}/broken ]; then "
         "echo '03:15:00 ERROR scene {wildcards.scene}: no model' > {log}; exit 1; fi; "
         "echo partial > {output.map}; touch results/{wildcards.scene}.started; "
-        "sleep ${{NIGHTLY_TEST_SLEEP:-0}}; cat {input.images}/* > {output.map}"
+        "sleep ${{NIGHTLY_TEST_SLEEP:-0}}; cat {input.images}/* | $MAP_STUB_PYTHON $MAP_STUB {output.map}"
 
 
 rule evaluate:
@@ -118,14 +123,14 @@ def test_rebuild_publish_and_summary(workdir):
     first = run_nightly(workdir)
     assert first.returncode == 1, first.stderr  # one scene failed
     alpha, beta, gone = (summary_row(first.stdout, s) for s in ("alpha", "beta", "gone"))
-    assert "rebuilt (2 jobs)" in alpha and "8 B" in alpha and "0.900" in alpha and "new 2" in alpha
+    assert "rebuilt (2 jobs)" in alpha and nightly_rebuild.human_bytes((workdir / "results" / "alpha" / "map.h5").stat().st_size) in alpha and "0.900" in alpha and "new 2" in alpha
     assert "rebuilt (1 job)" in beta and " - " in beta
     assert "FAILED" in gone and "nothing published yet" in gone
     assert "gone: MissingInputException" in first.stdout and "data/gone/images" in first.stdout
     assert "alpha recall: 0.25m_2deg 0.800" in first.stdout
     assert "3 scenes: 2 rebuilt, 0 unchanged, 1 failed; 2 published, 0 refused" in first.stdout
-    assert (workdir / "maps" / "alpha" / "current").read_text() == "alpha v1"
-    assert (workdir / "maps" / "beta" / "current").read_text() == "beta v1"
+    assert stub_content(workdir / "maps" / "alpha" / "current") == b"alpha v1"
+    assert stub_content(workdir / "maps" / "beta" / "current") == b"beta v1"
     version = current(workdir, "alpha")
     sidecar = json.loads((workdir / "maps" / "alpha" / version.replace(".h5", ".json")).read_text())
     assert sidecar["eval"]["registered_fraction"] == 0.9
@@ -150,7 +155,7 @@ def test_worse_rebuild_keeps_the_published_map(workdir):
     assert "rebuilt" in row and "0.600" in row and "refused: registered fraction 0.600" in row
     assert "1 refused" in worse.stdout
     assert current(workdir, "alpha") == good
-    assert (workdir / "maps" / "alpha" / "current").read_text() == "alpha v1"
+    assert stub_content(workdir / "maps" / "alpha" / "current") == b"alpha v1"
 
     # A failed rebuild: the published map stays.
     write_scene(workdir, "alpha", "alpha v3 broken")
@@ -166,7 +171,7 @@ def test_worse_rebuild_keeps_the_published_map(workdir):
     write_scene(workdir, "alpha", "alpha v3 better", registered=0.95)
     better = run_nightly(workdir, "--scene", "alpha")
     assert better.returncode == 0, better.stdout
-    assert (workdir / "maps" / "alpha" / "current").read_text() == "alpha v3 better"
+    assert stub_content(workdir / "maps" / "alpha" / "current") == b"alpha v3 better"
 
 
 def test_two_rebuilds_never_overlap(workdir):
@@ -198,7 +203,7 @@ def test_kill_9_mid_stage_leaves_the_published_map_and_next_run_completes(workdi
     # Half-written output in results/, the published map untouched.
     assert (workdir / "results" / "alpha" / "map.h5").read_text().strip() == "partial"
     assert current(workdir, "alpha") == published
-    assert (workdir / "maps" / "alpha" / "current").read_text() == "alpha v1"
+    assert stub_content(workdir / "maps" / "alpha" / "current") == b"alpha v1"
     assert publish_map.verify(workdir / "maps") == []
 
     rerun = run_nightly(workdir, "--scene", "alpha")
@@ -207,7 +212,7 @@ def test_kill_9_mid_stage_leaves_the_published_map_and_next_run_completes(workdi
     # Snakemake's own lock, left by the killed run, was removed (we hold the nightly lock).
     log = sorted((workdir / "logs" / "nightly").glob("*/alpha.log"))[-1].read_text()
     assert "[nightly_rebuild] stale Snakemake lock" in log
-    assert (workdir / "maps" / "alpha" / "current").read_text() == "alpha v2"
+    assert stub_content(workdir / "maps" / "alpha" / "current") == b"alpha v2"
     assert current(workdir, "alpha") != published
 
 
@@ -242,7 +247,7 @@ def test_nightly_never_unlocks_a_live_manual_run(workdir):
     manual = subprocess.Popen(
         [sys.executable, "-m", "snakemake", "-s", str(workdir / "Snakefile"), "-d", str(workdir), "--cores", "1",
          "results/alpha/map.h5"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env={**os.environ, "NIGHTLY_TEST_SLEEP": "8"},
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env={**os.environ, "NIGHTLY_TEST_SLEEP": "30"},
     )  # fmt: skip
     try:
         wait_for(workdir / "results" / "alpha.started", manual)
@@ -250,7 +255,7 @@ def test_nightly_never_unlocks_a_live_manual_run(workdir):
     finally:
         output, _ = manual.communicate(timeout=120)
     assert manual.returncode == 0, output
-    assert (workdir / "results" / "alpha" / "map.h5").read_text() == "alpha manual"
+    assert stub_content(workdir / "results" / "alpha" / "map.h5") == b"alpha manual"
     assert nightly.returncode == 1
     row = [line for line in nightly.stdout.splitlines() if line.strip().startswith("alpha:")]
     assert row and f"locked by a running Snakemake (pid {manual.pid}" in row[0], nightly.stdout

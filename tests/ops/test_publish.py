@@ -16,6 +16,7 @@ import pytest
 import publish_map
 from config_defaults import block_defaults
 from publish_map import PublishOptions, publish, rollback, verify
+from map_stub import stub_content, write_stub_map
 from stage_io import StageError
 
 SCRIPT = Path(publish_map.__file__)
@@ -28,9 +29,8 @@ def at(minutes: int) -> datetime.datetime:
 
 
 def fake_map(path: Path, content: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(content)
-    return path
+    """A valid (empty) map.h5 told apart by `content` (map_stub.stub_content)."""
+    return write_stub_map(path, content)
 
 
 def fake_eval(path: Path, registered: float, recall: dict[str, float] | None = None) -> Path:
@@ -66,14 +66,14 @@ def test_publish_creates_version_sidecar_and_current(tmp_path):
     directory = tmp_path / "maps" / "s"
     checksum = publish_map.sha256_of(source)
     assert result.current.endswith(checksum[:12])
-    assert (directory / f"{result.current}.h5").read_bytes() == b"map one"
+    assert stub_content(directory / f"{result.current}.h5") == b"map one"
     # A relative symlink: the folder can be moved or served from elsewhere.
     assert current_target(tmp_path) == f"{result.current}.h5"
-    assert (directory / "current").read_bytes() == b"map one"
+    assert stub_content(directory / "current") == b"map one"
     sidecar = json.loads((directory / f"{result.current}.json").read_text())
     assert sidecar["sha256"] == checksum
     assert sidecar["source"] == str(source.resolve())
-    assert sidecar["size_bytes"] == 7
+    assert sidecar["size_bytes"] == source.stat().st_size
     assert sidecar["eval"] == {"registered_fraction": 0.9, "recall": {"0.25m_2deg": 0.9}}
     assert sidecar["previous"] is None
     assert verify(tmp_path / "maps") == []
@@ -92,7 +92,8 @@ def test_same_map_publishes_no_new_version(tmp_path):
 def test_switch_is_atomic_for_readers(tmp_path):
     """A reader opening `current` while maps are published sees a whole map,
     old or new, never a missing or partial file."""
-    contents = [bytes([i]) * 4096 for i in range(12)]
+    contents = [bytes([i + 1]) * 256 for i in range(12)]
+    whole = {write_stub_map(tmp_path / f"expected{i}.h5", c).read_bytes() for i, c in enumerate(contents)}
     source = tmp_path / "map.h5"
     fake_map(source, contents[0])
     publish("s", source, None, options(keep=3), root=tmp_path, now=at(0))
@@ -106,7 +107,7 @@ def test_switch_is_atomic_for_readers(tmp_path):
             except OSError as err:  # a missing link or a pruned target
                 errors.append(err)
                 continue
-            if data not in contents:
+            if data not in whole:
                 errors.append(ValueError(f"partial map of {len(data)} bytes"))
             seen.add(data[:1])
 
@@ -120,7 +121,7 @@ def test_switch_is_atomic_for_readers(tmp_path):
         done.set()
         thread.join()
     assert errors == []
-    assert current.read_bytes() == contents[-1]
+    assert stub_content(current) == contents[-1]
 
 
 def test_failed_switch_keeps_the_old_current(tmp_path, monkeypatch):
@@ -139,10 +140,10 @@ def test_failed_switch_keeps_the_old_current(tmp_path, monkeypatch):
         publish("s", source, None, options(), root=tmp_path, now=at(1))
     monkeypatch.undo()
     assert current_target(tmp_path) == f"{old}.h5"
-    assert (tmp_path / "maps" / "s" / "current").read_bytes() == b"old"
+    assert stub_content(tmp_path / "maps" / "s" / "current") == b"old"
     # The next publish cleans up and switches.
     assert publish("s", source, None, options(), root=tmp_path, now=at(2)).published
-    assert (tmp_path / "maps" / "s" / "current").read_bytes() == b"new"
+    assert stub_content(tmp_path / "maps" / "s" / "current") == b"new"
     assert not list((tmp_path / "maps" / "s").glob(".*.tmp"))
 
 
@@ -271,7 +272,7 @@ def test_cli_publish_list_verify(tmp_path):
 
     run = cli("publish", "--scene", "s", "--map", str(source), "--eval", str(evaluation))
     assert run.returncode == 0, run.stderr
-    assert (tmp_path / "published" / "s" / "current").read_bytes() == b"cli map"
+    assert stub_content(tmp_path / "published" / "s" / "current") == b"cli map"
     fake_map(source, b"worse cli map")
     fake_eval(evaluation, 0.1)
     refused = cli("publish", "--scene", "s", "--map", str(source), "--eval", str(evaluation))
@@ -294,3 +295,81 @@ def test_rollback_to_the_previous_version(tmp_path):
     with pytest.raises(StageError, match="corrupt"):
         rollback(tmp_path / "maps", "s", versions[0])
     assert current_target(tmp_path) == f"{versions[2]}.h5"
+
+
+@pytest.mark.parametrize("kind", ["text", "scene.h5", "truncated", "no vocabulary checksum", "format_version 99"])
+def test_publish_refuses_what_is_not_a_map(tmp_path, kind):
+    """Issue #14 case 11: a candidate is opened and validated as a map
+    (layout, format_version, checksums, vocabulary id) before it can become
+    current; `verify` stays clean and `current` is untouched."""
+    good = fake_map(tmp_path / "good.h5", b"good")
+    first = publish("s", good, None, options(), root=tmp_path, now=at(0)).current
+    candidate = tmp_path / "candidate.h5"
+    if kind == "text":
+        candidate.write_text("not a map\n")
+    elif kind == "scene.h5":
+        import h5py
+
+        with h5py.File(candidate, "w") as f:
+            f.attrs["format_version"] = 1
+            f.create_dataset("points/xyz", data=[[0.0, 0.0, 0.0]])
+    elif kind == "truncated":
+        data = fake_map(tmp_path / "whole.h5", b"whole").read_bytes()
+        candidate.write_bytes(data[: len(data) // 2])
+    else:
+        import h5py
+
+        fake_map(candidate, b"bad attrs")
+        with h5py.File(candidate, "r+") as f:
+            if kind == "no vocabulary checksum":
+                f.attrs["vocabulary_checksum"] = ""
+            else:
+                f.attrs["format_version"] = 99
+    with pytest.raises(StageError, match=rf"scene s: not a valid map, not published: {re.escape(str(candidate))}"):
+        publish("s", candidate, None, options(), root=tmp_path, now=at(1))
+    assert current_target(tmp_path) == f"{first}.h5"
+    cli = subprocess.run(
+        [sys.executable, str(SCRIPT), "--root", str(tmp_path), "publish", "--scene", "s", "--map", str(candidate)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert cli.returncode == 1 and "Traceback" not in cli.stderr
+    assert len([line for line in cli.stderr.splitlines() if line.strip()]) == 1, cli.stderr
+    assert verify(tmp_path / "maps") == []
+
+
+@pytest.mark.parametrize("damage", ["{not json", "[]", ""])
+def test_corrupt_current_sidecar_blocks_publishing_and_every_subcommand_says_so(tmp_path, damage):
+    """Issue #14 case 12: a current version whose sidecar is unreadable is not
+    silently replaced by a worse map; publish, list, verify and rollback each
+    report it in one line, without a traceback."""
+    source = fake_map(tmp_path / "map.h5", b"good map")
+    evaluation = fake_eval(tmp_path / "eval.json", 1.0)
+    first = publish("s", source, evaluation, options(), root=tmp_path, now=at(0)).current
+    second = publish("s", fake_map(source, b"good map 2"), fake_eval(evaluation, 1.0), options(), root=tmp_path,
+                     now=at(1)).current  # fmt: skip
+    (tmp_path / "maps" / "s" / f"{second}.json").write_text(damage)
+    fake_map(source, b"much worse map")
+    fake_eval(evaluation, 0.3)
+    with pytest.raises(StageError, match=f"current version {second} is not verifiable"):
+        publish("s", source, evaluation, options(), root=tmp_path, now=at(2))
+    assert current_target(tmp_path) == f"{second}.h5"
+
+    def cli(*args):
+        return subprocess.run([sys.executable, str(SCRIPT), "--root", str(tmp_path), *args], capture_output=True,
+                              text=True)  # fmt: skip
+
+    runs = {
+        "publish": cli("publish", "--scene", "s", "--map", str(source), "--eval", str(evaluation)),
+        "list": cli("list"),
+        "verify": cli("verify"),
+    }
+    for name, run in runs.items():
+        output = run.stdout + run.stderr
+        assert "Traceback" not in output, (name, output)
+        assert run.returncode != 0, (name, output)
+        lines = [line for line in output.splitlines() if f"{second}" in line and "unreadable sidecar" in line]
+        assert len(lines) == 1, (name, output)
+    assert current_target(tmp_path) == f"{second}.h5"
+    # Resolving it: rollback to the last verifiable version, then publishing compares against it.
+    assert rollback(tmp_path / "maps", "s", first) == first
+    assert publish("s", source, evaluation, options(), root=tmp_path, now=at(3)).reason.startswith("refused")

@@ -1,0 +1,51 @@
+"""Smallest valid map.h5 (schemas/map_h5.md, no points) carrying test bytes in
+its HDF5 user block, so that publishing tests can tell maps apart by content
+while publish_map.map_problem accepts them.
+
+    python map_stub.py OUT < content     (for the stand-in Snakefile's rules)
+"""
+
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+USERBLOCK = 512
+
+
+def write_stub_map(path: Path, content: bytes) -> Path:
+    if len(content) > USERBLOCK:
+        raise ValueError("stub map content is limited to 512 bytes")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with h5py.File(path, "w", userblock_size=USERBLOCK) as f:
+        f.attrs["format_version"] = np.int64(1)
+        for name in ("scene_checksum", "descriptors_checksum", "words_checksum", "vocabulary_checksum"):
+            f.attrs[name] = "fnv1a64:0123456789abcdef"
+        f.attrs["vocabulary_id"] = "stub"
+        f.attrs["vocabulary_num_words"] = np.int64(10)
+        shapes = {
+            "full/xyz": ("f8", (0, 3)), "full/descriptor": ("u1", (0, 128)), "full/word": ("i4", (0,)),
+            "full/image_offsets": ("i8", (1,)), "full/image_index": ("i4", (0,)),
+            "compressed/xyz": ("f8", (0, 3)), "compressed/word": ("i4", (0,)),
+            "cameras/width": ("i4", (0,)), "cameras/height": ("i4", (0,)), "cameras/params": ("f8", (0, 12)),
+            "cameras/num_params": ("i4", (0,)), "images/camera_index": ("i4", (0,)), "images/qvec": ("f8", (0, 4)),
+            "images/tvec": ("f8", (0, 3)), "images/image_id": ("i8", (0,)),
+        }  # fmt: skip
+        for name, (dtype, shape) in shapes.items():
+            f.create_dataset(name, data=np.zeros(shape, dtype=dtype))
+        for name in ("cameras/model", "images/name"):
+            f.create_dataset(name, shape=(0,), dtype=h5py.string_dtype())
+    with open(path, "r+b") as handle:
+        handle.write(content)
+    return path
+
+
+def stub_content(path: Path) -> bytes:
+    """The bytes write_stub_map put in the user block."""
+    return Path(path).read_bytes()[:USERBLOCK].rstrip(b"\0")
+
+
+if __name__ == "__main__":
+    write_stub_map(Path(sys.argv[1]), sys.stdin.buffer.read())
