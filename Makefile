@@ -7,6 +7,9 @@
 #   make build  set up and build the native plugins only
 #   make nightly      rebuild every scene and publish the maps (README)
 #   make test-slurm   the pipeline on a local one-node SLURM cluster (root)
+#   make unlock       remove the Snakemake lock a killed run left (README)
+#   make test-sanitize  native tests + fuzz corpus under ASan/UBSan (clang)
+#   make fuzz         fuzz every native reader FUZZ_SECONDS each (plugins/fuzz)
 
 SHELL := /bin/bash
 CORES ?= 2
@@ -24,7 +27,7 @@ VENV_STAMP := $(VENV)/.requirements
 .PHONY: run test test-python test-native build setup clean help
 
 help:
-	@sed -n '1,10p' Makefile
+	@sed -n '1,13p' Makefile
 
 setup: $(VENV_STAMP) build
 
@@ -73,3 +76,33 @@ nightly: setup
 .PHONY: test-slurm
 test-slurm: setup
 	HYBRIDMAP_SLURM=1 $(PY) -m pytest tests/ops/test_slurm_cluster.py -ra -s
+
+# After a kill -9, Snakemake's lock stays in .snakemake/locks. Plain
+# `snakemake --unlock` fails here ("Workflow requires a total number of
+# cores": rules take all cores), so this passes --cores. Working directory:
+# SNAKEMAKE_ARGS="-d DIR". Never while a run is alive in that directory.
+.PHONY: unlock
+unlock:
+	@test -x $(PY) || { echo "no $(VENV): run make setup first" >&2; exit 1; }
+	$(VENV)/bin/snakemake --unlock --cores 1 --configfile $(CONFIG) $(SNAKEMAKE_ARGS)
+
+# Native tests and the fuzz regression corpus built with clang and
+# -fsanitize=address,undefined in $(SANITIZE_DIR) (clang is installed if
+# missing); `make fuzz` then fuzzes each reader FUZZ_SECONDS seconds.
+SANITIZE_DIR ?= plugins/build-sanitize
+FUZZ_SECONDS ?= 60
+
+.PHONY: test-sanitize fuzz sanitize-build
+sanitize-build: $(APT_STAMP)
+	@bash $(ENVS)/install-debian-packages.sh $(ENVS)/debian-packages-sanitize.txt
+	@test -f $(SANITIZE_DIR)/CMakeCache.txt || CC=clang CXX=clang++ cmake -S plugins -B $(SANITIZE_DIR) \
+		-DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1" \
+		"-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O1 -g1" -DHYBRIDMAP_SANITIZE=ON -DHYBRIDMAP_LIBFUZZER=ON
+	cmake --build $(SANITIZE_DIR) -j $(CORES)
+
+test-sanitize: sanitize-build
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+		ctest --test-dir $(SANITIZE_DIR) --output-on-failure -j $(CORES)
+
+fuzz: sanitize-build
+	plugins/fuzz/run_fuzz.sh $(SANITIZE_DIR)/bin $(FUZZ_SECONDS)

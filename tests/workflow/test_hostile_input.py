@@ -119,3 +119,23 @@ def test_map_without_vocabulary_checksum_is_refused(tiny_workflow, tmp_path):
     assert not (tmp_path / "poses.txt").exists()
     message = (result.stderr + result.stdout).strip().splitlines()[-1]
     assert f"map '{map_path}' records no vocabulary_checksum" in message
+
+
+def test_make_unlock_removes_a_stale_lock(tmp_path):
+    """Case 18: after a kill -9, Snakemake's lock stays; plain `snakemake
+    --unlock` fails ("Workflow requires a total number of cores"), `make
+    unlock` works."""
+    workdir = tmp_path / "work"
+    locks = workdir / ".snakemake" / "locks"
+    locks.mkdir(parents=True)
+    (locks / "0.input.lock").write_text(str(workdir / "results" / "tiny" / "scene.h5"))
+    (locks / "0.output.lock").write_text(str(workdir / "results" / "tiny" / "map.h5"))
+    config = workdir / "config.yaml"
+    config.write_text(yaml.safe_dump(tiny_config()))
+    venv = Path(sys.executable).parent.parent
+    result = subprocess.run(
+        ["make", "-C", str(ROOT), f"VENV={venv}", f"CONFIG={config}", f"SNAKEMAKE_ARGS=-d {workdir}", "unlock"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert not locks.exists() or list(locks.iterdir()) == []
