@@ -28,6 +28,16 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 option(HYBRIDMAP_BUILD_TESTS "Build the GoogleTest tests" ON)
+option(HYBRIDMAP_BUILD_FUZZ "Build the fuzz targets of fuzz/ (their regression corpus runs in ctest)" ON)
+option(HYBRIDMAP_LIBFUZZER "Link the fuzz targets with libFuzzer (clang; fuzz/run_fuzz.sh)" OFF)
+option(HYBRIDMAP_SANITIZE "Build with -fsanitize=address,undefined (make test-sanitize)" OFF)
+if(HYBRIDMAP_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(HYBRIDMAP_LIBFUZZER)
+  add_compile_options(-fsanitize=fuzzer-no-link)  # coverage of the readers for libFuzzer
+endif()
 
 # ---------------------------------------------------------------- dependencies
 find_package(Threads REQUIRED)
@@ -100,4 +110,9 @@ if(HYBRIDMAP_BUILD_TESTS)
       DISCOVERY_TIMEOUT 60
       PROPERTIES TIMEOUT 300)
   endforeach()
+endif()
+
+# ---------------------------------------------------------------- fuzzing
+if(HYBRIDMAP_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()

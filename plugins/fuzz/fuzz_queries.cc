@@ -1,0 +1,5 @@
+// queries.h5 (schemas/queries_h5.md).
+#include "fuzz_reader.h"
+#include "hybridmap/io/queries_io.h"
+
+HYBRIDMAP_FUZZ_TARGET(hybridmap::ReadQueries(path))

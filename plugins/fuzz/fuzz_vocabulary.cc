@@ -1,0 +1,5 @@
+// vocabulary.h5 (schemas/vocabulary_h5.md).
+#include "fuzz_reader.h"
+#include "hybridmap/io/vocabulary_io.h"
+
+HYBRIDMAP_FUZZ_TARGET(hybridmap::ReadVocabulary(path))

@@ -1,0 +1,5 @@
+// words.h5 (schemas/words_h5.md).
+#include "fuzz_reader.h"
+#include "hybridmap/io/words_io.h"
+
+HYBRIDMAP_FUZZ_TARGET(hybridmap::ReadWords(path))

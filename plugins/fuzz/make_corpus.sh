@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Regenerates the committed regression corpus corpus/<layout>/ of the fuzz
+# targets: one tiny valid file per HDF5 layout (a 12-point scene through the
+# native stages; queries.h5 with h5py, as extract_query_features.py writes
+# it), about 95 KB in all (libFuzzer's mutations truncate and
+# splice them). Inputs that fuzzing finds to crash are
+# added next to them by hand (corpus/<layout>/crash-*), once fixed.
+#   make_corpus.sh [BIN_DIR (plugins/build/bin)] [PYTHON (.venv/bin/python)]
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+bin=${1:-$here/../build/bin}
+python=${2:-$here/../../.venv/bin/python}
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+"$bin/generate_synthetic_scene" --output "$tmp/scene.h5" --num-points 12 --num-images 2 \
+  --mean-track-length 2 --max-track-length 2 --num-appearance-clusters 4 --name fuzz --seed 1 >/dev/null
+"$bin/average_descriptors" --input "$tmp/scene.h5" --output "$tmp/descriptors.h5" --threads 1 >/dev/null
+"$bin/train_vocabulary" --input "$tmp/scene.h5" --output "$tmp/vocabulary.h5" --vocabulary.size=4 \
+  --vocabulary.tree_levels=1 --vocabulary.tree_branching=4 --threads 1 >/dev/null
+"$bin/assign_words" --input "$tmp/descriptors.h5" --vocabulary "$tmp/vocabulary.h5" --output "$tmp/words.h5" \
+  --threads 1 >/dev/null
+"$bin/compress" --scene "$tmp/scene.h5" --descriptors "$tmp/descriptors.h5" --words "$tmp/words.h5" \
+  --vocabulary "$tmp/vocabulary.h5" --output "$tmp/map.h5" --compression.method=none >/dev/null
+"$python" - "$tmp/queries.h5" <<'PY'
+import sys
+
+import h5py
+import numpy as np
+
+rng = np.random.default_rng(1)
+offsets = np.array([0, 3, 5], dtype=np.int64)
+with h5py.File(sys.argv[1], "w") as f:
+    f.attrs.update(format_version=1, scene="fuzz", num_queries=np.int64(2), num_features=np.int64(5))
+    text = h5py.string_dtype()
+    f.create_dataset("queries/name", data=np.array(["q0.jpg", "q 1.jpg"], dtype=object), dtype=text)
+    f.create_dataset("queries/width", data=np.array([64, 64], dtype=np.int32))
+    f.create_dataset("queries/height", data=np.array([48, 48], dtype=np.int32))
+    f.create_dataset("queries/camera_model", data=np.array(["SIMPLE_PINHOLE"] * 2, dtype=object), dtype=text)
+    params = np.full((2, 12), np.nan)
+    params[:, :3] = [60.0, 32.0, 24.0]
+    f.create_dataset("queries/camera_params", data=params)
+    f.create_dataset("queries/camera_num_params", data=np.array([3, 3], dtype=np.int32))
+    f.create_dataset("queries/camera_source", data=np.array(["known", "guessed"], dtype=object), dtype=text)
+    f.create_dataset("features/offsets", data=offsets)
+    f.create_dataset("features/keypoint", data=rng.uniform(0, 48, (5, 2)).astype(np.float32))
+    f.create_dataset("features/scale", data=np.ones(5, dtype=np.float32))
+    f.create_dataset("features/orientation", data=np.zeros(5, dtype=np.float32))
+    f.create_dataset("features/descriptor", data=rng.integers(0, 255, (5, 128), dtype=np.uint8))
+PY
+for layout in scene queries descriptors vocabulary words map; do
+  mkdir -p "$here/corpus/$layout"
+  rm -f "$here/corpus/$layout"/seed-*
+  cp "$tmp/$layout.h5" "$here/corpus/$layout/seed-valid.h5"
+done
+cat "$here"/corpus/*/* | wc -c
