@@ -16,6 +16,13 @@ herr_t WalkCallback(unsigned n, const H5E_error2_t* err, void* data) {
   return 0;
 }
 
+// Every message of the error stack, for the system error under HDF5's own
+// (a full disk surfaces as "slist already enabled?" or "unable to flush").
+herr_t WalkAllCallback(unsigned, const H5E_error2_t* err, void* data) {
+  if (err != nullptr && err->desc != nullptr) *static_cast<std::string*>(data) += std::string(err->desc) + "\n";
+  return 0;
+}
+
 std::string FormatShape(const std::vector<int64_t>& shape) {
   std::ostringstream s;
   s << "[";
@@ -52,6 +59,17 @@ std::string DescribeType(hid_t type) {
 }
 
 std::string WithHdf5Detail(const std::string& message) {
+  std::string all;
+  H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, WalkAllCallback, &all);
+  if (all.find("errno = 28") != std::string::npos ||
+      all.find("No space left on device") != std::string::npos) {
+    H5Eclear2(H5E_DEFAULT);
+    return message + ": writing failed for lack of space (no space left on the device)";
+  }
+  if (all.find("Disk quota exceeded") != std::string::npos) {
+    H5Eclear2(H5E_DEFAULT);
+    return message + ": writing failed for lack of space (disk quota exceeded)";
+  }
   const std::string detail = LastHdf5Error();
   return detail.empty() ? message : message + " (HDF5: " + detail + ")";
 }
@@ -150,8 +168,10 @@ void File::Delete(const std::string& name) {
 void File::Close() {
   if (!file_.valid()) return;
   if (writable_ && H5Fflush(file_.get(), H5F_SCOPE_GLOBAL) < 0) {
+    const std::string message = WithHdf5Detail("cannot flush '" + path_ + "'");  // before close adds errors
     file_.Reset();
-    throw OutputError(WithHdf5Detail("cannot flush '" + path_ + "'"));
+    LastHdf5Error();
+    throw OutputError(message);
   }
   const hid_t id = file_.Release();  // close explicitly to see errors
   if (H5Fclose(id) < 0 && writable_) {

@@ -139,3 +139,36 @@ def test_make_unlock_removes_a_stale_lock(tmp_path):
     )  # fmt: skip
     assert result.returncode == 0, result.stdout + result.stderr
     assert not locks.exists() or list(locks.iterdir()) == []
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 64 KiB tmpfs (root only): a disk that fills up while a map is written."""
+    mount_point = tmp_path / "small disk"
+    mount_point.mkdir()
+    if os.geteuid() != 0 or subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount_point)], capture_output=True
+    ).returncode != 0:
+        pytest.skip("needs root to mount a small tmpfs")
+    try:
+        yield mount_point
+    finally:
+        subprocess.run(["umount", str(mount_point)], check=True)
+
+
+def test_compress_on_a_full_disk_says_so(tiny_workflow, full_disk):
+    """Case 16: no "HDF5: slist already enabled?", but that writing the map
+    failed for lack of space, naming the file; no partial map is left."""
+    tiny = tiny_workflow / "results" / "tiny"
+    output = full_disk / "map.h5"
+    result = subprocess.run(
+        [str(PLUGIN_BIN / "compress"), "--scene", str(tiny / "scene.h5"), "--descriptors", str(tiny / "descriptors.h5"),
+         "--words", str(tiny / "words.h5"), "--vocabulary", str(tiny / "vocabulary.h5"), "--output", str(output),
+         "--compression.budget=0.9"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode != 0
+    message = result.stderr.strip().splitlines()[-1]
+    assert "writing failed for lack of space" in message and str(output) in message, message
+    assert "slist" not in message
+    assert list(full_disk.iterdir()) == []
