@@ -2,6 +2,7 @@
 #include "hybridmap/localization/localize_stage.h"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -232,6 +233,15 @@ void WritePoses(const std::string& path, const std::vector<QueryResult>& results
     char buf[512];
     for (const QueryResult& r : results) {
       if (!r.registered) continue;
+      // The name is everything before the 7 numbers (schemas/text_formats.md):
+      // spaces are fine, control characters or outer whitespace are refused.
+      const bool bad_name = r.name.empty() || std::isspace(static_cast<unsigned char>(r.name.front())) ||
+                            std::isspace(static_cast<unsigned char>(r.name.back())) ||
+                            std::any_of(r.name.begin(), r.name.end(), [](char c) {
+                              return static_cast<unsigned char>(c) < 0x20 || c == 0x7f;
+                            });
+      if (bad_name) throw InputError("query name '" + r.name + "' cannot be written to '" + path +
+                                     "': control character or leading/trailing whitespace");
       const Eigen::Quaterniond q = r.cam_from_world.Quaternion();
       const Eigen::Vector3d& t = r.cam_from_world.translation;
       std::snprintf(buf, sizeof(buf), " %.12g %.12g %.12g %.12g %.12g %.12g %.12g\n", q.w(), q.x(), q.y(), q.z(),

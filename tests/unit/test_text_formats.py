@@ -89,3 +89,25 @@ def test_duplicates_and_missing_file(tmp_path):
         read_name_list(path)
     with pytest.raises(FormatError, match="cannot read"):
         read_poses(tmp_path / "missing.txt")
+
+
+def test_names_with_spaces_round_trip_and_control_characters_are_refused(tmp_path):
+    """Issue #14 case 9: a name is everything before the fixed fields, so
+    spaces survive; a newline or tab in a name is refused, never written."""
+    from text_formats import Camera, FormatError, Pose, read_intrinsics, read_name_list, read_poses, write_intrinsics, write_poses
+
+    pose = Pose(np.array([1.0, 0, 0, 0]), np.array([1.0, 2.0, 3.0]))
+    write_poses(tmp_path / "poses.txt", {"query 000.jpg": pose, "sub dir/a  b.jpg": pose})
+    assert list(read_poses(tmp_path / "poses.txt")) == ["query 000.jpg", "sub dir/a  b.jpg"]
+    camera = Camera("PINHOLE", 640, 480, (500.0, 500.0, 320.0, 240.0))
+    write_intrinsics(tmp_path / "intrinsics.txt", {"IMG 0001.jpg": camera, "PINHOLE 2.jpg": camera})
+    assert read_intrinsics(tmp_path / "intrinsics.txt") == {"IMG 0001.jpg": camera, "PINHOLE 2.jpg": camera}
+    (tmp_path / "list.txt").write_text("query 000.jpg\nq1.jpg\n")
+    assert read_name_list(tmp_path / "list.txt") == ["query 000.jpg", "q1.jpg"]
+    for bad in ("q\n000.jpg 1 0 0 0 0 0 0", "q\t0.jpg", " lead.jpg"):
+        with pytest.raises(FormatError, match="control character|whitespace"):
+            write_poses(tmp_path / "bad.txt", {bad: pose})
+    assert not (tmp_path / "bad.txt").exists()
+    (tmp_path / "tab.txt").write_text("q\t0.jpg 1 0 0 0 0 0 0\n")
+    with pytest.raises(FormatError, match=r"tab.txt:1: name 'q\\t0.jpg' contains the control character U\+0009"):
+        read_poses(tmp_path / "tab.txt")

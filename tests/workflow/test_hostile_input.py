@@ -172,3 +172,67 @@ def test_compress_on_a_full_disk_says_so(tiny_workflow, full_disk):
     assert "writing failed for lack of space" in message and str(output) in message, message
     assert "slist" not in message
     assert list(full_disk.iterdir()) == []
+
+
+def renamed_queries(tiny: Path, out: Path, first_name: str) -> Path:
+    path = out / "queries.h5"
+    shutil.copy2(tiny / "queries.h5", path)
+    with h5py.File(path, "r+") as f:
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["queries/name"][()]]
+        names[0] = first_name
+        del f["queries/name"]
+        f.create_dataset("queries/name", data=names, dtype=h5py.string_dtype())
+    return path
+
+
+def test_query_name_with_a_space_survives_poses_txt(tiny_workflow, tmp_path):
+    """Case 9: `query 000.jpg` is written whole by the native poses.txt writer
+    and read back whole (name first, the 7 numbers last)."""
+    from text_formats import read_poses
+
+    tiny = tiny_workflow / "results" / "tiny"
+    queries = renamed_queries(tiny, tmp_path, "query 000.jpg")
+    result = subprocess.run(
+        [str(PLUGIN_BIN / "localize"), "--map", str(tiny / "map.h5"), "--queries", str(queries),
+         "--vocabulary", str(tiny / "vocabulary.h5"), "--poses", str(tmp_path / "poses.txt"),
+         "--csv", str(tmp_path / "localization.csv"), "--threads", "1"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "query 000.jpg" in read_poses(tmp_path / "poses.txt")
+
+
+def test_query_name_with_a_newline_cannot_inject_a_line(tiny_workflow, tmp_path):
+    tiny = tiny_workflow / "results" / "tiny"
+    queries = renamed_queries(tiny, tmp_path, "q.jpg 1 0 0 0 0 0 0\nfake.jpg")
+    result = subprocess.run(
+        [str(PLUGIN_BIN / "localize"), "--map", str(tiny / "map.h5"), "--queries", str(queries),
+         "--vocabulary", str(tiny / "vocabulary.h5"), "--poses", str(tmp_path / "poses.txt"),
+         "--csv", str(tmp_path / "localization.csv"), "--threads", "1"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert not (tmp_path / "poses.txt").exists() or "fake.jpg" not in (tmp_path / "poses.txt").read_text()
+    if result.returncode != 0:
+        assert "control character" in result.stderr.strip().splitlines()[-1]
+
+
+def test_photo_names_with_control_characters_are_refused_at_input(tmp_path):
+    """Case 9 at input: a photo whose file name holds a newline fails its scene
+    in one line naming the scene, the file and the cause."""
+    from extract_query_features import query_images
+    from stage_io import StageError
+
+    folder = tmp_path / "queries"
+    folder.mkdir()
+    (folder / "good one.jpg").write_bytes(b"x")
+    (folder / "bad\nname.jpg").write_bytes(b"x")
+    with pytest.raises(StageError) as err:
+        query_images("s", folder, None)
+    message = str(err.value)
+    assert message.startswith("scene s: ") and "U+000A" in message and "\n" not in message
+    from run_sfm import check_image_folder
+
+    with pytest.raises(StageError, match="scene s: .*control character U\\+000A"):
+        check_image_folder("s", folder)
+    (folder / "bad\nname.jpg").unlink()
+    assert query_images("s", folder, None)[1] == ["good one.jpg"]

@@ -2,9 +2,14 @@
 
 Poses are world-to-camera (cam_from_world): `name qw qx qy qz tx ty tz`.
 Intrinsics are `name MODEL width height params...` with COLMAP models.
+A name may contain spaces: it is everything before the fixed fields that end
+the line (as COLMAP's images.txt, where NAME is last). Names with control
+characters (newline, tab, ...) or leading/trailing whitespace are refused by
+every reader and writer (check_name).
 """
 
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,6 +93,29 @@ def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
     return q if q[0] >= 0 else -q
 
 
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+
+
+def name_problem(name: str) -> str | None:
+    """Why `name` cannot be an image name in the text formats (None: it can)."""
+    if not name:
+        return "an empty name"
+    bad = _CONTROL.search(name)
+    if bad:
+        return f"name {name!r} contains the control character U+{ord(bad.group()):04X}"
+    if name != name.strip():
+        return f"name {name!r} starts or ends with whitespace"
+    return None
+
+
+def check_name(name: str, where: str) -> str:
+    """`name`, or FormatError naming `where` and the cause."""
+    problem = name_problem(name)
+    if problem:
+        raise FormatError(f"{where}: {problem}; rename the file (names may contain spaces, not control characters)")
+    return name
+
+
 def _data_lines(path: Path):
     try:
         text = Path(path).read_text()
@@ -96,16 +124,29 @@ def _data_lines(path: Path):
     for number, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
         if stripped and not stripped.startswith("#"):
-            yield number, stripped.split()
+            yield number, stripped
+
+
+def _split_name(path: Path, number: int, line: str, num_fields: int) -> tuple[str, list[str]]:
+    """(name, last `num_fields` whitespace-separated fields) of a line."""
+    fields = line.split()
+    if len(fields) <= num_fields:
+        return "", fields
+    spans = [m.span() for m in re.finditer(r"\S+", line)]
+    name = line[: spans[-num_fields][0]].strip()
+    check_name(name, f"{path}:{number}")
+    return name, fields[-num_fields:]
 
 
 def read_poses(path: Path) -> dict[str, Pose]:
     poses: dict[str, Pose] = {}
-    for number, fields in _data_lines(path):
-        if len(fields) != 8:
+    for number, line in _data_lines(path):
+        name, values_text = _split_name(path, number, line, 7)
+        if not name:
             raise FormatError(
-                f"{path}:{number}: expected 'name qw qx qy qz tx ty tz' (8 fields), got {len(fields)}"
+                f"{path}:{number}: expected 'name qw qx qy qz tx ty tz' (8 fields), got {len(line.split())}"
             )
+        fields = [name, *values_text]
         try:
             values = np.array([float(v) for v in fields[1:]])
         except ValueError as err:
@@ -123,9 +164,21 @@ def read_poses(path: Path) -> dict[str, Pose]:
 
 def read_intrinsics(path: Path) -> dict[str, Camera]:
     cameras: dict[str, Camera] = {}
-    for number, fields in _data_lines(path):
-        if len(fields) < 4:
+    for number, line in _data_lines(path):
+        tokens = line.split()
+        # The model is the last token that is a model name followed by its
+        # width, height and parameters; everything before it is the name.
+        split = next(
+            (i for i in range(len(tokens) - 3, 0, -1)
+             if tokens[i] in CAMERA_MODEL_NUM_PARAMS and len(tokens) - i - 3 == CAMERA_MODEL_NUM_PARAMS[tokens[i]]),
+            None,
+        )  # fmt: skip
+        if split is None:  # no such split: report against the one-token name reading
+            split = 1
+        if len(tokens) < 4:
             raise FormatError(f"{path}:{number}: expected 'name MODEL width height params...'")
+        name, rest = _split_name(path, number, line, len(tokens) - split)
+        fields = [name, *rest]
         name, model = fields[0], fields[1]
         if model not in CAMERA_MODEL_NUM_PARAMS:
             raise FormatError(
@@ -150,7 +203,7 @@ def read_intrinsics(path: Path) -> dict[str, Camera]:
 
 
 def read_name_list(path: Path) -> list[str]:
-    names = [fields[0] for _, fields in _data_lines(path)]
+    names = [check_name(line, f"{path}:{number}") for number, line in _data_lines(path)]
     if len(set(names)) != len(names):
         raise FormatError(f"{path}: duplicate names in list")
     return names
@@ -165,6 +218,7 @@ def atomic_write_text(path: Path, text: str) -> None:
 def format_poses(poses: dict[str, Pose]) -> str:
     lines = ["# name qw qx qy qz tx ty tz (cam_from_world)"]
     for name, pose in poses.items():
+        check_name(name, "poses")
         values = " ".join(f"{v:.12g}" for v in (*pose.qvec, *pose.tvec))
         lines.append(f"{name} {values}")
     return "\n".join(lines) + "\n"
@@ -173,6 +227,7 @@ def format_poses(poses: dict[str, Pose]) -> str:
 def format_intrinsics(cameras: dict[str, Camera]) -> str:
     lines = ["# name MODEL width height params..."]
     for name, cam in cameras.items():
+        check_name(name, "intrinsics")
         params = " ".join(f"{v:.12g}" for v in cam.params)
         lines.append(f"{name} {cam.model} {cam.width} {cam.height} {params}")
     return "\n".join(lines) + "\n"

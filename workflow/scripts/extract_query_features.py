@@ -19,7 +19,15 @@ import h5py
 import numpy as np
 
 from h5layout import QUERIES_FORMAT_VERSION, csr_offsets, padded_params, write_strings
-from run_sfm import SfmOptions, check_image_folder, extraction_options, held_out_names, list_images, readable_images
+from run_sfm import (
+    SfmOptions,
+    check_image_folder,
+    checked_names,
+    extraction_options,
+    held_out_names,
+    list_images,
+    readable_images,
+)
 from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging
 from text_formats import Camera, FormatError, read_intrinsics
 
@@ -30,7 +38,7 @@ def query_images(scene: str, queries: Path, images: Path | None) -> tuple[Path, 
         names = list_images(queries)
         if not names:
             raise StageError(f"scene {scene}: query folder {queries} contains no images")
-        return queries, names
+        return queries, checked_names(scene, queries, names)
     all_names = check_image_folder(scene, images)
     names = held_out_names(scene, queries, all_names)
     if not names:

@@ -29,7 +29,7 @@ import numpy as np
 from config_defaults import block_defaults
 from scene_sources import IMAGE_EXTENSIONS, list_images
 from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging
-from text_formats import Camera, FormatError, Pose, read_intrinsics, read_name_list, read_poses
+from text_formats import Camera, FormatError, Pose, check_name, read_intrinsics, read_name_list, read_poses
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,17 @@ def check_image_folder(scene: str, folder: Path | None) -> list[str]:
             f"scene {scene}: image folder {folder} contains no images "
             f"(looked for {', '.join(sorted(IMAGE_EXTENSIONS))})"
         )
+    return checked_names(scene, folder, names)
+
+
+def checked_names(scene: str, folder: Path, names: list[str]) -> list[str]:
+    """`names`, or StageError naming the scene and the first file whose name
+    the text outputs cannot hold (a control character; text_formats.check_name)."""
+    for name in names:
+        try:
+            check_name(name, f"image folder {folder}")
+        except FormatError as err:
+            raise StageError(f"scene {scene}: {err}") from err
     return names
 
 
