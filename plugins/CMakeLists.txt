@@ -31,7 +31,9 @@ option(HYBRIDMAP_BUILD_TESTS "Build the GoogleTest tests" ON)
 option(HYBRIDMAP_BUILD_FUZZ "Build the fuzz targets of fuzz/ (their regression corpus runs in ctest)" ON)
 option(HYBRIDMAP_LIBFUZZER "Link the fuzz targets with libFuzzer (clang; fuzz/run_fuzz.sh)" OFF)
 option(HYBRIDMAP_SANITIZE "Build with -fsanitize=address,undefined (make test-sanitize)" OFF)
+set(HYBRIDMAP_TEST_TIMEOUT 300)
 if(HYBRIDMAP_SANITIZE)
+  set(HYBRIDMAP_TEST_TIMEOUT 1200)  # ASan/UBSan at -O1: RANSAC tests run ~5x slower
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
@@ -108,7 +110,7 @@ if(HYBRIDMAP_BUILD_TESTS)
     gtest_discover_tests(${test_name}
       WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
       DISCOVERY_TIMEOUT 60
-      PROPERTIES TIMEOUT 300)
+      PROPERTIES TIMEOUT ${HYBRIDMAP_TEST_TIMEOUT})
   endforeach()
 endif()
 

@@ -20,11 +20,14 @@ for layout in "${layouts[@]}"; do
   cp "$here/corpus/$layout"/* "$work/"
   mkdir -p "$artifacts/$layout"
   log="$artifacts/$layout/fuzz.log"
-  "$bin/fuzz_$layout" "$work" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
-    -artifact_prefix="$artifacts/$layout/" -print_final_stats=1 >"$log" 2>&1
-  runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
-  speed=$(grep -o 'stat::average_exec_per_sec: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
-  cov=$(grep -o 'cov: [0-9]*' "$log" | tail -1 | grep -o '[0-9]*' || echo "?")
+  # -fork=1 with -ignore_*: a finding is saved and fuzzing goes on.
+  "$bin/fuzz_$layout" "$work" -fork=1 -ignore_crashes=1 -ignore_ooms=1 -ignore_timeouts=1 \
+    -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
+    -artifact_prefix="$artifacts/$layout/" >"$log" 2>&1
+  last=$(grep -E '^#[0-9]+: cov:' "$log" | tail -1)
+  runs=$(sed -E 's/^#([0-9]+):.*/\1/' <<<"$last")
+  speed=$(grep -oE 'exec/s:? [0-9]+' <<<"$last" | grep -oE '[0-9]+')
+  cov=$(grep -oE 'cov: [0-9]+' <<<"$last" | grep -oE '[0-9]+')
   findings=$(find "$artifacts/$layout" -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' -o -name 'oom-*' | wc -l)
   (( findings )) && status=1
   printf '%-12s %10s %8s %6s %s\n' "$layout" "${runs:-?}" "${speed:-?}" "${cov:-?}" "$findings"

@@ -81,7 +81,10 @@ TEST(SyntheticScene, DeterministicAcrossThreadCounts) {
   EXPECT_EQ(a.tracks.keypoint, b.tracks.keypoint);
   EXPECT_EQ(a.points.xyz, b.points.xyz);
   o.seed = 1;
-  EXPECT_NE(GenerateSyntheticScene(o).tracks.descriptor, a.tracks.descriptor);
+  // Sizes first: Eigen's != of matrices of different sizes is out of bounds
+  // (an assertion in the sanitizer build, which keeps Eigen's asserts).
+  const Scene c = GenerateSyntheticScene(o);
+  EXPECT_TRUE(c.tracks.descriptor.rows() != a.tracks.descriptor.rows() || c.tracks.descriptor != a.tracks.descriptor);
 }
 
 TEST(SyntheticScene, TrackLengthExponentHitsMean) {
