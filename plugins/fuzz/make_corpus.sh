@@ -4,7 +4,7 @@
 # native stages; queries.h5 with h5py, as extract_query_features.py writes
 # it), about 95 KB in all (libFuzzer's mutations truncate and
 # splice them). Inputs that fuzzing finds to crash are
-# added next to them by hand (corpus/<layout>/crash-*), once fixed.
+# added here as regression-* files (written below), once fixed.
 #   make_corpus.sh [BIN_DIR (plugins/build/bin)] [PYTHON (.venv/bin/python)]
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -21,7 +21,7 @@ trap 'rm -rf "$tmp"' EXIT
   --threads 1 >/dev/null
 "$bin/compress" --scene "$tmp/scene.h5" --descriptors "$tmp/descriptors.h5" --words "$tmp/words.h5" \
   --vocabulary "$tmp/vocabulary.h5" --output "$tmp/map.h5" --compression.method=none >/dev/null
-"$python" - "$tmp/queries.h5" <<'PY'
+"$python" - "$tmp/queries.h5" "$here/corpus/descriptors/regression-empty-mode.h5" <<'PY'
 import sys
 
 import h5py
@@ -46,6 +46,10 @@ with h5py.File(sys.argv[1], "w") as f:
     f.create_dataset("features/scale", data=np.ones(5, dtype=np.float32))
     f.create_dataset("features/orientation", data=np.zeros(5, dtype=np.float32))
     f.create_dataset("features/descriptor", data=rng.integers(0, 255, (5, 128), dtype=np.uint8))
+# Found by fuzzing: an empty `mode` attribute escaped ReadDescriptorsFile as
+# std::invalid_argument (abort) instead of InputError.
+with h5py.File(sys.argv[2], "w") as f:
+    f.attrs.update(format_version=1, scene="fuzz", mode="")
 PY
 for layout in scene queries descriptors vocabulary words map; do
   mkdir -p "$here/corpus/$layout"

@@ -1,5 +1,7 @@
 #include "hybridmap/io/descriptors_io.h"
 
+#include <stdexcept>
+
 #include "hybridmap/io/hdf5.h"
 #include "hybridmap/util/atomic_file.h"
 
@@ -35,7 +37,11 @@ DescriptorsFile ReadDescriptorsFile(const std::string& path) {
   DescriptorsFile data;
   PointDescriptors& d = data.descriptors;
   data.scene = file.ReadStringAttribute("scene");
-  d.mode = ParseDescriptorMode(file.ReadStringAttribute("mode"), "attribute 'mode' of '" + path + "'");
+  try {  // a bad value in a file is bad input, not a bad option
+    d.mode = ParseDescriptorMode(file.ReadStringAttribute("mode"), "attribute 'mode' of '" + path + "'");
+  } catch (const std::invalid_argument& e) {
+    throw InputError(e.what());
+  }
   data.vocabulary_id = file.ReadStringAttribute("vocabulary_id");
   data.num_words = file.ReadIntAttribute("num_words");
   const int64_t P = file.ReadIntAttribute("num_points");
