@@ -9,6 +9,9 @@
 #   make nightly      rebuild every scene and publish the maps (README)
 #   make test-slurm   the pipeline on a local one-node SLURM cluster (root)
 #   make serve        the localization service on maps/ (MAPS=..., PORT=...; README "Serving maps")
+#   make unlock       remove the Snakemake lock a killed run left (README)
+#   make test-sanitize  native tests + fuzz corpus under ASan/UBSan (clang)
+#   make fuzz         fuzz every native reader FUZZ_SECONDS each (plugins/fuzz)
 
 SHELL := /bin/bash
 CORES ?= 2
@@ -26,7 +29,7 @@ VENV_STAMP := $(VENV)/.requirements
 .PHONY: run test test-python test-native lint format build setup clean help
 
 help:
-	@sed -n '1,10p' Makefile
+	@sed -n '1,13p' Makefile
 
 setup: $(VENV_STAMP) build
 
@@ -106,3 +109,32 @@ SERVE_ARGS ?=
 .PHONY: serve
 serve: setup
 	HYBRIDMAP_PYTHON=$(abspath $(PY)) python/bin/hybridmap serve --maps $(MAPS) --host $(HOST) --port $(PORT) $(SERVE_ARGS)
+# After a kill -9, Snakemake's lock stays in .snakemake/locks. Plain
+# `snakemake --unlock` fails here ("Workflow requires a total number of
+# cores": rules take all cores), so this passes --cores. Working directory:
+# SNAKEMAKE_ARGS="-d DIR". Never while a run is alive in that directory.
+.PHONY: unlock
+unlock:
+	@test -x $(PY) || { echo "no $(VENV): run make setup first" >&2; exit 1; }
+	$(VENV)/bin/snakemake --unlock --cores 1 --configfile $(CONFIG) $(SNAKEMAKE_ARGS)
+
+# Native tests and the fuzz regression corpus built with clang and
+# -fsanitize=address,undefined in $(SANITIZE_DIR) (clang is installed if
+# missing); `make fuzz` then fuzzes each reader FUZZ_SECONDS seconds.
+SANITIZE_DIR ?= plugins/build-sanitize
+FUZZ_SECONDS ?= 60
+
+.PHONY: test-sanitize fuzz sanitize-build
+sanitize-build: $(APT_STAMP)
+	@bash $(ENVS)/install-debian-packages.sh $(ENVS)/debian-packages-sanitize.txt
+	@test -f $(SANITIZE_DIR)/CMakeCache.txt || CC=clang CXX=clang++ cmake -S plugins -B $(SANITIZE_DIR) \
+		-DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1" \
+		"-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O1 -g1" -DHYBRIDMAP_SANITIZE=ON -DHYBRIDMAP_LIBFUZZER=ON
+	cmake --build $(SANITIZE_DIR) -j $(CORES)
+
+test-sanitize: sanitize-build
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+		ctest --test-dir $(SANITIZE_DIR) --output-on-failure -j $(CORES)
+
+fuzz: sanitize-build
+	plugins/fuzz/run_fuzz.sh $(SANITIZE_DIR)/bin $(FUZZ_SECONDS)

@@ -32,6 +32,18 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 option(HYBRIDMAP_BUILD_TESTS "Build the GoogleTest tests" ON)
 option(HYBRIDMAP_BUILD_PYTHON "Build the Python bindings (python/, nanobind; `make build` turns it on)" OFF)
+option(HYBRIDMAP_BUILD_FUZZ "Build the fuzz targets of fuzz/ (their regression corpus runs in ctest)" ON)
+option(HYBRIDMAP_LIBFUZZER "Link the fuzz targets with libFuzzer (clang; fuzz/run_fuzz.sh)" OFF)
+option(HYBRIDMAP_SANITIZE "Build with -fsanitize=address,undefined (make test-sanitize)" OFF)
+set(HYBRIDMAP_TEST_TIMEOUT 300)
+if(HYBRIDMAP_SANITIZE)
+  set(HYBRIDMAP_TEST_TIMEOUT 1200)  # ASan/UBSan at -O1: RANSAC tests run ~5x slower
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(HYBRIDMAP_LIBFUZZER)
+  add_compile_options(-fsanitize=fuzzer-no-link)  # coverage of the readers for libFuzzer
+endif()
 
 # ---------------------------------------------------------------- dependencies
 find_package(Threads REQUIRED)
@@ -80,7 +92,7 @@ function(hybridmap_add_test name)
   gtest_discover_tests(${name}
     WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
     DISCOVERY_TIMEOUT 60
-    PROPERTIES TIMEOUT 300)
+    PROPERTIES TIMEOUT ${HYBRIDMAP_TEST_TIMEOUT})
 endfunction()
 
 if(HYBRIDMAP_BUILD_TESTS)
@@ -98,4 +110,9 @@ add_subdirectory(benchmark)
 # ---------------------------------------------------------------- Python bindings
 if(HYBRIDMAP_BUILD_PYTHON)
   add_subdirectory(python)
+endif()
+
+# ---------------------------------------------------------------- fuzzing
+if(HYBRIDMAP_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()

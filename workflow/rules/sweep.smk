@@ -44,7 +44,7 @@ rule sweep_compress:
         python=sys.executable,
         script=SWEEP_SCRIPT,
         flags=lambda wildcards: plugin_flags("compress", variant_overrides(wildcards)),
-        basis=lambda wildcards, input: f"--points-basis {input.reference}" if "reference" in input.keys() else "",
+        basis=lambda wildcards, input: quoted_option("--points-basis", input.reference) if "reference" in input.keys() else "",
     log:
         "logs/sweep_compress/{scene}/{method}/{budget}.log",
     benchmark:
@@ -54,7 +54,7 @@ rule sweep_compress:
         mem_mb=8000,
         runtime=60,
     shell:
-        sweep_step_command("compress", "--output {output.map} {params.basis}")
+        sweep_step_command("compress", "--output {output.map:q} {params.basis}")
 
 
 rule sweep_localize:
@@ -81,7 +81,7 @@ rule sweep_localize:
         mem_mb=4000,
         runtime=60,
     shell:
-        sweep_step_command("localize", "--after {input.upstream} --output {output.poses} --output {output.csv}")
+        sweep_step_command("localize", "--after {input.upstream:q} --output {output.poses:q} --output {output.csv:q}")
 
 
 rule sweep_evaluate:
@@ -121,7 +121,7 @@ use rule sweep_compress as ablation_compress with:
         python=sys.executable,
         script=SWEEP_SCRIPT,
         flags=lambda wildcards: plugin_flags("compress", variant_overrides(wildcards)),
-        basis=lambda wildcards, input: f"--points-basis {input.reference}" if "reference" in input.keys() else "",
+        basis=lambda wildcards, input: quoted_option("--points-basis", input.reference) if "reference" in input.keys() else "",
     log:
         "logs/ablation_compress/{scene}/{budget}/{grid}.log",
     benchmark:
