@@ -19,6 +19,7 @@ from PIL import Image
 import hybridmap
 from hybridmap.api import iter_queries
 
+from publish_map import switch_current
 from serving import published, publish, running_server, server, tiny_results  # noqa: F401 - fixtures
 
 TIMEOUT = httpx.Timeout(120.0)
@@ -221,10 +222,10 @@ def test_hot_reload_under_load(tiny_results, tmp_path, query):
             deadline = time.monotonic() + 30
             while len(seen) < count + 10 and time.monotonic() < deadline:
                 time.sleep(0.05)
-            # A corrupt version: refused, the second one goes on serving.
-            corrupt = tmp_path / "corrupt.h5"
-            corrupt.write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 4000)
-            publish(root, "tiny", corrupt, force=True)
+            # A corrupt version (publish refuses one, so as disk damage after
+            # publishing): the service refuses it, the second one goes on serving.
+            (root / "maps" / "tiny" / "corrupt.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 4000)
+            switch_current(root / "maps" / "tiny", "corrupt")
             deadline = time.monotonic() + 30
             while not version().get("error") and time.monotonic() < deadline:
                 time.sleep(0.1)
