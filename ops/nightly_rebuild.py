@@ -188,8 +188,10 @@ def is_snakemake(argv: list[str]) -> bool:
     """A Snakemake main process (`snakemake ...` or `python -m snakemake ...`),
     not one of its job subprocesses (`python -m snakemake ... --mode subprocess`)."""
     head = [Path(a).name for a in argv[:3]]
-    started = head[:1] == ["snakemake"] or (len(argv) > 1 and Path(argv[1]).name == "snakemake") or (
-        len(argv) > 2 and argv[1] == "-m" and argv[2] == "snakemake"
+    started = (
+        head[:1] == ["snakemake"]
+        or (len(argv) > 1 and Path(argv[1]).name == "snakemake")
+        or (len(argv) > 2 and argv[1] == "-m" and argv[2] == "snakemake")
     )
     return started and "--mode" not in argv and "--unlock" not in argv
 
@@ -260,7 +262,9 @@ def rebuild_scene(
     logger.info("scene %s: building %s", scene, " ".join(targets))
     started = time.monotonic()
     try:
-        code, output = run_snakemake(snakemake_command(options, targets, options.configfile), report.log, workdir, logger)
+        code, output = run_snakemake(
+            snakemake_command(options, targets, options.configfile), report.log, workdir, logger
+        )
     except WorkdirInUse as err:
         report.duration_s = time.monotonic() - started
         report.error = str(err)

@@ -9,8 +9,12 @@ def main(argv: list[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     from .service import cli
 
-    serve = commands.add_parser("serve", help="serve published maps over HTTP (localization API and web page)",
-                                description=cli.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    serve = commands.add_parser(
+        "serve",
+        help="serve published maps over HTTP (localization API and web page)",
+        description=cli.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     cli.add_arguments(serve)
     args = parser.parse_args(argv)
     return cli.serve(args)

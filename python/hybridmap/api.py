@@ -23,8 +23,10 @@ import numpy as np
 try:
     from . import _native
 except ImportError as err:  # not built yet
-    raise ImportError(f"hybridmap's native module is not built ({err}); run `make build` "
-                      "(or set HYBRIDMAP_BUILD_DIR to the CMake build folder)") from err
+    raise ImportError(
+        f"hybridmap's native module is not built ({err}); run `make build` "
+        "(or set HYBRIDMAP_BUILD_DIR to the CMake build folder)"
+    ) from err
 
 _REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(_REPO / "workflow" / "lib"))
@@ -95,8 +97,11 @@ class Camera:
     def __post_init__(self) -> None:
         if self.source not in CAMERA_SOURCES:
             raise ValueError(f"camera source must be one of {CAMERA_SOURCES}, got {self.source!r}")
-        if not (isinstance(self.width, (int, np.integer)) and isinstance(self.height, (int, np.integer))) or \
-                self.width <= 0 or self.height <= 0:
+        if (
+            not (isinstance(self.width, (int, np.integer)) and isinstance(self.height, (int, np.integer)))
+            or self.width <= 0
+            or self.height <= 0
+        ):
             raise ValueError(f"camera size must be positive integers, got {self.width!r}x{self.height!r}")
         object.__setattr__(self, "params", tuple(float(p) for p in self.params))
         if not all(math.isfinite(p) for p in self.params):
@@ -109,12 +114,18 @@ class Camera:
         1.2 x the larger side (source `guessed`)."""
         if focal_px is None:
             focal_px, source = GUESSED_FOCAL_FACTOR * max(width, height), source or "guessed"
-        return cls("SIMPLE_RADIAL", int(width), int(height), (float(focal_px), width / 2, height / 2, 0.0),
-                   source or "exif")
+        return cls(
+            "SIMPLE_RADIAL", int(width), int(height), (float(focal_px), width / 2, height / 2, 0.0), source or "exif"
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"model": self.model, "width": self.width, "height": self.height, "params": list(self.params),
-                "source": self.source}
+        return {
+            "model": self.model,
+            "width": self.width,
+            "height": self.height,
+            "params": list(self.params),
+            "source": self.source,
+        }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,11 +138,13 @@ class Pose:
     @property
     def rotation(self) -> np.ndarray:
         w, x, y, z = self.qvec
-        return np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ])
+        return np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
 
     @property
     def center(self) -> np.ndarray:
@@ -146,9 +159,9 @@ class Pose:
 class Inliers:
     """Inliers of the final pose, one per inlier query feature."""
 
-    feature: np.ndarray    # [N] int32, rows of the query's keypoints
+    feature: np.ndarray  # [N] int32, rows of the query's keypoints
     keypoints: np.ndarray  # [N, 2] float32 pixels
-    points3D: np.ndarray   # [N, 3] float64 world positions of the matched points
+    points3D: np.ndarray  # [N, 3] float64 world positions of the matched points
 
     def __len__(self) -> int:
         return len(self.feature)
@@ -224,7 +237,9 @@ def _as_descriptors(descriptors: Any) -> np.ndarray:
         if not (np.issubdtype(array.dtype, np.integer) or np.issubdtype(array.dtype, np.floating)):
             raise ValueError(f"descriptors must be uint8 SIFT values, got dtype {array.dtype}")
         if np.issubdtype(array.dtype, np.floating) and not np.array_equal(array, np.round(array)):
-            raise ValueError("descriptors must be integer SIFT values in [0, 255] (COLMAP's uint8), not normalised floats")
+            raise ValueError(
+                "descriptors must be integer SIFT values in [0, 255] (COLMAP's uint8), not normalised floats"
+            )
         if array.size and (array.min() < 0 or array.max() > 255):
             raise ValueError("descriptors must be in [0, 255]")
         array = array.astype(np.uint8)
@@ -307,8 +322,9 @@ class Map:
         self._top_down: dict[str, Any] | None = None
 
     @classmethod
-    def open(cls, path: str | os.PathLike, vocabulary: str | os.PathLike | None = None,
-             root: str | os.PathLike | None = None) -> "Map":
+    def open(
+        cls, path: str | os.PathLike, vocabulary: str | os.PathLike | None = None, root: str | os.PathLike | None = None
+    ) -> "Map":
         """Reads and validates `path` (map.h5 or a `current` link) and its
         vocabulary: `vocabulary` if given, else the first existing file of
         `vocabulary_candidates` (the native reader then checks its checksum
@@ -367,8 +383,10 @@ class Map:
         }
 
     def __repr__(self) -> str:
-        return (f"Map({str(self.path)!r}, version={self.version!r}, full_points={self.num_full_points}, "
-                f"compressed_points={self.num_compressed_points})")
+        return (
+            f"Map({str(self.path)!r}, version={self.version!r}, full_points={self.num_full_points}, "
+            f"compressed_points={self.num_compressed_points})"
+        )
 
     # ------------------------------------------------------------ localization
     def localizer(self, options: LocalizationOptions | Mapping[str, Any] | None = None) -> Any:
@@ -388,9 +406,15 @@ class Map:
                 localizer = self._localizers.setdefault(key, localizer)
         return localizer
 
-    def localize(self, keypoints: Any, descriptors: Any, camera: Camera | None = None,
-                 options: LocalizationOptions | Mapping[str, Any] | None = None, name: str = "query",
-                 index: int = 0) -> LocalizationResult:
+    def localize(
+        self,
+        keypoints: Any,
+        descriptors: Any,
+        camera: Camera | None = None,
+        options: LocalizationOptions | Mapping[str, Any] | None = None,
+        name: str = "query",
+        index: int = 0,
+    ) -> LocalizationResult:
         """Localizes one query.
 
         keypoints:   [N, 2] pixels, COLMAP convention (top-left pixel centre at 0.5, 0.5)
@@ -408,8 +432,9 @@ class Map:
         if len(kp) != len(desc):
             raise ValueError(f"{len(kp)} keypoints but {len(desc)} descriptors")
         camera = camera or _camera_from_keypoints(kp)
-        raw = self.localizer(options).localize(kp, desc, camera.model, camera.width, camera.height,
-                                               list(camera.params), camera.source, name, int(index))
+        raw = self.localizer(options).localize(
+            kp, desc, camera.model, camera.width, camera.height, list(camera.params), camera.source, name, int(index)
+        )
         feature = raw.inlier_feature
         return LocalizationResult(
             name=raw.name,
@@ -423,8 +448,13 @@ class Map:
             num_inliers=raw.num_inliers,
             num_ransac_iterations=raw.num_ransac_iterations,
             inliers=Inliers(feature, kp[feature] if len(feature) else np.zeros((0, 2), np.float32), raw.inlier_xyz),
-            timings={"words": raw.ms_words, "matching": raw.ms_matching, "ransac": raw.ms_ransac,
-                     "refinement": raw.ms_refinement, "total": raw.ms_total},
+            timings={
+                "words": raw.ms_words,
+                "matching": raw.ms_matching,
+                "ransac": raw.ms_ransac,
+                "refinement": raw.ms_refinement,
+                "total": raw.ms_total,
+            },
             error=raw.error,
         )
 
@@ -456,7 +486,7 @@ def _top_down_view(native: Any, max_points: int) -> dict[str, Any]:
     full, compressed = np.asarray(native.full_xyz), np.asarray(native.compressed_xyz)
     everything = np.concatenate([full, compressed]) if len(compressed) else full
     projected = everything @ basis if len(everything) else np.zeros((0, 2))
-    lo, hi = (np.percentile(projected, [1, 99], axis=0) if len(projected) else (np.zeros(2), np.ones(2)))
+    lo, hi = np.percentile(projected, [1, 99], axis=0) if len(projected) else (np.zeros(2), np.ones(2))
     if len(centres):  # the mapping cameras stay in view
         lo, hi = np.minimum(lo, (centres @ basis).min(axis=0)), np.maximum(hi, (centres @ basis).max(axis=0))
     margin = 0.05 * max(float((hi - lo).max()), 1e-9)
@@ -467,9 +497,11 @@ def _top_down_view(native: Any, max_points: int) -> dict[str, Any]:
         "bounds": [float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])],
         "full": sample(full).tolist(),
         "compressed": sample(compressed).tolist(),
-        "cameras": {"centres": np.round(centres @ basis, 4).tolist(),
-                    "directions": np.round(directions, 4).tolist(),
-                    "names": list(native.image_names)},
+        "cameras": {
+            "centres": np.round(centres @ basis, 4).tolist(),
+            "directions": np.round(directions, 4).tolist(),
+            "names": list(native.image_names),
+        },
     }
 
 

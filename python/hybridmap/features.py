@@ -52,9 +52,9 @@ class FeatureOptions:
 class Features:
     """SIFT features of one image, in the image's original pixels."""
 
-    keypoints: np.ndarray    # [N, 2] float32, COLMAP convention
+    keypoints: np.ndarray  # [N, 2] float32, COLMAP convention
     descriptors: np.ndarray  # [N, 128] uint8
-    scale: np.ndarray        # [N] float32 pixels
+    scale: np.ndarray  # [N] float32 pixels
     orientation: np.ndarray  # [N] float32 radians
     camera: Camera
     width: int
@@ -116,8 +116,13 @@ def _scale_orientation(keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return scale.astype(np.float32), np.arctan2(a21, a11).astype(np.float32)
 
 
-def extract_features(image: str | os.PathLike | bytes | np.ndarray, options: FeatureOptions | None = None,
-                     camera: Camera | None = None, max_pixels: int = DEFAULT_MAX_PIXELS, **keys: Any) -> Features:
+def extract_features(
+    image: str | os.PathLike | bytes | np.ndarray,
+    options: FeatureOptions | None = None,
+    camera: Camera | None = None,
+    max_pixels: int = DEFAULT_MAX_PIXELS,
+    **keys: Any,
+) -> Features:
     """SIFT features of `image` (a path, the bytes of a JPEG / PNG file, or a
     uint8 [H, W] grey / [H, W, 3] RGB array) with the mapping settings.
 
@@ -135,7 +140,9 @@ def extract_features(image: str | os.PathLike | bytes | np.ndarray, options: Fea
             raise ImageError(f"image arrays must be uint8 [H, W] or [H, W, 3], got {array.dtype} {list(array.shape)}")
         if array.shape[0] * array.shape[1] > max_pixels:
             raise ImageError(f"image too large: {array.shape[1]}x{array.shape[0]} pixels > {max_pixels}")
-        bitmap = pycolmap.Bitmap.from_array(array).clone_as_grey() if array.ndim == 3 else pycolmap.Bitmap.from_array(array)
+        bitmap = (
+            pycolmap.Bitmap.from_array(array).clone_as_grey() if array.ndim == 3 else pycolmap.Bitmap.from_array(array)
+        )
     elif isinstance(image, (bytes, bytearray, memoryview)):
         check_image(bytes(image), max_pixels)
         tmp_dir = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
@@ -168,5 +175,6 @@ def extract_features(image: str | os.PathLike | bytes | np.ndarray, options: Fea
         camera = Camera.guess(width, height, focal) if focal else Camera.guess(width, height)
     elif (camera.width, camera.height) != (width, height):
         raise ValueError(f"camera is {camera.width}x{camera.height} but the image is {width}x{height}")
-    return Features(np.ascontiguousarray(kp[:, :2]), np.ascontiguousarray(desc), scale, orientation, camera,
-                    width, height)
+    return Features(
+        np.ascontiguousarray(kp[:, :2]), np.ascontiguousarray(desc), scale, orientation, camera, width, height
+    )

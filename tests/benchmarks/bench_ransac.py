@@ -93,28 +93,43 @@ def run_poselib_ransac(poselib, problems: list[dict]) -> list[dict]:
         R = pose.R
         center = -R.T @ pose.t
         gt_center = -p["R"].T @ p["t"]
-        results.append({
-            "ratio": p["ratio"],
-            "registered": info["num_inliers"] >= MIN_INLIERS,
-            "rot_deg": rotation_error_deg(R, p["R"]),
-            "pos_err": float(np.linalg.norm(center - gt_center)),
-            "ms": ms,
-        })
+        results.append(
+            {
+                "ratio": p["ratio"],
+                "registered": info["num_inliers"] >= MIN_INLIERS,
+                "rot_deg": rotation_error_deg(R, p["R"]),
+                "pos_err": float(np.linalg.norm(center - gt_center)),
+                "ms": ms,
+            }
+        )
     return results
 
 
 def read_ours(path: Path) -> list[dict]:
     with path.open() as f:
-        return [{"ratio": float(r["ratio"]), "registered": r["registered"] == "1", "rot_deg": float(r["rot_deg"]),
-                 "pos_err": float(r["pos_err"]), "ms": float(r["ms"])} for r in csv.DictReader(f)]
+        return [
+            {
+                "ratio": float(r["ratio"]),
+                "registered": r["registered"] == "1",
+                "rot_deg": float(r["rot_deg"]),
+                "pos_err": float(r["pos_err"]),
+                "ms": float(r["ms"]),
+            }
+            for r in csv.DictReader(f)
+        ]
 
 
 def summarize(results: list[dict], ratio: float) -> dict:
     rows = [r for r in results if abs(r["ratio"] - ratio) < 1e-9]
     correct = sum(r["registered"] and r["rot_deg"] <= 1.0 and r["pos_err"] <= 0.1 for r in rows)
     registered = sum(r["registered"] for r in rows)
-    return {"n": len(rows), "correct_pct": 100.0 * correct / max(1, len(rows)), "wrong": registered - correct,
-            "failed": len(rows) - registered, "median_ms": statistics.median(r["ms"] for r in rows) if rows else 0.0}
+    return {
+        "n": len(rows),
+        "correct_pct": 100.0 * correct / max(1, len(rows)),
+        "wrong": registered - correct,
+        "failed": len(rows) - registered,
+        "median_ms": statistics.median(r["ms"] for r in rows) if rows else 0.0,
+    }
 
 
 def run_poselib_p4pf(poselib, problems: list[dict]) -> tuple[float, float]:
@@ -154,8 +169,19 @@ def main(argv: list[str]) -> int:
     ratios = [0.1, 0.15, 0.2, 0.3]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        cmd = [str(tool), "--out", str(out), "--problems", str(args.problems), "--p4pf_trials",
-               str(args.p4pf_trials), "--seed", str(args.seed), "--ratios", *map(str, ratios)]
+        cmd = [
+            str(tool),
+            "--out",
+            str(out),
+            "--problems",
+            str(args.problems),
+            "--p4pf_trials",
+            str(args.p4pf_trials),
+            "--seed",
+            str(args.seed),
+            "--ratios",
+            *map(str, ratios),
+        ]
         print("$", " ".join(cmd), flush=True)
         proc = subprocess.run(cmd, capture_output=True, text=True)
         sys.stdout.write(proc.stdout)
@@ -168,35 +194,47 @@ def main(argv: list[str]) -> int:
         with (out / "p4pf_ours.csv").open() as f:
             p4pf_rows = list(csv.DictReader(f))
 
-    print(f"\nData: {len(problems)} RANSAC problems ({args.problems} per inlier ratio), 200 unique matches, "
-          "PINHOLE 640x480 f=800, 1 px noise, realistic co-visibility; "
-          f"{len(p4pf_problems)} P4Pf problems, focal 0.1x-10x the prior.")
-    print(f"Settings: threshold {THRESHOLD_PX:.3f} px, registered at >= {MIN_INLIERS} inliers; ours: defaults "
-          "(P3P, co-visibility sampling, T = 10000, confidence 0.95, refinement, acceptance); PoseLib "
-          f"{getattr(poselib, '__version__', '2.0.5')}: estimate_absolute_pose defaults.")
+    print(
+        f"\nData: {len(problems)} RANSAC problems ({args.problems} per inlier ratio), 200 unique matches, "
+        "PINHOLE 640x480 f=800, 1 px noise, realistic co-visibility; "
+        f"{len(p4pf_problems)} P4Pf problems, focal 0.1x-10x the prior."
+    )
+    print(
+        f"Settings: threshold {THRESHOLD_PX:.3f} px, registered at >= {MIN_INLIERS} inliers; ours: defaults "
+        "(P3P, co-visibility sampling, T = 10000, confidence 0.95, refinement, acceptance); PoseLib "
+        f"{getattr(poselib, '__version__', '2.0.5')}: estimate_absolute_pose defaults."
+    )
     theirs = run_poselib_ransac(poselib, problems)
-    print(f"\n{'inliers':>8} | {'ours correct':>12} {'wrong':>5} {'failed':>6} {'ms':>7} | "
-          f"{'PoseLib correct':>15} {'wrong':>5} {'failed':>6} {'ms':>7}")
+    print(
+        f"\n{'inliers':>8} | {'ours correct':>12} {'wrong':>5} {'failed':>6} {'ms':>7} | "
+        f"{'PoseLib correct':>15} {'wrong':>5} {'failed':>6} {'ms':>7}"
+    )
     summary = {}
     for ratio in ratios:
         a, b = summarize(ours, ratio), summarize(theirs, ratio)
         summary[ratio] = (a, b)
-        print(f"{100 * ratio:7.0f}% | {a['correct_pct']:11.1f}% {a['wrong']:5d} {a['failed']:6d} {a['median_ms']:7.2f} | "
-              f"{b['correct_pct']:14.1f}% {b['wrong']:5d} {b['failed']:6d} {b['median_ms']:7.2f}")
+        print(
+            f"{100 * ratio:7.0f}% | {a['correct_pct']:11.1f}% {a['wrong']:5d} {a['failed']:6d} {a['median_ms']:7.2f} | "
+            f"{b['correct_pct']:14.1f}% {b['wrong']:5d} {b['failed']:6d} {b['median_ms']:7.2f}"
+        )
     print("(ms: median time per problem, RANSAC + refinement)")
 
     ours_p4pf_pct = 100.0 * sum(r["success"] == "1" for r in p4pf_rows) / max(1, len(p4pf_rows))
     ours_p4pf_us = statistics.median(float(r["us"]) for r in p4pf_rows)
     pl_pct, pl_us = run_poselib_p4pf(poselib, p4pf_problems)
-    print(f"\n{'P4Pf':>8} | {'success':>8} {'us/solve':>9}\n{'ours':>8} | {ours_p4pf_pct:7.2f}% {ours_p4pf_us:9.2f}\n"
-          f"{'PoseLib':>8} | {pl_pct:7.2f}% {pl_us:9.2f}")
+    print(
+        f"\n{'P4Pf':>8} | {'success':>8} {'us/solve':>9}\n{'ours':>8} | {ours_p4pf_pct:7.2f}% {ours_p4pf_us:9.2f}\n"
+        f"{'PoseLib':>8} | {pl_pct:7.2f}% {pl_us:9.2f}"
+    )
     wrong_ours = sum(a["wrong"] for a, _ in summary.values())
     wrong_pl = sum(b["wrong"] for _, b in summary.values())
     a10, b10 = summary[0.1]
-    print(f"problems={len(problems)} ours_correct_10pct={a10['correct_pct']:.1f} ours_wrong={wrong_ours} "
-          f"ours_ms_10pct={a10['median_ms']:.2f} poselib_correct_10pct={b10['correct_pct']:.1f} "
-          f"poselib_wrong={wrong_pl} poselib_ms_10pct={b10['median_ms']:.2f} p4pf_ours_pct={ours_p4pf_pct:.2f} "
-          f"p4pf_ours_us={ours_p4pf_us:.2f} p4pf_poselib_pct={pl_pct:.2f} p4pf_poselib_us={pl_us:.2f}")
+    print(
+        f"problems={len(problems)} ours_correct_10pct={a10['correct_pct']:.1f} ours_wrong={wrong_ours} "
+        f"ours_ms_10pct={a10['median_ms']:.2f} poselib_correct_10pct={b10['correct_pct']:.1f} "
+        f"poselib_wrong={wrong_pl} poselib_ms_10pct={b10['median_ms']:.2f} p4pf_ours_pct={ours_p4pf_pct:.2f} "
+        f"p4pf_ours_us={ours_p4pf_us:.2f} p4pf_poselib_pct={pl_pct:.2f} p4pf_poselib_us={pl_us:.2f}"
+    )
     if args.check and (a10["correct_pct"] < 99.0 or wrong_ours > 0):
         return 1
     return 0

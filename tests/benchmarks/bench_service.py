@@ -50,8 +50,12 @@ from hybridmap.api import iter_queries  # noqa: E402
 
 CACHE = Path("/work/cache/op/results")
 SHARED = ROOT.parent / "shared" / "data"
-IMAGE_FOLDERS = {"fountain": "strecha-fountain-P11", "entry": "strecha-entry-P10", "temple": "middlebury-templeRing",
-                 "dtu": "dtu-scan37"}
+IMAGE_FOLDERS = {
+    "fountain": "strecha-fountain-P11",
+    "entry": "strecha-entry-P10",
+    "temple": "middlebury-templeRing",
+    "dtu": "dtu-scan37",
+}
 
 
 def prepare_map(results: Path, work: Path, scene: str, budget: float | None) -> Path:
@@ -69,8 +73,12 @@ def prepare_map(results: Path, work: Path, scene: str, budget: float | None) -> 
         # The schema's 0.015 is below the fixed bytes of these small maps.
         budget = ((config or {}).get("compression") or {}).get("budget", 0.1)
     output = work / "map.h5"
-    command = [str(ROOT / "plugins" / "build" / "bin" / "compress"), *[f"--{k}={v}" for k, v in inputs.items()],
-               f"--output={output}", f"--compression.budget={budget}"]
+    command = [
+        str(ROOT / "plugins" / "build" / "bin" / "compress"),
+        *[f"--{k}={v}" for k, v in inputs.items()],
+        f"--output={output}",
+        f"--compression.budget={budget}",
+    ]
     print("compressing:", " ".join(command), flush=True)
     subprocess.run(command, check=True, capture_output=True)
     return output
@@ -87,9 +95,26 @@ def publish(root: Path, scene: str, map_path: Path, vocabulary: Path) -> str:
 def start_server(maps: Path, port: int, workers: int, log: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "python")}
     process = subprocess.Popen(
-        [sys.executable, "-m", "hybridmap", "serve", "--maps", str(maps), "--port", str(port), "--workers",
-         str(workers), "--poll-interval", "0.5", "--log-level", "warning"],
-        stdout=open(log, "w"), stderr=subprocess.STDOUT, env=env)
+        [
+            sys.executable,
+            "-m",
+            "hybridmap",
+            "serve",
+            "--maps",
+            str(maps),
+            "--port",
+            str(port),
+            "--workers",
+            str(workers),
+            "--poll-interval",
+            "0.5",
+            "--log-level",
+            "warning",
+        ],
+        stdout=open(log, "w"),
+        stderr=subprocess.STDOUT,
+        env=env,
+    )
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
         if process.poll() is not None:
@@ -191,16 +216,24 @@ def run_clients(port, scene, bodies, clients, total, on_progress=None):
 
 def summary(latencies, errors, elapsed, versions=(), native=()):
     ms = np.array(latencies) * 1e3 if latencies else np.array([np.nan])
-    return {"p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99)),
-            "rps": len(latencies) / elapsed if elapsed > 0 else 0.0, "errors": len(errors), "n": len(latencies),
-            "native_p50_ms": float(np.median(native)) if len(native) else float("nan")}
+    return {
+        "p50_ms": float(np.percentile(ms, 50)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "rps": len(latencies) / elapsed if elapsed > 0 else 0.0,
+        "errors": len(errors),
+        "n": len(latencies),
+        "native_p50_ms": float(np.median(native)) if len(native) else float("nan"),
+    }
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scene", default="temple", help="fountain, entry, temple or dtu (cached results)")
-    parser.add_argument("--budget", type=float, help="compression.budget if the map must be built "
-                        "(default: experiments/{scene}.yaml, else 0.1)")
+    parser.add_argument(
+        "--budget",
+        type=float,
+        help="compression.budget if the map must be built (default: experiments/{scene}.yaml, else 0.1)",
+    )
     parser.add_argument("--results", type=Path, help="folder with map.h5 (or its inputs), vocabulary.h5, queries.h5")
     parser.add_argument("--clients", default="1,4,16")
     parser.add_argument("--requests", type=int, default=400, help="feature requests per client count")
@@ -221,19 +254,31 @@ def main() -> int:
         for _, name, camera, keypoints, descriptors in queries:
             if camera is None or not len(keypoints):
                 continue
-            feature_bodies.append((json.dumps({
-                "keypoints": base64.b64encode(keypoints.astype("<f4").tobytes()).decode(),
-                "descriptors": base64.b64encode(descriptors.tobytes()).decode(),
-                "camera": camera.to_dict()}).encode(), "application/json"))
+            feature_bodies.append(
+                (
+                    json.dumps(
+                        {
+                            "keypoints": base64.b64encode(keypoints.astype("<f4").tobytes()).decode(),
+                            "descriptors": base64.b64encode(descriptors.tobytes()).decode(),
+                            "camera": camera.to_dict(),
+                        }
+                    ).encode(),
+                    "application/json",
+                )
+            )
         image_dir = SHARED / IMAGE_FOLDERS.get(args.scene, args.scene) / "images"
-        image_bodies = [((image_dir / name).read_bytes(), "image/jpeg") for _, name, *_ in queries
-                        if (image_dir / name).is_file()]
+        image_bodies = [
+            ((image_dir / name).read_bytes(), "image/jpeg") for _, name, *_ in queries if (image_dir / name).is_file()
+        ]
         with h5py.File(map_path, "r") as f:
             attrs = {k: f.attrs[k] for k in ("num_full_points", "num_compressed_points", "bytes_used", "method")}
         features = np.mean([len(q[3]) for q in queries])
-        print(f"scene {args.scene}: map {map_path} ({attrs}), {len(feature_bodies)} queries, "
-              f"{features:.0f} features each on average, {len(image_bodies)} photos; workers {args.workers}; "
-              f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}", flush=True)
+        print(
+            f"scene {args.scene}: map {map_path} ({attrs}), {len(feature_bodies)} queries, "
+            f"{features:.0f} features each on average, {len(image_bodies)} photos; workers {args.workers}; "
+            f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}",
+            flush=True,
+        )
 
         # Memory: the service started on an empty maps/, then the map published
         # into it and loaded by the background reload.
@@ -256,15 +301,22 @@ def main() -> int:
             for body, content_type in feature_bodies[:4]:  # warm-up
                 request(args.port, "POST", f"/v1/scenes/{args.scene}/localize", body, {"Content-Type": content_type})
             loaded_rss = rss_mb(server.pid)
-            print(f"server memory: {base_rss:.1f} MB without maps, {loaded_rss:.1f} MB with the map: "
-                  f"{loaded_rss - base_rss:.1f} MB per loaded map (map file {map_path.stat().st_size / 2**20:.2f} MB, "
-                  f"vocabulary {vocabulary.stat().st_size / 2**20:.2f} MB)", flush=True)
+            print(
+                f"server memory: {base_rss:.1f} MB without maps, {loaded_rss:.1f} MB with the map: "
+                f"{loaded_rss - base_rss:.1f} MB per loaded map (map file {map_path.stat().st_size / 2**20:.2f} MB, "
+                f"vocabulary {vocabulary.stat().st_size / 2**20:.2f} MB)",
+                flush=True,
+            )
 
             rows = []
-            print("native_ms: the localizer's own time per query (server side, median); cpu_ms: server CPU time "
-                  "per request (all threads and processes), what 2 idle cores would have to spend")
-            print(f"{'input':<9} {'clients':>7} {'requests':>8} {'p50_ms':>8} {'p99_ms':>8} {'rps':>7} {'errors':>6} "
-                  f"{'native_ms':>9} {'cpu_ms':>7}")
+            print(
+                "native_ms: the localizer's own time per query (server side, median); cpu_ms: server CPU time "
+                "per request (all threads and processes), what 2 idle cores would have to spend"
+            )
+            print(
+                f"{'input':<9} {'clients':>7} {'requests':>8} {'p50_ms':>8} {'p99_ms':>8} {'rps':>7} {'errors':>6} "
+                f"{'native_ms':>9} {'cpu_ms':>7}"
+            )
             for input_kind, bodies, counts, total in (
                 ("features", feature_bodies, clients, args.requests),
                 ("images", image_bodies, [c for c in clients if c <= 4], args.image_requests),
@@ -277,8 +329,11 @@ def main() -> int:
                     s = summary(*run_clients(args.port, args.scene, bodies, c, total))
                     s["cpu_ms"] = 1e3 * (cpu_seconds(server.pid) - cpu) / max(s["n"] + s["errors"], 1)
                     rows.append((input_kind, c, s))
-                    print(f"{input_kind:<9} {c:>7} {s['n']:>8} {s['p50_ms']:>8.1f} {s['p99_ms']:>8.1f} "
-                          f"{s['rps']:>7.1f} {s['errors']:>6} {s['native_p50_ms']:>9.1f} {s['cpu_ms']:>7.1f}", flush=True)
+                    print(
+                        f"{input_kind:<9} {c:>7} {s['n']:>8} {s['p50_ms']:>8.1f} {s['p99_ms']:>8.1f} "
+                        f"{s['rps']:>7.1f} {s['errors']:>6} {s['native_p50_ms']:>9.1f} {s['cpu_ms']:>7.1f}",
+                        flush=True,
+                    )
 
             # Reload under load: publish a new version a quarter of the way in.
             second_map = work / "second.h5"
@@ -292,21 +347,27 @@ def main() -> int:
                     published.set()
                     threading.Thread(target=publish, args=(root, args.scene, second_map, vocabulary)).start()
 
-            latencies, errors, elapsed, versions, native = run_clients(args.port, args.scene, feature_bodies, 4,
-                                                                       args.reload_requests, on_progress)
+            latencies, errors, elapsed, versions, native = run_clients(
+                args.port, args.scene, feature_bodies, 4, args.reload_requests, on_progress
+            )
             second = json.loads(request(args.port, "GET", "/v1/scenes")[1])["scenes"][0]["version"]
             switched = second != first and second in versions
             reload_summary = summary(latencies, errors, elapsed)
-            print(f"reload under load (4 clients, {args.reload_requests} requests): {first} -> {second}, "
-                  f"switched during the run: {switched}, versions seen {sorted(set(versions))}, "
-                  f"failed {len(errors)}, p99 {reload_summary['p99_ms']:.1f} ms", flush=True)
+            print(
+                f"reload under load (4 clients, {args.reload_requests} requests): {first} -> {second}, "
+                f"switched during the run: {switched}, versions seen {sorted(set(versions))}, "
+                f"failed {len(errors)}, p99 {reload_summary['p99_ms']:.1f} ms",
+                flush=True,
+            )
             if errors:
                 print("  failures:", errors[:3])
         finally:
             stop_server(server)
         target = next((s for kind, c, s in rows if kind == "features" and c == 4), None) or rows[0][2]
-        print(f"clients=4 p50_ms={target['p50_ms']:.1f} p99_ms={target['p99_ms']:.1f} rps={target['rps']:.1f} "
-              f"errors={target['errors']} reload_failed={len(errors) + (0 if switched else 1)}")
+        print(
+            f"clients=4 p50_ms={target['p50_ms']:.1f} p99_ms={target['p99_ms']:.1f} rps={target['rps']:.1f} "
+            f"errors={target['errors']} reload_failed={len(errors) + (0 if switched else 1)}"
+        )
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return 0

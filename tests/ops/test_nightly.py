@@ -123,7 +123,12 @@ def test_rebuild_publish_and_summary(workdir):
     first = run_nightly(workdir)
     assert first.returncode == 1, first.stderr  # one scene failed
     alpha, beta, gone = (summary_row(first.stdout, s) for s in ("alpha", "beta", "gone"))
-    assert "rebuilt (2 jobs)" in alpha and nightly_rebuild.human_bytes((workdir / "results" / "alpha" / "map.h5").stat().st_size) in alpha and "0.900" in alpha and "new 2" in alpha
+    assert (
+        "rebuilt (2 jobs)" in alpha
+        and nightly_rebuild.human_bytes((workdir / "results" / "alpha" / "map.h5").stat().st_size) in alpha
+        and "0.900" in alpha
+        and "new 2" in alpha
+    )
     assert "rebuilt (1 job)" in beta and " - " in beta
     assert "FAILED" in gone and "nothing published yet" in gone
     assert "gone: MissingInputException" in first.stdout and "data/gone/images" in first.stdout

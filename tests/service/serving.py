@@ -6,7 +6,6 @@ modules import the fixtures they use from here."""
 
 import contextlib
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -42,9 +41,28 @@ def running_server(maps: Path, *args: str, log: Path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "python"), os.environ.get("PYTHONPATH", "")])}
     with open(log, "w") as handle:
         process = subprocess.Popen(
-            [sys.executable, "-m", "hybridmap", "serve", "--maps", str(maps), "--host", "127.0.0.1",
-             "--port", str(port), "--workers", "2", "--poll-interval", "0.2", *args],
-            stdout=handle, stderr=subprocess.STDOUT, env=env, cwd=maps.parent)
+            [
+                sys.executable,
+                "-m",
+                "hybridmap",
+                "serve",
+                "--maps",
+                str(maps),
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--workers",
+                "2",
+                "--poll-interval",
+                "0.2",
+                *args,
+            ],
+            stdout=handle,
+            stderr=subprocess.STDOUT,
+            env=env,
+            cwd=maps.parent,
+        )
     url = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + STARTUP_SECONDS
@@ -65,6 +83,7 @@ def running_server(maps: Path, *args: str, log: Path):
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait(timeout=10)
+
 
 @pytest.fixture(scope="session")
 def tiny_results(tiny_workflow) -> Path:

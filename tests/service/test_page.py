@@ -14,8 +14,10 @@ from serving import published, server, tiny_results  # noqa: F401 - fixtures
 CHROMIUM = next((p for p in ("/usr/bin/chromium", "/usr/lib/chromium/chromium") if Path(p).exists()), None)
 TIMEOUT_MS = 90_000
 
-pytestmark = pytest.mark.skipif(CHROMIUM is None and shutil.which("chromium") is None,
-                                reason="Debian's chromium is not installed (workflow/envs/debian-packages.txt)")
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None and shutil.which("chromium") is None,
+    reason="Debian's chromium is not installed (workflow/envs/debian-packages.txt)",
+)
 
 
 @pytest.fixture(scope="module")
@@ -23,8 +25,11 @@ def browser():
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM or shutil.which("chromium"), headless=True,
-                                             args=["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"])
+        browser = playwright.chromium.launch(
+            executable_path=CHROMIUM or shutil.which("chromium"),
+            headless=True,
+            args=["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"],
+        )
         try:
             yield browser
         finally:
@@ -47,12 +52,15 @@ def drop(page, name, mime, data: bytes):
 
 def blue_pixels(page, canvas: str) -> int:
     """Pixels of the pose colour (#1e88e5) on a canvas."""
-    return page.evaluate("""(id) => {
+    return page.evaluate(
+        """(id) => {
       const c = document.getElementById(id), d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
       let n = 0;
       for (let i = 0; i < d.length; i += 4) if (d[i] === 30 && d[i + 1] === 136 && d[i + 2] === 229) n++;
       return n;
-    }""", canvas)
+    }""",
+        canvas,
+    )
 
 
 def test_dropped_photo_ends_with_a_pose_drawn(browser, server, tiny_results):

@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 from PIL import Image
 
-import hybridmap
 from hybridmap.api import iter_queries
 
 from publish_map import switch_current
@@ -30,9 +29,14 @@ def query(tiny_results):
     """Query 0 of the tiny scene: its features and the localize binary's pose."""
     index, name, camera, keypoints, descriptors = next(iter(iter_queries(tiny_results / "queries.h5")))
     line = next(l for l in (tiny_results / "poses.txt").read_text().splitlines() if l.startswith(name))
-    return {"name": name, "camera": camera, "keypoints": keypoints, "descriptors": descriptors,
-            "pose": np.array([float(v) for v in line.split()[1:]]),
-            "image": tiny_results / "data" / "queries" / name}
+    return {
+        "name": name,
+        "camera": camera,
+        "keypoints": keypoints,
+        "descriptors": descriptors,
+        "pose": np.array([float(v) for v in line.split()[1:]]),
+        "image": tiny_results / "data" / "queries" / name,
+    }
 
 
 def features_json(query, **extra):
@@ -68,9 +72,14 @@ def test_scenes_health_metrics(server, published):
 
 
 def test_features_equal_the_binary(server, query):
-    for body in (features_json(query),
-                 {**features_json(query), "keypoints": query["keypoints"].tolist(),
-                  "descriptors": query["descriptors"].tolist()}):
+    for body in (
+        features_json(query),
+        {
+            **features_json(query),
+            "keypoints": query["keypoints"].tolist(),
+            "descriptors": query["descriptors"].tolist(),
+        },
+    ):
         response = post(server, json=body)
         assert response.status_code == 200, response.text
         result = response.json()
@@ -81,8 +90,10 @@ def test_features_equal_the_binary(server, query):
         assert len(result["inliers"]["points3D"]) == result["num_inliers"]
         assert {"words", "matching", "ransac", "localize", "request"} <= set(result["timings_ms"])
     # Multipart with raw binary parts, no camera: guessed from the given size.
-    files = {"keypoints": ("kp.bin", query["keypoints"].astype("<f4").tobytes()),
-             "descriptors": ("desc.bin", query["descriptors"].tobytes())}
+    files = {
+        "keypoints": ("kp.bin", query["keypoints"].astype("<f4").tobytes()),
+        "descriptors": ("desc.bin", query["descriptors"].tobytes()),
+    }
     response = post(server, files=files, data={"width": "400", "height": "300"})
     assert response.status_code == 200, response.text
     assert response.json()["camera"]["source"] == "guessed"
@@ -95,8 +106,9 @@ def test_photo_upload(server, query):
     assert result["registered"] and result["input"] == "image" and result["num_inliers"] >= 12
     assert result["image_size"] == [400, 300] and result["timings_ms"]["features"] > 0
     # Raw body, with the known camera as a focal: the pose is close to the binary's.
-    response = post(server, content=query["image"].read_bytes(), headers={"Content-Type": "image/jpeg"},
-                    params={"focal_px": "360"})
+    response = post(
+        server, content=query["image"].read_bytes(), headers={"Content-Type": "image/jpeg"}, params={"focal_px": "360"}
+    )
     assert response.status_code == 200, response.text
     result = response.json()
     assert result["registered"] and result["focal_known"]
@@ -117,42 +129,64 @@ def test_bad_requests(server, query):
         return response
 
     assert_error(timed(lambda: post(server, scene="nowhere", json=features_json(query))), 404, "unknown scene")
-    assert_error(timed(lambda: post(server, files={"image": ("x.jpg", b"GIF89a" + b"\0" * 100)})), 415,
-                 "not a JPEG or PNG")
-    assert_error(timed(lambda: post(server, content=b"hello", headers={"Content-Type": "image/png"})), 415,
-                 "not a JPEG or PNG")
-    assert_error(timed(lambda: post(server, content=b"x" * (1024 * 1024 + 10),
-                                    headers={"Content-Type": "image/jpeg"})), 413, "upload too large")
+    assert_error(
+        timed(lambda: post(server, files={"image": ("x.jpg", b"GIF89a" + b"\0" * 100)})), 415, "not a JPEG or PNG"
+    )
+    assert_error(
+        timed(lambda: post(server, content=b"hello", headers={"Content-Type": "image/png"})), 415, "not a JPEG or PNG"
+    )
+    assert_error(
+        timed(lambda: post(server, content=b"x" * (1024 * 1024 + 10), headers={"Content-Type": "image/jpeg"})),
+        413,
+        "upload too large",
+    )
 
     def chunks():  # no Content-Length: refused while streaming
         for _ in range(40):
             yield b"y" * 65536
 
-    assert_error(timed(lambda: post(server, content=chunks(), headers={"Content-Type": "image/jpeg"})), 413,
-                 "upload too large")
-    assert_error(timed(lambda: post(server, files={"image": ("big.png", png(600, 400), "image/png")})), 413,
-                 "image too large")
-    assert_error(timed(lambda: post(server, json={**features_json(query), "keypoints": "@@not base64@@"})), 400,
-                 "malformed features")
-    assert_error(timed(lambda: post(server, json={**features_json(query), "keypoints": [[1.0, 2.0, 3.0]]})), 400,
-                 "malformed features")
+    assert_error(
+        timed(lambda: post(server, content=chunks(), headers={"Content-Type": "image/jpeg"})), 413, "upload too large"
+    )
+    assert_error(
+        timed(lambda: post(server, files={"image": ("big.png", png(600, 400), "image/png")})), 413, "image too large"
+    )
+    assert_error(
+        timed(lambda: post(server, json={**features_json(query), "keypoints": "@@not base64@@"})),
+        400,
+        "malformed features",
+    )
+    assert_error(
+        timed(lambda: post(server, json={**features_json(query), "keypoints": [[1.0, 2.0, 3.0]]})),
+        400,
+        "malformed features",
+    )
     short = base64.b64encode(query["keypoints"][:-1].astype("<f4").tobytes()).decode()
-    assert_error(timed(lambda: post(server, json={**features_json(query), "keypoints": short})), 400,
-                 "keypoints but")
-    assert_error(timed(lambda: post(server, json={**features_json(query),
-                                                  "descriptors": query["descriptors"][:, :64].tolist()})), 400,
-                 "wrong descriptor size")
+    assert_error(timed(lambda: post(server, json={**features_json(query), "keypoints": short})), 400, "keypoints but")
+    assert_error(
+        timed(
+            lambda: post(server, json={**features_json(query), "descriptors": query["descriptors"][:, :64].tolist()})
+        ),
+        400,
+        "wrong descriptor size",
+    )
     wrong = base64.b64encode(np.zeros((len(query["keypoints"]), 64), np.uint8).tobytes()).decode()
-    assert_error(timed(lambda: post(server, json={**features_json(query), "descriptors": wrong})), 400,
-                 "descriptor")
+    assert_error(timed(lambda: post(server, json={**features_json(query), "descriptors": wrong})), 400, "descriptor")
     assert_error(timed(lambda: post(server, json={"keypoints": [], "descriptors": []})), 400, "width")
     assert_error(timed(lambda: post(server, json={"descriptors": []})), 400, "malformed features")
-    assert_error(timed(lambda: post(server, content=b"{not json", headers={"Content-Type": "application/json"})),
-                 400, "not JSON")
-    assert_error(timed(lambda: post(server, content=b"abc", headers={"Content-Type": "text/plain"})), 415,
-                 "unsupported Content-Type")
-    assert_error(timed(lambda: post(server, json={**features_json(query), "camera": {"model": "PINHOLE"}})), 400,
-                 "malformed camera")
+    assert_error(
+        timed(lambda: post(server, content=b"{not json", headers={"Content-Type": "application/json"})), 400, "not JSON"
+    )
+    assert_error(
+        timed(lambda: post(server, content=b"abc", headers={"Content-Type": "text/plain"})),
+        415,
+        "unsupported Content-Type",
+    )
+    assert_error(
+        timed(lambda: post(server, json={**features_json(query), "camera": {"model": "PINHOLE"}})),
+        400,
+        "malformed camera",
+    )
     # The server is still healthy and fast after all of them.
     start = time.monotonic()
     assert post(server, json=features_json(query)).status_code == 200
@@ -200,8 +234,9 @@ def test_hot_reload_under_load(tiny_results, tmp_path, query):
                 for _ in range(2000):
                     if stop.is_set():
                         return
-                    response = http.post(f"{url}/v1/scenes/tiny/localize", content=body,
-                                         headers={"Content-Type": "application/json"})
+                    response = http.post(
+                        f"{url}/v1/scenes/tiny/localize", content=body, headers={"Content-Type": "application/json"}
+                    )
                     if response.status_code != 200 or not response.json()["registered"]:
                         failures.append(response.text[:200])
                     else:

@@ -74,8 +74,7 @@ def test_concurrent_calls_give_the_same_results(tiny, tiny_map):
     queries = list(iter_queries(tiny / "queries.h5"))
     expected = [tiny_map.localize(kp, d, cam, index=q) for q, _, cam, kp, d in queries]
     with concurrent.futures.ThreadPoolExecutor(4) as pool:
-        results = list(pool.map(lambda args: tiny_map.localize(args[3], args[4], args[2], index=args[0]),
-                                queries * 4))
+        results = list(pool.map(lambda args: tiny_map.localize(args[3], args[4], args[2], index=args[0]), queries * 4))
     for k, result in enumerate(results):
         want = expected[k % len(expected)]
         assert result.registered == want.registered and result.num_inliers == want.num_inliers
@@ -84,8 +83,10 @@ def test_concurrent_calls_give_the_same_results(tiny, tiny_map):
 
 def test_option_defaults_are_the_schemas():
     options = hybridmap.LocalizationOptions()
-    defaults = {**block_defaults("localization"),
-                **{f"vocabulary_{k}": block_defaults("vocabulary")[k] for k in ("trees", "seed")}}
+    defaults = {
+        **block_defaults("localization"),
+        **{f"vocabulary_{k}": block_defaults("vocabulary")[k] for k in ("trees", "seed")},
+    }
     assert sorted(defaults) == option_keys()
     for key, value in defaults.items():
         got = getattr(options, key)
@@ -161,15 +162,17 @@ def test_extract_features_equals_the_workflow(tiny, tmp_path):
     features = hybridmap.extract_features(folder / name)
     np.testing.assert_array_equal(features.keypoints, queries[name][0])
     np.testing.assert_array_equal(features.descriptors, queries[name][1])
-    assert features.camera.source == "guessed" and features.camera.params[0] == 1.2 * max(features.width,
-                                                                                          features.height)
+    assert features.camera.source == "guessed" and features.camera.params[0] == 1.2 * max(
+        features.width, features.height
+    )
     # Downscaled (larger side over max_image_size): as COLMAP's extractor on the file.
     options = pycolmap.FeatureExtractionOptions()
     options.max_image_size = 256
     options.use_gpu = False
     database = tmp_path / "db.db"
-    pycolmap.extract_features(database, folder, image_names=[name], extraction_options=options,
-                              device=pycolmap.Device.cpu)
+    pycolmap.extract_features(
+        database, folder, image_names=[name], extraction_options=options, device=pycolmap.Device.cpu
+    )
     with pycolmap.Database.open(database) as db:
         image = db.read_all_images()[0]
         keypoints = db.read_keypoints(image.image_id).reshape(-1, 6)[:, :2]

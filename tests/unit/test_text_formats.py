@@ -109,7 +109,16 @@ def test_duplicates_and_missing_file(tmp_path):
 def test_names_with_spaces_round_trip_and_control_characters_are_refused(tmp_path):
     """Issue #14 case 9: a name is everything before the fixed fields, so
     spaces survive; a newline or tab in a name is refused, never written."""
-    from text_formats import Camera, FormatError, Pose, read_intrinsics, read_name_list, read_poses, write_intrinsics, write_poses
+    from text_formats import (
+        Camera,
+        FormatError,
+        Pose,
+        read_intrinsics,
+        read_name_list,
+        read_poses,
+        write_intrinsics,
+        write_poses,
+    )
 
     pose = Pose(np.array([1.0, 0, 0, 0]), np.array([1.0, 2.0, 3.0]))
     write_poses(tmp_path / "poses.txt", {"query 000.jpg": pose, "sub dir/a  b.jpg": pose})

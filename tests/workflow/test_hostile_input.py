@@ -91,7 +91,10 @@ def test_sweep_commands_keep_hostile_paths_whole(tiny_workflow, tmp_path):
         argv = shlex.split(command)
         assert str(checkout / "workflow" / "scripts" / "sweep_variant.py") in argv, argv
         assert str(vocabulary) in argv
-        assert os.path.join(str(checkout), "plugins", "build", "bin", argv[argv.index("--") + 1].rsplit("/", 1)[-1]) in argv
+        assert (
+            os.path.join(str(checkout), "plugins", "build", "bin", argv[argv.index("--") + 1].rsplit("/", 1)[-1])
+            in argv
+        )
 
 
 PLUGIN_BIN = ROOT / "plugins" / "build" / "bin"
@@ -146,9 +149,13 @@ def full_disk(tmp_path):
     """A 64 KiB tmpfs (root only): a disk that fills up while a map is written."""
     mount_point = tmp_path / "small disk"
     mount_point.mkdir()
-    if os.geteuid() != 0 or subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount_point)], capture_output=True
-    ).returncode != 0:
+    if (
+        os.geteuid() != 0
+        or subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount_point)], capture_output=True
+        ).returncode
+        != 0
+    ):
         pytest.skip("needs root to mount a small tmpfs")
     try:
         yield mount_point

@@ -50,7 +50,10 @@ NAMES = [f"img_{i}.jpg" for i in range(3)]
         (Camera("PINHOLE", 160, 120, (0.0, 150.0, 80.0, 60.0)), "focal length 0 px is outside"),
         (Camera("SIMPLE_PINHOLE", 160, 120, (float("nan"), 80.0, 60.0)), "non-finite parameter"),
         (Camera("SIMPLE_PINHOLE", 160, 120, (-150.0, 80.0, 60.0)), "focal length -150 px"),
-        (Camera("PINHOLE", 160, 120, (150.0, 150.0, 400.0, 60.0)), r"principal point \(400, 60\) is outside the 160x120 image"),
+        (
+            Camera("PINHOLE", 160, 120, (150.0, 150.0, 400.0, 60.0)),
+            r"principal point \(400, 60\) is outside the 160x120 image",
+        ),
         (Camera("SIMPLE_RADIAL", 160, 120, (150.0, 80.0, 60.0, 4.0)), r"distortion parameter 4 is beyond \+-1"),
         (Camera("SIMPLE_RADIAL", 160, 120, (60.0, 80.0, 60.0, -0.9)), "distortion folds back"),
         (Camera("OPENCV", 160, 120, (60.0, 60.0, 80.0, 60.0, -0.8, 0.0, 0.0, 0.0)), "distortion folds back"),
@@ -100,8 +103,11 @@ def test_empty_reference_poses(tmp_path):
 def test_unmatched_reference_poses(tmp_path):
     write_noise_images(tmp_path / "images", 3)
     poses = pose_file(tmp_path / "poses.txt", ["other_0.jpg", "other_1.jpg", "img_0.jpg"])
-    with pytest.raises(StageError, match=r"scene s1: reference_poses .*poses.txt names only 1 of the 3 mapping "
-                                         r"image\(s\); Sim3 alignment needs at least 3 \(unmatched names: other_0.jpg"):
+    with pytest.raises(
+        StageError,
+        match=r"scene s1: reference_poses .*poses.txt names only 1 of the 3 mapping "
+        r"image\(s\); Sim3 alignment needs at least 3 \(unmatched names: other_0.jpg",
+    ):
         run_main(tmp_path, reference_poses=poses)
 
 
@@ -111,8 +117,11 @@ def test_unmatched_reference_poses(tmp_path):
 def test_mapping_image_missing_from_intrinsics(tmp_path):
     write_noise_images(tmp_path / "images", 3)
     intrinsics = intrinsics_file(tmp_path / "intrinsics.txt", ["img_0.jpg", "img_1.jpg", "IMG_2.JPG"])
-    with pytest.raises(StageError, match=r"scene s1: .*intrinsics.txt has no camera for 1 of 3 mapping image\(s\): "
-                                         r"img_2.jpg; names differ only in case: img_2.jpg \(listed as IMG_2.JPG\)"):
+    with pytest.raises(
+        StageError,
+        match=r"scene s1: .*intrinsics.txt has no camera for 1 of 3 mapping image\(s\): "
+        r"img_2.jpg; names differ only in case: img_2.jpg \(listed as IMG_2.JPG\)",
+    ):
         run_main(tmp_path, intrinsics=intrinsics)
 
 
@@ -153,10 +162,19 @@ SCHEMA = Path(__file__).resolve().parents[2] / "schemas" / "config.schema.yaml"
         ({"vocabulary": {"size": 100.0}}, "config error at vocabulary.size: 100.0 is not of type 'integer'"),
         ({"compression": {"K": 100.0}}, "config error at compression.K: 100.0 is not of type 'integer'"),
         ({"localization": {"seed": 2**64}}, "config error at localization.seed: 18446744073709551616 is out of range"),
-        ({"localization": {"max_ransac_iterations": 10**12}}, "config error at localization.max_ransac_iterations: 1000000000000 is out of range"),
-        ({"localization": {"max_ransac_iterations": 1e12}}, "config error at localization.max_ransac_iterations: 1000000000000.0 is not of type 'integer'"),
+        (
+            {"localization": {"max_ransac_iterations": 10**12}},
+            "config error at localization.max_ransac_iterations: 1000000000000 is out of range",
+        ),
+        (
+            {"localization": {"max_ransac_iterations": 1e12}},
+            "config error at localization.max_ransac_iterations: 1000000000000.0 is not of type 'integer'",
+        ),
         ({"sfm": {"matcher": "vocab_tree"}}, "config error at sfm.vocab_tree_path: required by sfm.matcher vocab_tree"),
-        ({"sfm": {"matcher": "vocab_tree", "vocab_tree_path": "nowhere.bin"}}, "config error at sfm.vocab_tree_path: nowhere.bin is not a file"),
+        (
+            {"sfm": {"matcher": "vocab_tree", "vocab_tree_path": "nowhere.bin"}},
+            "config error at sfm.vocab_tree_path: nowhere.bin is not a file",
+        ),
     ],
 )
 def test_values_that_would_fail_after_sfm(blocks, message):
@@ -169,8 +187,13 @@ def test_values_that_would_fail_after_sfm(blocks, message):
 def test_integers_and_defaults_still_pass():
     from config_check import config_errors
 
-    config = {"scenes": {"a": {"images": "x"}}, "vocabulary": {"size": 100}, "localization": {"seed": 2**31 - 1},
-              "sweep": {"budgets": [0.01, 0.02]}, "evaluation": {"thresholds": [[1, 2]]}}
+    config = {
+        "scenes": {"a": {"images": "x"}},
+        "vocabulary": {"size": 100},
+        "localization": {"seed": 2**31 - 1},
+        "sweep": {"budgets": [0.01, 0.02]},
+        "evaluation": {"thresholds": [[1, 2]]},
+    }
     assert config_errors(config, SCHEMA) == []
 
 
@@ -182,10 +205,26 @@ def test_duplicate_config_key_fails_before_any_job(tmp_path):
 
     (tmp_path / "images").mkdir()
     config = tmp_path / "dup.yaml"
-    config.write_text("scenes:\n  a: {images: images}\nsfm:\n  max_image_size: 400\nvocabulary: {size: 50}\nsfm:\n  seed: 1\n")
+    config.write_text(
+        "scenes:\n  a: {images: images}\nsfm:\n  max_image_size: 400\nvocabulary: {size: 50}\nsfm:\n  seed: 1\n"
+    )
     result = subprocess.run(
-        [sys.executable, "-m", "snakemake", "-s", str(SNAKEFILE), "-d", str(tmp_path), "--configfile", str(config),
-         "--cores", "1", "-n"], capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "snakemake",
+            "-s",
+            str(SNAKEFILE),
+            "-d",
+            str(tmp_path),
+            "--configfile",
+            str(config),
+            "--cores",
+            "1",
+            "-n",
+        ],
+        capture_output=True,
+        text=True,
     )
     assert result.returncode != 0
     assert f"config error in {config}:6: duplicate key sfm (first at line 3" in result.stdout + result.stderr
@@ -212,8 +251,12 @@ def test_missing_ground_truth_does_not_stop_the_dag(tmp_path):
 
     write_noise_images(tmp_path / "photos", 3)
     (tmp_path / "queries.txt").write_text("img_2.jpg\n")
-    config = {"scenes": {"bad": {"images": "photos", "queries": "queries.txt", "ground_truth": "gt/missing.txt"},
-                         "good": {"images": "photos", "queries": "queries.txt"}}}
+    config = {
+        "scenes": {
+            "bad": {"images": "photos", "queries": "queries.txt", "ground_truth": "gt/missing.txt"},
+            "good": {"images": "photos", "queries": "queries.txt"},
+        }
+    }
     result = run_workflow(tmp_path, config, "-n", "--keep-going", check=False)
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
@@ -226,8 +269,9 @@ def test_evaluation_names_missing_ground_truth(tmp_path):
 
     (tmp_path / "poses.txt").write_text("# no registered query\n")
     with pytest.raises(StageError, match=r"scene bad: gt/missing.txt: cannot read: No such file or directory"):
-        evaluate.evaluate("bad", tmp_path / "poses.txt", Path("gt/missing.txt"), tmp_path / "q.h5",
-                          tmp_path / "l.csv", None, [[1, 1]])
+        evaluate.evaluate(
+            "bad", tmp_path / "poses.txt", Path("gt/missing.txt"), tmp_path / "q.h5", tmp_path / "l.csv", None, [[1, 1]]
+        )
 
 
 # ---- case 13: temporaries of a killed sfm run are removed by the next run --
@@ -237,8 +281,13 @@ def test_sfm_removes_temporaries_of_a_killed_run(tmp_path):
     write_noise_images(tmp_path / "images", 3)
     out = tmp_path / "out"
     (out / "state").mkdir(parents=True)
-    stale = [out / ".database.db.k3j2_x.tmp", out / ".database.db.k3j2_x.tmp-wal", out / ".database.db.k3j2_x.tmp-shm",
-             out / ".model.a8f1.tmp", out / ".state.77zz.tmp"]
+    stale = [
+        out / ".database.db.k3j2_x.tmp",
+        out / ".database.db.k3j2_x.tmp-wal",
+        out / ".database.db.k3j2_x.tmp-shm",
+        out / ".model.a8f1.tmp",
+        out / ".state.77zz.tmp",
+    ]
     for path in stale:
         if path.name.startswith(".database"):
             path.write_bytes(b"half-written")
@@ -302,8 +351,11 @@ def rotate_tag(path: Path, orientation: int = 6) -> None:
 def test_rotated_mapping_photo_is_refused(tmp_path):
     write_noise_images(tmp_path / "images", 3)
     rotate_tag(tmp_path / "images" / "img_1.jpg")
-    with pytest.raises(StageError, match=r"scene s1: 1 photo\(s\) have an EXIF orientation that rotates or mirrors "
-                                         r"them: .*images/img_1.jpg \(orientation 6\); COLMAP ignores the tag"):
+    with pytest.raises(
+        StageError,
+        match=r"scene s1: 1 photo\(s\) have an EXIF orientation that rotates or mirrors "
+        r"them: .*images/img_1.jpg \(orientation 6\); COLMAP ignores the tag",
+    ):
         run_main(tmp_path)
 
 
@@ -314,9 +366,12 @@ def test_rotated_query_photo_is_refused(tmp_path):
     write_noise_images(tmp_path / "queries", 2, seed=3)
     rotate_tag(tmp_path / "queries" / "img_0.jpg", 8)
     setup_logging()
-    with pytest.raises(StageError, match=r"scene s1: 1 photo\(s\) have an EXIF orientation .*queries/img_0.jpg \(orientation 8\)"):
+    with pytest.raises(
+        StageError, match=r"scene s1: 1 photo\(s\) have an EXIF orientation .*queries/img_0.jpg \(orientation 8\)"
+    ):
         extract_query_features.extract_query_features(
-            "s1", tmp_path / "queries", tmp_path / "queries.h5", SfmOptions.from_config({}), tmp_path / "images")
+            "s1", tmp_path / "queries", tmp_path / "queries.h5", SfmOptions.from_config({}), tmp_path / "images"
+        )
     assert not (tmp_path / "queries.h5").exists()
 
 
@@ -351,8 +406,9 @@ def test_replaced_photo_is_a_change(tiny_workflow, tmp_path, caplog):
         caplog.clear()
         with caplog.at_level("INFO", logger="hybridmap"):
             # (no reference poses: the replaced photo no longer has the pose of its name)
-            run_sfm.main("grow", photos, out / "model", out / "database.db", options,
-                         intrinsics=data / "gt" / "intrinsics.txt")
+            run_sfm.main(
+                "grow", photos, out / "model", out / "database.db", options, intrinsics=data / "gt" / "intrinsics.txt"
+            )
         return caplog.text
 
     assert "full reconstruction: no previous run" in run()
@@ -379,10 +435,14 @@ def test_state_without_content_hashes_rebuilds(tmp_path):
     (tmp_path / "database.db").write_bytes(b"")
     (tmp_path / "state.json").write_text(json.dumps({"fingerprint": "f", "images": ["a.jpg"]}))
     assert run_sfm.previous_state(tmp_path, "f", {"a.jpg": "0" * 64}, False) == (
-        None, "previous run has no content hashes of its images")
+        None,
+        "previous run has no content hashes of its images",
+    )
     (tmp_path / "state.json").write_text(json.dumps({"fingerprint": "f", "images": {"a.jpg": "0" * 64}}))
     assert run_sfm.previous_state(tmp_path, "f", {"a.jpg": "0" * 64, "b.jpg": "1" * 64}, False) == (
-        ["a.jpg"], "previous run reusable")
+        ["a.jpg"],
+        "previous run reusable",
+    )
 
 
 # ---- case 2 (alignment) and #13: Sim3 with orientations, residual thresholds
@@ -423,8 +483,11 @@ def test_alignment_with_orientations_is_exact_on_the_tiny_scene(tiny_model):
     rec, gt = tiny_model
     setup_logging()
     rms = run_sfm.align_to_reference("tiny", rec, gt, Path("gt/poses.txt"))
-    angles = [run_sfm.rotation_angles_deg(img.cam_from_world().rotation.matrix()[None], gt[img.name].rotation()[None])[0]
-              for img in rec.images.values() if img.has_pose]
+    angles = [
+        run_sfm.rotation_angles_deg(img.cam_from_world().rotation.matrix()[None], gt[img.name].rotation()[None])[0]
+        for img in rec.images.values()
+        if img.has_pose
+    ]
     assert max(angles) < 0.1 and rms < 1e-3 * 10, (angles, rms)
 
 
@@ -437,9 +500,12 @@ def test_alignment_residual_threshold_names_the_worst_images(tiny_model):
     R = gt[name].rotation()
     moved[name] = Pose(gt[name].qvec, -R @ (gt[name].center() + np.array([3.0, 0.0, 0.0])))
     setup_logging()
-    with pytest.raises(StageError, match=rf"scene tiny: the model does not fit reference_poses gt/poses.txt: RMS "
-                                         rf"camera-centre residual .* of the cameras' extent .* \(sfm.max_alignment_error "
-                                         rf"= 0.05\); worst: {name} "):
+    with pytest.raises(
+        StageError,
+        match=rf"scene tiny: the model does not fit reference_poses gt/poses.txt: RMS "
+        rf"camera-centre residual .* of the cameras' extent .* \(sfm.max_alignment_error "
+        rf"= 0.05\); worst: {name} ",
+    ):
         run_sfm.align_to_reference("tiny", rec, moved, Path("gt/poses.txt"))
 
 
@@ -453,8 +519,11 @@ def test_alignment_rotation_threshold_names_the_worst_images(tiny_model):
     R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ gt[name].rotation()
     turned[name] = Pose(rotation_to_quaternion(R), -R @ gt[name].center())
     setup_logging()
-    with pytest.raises(StageError, match=rf"orientation residual up to .* deg after Sim3 alignment "
-                                         rf"\(sfm.max_alignment_rotation_error = 5\); worst: {name} "):
+    with pytest.raises(
+        StageError,
+        match=rf"orientation residual up to .* deg after Sim3 alignment "
+        rf"\(sfm.max_alignment_rotation_error = 5\); worst: {name} ",
+    ):
         run_sfm.align_to_reference("tiny", rec, turned, Path("gt/poses.txt"))
 
 
@@ -473,9 +542,20 @@ def test_non_utf8_query_name_is_one_line_error(tmp_path):
     import evaluate
 
     with h5py.File(tmp_path / "queries.h5", "w") as f:
-        f.create_dataset("queries/name", data=np.array([b"ok.jpg", b"bad\xff.jpg"], dtype=object), dtype=h5py.string_dtype("ascii"))
+        f.create_dataset(
+            "queries/name", data=np.array([b"ok.jpg", b"bad\xff.jpg"], dtype=object), dtype=h5py.string_dtype("ascii")
+        )
     (tmp_path / "poses.txt").write_text("")
     (tmp_path / "gt.txt").write_text("ok.jpg 1 0 0 0 0 0 0\n")
-    with pytest.raises(StageError, match=r"scene s1: .*queries.h5: /queries/name\[1\] is not UTF-8 text: b'bad\\xff.jpg'"):
-        evaluate.evaluate("s1", tmp_path / "poses.txt", tmp_path / "gt.txt", tmp_path / "queries.h5",
-                          tmp_path / "l.csv", None, [[1, 1]])
+    with pytest.raises(
+        StageError, match=r"scene s1: .*queries.h5: /queries/name\[1\] is not UTF-8 text: b'bad\\xff.jpg'"
+    ):
+        evaluate.evaluate(
+            "s1",
+            tmp_path / "poses.txt",
+            tmp_path / "gt.txt",
+            tmp_path / "queries.h5",
+            tmp_path / "l.csv",
+            None,
+            [[1, 1]],
+        )

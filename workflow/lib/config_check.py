@@ -69,7 +69,9 @@ def _cross_key_errors(config: dict) -> list[str]:
         if not path:
             errors.append("config error at sfm.vocab_tree_path: required by sfm.matcher vocab_tree")
         elif not os.path.isfile(path):
-            errors.append(f"config error at sfm.vocab_tree_path: {path} is not a file (needed by sfm.matcher vocab_tree)")
+            errors.append(
+                f"config error at sfm.vocab_tree_path: {path} is not a file (needed by sfm.matcher vocab_tree)"
+            )
     return errors
 
 

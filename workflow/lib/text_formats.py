@@ -8,7 +8,6 @@ characters (newline, tab, ...) or leading/trailing whitespace are refused by
 every reader and writer (check_name).
 """
 
-
 import re
 from dataclasses import dataclass
 from pathlib import Path

@@ -9,7 +9,9 @@ rule average_descriptors:
         descriptors="results/{scene}/descriptors.h5",
     params:
         flags=lambda wildcards: plugin_flags("average_descriptors"),
-        vocabulary=lambda wildcards, input: quoted_option("--vocabulary", input.vocabulary) if "vocabulary" in input.keys() else "",
+        vocabulary=lambda wildcards, input: (
+            quoted_option("--vocabulary", input.vocabulary) if "vocabulary" in input.keys() else ""
+        ),
     log:
         "logs/average_descriptors/{scene}.log",
     benchmark:

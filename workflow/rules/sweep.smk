@@ -44,7 +44,9 @@ rule sweep_compress:
         python=sys.executable,
         script=SWEEP_SCRIPT,
         flags=lambda wildcards: plugin_flags("compress", variant_overrides(wildcards)),
-        basis=lambda wildcards, input: quoted_option("--points-basis", input.reference) if "reference" in input.keys() else "",
+        basis=lambda wildcards, input: (
+            quoted_option("--points-basis", input.reference) if "reference" in input.keys() else ""
+        ),
     log:
         "logs/sweep_compress/{scene}/{method}/{budget}.log",
     benchmark:
@@ -121,7 +123,9 @@ use rule sweep_compress as ablation_compress with:
         python=sys.executable,
         script=SWEEP_SCRIPT,
         flags=lambda wildcards: plugin_flags("compress", variant_overrides(wildcards)),
-        basis=lambda wildcards, input: quoted_option("--points-basis", input.reference) if "reference" in input.keys() else "",
+        basis=lambda wildcards, input: (
+            quoted_option("--points-basis", input.reference) if "reference" in input.keys() else ""
+        ),
     log:
         "logs/ablation_compress/{scene}/{budget}/{grid}.log",
     benchmark:

@@ -37,7 +37,9 @@ def main(
             reference = read_poses(reference_poses)
         except FormatError as err:
             raise StageError(f"scene {scene}: {err}") from err
-        check_reference_poses(scene, reference_poses, reference, [img.name for img in rec.images.values() if img.has_pose])
+        check_reference_poses(
+            scene, reference_poses, reference, [img.name for img in rec.images.values() if img.has_pose]
+        )
         align_to_reference(scene, rec, reference, reference_poses)
     with atomic_output(database_out) as tmp_db:
         shutil.copyfile(database, tmp_db)

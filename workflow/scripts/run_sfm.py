@@ -94,12 +94,17 @@ def file_digests(folder: Path, names: list[str]) -> dict[str, str]:
     return digests
 
 
-def check_query_overlap(scene: str, images: Path, image_names: list[str], queries: Path, query_names: list[str]) -> None:
+def check_query_overlap(
+    scene: str, images: Path, image_names: list[str], queries: Path, query_names: list[str]
+) -> None:
     """Query photos must not be mapping photos (the same file, or the same
     content under another name): a map scored on its own photos looks perfect."""
     mapping = {(images / name).resolve(): name for name in image_names}
-    same = [f"{queries / name} = {images / mapping[(queries / name).resolve()]}"
-            for name in query_names if (queries / name).resolve() in mapping]
+    same = [
+        f"{queries / name} = {images / mapping[(queries / name).resolve()]}"
+        for name in query_names
+        if (queries / name).resolve() in mapping
+    ]
     if not same:
         by_size: dict[int, list[str]] = {}
         for name in image_names:
@@ -110,8 +115,11 @@ def check_query_overlap(scene: str, images: Path, image_names: list[str], querie
             sizes = {(queries / name).stat().st_size for name in candidates}
             same_size = [name for size in sizes for name in by_size[size]]
             mapping_digests = {digest: name for name, digest in file_digests(images, same_size).items()}
-            same = [f"{queries / name} = {images / mapping_digests[digest]}"
-                    for name, digest in query_digests.items() if digest in mapping_digests]
+            same = [
+                f"{queries / name} = {images / mapping_digests[digest]}"
+                for name, digest in query_digests.items()
+                if digest in mapping_digests
+            ]
     if same:
         raise StageError(
             f"scene {scene}: {len(same)} query photo(s) in {queries} are also mapping photos: {_some(same, 3)}; "
@@ -367,8 +375,14 @@ def has_orientations(poses: list[Pose]) -> bool:
     return any(not np.allclose(pose.qvec, [1.0, 0.0, 0.0, 0.0]) for pose in poses)
 
 
-def align_to_reference(scene: str, rec, reference: dict[str, Pose], reference_path: Path,
-                       max_error: float | None = None, max_rotation_error: float | None = None) -> float:
+def align_to_reference(
+    scene: str,
+    rec,
+    reference: dict[str, Pose],
+    reference_path: Path,
+    max_error: float | None = None,
+    max_rotation_error: float | None = None,
+) -> float:
     """Sim3-aligns `rec` to the reference poses (camera centres, and
     orientations when the file has them); returns the RMS centre residual.
     Fails the scene when the RMS centre residual exceeds `max_error` x the
@@ -406,8 +420,14 @@ def align_to_reference(scene: str, rec, reference: dict[str, Pose], reference_pa
     logger.info(
         "Sim3-aligned %d images to %s (%s): RMS camera-centre residual %.6g (%.3g of the cameras' extent %.6g), "
         "orientation residual median %.3g deg, max %.3g deg",
-        len(common), reference_path, "centres and orientations" if oriented else "centres only",
-        rms, rms / extent, extent, float(np.median(angles)), float(np.max(angles)),
+        len(common),
+        reference_path,
+        "centres and orientations" if oriented else "centres only",
+        rms,
+        rms / extent,
+        extent,
+        float(np.median(angles)),
+        float(np.max(angles)),
     )
     worst = ", ".join(f"{common[i]} {errors[i]:.3g}" for i in np.argsort(-errors)[:3])
     if rms > max_error * extent:
@@ -439,8 +459,9 @@ def sfm_fingerprint(options: SfmOptions, intrinsics: Path | None) -> str:
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
 
 
-def previous_state(state_dir: Path, fingerprint: str, digests: dict[str, str],
-                   full_rebuild: bool) -> tuple[list[str] | None, str]:
+def previous_state(
+    state_dir: Path, fingerprint: str, digests: dict[str, str], full_rebuild: bool
+) -> tuple[list[str] | None, str]:
     """The image names of a reusable previous run (or None) and why.
     `digests` are the SHA-256 of the current mapping photos by name: a photo
     replaced under the same name is a change, and (like a removed photo)
@@ -583,8 +604,14 @@ def main(
                     f"(sfm.min_registered_fraction = {options.min_registered_fraction})"
                 )
             if reference:
-                align_to_reference(scene, rec, reference, reference_poses,
-                                   options.max_alignment_error, options.max_alignment_rotation_error)
+                align_to_reference(
+                    scene,
+                    rec,
+                    reference,
+                    reference_poses,
+                    options.max_alignment_error,
+                    options.max_alignment_rotation_error,
+                )
             shutil.rmtree(mapping_dir)
             rec.write(model_tmp)
             save_state(state_dir, database_tmp, model_tmp, fingerprint, digests)

@@ -173,8 +173,13 @@ def _camera(fields: dict[str, Any], width: int | None, height: int | None) -> Ca
         if not isinstance(camera, dict):
             raise ApiError(400, "malformed camera: expected {model, width, height, params}")
         try:
-            return Camera(str(camera["model"]), int(camera["width"]), int(camera["height"]),
-                          tuple(float(p) for p in camera["params"]), str(camera.get("source", "known")))
+            return Camera(
+                str(camera["model"]),
+                int(camera["width"]),
+                int(camera["height"]),
+                tuple(float(p) for p in camera["params"]),
+                str(camera.get("source", "known")),
+            )
         except (KeyError, TypeError, ValueError) as err:
             raise ApiError(400, f"malformed camera: {str(err).splitlines()[0]}") from None
     focal = fields.get("focal_px")
@@ -203,8 +208,9 @@ def _features_request(fields: dict[str, Any], max_features: int) -> tuple[np.nda
     if not np.isfinite(keypoints).all():
         raise ApiError(400, "malformed features: keypoints must be finite")
     if descriptors.dtype != np.uint8:
-        if descriptors.size and (descriptors.min() < 0 or descriptors.max() > 255 or
-                                 not np.array_equal(descriptors, np.round(descriptors))):
+        if descriptors.size and (
+            descriptors.min() < 0 or descriptors.max() > 255 or not np.array_equal(descriptors, np.round(descriptors))
+        ):
             raise ApiError(400, "malformed features: descriptors must be integers in [0, 255] (COLMAP's uint8 SIFT)")
         descriptors = descriptors.astype(np.uint8)
     keypoints = np.ascontiguousarray(keypoints, dtype=np.float32)
@@ -241,8 +247,14 @@ def _extract_in_worker(data: bytes, options: FeatureOptions | None, max_pixels: 
 
     start = time.perf_counter()
     features = extract_features(data, options, max_pixels=max_pixels)
-    return {"keypoints": features.keypoints, "descriptors": features.descriptors, "camera": features.camera,
-            "width": features.width, "height": features.height, "ms": 1e3 * (time.perf_counter() - start)}
+    return {
+        "keypoints": features.keypoints,
+        "descriptors": features.descriptors,
+        "camera": features.camera,
+        "width": features.width,
+        "height": features.height,
+        "ms": 1e3 * (time.perf_counter() - start),
+    }
 
 
 # ---------------------------------------------------------------- the app
@@ -263,15 +275,19 @@ class Service:
 
     def _on_load(self, scene: str, version: str, ok: bool, reason: str) -> None:
         entry = self.registry.get(scene) if ok else None
-        self.metrics.record_load(scene, version, ok, entry.map.num_points if entry else 0,
-                                 entry.map.size_bytes if entry else 0)
+        self.metrics.record_load(
+            scene, version, ok, entry.map.num_points if entry else 0, entry.map.size_bytes if entry else 0
+        )
 
     @property
     def processes(self) -> concurrent.futures.ProcessPoolExecutor:
         if self._processes is None:
             self._processes = concurrent.futures.ProcessPoolExecutor(
-                self.config.workers, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_init_extraction_worker, initargs=(os.getpid(),))
+                self.config.workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_init_extraction_worker,
+                initargs=(os.getpid(),),
+            )
         return self._processes
 
     def close(self) -> None:
@@ -300,7 +316,9 @@ class Service:
         entry = self.registry.get(scene)
         if entry is None:
             if self.registry.known(scene) or scene in self.registry.published_scenes():
-                raise ApiError(503, f"scene {scene} has no map in service: {self.registry.errors().get(scene, 'loading')}")
+                raise ApiError(
+                    503, f"scene {scene} has no map in service: {self.registry.errors().get(scene, 'loading')}"
+                )
             raise ApiError(404, f"unknown scene {scene}")
         return entry
 
@@ -346,6 +364,7 @@ class Service:
                 return "image", fields
             return "features", fields
         if content_type == "multipart/form-data":
+
             async def receive() -> dict[str, Any]:
                 return {"type": "http.request", "body": body, "more_body": False}
 
@@ -365,8 +384,11 @@ class Service:
             return "features", fields
         if not content_type:
             raise ApiError(415, "missing Content-Type: send a JPEG / PNG photo or features")
-        raise ApiError(415, f"unsupported Content-Type {content_type}: send image/jpeg, image/png, "
-                            "multipart/form-data or application/json")
+        raise ApiError(
+            415,
+            f"unsupported Content-Type {content_type}: send image/jpeg, image/png, "
+            "multipart/form-data or application/json",
+        )
 
     # ------------------------------------------------------------ localize
     async def localize(self, request: Request, scene: str) -> dict[str, Any]:
@@ -389,8 +411,9 @@ class Service:
             given = _camera(fields, width, height)
             t1 = time.perf_counter()
             try:
-                extracted = await loop.run_in_executor(self.processes, _extract_in_worker, data,
-                                                       self.config.feature_options, self.config.max_pixels)
+                extracted = await loop.run_in_executor(
+                    self.processes, _extract_in_worker, data, self.config.feature_options, self.config.max_pixels
+                )
             except ImageError as err:
                 raise ApiError(415, str(err)) from None
             timings["features"] = 1e3 * (time.perf_counter() - t1)
@@ -416,13 +439,15 @@ class Service:
         out = result.to_dict()
         out["timings_ms"].update({k: round(v, 3) for k, v in timings.items()})
         out["timings_ms"]["request"] = round(1e3 * (time.perf_counter() - t0), 3)
-        out.update({
-            "scene": scene,
-            "map_version": entry.version,
-            "input": kind,
-            "camera": camera.to_dict(),
-            "image_size": list(image_size) if image_size else [camera.width, camera.height],
-        })
+        out.update(
+            {
+                "scene": scene,
+                "map_version": entry.version,
+                "input": kind,
+                "camera": camera.to_dict(),
+                "image_size": list(image_size) if image_size else [camera.width, camera.height],
+            }
+        )
         self.metrics.latency.labels(scene, kind).observe(time.perf_counter() - t0)
         return out
 
@@ -431,7 +456,8 @@ def _endpoint(path: str) -> str:
     if path.startswith("/v1/scenes/"):
         return "localize" if path.endswith("/localize") else "scene_map"
     return {"/": "page", "/v1/scenes": "scenes", "/healthz": "healthz", "/metrics": "metrics"}.get(
-        path, "static" if path.startswith("/static/") else "other")
+        path, "static" if path.startswith("/static/") else "other"
+    )
 
 
 class CountRequests:
@@ -467,8 +493,7 @@ def create_app(config: ServiceConfig) -> FastAPI:
         yield
         service.close()
 
-    app = FastAPI(title="hybridmap localization service", lifespan=lifespan,
-                  description=__doc__.split("\n\n")[0])
+    app = FastAPI(title="hybridmap localization service", lifespan=lifespan, description=__doc__.split("\n\n")[0])
     app.state.service = service
 
     app.add_middleware(CountRequests, metrics=service.metrics)
@@ -493,8 +518,12 @@ def create_app(config: ServiceConfig) -> FastAPI:
         published = set(service.registry.published_scenes())
         loaded = service.registry.snapshot()
         missing = sorted(published - set(loaded))
-        body = {"status": "ok" if not missing else "degraded", "scenes": len(loaded), "missing": missing,
-                "errors": service.registry.errors()}
+        body = {
+            "status": "ok" if not missing else "degraded",
+            "scenes": len(loaded),
+            "missing": missing,
+            "errors": service.registry.errors(),
+        }
         return JSONResponse(body, status_code=200 if not missing else 503)
 
     @app.get("/metrics")
@@ -508,8 +537,12 @@ def create_app(config: ServiceConfig) -> FastAPI:
         out = []
         for scene in sorted(set(loaded) | set(errors) | set(service.registry.published_scenes())):
             entry = loaded.get(scene)
-            item = {"scene": scene, "loaded": entry is not None, "error": errors.get(scene),
-                    "auth": config.auth is not None}
+            item = {
+                "scene": scene,
+                "loaded": entry is not None,
+                "error": errors.get(scene),
+                "auth": config.auth is not None,
+            }
             if entry is not None:
                 item.update(entry.map.describe())
                 item["loaded_at"] = entry.loaded_at

@@ -16,14 +16,23 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--maps", required=True, type=Path, help="publish folder: maps/{scene}/current (ops/publish_map.py)")
+    parser.add_argument(
+        "--maps", required=True, type=Path, help="publish folder: maps/{scene}/current (ops/publish_map.py)"
+    )
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=8000)
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 2,
-                        help="localization threads and feature-extraction processes (default: cores)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 2,
+        help="localization threads and feature-extraction processes (default: cores)",
+    )
     parser.add_argument("--auth", type=Path, help="keys.yaml: {scene: [key, ...], '*': [key, ...]}; default no keys")
-    parser.add_argument("--root", type=Path,
-                        help="working directory the maps' vocabulary_path is relative to (default: parent of --maps)")
+    parser.add_argument(
+        "--root",
+        type=Path,
+        help="working directory the maps' vocabulary_path is relative to (default: parent of --maps)",
+    )
     parser.add_argument("--max-upload-mb", type=float, default=20.0, help="largest accepted request body")
     parser.add_argument("--max-pixels", type=float, default=40e6, help="largest accepted photo, pixels")
     parser.add_argument("--max-features", type=int, default=65536, help="most features accepted per query")
@@ -49,6 +58,12 @@ def serve(args: argparse.Namespace) -> int:
         max_features=args.max_features,
         poll_interval=args.poll_interval,
     )
-    uvicorn.run(create_app(config), host=args.host, port=args.port, log_level=args.log_level,
-                access_log=False, timeout_graceful_shutdown=5)
+    uvicorn.run(
+        create_app(config),
+        host=args.host,
+        port=args.port,
+        log_level=args.log_level,
+        access_log=False,
+        timeout_graceful_shutdown=5,
+    )
     return 0

@@ -14,20 +14,31 @@ class Metrics:
     def __init__(self) -> None:
         self.registry = CollectorRegistry()
         r = self.registry
-        self.requests = Counter("hybridmap_requests", "HTTP requests by endpoint and status code",
-                                ["endpoint", "status"], registry=r)
-        self.latency = Histogram("hybridmap_localize_latency_seconds",
-                                 "Latency of answered localization requests (whole request)",
-                                 ["scene", "input"], buckets=LATENCY_BUCKETS, registry=r)
-        self.queries = Counter("hybridmap_localizations", "Localized queries by scene and outcome",
-                               ["scene", "registered"], registry=r)
-        self.registered_fraction = Gauge("hybridmap_registered_fraction",
-                                         "Fraction of localized queries that registered, since start",
-                                         ["scene"], registry=r)
-        self.reloads = Counter("hybridmap_map_reloads", "Map loads by scene and result (ok / failed)",
-                               ["scene", "result"], registry=r)
-        self.map_info = Gauge("hybridmap_map_info", "The map version in service (value 1)",
-                              ["scene", "version"], registry=r)
+        self.requests = Counter(
+            "hybridmap_requests", "HTTP requests by endpoint and status code", ["endpoint", "status"], registry=r
+        )
+        self.latency = Histogram(
+            "hybridmap_localize_latency_seconds",
+            "Latency of answered localization requests (whole request)",
+            ["scene", "input"],
+            buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.queries = Counter(
+            "hybridmap_localizations", "Localized queries by scene and outcome", ["scene", "registered"], registry=r
+        )
+        self.registered_fraction = Gauge(
+            "hybridmap_registered_fraction",
+            "Fraction of localized queries that registered, since start",
+            ["scene"],
+            registry=r,
+        )
+        self.reloads = Counter(
+            "hybridmap_map_reloads", "Map loads by scene and result (ok / failed)", ["scene", "result"], registry=r
+        )
+        self.map_info = Gauge(
+            "hybridmap_map_info", "The map version in service (value 1)", ["scene", "version"], registry=r
+        )
         self.map_points = Gauge("hybridmap_map_points", "Points of the map in service", ["scene"], registry=r)
         self.map_bytes = Gauge("hybridmap_map_bytes", "Bytes of the map file in service", ["scene"], registry=r)
         self._counts: dict[str, list[int]] = {}

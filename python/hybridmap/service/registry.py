@@ -42,9 +42,13 @@ class LoadedScene:
 
 
 class MapRegistry:
-    def __init__(self, maps_dir: str | os.PathLike, root: str | os.PathLike | None = None,
-                 poll_interval: float = 1.0,
-                 on_load: Callable[[str, str, bool, str], None] | None = None):
+    def __init__(
+        self,
+        maps_dir: str | os.PathLike,
+        root: str | os.PathLike | None = None,
+        poll_interval: float = 1.0,
+        on_load: Callable[[str, str, bool, str], None] | None = None,
+    ):
         self.maps_dir = Path(maps_dir)
         self.root = Path(root) if root else self.maps_dir.resolve().parent
         self.poll_interval = poll_interval
@@ -70,8 +74,11 @@ class MapRegistry:
     def published_scenes(self) -> list[str]:
         if not self.maps_dir.is_dir():
             return []
-        return sorted(p.name for p in self.maps_dir.iterdir()
-                      if not p.name.startswith(".") and ((p / CURRENT).is_symlink() or (p / PLAIN).is_file()))
+        return sorted(
+            p.name
+            for p in self.maps_dir.iterdir()
+            if not p.name.startswith(".") and ((p / CURRENT).is_symlink() or (p / PLAIN).is_file())
+        )
 
     def known(self, scene: str) -> bool:
         return scene in self._scenes or scene in self._errors
@@ -129,8 +136,14 @@ class MapRegistry:
         self._failed_targets.pop(scene, None)
         if previous is not None:
             self.num_reloads += 1
-        LOGGER.info("scene %s: serving %s (%d points, loaded in %.2f s; previous %s)", scene, entry.version,
-                    new_map.num_points, seconds, previous and previous.version)
+        LOGGER.info(
+            "scene %s: serving %s (%d points, loaded in %.2f s; previous %s)",
+            scene,
+            entry.version,
+            new_map.num_points,
+            seconds,
+            previous and previous.version,
+        )
         if self.on_load:
             self.on_load(scene, entry.version, True, "reload" if previous else "initial")
         return True

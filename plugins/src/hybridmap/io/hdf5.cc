@@ -19,7 +19,8 @@ herr_t WalkCallback(unsigned n, const H5E_error2_t* err, void* data) {
 // Every message of the error stack, for the system error under HDF5's own
 // (a full disk surfaces as "slist already enabled?" or "unable to flush").
 herr_t WalkAllCallback(unsigned, const H5E_error2_t* err, void* data) {
-  if (err != nullptr && err->desc != nullptr) *static_cast<std::string*>(data) += std::string(err->desc) + "\n";
+  if (err != nullptr && err->desc != nullptr)
+    *static_cast<std::string*>(data) += std::string(err->desc) + "\n";
   return 0;
 }
 
@@ -167,7 +168,8 @@ void File::Delete(const std::string& name) {
 void File::Close() {
   if (!file_.valid()) return;
   if (writable_ && H5Fflush(file_.get(), H5F_SCOPE_GLOBAL) < 0) {
-    const std::string message = WithHdf5Detail("cannot flush '" + path_ + "'");  // before close adds errors
+    const std::string message =
+        WithHdf5Detail("cannot flush '" + path_ + "'");  // before close adds errors
     file_.Reset();
     LastHdf5Error();
     throw OutputError(message);

@@ -1,7 +1,8 @@
 #include "hybridmap/scene/descriptors_io.h"
 
-#include "hybridmap/io/atomic_file.h"
 #include <stdexcept>
+
+#include "hybridmap/io/atomic_file.h"
 #include "hybridmap/io/hdf5.h"
 
 namespace hybridmap {
@@ -36,7 +37,8 @@ DescriptorsFile ReadDescriptorsFile(const std::string& path) {
   PointDescriptors& d = data.descriptors;
   data.scene = file.ReadStringAttribute("scene");
   try {  // a bad value in a file is bad input, not a bad option
-    d.mode = ParseDescriptorMode(file.ReadStringAttribute("mode"), "attribute 'mode' of '" + path + "'");
+    d.mode =
+        ParseDescriptorMode(file.ReadStringAttribute("mode"), "attribute 'mode' of '" + path + "'");
   } catch (const std::invalid_argument& e) {
     throw InputError(e.what());
   }

@@ -86,7 +86,8 @@ TEST(SyntheticScene, DeterministicAcrossThreadCounts) {
   // Sizes first: Eigen's != of matrices of different sizes is out of bounds
   // (an assertion in the sanitizer build, which keeps Eigen's asserts).
   const Scene c = GenerateSyntheticScene(o);
-  EXPECT_TRUE(c.tracks.descriptor.rows() != a.tracks.descriptor.rows() || c.tracks.descriptor != a.tracks.descriptor);
+  EXPECT_TRUE(c.tracks.descriptor.rows() != a.tracks.descriptor.rows() ||
+              c.tracks.descriptor != a.tracks.descriptor);
 }
 
 TEST(SyntheticScene, TrackLengthExponentHitsMean) {

@@ -9,12 +9,14 @@ Vocabulary ReadLocalizationVocabularyWithTree(const std::string& vocabulary_path
                                               const HybridMap& map, const std::string& map_path) {
   const std::string& expected = map.attributes.vocabulary_checksum;
   if (expected.empty())
-    throw InputError("map '" + map_path + "' records no vocabulary_checksum: cannot check that vocabulary '" +
-                     vocabulary_path + "' is the one it was built with (rebuild the map with `compress`)");
+    throw InputError(
+        "map '" + map_path + "' records no vocabulary_checksum: cannot check that vocabulary '" +
+        vocabulary_path + "' is the one it was built with (rebuild the map with `compress`)");
   const std::string actual = FileChecksum(vocabulary_path);
   if (actual != expected)
-    throw InputError("vocabulary '" + vocabulary_path + "' (checksum " + actual + ") is not the one map '" +
-                     map_path + "' was built with (vocabulary_checksum " + expected + ")");
+    throw InputError("vocabulary '" + vocabulary_path + "' (checksum " + actual +
+                     ") is not the one map '" + map_path +
+                     "' was built with (vocabulary_checksum " + expected + ")");
   Vocabulary vocabulary = ReadVocabulary(vocabulary_path);
   if (vocabulary.size() != map.attributes.vocabulary_num_words)
     throw InputError(
