@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 import yaml
 
@@ -56,7 +57,8 @@ def test_hostile_checkout_workdir_and_vocabulary_path(tiny_workflow, tmp_path):
     for rule in ("average_descriptors", "assign_words", "compress", "localize"):
         assert (workdir / "logs" / rule / "tiny.log").is_file(), rule
     with h5py.File(workdir / "results" / "tiny" / "map.h5", "r") as f:
-        assert f.attrs["vocabulary_path"] == str(vocabulary)
+        recorded = f.attrs["vocabulary_path"]  # fixed-length string: bytes in h5py
+        assert (recorded.decode() if isinstance(recorded, bytes) else recorded) == str(vocabulary)
     lines = [line for line in (workdir / "results" / "tiny" / "poses.txt").read_text().splitlines()
              if not line.startswith("#")]  # fmt: skip
     assert len(lines) >= 2
@@ -115,8 +117,10 @@ def test_map_without_vocabulary_checksum_is_refused(tiny_workflow, tmp_path):
     tiny = tiny_workflow / "results" / "tiny"
     map_path = tmp_path / "map.h5"
     shutil.copy2(tiny / "map.h5", map_path)
-    with h5py.File(map_path, "r+") as f:
-        f.attrs["vocabulary_checksum"] = ""
+    with h5py.File(map_path, "r+") as f:  # checksums: "scene=... vocabulary=fnv1a64:..."
+        packed = f.attrs["checksums"].decode()
+        emptied = " ".join("vocabulary=" if p.startswith("vocabulary=") else p for p in packed.split())
+        f.attrs.modify("checksums", np.bytes_(emptied.ljust(len(packed))))
     result = localize(tiny, map_path, tmp_path)
     assert result.returncode != 0
     assert not (tmp_path / "poses.txt").exists()

@@ -174,7 +174,7 @@ void WriteMapFile(const HybridMap& map, const std::string& path) {
   h5::Handle file = h5::CreateSmallFile(path, 3, 10);
   WriteMapContents(map, file.get(), path);
   if (H5Fflush(file.get(), H5F_SCOPE_GLOBAL) < 0 || H5Fclose(file.Release()) < 0) {
-    throw OutputError("cannot write '" + path + "' (HDF5: " + h5::LastHdf5Error() + ")");
+    throw OutputError(h5::WithHdf5Detail("cannot write '" + path + "'"));
   }
 }
 

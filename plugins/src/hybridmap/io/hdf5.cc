@@ -59,22 +59,6 @@ std::string DescribeType(hid_t type) {
   }
 }
 
-std::string WithHdf5Detail(const std::string& message) {
-  std::string all;
-  H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, WalkAllCallback, &all);
-  if (all.find("errno = 28") != std::string::npos ||
-      all.find("No space left on device") != std::string::npos) {
-    H5Eclear2(H5E_DEFAULT);
-    return message + ": writing failed for lack of space (no space left on the device)";
-  }
-  if (all.find("Disk quota exceeded") != std::string::npos) {
-    H5Eclear2(H5E_DEFAULT);
-    return message + ": writing failed for lack of space (disk quota exceeded)";
-  }
-  const std::string detail = LastHdf5Error();
-  return detail.empty() ? message : message + " (HDF5: " + detail + ")";
-}
-
 std::vector<std::string> SplitPath(const std::string& name) {
   std::vector<std::string> parts;
   std::string current;
@@ -108,6 +92,22 @@ std::string LastHdf5Error() {
   H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, WalkCallback, &message);
   H5Eclear2(H5E_DEFAULT);
   return message;
+}
+
+std::string WithHdf5Detail(const std::string& message) {
+  std::string all;
+  H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, WalkAllCallback, &all);
+  if (all.find("errno = 28") != std::string::npos ||
+      all.find("No space left on device") != std::string::npos) {
+    H5Eclear2(H5E_DEFAULT);
+    return message + ": writing failed for lack of space (no space left on the device)";
+  }
+  if (all.find("Disk quota exceeded") != std::string::npos) {
+    H5Eclear2(H5E_DEFAULT);
+    return message + ": writing failed for lack of space (disk quota exceeded)";
+  }
+  const std::string detail = LastHdf5Error();
+  return detail.empty() ? message : message + " (HDF5: " + detail + ")";
 }
 
 void CheckFinite(const float* data, int64_t n, const std::string& where) {

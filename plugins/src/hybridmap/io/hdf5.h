@@ -65,6 +65,10 @@ class Handle {
 // Innermost message on HDF5's error stack ("" if none), then clears it.
 std::string LastHdf5Error();
 
+// `message` plus the pending HDF5 error (and clears it); a write that failed
+// for lack of space says so ("writing failed for lack of space").
+std::string WithHdf5Detail(const std::string& message);
+
 // Maps C++ element types to HDF5 type classes.
 template <typename T>
 struct TypeTraits;

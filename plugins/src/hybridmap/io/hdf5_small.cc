@@ -7,10 +7,7 @@ namespace hybridmap {
 namespace h5 {
 namespace {
 
-std::string Detail(const std::string& message) {
-  const std::string detail = LastHdf5Error();
-  return detail.empty() ? message : message + " (HDF5: " + detail + ")";
-}
+std::string Detail(const std::string& message) { return WithHdf5Detail(message); }
 
 Handle LinkCreateList() {
   Handle lcpl(H5Pcreate(H5P_LINK_CREATE), H5Pclose);

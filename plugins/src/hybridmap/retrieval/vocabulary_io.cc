@@ -83,7 +83,7 @@ void WriteVocabulary(const std::string& path, const Vocabulary& v) {
                                    {static_cast<int64_t>(v.source_num_descriptors.size())},
                                    H5T_NATIVE_INT64, v.source_num_descriptors.data());
     if (H5Fflush(file, H5F_SCOPE_GLOBAL) < 0 || H5Fclose(handle.Release()) < 0) {
-      throw OutputError("cannot write '" + where + "' (HDF5: " + h5::LastHdf5Error() + ")");
+      throw OutputError(h5::WithHdf5Detail("cannot write '" + where + "'"));
     }
   }
   out.Commit();
