@@ -1,6 +1,7 @@
 # Embedded default: one synthetic scene rendered by the workflow itself
 # (no download), mapped with COLMAP and aligned to its exact ground truth.
-# Every key and its default is documented in schemas/config.schema.yaml.
+# Everything else is the schema's defaults (schemas/config.schema.yaml): the
+# shared vocabulary with its size rule, hybrid compression at 1.5%.
 scenes:
   synthetic:
     synthetic:
@@ -12,10 +13,3 @@ scenes:
 sfm:
   max_image_size: 1600
   matcher: exhaustive
-
-vocabulary:
-  size: 500          # ~5K points: about one word per 10 points
-
-compression:
-  method: hybrid
-  budget: 0.1

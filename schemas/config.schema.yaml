@@ -250,35 +250,78 @@ properties:
       word assignment (stages assign_words, average_descriptors per-word mode,
       and query features).
     properties:
+      policy:
+        type: string
+        enum: [shared, per_scene]
+        default: shared
+        description: >
+          Which vocabulary each scene uses (workflow/rules/common.smk
+          `vocabulary_file`, the one place this is decided). shared (default):
+          one vocabulary for every scene of the config, trained on the photos
+          of `train_scenes` (empty: all scenes) into
+          results/_shared/vocabulary.h5; a device holding N maps needs it once,
+          so eval.json `device_bytes` counts 1/N of it per scene. per_scene:
+          each scene trains its own on its photos (counted whole). A given
+          `path` overrides both. Measured on the four shared scenes (hybrid at
+          1.5% / 3%, README "Vocabulary policy"): the shared vocabulary
+          registers as many queries as per-scene ones of the same size at a
+          fraction of the device bytes. Trade-off: adding a scene (or photos
+          to a training scene) retrains the shared vocabulary and so rebuilds
+          every map; give `train_scenes` or `path` to keep maps stable.
       path:
         type: [string, "null"]
         default: null
         description: >
           An existing vocabulary.h5 used by every scene instead of training one
-          (train_vocabulary is then not run).
+          (train_vocabulary is then not run; `policy` and `train_scenes` are
+          ignored; device_bytes counts 1/N of it for N scenes).
       train_scenes:
         type: array
         items: {type: string}
         default: []
         description: >
-          Train one vocabulary on these scenes (names in `scenes`), shared by
-          every scene. Empty (default): each scene trains its own on its photos.
+          policy shared: the scenes (names in `scenes`) whose photos train the
+          shared vocabulary, which every scene uses; empty (default): all
+          scenes of the config. Must be empty with policy per_scene.
       size:
+        type: integer
+        minimum: 0
+        default: 0
+        description: >
+          Number of visual words; 0 (default): the size rule of
+          train_vocabulary, words = clamp(round(P / points_per_word),
+          min_size, max_size) with P the 3D points of the training scenes
+          (plugins/src/hybridmap/stages/train_vocabulary.h
+          `VocabularySizeForPoints`). Why: a word must stay specific enough
+          for multi-matches against compressed points (a few points of a
+          scene per word), while its bytes (128 B a word, counted in
+          device_bytes) must stay well below the maps it serves. An explicit
+          size above the number of training descriptors is an error.
+      points_per_word:
+        type: integer
+        minimum: 1
+        default: 30
+        description: Size rule (size 0) - training scene points per word.
+      min_size:
+        type: integer
+        minimum: 1
+        default: 250
+        description: Size rule (size 0) - fewest words.
+      max_size:
         type: integer
         minimum: 1
         default: 6000
         description: >
-          Number of visual words. 6000 as the hybrid-compression paper (one
-          generic 6K vocabulary for all scenes); Active Search used 100K for
-          city-scale models. Small scenes need fewer (about one word per 10-50
-          points); a size above the number of training descriptors is an error.
+          Size rule (size 0) - most words (6000: the hybrid-compression
+          paper's generic vocabulary).
       max_training_descriptors:
         type: integer
         minimum: 1
         default: 500000
         description: >
           Cap on the observation descriptors sampled (uniformly, without
-          replacement, over all training scenes) for k-means. Must be >= size.
+          replacement, over all training scenes) for k-means. Must be >= the
+          number of words.
       iterations:
         type: integer
         minimum: 1
@@ -328,12 +371,16 @@ properties:
         description: Branching factor of the vocabulary tree over the words.
       tree_levels:
         type: integer
-        minimum: 1
+        minimum: 0
         maximum: 6
-        default: 3
+        default: 0
         description: >
           Coarse levels of the vocabulary tree (tree_branching^l nodes on level
-          l: 10, 100, 1000), used by Active Search's 3D-to-2D matching.
+          l: 10, 100, 1000), used by the query word descent and Active Search's
+          3D-to-2D matching. 0 (default): the deepest level l >= 1 with
+          tree_branching^l <= words / 4 (leaves hold >= 4 words on average;
+          3 for 6,000 words, 2 for 500-3,999 with branching 10), so that the
+          node centres (128 B each) stay a small part of the file.
   compression:
     type: object
     additionalProperties: false

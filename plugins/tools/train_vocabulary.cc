@@ -19,7 +19,13 @@ int main(int argc, char** argv) {
     parser.Add("input", &inputs.scenes, "scene.h5 files to sample training descriptors from",
                /*required=*/true);
     parser.Add("output", &output, "vocabulary.h5 to write", /*required=*/true);
-    parser.AddConfig("vocabulary.size", &options.size, "number of visual words");
+    parser.AddConfig("vocabulary.size", &options.size,
+                     "number of visual words (0: round(points / points_per_word) clamped to "
+                     "[min_size, max_size])");
+    parser.AddConfig("vocabulary.points_per_word", &options.points_per_word,
+                     "size rule: training scene points per word");
+    parser.AddConfig("vocabulary.min_size", &options.min_size, "size rule: fewest words");
+    parser.AddConfig("vocabulary.max_size", &options.max_size, "size rule: most words");
     parser.AddConfig("vocabulary.max_training_descriptors", &options.max_training_descriptors,
                      "cap on sampled training descriptors");
     parser.AddConfig("vocabulary.iterations", &options.iterations, "maximum Lloyd iterations");
@@ -31,7 +37,8 @@ int main(int argc, char** argv) {
     parser.AddConfig("vocabulary.tree_branching", &options.tree_branching,
                      "vocabulary tree branching factor");
     parser.AddConfig("vocabulary.tree_levels", &options.tree_levels,
-                     "vocabulary tree coarse levels");
+                     "vocabulary tree coarse levels (0: deepest with branching^levels <= "
+                     "words / 4)");
     parser.Add("threads", &options.threads, "worker threads (<= 0: all cores)");
     if (!parser.Parse(argc, argv)) return;
     RunTrainVocabulary(inputs, output, options, StderrProgress(program));

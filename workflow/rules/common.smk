@@ -33,6 +33,11 @@ SCENES = sorted(config["scenes"])
 _unknown = sorted(set(config["vocabulary"]["train_scenes"]) - set(SCENES))
 if _unknown:
     raise WorkflowError(f"config error at vocabulary.train_scenes: unknown scene(s) {', '.join(_unknown)}")
+if config["vocabulary"]["policy"] == "per_scene" and config["vocabulary"]["train_scenes"]:
+    raise WorkflowError(
+        "config error at vocabulary.train_scenes: policy per_scene trains each scene on its own photos;"
+        " train_scenes needs policy shared"
+    )
 
 
 def scenes_where(predicate):
@@ -198,15 +203,32 @@ def sweep_step_command(tool, step_options):
 SHARED_VOCABULARY = "results/_shared/vocabulary.h5"
 
 
+# The vocabulary policy, decided here only (schemas/config.schema.yaml
+# vocabulary.policy): which file each scene uses, which scenes train the shared
+# one, and how many scenes share a file (eval.json device_bytes counts 1/N).
+
+
 def vocabulary_file(scene):
-    """A given vocabulary file, one shared vocabulary trained on the named
-    scenes, or (default) one per scene trained on its own photos."""
+    """The vocabulary of `scene`: a given file (vocabulary.path), the shared
+    one (policy shared, default) or the scene's own (policy per_scene)."""
     vocabulary = config["vocabulary"]
     if vocabulary.get("path"):
         return vocabulary["path"]
-    if vocabulary.get("train_scenes"):
+    if vocabulary["policy"] == "shared":
         return SHARED_VOCABULARY
     return f"results/{scene}/vocabulary.h5"
+
+
+def shared_vocabulary_scenes():
+    """Scenes whose photos train the shared vocabulary: vocabulary.train_scenes,
+    or every scene of the config."""
+    return list(config["vocabulary"]["train_scenes"]) or SCENES
+
+
+def vocabulary_users(scene):
+    """N, the scenes of the config using the vocabulary file of `scene`."""
+    own = vocabulary_file(scene)
+    return sum(1 for other in SCENES if vocabulary_file(other) == own)
 
 
 def descriptor_inputs(wildcards):

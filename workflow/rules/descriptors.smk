@@ -44,7 +44,7 @@ rule train_vocabulary:
 
 use rule train_vocabulary as train_shared_vocabulary with:
     input:
-        scenes=[f"results/{scene}/scene.h5" for scene in config["vocabulary"].get("train_scenes", [])],
+        scenes=[f"results/{scene}/scene.h5" for scene in shared_vocabulary_scenes()],
         binary=lambda wildcards: plugin("train_vocabulary"),
     output:
         vocabulary=SHARED_VOCABULARY,

@@ -14,6 +14,7 @@ rule evaluate:
     params:
         thresholds=config["evaluation"]["thresholds"],
         ground_truth=ground_truth_path,
+        vocabulary_scenes=lambda wildcards: vocabulary_users(wildcards.scene),
     log:
         "logs/evaluate/{scene}.log",
     benchmark:

@@ -98,6 +98,7 @@ rule sweep_evaluate:
     params:
         thresholds=config["evaluation"]["thresholds"],
         ground_truth=ground_truth_path,
+        vocabulary_scenes=lambda wildcards: vocabulary_users(wildcards.scene),
     log:
         "logs/sweep_evaluate/{scene}/{method}/{budget}.log",
     benchmark:

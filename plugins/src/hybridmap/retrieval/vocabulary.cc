@@ -100,11 +100,26 @@ std::vector<int> ClusterCentres(const FloatDescriptorMatrix& words,
 
 }  // namespace
 
+int AutoTreeLevels(int words, int branching) {
+  if (branching < 2) throw std::invalid_argument("vocabulary.tree_branching must be >= 2");
+  int levels = 1;
+  // branching^(levels + 1) <= words / 4, in integers: 4 * branching^(levels + 1) <= words.
+  int64_t next = int64_t{branching} * branching;
+  while (levels < 6 && 4 * next <= words) {
+    ++levels;
+    next *= branching;
+  }
+  return levels;
+}
+
 void TrainVocabularyOptions::Check() const {
   auto fail = [](const std::string& field, const std::string& what) {
     throw std::invalid_argument("vocabulary." + field + " " + what);
   };
-  if (size < 1) fail("size", "must be >= 1, got " + std::to_string(size));
+  if (size < 1) {
+    fail("size", "must be >= 1 to train, got " + std::to_string(size) +
+                     " (size 0, the size rule, is resolved by the train_vocabulary stage)");
+  }
   if (max_training_descriptors < 1) {
     fail("max_training_descriptors",
          "must be >= 1, got " + std::to_string(max_training_descriptors));
@@ -124,8 +139,10 @@ void TrainVocabularyOptions::Check() const {
   }
   if (tree_branching < 2)
     fail("tree_branching", "must be >= 2, got " + std::to_string(tree_branching));
-  if (tree_levels < 1) fail("tree_levels", "must be >= 1, got " + std::to_string(tree_levels));
-  if (Power(tree_branching, tree_levels) > 1000000) {
+  if (tree_levels < 0) {
+    fail("tree_levels", "must be >= 0 (0: automatic), got " + std::to_string(tree_levels));
+  }
+  if (tree_levels > 0 && Power(tree_branching, tree_levels) > 1000000) {
     fail("tree_levels", "gives tree_branching^tree_levels > 1e6 nodes on the last level");
   }
 }
@@ -393,10 +410,14 @@ Vocabulary TrainVocabulary(const DescriptorMatrix& training, const TrainVocabula
   vocabulary.iterations_run = kmeans.iterations_run;
   vocabulary.mean_squared_error = kmeans.mean_squared_error;
   vocabulary.options = options;
-  vocabulary.tree = BuildVocabularyTree(vocabulary.words, options.tree_branching,
-                                        options.tree_levels, options.seed);
+  const int tree_levels = options.tree_levels > 0
+                              ? options.tree_levels
+                              : AutoTreeLevels(options.size, options.tree_branching);
+  vocabulary.options.tree_levels = tree_levels;
+  vocabulary.tree =
+      BuildVocabularyTree(vocabulary.words, options.tree_branching, tree_levels, options.seed);
   vocabulary.id = VocabularyId(vocabulary.words);
-  Report(progress, "vocabulary tree: " + std::to_string(options.tree_levels) +
+  Report(progress, "vocabulary tree: " + std::to_string(tree_levels) +
                        " levels, branching " + std::to_string(options.tree_branching));
   return vocabulary;
 }

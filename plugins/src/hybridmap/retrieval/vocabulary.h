@@ -45,8 +45,14 @@
 namespace hybridmap {
 
 struct TrainVocabularyOptions {
-  // Number of visual words (config vocabulary.size).
-  int size = 6000;
+  // Number of visual words (config vocabulary.size). 0: the size rule of the
+  // stage (stages/train_vocabulary.h VocabularySizeForPoints, with
+  // points_per_word / min_size / max_size below), resolved before training;
+  // TrainVocabulary itself needs size >= 1.
+  int size = 0;
+  int points_per_word = 30;
+  int min_size = 250;
+  int max_size = 6000;
   // Cap on the training descriptors sampled from the observations of all
   // input scenes (config vocabulary.max_training_descriptors).
   int64_t max_training_descriptors = 500000;
@@ -64,15 +70,23 @@ struct TrainVocabularyOptions {
   // assigns max_training_descriptors descriptors per iteration.
   int trees = 16;
   int training_checks = 64;
-  // Vocabulary tree (config vocabulary.tree_branching / tree_levels).
+  // Vocabulary tree (config vocabulary.tree_branching / tree_levels);
+  // tree_levels 0: AutoTreeLevels(size, tree_branching).
   int tree_branching = 10;
-  int tree_levels = 3;
+  int tree_levels = 0;
   // Worker threads; <= 0 means all hardware threads.
   int threads = 1;
 
   // Throws std::invalid_argument naming the field.
   void Check() const;
 };
+
+// The tree depth of tree_levels 0: the deepest level l >= 1 with
+// branching^l <= words / 4, so that leaves hold at least 4 words on average
+// and the node centres (128 B each, stored with the vocabulary) stay a small
+// share of the file: 3 levels for 6,000 words with branching 10, 2 for
+// 500-3,999, 1 below.
+int AutoTreeLevels(int words, int branching);
 
 struct VocabularyTree {
   int branching = 10;

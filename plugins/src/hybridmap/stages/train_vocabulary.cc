@@ -70,14 +70,65 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
   return out;
 }
 
+int VocabularySizeForPoints(int64_t num_points, int64_t num_descriptors,
+                            const TrainVocabularyOptions& options) {
+  auto fail = [](const std::string& what) { throw std::invalid_argument("vocabulary." + what); };
+  if (options.points_per_word < 1) {
+    fail("points_per_word must be >= 1, got " + std::to_string(options.points_per_word));
+  }
+  if (options.min_size < 1) fail("min_size must be >= 1, got " + std::to_string(options.min_size));
+  if (options.max_size < options.min_size) {
+    fail("max_size (" + std::to_string(options.max_size) + ") must be >= vocabulary.min_size (" +
+         std::to_string(options.min_size) + ")");
+  }
+  const int64_t rule = (num_points + options.points_per_word / 2) / options.points_per_word;
+  int64_t size = std::clamp<int64_t>(rule, options.min_size, options.max_size);
+  size = std::min(size, std::min<int64_t>(num_descriptors, options.max_training_descriptors));
+  return static_cast<int>(std::max<int64_t>(size, 1));
+}
+
+int64_t CountScenePoints(const std::vector<std::string>& scene_paths) {
+  int64_t points = 0;
+  for (const std::string& path : scene_paths) {
+    const h5::File file = h5::File::Open(path);
+    file.RequireFormatVersion(kSceneFormatVersion);
+    points += file.ReadIntAttribute("num_points");
+  }
+  return points;
+}
+
 void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& output_path,
-                        const TrainVocabularyOptions& options, const Progress& progress) {
+                        const TrainVocabularyOptions& requested, const Progress& progress) {
   const std::vector<std::string>& scene_paths = inputs.scenes;
-  options.Check();
+  TrainVocabularyOptions options = requested;
+  if (options.size < 0) {
+    throw std::invalid_argument("vocabulary.size must be >= 0 (0: the size rule), got " +
+                                std::to_string(options.size));
+  }
+  if (options.size == 0) {
+    // Fail before reading the scenes: every other option, and the rule's own.
+    TrainVocabularyOptions probe = options;
+    probe.size = 1;
+    probe.Check();
+    VocabularySizeForPoints(0, 1, options);
+  } else {
+    options.Check();
+  }
   std::vector<int64_t> per_scene;
   std::vector<std::string> names;
   const DescriptorMatrix training = SampleTrainingDescriptors(
       scene_paths, options.max_training_descriptors, options.seed, &per_scene, &names, progress);
+  if (options.size == 0) {
+    const int64_t points = CountScenePoints(scene_paths);
+    options.size = VocabularySizeForPoints(points, training.rows(), options);
+    Report(progress, "size rule: " + std::to_string(points) + " points / " +
+                         std::to_string(options.points_per_word) + " per word, clamped to [" +
+                         std::to_string(options.min_size) + ", " +
+                         std::to_string(options.max_size) + "] and the " +
+                         std::to_string(training.rows()) + " training descriptors: " +
+                         std::to_string(options.size) + " words");
+    options.Check();
+  }
   if (options.size > training.rows()) {
     std::string list;
     for (const std::string& p : scene_paths) list += (list.empty() ? "'" : ", '") + p + "'";

@@ -22,12 +22,28 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
                                            std::vector<std::string>* scene_names = nullptr,
                                            const Progress& progress = {});
 
+// The size rule of vocabulary.size 0: round(num_points / points_per_word)
+// clamped to [min_size, max_size] and to the training descriptors. Why: the
+// words must be specific enough that a query feature's word holds few
+// compressed points of a scene (multi-matches stay verifiable: about
+// points_per_word scene points per word when the vocabulary is trained on the
+// scenes it serves), and few enough that the vocabulary (128 B a word plus its
+// tree, counted in eval.json device_bytes) stays small next to compressed
+// maps of a few percent. Measured on the shared scenes: README "Vocabulary
+// policy". Throws std::invalid_argument for a rule parameter < 1 or
+// min_size > max_size.
+int VocabularySizeForPoints(int64_t num_points, int64_t num_descriptors,
+                            const TrainVocabularyOptions& options);
+
+// 3D points of the scenes (their num_points attributes).
+int64_t CountScenePoints(const std::vector<std::string>& scene_paths);
+
 struct TrainVocabularyInputs {
   std::vector<std::string> scenes;  // scene.h5 files to sample from
 };
 
-// The stage: sample, train (retrieval/vocabulary.h), write vocabulary.h5
-// atomically to `output`.
+// The stage: sample, resolve the size (size 0: VocabularySizeForPoints),
+// train (retrieval/vocabulary.h), write vocabulary.h5 atomically to `output`.
 void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& output,
                         const TrainVocabularyOptions& options, const Progress& progress = {});
 

@@ -1,0 +1,240 @@
+#!/usr/bin/env python3
+"""Operating point: which map budget localizes, per method, on the real scenes.
+
+On the four scenes of ../shared/data (strecha-fountain-P11, strecha-entry-P10,
+dtu-scan37, middlebury-templeRing; every third image, names[2::3] of the
+sorted names, held out as a query, the rest mapped with the given intrinsics
+and aligned to the ground truth), the workflow runs at its DEFAULT settings
+(SIFT at 1,600 px, the default vocabulary policy and localizer) with the
+compression sweep (workflow/rules/sweep.smk): hybrid, kcover, kcd and random
+at budgets 0.5, 0.75, 1, 1.5, 2, 3, 5, 7.5 and 10% of the uncompressed map's
+bytes (as `compress` counts them), plus the uncompressed reference rows
+(Active Search on the method-none map, and exhaustive matching).
+
+Printed per scene: registered queries, median position / rotation error and
+median ms per query (features excluded, one localization thread) for every
+method and budget; then per method the B90: the smallest budget at which the
+method registers at least 90% of what the uncompressed map registers (the
+Active Search reference row; '-' when no budget reaches it). The last line is
+machine-readable:
+
+    scenes=4 hybrid_b90_max_pct= best_baseline_b90_min_pct= hybrid_device_kb_at_b90= median_ms= registered_at_1.5pct=
+
+hybrid_b90_max_pct is the largest hybrid B90 over the scenes,
+best_baseline_b90_min_pct the smallest B90 of the best baseline (kcover, kcd
+or random) over the scenes, hybrid_device_kb_at_b90 the largest device bytes
+(map plus its share of the vocabulary, eval.json `device_bytes`) of a hybrid
+map at its B90, median_ms the median ms per query of the hybrid maps at 1.5%
+over all scenes, registered_at_1.5pct the hybrid queries registered at 1.5%
+over all scenes ("n/N").
+
+Also printed per scene: each variant's device bytes (eval.json
+`device_bytes.total`: the map plus its share of the shared vocabulary) and
+whether hybrid meets the issue-#13 targets (B90 <= 3% and <= 0.6 x the best
+baseline's B90).
+
+Usage:
+    .venv/bin/python tests/benchmarks/bench_operating_point.py [--workdir DIR]
+        [--scenes fountain entry dtu temple] [--cores 2] [--seed-from DIR]
+        [--rerun-triggers ...]
+
+The work dir keeps the SfM results: a second run only redoes what changed.
+`--seed-from DIR` copies the SfM results of an earlier run of the same
+scenes and split (DIR/results/{scene}/{sfm,scene.h5,queries.h5}, times
+kept) into a fresh work dir and runs with `--rerun-triggers mtime`, so that
+only the stages after SfM run (vocabulary, words, maps, localization).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = ROOT.parent / "shared" / "data"
+SCENES = {
+    "fountain": "strecha-fountain-P11",
+    "entry": "strecha-entry-P10",
+    "dtu": "dtu-scan37",
+    "temple": "middlebury-templeRing",
+}
+METHODS = ["hybrid", "kcover", "kcd", "random"]
+BUDGETS = [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1]
+BASELINES = ["kcover", "kcd", "random"]
+
+
+def scene_config(key: str, workdir: Path) -> dict:
+    folder = DATA / SCENES[key]
+    names = sorted(p.name for p in (folder / "images").iterdir())
+    queries = workdir / f"{key}-queries.txt"
+    text = "\n".join(names[2::3]) + "\n"
+    if not queries.is_file() or queries.read_text() != text:  # unchanged: SfM stays cached
+        queries.write_text(text)
+    gt = folder / "gt"
+    return {
+        "images": str(folder / "images"),
+        "queries": str(queries),
+        "intrinsics": str(gt / "intrinsics.txt"),
+        "reference_poses": str(gt / "poses.txt"),
+        "ground_truth": str(gt / "poses.txt"),
+    }
+
+
+def b90(rows: list[dict], method: str, reference: int) -> float | None:
+    """Smallest budget at which `method` registers >= 90% of `reference`."""
+    for row in sorted((r for r in rows if r["method"] == method), key=lambda r: float(r["budget"])):
+        if row["status"] == "ok" and int(row["registered"]) >= 0.9 * reference:
+            return float(row["budget"])
+    return None
+
+
+def pct(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:g}"
+
+
+def device_bytes(workdir: Path, scene: str, method: str, budget: str) -> int | None:
+    path = workdir / "results" / scene / "sweep" / method / budget / "eval.json"
+    if not path.is_file():
+        return None
+    result = json.loads(path.read_text())
+    device = result.get("device_bytes")
+    if isinstance(device, dict):
+        device = device.get("total")
+    return int(device) if device is not None else None
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--workdir", type=Path, default=Path("/tmp/hybridmap-bench-operating-point"))
+    parser.add_argument("--scenes", nargs="+", default=list(SCENES), choices=list(SCENES))
+    parser.add_argument("--cores", type=int, default=2)
+    parser.add_argument(
+        "--rerun-triggers",
+        nargs="+",
+        default=None,
+        help="passed to snakemake (e.g. `mtime params input` to keep SfM results across code edits)",
+    )
+    parser.add_argument("--seed-from", type=Path, help="work dir of an earlier run whose SfM results to reuse")
+    args = parser.parse_args()
+
+    scenes = [s for s in args.scenes if (DATA / SCENES[s] / "images").is_dir()]
+    if not scenes:
+        sys.exit(f"none of {args.scenes} found in {DATA}")
+    workdir = args.workdir.resolve()
+    workdir.mkdir(parents=True, exist_ok=True)
+    if args.seed_from:
+        for scene in scenes:
+            source, target = args.seed_from / "results" / scene, workdir / "results" / scene
+            target.mkdir(parents=True, exist_ok=True)
+            for name in ("sfm", "scene.h5", "queries.h5"):
+                if (source / name).exists() and not (target / name).exists():
+                    copy = shutil.copytree if (source / name).is_dir() else shutil.copy2
+                    copy(source / name, target / name)
+            queries = args.seed_from / f"{scene}-queries.txt"
+            if queries.is_file() and not (workdir / queries.name).exists():
+                shutil.copy2(queries, workdir / queries.name)
+        args.rerun_triggers = args.rerun_triggers or ["mtime"]
+    config = {
+        "scenes": {s: scene_config(s, workdir) for s in scenes},
+        "sweep": {
+            "methods": METHODS,
+            "budgets": BUDGETS,
+            "references": True,
+            "ablation_budget": None,
+            "picture_budget": None,
+        },
+    }
+    config_path = workdir / "bench-config.yaml"
+    config_path.write_text(yaml.safe_dump(config))
+    print(
+        f"data: {', '.join(SCENES[s] for s in scenes)} from {DATA}; queries = every third image; "
+        f"default settings (schemas/config.schema.yaml) but for the sweep; methods {', '.join(METHODS)}; "
+        f"budgets {', '.join(pct(b) for b in BUDGETS)} % of the uncompressed map bytes; localize on 1 thread"
+    )
+    command = [
+        sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(workdir),
+        "--configfile", str(config_path), "--cores", str(args.cores), "--keep-going",
+        "--set-threads", "localize=1", "sweep_localize=1", "reference_localize=1", "exhaustive_localize=1",
+        *[f"results/sweep/{s}/table.csv" for s in scenes],
+    ]  # fmt: skip
+    if args.rerun_triggers:
+        command += ["--rerun-triggers", *args.rerun_triggers]
+    subprocess.run(command, check=False)
+
+    hybrid_b90s, baseline_b90s, device_at_b90, ms_at_15, registered_15, queries_15 = [], [], [], [], 0, 0
+    for scene in scenes:
+        table = workdir / "results" / "sweep" / scene / "table.csv"
+        if not table.is_file():
+            print(f"\n{scene}: no table (see {workdir}/logs)")
+            continue
+        rows = list(csv.DictReader(table.open()))
+        references = {r["method"].split(" ")[0]: r for r in rows if r["kind"] == "reference"}
+        reference = references.get("active_search")
+        if not reference or reference["status"] != "ok":
+            print(f"\n{scene}: the uncompressed reference failed")
+            continue
+        ref_registered = int(reference["registered"])
+        print(
+            f"\n{scene} ({SCENES[scene]}): uncompressed map {float(reference['map_mb']):.3f} MB, "
+            f"{reference['queries']} queries; Active Search registers {ref_registered}, "
+            f"exhaustive {references.get('exhaustive', {}).get('registered', 'n/a')}"
+        )
+        print(
+            f"  {'method':8s} {'budget%':>7s} {'map kB':>8s} {'dev. kB':>8s} {'full':>5s} {'compr.':>6s} "
+            f"{'reg.':>5s} {'pos.err m':>9s} {'rot.deg':>8s} {'ms/q':>7s}"
+        )
+        sweep = [r for r in rows if r["kind"] == "sweep"]
+        for row in sorted(sweep, key=lambda r: (METHODS.index(r["method"]), float(r["budget"]))):
+            if row["status"] != "ok":
+                print(f"  {row['method']:8s} {pct(float(row['budget'])):>7s}   failed: {row['reason']}")
+                continue
+            device = device_bytes(workdir, scene, row["method"], f"{float(row['budget']):g}")
+            print(
+                f"  {row['method']:8s} {pct(float(row['budget'])):>7s} {1e3 * float(row['map_mb']):8.1f} "
+                f"{'-' if device is None else f'{device / 1e3:.1f}':>8s} {row['full_points']:>5s} "
+                f"{row['compressed_points']:>6s} "
+                f"{row['registered']:>5s} {float(row['median_position_error'] or 'nan'):9.4f} "
+                f"{float(row['median_rotation_error_deg'] or 'nan'):8.3f} {float(row['median_time_ms']):7.2f}"
+            )
+            if row["method"] == "hybrid" and float(row["budget"]) == 0.015:
+                ms_at_15.append(float(row["median_time_ms"]))
+                registered_15 += int(row["registered"])
+                queries_15 += int(row["queries"])
+        scene_b90 = {method: b90(sweep, method, ref_registered) for method in METHODS}
+        best = min((b for m, b in scene_b90.items() if m in BASELINES and b is not None), default=None)
+        print("  B90: " + ", ".join(f"{m} {pct(b)}%" for m, b in scene_b90.items()) + f"; best baseline {pct(best)}%")
+        h = scene_b90["hybrid"]
+        print(
+            f"  targets: hybrid B90 <= 3%: {'yes' if h is not None and h <= 0.03 else 'NO'}; "
+            f"<= 0.6 x best baseline ({'-' if best is None else pct(0.6 * best) + '%'}): "
+            f"{'yes' if h is not None and (best is None or h <= 0.6 * best + 1e-12) else 'NO'}"
+            + (" (no baseline reaches 90%)" if best is None else "")
+        )
+        hybrid_b90s.append(scene_b90["hybrid"])
+        baseline_b90s.append(best)
+        if scene_b90["hybrid"] is not None:
+            device_at_b90.append(device_bytes(workdir, scene, "hybrid", f"{scene_b90['hybrid']:g}"))
+
+    def worst(values):
+        return None if not values or None in values else max(values)
+
+    known_baselines = [b for b in baseline_b90s if b is not None]
+    devices = [d for d in device_at_b90 if d is not None]
+    print(
+        f"scenes={len(hybrid_b90s)} hybrid_b90_max_pct={pct(worst(hybrid_b90s))} "
+        f"best_baseline_b90_min_pct={pct(min(known_baselines) if known_baselines else None)} "
+        f"hybrid_device_kb_at_b90={max(devices) / 1e3 if devices else '-'} "
+        f"median_ms={sorted(ms_at_15)[len(ms_at_15) // 2] if ms_at_15 else '-'} "
+        f"registered_at_1.5pct={registered_15}/{queries_15}"
+    )
+
+
+if __name__ == "__main__":
+    main()
