@@ -59,10 +59,17 @@ void RunLocalizeTool(int argc, char** argv) {
                  "maximal viewing-direction difference inside a camera set, degrees");
   args.AddConfig("localization.ratio_test", &o.matching.ratio_test,
                  "tau, Lowe ratio test of VPS matching");
+  args.AddConfig("localization.ratio_test_scope", &o.matching.ratio_test_scope,
+                 "neighbours of the ratio test: global (two nearest full points of the map, exact "
+                 "scan) or word (two nearest in the feature's word)");
+  args.AddConfig("localization.search_empty_words", &o.matching.search_empty_words,
+                 "ratio_test_scope global: also search features whose word holds no full point "
+                 "(last, until N_t)");
   args.AddConfig("localization.max_num_matches", &o.matching.max_num_matches,
                  "N_t, stop VPS matching after this many matched points (<= 0: no limit)");
   args.AddConfig("localization.accept_single_candidate", &o.matching.accept_single_candidate,
-                 "accept matches in words with a single full point (no ratio test possible)");
+                 "ratio_test_scope word: accept matches in words with a single full point (no "
+                 "ratio test possible)");
   args.AddConfig(
       "localization.max_multi_matches_per_feature", &o.matching.max_multi_matches_per_feature,
       "features whose word holds more compressed points get no multi-matches (0: no cap)");
@@ -103,9 +110,14 @@ void RunLocalizeTool(int argc, char** argv) {
   args.AddConfig("localization.p4pf_focal_samples", &o.pose.p4pf.num_focal_samples,
                  "P4Pf focal samples seeding the P3P + LM search");
   args.AddConfig("localization.seed", &o.seed, "base seed of the per-query RANSAC seeds");
+  args.AddConfig("localization.query_assignment", &o.query_assignment,
+                 "query word assignment: tree (vocabulary-tree descent), forest (kd-forest, "
+                 "query_checks) or exact (scan of all words)");
+  args.AddConfig("localization.query_tree_beam", &o.tree_words.beam,
+                 "query_assignment tree: nodes kept per tree level");
   args.AddConfig("vocabulary.trees", &o.words.trees, "kd-trees of the query word assignment");
   args.AddConfig("localization.query_checks", &o.words.checks,
-                 "word centres compared per query descriptor");
+                 "query_assignment forest: word centres compared per query descriptor");
   args.AddConfig("vocabulary.seed", &o.words.seed, "seed of the word-assignment kd-forest");
   args.Add("threads", &o.threads,
            "queries localized in parallel (<= 0: all cores); results do not depend on it");

@@ -20,7 +20,7 @@ std::vector<Eigen::Vector2i> ImageSizes(const SceneCameras& cameras, const Scene
 struct ByteBudget {
   int64_t fixed_bytes = 0;         // map without points
   int64_t uncompressed_bytes = 0;  // fixed + every point full
-  int64_t budget_bytes = 0;        // floor(budget * uncompressed); kNone: all
+  int64_t budget_bytes = 0;        // floor(budget * uncompressed), or budget_size_bytes; kNone: all
   int64_t point_budget_bytes = 0;  // budget_bytes - fixed_bytes
 };
 

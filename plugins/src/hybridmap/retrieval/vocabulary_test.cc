@@ -53,6 +53,27 @@ TrainVocabularyOptions SmallOptions(int size) {
   return o;
 }
 
+// FNV-1a 64 with the standard offset basis 14695981039346656037 over the
+// uint8 centres (format_version 2).
+TEST(VocabularyId, IsFnv1a64OfTheRoundedCentres) {
+  EXPECT_EQ(VocabularyId(FloatDescriptorMatrix(0, kDescriptorDim)), "cbf29ce484222325");
+  FloatDescriptorMatrix words(2, kDescriptorDim);
+  words.row(0).setZero();
+  words.row(1).setConstant(255.f);
+  EXPECT_EQ(VocabularyId(words), "56f481fd97a504a5");  // computed independently
+  // Unrounded centres get the id of their rounded (stored) values.
+  FloatDescriptorMatrix near = words;
+  near.row(0).setConstant(0.49f);
+  near.row(1).setConstant(254.5f);
+  EXPECT_EQ(VocabularyId(near), "56f481fd97a504a5");
+  near(0, 0) = 0.5f;  // rounds up to 1
+  EXPECT_NE(VocabularyId(near), "56f481fd97a504a5");
+  EXPECT_EQ(RoundCentre(0.5f), 1);
+  EXPECT_EQ(RoundCentre(254.49f), 254);
+  EXPECT_EQ(RoundCentre(255.f), 255);
+  EXPECT_EQ(RoundCentre(-1.f), 0);
+}
+
 TEST(KMeans, RecoversWellSeparatedCentres) {
   const Clusters c = MakeClusters(12, 40, 1);
   const KMeansResult r = KMeans(c.data, SmallOptions(12));
