@@ -431,7 +431,22 @@ properties:
         default: 100
         description: >
           Selected points each database image should see; hybrid requires
-          ceil(K / q) per cell, kcover and kcd K per image.
+          ceil(K / q) per cell, kcover and kcd K per image (capped by
+          budget_cover).
+      budget_cover:
+        type: boolean
+        default: true
+        description: >
+          All K-cover methods (hybrid, kcover, kcd): cap the points a cell /
+          image needs at what the full-point budget can cover, clamp(floor(n
+          t / E), 1, need) with n the full points the budget holds at their
+          mean cost, t the mean observations per point and E the cells /
+          images; each covering round then covers every element a little and
+          the rounds repeat. Without it, K = 100 at a budget of a few percent
+          asks for far more than the budget holds and the greedy keeps
+          taking long-track points of the best-connected images (templeRing
+          at 3%: 12 of 15 queries registered instead of 15, the two weakly
+          covered ones with 5-6 matches; tests/benchmarks/bench_operating_point.py).
       beta:
         type: integer
         minimum: 1

@@ -31,6 +31,8 @@ void Run(int argc, const char* const* argv) {
   args.AddConfig("compression.cells_per_image", &options.cells_per_image,
                  "q, grid cells per image (hybrid)");
   args.AddConfig("compression.K", &options.K, "points each image should see (ceil(K/q) per cell)");
+  args.AddConfig("compression.budget_cover", &options.budget_cover,
+                 "cap the need of a cell / image at what the full-point budget can cover");
   args.AddConfig("compression.beta", &options.beta, "selected points per word at which alpha = 0");
   args.AddConfig("compression.full_share", &options.full_share,
                  "share of the point budget for full points (hybrid)");

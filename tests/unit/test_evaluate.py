@@ -188,7 +188,7 @@ def test_points_basis_budget(tmp_path):
 
 
 def test_device_bytes_count_the_vocabulary_whole_or_shared(fake_run):
-    from evaluate import device_bytes, vocabulary_scenes_of_config
+    from evaluate import device_bytes
 
     result = run_evaluate(fake_run)
     d = result["device_bytes"]
@@ -216,10 +216,6 @@ def test_device_bytes_count_the_vocabulary_whole_or_shared(fake_run):
     assert device_bytes(10, 3, 2)["total"] == 12  # 10 + 1.5, rounded half to even
     with pytest.raises(ValueError):
         device_bytes(10, 3, 0)
-    scenes = {"a": {}, "b": {}, "c": {}}
-    assert vocabulary_scenes_of_config({"scenes": scenes, "vocabulary": {}}) == 1
-    assert vocabulary_scenes_of_config({"scenes": scenes, "vocabulary": {"train_scenes": ["a"]}}) == 3
-    assert vocabulary_scenes_of_config({"scenes": scenes, "vocabulary": {"path": "v.h5"}}) == 3
 
 
 def test_fixed_length_string_attributes_are_decoded(fake_run):

@@ -10,9 +10,10 @@ part, vocabulary) with the compression ratio against the uncompressed map.
 Device bytes (`device_bytes`): what a device needs to localize with the map,
 i.e. the map (`bytes_used`, an upper bound of its file size) plus its share
 of the vocabulary file (needed for the query words): the whole file when one
-scene uses the vocabulary, 1/N of it when N scenes share it (the config's
-`vocabulary.path` or `vocabulary.train_scenes`: every scene of the config uses
-the shared one). Layout of eval.json: schemas/eval_json.md.
+scene uses the vocabulary, 1/N of it when N scenes share it. N comes from the
+rule (`params.vocabulary_scenes`, workflow/rules/common.smk `vocabulary_users`,
+where the vocabulary policy is decided); the CLI takes `--vocabulary-scenes`.
+Layout of eval.json: schemas/eval_json.md.
 """
 
 import argparse
@@ -43,17 +44,6 @@ def _text(value) -> str:
     if isinstance(value, (bytes, np.bytes_)):
         return value.decode("utf-8")
     return str(value)
-
-
-def vocabulary_scenes_of_config(config: dict) -> int:
-    """Scenes sharing a scene's vocabulary under the workflow's rule
-    (workflow/rules/common.smk `vocabulary_file`): a given `vocabulary.path` or
-    one trained on `vocabulary.train_scenes` serves every scene of the config;
-    otherwise each scene has its own."""
-    vocabulary = config.get("vocabulary", {}) or {}
-    if vocabulary.get("path") or vocabulary.get("train_scenes"):
-        return max(1, len(config.get("scenes", {}) or {}))
-    return 1
 
 
 def device_bytes(bytes_used: int, vocabulary_file_bytes: int, vocabulary_scenes: int = 1) -> dict:
@@ -212,8 +202,7 @@ if "snakemake" in globals():
         Path(snakemake.output.json),  # noqa: F821
         Path(snakemake.output.markdown),  # noqa: F821
         snakemake.params.thresholds,  # noqa: F821
-        getattr(snakemake.params, "vocabulary_scenes", None)  # noqa: F821
-        or vocabulary_scenes_of_config(snakemake.config),  # noqa: F821
+        snakemake.params.vocabulary_scenes,  # noqa: F821
     )
 elif __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -112,6 +112,7 @@ def evaluate_variant(
     json_out: Path,
     markdown_out: Path,
     thresholds: list[list[float]],
+    vocabulary_scenes: int = 1,
 ) -> dict:
     """eval.json of a variant: evaluate.py's figures plus `status`, or the failure."""
     status = read_status(status_path)
@@ -120,7 +121,9 @@ def evaluate_variant(
         atomic_write_text(json_out, json.dumps(result, indent=1) + "\n")
         atomic_write_text(markdown_out, failed_markdown(scene, status))
         return result
-    result = evaluate_main(scene, poses, ground_truth, queries, csv_path, map_path, json_out, markdown_out, thresholds)
+    result = evaluate_main(
+        scene, poses, ground_truth, queries, csv_path, map_path, json_out, markdown_out, thresholds, vocabulary_scenes
+    )
     result = {"status": "ok", **result}
     atomic_write_text(json_out, json.dumps(result, indent=1) + "\n")
     return result
@@ -140,6 +143,7 @@ if "snakemake" in globals():
         Path(snakemake.output.json),  # noqa: F821
         Path(snakemake.output.markdown),  # noqa: F821
         snakemake.params.thresholds,  # noqa: F821
+        snakemake.params.vocabulary_scenes,  # noqa: F821
     )
 elif __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

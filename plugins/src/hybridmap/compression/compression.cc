@@ -83,6 +83,32 @@ CoverSpec CellCover(const CompressionProblem& problem, int cells_per_image, int 
 // Lazy greedy weighted K-cover with covering rounds (see compression.h).
 // weight(p) >= 0 must not increase as points are selected; on_select(p) is
 // called after each selection.
+// The need of CompressionOptions::budget_cover: at most what `budget` can
+// cover with points of mean cost and mean track length.
+int BudgetCoverNeed(const CompressionProblem& problem, const CoverSpec& spec,
+                    const std::vector<int32_t>& num_images, const PointCosts& costs,
+                    int64_t budget) {
+  const int64_t num_points = problem.NumPoints();
+  if (num_points == 0 || spec.num_elements == 0) return spec.need;
+  double cost = 0;
+  for (int64_t p = 0; p < num_points; ++p) {
+    cost += static_cast<double>(costs.full_point_bytes + costs.image_ref_bytes * num_images[p]);
+  }
+  cost /= static_cast<double>(num_points);
+  const double points = static_cast<double>(budget) / cost;
+  const double track = static_cast<double>(problem.NumObservations()) / num_points;
+  const double need = std::floor(points * track / static_cast<double>(spec.num_elements));
+  return static_cast<int>(std::clamp(need, 1.0, static_cast<double>(spec.need)));
+}
+
+CoverSpec WithBudgetCover(CoverSpec spec, const CompressionProblem& problem,
+                          const CompressionOptions& options,
+                          const std::vector<int32_t>& num_images, const PointCosts& costs,
+                          int64_t budget) {
+  if (options.budget_cover) spec.need = BudgetCoverNeed(problem, spec, num_images, costs, budget);
+  return spec;
+}
+
 template <typename WeightFn, typename OnSelectFn>
 void GreedyCover(const CompressionProblem& problem, const CoverSpec& spec,
                  const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
@@ -478,8 +504,10 @@ void SelectKCD(const CompressionProblem& problem, const CompressionOptions& opti
     selected_desc.insert(selected_desc.end(), desc + p * kDescriptorDim,
                          desc + (p + 1) * kDescriptorDim);
   };
-  GreedyCover(problem, ImageCover(problem, options.K), num_images, rank, costs, point_budget_bytes,
-              weight, on_select, &result);
+  GreedyCover(problem,
+              WithBudgetCover(ImageCover(problem, options.K), problem, options, num_images, costs,
+                              point_budget_bytes),
+              num_images, rank, costs, point_budget_bytes, weight, on_select, &result);
 }
 
 // Method hybrid: full points by the word-weighted cell cover within
@@ -499,8 +527,10 @@ void SelectHybrid(const CompressionProblem& problem, const CompressionOptions& o
     return std::max(0.0, beta - word_selected[problem.point_word[p]]);
   };
   const auto on_select = [&](int64_t p) { ++word_selected[problem.point_word[p]]; };
-  GreedyCover(problem, CellCover(problem, options.cells_per_image, options.K), num_images, rank,
-              costs, result.full_budget_bytes, weight, on_select, &result);
+  GreedyCover(problem,
+              WithBudgetCover(CellCover(problem, options.cells_per_image, options.K), problem,
+                              options, num_images, costs, result.full_budget_bytes),
+              num_images, rank, costs, result.full_budget_bytes, weight, on_select, &result);
   std::vector<uint8_t> is_full(num_points, 0);
   for (const int64_t p : result.full_points) is_full[p] = 1;
   SelectCompressed(problem, num_images, rank, is_full, costs,
@@ -541,8 +571,11 @@ CompressionResult SelectPoints(const CompressionProblem& problem, const Compress
     case CompressionMethod::kKCover:
       result.full_budget_bytes = point_budget_bytes;
       GreedyCover(
-          problem, ImageCover(problem, options.K), num_images, rank, costs, point_budget_bytes,
-          [](int64_t) { return 1.0; }, [](int64_t) {}, &result);
+          problem,
+          WithBudgetCover(ImageCover(problem, options.K), problem, options, num_images, costs,
+                          point_budget_bytes),
+          num_images, rank, costs, point_budget_bytes, [](int64_t) { return 1.0; },
+          [](int64_t) {}, &result);
       break;
     case CompressionMethod::kKCD:
       SelectKCD(problem, options, num_images, rank, costs, point_budget_bytes, &result);

@@ -29,7 +29,8 @@
 // (hybrid) and selected descriptors (kcd) carry over. If even a fresh round
 // gives no positive gain (every remaining point sits in a word holding beta
 // selected points), full selection stops and, for hybrid, the unspent full
-// budget goes to compressed points.
+// budget goes to compressed points. With budget_cover, need is first capped
+// at what the budget can cover (CompressionOptions::budget_cover).
 //
 // Tie-breaking (deterministic for a given seed): equal gains are broken by a
 // seeded random permutation of the point indices (lower rank first), so ties do
@@ -82,6 +83,16 @@ struct CompressionOptions {
   // K: selected points each database image should see; a cell needs
   // ceil(K / q) of them (hybrid), an image K (kcover, kcd).
   int K = 100;
+  // Cap the need of an element at what the full-point budget can cover
+  // (all K-cover methods): need' = clamp(floor(n * t / E), 1, need), with n =
+  // full budget / mean full-point cost, t the mean observations per point and
+  // E the elements (cells or images). At small budgets K = 100 asks for far
+  // more than the budget holds (temple at 3%: ~66 full points for 128 cells
+  // needing 25 each), and the greedy then keeps taking long-track points of
+  // the best-connected images, leaving weakly connected images with none;
+  // with the cap each covering round covers every element a little, and the
+  // rounds repeat (config compression.budget_cover).
+  bool budget_cover = true;
   // beta: selected points per visual word at which alpha reaches 0 (Eq. 2).
   int beta = 10;
   // Share of the point budget spent on full points (hybrid); the rest, plus

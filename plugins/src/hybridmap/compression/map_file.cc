@@ -74,6 +74,7 @@ void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path)
   attr("compression", PackPairs({{"budget", o.BudgetText()},
                                  {"cells_per_image", std::to_string(o.cells_per_image)},
                                  {"K", std::to_string(o.K)},
+                                 {"budget_cover", o.budget_cover ? "1" : "0"},
                                  {"beta", std::to_string(o.beta)},
                                  {"full_share", ExactDouble(o.full_share)},
                                  {"kcd_distance", ExactDouble(o.kcd_distance)},
@@ -336,6 +337,7 @@ HybridMap ReadMap(const std::string& path) {
     o.SetBudget(get("budget"));
     o.cells_per_image = std::stoi(get("cells_per_image"));
     o.K = std::stoi(get("K"));
+    o.budget_cover = c.count("budget_cover") == 0 || c.at("budget_cover") == "1";
     o.beta = std::stoi(get("beta"));
     o.full_share = std::stod(get("full_share"));
     o.kcd_distance = std::stod(get("kcd_distance"));
