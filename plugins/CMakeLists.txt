@@ -31,6 +31,7 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 option(HYBRIDMAP_BUILD_TESTS "Build the GoogleTest tests" ON)
+option(HYBRIDMAP_BUILD_PYTHON "Build the Python bindings (python/, nanobind; `make build` turns it on)" OFF)
 
 # ---------------------------------------------------------------- dependencies
 find_package(Threads REQUIRED)
@@ -93,3 +94,8 @@ set(HYBRIDMAP_SOURCE_ROOT ${CMAKE_CURRENT_SOURCE_DIR}/src)
 add_subdirectory(src/hybridmap)
 add_subdirectory(tools)
 add_subdirectory(benchmark)
+
+# ---------------------------------------------------------------- Python bindings
+if(HYBRIDMAP_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()

@@ -93,6 +93,9 @@ void RunLocalizeTool(int argc, char** argv) {
                  "F, failed co-visibility draws before a sample is dropped");
   args.AddConfig("localization.min_num_inliers", &o.min_num_inliers,
                  "inlier query features needed to register a query");
+  args.AddConfig("localization.min_inlier_spread", &o.pose.min_inlier_spread,
+                 "pose acceptance: inlier keypoints' narrowest standard deviation, fraction of "
+                 "the shorter image side");
   args.AddConfig("localization.refine", &o.pose.refine,
                  "Ceres refinement of the best pose on its inliers, then recount");
   args.AddConfig("localization.refine_loss", &o.pose.refinement.loss,
@@ -103,6 +106,8 @@ void RunLocalizeTool(int argc, char** argv) {
                  "Ceres iterations per refinement");
   args.AddConfig("localization.refine_rounds", &o.pose.refinement.max_num_rounds,
                  "refine / recount rounds (repeated while the inliers grow)");
+  args.AddConfig("localization.p4pf_closed_form", &o.pose.p4pf.closed_form,
+                 "unknown focal: closed-form P4Pf (false: the focal search + LM solver)");
   args.AddConfig("localization.p4pf_min_focal", &o.pose.p4pf.min_focal,
                  "P4Pf focal search range, lower end, in units of the guessed focal");
   args.AddConfig("localization.p4pf_max_focal", &o.pose.p4pf.max_focal,

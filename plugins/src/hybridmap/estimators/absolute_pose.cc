@@ -2,13 +2,13 @@
 // see hybridmap/estimators/absolute_pose.h.
 #include "hybridmap/estimators/absolute_pose.h"
 
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
 #include <chrono>
 #include <cmath>
 #include <memory>
 #include <stdexcept>
-
-#include <ceres/ceres.h>
-#include <ceres/rotation.h>
 
 #include "hybridmap/ransac/sampler.h"
 #include "hybridmap/solvers/p3p.h"
@@ -23,7 +23,8 @@ double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::ti
 }
 
 struct ReprojectionCost {
-  ReprojectionCost(const Eigen::Vector2d& x, const Eigen::Vector3d& X, double scale) : x(x), X(X), scale(scale) {}
+  ReprojectionCost(const Eigen::Vector2d& x, const Eigen::Vector3d& X, double scale)
+      : x(x), X(X), scale(scale) {}
   template <typename T>
   bool operator()(const T* q, const T* t, const T* f, T* r) const {
     const T Xw[3] = {T(X.x()), T(X.y()), T(X.z())};
@@ -43,8 +44,8 @@ struct ReprojectionCost {
 
 }  // namespace
 
-P3PEstimator::P3PEstimator(const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,
-                           double focal_px)
+P3PEstimator::P3PEstimator(const std::vector<Eigen::Vector2d>& x,
+                           const std::vector<Eigen::Vector3d>& X, double focal_px)
     : x_(x), points3D_(X), scale_sq_(focal_px * focal_px) {
   if (x.size() != X.size()) throw std::invalid_argument("P3PEstimator: 2D and 3D sizes differ");
 }
@@ -66,8 +67,9 @@ void P3PEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
   }
 }
 
-P4PfEstimator::P4PfEstimator(const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,
-                             double prior_focal_px, const P4PfOptions& options)
+P4PfEstimator::P4PfEstimator(const std::vector<Eigen::Vector2d>& x,
+                             const std::vector<Eigen::Vector3d>& X, double prior_focal_px,
+                             const P4PfOptions& options)
     : x_(x), points3D_(X), scale_sq_(prior_focal_px * prior_focal_px), options_(options) {
   if (x.size() != X.size()) throw std::invalid_argument("P4PfEstimator: 2D and 3D sizes differ");
   options_.Check();
@@ -80,18 +82,24 @@ void P4PfEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>
     x[i] = x_[sample[i]];
     X[i] = points3D_[sample[i]];
   }
-  P4Pf(x, X, models, options_);
+  if (options_.closed_form) {
+    P4PfClosedForm(x, X, models, options_);
+  } else {
+    P4Pf(x, X, models, options_);
+  }
 }
 
 void P4PfEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
   r->resize(points3D_.size());
   for (size_t i = 0; i < points3D_.size(); ++i) {
     const Eigen::Vector3d p = model.cam_from_world.Transform(points3D_[i]);
-    (*r)[i] = p.z() > 0.0 ? scale_sq_ * (model.focal * p.head<2>() / p.z() - x_[i]).squaredNorm() : kBehindCamera;
+    (*r)[i] = p.z() > 0.0 ? scale_sq_ * (model.focal * p.head<2>() / p.z() - x_[i]).squaredNorm()
+                          : kBehindCamera;
   }
 }
 
-P6PDLTEstimator::P6PDLTEstimator(const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X)
+P6PDLTEstimator::P6PDLTEstimator(const std::vector<Eigen::Vector2d>& x,
+                                 const std::vector<Eigen::Vector3d>& X)
     : x_(x), points3D_(X) {
   if (x.size() != X.size()) throw std::invalid_argument("P6PDLTEstimator: 2D and 3D sizes differ");
 }
@@ -116,9 +124,11 @@ void P6PDLTEstimator::Residuals(const M_t& P, std::vector<double>* r) const {
 
 void PoseRefinementOptions::Check() const {
   if (loss != "cauchy" && loss != "huber" && loss != "trivial")
-    throw std::invalid_argument("PoseRefinementOptions: loss must be cauchy, huber or trivial, got '" + loss + "'");
+    throw std::invalid_argument(
+        "PoseRefinementOptions: loss must be cauchy, huber or trivial, got '" + loss + "'");
   if (!(loss_scale > 0.0))
-    throw std::invalid_argument("PoseRefinementOptions: loss_scale must be > 0, got " + std::to_string(loss_scale));
+    throw std::invalid_argument("PoseRefinementOptions: loss_scale must be > 0, got " +
+                                std::to_string(loss_scale));
   if (max_num_iterations < 1)
     throw std::invalid_argument("PoseRefinementOptions: max_num_iterations must be >= 1, got " +
                                 std::to_string(max_num_iterations));
@@ -127,16 +137,19 @@ void PoseRefinementOptions::Check() const {
                                 std::to_string(max_num_rounds));
 }
 
-bool RefineAbsolutePose(const PoseRefinementOptions& options, const std::vector<Eigen::Vector2d>& points2D,
-                        const std::vector<Eigen::Vector3d>& points3D, double residual_scale, bool refine_focal,
-                        CameraPose* cam_from_world, double* focal) {
+bool RefineAbsolutePose(const PoseRefinementOptions& options,
+                        const std::vector<Eigen::Vector2d>& points2D,
+                        const std::vector<Eigen::Vector3d>& points3D, double residual_scale,
+                        bool refine_focal, CameraPose* cam_from_world, double* focal) {
   options.Check();
-  if (points2D.size() != points3D.size()) throw std::invalid_argument("RefineAbsolutePose: sizes differ");
+  if (points2D.size() != points3D.size())
+    throw std::invalid_argument("RefineAbsolutePose: sizes differ");
   const size_t min_points = refine_focal ? 4 : 3;
   if (points2D.size() < min_points) return false;
   const Eigen::Quaterniond q0 = cam_from_world->Quaternion();
   double q[4] = {q0.w(), q0.x(), q0.y(), q0.z()};
-  double t[3] = {cam_from_world->translation.x(), cam_from_world->translation.y(), cam_from_world->translation.z()};
+  double t[3] = {cam_from_world->translation.x(), cam_from_world->translation.y(),
+                 cam_from_world->translation.z()};
   double f[1] = {*focal};
   ceres::Problem::Options problem_options;
   problem_options.loss_function_ownership = ceres::TAKE_OWNERSHIP;
@@ -166,7 +179,8 @@ bool RefineAbsolutePose(const PoseRefinementOptions& options, const std::vector<
   if (!summary.IsSolutionUsable()) return false;
   Eigen::Quaterniond qr(q[0], q[1], q[2], q[3]);
   const Eigen::Vector3d tr(t[0], t[1], t[2]);
-  if (!qr.coeffs().allFinite() || !tr.allFinite() || !std::isfinite(f[0]) || !(f[0] > 0.0)) return false;
+  if (!qr.coeffs().allFinite() || !tr.allFinite() || !std::isfinite(f[0]) || !(f[0] > 0.0))
+    return false;
   cam_from_world->rotation = qr.normalized().toRotationMatrix();
   cam_from_world->translation = tr;
   *focal = f[0];
@@ -176,11 +190,14 @@ bool RefineAbsolutePose(const PoseRefinementOptions& options, const std::vector<
 void HybridMatches::Check() const {
   const size_t n = points2D.size();
   if (points3D.size() != n || feature_index.size() != n)
-    throw std::invalid_argument("HybridMatches: points2D, points3D and feature_index must have equal sizes");
-  if (num_unique > n) throw std::invalid_argument("HybridMatches: num_unique exceeds the number of matches");
+    throw std::invalid_argument(
+        "HybridMatches: points2D, points3D and feature_index must have equal sizes");
+  if (num_unique > n)
+    throw std::invalid_argument("HybridMatches: num_unique exceeds the number of matches");
   if (!covis_offsets.empty() && covis_offsets.size() != num_unique + 1)
-    throw std::invalid_argument("HybridMatches: covis_offsets must have num_unique + 1 entries, has " +
-                                std::to_string(covis_offsets.size()));
+    throw std::invalid_argument(
+        "HybridMatches: covis_offsets must have num_unique + 1 entries, has " +
+        std::to_string(covis_offsets.size()));
 }
 
 void AbsolutePoseOptions::Check() const {
@@ -190,36 +207,82 @@ void AbsolutePoseOptions::Check() const {
   if (max_failed_draws < 1)
     throw std::invalid_argument("AbsolutePoseOptions: max_failed_draws must be >= 1, got " +
                                 std::to_string(max_failed_draws));
+  if (!(min_inlier_spread >= 0.0 && min_inlier_spread < 1.0))
+    throw std::invalid_argument("AbsolutePoseOptions: min_inlier_spread must be in [0, 1), got " +
+                                std::to_string(min_inlier_spread));
+}
+
+std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,
+                                const std::vector<Eigen::Vector2d>& points2D_px,
+                                const std::vector<Eigen::Vector3d>& points3D,
+                                const std::vector<char>& inlier_mask, size_t num_inliers,
+                                int min_sample_size, const CameraPose& cam_from_world,
+                                double focal_ratio) {
+  const size_t min_inliers = std::max<size_t>(
+      static_cast<size_t>(std::max(0, options.ransac.min_num_inliers)), min_sample_size);
+  if (num_inliers < min_inliers)
+    return "inliers: " + std::to_string(num_inliers) + " < " + std::to_string(min_inliers);
+  const size_t n = std::min({inlier_mask.size(), points2D_px.size(), points3D.size()});
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  size_t count = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (!inlier_mask[i]) continue;
+    if (!(cam_from_world.Transform(points3D[i]).z() > 0.0))
+      return "cheirality: an inlier is behind the camera";
+    mean += points2D_px[i];
+    ++count;
+  }
+  if (count == 0) return "inliers: none";
+  mean /= static_cast<double>(count);
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    if (!inlier_mask[i]) continue;
+    const Eigen::Vector2d d = points2D_px[i] - mean;
+    cov += d * d.transpose();
+  }
+  cov /= static_cast<double>(count);
+  // Smaller eigenvalue of the symmetric 2x2 covariance.
+  const double half_trace = 0.5 * cov.trace();
+  const double det = cov.determinant();
+  const double lambda_min = half_trace - std::sqrt(std::max(0.0, half_trace * half_trace - det));
+  const double spread = std::sqrt(std::max(0.0, lambda_min));
+  const double min_spread =
+      options.min_inlier_spread * static_cast<double>(std::min(camera.width, camera.height));
+  if (spread < min_spread)
+    return "spread: inlier keypoints spread " + std::to_string(spread) + " px < " +
+           std::to_string(min_spread) + " px";
+  if (!(focal_ratio >= options.p4pf.min_focal && focal_ratio <= options.p4pf.max_focal))
+    return "focal: " + std::to_string(focal_ratio) + " x the prior, outside [" +
+           std::to_string(options.p4pf.min_focal) + ", " + std::to_string(options.p4pf.max_focal) +
+           "]";
+  return "";
 }
 
 namespace {
 
 template <typename Estimator>
-RANSACReport<typename Estimator::M_t, InlierSupport> RunRansac(const AbsolutePoseOptions& options,
-                                                               const HybridMatches& matches,
-                                                               const Estimator& estimator,
-                                                               const MultiMatchSupportMeasurer& measurer) {
+RANSACReport<typename Estimator::M_t, InlierSupport> RunRansac(
+    const AbsolutePoseOptions& options, const HybridMatches& matches, const Estimator& estimator,
+    const MultiMatchSupportMeasurer& measurer) {
   if (options.covisibility_sampling && !matches.covis_offsets.empty()) {
-    CovisibilitySampler sampler(matches.covis_offsets, matches.covis_images, options.max_failed_draws);
-    RANSAC<Estimator, MultiMatchSupportMeasurer, CovisibilitySampler> ransac(options.ransac, estimator, measurer,
-                                                                             sampler);
+    CovisibilitySampler sampler(matches.covis_offsets, matches.covis_images,
+                                options.max_failed_draws);
+    RANSAC<Estimator, MultiMatchSupportMeasurer, CovisibilitySampler> ransac(
+        options.ransac, estimator, measurer, sampler);
     return ransac.Estimate();
   }
   RandomSampler sampler(matches.num_unique);
-  RANSAC<Estimator, MultiMatchSupportMeasurer, RandomSampler> ransac(options.ransac, estimator, measurer, sampler);
+  RANSAC<Estimator, MultiMatchSupportMeasurer, RandomSampler> ransac(options.ransac, estimator,
+                                                                     measurer, sampler);
   return ransac.Estimate();
 }
-
-CameraPose& PoseOf(CameraPose& m) { return m; }
-CameraPose& PoseOf(CameraPoseFocal& m) { return m.cam_from_world; }
-double* FocalOf(CameraPose&, double* unit) { return unit; }
-double* FocalOf(CameraPoseFocal& m, double*) { return &m.focal; }
 
 template <typename Estimator>
 void EstimateWith(const AbsolutePoseOptions& options, const HybridMatches& matches,
                   const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,
-                  const Estimator& estimator, const MultiMatchSupportMeasurer& measurer, double scale,
-                  bool refine_focal, double prior_focal_px, AbsolutePoseResult* result) {
+                  const Estimator& estimator, const MultiMatchSupportMeasurer& measurer,
+                  double scale, bool refine_focal, double prior_focal_px, const QueryCamera& camera,
+                  AbsolutePoseResult* result) {
   const auto t0 = std::chrono::steady_clock::now();
   auto report = RunRansac(options, matches, estimator, measurer);
   const auto t1 = std::chrono::steady_clock::now();
@@ -236,45 +299,28 @@ void EstimateWith(const AbsolutePoseOptions& options, const HybridMatches& match
   auto mask = report.inlier_mask;
   if (options.refine) {
     const double max_sq = options.ransac.max_error * options.ransac.max_error;
-    std::vector<double> residuals;
-    std::vector<char> new_mask;
-    for (int round = 0; round < options.refinement.max_num_rounds; ++round) {
-      std::vector<Eigen::Vector2d> xi;
-      std::vector<Eigen::Vector3d> Xi;
-      for (size_t i = 0; i < mask.size(); ++i) {
-        if (!mask[i]) continue;
-        xi.push_back(x[i]);
-        Xi.push_back(X[i]);
-      }
-      auto refined = model;
-      double unit = 1.0;
-      if (!RefineAbsolutePose(options.refinement, xi, Xi, scale, refine_focal, &PoseOf(refined),
-                              FocalOf(refined, &unit))) {
-        break;
-      }
-      estimator.Residuals(refined, &residuals);
-      const auto new_support = measurer.Evaluate(residuals, max_sq, &new_mask);
-      if (new_support.num_inliers < support.num_inliers) break;
-      const bool grew = new_support.num_inliers > support.num_inliers;
-      model = refined;
-      support = new_support;
-      mask = new_mask;
-      if (!grew) break;
-    }
+    RefineAndRecount(options.refinement, max_sq, x, X, estimator, measurer, scale, refine_focal,
+                     /*support_is_current=*/true, &model, &support, &mask);
     result->refinement_ms = Ms(t1, std::chrono::steady_clock::now());
   }
-  result->cam_from_world = PoseOf(model);
+  result->cam_from_world = PoseOfModel(model);
   double unit = 1.0;
-  result->focal_px = refine_focal ? *FocalOf(model, &unit) * prior_focal_px : prior_focal_px;
+  result->focal_px = refine_focal ? *FocalOfModel(model, &unit) * prior_focal_px : prior_focal_px;
   result->num_inliers = support.num_inliers;
   result->inlier_mask = mask;
   result->num_unique_inliers = 0;
-  for (size_t i = 0; i < std::min(matches.num_unique, mask.size()); ++i) result->num_unique_inliers += mask[i];
+  for (size_t i = 0; i < std::min(matches.num_unique, mask.size()); ++i)
+    result->num_unique_inliers += mask[i];
+  result->rejection = CheckPoseAcceptance(
+      options, camera, matches.points2D, X, mask, support.num_inliers, Estimator::kMinNumSamples,
+      result->cam_from_world, refine_focal ? result->focal_px / prior_focal_px : 1.0);
+  result->success = result->rejection.empty();
 }
 
 }  // namespace
 
-AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options, const HybridMatches& matches,
+AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options,
+                                              const HybridMatches& matches,
                                               const QueryCamera& camera, bool focal_known) {
   options.Check();
   matches.Check();
@@ -292,13 +338,13 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
   if (focal_known) {
     for (size_t i = 0; i < n; ++i) x[i] = camera.ImageToNormalized(matches.points2D[i]);
     P3PEstimator estimator(x, X, focal);
-    EstimateWith(options, matches, x, X, estimator, measurer, focal, false, focal, &result);
+    EstimateWith(options, matches, x, X, estimator, measurer, focal, false, focal, camera, &result);
   } else {
     // Unknown focal: the camera's focal is only a prior; distortion ignored.
     const Eigen::Vector2d pp = camera.PrincipalPoint();
     for (size_t i = 0; i < n; ++i) x[i] = (matches.points2D[i] - pp) / focal;
     P4PfEstimator estimator(x, X, focal, options.p4pf);
-    EstimateWith(options, matches, x, X, estimator, measurer, focal, true, focal, &result);
+    EstimateWith(options, matches, x, X, estimator, measurer, focal, true, focal, camera, &result);
   }
   result.inlier_mask.resize(matches.points2D.size(), 0);
   return result;

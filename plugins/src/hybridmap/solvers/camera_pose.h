@@ -7,11 +7,10 @@
 // pixels to normalised coordinates before calling them.
 #pragma once
 
-#include <algorithm>
-#include <cmath>
-
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
 
 namespace hybridmap {
 

@@ -33,16 +33,14 @@
 // bearings, non-finite values) returns 0; it never throws on data.
 #pragma once
 
-#include <vector>
-
 #include <Eigen/Core>
+#include <vector>
 
 #include "hybridmap/solvers/camera_pose.h"
 
 namespace hybridmap {
 
-int P3P(const std::vector<Eigen::Vector3d>& bearings,
-        const std::vector<Eigen::Vector3d>& points3D,
+int P3P(const std::vector<Eigen::Vector3d>& bearings, const std::vector<Eigen::Vector3d>& points3D,
         std::vector<CameraPose>* cam_from_world);
 
 // Real roots of c[0] + c[1] x + ... + c[n] x^n (n <= 4 after trimming

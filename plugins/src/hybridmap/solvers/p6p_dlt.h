@@ -21,9 +21,8 @@
 // rank-deficient A) returns 0; otherwise 1.
 #pragma once
 
-#include <vector>
-
 #include <Eigen/Core>
+#include <vector>
 
 #include "hybridmap/solvers/camera_pose.h"
 
@@ -31,11 +30,13 @@ namespace hybridmap {
 
 using ProjectionMatrix = Eigen::Matrix<double, 3, 4>;
 
-int P6PDLT(const std::vector<Eigen::Vector2d>& points2D, const std::vector<Eigen::Vector3d>& points3D,
+int P6PDLT(const std::vector<Eigen::Vector2d>& points2D,
+           const std::vector<Eigen::Vector3d>& points3D,
            std::vector<ProjectionMatrix>* projections);
 
 // RQ decomposition P = K [R | t] with K upper triangular, positive diagonal,
 // K(2,2) = 1, det(R) = +1. Returns false if P's left 3x3 block is singular.
-bool DecomposeProjectionMatrix(const ProjectionMatrix& P, Eigen::Matrix3d* K, CameraPose* cam_from_world);
+bool DecomposeProjectionMatrix(const ProjectionMatrix& P, Eigen::Matrix3d* K,
+                               CameraPose* cam_from_world);
 
 }  // namespace hybridmap
