@@ -74,10 +74,14 @@ def tiny_config(**blocks) -> dict:
     config = {
         "scenes": {"tiny": {"synthetic": dict(TINY_SYNTHETIC)}},
         "sfm": {"max_image_size": 640},
-        # ~2.5K points: one word per 25 points, and enough full points that
-        # most words hold two (VPS's ratio test needs a second candidate).
-        "vocabulary": {"size": 100},
-        "compression": {"budget": 0.2},
+        # The default vocabulary policy (shared, size rule: 250 words for the
+        # ~1.7K points) and a small budget: 3% of the ~250 KB uncompressed map
+        # is ~7.6 KB, of which ~4.8 KB is the fixed part (8 images), leaving
+        # ~14 full + ~47 compressed points (words holding zero or one full
+        # point). The default 1.5% is below this scene's fixed bytes (refused
+        # by compress), 2% leaves room for one full point, 2.5% for 7 (it
+        # registers 3/3 too, with no margin); 3% is the smallest with some.
+        "compression": {"budget": 0.03},
     }
     config.update(blocks)
     return config

@@ -159,10 +159,10 @@ def main() -> None:
         f"budgets {', '.join(pct(b) for b in BUDGETS)} % of the uncompressed map bytes; localize on 1 thread"
     )
     command = [
-        sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(workdir),
+        sys.executable, "-m", "snakemake", *[f"results/sweep/{s}/table.csv" for s in scenes],
+        "-s", str(ROOT / "Snakefile"), "-d", str(workdir),
         "--configfile", str(config_path), "--cores", str(args.cores), "--keep-going",
         "--set-threads", "localize=1", "sweep_localize=1", "reference_localize=1", "exhaustive_localize=1",
-        *[f"results/sweep/{s}/table.csv" for s in scenes],
     ]  # fmt: skip
     if args.rerun_triggers:
         command += ["--rerun-triggers", *args.rerun_triggers]

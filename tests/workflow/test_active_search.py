@@ -55,7 +55,6 @@ def test_active_search_registers_tiny_scene(tmp_path):
     config = {
         "scenes": {"tiny": {"synthetic": dict(TINY_SYNTHETIC)}},
         "sfm": {"max_image_size": 640},
-        "vocabulary": {"size": 200},
         "compression": {"method": "none"},
         "localization": {"mode": "active_search"},
     }

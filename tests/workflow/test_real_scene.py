@@ -29,8 +29,6 @@ def test_fountain_with_held_out_queries(tmp_path):
             }
         },
         "sfm": {"max_image_size": 800},
-        "vocabulary": {"size": 500},
-        "compression": {"budget": 0.1},
     }
     run_workflow(tmp_path, config)
     results = tmp_path / "results" / "fountain"
@@ -44,7 +42,7 @@ def test_fountain_with_held_out_queries(tmp_path):
         assert [n.decode() for n in f["queries/name"][()]] == queries
     with h5py.File(results / "scene.h5", "r") as f:
         assert f.attrs["num_points"] == rec.num_points3D() > 1000
-    # Localized against a hybrid map at 10% of the uncompressed bytes.
+    # Localized against a hybrid map at the defaults (shared vocabulary, 1.5% of the uncompressed bytes).
     result = json.loads((results / "eval.json").read_text())
     assert result["registered"] == len(queries), result
     assert result["position_error"]["p50"] < 0.1 and result["rotation_error_deg"]["p50"] < 1.0, result

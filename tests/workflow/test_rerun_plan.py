@@ -46,9 +46,9 @@ def test_evaluation_change_reruns_evaluation_only(tiny_workflow, base_config):
 
 
 def test_vocabulary_change_reruns_from_the_vocabulary_on(tiny_workflow, base_config):
-    base_config["vocabulary"]["size"] = 150
+    base_config["vocabulary"] = {"size": 150}
     assert planned_jobs(tiny_workflow, base_config) == {
-        "train_vocabulary": 1,
+        "train_shared_vocabulary": 1,
         "assign_words": 1,
         "compress": 1,
         "localize": 1,

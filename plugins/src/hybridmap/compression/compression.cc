@@ -102,9 +102,8 @@ int BudgetCoverNeed(const CompressionProblem& problem, const CoverSpec& spec,
 }
 
 CoverSpec WithBudgetCover(CoverSpec spec, const CompressionProblem& problem,
-                          const CompressionOptions& options,
-                          const std::vector<int32_t>& num_images, const PointCosts& costs,
-                          int64_t budget) {
+                          const CompressionOptions& options, const std::vector<int32_t>& num_images,
+                          const PointCosts& costs, int64_t budget) {
   if (options.budget_cover) spec.need = BudgetCoverNeed(problem, spec, num_images, costs, budget);
   return spec;
 }
@@ -574,8 +573,8 @@ CompressionResult SelectPoints(const CompressionProblem& problem, const Compress
           problem,
           WithBudgetCover(ImageCover(problem, options.K), problem, options, num_images, costs,
                           point_budget_bytes),
-          num_images, rank, costs, point_budget_bytes, [](int64_t) { return 1.0; },
-          [](int64_t) {}, &result);
+          num_images, rank, costs, point_budget_bytes, [](int64_t) { return 1.0; }, [](int64_t) {},
+          &result);
       break;
     case CompressionMethod::kKCD:
       SelectKCD(problem, options, num_images, rank, costs, point_budget_bytes, &result);

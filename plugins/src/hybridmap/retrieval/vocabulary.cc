@@ -421,8 +421,8 @@ Vocabulary TrainVocabulary(const DescriptorMatrix& training, const TrainVocabula
   vocabulary.tree =
       BuildVocabularyTree(vocabulary.words, options.tree_branching, tree_levels, options.seed);
   vocabulary.id = VocabularyId(vocabulary.words);
-  Report(progress, "vocabulary tree: " + std::to_string(tree_levels) +
-                       " levels, branching " + std::to_string(options.tree_branching));
+  Report(progress, "vocabulary tree: " + std::to_string(tree_levels) + " levels, branching " +
+                       std::to_string(options.tree_branching));
   return vocabulary;
 }
 

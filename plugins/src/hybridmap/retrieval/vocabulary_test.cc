@@ -162,19 +162,40 @@ TEST(VocabularyTree, LookupIsAPathAndCountsAddUp) {
 }
 
 TEST(TrainVocabularyOptions, CheckNamesField) {
-  TrainVocabularyOptions o;
+  // size 0 (the stage's size rule) is resolved before training: Check needs a size.
+  const auto sized = [] {
+    TrainVocabularyOptions o;
+    o.size = 6000;
+    return o;
+  };
+  TrainVocabularyOptions o = sized();
+  EXPECT_NO_THROW(o.Check());
   o.init = "kmeans--";
   ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.init"});
   o = TrainVocabularyOptions();
-  o.size = 0;
   ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.size"});
-  o = TrainVocabularyOptions();
+  o = sized();
   o.tree_branching = 1;
   ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.tree_branching"});
-  o = TrainVocabularyOptions();
+  o = sized();
   o.max_training_descriptors = 10;
   ExpectThrowWith<std::invalid_argument>([&] { o.Check(); },
                                          {"vocabulary.max_training_descriptors"});
+  o = sized();
+  o.tree_levels = -1;
+  ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.tree_levels"});
+}
+
+TEST(AutoTreeLevels, LeavesHoldAtLeastFourWords) {
+  EXPECT_EQ(AutoTreeLevels(6000, 10), 3);
+  EXPECT_EQ(AutoTreeLevels(3999, 10), 2);
+  EXPECT_EQ(AutoTreeLevels(1172, 10), 2);
+  EXPECT_EQ(AutoTreeLevels(500, 10), 2);
+  EXPECT_EQ(AutoTreeLevels(499, 10), 1);
+  EXPECT_EQ(AutoTreeLevels(250, 10), 1);
+  EXPECT_EQ(AutoTreeLevels(5, 10), 1);
+  EXPECT_EQ(AutoTreeLevels(100000, 10), 4);
+  EXPECT_EQ(AutoTreeLevels(64, 2), 4);  // 2^4 = 16 <= 64 / 4
 }
 
 class TrainStageTest : public ::testing::Test {

@@ -24,6 +24,23 @@
 namespace hybridmap {
 namespace {
 
+TEST(VocabularySizeForPoints, RuleClampedToSizesAndDescriptors) {
+  TrainVocabularyOptions o;  // size 0: 30 points a word, clamped to [250, 6000]
+  EXPECT_EQ(VocabularySizeForPoints(35156, 166000, o), 1172);  // the four shared scenes
+  EXPECT_EQ(VocabularySizeForPoints(1668, 8614, o), 250);      // the tiny test scene
+  EXPECT_EQ(VocabularySizeForPoints(1900000, 9000000, o), 6000);
+  EXPECT_EQ(VocabularySizeForPoints(5000, 100, o), 100);  // never above the descriptors
+  o.points_per_word = 10;
+  EXPECT_EQ(VocabularySizeForPoints(5000, 30000, o), 500);
+  o.min_size = 7000;
+  testing::ExpectThrowWith<std::invalid_argument>([&] { VocabularySizeForPoints(1, 1, o); },
+                                                  {"vocabulary.max_size"});
+  o = TrainVocabularyOptions();
+  o.points_per_word = 0;
+  testing::ExpectThrowWith<std::invalid_argument>([&] { VocabularySizeForPoints(1, 1, o); },
+                                                  {"vocabulary.points_per_word"});
+}
+
 using testing::ExpectThrowWith;
 using testing::TempDir;
 

@@ -125,8 +125,8 @@ void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& 
                          std::to_string(options.points_per_word) + " per word, clamped to [" +
                          std::to_string(options.min_size) + ", " +
                          std::to_string(options.max_size) + "] and the " +
-                         std::to_string(training.rows()) + " training descriptors: " +
-                         std::to_string(options.size) + " words");
+                         std::to_string(training.rows()) +
+                         " training descriptors: " + std::to_string(options.size) + " words");
     options.Check();
   }
   if (options.size > training.rows()) {
