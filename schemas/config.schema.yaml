@@ -379,7 +379,7 @@ properties:
           l: 10, 100, 1000), used by the query word descent and Active Search's
           3D-to-2D matching. 0 (default): the deepest level l >= 1 with
           tree_branching^l <= words / 4 (leaves hold >= 4 words on average;
-          3 for 6,000 words, 2 for 500-3,999 with branching 10), so that the
+          3 for 6,000 words, 2 for 400-3,999 with branching 10), so that the
           node centres (128 B each) stay a small part of the file.
   compression:
     type: object

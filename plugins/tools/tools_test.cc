@@ -47,9 +47,10 @@ TEST(Tools, PrintDefaults) {
   const Result t = RunBinary("train_vocabulary", "--print-defaults", dir);
   EXPECT_EQ(t.code, 0);
   EXPECT_EQ(t.out,
-            "vocabulary:\n  size: 6000\n  max_training_descriptors: 500000\n  iterations: 20\n"
+            "vocabulary:\n  size: 0\n  points_per_word: 30\n  min_size: 250\n  max_size: 6000\n"
+            "  max_training_descriptors: 500000\n  iterations: 20\n"
             "  init: random\n  seed: 0\n  trees: 16\n  training_checks: 64\n"
-            "  tree_branching: 10\n  tree_levels: 3\n");
+            "  tree_branching: 10\n  tree_levels: 0\n");
   const Result w = RunBinary("assign_words", "--print-defaults", dir);
   EXPECT_EQ(w.code, 0);
   EXPECT_EQ(w.out, "vocabulary:\n  trees: 16\n  checks: 1024\n  seed: 0\n");

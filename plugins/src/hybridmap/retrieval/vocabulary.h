@@ -86,7 +86,7 @@ struct TrainVocabularyOptions {
 // branching^l <= words / 4, so that leaves hold at least 4 words on average
 // and the node centres (128 B each, stored with the vocabulary) stay a small
 // share of the file: 3 levels for 6,000 words with branching 10, 2 for
-// 500-3,999, 1 below.
+// 400-3,999, 1 below.
 int AutoTreeLevels(int words, int branching);
 
 struct VocabularyTree {

@@ -190,8 +190,8 @@ TEST(AutoTreeLevels, LeavesHoldAtLeastFourWords) {
   EXPECT_EQ(AutoTreeLevels(6000, 10), 3);
   EXPECT_EQ(AutoTreeLevels(3999, 10), 2);
   EXPECT_EQ(AutoTreeLevels(1172, 10), 2);
-  EXPECT_EQ(AutoTreeLevels(500, 10), 2);
-  EXPECT_EQ(AutoTreeLevels(499, 10), 1);
+  EXPECT_EQ(AutoTreeLevels(400, 10), 2);
+  EXPECT_EQ(AutoTreeLevels(399, 10), 1);
   EXPECT_EQ(AutoTreeLevels(250, 10), 1);
   EXPECT_EQ(AutoTreeLevels(5, 10), 1);
   EXPECT_EQ(AutoTreeLevels(100000, 10), 4);
@@ -232,7 +232,8 @@ TEST_F(TrainStageTest, SeveralScenesAndSamplingCap) {
   EXPECT_GT(v.source_num_descriptors[0], 300);  // both scenes contribute
   EXPECT_GT(v.source_num_descriptors[1], 300);
   EXPECT_EQ(v.options.training_checks, o.training_checks);
-  EXPECT_EQ(v.tree.num_levels(), 3);
+  EXPECT_EQ(v.tree.num_levels(), 1);  // tree_levels 0: 30 words, 10 nodes
+  EXPECT_EQ(v.options.tree_levels, 1);
 }
 
 TEST_F(TrainStageTest, VocabularyLargerThanTrainingSetIsClearError) {

@@ -53,6 +53,7 @@ class PipelineIoTest : public ::testing::Test {
     TrainVocabularyOptions vo;
     vo.size = 40;
     vo.iterations = 3;
+    vo.tree_levels = 3;  // the tests read all three levels
     RunTrainVocabulary({{scene_}}, vocabulary_, vo);
     descriptors_ = dir_.File("descriptors.h5");
     RunAverageDescriptors({scene_, ""}, descriptors_, AverageDescriptorsOptions());
@@ -126,6 +127,7 @@ TEST_F(PipelineIoTest, PerWordDescriptorsKeepTheirWordAndNeedTheirVocabulary) {
   TrainVocabularyOptions vo;
   vo.size = 40;
   vo.iterations = 3;
+  vo.tree_levels = 3;
   vo.seed = 5;
   const std::string other = dir_.File("other.h5");
   RunTrainVocabulary({{scene_}}, other, vo);
@@ -193,6 +195,7 @@ TEST_F(PipelineIoTest, VocabularyIsStoredAsRoundedUint8) {
   TrainVocabularyOptions vo;
   vo.size = 40;
   vo.iterations = 3;
+  vo.tree_levels = 3;  // 1000 nodes on level 3
   const Vocabulary trained = TrainVocabulary(scene.tracks.descriptor, vo);
   const std::string path = dir_.File("rounded.h5");
   WriteVocabulary(path, trained);
