@@ -186,7 +186,9 @@ def test_hot_reload_under_load(tiny_results, tmp_path, query):
     second_map = tmp_path / "night2" / "results" / "tiny" / "map.h5"
     second_map.parent.mkdir(parents=True)
     shutil.copy(tiny_results / "map.h5", second_map)
-    shutil.copy(tiny_results / "vocabulary.h5", second_map.parent / "vocabulary.h5")
+    shared = tmp_path / "night2" / "results" / "_shared"  # vocabulary.policy shared (default)
+    shared.mkdir()
+    shutil.copy(tiny_results.parent / "_shared" / "vocabulary.h5", shared / "vocabulary.h5")
     with h5py.File(second_map, "a") as f:  # same content, different bytes: a new version
         f.attrs["note"] = "republished"
     body = json.dumps(features_json(query)).encode()

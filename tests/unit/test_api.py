@@ -21,8 +21,14 @@ def tiny(tiny_workflow):
 
 
 @pytest.fixture(scope="module")
-def tiny_map(tiny):
-    return hybridmap.Map.open(tiny / "map.h5", vocabulary=tiny / "vocabulary.h5")
+def vocabulary(tiny_workflow):
+    """The workflow's shared vocabulary (vocabulary.policy shared, the default)."""
+    return tiny_workflow / "results" / "_shared" / "vocabulary.h5"
+
+
+@pytest.fixture(scope="module")
+def tiny_map(tiny, vocabulary):
+    return hybridmap.Map.open(tiny / "map.h5", vocabulary=vocabulary)
 
 
 def read_poses(path):
@@ -132,19 +138,19 @@ def test_bad_features_fail_with_a_reason(tiny, tiny_map):
     assert not guessed.focal_known
 
 
-def test_open_validates(tiny, tmp_path):
+def test_open_validates(tiny, vocabulary, tmp_path):
     with pytest.raises(hybridmap.InputError, match="does not exist"):
         hybridmap.Map.open(tmp_path / "missing.h5")
     garbage = tmp_path / "garbage.h5"
     garbage.write_bytes(b"not an hdf5 file" * 10)
     with pytest.raises(ValueError, match="garbage.h5"):
-        hybridmap.Map.open(garbage, vocabulary=tiny / "vocabulary.h5")
+        hybridmap.Map.open(garbage, vocabulary=vocabulary)
     with pytest.raises(ValueError, match="vocabulary"):
         hybridmap.Map.open(tiny / "map.h5", vocabulary=tiny / "scene.h5")
     # A published copy finds its vocabulary next to it.
     (tmp_path / "tiny").mkdir()
     shutil.copy(tiny / "map.h5", tmp_path / "tiny" / "v1.h5")
-    shutil.copy(tiny / "vocabulary.h5", tmp_path / "tiny" / "vocabulary.h5")
+    shutil.copy(vocabulary, tmp_path / "tiny" / "vocabulary.h5")
     (tmp_path / "tiny" / "current").symlink_to("v1.h5")
     opened = hybridmap.Map.open(tmp_path / "tiny" / "current")
     assert opened.version == "v1" and opened.num_full_points > 0
