@@ -162,19 +162,40 @@ TEST(VocabularyTree, LookupIsAPathAndCountsAddUp) {
 }
 
 TEST(TrainVocabularyOptions, CheckNamesField) {
-  TrainVocabularyOptions o;
+  // size 0 (the stage's size rule) is resolved before training: Check needs a size.
+  const auto sized = [] {
+    TrainVocabularyOptions o;
+    o.size = 6000;
+    return o;
+  };
+  TrainVocabularyOptions o = sized();
+  EXPECT_NO_THROW(o.Check());
   o.init = "kmeans--";
   ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.init"});
   o = TrainVocabularyOptions();
-  o.size = 0;
   ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.size"});
-  o = TrainVocabularyOptions();
+  o = sized();
   o.tree_branching = 1;
   ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.tree_branching"});
-  o = TrainVocabularyOptions();
+  o = sized();
   o.max_training_descriptors = 10;
   ExpectThrowWith<std::invalid_argument>([&] { o.Check(); },
                                          {"vocabulary.max_training_descriptors"});
+  o = sized();
+  o.tree_levels = -1;
+  ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"vocabulary.tree_levels"});
+}
+
+TEST(AutoTreeLevels, LeavesHoldAtLeastFourWords) {
+  EXPECT_EQ(AutoTreeLevels(6000, 10), 3);
+  EXPECT_EQ(AutoTreeLevels(3999, 10), 2);
+  EXPECT_EQ(AutoTreeLevels(1172, 10), 2);
+  EXPECT_EQ(AutoTreeLevels(400, 10), 2);
+  EXPECT_EQ(AutoTreeLevels(399, 10), 1);
+  EXPECT_EQ(AutoTreeLevels(250, 10), 1);
+  EXPECT_EQ(AutoTreeLevels(5, 10), 1);
+  EXPECT_EQ(AutoTreeLevels(100000, 10), 4);
+  EXPECT_EQ(AutoTreeLevels(64, 2), 4);  // 2^4 = 16 <= 64 / 4
 }
 
 class TrainStageTest : public ::testing::Test {
@@ -211,7 +232,8 @@ TEST_F(TrainStageTest, SeveralScenesAndSamplingCap) {
   EXPECT_GT(v.source_num_descriptors[0], 300);  // both scenes contribute
   EXPECT_GT(v.source_num_descriptors[1], 300);
   EXPECT_EQ(v.options.training_checks, o.training_checks);
-  EXPECT_EQ(v.tree.num_levels(), 3);
+  EXPECT_EQ(v.tree.num_levels(), 1);  // tree_levels 0: 30 words, 10 nodes
+  EXPECT_EQ(v.options.tree_levels, 1);
 }
 
 TEST_F(TrainStageTest, VocabularyLargerThanTrainingSetIsClearError) {

@@ -24,6 +24,23 @@
 namespace hybridmap {
 namespace {
 
+TEST(VocabularySizeForPoints, RuleClampedToSizesAndDescriptors) {
+  TrainVocabularyOptions o;  // size 0: 30 points a word, clamped to [250, 6000]
+  EXPECT_EQ(VocabularySizeForPoints(35156, 166000, o), 1172);  // the four shared scenes
+  EXPECT_EQ(VocabularySizeForPoints(1668, 8614, o), 250);      // the tiny test scene
+  EXPECT_EQ(VocabularySizeForPoints(1900000, 9000000, o), 6000);
+  EXPECT_EQ(VocabularySizeForPoints(5000, 100, o), 100);  // never above the descriptors
+  o.points_per_word = 10;
+  EXPECT_EQ(VocabularySizeForPoints(5000, 30000, o), 500);
+  o.min_size = 7000;
+  testing::ExpectThrowWith<std::invalid_argument>([&] { VocabularySizeForPoints(1, 1, o); },
+                                                  {"vocabulary.max_size"});
+  o = TrainVocabularyOptions();
+  o.points_per_word = 0;
+  testing::ExpectThrowWith<std::invalid_argument>([&] { VocabularySizeForPoints(1, 1, o); },
+                                                  {"vocabulary.points_per_word"});
+}
+
 using testing::ExpectThrowWith;
 using testing::TempDir;
 
@@ -36,6 +53,7 @@ class PipelineIoTest : public ::testing::Test {
     TrainVocabularyOptions vo;
     vo.size = 40;
     vo.iterations = 3;
+    vo.tree_levels = 3;  // the tests read all three levels
     RunTrainVocabulary({{scene_}}, vocabulary_, vo);
     descriptors_ = dir_.File("descriptors.h5");
     RunAverageDescriptors({scene_, ""}, descriptors_, AverageDescriptorsOptions());
@@ -109,6 +127,7 @@ TEST_F(PipelineIoTest, PerWordDescriptorsKeepTheirWordAndNeedTheirVocabulary) {
   TrainVocabularyOptions vo;
   vo.size = 40;
   vo.iterations = 3;
+  vo.tree_levels = 3;
   vo.seed = 5;
   const std::string other = dir_.File("other.h5");
   RunTrainVocabulary({{scene_}}, other, vo);
@@ -176,6 +195,7 @@ TEST_F(PipelineIoTest, VocabularyIsStoredAsRoundedUint8) {
   TrainVocabularyOptions vo;
   vo.size = 40;
   vo.iterations = 3;
+  vo.tree_levels = 3;  // 1000 nodes on level 3
   const Vocabulary trained = TrainVocabulary(scene.tracks.descriptor, vo);
   const std::string path = dir_.File("rounded.h5");
   WriteVocabulary(path, trained);
