@@ -41,8 +41,8 @@ def test_hostile_checkout_workdir_and_vocabulary_path(tiny_workflow, tmp_path):
     workdir.mkdir()
     shutil.copytree(tiny_workflow / "results", workdir / "results", symlinks=True)
     vocabulary = workdir / f"v {HOSTILE}.h5"
-    shutil.copy2(tiny_workflow / "results" / "tiny" / "vocabulary.h5", vocabulary)
-    config = tiny_config(vocabulary={"size": 100, "path": str(vocabulary)})
+    shutil.copy2(tiny_workflow / "results" / "_shared" / "vocabulary.h5", vocabulary)
+    config = tiny_config(vocabulary={"path": str(vocabulary)})
     config_path = workdir / "config.yaml"
     config_path.write_text(yaml.safe_dump(config))
     result = subprocess.run(
@@ -72,9 +72,9 @@ def test_sweep_commands_keep_hostile_paths_whole(tiny_workflow, tmp_path):
     workdir.mkdir()
     shutil.copytree(tiny_workflow / "results", workdir / "results", symlinks=True)
     vocabulary = workdir / f"v {HOSTILE}.h5"
-    shutil.copy2(tiny_workflow / "results" / "tiny" / "vocabulary.h5", vocabulary)
+    shutil.copy2(tiny_workflow / "results" / "_shared" / "vocabulary.h5", vocabulary)
     config = tiny_config(
-        vocabulary={"size": 100, "path": str(vocabulary)},
+        vocabulary={"path": str(vocabulary)},
         sweep={"methods": ["hybrid"], "budgets": [0.2], "budget_basis": "points", "references": False,
                "ablation_budget": None, "picture_budget": None},
     )  # fmt: skip
@@ -105,7 +105,7 @@ PLUGIN_BIN = ROOT / "plugins" / "build" / "bin"
 def localize(tiny: Path, map_path: Path, out: Path) -> subprocess.CompletedProcess:
     return subprocess.run(
         [str(PLUGIN_BIN / "localize"), "--map", str(map_path), "--queries", str(tiny / "queries.h5"),
-         "--vocabulary", str(tiny / "vocabulary.h5"), "--poses", str(out / "poses.txt"),
+         "--vocabulary", str(tiny.parent / "_shared" / "vocabulary.h5"), "--poses", str(out / "poses.txt"),
          "--csv", str(out / "localization.csv"), "--threads", "1"],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -174,7 +174,7 @@ def test_compress_on_a_full_disk_says_so(tiny_workflow, full_disk):
     output = full_disk / "map.h5"
     result = subprocess.run(
         [str(PLUGIN_BIN / "compress"), "--scene", str(tiny / "scene.h5"), "--descriptors", str(tiny / "descriptors.h5"),
-         "--words", str(tiny / "words.h5"), "--vocabulary", str(tiny / "vocabulary.h5"), "--output", str(output),
+         "--words", str(tiny / "words.h5"), "--vocabulary", str(tiny.parent / "_shared" / "vocabulary.h5"), "--output", str(output),
          "--compression.budget=0.9"],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -205,7 +205,7 @@ def test_query_name_with_a_space_survives_poses_txt(tiny_workflow, tmp_path):
     queries = renamed_queries(tiny, tmp_path, "query 000.jpg")
     result = subprocess.run(
         [str(PLUGIN_BIN / "localize"), "--map", str(tiny / "map.h5"), "--queries", str(queries),
-         "--vocabulary", str(tiny / "vocabulary.h5"), "--poses", str(tmp_path / "poses.txt"),
+         "--vocabulary", str(tiny.parent / "_shared" / "vocabulary.h5"), "--poses", str(tmp_path / "poses.txt"),
          "--csv", str(tmp_path / "localization.csv"), "--threads", "1"],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -218,7 +218,7 @@ def test_query_name_with_a_newline_cannot_inject_a_line(tiny_workflow, tmp_path)
     queries = renamed_queries(tiny, tmp_path, "q.jpg 1 0 0 0 0 0 0\nfake.jpg")
     result = subprocess.run(
         [str(PLUGIN_BIN / "localize"), "--map", str(tiny / "map.h5"), "--queries", str(queries),
-         "--vocabulary", str(tiny / "vocabulary.h5"), "--poses", str(tmp_path / "poses.txt"),
+         "--vocabulary", str(tiny.parent / "_shared" / "vocabulary.h5"), "--poses", str(tmp_path / "poses.txt"),
          "--csv", str(tmp_path / "localization.csv"), "--threads", "1"],
         capture_output=True, text=True,
     )  # fmt: skip

@@ -104,7 +104,7 @@ TEST(TreeWordAssigner, RejectsTreesThatDoNotCoverTheWords) {
   VocabularyTree tree = BuildVocabularyTree(p.words, 10, 2, 0);
   const FloatDescriptorMatrix fewer = p.words.topRows(90);
   EXPECT_THROW(TreeWordAssigner(fewer, tree, TreeWordAssignerOptions()), std::invalid_argument);
-  tree.centres[1] = tree.centres[1].topRows(50);
+  tree.centres[1] = tree.centres[1].topRows(50).eval();  // a copy: no aliasing
   EXPECT_THROW(TreeWordAssigner(p.words, tree, TreeWordAssignerOptions()), std::invalid_argument);
   TreeWordAssignerOptions bad;
   bad.beam = 0;
