@@ -357,7 +357,7 @@ properties:
           checks, every word is scanned instead, which is exact: vocabulary
           size <= (checks + trees) x 48 words with AVX-512 VNNI (24 with
           AVX2, 12 otherwise), so with the defaults vocabularies up to ~50K
-          words are assigned exactly (plugins/include/hybridmap/word_assigner.h;
+          words are assigned exactly (plugins/src/hybridmap/retrieval/word_assigner.h;
           speed on 1.9M points: tests/benchmarks/bench_descriptors.py).
       training_checks:
         type: integer

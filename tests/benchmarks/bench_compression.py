@@ -3,7 +3,7 @@
 
 Runs the native `bench_compression` tool (plugins/tools/bench_compression.cc),
 which generates the scene with the shared generator
-(plugins/include/hybridmap/synthetic_scene.h: 1.88M points, 6,044 images,
+(plugins/src/hybridmap/scene/synthetic_scene.h: 1.88M points, 6,044 images,
 power-law track lengths, 2D keypoints), times each method compressing to the
 budget (default 1.5%) once, single-threaded, then hybrid alone on scenes of
 10K, 100K and 1M points. Its output is passed through; the last line is

@@ -3,14 +3,14 @@
 
 Runs the native `bench_descriptors` tool (plugins/tools/bench_descriptors.cc;
 it builds nothing), which generates the scene in memory with the shared
-generator (plugins/include/hybridmap/synthetic_scene.h: 1,886,884 points,
+generator (plugins/src/hybridmap/scene/synthetic_scene.h: 1,886,884 points,
 6,044 images, ~9.6M observations with power-law track lengths, SIFT-like
 clustered descriptors), then times
 
   * integer-mean averaging of all observation descriptors (target < 5 s),
   * assignment of every point's mean descriptor to a 6,000-word vocabulary
     with the default settings (target < 30 s on 2 cores; at 6K words the
-    default is the exact int16 SIMD scan, see plugins/include/hybridmap/word_assigner.h),
+    default is the exact int16 SIMD scan, see plugins/src/hybridmap/retrieval/word_assigner.h),
 
 and reports the agreement with brute force on a sample, two baselines timed on
 that sample (float brute force; the kd-forest at the same trees/checks) and

@@ -2,7 +2,7 @@
 """RANSAC and P4Pf side by side with PoseLib on identical synthetic problems.
 
 Data: the native `bench_ransac` tool (plugins/benchmark/bench_ransac.cc) draws the
-problems with the shared generator (plugins/tests/synthetic_pose.h,
+problems with the shared generator (plugins/benchmark/problem_generator.h,
 MakeRealisticProblem): 200 unique 2D-3D matches per problem, PINHOLE 640x480
 focal 800, 1 px keypoint noise, inlier ratios 10/15/20/30 %, realistic
 co-visibility (half of the wrong matches are points of the same region, seen by
