@@ -526,8 +526,6 @@ void File::WriteStrings(const std::string& name, const std::vector<std::string>&
   WriteRaw(name, {static_cast<int64_t>(values.size())}, type.get(), pointers.data());
 }
 
-namespace {
-
 void WriteScalarAttribute(hid_t file, const std::string& path, const std::string& object,
                           const std::string& name, hid_t type, const void* value) {
   if (H5Aexists_by_name(file, object.c_str(), name.c_str(), H5P_DEFAULT) > 0) {
@@ -542,8 +540,6 @@ void WriteScalarAttribute(hid_t file, const std::string& path, const std::string
                                      "' in '" + path + "'"));
   }
 }
-
-}  // namespace
 
 void File::WriteAttribute(const std::string& name, int64_t value, const std::string& object) {
   WriteScalarAttribute(file_.get(), path_, object, name, H5T_NATIVE_INT64, &value);

@@ -69,6 +69,11 @@ std::string LastHdf5Error();
 // for lack of space says so ("writing failed for lack of space").
 std::string WithHdf5Detail(const std::string& message);
 
+// Writes (replacing) the scalar attribute `name` of `object` in an open file;
+// `path` names the file in the OutputError thrown on failure.
+void WriteScalarAttribute(hid_t file, const std::string& path, const std::string& object,
+                          const std::string& name, hid_t type, const void* value);
+
 // Maps C++ element types to HDF5 type classes.
 template <typename T>
 struct TypeTraits;

@@ -40,21 +40,6 @@ void CreateParents(hid_t file, const std::string& path, const std::string& name)
   }
 }
 
-void WriteAttributeRaw(hid_t file, const std::string& path, const std::string& object,
-                       const std::string& name, hid_t type, const void* value) {
-  if (H5Aexists_by_name(file, object.c_str(), name.c_str(), H5P_DEFAULT) > 0) {
-    H5Adelete_by_name(file, object.c_str(), name.c_str(), H5P_DEFAULT);
-  }
-  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
-  Handle attr(H5Acreate_by_name(file, object.c_str(), name.c_str(), type, space.get(), H5P_DEFAULT,
-                                H5P_DEFAULT, H5P_DEFAULT),
-              H5Aclose);
-  if (!attr.valid() || H5Awrite(attr.get(), type, value) < 0) {
-    throw OutputError(
-        Detail("cannot write attribute '" + name + "' of '" + object + "' in '" + path + "'"));
-  }
-}
-
 std::string DescribeDtype(hid_t type) {
   const H5T_class_t cls = H5Tget_class(type);
   const size_t size = H5Tget_size(type);
@@ -170,12 +155,12 @@ void WriteFixedStrings(hid_t file, const std::string& path, const std::string& n
 
 void WriteSmallAttribute(hid_t file, const std::string& path, const std::string& name,
                          int64_t value, const std::string& object) {
-  WriteAttributeRaw(file, path, object, name, H5T_NATIVE_INT64, &value);
+  WriteScalarAttribute(file, path, object, name, H5T_NATIVE_INT64, &value);
 }
 
 void WriteSmallAttribute(hid_t file, const std::string& path, const std::string& name, double value,
                          const std::string& object) {
-  WriteAttributeRaw(file, path, object, name, H5T_NATIVE_DOUBLE, &value);
+  WriteScalarAttribute(file, path, object, name, H5T_NATIVE_DOUBLE, &value);
 }
 
 void WriteSmallAttribute(hid_t file, const std::string& path, const std::string& name,
@@ -186,7 +171,7 @@ void WriteSmallAttribute(hid_t file, const std::string& path, const std::string&
   H5Tset_cset(type.get(), H5T_CSET_ASCII);  // readers (hdf5.cc) convert to ASCII; bytes kept as is
   std::vector<char> buffer(value.size() + 1, '\0');
   std::copy(value.begin(), value.end(), buffer.begin());
-  WriteAttributeRaw(file, path, object, name, type.get(), buffer.data());
+  WriteScalarAttribute(file, path, object, name, type.get(), buffer.data());
 }
 
 template <typename T>
