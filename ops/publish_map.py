@@ -2,9 +2,16 @@
 
 Layout under the publish folder (config `publish.dir`, default `maps`):
 
-    maps/{scene}/{version}.h5     a published map, never modified
-    maps/{scene}/{version}.json   its sidecar: checksum, source, eval figures
-    maps/{scene}/current          symlink to the current {version}.h5
+    maps/{scene}/{version}.h5             a published map, never modified
+    maps/{scene}/{version}.vocabulary.h5  the vocabulary it localizes with
+    maps/{scene}/{version}.json           its sidecar: checksums, sources, eval figures
+    maps/{scene}/current                  symlink to the current {version}.h5
+
+Each version carries its own copy of the vocabulary (the map's
+`vocabulary_path`, relative to the root, or --vocabulary), so that a version
+stays usable after the workflow retrains its vocabulary, and a rollback
+brings back the vocabulary that goes with the map. A map that names a
+vocabulary that is missing, or whose `vocabulary_id` differs, is refused.
 
 `version` is the UTC time of publishing plus the start of the map's SHA-256,
 e.g. `20261213T031500Z-3f2a9c0b71de`, so versions sort by time. A candidate
@@ -15,6 +22,7 @@ temporary symlink, so a reader sees either the old or the new map. The last
 `keep` versions are kept. `verify` recomputes every checksum.
 
     publish_map.py publish --scene NAME --map results/NAME/map.h5 [--eval results/NAME/eval.json]
+                           [--vocabulary results/_shared/vocabulary.h5]
     publish_map.py verify [--scene NAME ...]
     publish_map.py list [--scene NAME ...]
     publish_map.py rollback --scene NAME [--to VERSION]
@@ -44,6 +52,7 @@ from stage_io import StageError, atomic_output, get_logger, run_stage, setup_log
 
 SIDECAR_FORMAT_VERSION = 1
 CURRENT = "current"
+VOCABULARY_SUFFIX = ".vocabulary.h5"
 LOCK_NAME = ".publish.lock"
 CHUNK = 1 << 20
 # Float noise in eval figures must not count as a drop.
@@ -186,6 +195,44 @@ def _text_attribute(f, name: str) -> str | None:
     return value if isinstance(value, str) and value else None
 
 
+def vocabulary_file(directory: Path, version: str) -> Path:
+    return directory / f"{version}{VOCABULARY_SUFFIX}"
+
+
+def find_vocabulary(scene: str, map_path: Path, root: Path, vocabulary_path: str | os.PathLike | None) -> Path | None:
+    """The vocabulary to publish with `map_path`: `vocabulary_path` if given,
+    else the map's `vocabulary_path` attribute (absolute, or relative to
+    `root`, the workflow's working directory). None for a map that names no
+    vocabulary (test stand-ins); a named but missing vocabulary, or one whose
+    vocabulary_id is not the map's, raises StageError."""
+    import h5py
+
+    with h5py.File(map_path, "r") as f:
+        named = _text_attribute(f, "vocabulary_path")
+        map_id = _text_attribute(f, "vocabulary_id")
+    if vocabulary_path is None:
+        if named is None:
+            return None
+        vocabulary_path = named if Path(named).is_absolute() else Path(root) / named
+    path = Path(vocabulary_path)
+    if not path.is_file():
+        raise StageError(
+            f"scene {scene}: vocabulary {path} of map {map_path} not found (a map cannot localize without it; "
+            "give --vocabulary)"
+        )
+    try:
+        with h5py.File(path, "r") as f:
+            vocabulary_id = _text_attribute(f, "vocabulary_id")
+    except OSError as err:
+        raise StageError(f"scene {scene}: vocabulary {path} is not readable as HDF5 ({err})") from err
+    if vocabulary_id != map_id:
+        raise StageError(
+            f"scene {scene}: vocabulary {path} has vocabulary_id {vocabulary_id!r}, but map {map_path} was "
+            f"built with {map_id!r}"
+        )
+    return path
+
+
 def map_problem(path: str | os.PathLike) -> str | None:
     """Why `path` is not a map that localization can use (None: it is one): an
     HDF5 file with a supported format_version, every dataset of
@@ -304,13 +351,32 @@ def prune(directory: Path, keep: int) -> list[str]:
         if version == current:
             continue
         (directory / f"{version}.h5").unlink(missing_ok=True)
+        vocabulary_file(directory, version).unlink(missing_ok=True)
         (directory / f"{version}.json").unlink(missing_ok=True)
         removed.append(version)
-    # Orphan maps without a sidecar (a publish killed between the two renames).
+    # Orphan maps and vocabularies without a sidecar (a publish killed before
+    # its sidecar was renamed into place).
     for orphan in directory.glob("*.h5"):
-        if not orphan.name.startswith(".") and not (directory / f"{orphan.stem}.json").exists():
+        version = orphan.name.removesuffix(VOCABULARY_SUFFIX).removesuffix(".h5")
+        if not orphan.name.startswith(".") and not (directory / f"{version}.json").exists():
             orphan.unlink(missing_ok=True)
     return removed
+
+
+def version_problem(directory: Path, version: str, sidecar: dict[str, Any], tag: str = "") -> str | None:
+    """Why a published version is not intact (None: its map and, when the
+    sidecar records one, its vocabulary match their checksums); `tag` follows
+    "checksum mismatch" in the message."""
+    files = [(directory / f"{version}.h5", sidecar.get("sha256"))]
+    if isinstance(sidecar.get("vocabulary"), dict):
+        files.append((vocabulary_file(directory, version), sidecar["vocabulary"].get("sha256")))
+    for path, expected in files:
+        if not path.is_file():
+            return f"{path} is missing"
+        actual = sha256_of(path)
+        if actual != expected:
+            return f"{path}: checksum mismatch{tag}: expected {expected}, got {actual}"
+    return None
 
 
 # ---------------------------------------------------------------- stages
@@ -324,10 +390,12 @@ def publish(
     root: str | os.PathLike = ".",
     force: bool = False,
     now: datetime.datetime | None = None,
+    vocabulary_path: str | os.PathLike | None = None,
 ) -> PublishResult:
-    """Publish `map_path` as the scene's current map unless it is worse than
-    the published one (see module doc). A refusal is a result, not an error;
-    a missing map or an unreadable eval.json raises StageError."""
+    """Publish `map_path` with its vocabulary (see find_vocabulary) as the
+    scene's current map unless it is worse than the published one (see module
+    doc). A refusal is a result, not an error; a missing map or vocabulary or
+    an unreadable eval.json raises StageError."""
     logger = get_logger()
     map_path = Path(map_path)
     if not map_path.is_file() or map_path.stat().st_size == 0:
@@ -339,6 +407,9 @@ def publish(
     problem = map_problem(map_path)
     if problem is not None:
         raise StageError(f"scene {scene}: not a valid map, not published: {problem}")
+    vocabulary = find_vocabulary(scene, map_path, Path(root), vocabulary_path)
+    if vocabulary is None:
+        logger.warning("scene %s: map %s names no vocabulary; publishing the map alone", scene, map_path)
     directory = scene_dir(Path(root) / options.dir, scene)
 
     with scene_lock(directory):
@@ -358,8 +429,7 @@ def publish(
                         "until it is resolved (rollback --scene, or publish --force)"
                     ) from err
                 sidecar = {}
-            current_file = directory / f"{current}.h5"
-            intact = bool(sidecar) and current_file.is_file() and sha256_of(current_file) == sidecar.get("sha256")
+            intact = bool(sidecar) and version_problem(directory, current, sidecar) is None
             if sidecar.get("sha256") == checksum and intact:
                 return PublishResult(scene, False, current, "unchanged (same checksum as current)")
             if intact:
@@ -382,6 +452,20 @@ def publish(
                 os.fsync(handle.fileno())
             if sha256_of(tmp) != checksum:
                 raise StageError(f"scene {scene}: {map_path} changed while it was copied")
+        vocabulary_record = None
+        if vocabulary is not None:
+            vocabulary_checksum = sha256_of(vocabulary)
+            with atomic_output(vocabulary_file(directory, version)) as tmp:
+                shutil.copyfile(vocabulary, tmp)
+                with open(tmp, "rb+") as handle:
+                    os.fsync(handle.fileno())
+                if sha256_of(tmp) != vocabulary_checksum:
+                    raise StageError(f"scene {scene}: {vocabulary} changed while it was copied")
+            vocabulary_record = {
+                "sha256": vocabulary_checksum,
+                "size_bytes": vocabulary.stat().st_size,
+                "source": str(vocabulary.resolve()),
+            }
         sidecar = {
             "format_version": SIDECAR_FORMAT_VERSION,
             "scene": scene,
@@ -389,6 +473,7 @@ def publish(
             "sha256": checksum,
             "size_bytes": target.stat().st_size,
             "source": str(map_path.resolve()),
+            "vocabulary": vocabulary_record,
             "source_mtime": datetime.datetime.fromtimestamp(map_path.stat().st_mtime, datetime.timezone.utc).isoformat(
                 timespec="seconds"
             ),
@@ -421,9 +506,9 @@ def rollback(maps_dir: str | os.PathLike, scene: str, version: str | None = None
             version = older[-1]
         if version not in versions:
             raise StageError(f"scene {scene}: no published version {version} in {directory}")
-        path = directory / f"{version}.h5"
-        if not path.is_file() or sha256_of(path) != read_sidecar(directory, version).get("sha256"):
-            raise StageError(f"scene {scene}: {path} is missing or corrupt; not switching to it")
+        problem = version_problem(directory, version, read_sidecar(directory, version))
+        if problem is not None:
+            raise StageError(f"scene {scene}: version {version} is missing or corrupt ({problem}); not switching to it")
         switch_current(directory, version)
     get_logger().info("scene %s: current is now %s (was %s)", scene, version, current)
     return version
@@ -453,20 +538,13 @@ def verify(maps_dir: str | os.PathLike, scenes: list[str] | None = None) -> list
             problems.append(Problem(scene, current, f"{directory / CURRENT} points at a missing version"))
         for version in versions:
             try:
-                expected = read_sidecar(directory, version).get("sha256")
+                sidecar = read_sidecar(directory, version)
             except StageError as err:
                 problems.append(Problem(scene, version, str(err)))
                 continue
-            path = directory / f"{version}.h5"
-            if not path.is_file():
-                problems.append(Problem(scene, version, f"{path} is missing"))
-                continue
-            actual = sha256_of(path)
-            if actual != expected:
-                tag = " (CURRENT)" if version == current else ""
-                problems.append(
-                    Problem(scene, version, f"{path}: checksum mismatch{tag}: expected {expected}, got {actual}")
-                )
+            problem = version_problem(directory, version, sidecar, " (CURRENT)" if version == current else "")
+            if problem is not None:
+                problems.append(Problem(scene, version, problem))
     return problems
 
 
@@ -524,6 +602,9 @@ def main(argv: list[str] | None = None) -> int:
     publish_parser.add_argument("--map", required=True, help="results/{scene}/map.h5")
     publish_parser.add_argument("--eval", help="results/{scene}/eval.json (when the scene has ground truth)")
     publish_parser.add_argument("--force", action="store_true", help="publish even if worse than the current map")
+    publish_parser.add_argument(
+        "--vocabulary", help="vocabulary.h5 to publish with the map (default: the map's vocabulary_path under --root)"
+    )
     for name in ("verify", "list"):
         sub = commands.add_parser(name, help={"verify": "check every checksum", "list": "list versions"}[name])
         sub.add_argument("--scene", action="append", help="only this scene (repeatable)")
@@ -536,7 +617,16 @@ def main(argv: list[str] | None = None) -> int:
     maps_dir = Path(args.root) / options.dir
 
     if args.command == "publish":
-        result = run_stage(publish, args.scene, args.map, args.eval, options, root=args.root, force=args.force)
+        result = run_stage(
+            publish,
+            args.scene,
+            args.map,
+            args.eval,
+            options,
+            root=args.root,
+            force=args.force,
+            vocabulary_path=args.vocabulary,
+        )
         print(f"{result.scene}: {result.reason}; current {result.current}")
         return 0 if result.published or result.reason.startswith("unchanged") else 3
     if args.command == "verify":

@@ -6,11 +6,13 @@ clients (default 1, 4, 16), each on one keep-alive connection, for a bounded
 number of requests:
   - features uploaded: the scene's query features (queries.h5) as JSON with
     base64 arrays and the query's camera (what a client extracting its own
-    SIFT sends);
+    SIFT sends), and the same as multipart/form-data with raw binary parts
+    (`multipart` rows: no base64 to decode);
   - images uploaded: the query photos (JPEG), SIFT on the server (bounded to
     --image-requests, these take seconds each on 2 cores);
-then, with 4 clients on features, publishes a new version of the map half way
-and counts the requests that fail across the switch.
+then, with 4 clients on features, publishes a new version of the map a
+quarter of the way in, goes on until the new version has answered a quarter
+of the requests too, and counts the requests that fail across the switch.
 
 Reports per run p50 / p99 latency, throughput, errors, the server's resident
 memory with no map and with the map loaded, and the reload. The map comes from
@@ -87,9 +89,8 @@ def prepare_map(results: Path, work: Path, scene: str, budget: float | None) -> 
 def publish(root: Path, scene: str, map_path: Path, vocabulary: Path) -> str:
     from publish_map import PublishOptions, publish as publish_map
 
-    result = publish_map(scene, map_path, None, PublishOptions.from_config({}), root=root, force=True)
-    shutil.copy(vocabulary, root / "maps" / scene / "vocabulary.h5")
-    return result.current
+    options = PublishOptions.from_config({})
+    return publish_map(scene, map_path, None, options, root=root, force=True, vocabulary_path=vocabulary).current
 
 
 def start_server(maps: Path, port: int, workers: int, log: Path) -> subprocess.Popen:
@@ -168,20 +169,40 @@ def rss_mb(pid: int) -> float:
     return psutil.Process(pid).memory_info().rss / 2**20
 
 
-def run_clients(port, scene, bodies, clients, total, on_progress=None):
-    """`total` requests spread over `clients` threads; returns latencies (s),
+def multipart_features(keypoints, descriptors, camera) -> tuple[bytes, str]:
+    """The features as multipart/form-data with raw binary parts (no base64:
+    what a client sends when the upload should cost the server nothing)."""
+    boundary = "hybridmap-bench-boundary"
+    parts = []
+    for name, data, kind in (
+        ("keypoints", keypoints.astype("<f4").tobytes(), "application/octet-stream"),
+        ("descriptors", descriptors.astype(np.uint8).tobytes(), "application/octet-stream"),
+        ("camera", json.dumps(camera.to_dict()).encode(), None),
+    ):
+        header = f'--{boundary}\r\nContent-Disposition: form-data; name="{name}"'
+        header += f'; filename="{name}.bin"\r\nContent-Type: {kind}\r\n\r\n' if kind else "\r\n\r\n"
+        parts.append(header.encode() + data + b"\r\n")
+    body = b"".join(parts) + f"--{boundary}--\r\n".encode()
+    return body, f"multipart/form-data; boundary={boundary}"
+
+
+def run_clients(port, scene, bodies, clients, total, on_progress=None, until=None, max_seconds=300.0):
+    """`total` requests spread over `clients` threads, and more while
+    `until(versions)` is false (at most `max_seconds`); returns latencies (s),
     errors (non-200 or exceptions), elapsed seconds, versions seen."""
     latencies, errors, versions, native = [], [], [], []
     lock = threading.Lock()
-    counter = iter(range(total))
+    counter = iter(range(1 << 62))
     path = f"/v1/scenes/{scene}/localize"
+    deadline = time.monotonic() + max_seconds
 
     def client():
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=300)
         while True:
             with lock:
-                k = next(counter, None)
-            if k is None:
+                k = next(counter)
+                more = until is not None and not until(versions) and time.monotonic() < deadline
+            if k >= total and not more:
                 break
             body, content_type = bodies[k % len(bodies)]
             start = time.perf_counter()
@@ -250,10 +271,11 @@ def main() -> int:
         map_path = prepare_map(results, work, args.scene, args.budget)
         vocabulary = results / "vocabulary.h5"
         queries = list(iter_queries(results / "queries.h5"))
-        feature_bodies = []
+        feature_bodies, multipart_bodies = [], []
         for _, name, camera, keypoints, descriptors in queries:
             if camera is None or not len(keypoints):
                 continue
+            multipart_bodies.append(multipart_features(keypoints, descriptors, camera))
             feature_bodies.append(
                 (
                     json.dumps(
@@ -319,6 +341,7 @@ def main() -> int:
             )
             for input_kind, bodies, counts, total in (
                 ("features", feature_bodies, clients, args.requests),
+                ("multipart", multipart_bodies, clients, args.requests),
                 ("images", image_bodies, [c for c in clients if c <= 4], args.image_requests),
             ):
                 if not bodies:
@@ -347,8 +370,18 @@ def main() -> int:
                     published.set()
                     threading.Thread(target=publish, args=(root, args.scene, second_map, vocabulary)).start()
 
+            # The run goes on until the new version has answered a quarter of
+            # the requests too, so that the switch happens under load.
+            def switched_under_load(seen):
+                return (
+                    bool(seen)
+                    and published.is_set()
+                    and seen.count(seen[-1]) >= args.reload_requests // 4
+                    and seen[-1] != first
+                )
+
             latencies, errors, elapsed, versions, native = run_clients(
-                args.port, args.scene, feature_bodies, 4, args.reload_requests, on_progress
+                args.port, args.scene, feature_bodies, 4, args.reload_requests, on_progress, until=switched_under_load
             )
             second = json.loads(request(args.port, "GET", "/v1/scenes")[1])["scenes"][0]["version"]
             switched = second != first and second in versions

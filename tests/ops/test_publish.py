@@ -373,3 +373,76 @@ def test_corrupt_current_sidecar_blocks_publishing_and_every_subcommand_says_so(
     # Resolving it: rollback to the last verifiable version, then publishing compares against it.
     assert rollback(tmp_path / "maps", "s", first) == first
     assert publish("s", source, evaluation, options(), root=tmp_path, now=at(3)).reason.startswith("refused")
+
+
+def map_with_vocabulary(root: Path, content: bytes, vocabulary_id: str = "stub") -> tuple[Path, Path]:
+    """A stub map naming results/_shared/vocabulary.h5 (relative to `root`, as
+    the workflow writes it) and that vocabulary, told apart by `content`."""
+    import h5py
+
+    source = fake_map(root / "results/s/map.h5", content)
+    with h5py.File(source, "a") as f:
+        f.attrs["vocabulary_path"] = "results/_shared/vocabulary.h5"
+    vocabulary = root / "results/_shared/vocabulary.h5"
+    vocabulary.parent.mkdir(parents=True, exist_ok=True)
+    with h5py.File(vocabulary, "w") as f:
+        f.attrs["vocabulary_id"] = vocabulary_id
+        f.create_dataset("words", data=list(content))
+    return source, vocabulary
+
+
+def test_each_version_carries_its_vocabulary(tmp_path):
+    """The service loads `{version}.vocabulary.h5` beside the map: a version
+    stays usable after the workflow retrains its vocabulary, rollback brings
+    back the vocabulary of its map, pruning and verify cover it."""
+    directory = tmp_path / "maps" / "s"
+    versions = []
+    for i in range(4):
+        source, vocabulary = map_with_vocabulary(tmp_path, f"map {i}".encode())
+        versions.append(publish("s", source, None, options(keep=2), root=tmp_path, now=at(i)).current)
+        copy = directory / f"{versions[-1]}.vocabulary.h5"
+        assert copy.read_bytes() == vocabulary.read_bytes()
+        sidecar = json.loads((directory / f"{versions[-1]}.json").read_text())
+        assert sidecar["vocabulary"]["sha256"] == publish_map.sha256_of(vocabulary)
+        assert sidecar["vocabulary"]["source"] == str(vocabulary.resolve())
+    assert sorted(p.name for p in directory.glob("*.h5")) == sorted(
+        name for v in versions[-2:] for name in (f"{v}.h5", f"{v}.vocabulary.h5")
+    )
+    assert verify(tmp_path / "maps") == []
+
+    # A damaged vocabulary is a damaged version: verify names it, rollback refuses it.
+    (directory / f"{versions[-2]}.vocabulary.h5").write_bytes(b"rotten")
+    problems = verify(tmp_path / "maps")
+    assert [p.version for p in problems] == [versions[-2]]
+    assert "vocabulary.h5: checksum mismatch" in problems[0].message
+    with pytest.raises(StageError, match="missing or corrupt.*vocabulary.h5"):
+        rollback(tmp_path / "maps", "s")
+    assert current_target(tmp_path) == f"{versions[-1]}.h5"
+
+    # An orphan vocabulary (publish killed before its sidecar) is pruned.
+    orphan = directory / "20261213T040000Z-000000000000.vocabulary.h5"
+    orphan.write_bytes(b"orphan")
+    source, _ = map_with_vocabulary(tmp_path, b"map 5")
+    publish("s", source, None, options(keep=2), root=tmp_path, now=at(5))
+    assert not orphan.exists()
+
+
+def test_a_map_whose_vocabulary_is_missing_or_another_is_refused(tmp_path):
+    source, vocabulary = map_with_vocabulary(tmp_path, b"map")
+    vocabulary.unlink()
+    with pytest.raises(StageError, match=r"scene s: vocabulary .*vocabulary.h5 of map .* not found"):
+        publish("s", source, None, options(), root=tmp_path, now=at(0))
+    source, vocabulary = map_with_vocabulary(tmp_path, b"map", vocabulary_id="other")
+    with pytest.raises(StageError, match="vocabulary_id 'other', but map .* was built with 'stub'"):
+        publish("s", source, None, options(), root=tmp_path, now=at(0))
+    assert not (tmp_path / "maps" / "s").exists() or not list((tmp_path / "maps" / "s").glob("*.h5"))
+    # --vocabulary overrides the attribute (the default one is the other id here).
+    _, moved = map_with_vocabulary(tmp_path / "elsewhere", b"map")
+    cli = subprocess.run(
+        [sys.executable, str(SCRIPT), "--root", str(tmp_path), "publish", "--scene", "s", "--map", str(source),
+         "--vocabulary", str(moved)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert cli.returncode == 0, cli.stderr
+    version = current_target(tmp_path)[: -len(".h5")]
+    assert (tmp_path / "maps" / "s" / f"{version}.vocabulary.h5").read_bytes() == moved.read_bytes()

@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import h5py
 import httpx
 import pytest
 
@@ -27,10 +28,16 @@ def free_port() -> int:
 
 
 def publish(root: Path, scene: str, map_path: Path, force: bool = False) -> str:
-    """Publishes `map_path` under root/maps as the nightly rebuild does; returns the version."""
-    from publish_map import PublishOptions, publish as publish_map
+    """Publishes `map_path` ({workdir}/results/{scene}/map.h5) under root/maps
+    as the nightly rebuild does, with the vocabulary its vocabulary_path names
+    in that working directory; returns the version."""
+    from publish_map import PublishOptions, _text_attribute, publish as publish_map
 
-    result = publish_map(scene, map_path, None, PublishOptions.from_config({}), root=root, force=force)
+    with h5py.File(map_path, "r") as f:
+        vocabulary = Path(map_path).parents[2] / _text_attribute(f, "vocabulary_path")
+    result = publish_map(
+        scene, map_path, None, PublishOptions.from_config({}), root=root, force=force, vocabulary_path=vocabulary
+    )
     assert result.published, result.reason
     return result.current
 
@@ -92,9 +99,8 @@ def tiny_results(tiny_workflow) -> Path:
 
 @pytest.fixture(scope="session")
 def published(tiny_workflow, tmp_path_factory) -> Path:
-    """A working directory whose maps/tiny/current is the tiny scene's map
-    (its vocabulary found through the map's vocabulary_path, relative to the
-    workflow's working directory recorded in the sidecar)."""
+    """A working directory whose maps/tiny/current is the tiny scene's map,
+    published with its vocabulary ({version}.vocabulary.h5)."""
     root = tmp_path_factory.mktemp("serve")
     publish(root, "tiny", tiny_workflow / "results" / "tiny" / "map.h5")
     return root

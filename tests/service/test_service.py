@@ -216,8 +216,8 @@ def test_hot_reload_under_load(tiny_results, tmp_path, query):
     root = tmp_path / "root"
     root.mkdir()
     first = publish(root, "tiny", tiny_results / "map.h5")
-    # The next night's run: a working directory of its own (the vocabulary is
-    # found through the map's vocabulary_path, relative to it).
+    # The next night's run: a working directory of its own (publishing copies
+    # the vocabulary that the map's vocabulary_path names in it).
     second_map = tmp_path / "night2" / "results" / "tiny" / "map.h5"
     second_map.parent.mkdir(parents=True)
     shutil.copy(tiny_results / "map.h5", second_map)
@@ -248,6 +248,9 @@ def test_hot_reload_under_load(tiny_results, tmp_path, query):
             futures = [pool.submit(client) for _ in range(3)]
             time.sleep(1.0)
             second = publish(root, "tiny", second_map)
+            # The version is self-contained: the next night may retrain or
+            # remove its working directory's vocabulary.
+            (shared / "vocabulary.h5").unlink()
 
             def version():
                 return httpx.get(f"{url}/v1/scenes", timeout=TIMEOUT).json()["scenes"][0]

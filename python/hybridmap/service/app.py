@@ -35,7 +35,6 @@ extracts). The event loop only reads bodies and writes responses.
 from __future__ import annotations
 
 import asyncio
-import base64
 import binascii
 import concurrent.futures
 import dataclasses
@@ -49,6 +48,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pybase64
 from fastapi import FastAPI, Request
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
@@ -102,7 +102,7 @@ def load_auth(path: str | Path) -> dict[str, tuple[str, ...]]:
 def _decode_array(value: Any, dtype: np.dtype, columns: int, what: str) -> np.ndarray:
     if isinstance(value, str):
         try:
-            raw = base64.b64decode(value, validate=True)
+            raw = pybase64.b64decode(value, validate=True)
         except (binascii.Error, ValueError):
             raise ApiError(400, f"malformed features: {what} is not valid base64") from None
         return _from_bytes(raw, dtype, columns, what)
@@ -358,7 +358,7 @@ class Service:
                 raise ApiError(400, "malformed request: expected a JSON object")
             if "image" in fields:
                 try:
-                    fields["image"] = base64.b64decode(fields["image"], validate=True)
+                    fields["image"] = pybase64.b64decode(fields["image"], validate=True)
                 except (binascii.Error, ValueError, TypeError):
                     raise ApiError(400, "malformed request: `image` is not base64") from None
                 return "image", fields
