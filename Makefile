@@ -22,6 +22,8 @@ CONFIG ?= config.yaml
 SNAKEMAKE_ARGS ?=
 
 PY := $(VENV)/bin/python
+# ccache, when installed, makes rebuilds of other checkouts of the tree cheap.
+CCACHE := $(if $(shell command -v ccache),-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 ENVS := workflow/envs
 APT_STAMP := $(VENV)/.debian-packages
 VENV_STAMP := $(VENV)/.requirements
@@ -47,7 +49,8 @@ $(VENV_STAMP): $(APT_STAMP) $(ENVS)/requirements.txt $(ENVS)/constraints.txt
 # The Python bindings (plugins/python, nanobind from the venv) are part of it.
 build: $(APT_STAMP) $(VENV_STAMP)
 	@test -f $(BUILD_DIR)/CMakeCache.txt || \
-		cmake -S plugins -B $(BUILD_DIR) -DCMAKE_BUILD_TYPE=Release
+		cmake -S plugins -B $(BUILD_DIR) -DCMAKE_BUILD_TYPE=Release $(CCACHE) \
+		-DHYBRIDMAP_CORPUS_PYTHON=$(abspath $(PY))
 	@grep -q '^HYBRIDMAP_BUILD_PYTHON:BOOL=ON' $(BUILD_DIR)/CMakeCache.txt || \
 		cmake -S plugins -B $(BUILD_DIR) -DHYBRIDMAP_BUILD_PYTHON=ON -DPython_EXECUTABLE=$(abspath $(PY))
 	cmake --build $(BUILD_DIR) -j $(CORES)
@@ -129,7 +132,8 @@ sanitize-build: $(APT_STAMP)
 	@bash $(ENVS)/install-debian-packages.sh $(ENVS)/debian-packages-sanitize.txt
 	@test -f $(SANITIZE_DIR)/CMakeCache.txt || CC=clang CXX=clang++ cmake -S plugins -B $(SANITIZE_DIR) \
 		-DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1" \
-		"-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O1 -g1" -DHYBRIDMAP_SANITIZE=ON -DHYBRIDMAP_LIBFUZZER=ON
+		"-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O1 -g1" -DHYBRIDMAP_SANITIZE=ON -DHYBRIDMAP_LIBFUZZER=ON \
+		-DHYBRIDMAP_CORPUS_PYTHON=$(abspath $(PY)) $(CCACHE)
 	cmake --build $(SANITIZE_DIR) -j $(CORES)
 
 test-sanitize: sanitize-build

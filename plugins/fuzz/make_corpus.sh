@@ -1,15 +1,22 @@
 #!/usr/bin/env bash
-# Regenerates the committed regression corpus corpus/<layout>/ of the fuzz
-# targets: one tiny valid file per HDF5 layout (a 12-point scene through the
-# native stages; queries.h5 with h5py, as extract_query_features.py writes
-# it), about 95 KB in all (libFuzzer's mutations truncate and
-# splice them). Inputs that fuzzing finds to crash are
-# added here as regression-* files (written below), once fixed.
-#   make_corpus.sh [BIN_DIR (plugins/build/bin)] [PYTHON (.venv/bin/python)]
+# Generates the regression corpus OUT_DIR/<layout>/ of the fuzz targets (ctest
+# runs it first, as the fixture of the fuzz_*_corpus tests; run_fuzz.sh
+# starts from it): one tiny valid file per HDF5 layout (a 12-point scene
+# through the native stages; queries.h5 with h5py, as
+# extract_query_features.py writes it), about 95 KB in all (libFuzzer's
+# mutations truncate and splice them), and the inputs that fuzzing found to
+# crash a reader, once fixed, as regression-* files (written below: add each
+# new finding here as the few lines that make it, not as a binary file).
+#   make_corpus.sh OUT_DIR [BIN_DIR (plugins/build/bin)] [PYTHON (.venv/bin/python)]
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
-bin=${1:-$here/../build/bin}
-python=${2:-$here/../../.venv/bin/python}
+out=${1:?usage: make_corpus.sh OUT_DIR [BIN_DIR] [PYTHON]}
+bin=${2:-$here/../build/bin}
+python=${3:-$here/../../.venv/bin/python}
+if [[ ! -x $python ]] || ! "$python" -c 'import h5py' 2>/dev/null; then
+  echo "make_corpus.sh: $python is not a Python with h5py (make setup installs the venv)" >&2
+  exit 2
+fi
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 "$bin/benchmark/generate_synthetic_scene" --output "$tmp/scene.h5" --num-points 12 --num-images 2 \
@@ -21,7 +28,7 @@ trap 'rm -rf "$tmp"' EXIT
   --threads 1 >/dev/null
 "$bin/compress" --scene "$tmp/scene.h5" --descriptors "$tmp/descriptors.h5" --words "$tmp/words.h5" \
   --vocabulary "$tmp/vocabulary.h5" --output "$tmp/map.h5" --compression.method=none >/dev/null
-"$python" - "$tmp/queries.h5" "$here/corpus/descriptors/regression-empty-mode.h5" <<'PY'
+"$python" - "$tmp/queries.h5" "$tmp/regression-empty-mode.h5" <<'PY'
 import sys
 
 import h5py
@@ -52,8 +59,9 @@ with h5py.File(sys.argv[2], "w") as f:
     f.attrs.update(format_version=1, scene="fuzz", mode="")
 PY
 for layout in scene queries descriptors vocabulary words map; do
-  mkdir -p "$here/corpus/$layout"
-  rm -f "$here/corpus/$layout"/seed-*
-  cp "$tmp/$layout.h5" "$here/corpus/$layout/seed-valid.h5"
+  rm -rf "$out/$layout"
+  mkdir -p "$out/$layout"
+  cp "$tmp/$layout.h5" "$out/$layout/seed-valid.h5"
 done
-cat "$here"/corpus/*/* | wc -c
+cp "$tmp/regression-empty-mode.h5" "$out/descriptors/"
+echo "fuzz corpus in $out: $(cat "$out"/*/* | wc -c) bytes"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Fuzzes every native reader for SECONDS each (libFuzzer build: make
-# sanitize-build) starting from the committed corpus, and prints per target
+# sanitize-build) starting from the corpus of make_corpus.sh, and prints per target
 # the executions, the coverage reached and the findings (crash-*, leak-*,
 # timeout-*, oom-* files written to ARTIFACTS/<layout>/).
 #   run_fuzz.sh BIN_DIR [SECONDS (60)] [ARTIFACTS (fuzz-findings)] [target ...]
@@ -13,11 +13,14 @@ shift $(( $# < 3 ? $# : 3 ))
 layouts=("$@")
 (( ${#layouts[@]} )) || layouts=(scene queries descriptors vocabulary words map)
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1} UBSAN_OPTIONS=${UBSAN_OPTIONS:-halt_on_error=1:print_stacktrace=1}
+corpus=$(mktemp -d)
+trap 'rm -rf "$corpus"' EXIT
+bash "$here/make_corpus.sh" "$corpus" "$bin" >/dev/null
 printf '%-12s %10s %8s %6s %s\n' target executions exec/s cov findings
 status=0
 for layout in "${layouts[@]}"; do
   work=$(mktemp -d)
-  cp "$here/corpus/$layout"/* "$work/"
+  cp "$corpus/$layout"/* "$work/"
   mkdir -p "$artifacts/$layout"
   log="$artifacts/$layout/fuzz.log"
   # -fork=1 with -ignore_*: a finding is saved and fuzzing goes on.
