@@ -16,15 +16,12 @@ sfm:
   max_image_size: 1000
   matcher: exhaustive
 
-vocabulary:
-  size: 1000
-
 evaluation:
   # object scale (~1 m): centimetre thresholds
   thresholds: [[0.005, 1], [0.01, 2], [0.05, 5]]
 
 sweep:
   methods: [hybrid, kcd, kcover, random]
-  budgets: [0.005, 0.01, 0.015, 0.03, 0.05]
+  budgets: [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1]
   ablation_budget: 0.03
   picture_budget: 0.03

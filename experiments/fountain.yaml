@@ -16,14 +16,8 @@ sfm:
   max_image_size: 1600
   matcher: exhaustive
 
-vocabulary:
-  size: 1000          # ~10K points: about one word per 10 points
-
 sweep:
   methods: [hybrid, kcd, kcover, random]
-  budgets: [0.005, 0.01, 0.015, 0.03, 0.05]
+  budgets: [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1]
   ablation_budget: 0.03
   picture_budget: 0.03
-
-compression:
-  budget: 0.05      # the main results/fountain/map.h5; 0.015 is below these tiny maps' fixed bytes

@@ -13,15 +13,8 @@ sfm:
   max_image_size: 1600
   matcher: exhaustive
 
-vocabulary:
-  size: 500
-
 sweep:
   methods: [hybrid, kcd, kcover, random]
-  budgets: [0.005, 0.01, 0.015, 0.03, 0.05]
+  budgets: [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1]
   ablation_budget: 0.03
   picture_budget: 0.03
-
-compression:        # as config.yaml, so results/synthetic/map.h5 is shared with `make run`
-  method: hybrid
-  budget: 0.1

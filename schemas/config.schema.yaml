@@ -818,7 +818,7 @@ properties:
         type: array
         items: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
         uniqueItems: true
-        default: [0.005, 0.01, 0.015, 0.03, 0.05]
+        default: [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1]
         description: >
           Budgets as compression.budget: a fraction of the uncompressed map's
           bytes including its fixed part (image table, metadata), exactly as
