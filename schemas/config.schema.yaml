@@ -17,14 +17,37 @@ definitions:
 
   synthetic:
     type: object
-    description: Render a synthetic photo-like scene instead of reading photos.
+    description: >
+      Render a synthetic photo-like scene instead of reading photos, with exact
+      ground truth (workflow/scripts/render_synthetic.py, README "Synthetic
+      scenes"). Preset `courtyard` (the embedded default): a few textured
+      planes seen from an arc of cameras. Preset `street`: a winding street
+      wall of `num_facades` facades (6-14 m wide, 6-16 m high, each with its
+      own texture, side walls where the setbacks differ, a ground strip each)
+      seen by `num_mapping` cameras walking along the street at eye height
+      (8-10.5 m from the facades, sweeping +-20 deg of yaw), queries between
+      neighbouring mapping cameras. Every other option applies to both.
     additionalProperties: false
     properties:
+      preset:
+        type: string
+        enum: [courtyard, street]
+        default: courtyard
+        description: Scene layout (see above).
       num_mapping:
         type: integer
         minimum: 3
         default: 12
         description: Mapping cameras.
+      num_facades:
+        type: integer
+        minimum: 0
+        default: 0
+        description: >
+          Street only (an error for courtyard): facades along the street; 0
+          picks one facade per 8 mapping cameras (at least 2), about 1.25 m
+          between consecutive cameras, so that every facade is in about 8
+          consecutive photos. Fewer cameras per facade thin the overlap.
       num_queries:
         type: integer
         minimum: 0
@@ -43,7 +66,7 @@ definitions:
         minimum: 1
         maximum: 6
         default: 3
-        description: Textured planes (ground, facades, ...).
+        description: Courtyard only; textured planes (ground, facades, ...).
       focal_factor:
         type: number
         exclusiveMinimum: 0
@@ -53,7 +76,20 @@ definitions:
         type: integer
         minimum: 256
         default: 2048
-        description: Texture resolution of each plane (pixels per side).
+        description: >
+          Texture resolution of each plane along its longer side, in texels.
+          The street builds a plane's texture when a photo first sees it and
+          keeps at most 1 GiB of them (about 60 planes at 2048).
+      supersampling:
+        type: integer
+        minimum: 1
+        maximum: 4
+        default: 2
+        description: >
+          Rays per pixel along each axis (supersampling^2 per pixel) on top of
+          the mip-mapped texture lookup. Render time grows with its square:
+          1 is 4x faster and still alias-free inside the planes (only the
+          silhouettes are not antialiased).
       seed:
         type: integer
         default: 0

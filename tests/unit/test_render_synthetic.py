@@ -444,3 +444,169 @@ def test_colmap_reconstructs_the_tiny_scene(tiny_scene, tmp_path):
     error = np.linalg.norm(s * src @ R.T + t - tgt, axis=1)
     extent = json.loads((tiny_scene / "gt" / "scene.json").read_text())["extent"]
     assert error.max() < 0.01 * extent, error
+
+
+# ------------------------------------------------------------ street preset
+
+# A tiny street: 2 facades (the automatic count for 12 cameras), small photos.
+STREET = SyntheticOptions(
+    preset="street", num_mapping=12, num_queries=2, width=256, height=192, texture_size=512, supersampling=1
+)
+
+
+@pytest.fixture(scope="module")
+def street_scene(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("synthetic-street")
+    render_scene(STREET, out)
+    return out
+
+
+def pixel_grid(width: int, height: int, step: int) -> np.ndarray:
+    jj, ii = np.meshgrid(np.arange(step // 2, width, step), np.arange(step // 2, height, step))
+    return np.stack([jj.ravel() + 0.5, ii.ravel() + 0.5], axis=1).astype(float)
+
+
+def test_street_options_are_checked():
+    with pytest.raises(ValueError, match="preset"):
+        SyntheticOptions(preset="city")
+    with pytest.raises(ValueError, match="num_facades"):
+        SyntheticOptions(num_facades=3)  # courtyard has no facades to count
+    with pytest.raises(ValueError, match="supersampling"):
+        SyntheticOptions(supersampling=0)
+    assert STREET.street_facades == 2
+    assert SyntheticOptions(preset="street", num_mapping=100).street_facades == 13
+    assert SyntheticOptions(preset="street", num_mapping=100, num_facades=5).street_facades == 5
+
+
+def test_street_writes_its_layout_and_ground_truth(street_scene):
+    scene = json.loads((street_scene / "gt" / "scene.json").read_text())
+    names = [p["name"] for p in scene["planes"]]
+    assert scene["street"]["facades"] == ["facade_000", "facade_001"]
+    assert {"ground_000", "ground_001"} <= set(names)
+    assert scene["options"]["preset"] == "street"
+    poses = read_poses(street_scene / "gt" / "poses.txt")
+    assert len(poses) == STREET.num_mapping + STREET.num_queries
+    assert sorted(p.name for p in (street_scene / "images").iterdir()) == [f"map_{k:03d}.jpg" for k in range(12)]
+    # The cameras walk along the street in order, at eye height, 8-11 m from the facades.
+    centres = np.array([poses[f"map_{k:03d}.jpg"].center() for k in range(12)])
+    steps = np.linalg.norm(np.diff(centres, axis=0), axis=1)
+    assert np.all(steps > 0.3) and np.all(steps < 2.0), steps
+    assert np.all(np.abs(centres[:, 2] - 1.7) < 0.3)
+    for cam in range(12):
+        distances = []
+        for plane in scene["planes"]:
+            if plane["name"].startswith("facade_"):
+                n, o = np.array(plane["normal"]), np.array(plane["origin"])
+                distances.append(abs((centres[cam] - o) @ n))
+        assert 7.0 < min(distances) < 11.5, distances
+
+
+def test_street_cameras_see_facades_at_moderate_angles_and_overlap(street_scene):
+    """Every photo is mostly facade (seen within 45 deg of its normal on
+    average), and the facade points a photo sees are seen by the next photo
+    too (ray cast in one, projected into the other, not occluded there)."""
+    gt = GroundTruth(street_scene)
+    grid = pixel_grid(STREET.width, STREET.height, 8)
+    facades = [k for k, p in enumerate(gt.planes) if p["name"].startswith("facade_")]
+    mapping = [f"map_{k:03d}.jpg" for k in range(STREET.num_mapping)]
+    for name, following in zip(mapping, mapping[1:]):
+        index, X = gt.cast(name, grid)
+        on_facade = np.isin(index, facades)
+        assert on_facade.mean() > 0.5, (name, on_facade.mean())
+        centre = gt.poses[name].center()
+        normals = np.array([gt.planes[k]["normal"] for k in index[on_facade]])
+        rays = X[on_facade] - centre
+        cos = np.abs(np.sum(normals * rays, axis=1)) / np.linalg.norm(rays, axis=1)
+        assert np.degrees(np.arccos(np.median(cos))) < 45.0
+        # Seen again in the following photo: inside the image, in front, and unoccluded.
+        uv, depth = gt.project(following, X[on_facade])
+        inside = (depth > 0) & np.all((uv >= 0) & (uv < [STREET.width, STREET.height]), axis=1)
+        back_index, back_X = gt.cast(following, uv[inside])
+        unoccluded = np.linalg.norm(back_X - X[on_facade][inside], axis=1) < 1e-6
+        assert np.array_equal(back_index[unoccluded], index[on_facade][inside][unoccluded])
+        assert unoccluded.sum() > 0.6 * on_facade.sum(), (name, following, unoccluded.sum(), on_facade.sum())
+
+
+def test_street_photos_match_the_ground_truth(street_scene):
+    """Facade texture seen by two neighbouring photos aligns through the GT
+    poses and planes (NCC of a window mapped from one photo to the other)."""
+    gt = GroundTruth(street_scene)
+    facades = [k for k, p in enumerate(gt.planes) if p["name"].startswith("facade_")]
+    for name_a, name_b in [
+        ("map_003.jpg", "map_004.jpg"),
+        ("map_007.jpg", "map_009.jpg"),
+        ("map_005.jpg", "query_000.jpg"),
+    ]:
+        image_a, image_b = load_gray(image_path(street_scene, name_a)), load_gray(image_path(street_scene, name_b))
+        # 32x32 windows of A on one facade and unoccluded inside B, left to right.
+        scores = []
+        for left in range(8, STREET.width - 40, 24):
+            jj, ii = np.meshgrid(np.arange(left, left + 32), np.arange(80, 112))
+            uv_a = np.stack([jj.ravel() + 0.5, ii.ravel() + 0.5], axis=1).astype(float)
+            index, X = gt.cast(name_a, uv_a)
+            if not (np.all(np.isin(index, facades)) and len(set(index)) == 1):
+                continue
+            uv_b, depth = gt.project(name_b, X)
+            if not (np.all(depth > 0) and np.all((uv_b > 2) & (uv_b < [STREET.width - 2, STREET.height - 2]))):
+                continue
+            index_b, X_b = gt.cast(name_b, uv_b)
+            if np.all(index_b == index) and np.abs(X_b - X).max() < 1e-6:
+                scores.append(ncc(image_a[ii.ravel(), jj.ravel()], bilinear(image_b, uv_b)))
+        assert len(scores) >= 2, (name_a, name_b, "too few common windows")
+        assert min(scores) > 0.8, (name_a, name_b, scores)
+
+
+def test_street_facades_have_their_own_textures():
+    """No two planes share a texture: the correlation of their common corner
+    is near zero, and each texture has contrast."""
+    scene = render_synthetic.build_scene(STREET)
+    scene.acquire(list(range(len(scene.planes))))
+    textures = [pyramid[0] for pyramid in scene.pyramids]
+    rows, cols = min(t.shape[0] for t in textures), min(t.shape[1] for t in textures)
+    for a in range(len(textures)):
+        assert textures[a].std() > 0.05
+        for b in range(a):
+            assert abs(ncc(textures[a][:rows, :cols].ravel(), textures[b][:rows, :cols].ravel())) < 0.2, (a, b)
+
+
+def test_street_is_deterministic_from_the_seed(street_scene, tmp_path):
+    render_scene(STREET, tmp_path / "again")
+    for rel in ("gt/poses.txt", "gt/intrinsics.txt", "gt/scene.json"):
+        assert (tmp_path / "again" / rel).read_bytes() == (street_scene / rel).read_bytes(), rel
+    for rel in ("images/map_000.jpg", "images/map_011.jpg", "queries/query_001.jpg"):
+        assert np.array_equal(load_gray(tmp_path / "again" / rel), load_gray(street_scene / rel)), rel
+    other = SyntheticOptions(**{**STREET.__dict__, "seed": 5, "num_mapping": 3, "num_queries": 0})
+    assert not np.allclose(
+        render_synthetic.street_layout(other)[1][0].corners(), render_synthetic.street_layout(STREET)[1][0].corners()
+    )
+
+
+def test_street_texture_cache_keeps_the_budget():
+    """With a tiny budget only the planes of the current photo stay in memory,
+    and a dropped texture comes back identical when it is needed again."""
+    scene = render_synthetic.build_scene(STREET)
+    scene.cache_bytes = 1
+    scene.acquire([0])
+    first = scene.pyramids[0][0].copy()
+    scene.acquire([1, 2])
+    assert scene.pyramids[0] is None and scene.pyramids[1] is not None
+    scene.acquire([0])
+    assert np.array_equal(scene.pyramids[0][0], first)
+
+
+def test_culling_does_not_change_the_image():
+    """visible_planes is exact: a photo rendered with every plane tested
+    against every ray (no boxes) is identical."""
+    scene = render_synthetic.build_scene(STREET)
+    mapping, _ = render_synthetic.camera_layout(STREET)
+    cam = mapping[6]
+    boxes = render_synthetic.visible_planes(scene.planes, cam, STREET.focal, STREET.width, STREET.height)
+    assert 0 < len(boxes) < len(scene.planes) or len(scene.planes) <= 5
+    grid = pixel_grid(STREET.width, STREET.height, 1)
+    origin, dirs = render_synthetic.pixel_rays(cam, STREET.focal, STREET.width / 2, STREET.height / 2, *grid.T)
+    full = render_synthetic.cast_rays(scene.planes, origin, dirs)
+    culled = render_synthetic.cast_rays(
+        scene.planes, origin, dirs, render_synthetic._rays_in_boxes(boxes, np.arange(len(grid)), STREET.width, 1)
+    )
+    for a, b in zip(full, culled):
+        assert np.array_equal(a, b)

@@ -36,6 +36,8 @@ import dataclasses
 import json
 import logging
 import time
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,6 +74,41 @@ kNoiseLargest = 2.5
 kShapeRadii = (0.012, 0.35)
 kShapesPerUnitArea = 30.0
 kGrainSize = 0.02
+# Cameras closer than this (camera z) to a plane point do not see it: the
+# near plane of the per-image culling.
+kNearZ = 1e-6
+# Bytes of texture pyramids kept in memory; textures of planes not seen by the
+# current photo are dropped, least recently used first, beyond this.
+kTextureCacheBytes = 1 << 30
+
+# Street preset, in metres. The centre line of the street winds slowly (its
+# heading is a sum of two seeded sinusoids); the facades stand on its left,
+# each a vertical rectangle set back from the line by its own distance, joined
+# to the next one by a side wall where the setbacks differ, each with its own
+# ground strip. The cameras walk along the centre line at eye height, facing
+# the facades with a slow yaw sweep, so every facade is seen at moderate
+# angles by about kCamerasPerFacade consecutive photos.
+kPresets = ("courtyard", "street")
+kCamerasPerFacade = 8
+kFacadeWidth = (6.0, 14.0)
+kFacadeHeight = (6.0, 16.0)
+kFacadeSetback = (8.0, 10.5)
+kHeadingAmplitudeDeg = (6.0, 12.0)
+kHeadingWavelength = (120.0, 400.0)
+kPathStep = 0.05
+kStreetCameraHeight = 1.7
+kStreetYawDeg = 20.0
+kStreetYawPeriod = 16
+kStreetPitchDeg = 8.0
+# About half the width of facade a photo sees.
+kStreetMargin = 5.0
+# Ground strips reach this far behind the centre line and past each end of
+# their facade (no gaps at bends); neighbours differ in height by
+# kGroundStep so that the overlap always shows the same strip.
+kGroundBehind = 1.5
+kGroundOverlap = 1.0
+kGroundStep = 0.002
+kMinSideWall = 0.2
 
 
 @dataclass(frozen=True)
@@ -96,6 +133,14 @@ class SyntheticOptions:
     seed: int = 0
     # JPEG quality of the written photos.
     jpeg_quality: int = 95
+    # Scene layout: "courtyard" (the planes above, cameras on an arc) or
+    # "street" (a winding street wall of facades, cameras along the street).
+    preset: str = "courtyard"
+    # Street only: facades along the street; 0 = one per kCamerasPerFacade
+    # mapping cameras (at least 2), which keeps consecutive photos overlapping.
+    num_facades: int = 0
+    # Sub-pixel samples per axis (supersampling^2 rays per pixel).
+    supersampling: int = kSupersampling
 
     def __post_init__(self) -> None:
         self.check()
@@ -111,6 +156,8 @@ class SyntheticOptions:
             "texture_size": (256, None),
             "seed": (None, None),
             "jpeg_quality": (50, 100),
+            "num_facades": (0, None),
+            "supersampling": (1, 4),
         }
         for name, (low, high) in integer_bounds.items():
             value = getattr(self, name)
@@ -120,6 +167,10 @@ class SyntheticOptions:
                 raise ValueError(f"SyntheticOptions.{name} must be >= {low}, got {value}")
             if high is not None and value > high:
                 raise ValueError(f"SyntheticOptions.{name} must be <= {high}, got {value}")
+        if self.preset not in kPresets:
+            raise ValueError(f"SyntheticOptions.preset must be one of {', '.join(kPresets)}, got {self.preset!r}")
+        if self.preset != "street" and self.num_facades != 0:
+            raise ValueError("SyntheticOptions.num_facades applies to preset street only")
         focal = self.focal_factor
         if isinstance(focal, bool) or not isinstance(focal, (int, float)) or not np.isfinite(focal) or focal <= 0:
             raise ValueError(f"SyntheticOptions.focal_factor must be a finite number > 0, got {focal!r}")
@@ -127,6 +178,11 @@ class SyntheticOptions:
     @property
     def focal(self) -> float:
         return float(self.focal_factor) * self.width
+
+    @property
+    def street_facades(self) -> int:
+        """Facades of the street preset (num_facades, or the automatic count)."""
+        return self.num_facades or max(2, -(-self.num_mapping // kCamerasPerFacade))
 
 
 @dataclass(frozen=True)
@@ -228,6 +284,76 @@ def scene_extent(planes: list[Plane]) -> tuple[np.ndarray, np.ndarray, float]:
     return low, high, float(np.linalg.norm(high - low))
 
 
+@dataclass(frozen=True)
+class StreetPath:
+    """Centre line of the street: arc length s, positions (x, y), heading (rad)."""
+
+    s: np.ndarray
+    xy: np.ndarray
+    heading: np.ndarray
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+    def position(self, s: float) -> np.ndarray:
+        return np.array([np.interp(s, self.s, self.xy[:, 0]), np.interp(s, self.s, self.xy[:, 1])])
+
+    def heading_at(self, s: float) -> float:
+        return float(np.interp(s, self.s, self.heading))
+
+    def left(self, s: float) -> np.ndarray:
+        """Horizontal unit normal to the left of the walking direction."""
+        h = self.heading_at(s)
+        return np.array([-np.sin(h), np.cos(h)])
+
+
+def street_layout(options: SyntheticOptions) -> tuple[StreetPath, list[Plane]]:
+    """Centre line and planes of the street preset (facades, side walls, ground)."""
+    rng = _rng(options.seed, 3)
+    n = options.street_facades
+    widths = rng.uniform(*kFacadeWidth, n)
+    heights = rng.uniform(*kFacadeHeight, n)
+    setbacks = rng.uniform(*kFacadeSetback, n)
+    tints = rng.uniform(0.5, 0.9, (n, 3))
+    amplitudes = np.radians(rng.uniform(*kHeadingAmplitudeDeg, 2))
+    wavelengths = rng.uniform(*kHeadingWavelength, 2)
+    phases = rng.uniform(0.0, 2.0 * np.pi, 2)
+    length = float(widths.sum())
+    s = np.linspace(0.0, length, int(np.ceil(length / kPathStep)) + 1)
+    heading = sum(a * np.sin(2.0 * np.pi * s / w + p) for a, w, p in zip(amplitudes, wavelengths, phases))
+    heading = heading - heading[0]
+    step = np.diff(s)
+    mid = 0.5 * (heading[1:] + heading[:-1])
+    xy = np.zeros((len(s), 2))
+    xy[1:, 0] = np.cumsum(step * np.cos(mid))
+    xy[1:, 1] = np.cumsum(step * np.sin(mid))
+    path = StreetPath(s, xy, heading)
+
+    starts = np.concatenate([[0.0], np.cumsum(widths)[:-1]])
+    ends = [path.position(a + w) + setbacks[i] * path.left(a + w) for i, (a, w) in enumerate(zip(starts, widths))]
+    begins = [path.position(a) + setbacks[i] * path.left(a) for i, a in enumerate(starts)]
+    planes = []
+    for i in range(n):
+        tint = tuple(float(c) for c in tints[i])
+        facade = _vertical_plane(f"facade_{i:03d}", begins[i], ends[i], 0.0, heights[i], tint)
+        planes.append(facade)
+        u = facade.axis_u
+        toward_facade = np.array([-u[1], u[0], 0.0])
+        depth = setbacks[i] + kGroundBehind
+        origin = facade.origin - kGroundOverlap * u - depth * toward_facade
+        origin[2] = kGroundStep * (i % 2)
+        ground_tint = tuple(float(0.55 + 0.1 * c) for c in tints[i])
+        planes.append(
+            Plane(f"ground_{i:03d}", origin, u, toward_facade, facade.size_u + 2 * kGroundOverlap, depth, ground_tint)
+        )
+        if i + 1 < n and np.linalg.norm(begins[i + 1] - ends[i]) > kMinSideWall:
+            wall_tint = tuple(float(0.9 * c) for c in tints[i])
+            height = min(heights[i], heights[i + 1])
+            planes.append(_vertical_plane(f"wall_{i:03d}", ends[i], begins[i + 1], 0.0, height, wall_tint))
+    return path, planes
+
+
 # ---------------------------------------------------------------- textures
 
 
@@ -320,6 +446,13 @@ def _bilinear(level: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     x0 = np.minimum(x.astype(np.int64), cols - 2) if cols > 1 else np.zeros_like(x, dtype=np.int64)
     y0 = np.minimum(y.astype(np.int64), rows - 2) if rows > 1 else np.zeros_like(y, dtype=np.int64)
     fx, fy = x - x0, y - y0
+    if rows > 1 and cols > 1:
+        # x0 + 1 and y0 + 1 are inside the level: four gathers from the flat
+        # array at one index (faster than 2-D fancy indexing, same values).
+        flat, first = level.ravel(), y0 * cols + x0
+        top = flat[first] * (1 - fx) + flat[first + 1] * fx
+        bottom = flat[first + cols] * (1 - fx) + flat[first + cols + 1] * fx
+        return top * (1 - fy) + bottom * fy
     x1, y1 = np.minimum(x0 + 1, cols - 1), np.minimum(y0 + 1, rows - 1)
     top = level[y0, x0] * (1 - fx) + level[y0, x1] * fx
     bottom = level[y1, x0] * (1 - fx) + level[y1, x1] * fx
@@ -371,8 +504,57 @@ def _arc_position(a: float, num_mapping: int) -> np.ndarray:
     return np.array([kLookAt[0] + kArcRadius * np.sin(phi), kLookAt[1] - kArcRadius * np.cos(phi), height])
 
 
+def _street_camera(path: StreetPath, s: float, offset: np.ndarray, yaw_deg: float, pitch_deg: float):
+    """Centre and cam_from_world rotation of a street camera at arc length s,
+    offset (left, up) from the eye point, yaw relative to facing the facades."""
+    position = path.position(s) + offset[0] * path.left(s)
+    center = np.array([position[0], position[1], kStreetCameraHeight + offset[1]])
+    yaw = path.heading_at(s) + np.pi / 2 + np.radians(yaw_deg)
+    pitch = np.radians(pitch_deg)
+    view = np.array([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)])
+    return center, look_at(center, center + view)
+
+
+def street_camera_layout(options: SyntheticOptions, path: StreetPath) -> tuple[list[CameraPose], list[CameraPose]]:
+    """Mapping cameras evenly along the street, kStreetMargin (or a quarter of
+    the street) in from either end so that the first and last photos see
+    facades across the whole frame; queries between neighbours with seeded
+    perturbations."""
+    rng = _rng(options.seed, 2)
+    n = options.num_mapping
+    margin = min(kStreetMargin, path.length / 4)
+    spacing = (path.length - 2 * margin) / n
+
+    def sweep(a: float) -> float:
+        return kStreetYawDeg * np.sin(2.0 * np.pi * a / kStreetYawPeriod)
+
+    mapping = []
+    for k in range(n):
+        offset = np.array([rng.uniform(-0.3, 0.3), 0.15 * np.sin(2.0 * np.pi * k / 23.0) + rng.uniform(-0.05, 0.05)])
+        yaw = sweep(k) + rng.normal(0.0, 2.0)
+        center, R = _street_camera(
+            path, margin + (k + 0.5) * spacing, offset, yaw, kStreetPitchDeg + rng.uniform(-2.0, 2.0)
+        )
+        mapping.append(CameraPose(f"map_{k:03d}.jpg", R, -R @ center, float(rng.uniform(0.93, 1.07))))
+    queries = []
+    for q in range(options.num_queries):
+        k = int(np.floor((q + 0.5) * (n - 1) / options.num_queries))
+        a = k + 0.5 + rng.uniform(-0.15, 0.15)
+        offset = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.15, 0.15)])
+        yaw = sweep(a) + rng.normal(0.0, 4.0)
+        center, R = _street_camera(
+            path, margin + (a + 0.5) * spacing, offset, yaw, kStreetPitchDeg + rng.uniform(-3.0, 3.0)
+        )
+        R = _axis_angle(np.radians([0.0, 0.0, rng.normal(0.0, 1.5)])) @ R  # roll about the optical axis
+        queries.append(CameraPose(f"query_{q:03d}.jpg", R, -R @ center, float(rng.uniform(0.93, 1.07))))
+    return mapping, queries
+
+
 def camera_layout(options: SyntheticOptions) -> tuple[list[CameraPose], list[CameraPose]]:
-    """Mapping cameras on an arc, queries between them with seeded perturbations."""
+    """Mapping and query cameras of the preset. Courtyard: mapping cameras on
+    an arc, queries between them with seeded perturbations."""
+    if options.preset == "street":
+        return street_camera_layout(options, street_layout(options)[0])
     rng = _rng(options.seed, 2)
     mapping = []
     for k in range(options.num_mapping):
@@ -394,24 +576,69 @@ def camera_layout(options: SyntheticOptions) -> tuple[list[CameraPose], list[Cam
 # ---------------------------------------------------------------- rendering
 
 
+def texture_shape(plane: Plane, texture_size: int) -> tuple[int, int]:
+    """(rows, columns) of a plane's texture: texture_size along its longer side."""
+    if plane.size_u >= plane.size_v:
+        return max(int(round(texture_size * plane.size_v / plane.size_u)), 16), texture_size
+    return texture_size, max(int(round(texture_size * plane.size_u / plane.size_v)), 16)
+
+
 @dataclass
 class Scene:
+    """Planes and their texture pyramids. A pyramid that is None is built on
+    first use by `texture(index)` (street preset: only the planes near the
+    current photo are in memory, at most kTextureCacheBytes of them)."""
+
     planes: list[Plane]
-    pyramids: list[list[np.ndarray]]
+    pyramids: list[list[np.ndarray] | None]
+    texture: Callable[[int], np.ndarray] | None = None
+    texture_size: int = 0
+    cache_bytes: int = kTextureCacheBytes
+    _recent: OrderedDict = dataclasses.field(default_factory=OrderedDict)
+
+    def texture_shape(self, index: int) -> tuple[int, int]:
+        if self.pyramids[index] is not None:
+            return self.pyramids[index][0].shape
+        return texture_shape(self.planes[index], self.texture_size)
+
+    def acquire(self, indices: list[int]) -> None:
+        """Make the pyramids of `indices` available; drop others beyond the budget."""
+        for index in indices:
+            if self.pyramids[index] is None:
+                self.pyramids[index] = mip_pyramid(self.texture(index))
+            self._recent[index] = sum(level.nbytes for level in self.pyramids[index])
+            self._recent.move_to_end(index)
+        if self.texture is None:
+            return
+        keep = set(indices)
+        total = sum(self._recent.values())
+        for index in list(self._recent):
+            if total <= self.cache_bytes:
+                break
+            if index not in keep:
+                total -= self._recent.pop(index)
+                self.pyramids[index] = None
+
+
+def plane_texture(options: SyntheticOptions, planes: list[Plane], index: int) -> np.ndarray:
+    """The texture of plane `index`: its own seeded stream, so it does not
+    depend on which other planes exist or in which order they are built."""
+    rows, cols = texture_shape(planes[index], options.texture_size)
+    return make_texture(_rng(options.seed, 1, index), rows, cols, cols / planes[index].size_u)
+
+
+def scene_planes_of(options: SyntheticOptions) -> list[Plane]:
+    if options.preset == "street":
+        return street_layout(options)[1]
+    return scene_planes(options.num_planes)
 
 
 def build_scene(options: SyntheticOptions) -> Scene:
-    planes = scene_planes(options.num_planes)
-    pyramids = []
-    for index, plane in enumerate(planes):
-        rng = _rng(options.seed, 1, index)
-        if plane.size_u >= plane.size_v:
-            cols, rows = options.texture_size, max(int(round(options.texture_size * plane.size_v / plane.size_u)), 16)
-        else:
-            rows, cols = options.texture_size, max(int(round(options.texture_size * plane.size_u / plane.size_v)), 16)
-        texels_per_unit = cols / plane.size_u
-        pyramids.append(mip_pyramid(make_texture(rng, rows, cols, texels_per_unit)))
-    return Scene(planes, pyramids)
+    """Courtyard: every texture now. Street: textures on demand (see Scene)."""
+    planes = scene_planes_of(options)
+    if options.preset == "street":
+        return Scene(planes, [None] * len(planes), lambda k: plane_texture(options, planes, k), options.texture_size)
+    return Scene(planes, [mip_pyramid(plane_texture(options, planes, k)) for k in range(len(planes))])
 
 
 # Large (N, 3) products are written out instead of `@`: BLAS thread pools
@@ -433,16 +660,23 @@ def pixel_rays(pose: CameraPose, focal: float, cx: float, cy: float, u: np.ndarr
     return pose.center, _rows_times(d_cam, pose.rotation)  # rows: R^T d
 
 
-def cast_rays(planes: list[Plane], origin: np.ndarray, dirs: np.ndarray):
-    """Nearest hit per ray: (plane index or -1, distance, a, b) with a, b in plane units."""
+def cast_rays(planes: list[Plane], origin: np.ndarray, dirs: np.ndarray, rays=None):
+    """Nearest hit per ray: (plane index or -1, distance, a, b) with a, b in plane units.
+
+    rays: optional {plane index: ray indices (sorted) or None for all rays};
+    a plane is tested against those rays only, and planes missing from it
+    not at all (the caller knows they cannot be hit, see visible_planes)."""
     n = dirs.shape[0]
     best = np.full(n, np.inf)
     index = np.full(n, -1, dtype=np.int64)
     hit_a = np.zeros(n)
     hit_b = np.zeros(n)
     for k, plane in enumerate(planes):
+        if rays is not None and k not in rays:
+            continue
+        subset = None if rays is None else rays[k]
         axes = np.stack([plane.normal, plane.axis_u, plane.axis_v], axis=1)
-        dn, du, dv = _rows_times(dirs, axes).T
+        dn, du, dv = _rows_times(dirs if subset is None else dirs[subset], axes).T
         rel = origin - plane.origin
         on, ou, ov = rel @ axes
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -452,17 +686,62 @@ def cast_rays(planes: list[Plane], origin: np.ndarray, dirs: np.ndarray):
         hit = (
             (np.abs(dn) > 1e-12)
             & (t > 1e-6)
-            & (t < best)
+            & (t < (best if subset is None else best[subset]))
             & (a >= 0)
             & (a <= plane.size_u)
             & (b >= 0)
             & (b <= plane.size_v)
         )
-        best[hit] = t[hit]
-        index[hit] = k
-        hit_a[hit] = a[hit]
-        hit_b[hit] = b[hit]
+        target = hit if subset is None else subset[hit]
+        best[target] = t[hit]
+        index[target] = k
+        hit_a[target] = a[hit]
+        hit_b[target] = b[hit]
     return index, best, hit_a, hit_b
+
+
+def visible_planes(planes: list[Plane], pose: CameraPose, focal: float, width: int, height: int) -> dict:
+    """{plane index: (first row, last row, first column, last column)} of the
+    pixels that can see each plane: the bounding box of the plane's outline
+    (clipped to the half space in front of the camera) in the image, one
+    pixel wider on every side; planes outside the image are left out. Exact
+    culling: a ray through any other pixel cannot hit the plane."""
+    cx, cy = width / 2.0, height / 2.0
+    boxes = {}
+    for k, plane in enumerate(planes):
+        corners = _rows_times(plane.corners(), pose.rotation.T) + pose.translation
+        outline = []  # Sutherland-Hodgman clip of the quadrilateral to z >= kNearZ
+        for a, b in zip(corners, np.roll(corners, -1, axis=0)):
+            if a[2] >= kNearZ:
+                outline.append(a)
+            if (a[2] >= kNearZ) != (b[2] >= kNearZ):
+                outline.append(a + (kNearZ - a[2]) / (b[2] - a[2]) * (b - a))
+        if not outline:
+            continue
+        outline = np.array(outline)
+        u = focal * outline[:, 0] / outline[:, 2] + cx
+        v = focal * outline[:, 1] / outline[:, 2] + cy
+        j0, j1 = np.floor(np.clip([u.min(), u.max()], -2.0, width + 2.0)).astype(int) + (-1, 1)
+        i0, i1 = np.floor(np.clip([v.min(), v.max()], -2.0, height + 2.0)).astype(int) + (-1, 1)
+        if j1 < 0 or i1 < 0 or j0 >= width or i0 >= height:
+            continue
+        boxes[k] = (max(i0, 0), min(i1, height - 1), max(j0, 0), min(j1, width - 1))
+    return boxes
+
+
+def _rays_in_boxes(boxes: dict, pixels: np.ndarray, width: int, samples_per_pixel: int) -> dict:
+    """cast_rays' `rays` for the samples of `pixels` (row-major indices,
+    consecutive): per plane the samples whose pixel is in its box (None: all)."""
+    i, j = pixels // width, pixels % width
+    rays = {}
+    for k, (i0, i1, j0, j1) in boxes.items():
+        inside = (i >= i0) & (i <= i1) & (j >= j0) & (j <= j1)
+        if inside.all():
+            rays[k] = None
+        elif inside.any():
+            first = np.flatnonzero(inside) * samples_per_pixel
+            rays[k] = (first[:, None] + np.arange(samples_per_pixel)[None, :]).ravel()
+    return rays
 
 
 def _plane_shading(plane: Plane) -> float:
@@ -478,13 +757,12 @@ def _sky(dirs: np.ndarray) -> np.ndarray:
     return horizon * (1 - elevation) + zenith * elevation
 
 
-def sample_coordinates(pixels: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+def sample_coordinates(pixels: np.ndarray, width: int, S: int = kSupersampling) -> tuple[np.ndarray, np.ndarray]:
     """COLMAP coordinates (u, v) of the sub-pixel samples of row-major pixel indices.
 
-    Pixel p = i * width + j gets kSupersampling^2 samples on a regular grid
-    centred on (j + 0.5, i + 0.5); samples are pixel-major (p, sub-row, sub-column).
+    Pixel p = i * width + j gets S^2 samples on a regular grid centred on
+    (j + 0.5, i + 0.5); samples are pixel-major (p, sub-row, sub-column).
     """
-    S = kSupersampling
     offsets = (np.arange(S) + 0.5) / S
     j = (pixels % width).astype(np.float64)
     i = (pixels // width).astype(np.float64)
@@ -494,28 +772,38 @@ def sample_coordinates(pixels: np.ndarray, width: int) -> tuple[np.ndarray, np.n
 
 
 def render_image(scene: Scene, pose: CameraPose, options: SyntheticOptions) -> np.ndarray:
-    """Render one photo as uint8 RGB (height, width, 3)."""
+    """Render one photo as uint8 RGB (height, width, 3).
+
+    Each plane is intersected only with the rays of the pixels in its image
+    bounding box (visible_planes), so the cost grows with the image area the
+    planes cover, not with the number of planes in the scene."""
     width, height, focal = options.width, options.height, options.focal
     cx, cy = width / 2.0, height / 2.0
-    S = kSupersampling
+    S = options.supersampling
     color = np.zeros((height * width, 3))
     pixels_per_chunk = max(kChunkRays // (S * S), 1)
-    shading = [_plane_shading(p) for p in scene.planes]
-    texels_per_unit = [pyr[0].shape[1] / p.size_u for p, pyr in zip(scene.planes, scene.pyramids)]
-    tints = [np.array(p.tint) for p in scene.planes]
+    boxes = visible_planes(scene.planes, pose, focal, width, height)
+    scene.acquire(list(boxes))
+    shading = {k: _plane_shading(scene.planes[k]) for k in boxes}
+    texels_per_unit = {k: scene.pyramids[k][0].shape[1] / scene.planes[k].size_u for k in boxes}
+    tints = {k: np.array(scene.planes[k].tint) for k in boxes}
     for start in range(0, height * width, pixels_per_chunk):
         stop = min(start + pixels_per_chunk, height * width)
-        u, v = sample_coordinates(np.arange(start, stop), width)
+        pixels = np.arange(start, stop)
+        u, v = sample_coordinates(pixels, width, S)
         origin, dirs = pixel_rays(pose, focal, cx, cy, u, v)
-        index, dist, a, b = cast_rays(scene.planes, origin, dirs)
+        rays = _rays_in_boxes(boxes, pixels, width, S * S)
+        index, dist, a, b = cast_rays(scene.planes, origin, dirs, rays)
         samples = np.zeros((u.size, 3))
         miss = index < 0
         samples[miss] = _sky(dirs[miss])
         # Off-axis factor: linear angular size of a pixel shrinks with cos(alpha).
         cos_alpha = _dot_rows(dirs, pose.rotation[2])
-        for k, plane in enumerate(scene.planes):
-            sel = index == k
-            if not np.any(sel):
+        for k in sorted(rays):
+            plane = scene.planes[k]
+            # Mask over the chunk, or the (sorted) indices of the plane's hits.
+            sel = index == k if rays[k] is None else rays[k][index[rays[k]] == k]
+            if not np.any(sel if rays[k] is None else sel.size):
                 continue
             cos_theta = np.maximum(np.abs(_dot_rows(dirs[sel], plane.normal)), 1e-3)
             minor = dist[sel] * cos_alpha[sel] / (focal * S)
@@ -559,15 +847,30 @@ def render_scene(options: SyntheticOptions, out_dir: Path) -> None:
     started = time.perf_counter()
     scene = build_scene(options)
     LOGGER.info("built %d textures in %.2f s", len(scene.planes), time.perf_counter() - started)
-    mapping, queries = camera_layout(options)
+    path = street_layout(options)[0] if options.preset == "street" else None
+    mapping, queries = street_camera_layout(options, path) if path else camera_layout(options)
     _remove_stale(image_dir, "map", {c.name for c in mapping})
     _remove_stale(query_dir, "query", {c.name for c in queries})
     total = len(mapping) + len(queries)
     jobs = [(image_dir, c) for c in mapping] + [(query_dir, c) for c in queries]
+    if path is not None:
+        # Along the street, so that each texture is built once (Scene.acquire).
+        jobs.sort(key=lambda job: _path_parameter(path, job[1].center))
+    render_seconds = 0.0
     for k, (folder, cam) in enumerate(jobs, start=1):
+        image_started = time.perf_counter()
         pixels = render_image(scene, cam, options)
         _atomic_save_jpeg(folder / cam.name, pixels, options.jpeg_quality)
+        render_seconds += time.perf_counter() - image_started
         LOGGER.info("rendered image %d/%d (%s, %.2f s elapsed)", k, total, cam.name, time.perf_counter() - started)
+    LOGGER.info(
+        "rendered %d images of %dx%d in %.1f s (%.3f s per image, textures included)",
+        total,
+        options.width,
+        options.height,
+        render_seconds,
+        render_seconds / max(total, 1),
+    )
 
     f = options.focal
     params = (f, f, options.width / 2.0, options.height / 2.0)
@@ -583,8 +886,18 @@ def render_scene(options: SyntheticOptions, out_dir: Path) -> None:
         "extent": extent,
         "bbox_min": low.tolist(),
         "bbox_max": high.tolist(),
-        "look_at": kLookAt.tolist(),
-        "options": dataclasses.asdict(options),
+    }
+    if path is None:
+        description["look_at"] = kLookAt.tolist()
+    else:
+        every_metre = np.linspace(0.0, path.length, int(np.ceil(path.length)) + 1)
+        description["street"] = {
+            "length": path.length,
+            "centre_line": [path.position(a).tolist() for a in every_metre],
+            "facades": [p.name for p in scene.planes if p.name.startswith("facade_")],
+        }
+    description |= {
+        "options": _described_options(options),
         "planes": [
             {
                 "name": p.name,
@@ -595,10 +908,10 @@ def render_scene(options: SyntheticOptions, out_dir: Path) -> None:
                 "size_v": p.size_v,
                 "normal": p.normal.tolist(),
                 "corners": p.corners().tolist(),
-                "texture_shape": list(pyr[0].shape),
+                "texture_shape": list(scene.texture_shape(k)),
                 "texture_convention": "texel column = a / size_u * cols, row = (1 - b / size_v) * rows",
             }
-            for p, pyr in zip(scene.planes, scene.pyramids)
+            for k, p in enumerate(scene.planes)
         ],
         "mapping": [c.name for c in mapping],
         "queries": [c.name for c in queries],
@@ -606,6 +919,26 @@ def render_scene(options: SyntheticOptions, out_dir: Path) -> None:
     }
     atomic_write_text(gt_dir / "scene.json", json.dumps(description, indent=2) + "\n")
     LOGGER.info("wrote %s in %.2f s", out_dir, time.perf_counter() - started)
+
+
+def _path_parameter(path: StreetPath, point: np.ndarray) -> float:
+    """Arc length of the centre-line sample nearest to a point."""
+    return float(path.s[np.argmin(np.sum((path.xy - point[:2]) ** 2, axis=1))])
+
+
+# Options added with the street preset: scene.json of a courtyard scene lists
+# them only when they differ from their defaults (earlier scenes stay as written).
+_kStreetFields = ("preset", "num_facades", "supersampling")
+
+
+def _described_options(options: SyntheticOptions) -> dict:
+    described = dataclasses.asdict(options)
+    if options.preset == "courtyard":
+        defaults = SyntheticOptions()
+        for name in _kStreetFields:
+            if described[name] == getattr(defaults, name):
+                del described[name]
+    return described
 
 
 def main(options: SyntheticOptions, out_dir: Path) -> Path:
