@@ -1,0 +1,399 @@
+#!/usr/bin/env python3
+"""SfM at scale: the street preset at 100, 250, 500 and 1,000 photos.
+
+The synthetic street (workflow/scripts/render_synthetic.py, preset `street`:
+a winding street wall of facades with their own textures, mapping cameras
+walking along it, held-out queries, exact ground truth) is rendered once per
+size by the workflow's `render_synthetic` rule. Then the workflow's `sfm`
+rule runs on those same photos once per variant (sfm.matcher x sfm.mapper),
+each in its own work dir, through Snakemake with a generated config, like
+bench_operating_point.py. The photos are given to SfM as an ordinary scene
+(images, queries folder, the known intrinsics, reference_poses = the ground
+truth), so that every variant maps the same files.
+
+Settings (printed): photos --width x --height (default 1024 x 768: CPU SIFT
+takes ~1.2 s of CPU per photo and ~2,600 features at sfm.max_num_features
+2048, so that extraction of 1,000 photos is ~10 min on 2 cores; matching cost
+grows with features^2, and 2048 makes a pair ~3x cheaper than 4096),
+--supersampling 1 (4x faster rendering than the default 2),
+sfm.max_num_features --max-num-features; the rest are the schema's defaults
+except sfm.max_alignment_error / max_alignment_rotation_error, relaxed so that
+a poor model is measured here instead of failing the stage.
+
+Variants: `retrieval` (sfm.matcher: retrieval) at every size and `exhaustive`
+up to --exhaustive-max images (default 250) on the same photos; --mappers adds
+sfm.mapper values (incremental, global). An option that the checkout's schema
+does not have is reported as unavailable and its variant skipped; without the
+retrieval matcher the scalable variant is `sequential` (sfm.sequential_overlap).
+
+Printed per size and variant: wall time per stage from the SfM log's
+timestamps (features: extraction; pairs: retrieval ranking, when the log has
+a `retrieval: N pairs` line; matching: matching and geometric verification;
+mapping: mapping up to the largest model; rest: alignment and writing), the
+stage's wall time and peak memory (Snakemake benchmark file: s, max_rss),
+pairs matched and verified (the database), registered fraction of the mapping
+photos, and the camera-centre error after a Sim3 fit (centres only,
+run_sfm.sim3_from_poses) of the registered photos to the ground truth, as a
+percentage of the scene extent (gt/scene.json `extent`, the diagonal of the
+planes' bounding box), max and median, and in metres. Render time per photo
+comes from the render log. PNG plots (time per stage vs photos) are written
+next to the work dir's results when matplotlib is installed.
+
+The last line is machine-readable, for the largest size of the scalable
+variant (retrieval, or sequential without it):
+
+    images= wall_s= pairs= registered_pct= centre_err_pct_extent= retrieval_vs_exhaustive_registered= peak_mb=
+
+wall_s is the sfm stage's wall time, pairs the matched pairs, centre_err the
+max over registered photos, retrieval_vs_exhaustive_registered the ratio of
+registered photos at the largest size both variants ran ("na" when none),
+peak_mb the sfm stage's max_rss.
+
+Usage:
+    .venv/bin/python tests/benchmarks/bench_sfm_scale.py [--sizes 100 250 500 1000]
+        [--workdir DIR] [--cores 2] [--exhaustive-max 250] [--mappers incremental global]
+
+A second run reuses what the work dir holds (Snakemake only redoes what changed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path[:0] = [str(ROOT / "workflow" / "lib"), str(ROOT / "workflow" / "scripts")]
+
+from run_sfm import sim3_from_poses  # noqa: E402
+from text_formats import read_poses  # noqa: E402
+
+# Marker lines of the SfM log (workflow/scripts/run_sfm.py), in order.
+MARKERS = {
+    "extract": re.compile(r"extracting SIFT features"),
+    "match": re.compile(r"matching features \("),
+    "pairs": re.compile(r"retrieval: (\d+) pairs"),
+    "matched": re.compile(r"matched (\d+) new image pairs"),
+    "mapped": re.compile(r"largest of \d+ model"),
+    "done": re.compile(r"SfM done in"),
+}
+LOG_LINE = re.compile(r"^(\d\d):(\d\d):(\d\d) \w+ (.*)$")
+STAGES = ("features", "pairs", "matching", "mapping", "rest")
+
+
+@dataclass
+class Result:
+    size: int
+    variant: str
+    ok: bool = False
+    reason: str = ""
+    stages: dict = field(default_factory=dict)
+    wall_s: float = float("nan")
+    peak_mb: float = float("nan")
+    pairs: int = 0
+    verified: int = 0
+    registered: int = 0
+    centre_max_pct: float = float("nan")
+    centre_median_pct: float = float("nan")
+    centre_rms_m: float = float("nan")
+
+
+def sfm_schema(checkout: Path) -> dict:
+    return yaml.safe_load((checkout / "schemas" / "config.schema.yaml").read_text())["properties"]["sfm"]["properties"]
+
+
+def variants(checkout: Path, matchers: list[str], mappers: list[str]) -> list[tuple[str, str]]:
+    """(matcher, mapper) pairs the checkout supports; reports the others."""
+    schema = sfm_schema(checkout)
+    known_matchers = schema["matcher"]["enum"]
+    known_mappers = schema["mapper"]["enum"] if "mapper" in schema else ["incremental"]
+    chosen_matchers = []
+    for matcher in matchers:
+        if matcher in known_matchers:
+            chosen_matchers.append(matcher)
+        else:
+            print(f"sfm.matcher {matcher}: unavailable on this checkout (schema: {', '.join(known_matchers)}); skipped")
+            if matcher == "retrieval" and "sequential" not in matchers:
+                print("  scalable variant instead: sfm.matcher sequential")
+                chosen_matchers.insert(0, "sequential")
+    chosen_mappers = []
+    for mapper in mappers:
+        if mapper in known_mappers:
+            chosen_mappers.append(mapper)
+        else:
+            print(f"sfm.mapper {mapper}: unavailable on this checkout (schema: {', '.join(known_mappers)}); skipped")
+    return [(matcher, mapper) for matcher in chosen_matchers for mapper in chosen_mappers]
+
+
+def snakemake(checkout: Path, workdir: Path, config: dict, targets: list[str], cores: int) -> None:
+    workdir.mkdir(parents=True, exist_ok=True)
+    config_path = workdir / "bench-config.yaml"
+    config_path.write_text(yaml.safe_dump(config, sort_keys=False))
+    command = [
+        sys.executable, "-m", "snakemake", *targets, "-s", str(checkout / "Snakefile"), "-d", str(workdir),
+        "--configfile", str(config_path), "--cores", str(cores), "--keep-going", "--quiet", "rules",
+    ]  # fmt: skip
+    subprocess.run(command, check=False)
+
+
+def log_times(path: Path) -> dict[str, tuple[float, re.Match]]:
+    """Seconds since midnight (monotonic across midnight) of the first line of each marker."""
+    found, offset, last = {}, 0.0, None
+    for line in path.read_text(errors="replace").splitlines():
+        parsed = LOG_LINE.match(line)
+        if not parsed:
+            continue
+        seconds = int(parsed[1]) * 3600 + int(parsed[2]) * 60 + int(parsed[3]) + offset
+        if last is not None and seconds < last:
+            offset += 86400
+            seconds += 86400
+        last = seconds
+        for name, pattern in MARKERS.items():
+            match = pattern.search(parsed[4])
+            if match and name not in found:
+                found[name] = (seconds, match)
+    return found
+
+
+def stage_times(found: dict) -> dict[str, float | None]:
+    t = {name: value[0] for name, value in found.items()}
+    if not {"extract", "match", "matched", "mapped", "done"} <= set(t):
+        return {}
+    after_pairs = t.get("pairs", t["match"])
+    return {
+        "features": t["match"] - t["extract"],
+        "pairs": t["pairs"] - t["match"] if "pairs" in t else None,
+        "matching": t["matched"] - after_pairs,
+        "mapping": t["mapped"] - t["matched"],
+        "rest": t["done"] - t["mapped"],
+    }
+
+
+def benchmark_row(path: Path) -> dict:
+    with path.open() as handle:
+        return next(csv.DictReader(handle, delimiter="\t"))
+
+
+def evaluate(result: Result, workdir: Path, scene: str, data: Path) -> None:
+    import pycolmap
+
+    model, database = workdir / "results" / scene / "sfm" / "model", workdir / "results" / scene / "sfm" / "database.db"
+    log = workdir / "logs" / "sfm" / f"{scene}.log"
+    if not (model / "images.bin").is_file():
+        tail = log.read_text(errors="replace").strip().splitlines()[-1:] if log.is_file() else ["no log"]
+        result.reason = f"no model ({tail[0][:160]})"
+        return
+    result.stages = stage_times(log_times(log))
+    row = benchmark_row(workdir / "benchmarks" / "sfm" / f"{scene}.tsv")
+    result.wall_s, result.peak_mb = float(row["s"]), float(row["max_rss"])
+    with pycolmap.Database.open(database) as db:
+        result.pairs, result.verified = db.num_matched_image_pairs(), db.num_verified_image_pairs()
+    rec = pycolmap.Reconstruction(model)
+    truth = read_poses(data / "gt" / "poses.txt")
+    registered = sorted(image.name for image in rec.images.values() if image.has_pose)
+    result.registered = len(registered)
+    by_name = {image.name: image for image in rec.images.values()}
+    src = np.array([by_name[name].projection_center() for name in registered])
+    tgt = np.array([truth[name].center() for name in registered])
+    scale, rotation, translation = sim3_from_poses(src, tgt)
+    errors = np.linalg.norm(scale * src @ rotation.T + translation - tgt, axis=1)
+    extent = json.loads((data / "gt" / "scene.json").read_text())["extent"]
+    result.centre_max_pct = 100.0 * float(errors.max()) / extent
+    result.centre_median_pct = 100.0 * float(np.median(errors)) / extent
+    result.centre_rms_m = float(np.sqrt(np.mean(errors**2)))
+    result.ok = True
+
+
+def render_summary(workdir: Path, scene: str) -> str:
+    log = workdir / "logs" / "render_synthetic" / f"{scene}.log"
+    text = log.read_text(errors="replace") if log.is_file() else ""
+    match = re.search(r"rendered (\d+) images of (\d+x\d+) in ([\d.]+) s \(([\d.]+) s per image", text)
+    tsv = workdir / "benchmarks" / "render_synthetic" / f"{scene}.tsv"
+    if not match or not tsv.is_file():
+        return "render: no log"
+    row = benchmark_row(tsv)
+    return (
+        f"render: {match[1]} photos of {match[2]} in {float(row['s']):.1f} s wall ({match[4]} s per photo, "
+        f"textures included), cpu {float(row['cpu_time']):.1f} s, peak {float(row['max_rss']):.0f} MB"
+    )
+
+
+def fmt(value, spec=".1f") -> str:
+    return "-" if value is None or (isinstance(value, float) and np.isnan(value)) else format(value, spec)
+
+
+def plot(results: list[Result], path: Path) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib not installed: no plot")
+        return
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for variant in sorted({r.variant for r in results}):
+        rows = sorted((r for r in results if r.variant == variant and r.ok), key=lambda r: r.size)
+        if not rows:
+            continue
+        sizes = [r.size for r in rows]
+        axes[0].plot(sizes, [r.wall_s / 60 for r in rows], "o-", label=variant)
+        for stage, style in zip(("features", "matching", "mapping"), ("s--", "^:", "d-.")):
+            axes[1].plot(sizes, [(r.stages.get(stage) or 0) / 60 for r in rows], style, label=f"{variant} {stage}")
+    axes[0].set(xlabel="mapping photos", ylabel="sfm stage wall time (min)", title="SfM wall time")
+    axes[1].set(xlabel="mapping photos", ylabel="wall time (min)", title="per stage (SfM log)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(f"plot: {path}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sizes", nargs="+", type=int, default=[100, 250, 500, 1000])
+    parser.add_argument("--workdir", type=Path, default=Path("/tmp/hybridmap-bench-sfm-scale"))
+    parser.add_argument("--cores", type=int, default=2)
+    parser.add_argument("--num-queries", type=int, default=10)
+    parser.add_argument("--width", type=int, default=1024)
+    parser.add_argument("--height", type=int, default=768)
+    parser.add_argument("--supersampling", type=int, default=1)
+    parser.add_argument("--max-num-features", type=int, default=2048)
+    parser.add_argument("--exhaustive-max", type=int, default=250, help="largest size also matched exhaustively")
+    parser.add_argument("--matchers", nargs="+", default=["retrieval", "exhaustive"])
+    parser.add_argument("--mappers", nargs="+", default=["incremental"])
+    parser.add_argument("--retrieval-neighbours", type=int, help="sfm.retrieval_neighbours (default: the schema's)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--workflow", type=Path, default=ROOT, help="checkout whose Snakefile runs the sfm stage (default: this one)"
+    )
+    args = parser.parse_args()
+    workdir = args.workdir.resolve()
+    started = time.time()
+    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}; {args.cores} cores")
+
+    sizes = sorted(set(args.sizes))
+    synthetic = {
+        "preset": "street",
+        "num_queries": args.num_queries,
+        "width": args.width,
+        "height": args.height,
+        "supersampling": args.supersampling,
+        "seed": args.seed,
+    }
+    scenes = {f"street{n}": {"synthetic": {**synthetic, "num_mapping": n}} for n in sizes}
+    render_dir = workdir / "render"
+    print(f"scene: street preset, {synthetic}; sizes {sizes}; data in {render_dir}/results/street{{n}}/data")
+    snakemake(
+        ROOT,
+        render_dir,
+        {"scenes": scenes},
+        [f"results/{scene}/data/gt/scene.json" for scene in scenes],
+        args.cores,
+    )
+    for scene in scenes:
+        print(f"  {scene}: {render_summary(render_dir, scene)}")
+
+    checkout = args.workflow.resolve()
+    if checkout != ROOT:
+        print(f"sfm stage from the checkout {checkout} (rendering from {ROOT})")
+    chosen = variants(checkout, args.matchers, args.mappers)
+    schema = sfm_schema(checkout)
+    sfm = {
+        "max_num_features": args.max_num_features,
+        "seed": args.seed,
+        "max_alignment_error": 1000.0,
+        "max_alignment_rotation_error": 180.0,
+    }
+    if args.retrieval_neighbours is not None:
+        if "retrieval_neighbours" in schema:
+            sfm["retrieval_neighbours"] = args.retrieval_neighbours
+        else:
+            print("sfm.retrieval_neighbours: unavailable on this checkout; ignored")
+    print(f"sfm settings (others: schema defaults): {sfm}")
+    results = []
+    for matcher, mapper in chosen:
+        variant = matcher if mapper == "incremental" else f"{matcher}+{mapper}"
+        run_sizes = [n for n in sizes if matcher != "exhaustive" or n <= args.exhaustive_max]
+        if not run_sizes:
+            continue
+        config = {"sfm": {**sfm, "matcher": matcher, **({"mapper": mapper} if "mapper" in schema else {})}}
+        config["scenes"] = {}
+        for n in run_sizes:
+            data = render_dir / "results" / f"street{n}" / "data"
+            config["scenes"][f"street{n}"] = {
+                "images": str(data / "images"),
+                "queries": str(data / "queries"),
+                "intrinsics": str(data / "gt" / "intrinsics.txt"),
+                "reference_poses": str(data / "gt" / "poses.txt"),
+            }
+        variant_dir = workdir / f"sfm-{variant}"
+        print(f"\nvariant {variant}: sizes {run_sizes} in {variant_dir}", flush=True)
+        snakemake(checkout, variant_dir, config, [f"results/street{n}/sfm/model" for n in run_sizes], args.cores)
+        for n in run_sizes:
+            result = Result(n, variant)
+            evaluate(result, variant_dir, f"street{n}", render_dir / "results" / f"street{n}" / "data")
+            results.append(result)
+
+    print(
+        f"\n{'images':>6s} {'variant':22s} {'wall s':>7s} {'feat.':>6s} {'pairs':>6s} {'match':>6s} {'map':>6s} "
+        f"{'rest':>5s} {'#pairs':>7s} {'verif.':>7s} {'reg.':>9s} {'err max%':>8s} {'err med%':>8s} "
+        f"{'rms m':>6s} {'peak MB':>8s}"
+    )
+    for r in sorted(results, key=lambda r: (r.size, r.variant)):
+        if not r.ok:
+            print(f"{r.size:6d} {r.variant:22s} failed: {r.reason}")
+            continue
+        s = r.stages
+        print(
+            f"{r.size:6d} {r.variant:22s} {r.wall_s:7.1f} {fmt(s.get('features'), '.0f'):>6s} "
+            f"{fmt(s.get('pairs'), '.0f'):>6s} {fmt(s.get('matching'), '.0f'):>6s} {fmt(s.get('mapping'), '.0f'):>6s} "
+            f"{fmt(s.get('rest'), '.0f'):>5s} {r.pairs:7d} {r.verified:7d} "
+            f"{r.registered:4d}/{r.size:<4d} {r.centre_max_pct:8.4f} {r.centre_median_pct:8.4f} "
+            f"{r.centre_rms_m:6.3f} {r.peak_mb:8.0f}"
+        )
+    plot(results, workdir / "sfm_scale_time.png")
+
+    scalable = chosen[0][0] if chosen else None
+    primary = sorted((r for r in results if r.variant == scalable and r.ok), key=lambda r: r.size)
+    ratio = "na"
+    for n in reversed(sizes):
+        by_variant = {r.variant: r for r in results if r.size == n and r.ok}
+        if "retrieval" in by_variant and "exhaustive" in by_variant and by_variant["exhaustive"].registered:
+            ratio = f"{by_variant['retrieval'].registered / by_variant['exhaustive'].registered:.3f}"
+            print(
+                f"at {n} images: retrieval registers {by_variant['retrieval'].registered}, exhaustive "
+                f"{by_variant['exhaustive'].registered}, with {by_variant['exhaustive'].pairs / max(by_variant['retrieval'].pairs, 1):.1f}x "
+                "fewer pairs"
+            )
+            break
+    print(
+        f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}; "
+        f"benchmark wall time {time.time() - started:.0f} s"
+    )
+    if not primary:
+        print(f"images=0 wall_s=na pairs=na registered_pct=na centre_err_pct_extent=na "
+              f"retrieval_vs_exhaustive_registered={ratio} peak_mb=na")  # fmt: skip
+        return
+    last = primary[-1]
+    print(
+        f"images={last.size} wall_s={last.wall_s:.1f} pairs={last.pairs} "
+        f"registered_pct={100.0 * last.registered / last.size:.1f} centre_err_pct_extent={last.centre_max_pct:.4f} "
+        f"retrieval_vs_exhaustive_registered={ratio} peak_mb={last.peak_mb:.0f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
