@@ -45,9 +45,11 @@ definitions:
         default: 0
         description: >
           Street only (an error for courtyard): facades along the street; 0
-          picks one facade per 8 mapping cameras (at least 2), about 1.25 m
-          between consecutive cameras, so that every facade is in about 8
-          consecutive photos. Fewer cameras per facade thin the overlap.
+          picks one facade per 8 mapping cameras (at least 2): the street is
+          about 10 m per facade, the cameras spread evenly over it but 5 m at
+          either end (about 1.2 m apart at 100 cameras and more), and every
+          facade is in about 8 or more consecutive photos. Fewer cameras per
+          facade thin the overlap.
       num_queries:
         type: integer
         minimum: 0

@@ -1,4 +1,14 @@
 # The embedded default data: a rendered scene with exact ground truth.
+from config_defaults import definition_defaults
+
+
+def render_minutes(wildcards):
+    """Run-time bound of render_synthetic: 10 min, plus 2 s per million rays
+    (about 4x the measured cost on a busy core; README, Synthetic scenes)."""
+    options = {**definition_defaults("synthetic"), **config["scenes"][wildcards.scene]["synthetic"]}
+    photos = options["num_mapping"] + options["num_queries"]
+    rays = photos * options["width"] * options["height"] * options["supersampling"] ** 2
+    return 10 + int(2.0 * rays / 1e6 / 60)
 
 
 rule render_synthetic:
@@ -19,6 +29,6 @@ rule render_synthetic:
     threads: 1
     resources:
         mem_mb=2000,
-        runtime=10,
+        runtime=render_minutes,
     script:
         "../scripts/render_synthetic.py"

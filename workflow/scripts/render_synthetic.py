@@ -1,12 +1,23 @@
-"""Render the embedded synthetic scene: photo-like images with exact ground truth.
+"""Render a synthetic scene: photo-like images with exact ground truth.
 
-The scene is a handful of finite textured rectangles (ground, back facade, side
-facades, a ramp, a free-standing panel) under a smooth sky. Every pixel is
-rendered by numpy ray casting (nearest hit), 2x2 supersampling and trilinear
-mip-mapped texture lookup, so distant and grazing texture does not alias.
-Textures are procedural, deterministic from the seed and never periodic:
-several octaves of value noise plus thousands of random discs and rectangles,
-which gives SIFT thousands of distinctive, repeatable features.
+Two presets. `courtyard` (the embedded default) is a handful of finite
+textured rectangles (ground, back facade, side facades, a ramp, a
+free-standing panel) seen from an arc of cameras. `street` is a street wall
+of many facades along a slowly winding centre line (street_layout), each with
+its own texture, side walls where neighbouring setbacks differ and a ground
+strip, seen by mapping cameras walking along the line at eye height and by
+held-out query cameras between them; its size is num_mapping and num_facades.
+
+Every pixel is rendered by numpy ray casting (nearest hit), supersampling
+(2x2 by default) and trilinear mip-mapped texture lookup, so distant and
+grazing texture does not alias, under a smooth sky. Each plane is tested only
+against the rays of the pixels inside its image bounding box
+(visible_planes), so a photo costs about its pixel count times the few planes
+it sees, whatever the size of the scene; street textures are built when a
+photo first sees them and dropped beyond kTextureCacheBytes. Textures are
+procedural, deterministic from the seed (one stream per plane) and never
+periodic: several octaves of value noise plus thousands of random discs and
+rectangles, which gives SIFT thousands of distinctive, repeatable features.
 
 Coordinates: world x right, y forward (into the scene), z up. Cameras follow
 COLMAP: x right, y down, z forward; poses are cam_from_world; pixel column j
