@@ -610,3 +610,46 @@ def test_culling_does_not_change_the_image():
     )
     for a, b in zip(full, culled):
         assert np.array_equal(a, b)
+
+
+def test_colmap_reconstructs_the_tiny_street(street_scene, tmp_path):
+    """Sequential matching (the path has no loops) registers every photo of
+    the tiny street, and the centres fit the ground truth after a Sim3."""
+    pycolmap = pytest.importorskip("pycolmap")
+    cameras = read_intrinsics(street_scene / "gt" / "intrinsics.txt")
+    poses = read_poses(street_scene / "gt" / "poses.txt")
+    names = sorted(p.name for p in (street_scene / "images").glob("*.jpg"))
+    database = tmp_path / "database.db"
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.num_threads = 2
+    pycolmap.extract_features(
+        database,
+        street_scene / "images",
+        image_names=names,
+        camera_mode=pycolmap.CameraMode.SINGLE,
+        reader_options=pycolmap.ImageReaderOptions(
+            camera_model="PINHOLE", camera_params=",".join(f"{v:.17g}" for v in cameras[names[0]].params)
+        ),
+        extraction_options=extraction,
+        device=pycolmap.Device.cpu,
+    )
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = 2
+    pairing = pycolmap.SequentialPairingOptions()
+    pairing.overlap = 4
+    pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+    mapping = pycolmap.IncrementalPipelineOptions()
+    mapping.num_threads = 2
+    mapping.random_seed = 0
+    (tmp_path / "sparse").mkdir()
+    models = pycolmap.incremental_mapping(database, street_scene / "images", tmp_path / "sparse", options=mapping)
+    assert models, "no model reconstructed"
+    model = max(models.values(), key=lambda m: m.num_reg_images())
+    assert model.num_reg_images() == len(names)
+    registered = list(model.images.values())
+    src = np.array([im.projection_center() for im in registered])
+    tgt = np.array([poses[im.name].center() for im in registered])
+    s, R, t = umeyama(src, tgt)
+    error = np.linalg.norm(s * src @ R.T + t - tgt, axis=1)
+    extent = json.loads((street_scene / "gt" / "scene.json").read_text())["extent"]
+    assert error.max() < 0.005 * extent, error
