@@ -99,6 +99,7 @@ class Result:
     reason: str = ""
     stages: dict = field(default_factory=dict)
     wall_s: float = float("nan")
+    cpu_s: float = float("nan")
     peak_mb: float = float("nan")
     pairs: int = 0
     verified: int = 0
@@ -135,7 +136,7 @@ def variants(checkout: Path, matchers: list[str], mappers: list[str]) -> list[tu
     return [(matcher, mapper) for matcher in chosen_matchers for mapper in chosen_mappers]
 
 
-def snakemake(checkout: Path, workdir: Path, config: dict, targets: list[str], cores: int) -> None:
+def snakemake(checkout: Path, workdir: Path, config: dict, targets: list[str], cores: int, triggers=None) -> None:
     workdir.mkdir(parents=True, exist_ok=True)
     config_path = workdir / "bench-config.yaml"
     config_path.write_text(yaml.safe_dump(config, sort_keys=False))
@@ -143,6 +144,8 @@ def snakemake(checkout: Path, workdir: Path, config: dict, targets: list[str], c
         sys.executable, "-m", "snakemake", *targets, "-s", str(checkout / "Snakefile"), "-d", str(workdir),
         "--configfile", str(config_path), "--cores", str(cores), "--keep-going", "--quiet", "rules",
     ]  # fmt: skip
+    if triggers:
+        command += ["--rerun-triggers", *triggers]
     subprocess.run(command, check=False)
 
 
@@ -195,7 +198,7 @@ def evaluate(result: Result, workdir: Path, scene: str, data: Path) -> None:
         return
     result.stages = stage_times(log_times(log))
     row = benchmark_row(workdir / "benchmarks" / "sfm" / f"{scene}.tsv")
-    result.wall_s, result.peak_mb = float(row["s"]), float(row["max_rss"])
+    result.wall_s, result.cpu_s, result.peak_mb = float(row["s"]), float(row["cpu_time"]), float(row["max_rss"])
     with pycolmap.Database.open(database) as db:
         result.pairs, result.verified = db.num_matched_image_pairs(), db.num_verified_image_pairs()
     rec = pycolmap.Reconstruction(model)
@@ -248,7 +251,9 @@ def plot(results: list[Result], path: Path) -> None:
             continue
         sizes = [r.size for r in rows]
         axes[0].plot(sizes, [r.wall_s / 60 for r in rows], "o-", label=variant)
-        for stage, style in zip(("features", "matching", "mapping"), ("s--", "^:", "d-.")):
+        for stage, style in zip(("features", "pairs", "matching", "mapping"), ("s--", "x-", "^:", "d-.")):
+            if all(r.stages.get(stage) is None for r in rows):
+                continue  # no such stage in the log (pairs: retrieval only)
             axes[1].plot(sizes, [(r.stages.get(stage) or 0) / 60 for r in rows], style, label=f"{variant} {stage}")
     axes[0].set(xlabel="mapping photos", ylabel="sfm stage wall time (min)", title="SfM wall time")
     axes[1].set(xlabel="mapping photos", ylabel="wall time (min)", title="per stage (SfM log)")
@@ -277,6 +282,9 @@ def main() -> None:
     parser.add_argument("--retrieval-neighbours", type=int, help="sfm.retrieval_neighbours (default: the schema's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--rerun-triggers", nargs="+", help="passed to snakemake (e.g. `mtime` to keep results across code edits)"
+    )
+    parser.add_argument(
         "--workflow", type=Path, default=ROOT, help="checkout whose Snakefile runs the sfm stage (default: this one)"
     )
     args = parser.parse_args()
@@ -302,6 +310,7 @@ def main() -> None:
         {"scenes": scenes},
         [f"results/{scene}/data/gt/scene.json" for scene in scenes],
         args.cores,
+        args.rerun_triggers,
     )
     for scene in scenes:
         print(f"  {scene}: {render_summary(render_dir, scene)}")
@@ -341,14 +350,21 @@ def main() -> None:
             }
         variant_dir = workdir / f"sfm-{variant}"
         print(f"\nvariant {variant}: sizes {run_sizes} in {variant_dir}", flush=True)
-        snakemake(checkout, variant_dir, config, [f"results/street{n}/sfm/model" for n in run_sizes], args.cores)
+        snakemake(
+            checkout,
+            variant_dir,
+            config,
+            [f"results/street{n}/sfm/model" for n in run_sizes],
+            args.cores,
+            args.rerun_triggers,
+        )
         for n in run_sizes:
             result = Result(n, variant)
             evaluate(result, variant_dir, f"street{n}", render_dir / "results" / f"street{n}" / "data")
             results.append(result)
 
     print(
-        f"\n{'images':>6s} {'variant':22s} {'wall s':>7s} {'feat.':>6s} {'pairs':>6s} {'match':>6s} {'map':>6s} "
+        f"\n{'images':>6s} {'variant':22s} {'wall s':>7s} {'cpu s':>7s} {'feat.':>6s} {'pairs':>6s} {'match':>6s} {'map':>6s} "
         f"{'rest':>5s} {'#pairs':>7s} {'verif.':>7s} {'reg.':>9s} {'err max%':>8s} {'err med%':>8s} "
         f"{'rms m':>6s} {'peak MB':>8s}"
     )
@@ -358,7 +374,7 @@ def main() -> None:
             continue
         s = r.stages
         print(
-            f"{r.size:6d} {r.variant:22s} {r.wall_s:7.1f} {fmt(s.get('features'), '.0f'):>6s} "
+            f"{r.size:6d} {r.variant:22s} {r.wall_s:7.1f} {r.cpu_s:7.1f} {fmt(s.get('features'), '.0f'):>6s} "
             f"{fmt(s.get('pairs'), '.0f'):>6s} {fmt(s.get('matching'), '.0f'):>6s} {fmt(s.get('mapping'), '.0f'):>6s} "
             f"{fmt(s.get('rest'), '.0f'):>5s} {r.pairs:7d} {r.verified:7d} "
             f"{r.registered:4d}/{r.size:<4d} {r.centre_max_pct:8.4f} {r.centre_median_pct:8.4f} "
