@@ -68,7 +68,7 @@ definitions:
         minimum: 1
         maximum: 6
         default: 3
-        description: Courtyard only; textured planes (ground, facades, ...).
+        description: Courtyard only (the street ignores it); textured planes (ground, facades, ...).
       focal_factor:
         type: number
         exclusiveMinimum: 0
