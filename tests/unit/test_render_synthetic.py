@@ -8,6 +8,8 @@ so a wrong pose convention, pixel convention or texture mapping shows up.
 """
 
 import json
+import logging
+import re
 import runpy
 import subprocess
 import sys
@@ -90,8 +92,10 @@ def test_queries_sit_between_neighbouring_mapping_cameras():
 
 
 def test_cli_parses_every_option():
-    options, out = render_synthetic._parse_args(["out", "--num-mapping", "5", "--focal-factor", "1.1", "--seed", "3"])
-    assert out == Path("out")
+    options, out, threads = render_synthetic._parse_args(
+        ["out", "--num-mapping", "5", "--focal-factor", "1.1", "--seed", "3", "--threads", "2"]
+    )
+    assert out == Path("out") and threads == 2
     assert options == SyntheticOptions(num_mapping=5, focal_factor=1.1, seed=3)
     help_text = subprocess.run(
         [sys.executable, str(SCRIPT), "--help"], capture_output=True, text=True, check=True
@@ -653,3 +657,25 @@ def test_colmap_reconstructs_the_tiny_street(street_scene, tmp_path):
     error = np.linalg.norm(s * src @ R.T + t - tgt, axis=1)
     extent = json.loads((street_scene / "gt" / "scene.json").read_text())["extent"]
     assert error.max() < 0.005 * extent, error
+
+
+def test_street_renders_the_same_photos_in_two_processes(street_scene, tmp_path):
+    """Two render processes (contiguous blocks of the path) write the same
+    files as one, and the log counts every photo once."""
+    logger = render_synthetic.LOGGER
+    handler = logging.FileHandler(tmp_path / "render.log")
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        render_scene(STREET, tmp_path / "two", processes=2)
+    finally:
+        logger.removeHandler(handler)
+        handler.close()
+    for folder in ("images", "queries", "gt"):
+        names = sorted(p.name for p in (street_scene / folder).iterdir())
+        assert sorted(p.name for p in (tmp_path / "two" / folder).iterdir()) == names
+        for name in names:
+            assert (tmp_path / "two" / folder / name).read_bytes() == (street_scene / folder / name).read_bytes(), name
+    total = STREET.num_mapping + STREET.num_queries
+    counts = re.findall(r"rendered image (\d+)/(\d+)", (tmp_path / "render.log").read_text())
+    assert sorted(int(k) for k, _ in counts) == list(range(1, total + 1))

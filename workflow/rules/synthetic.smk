@@ -5,7 +5,7 @@ from config_defaults import definition_defaults
 def render_minutes(wildcards):
     """Run-time bound of render_synthetic: 10 min, plus 4 s per million rays
     (6x the measured 0.67 s of CPU, 1.4x the wall time measured at a load
-    of 12 on 2 cores; README, Synthetic scenes)."""
+    of 12 on 2 cores; README, Synthetic scenes), whatever the threads."""
     options = {**definition_defaults("synthetic"), **config["scenes"][wildcards.scene]["synthetic"]}
     photos = options["num_mapping"] + options["num_queries"]
     rays = photos * options["width"] * options["height"] * options["supersampling"] ** 2
@@ -27,7 +27,7 @@ rule render_synthetic:
         "benchmarks/render_synthetic/{scene}.tsv"
     wildcard_constraints:
         scene=SYNTHETIC_SCENES,
-    threads: 1
+    threads: workflow.cores
     resources:
         mem_mb=2000,
         runtime=render_minutes,

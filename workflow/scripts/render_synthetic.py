@@ -46,6 +46,7 @@ import argparse
 import dataclasses
 import json
 import logging
+import multiprocessing
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -849,8 +850,60 @@ def _pose_record(cam: CameraPose) -> Pose:
     return Pose(rotation_to_quaternion(cam.rotation), cam.translation.copy())
 
 
-def render_scene(options: SyntheticOptions, out_dir: Path) -> None:
-    """Render all photos and write the ground truth into out_dir (see module doc)."""
+class _RenderRun:
+    """Photos of one render: the scene, the jobs in order, and a progress
+    counter shared by the render processes (inherited through fork)."""
+
+    def __init__(self, scene: Scene, options: SyntheticOptions, jobs: list, started: float):
+        self.scene, self.options, self.jobs, self.started = scene, options, jobs, started
+        self.done = multiprocessing.get_context("fork").Value("i", 0)
+
+    def render(self, indices) -> float:
+        """Render and write jobs[indices] in order; returns the seconds spent."""
+        seconds = 0.0
+        for index in indices:
+            folder, cam = self.jobs[index]
+            image_started = time.perf_counter()
+            pixels = render_image(self.scene, cam, self.options)
+            _atomic_save_jpeg(folder / cam.name, pixels, self.options.jpeg_quality)
+            seconds += time.perf_counter() - image_started
+            with self.done.get_lock():
+                self.done.value += 1
+                count = self.done.value
+            elapsed = time.perf_counter() - self.started
+            LOGGER.info("rendered image %d/%d (%s, %.2f s elapsed)", count, len(self.jobs), cam.name, elapsed)
+        return seconds
+
+
+# The run a forked render process works on (set before the pool starts).
+_RUN: _RenderRun | None = None
+
+
+def _render_block(indices) -> float:
+    return _RUN.render(indices)
+
+
+def render_photos(run: _RenderRun, processes: int) -> float:
+    """Render every job, in `processes` processes (fork) each taking one
+    contiguous block of the jobs, so that a street texture is built by one
+    process only (but at block borders); returns the seconds spent per photo,
+    summed. The photos do not depend on the number of processes."""
+    global _RUN
+    processes = max(1, min(processes, len(run.jobs)))
+    if processes == 1:
+        return run.render(range(len(run.jobs)))
+    run.scene.cache_bytes = max(run.scene.cache_bytes // processes, 1)
+    _RUN = run
+    try:
+        with multiprocessing.get_context("fork").Pool(processes) as pool:
+            return sum(pool.map(_render_block, np.array_split(np.arange(len(run.jobs)), processes), chunksize=1))
+    finally:
+        _RUN = None
+
+
+def render_scene(options: SyntheticOptions, out_dir: Path, processes: int = 1) -> None:
+    """Render all photos (in `processes` processes) and write the ground truth
+    into out_dir (see module doc)."""
     out_dir = Path(out_dir)
     image_dir, query_dir, gt_dir = out_dir / "images", out_dir / "queries", out_dir / "gt"
     for folder in (image_dir, query_dir, gt_dir):
@@ -867,19 +920,15 @@ def render_scene(options: SyntheticOptions, out_dir: Path) -> None:
     if path is not None:
         # Along the street, so that each texture is built once (Scene.acquire).
         jobs.sort(key=lambda job: _path_parameter(path, job[1].center))
-    render_seconds = 0.0
-    for k, (folder, cam) in enumerate(jobs, start=1):
-        image_started = time.perf_counter()
-        pixels = render_image(scene, cam, options)
-        _atomic_save_jpeg(folder / cam.name, pixels, options.jpeg_quality)
-        render_seconds += time.perf_counter() - image_started
-        LOGGER.info("rendered image %d/%d (%s, %.2f s elapsed)", k, total, cam.name, time.perf_counter() - started)
+    render_started = time.perf_counter()
+    render_seconds = render_photos(_RenderRun(scene, options, jobs, started), processes)
     LOGGER.info(
-        "rendered %d images of %dx%d in %.1f s (%.3f s per image, textures included)",
+        "rendered %d images of %dx%d in %.1f s with %d process(es) (%.3f s per image and process, textures included)",
         total,
         options.width,
         options.height,
-        render_seconds,
+        time.perf_counter() - render_started,
+        max(1, min(processes, total)),
         render_seconds / max(total, 1),
     )
 
@@ -952,14 +1001,15 @@ def _described_options(options: SyntheticOptions) -> dict:
     return described
 
 
-def main(options: SyntheticOptions, out_dir: Path) -> Path:
-    render_scene(options, Path(out_dir))
+def main(options: SyntheticOptions, out_dir: Path, processes: int = 1) -> Path:
+    render_scene(options, Path(out_dir), processes)
     return Path(out_dir)
 
 
-def _parse_args(argv=None) -> tuple[SyntheticOptions, Path]:
+def _parse_args(argv=None) -> tuple[SyntheticOptions, Path, int]:
     parser = argparse.ArgumentParser(description="Render the synthetic scene (photos + ground truth).")
     parser.add_argument("out_dir", type=Path, help="output folder (images/, queries/, gt/)")
+    parser.add_argument("--threads", type=int, default=1, help="render processes (default: 1)")
     for field in dataclasses.fields(SyntheticOptions):
         parser.add_argument(
             "--" + field.name.replace("_", "-"),
@@ -969,7 +1019,7 @@ def _parse_args(argv=None) -> tuple[SyntheticOptions, Path]:
         )
     args = parser.parse_args(argv)
     values = {f.name: getattr(args, f.name) for f in dataclasses.fields(SyntheticOptions)}
-    return SyntheticOptions(**values), args.out_dir
+    return SyntheticOptions(**values), args.out_dir, args.threads
 
 
 def _snakemake_out_dir(output) -> Path:
@@ -1007,7 +1057,7 @@ def _run_snakemake(smk) -> None:
     LOGGER.setLevel(logging.INFO)
     try:
         options = SyntheticOptions(**dict(smk.params.options))
-        main(options, _snakemake_out_dir(smk.output))
+        main(options, _snakemake_out_dir(smk.output), getattr(smk, "threads", 1))
     except BaseException:
         LOGGER.exception("render_synthetic failed")
         raise
@@ -1020,4 +1070,5 @@ if "snakemake" in globals():
     _run_snakemake(snakemake)  # noqa: F821
 elif __name__ == "__main__":
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
-    main(*_parse_args())
+    options, out_dir, threads = _parse_args()
+    main(options, out_dir, threads)
