@@ -220,14 +220,17 @@ def evaluate(result: Result, workdir: Path, scene: str, data: Path) -> None:
 def render_summary(workdir: Path, scene: str) -> str:
     log = workdir / "logs" / "render_synthetic" / f"{scene}.log"
     text = log.read_text(errors="replace") if log.is_file() else ""
-    match = re.search(r"rendered (\d+) images of (\d+x\d+) in ([\d.]+) s \(([\d.]+) s per image", text)
+    match = re.search(
+        r"rendered (\d+) images of (\d+x\d+) in ([\d.]+) s(?: with (\d+) process\(es\))? \(([\d.]+) s per image", text
+    )
     tsv = workdir / "benchmarks" / "render_synthetic" / f"{scene}.tsv"
     if not match or not tsv.is_file():
         return "render: no log"
     row = benchmark_row(tsv)
     return (
-        f"render: {match[1]} photos of {match[2]} in {float(row['s']):.1f} s wall ({match[4]} s per photo, "
-        f"textures included), cpu {float(row['cpu_time']):.1f} s, peak {float(row['max_rss']):.0f} MB"
+        f"render: {match[1]} photos of {match[2]} in {float(row['s']):.1f} s wall with {match[4] or 1} process(es) "
+        f"({match[5]} s per photo and process, textures included), cpu {float(row['cpu_time']):.1f} s "
+        f"({float(row['cpu_time']) / int(match[1]):.2f} s per photo), peak {float(row['max_rss']):.0f} MB"
     )
 
 
