@@ -1,0 +1,91 @@
+// Exact integer distances of uint8 SIFT descriptors to a set of uint8
+// descriptors by full scans: the nearest two of the whole set (the full
+// points of a compressed map, VPS's global ratio test) or the distances to one
+// group of the set (the children of a vocabulary-tree node, the words of a
+// leaf: TreeWordAssigner's descent over integer centres).
+//
+// Distances are exact integers: |x - p|^2 = |x|^2 + |p|^2 - 2 x . p. The
+// AVX-512 VNNI kernel computes x . p with vpdpbusd (unsigned x byte times
+// signed byte, 64 products per instruction, twice vpdpwssd's 32) on the
+// points shifted to signed bytes, p - 128, and adds 128 |x|_1 back; points
+// are stored in interleaved blocks of 16 (one vector holds 4 dimensions of 16
+// points; each group starts a block), and 8 queries share each loaded block
+// in NearestTwo. The two least distances of each query are kept per lane and
+// reduced once per query. The AVX2 kernel (NearestTwo: the portable loop
+// compiled for AVX2) and the portable C++ one give the same integers, so
+// results never depend on the machine. Ties go to the lower point index.
+//
+// Measured on DTU scan37 at 1.5% (147 full points, 13K features a query,
+// VPS "global" ratio test, one thread, load average 8-11 on 2 cores):
+// VPS matching 10.9 -> 3.7 ms median per query (wall clock; median over
+// queries of the least of 4 runs: 18.7 -> 6.1 ms) against the int16
+// QuantizedWords scan with a scalar top-two pass it replaces.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "hybridmap/retrieval/quantized_words.h"
+#include "hybridmap/util/types.h"
+
+namespace hybridmap {
+
+class ByteDescriptorScan {
+ public:
+  // Queries searched together (the most NearestTwo accepts per call).
+  static constexpr int kGroup = 8;
+  // Points per interleaved block.
+  static constexpr int kBlock = 16;
+
+  // Copies `points` (any number of rows, also 0) as one group. kAuto picks
+  // the fastest supported kernel; an unsupported explicit kernel throws
+  // std::invalid_argument.
+  explicit ByteDescriptorScan(const DescriptorMatrix& points,
+                              ScoreKernel kernel = ScoreKernel::kAuto);
+  // Groups of consecutive rows: group g is rows [offsets[g], offsets[g + 1])
+  // (CSR, offsets[0] = 0, last = rows; empty groups allowed). Throws
+  // std::invalid_argument on malformed offsets.
+  ByteDescriptorScan(const DescriptorMatrix& points, const std::vector<int64_t>& group_offsets,
+                     ScoreKernel kernel = ScoreKernel::kAuto);
+
+  int64_t size() const { return num_points_; }
+  int64_t num_groups() const { return static_cast<int64_t>(group_offsets_.size()) - 1; }
+  int64_t group_size(int64_t group) const {
+    return group_offsets_[group + 1] - group_offsets_[group];
+  }
+  // Entries ScoreGroup may write: the largest group rounded up to a block.
+  int64_t max_padded_group_size() const { return max_padded_group_; }
+  ScoreKernel kernel() const { return kernel_; }
+
+  // A descriptor prepared for ScoreGroup.
+  struct Query {
+    const uint8_t* x = nullptr;
+    int32_t l1 = 0;  // |x|_1
+    void Set(const uint8_t* descriptor);
+  };
+  // scores[i] = |p|^2 - 2 x . p (the squared distance less |x|^2, exact) of
+  // the i-th point of `group`; writes up to max_padded_group_size() entries
+  // (those past group_size are garbage). Thread-safe (const).
+  void ScoreGroup(const Query& query, int64_t group, int32_t* scores) const;
+
+  // The two nearest points of each of `count` <= kGroup descriptors (128
+  // uint8 each): best[i] (-1 without points), d1[i] / d2[i] squared
+  // distances (INT64_MAX when absent; d2 == d1 when two points tie). Ties go
+  // to the lower point index. `scores` is scratch space, reused between
+  // calls. Thread-safe (const). Over all points (needs a single group).
+  void NearestTwo(const uint8_t* const* descriptors, int count, int32_t* best, int64_t* d1,
+                  int64_t* d2, std::vector<int32_t>* scores) const;
+
+ private:
+  int64_t num_points_ = 0;
+  ScoreKernel kernel_ = ScoreKernel::kPortable;
+  std::vector<int64_t> group_offsets_;      // rows per group (CSR)
+  std::vector<int64_t> group_first_block_;  // blocks per group (CSR)
+  int64_t max_padded_group_ = 0;
+  std::vector<uint8_t> rows_;       // [N, 128] as given (portable / AVX2 kernels)
+  std::vector<int32_t> row_norms_;  // [N] |p|^2
+  std::vector<int8_t> blocks_;      // [blocks, 32 quads, 16 points, 4] p - 128 (AVX-512)
+  std::vector<int32_t> norms_;      // [blocks * 16] |p|^2, padding huge
+};
+
+}  // namespace hybridmap
