@@ -8,7 +8,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "hybridmap/retrieval/quantized_words.h"
+#include "hybridmap/retrieval/byte_descriptor_scan.h"
 
 namespace hybridmap {
 namespace {
@@ -108,53 +108,18 @@ bool VPSMatcher::PassesRatioTest(int64_t d1, int64_t d2, const VPSOptions& optio
 }
 
 void VPSMatcher::BuildGlobalIndex() {
-  if (full_descriptors_.rows() > 0) {
-    // uint8 descriptors are exact in QuantizedWords' int16 grid (64 x value),
-    // so its scores give exact squared distances: |x - c|^2 = s / 64 + |x|^2.
-    global_ = std::make_shared<const QuantizedWords>(full_descriptors_.cast<float>());
-  }
+  global_ = std::make_shared<const ByteDescriptorScan>(full_descriptors_);
   global_built_ = true;
 }
 
 void VPSMatcher::NearestTwoGlobal(const uint8_t* const* descriptors, int count, int32_t* best,
                                   int64_t* d1, int64_t* d2, std::vector<int32_t>* scores) const {
-  constexpr int kGroup = 8;
   if (!global_built_)
     throw std::logic_error("VPSMatcher::NearestTwoGlobal: BuildGlobalIndex() was not called");
-  if (count < 0 || count > kGroup)
+  if (count < 0 || count > ByteDescriptorScan::kGroup)
     throw std::invalid_argument("VPSMatcher::NearestTwoGlobal: count must be in [0, 8], got " +
                                 std::to_string(count));
-  constexpr int64_t kNone = std::numeric_limits<int64_t>::max();
-  for (int i = 0; i < count; ++i) {
-    best[i] = -1;
-    d1[i] = d2[i] = kNone;
-  }
-  if (global_ == nullptr || count == 0) return;
-  ScoreQuery queries[kGroup];
-  int32_t least[kGroup];
-  for (int i = 0; i < count; ++i) queries[i].Set(descriptors[i]);
-  const int64_t padded = global_->padded_size(), n = global_->size();
-  scores->resize(static_cast<size_t>(kGroup * padded));
-  global_->ScoreAll(queries, count, scores->data(), least);
-  for (int i = 0; i < count; ++i) {
-    const int32_t* s = scores->data() + i * padded;
-    int32_t s1 = std::numeric_limits<int32_t>::max(), s2 = s1, b = -1;
-    for (int64_t p = 0; p < n; ++p) {
-      if (s[p] < s2) {
-        if (s[p] < s1) {
-          s2 = s1;
-          s1 = s[p];
-          b = static_cast<int32_t>(p);
-        } else {
-          s2 = s[p];
-        }
-      }
-    }
-    best[i] = b;
-    const int64_t norm2 = queries[i].norm2;
-    d1[i] = static_cast<int64_t>(s1) / QuantizedWords::kScale + norm2;
-    if (n >= 2) d2[i] = static_cast<int64_t>(s2) / QuantizedWords::kScale + norm2;
-  }
+  global_->NearestTwo(descriptors, count, best, d1, d2, scores);
 }
 
 VPSResult VPSMatcher::Match(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
@@ -231,7 +196,7 @@ VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors,
   const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
                                                    : std::numeric_limits<size_t>::max();
   UniqueMatches matches(&result.unique);
-  constexpr int kGroup = 8;
+  constexpr int kGroup = ByteDescriptorScan::kGroup;
   std::vector<int32_t> scores;
   const uint8_t* group[kGroup];
   int32_t best[kGroup];

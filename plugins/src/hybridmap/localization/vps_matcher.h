@@ -14,10 +14,9 @@
 //
 // Where d1 and d2 come from (VPSOptions::ratio_test_scope):
 //   * "global" (default): the two nearest full points of the whole map, by an
-//     exact scan of all full points with the int16 score kernels of
-//     quantized_words.h (exact integer distances for uint8 descriptors;
-//     queries scored 8 at a time). The word only orders the search: features
-//     whose word holds k >= 1 full points in ascending k, then features whose
+//     exact scan of all full points (ByteDescriptorScan,
+//     byte_descriptor_scan.h: exact integer distances, 8 queries at a time). The word only orders
+//     the search: features whose word holds k >= 1 full points in ascending k, then features whose
 //     word holds none (searched only while fewer than N_t points are matched;
 //     search_empty_words).
 //     The second neighbour exists whenever the map has two full points, so
@@ -102,7 +101,7 @@ struct VPSResult {
 };
 
 // Inverted files of a map: full and compressed points per word.
-class QuantizedWords;
+class ByteDescriptorScan;
 
 class VPSMatcher {
  public:
@@ -113,8 +112,8 @@ class VPSMatcher {
   VPSMatcher(const DescriptorMatrix& full_descriptors, const std::vector<int32_t>& full_word,
              const std::vector<int32_t>& compressed_word, int64_t num_words);
 
-  // Prepares the exact global scan of the full points (int16 copies, ~0.8 KB
-  // per full point) that ratio_test_scope "global" needs. Not thread-safe;
+  // Prepares the exact global scan of the full points (two byte copies,
+  // ~0.26 KB per full point) that ratio_test_scope "global" needs. Not thread-safe;
   // call once before matching.
   void BuildGlobalIndex();
   bool has_global_index() const { return global_built_; }
@@ -158,7 +157,7 @@ class VPSMatcher {
   std::vector<int32_t> full_points_;
   std::vector<int64_t> compressed_offsets_;
   std::vector<int32_t> compressed_points_;
-  std::shared_ptr<const QuantizedWords> global_;  // full descriptors as int16 "words"
+  std::shared_ptr<const ByteDescriptorScan> global_;  // exact scan of the full descriptors
   bool global_built_ = false;
 
   VPSResult MatchInWords(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
