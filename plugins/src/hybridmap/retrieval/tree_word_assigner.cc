@@ -2,6 +2,7 @@
 #include "hybridmap/retrieval/tree_word_assigner.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <numeric>
 #include <stdexcept>
@@ -20,6 +21,21 @@ void Group(int64_t count, int64_t num_keys, Key key, std::vector<int64_t>* offse
   items->assign(count, 0);
   std::vector<int64_t> fill(offsets->begin(), offsets->end() - 1);
   for (int64_t i = 0; i < count; ++i) (*items)[fill[key(i)]++] = static_cast<int32_t>(i);
+}
+
+// The rows `ids` of `centres` as uint8 if every value is an integer in
+// [0, 255]; false otherwise.
+bool IntegerRows(const FloatDescriptorMatrix& centres, const std::vector<int32_t>& ids,
+                 DescriptorMatrix* out) {
+  out->resize(static_cast<int64_t>(ids.size()), kDescriptorDim);
+  for (size_t i = 0; i < ids.size(); ++i) {
+    for (int k = 0; k < kDescriptorDim; ++k) {
+      const float v = centres(ids[i], k);
+      if (!(v >= 0.f && v <= 255.f) || v != std::floor(v)) return false;
+      (*out)(static_cast<int64_t>(i), k) = static_cast<uint8_t>(v);
+    }
+  }
+  return true;
 }
 
 }  // namespace
@@ -75,9 +91,81 @@ TreeWordAssigner::TreeWordAssigner(const FloatDescriptorMatrix& words, const Voc
   Group(
       K, parents, [&](int64_t w) { return L > 0 ? tree.fine_to_coarse(w, L - 1) : 0; },
       &leaf_offsets_, &leaf_words_);
+  // Integer centres: the exact uint8 kernels (all levels and the words, or none).
+  if (!options.byte_kernels) return;
+  std::vector<std::unique_ptr<ByteDescriptorScan>> byte_levels;
+  DescriptorMatrix rows;
+  for (int l = 1; l <= L; ++l) {
+    if (!IntegerRows(tree.centres[l - 1], children_[l - 1], &rows)) return;
+    byte_levels.push_back(
+        std::make_unique<ByteDescriptorScan>(rows, child_offsets_[l - 1], options.kernel));
+  }
+  if (!IntegerRows(words, leaf_words_, &rows)) return;
+  byte_leaves_ = std::make_unique<ByteDescriptorScan>(rows, leaf_offsets_, options.kernel);
+  byte_levels_ = std::move(byte_levels);
+}
+
+std::vector<int32_t> TreeWordAssigner::AssignBytes(const uint8_t* descriptors, int64_t n) const {
+  std::vector<int32_t> out(static_cast<size_t>(n));
+  const int beam = options_.beam;
+  int64_t max_group = byte_leaves_->max_padded_group_size();
+  for (const auto& level : byte_levels_)
+    max_group = std::max(max_group, level->max_padded_group_size());
+  std::vector<int32_t> kept_buf(beam), next_buf(beam), next_scores(beam);
+  std::vector<int32_t> scores(static_cast<size_t>(std::max<int64_t>(max_group, 1)));
+  ByteDescriptorScan::Query query;
+  for (int64_t i = 0; i < n; ++i) {
+    query.Set(descriptors + i * kDescriptorDim);
+    int32_t* kept = kept_buf.data();
+    int32_t* next = next_buf.data();
+    int num_kept = 1;
+    kept[0] = 0;
+    for (size_t l = 0; l < byte_levels_.size(); ++l) {
+      const int64_t* offsets = child_offsets_[l].data();
+      const int32_t* children = children_[l].data();
+      int num_next = 0;
+      for (int k = 0; k < num_kept; ++k) {
+        const int64_t begin = offsets[kept[k]];
+        const int count = static_cast<int>(offsets[kept[k] + 1] - begin);
+        byte_levels_[l]->ScoreGroup(query, kept[k], scores.data());
+        // As Assign: the `beam` least (score, node), ties to the lower node id.
+        for (int c = 0; c < count; ++c) {
+          const int32_t score = scores[c];
+          if (num_next == beam && score >= next_scores[beam - 1]) continue;
+          int pos = num_next < beam ? num_next++ : beam - 1;
+          while (pos > 0 && next_scores[pos - 1] > score) {
+            next[pos] = next[pos - 1];
+            next_scores[pos] = next_scores[pos - 1];
+            --pos;
+          }
+          next[pos] = children[begin + c];
+          next_scores[pos] = score;
+        }
+      }
+      std::swap(kept, next);
+      num_kept = num_next;
+    }
+    // Exact distances: the least (score, word) wins.
+    int32_t best = -1, best_score = std::numeric_limits<int32_t>::max();
+    for (int k = 0; k < num_kept; ++k) {
+      const int64_t begin = leaf_offsets_[kept[k]];
+      const int count = static_cast<int>(leaf_offsets_[kept[k] + 1] - begin);
+      byte_leaves_->ScoreGroup(query, kept[k], scores.data());
+      for (int c = 0; c < count; ++c) {
+        const int32_t w = leaf_words_[begin + c];
+        if (scores[c] < best_score || (scores[c] == best_score && w < best)) {
+          best_score = scores[c];
+          best = w;
+        }
+      }
+    }
+    out[i] = best;
+  }
+  return out;
 }
 
 std::vector<int32_t> TreeWordAssigner::Assign(const uint8_t* descriptors, int64_t n) const {
+  if (byte_leaves_ != nullptr) return AssignBytes(descriptors, n);
   std::vector<int32_t> out(static_cast<size_t>(n));
   const int beam = options_.beam;
   // Scratch sized once: the largest group of children / leaf words times the beam.

@@ -6,7 +6,15 @@
 // words under the kept nodes are compared and the nearest of them wins (exact
 // float comparison among the candidates, as WordAssigner: first word of least
 // distance, ties to the lower id). Node and word comparisons use the int16
-// score kernels of quantized_words.h.
+// score kernels of quantized_words.h; when every word and node centre is an
+// integer (vocabulary.h5 stores them as uint8, so always for vocabularies
+// read from file) they use ByteDescriptorScan's exact uint8 kernels instead,
+// each node's children and each leaf's words laid out as one group: the same
+// integer ordering, hence the same words, without the float tie-break (the
+// float distance of integer centres is exact) and faster: 0.88 -> 0.69 us per
+// descriptor at 6K words, beam 2 (tree_word_assigner_test); DTU scan37,
+// 1,172 words, 13K features a query: 17.1 -> 11.8 ms median per query (wall,
+// least of 4 runs at load average 11 on 2 cores).
 //
 // Cost per descriptor with branching b, L levels and K words: about
 // beam x (b x L + K / b^L) comparisons (b = 10, L = 3, K = 6,000, beam 1: ~36
@@ -26,6 +34,7 @@
 #include <memory>
 #include <vector>
 
+#include "hybridmap/retrieval/byte_descriptor_scan.h"
 #include "hybridmap/retrieval/quantized_words.h"
 #include "hybridmap/retrieval/vocabulary.h"
 #include "hybridmap/util/types.h"
@@ -37,6 +46,9 @@ struct TreeWordAssignerOptions {
   int beam = 2;
   // Integer score kernel (quantized_words.h); every kernel gives the same words.
   ScoreKernel kernel = ScoreKernel::kAuto;
+  // Integer centres: the exact uint8 kernels (byte_descriptor_scan.h); false:
+  // always the int16 kernels. Both give the same words.
+  bool byte_kernels = true;
 
   void Check() const;  // throws std::invalid_argument naming the field
 };
@@ -52,6 +64,8 @@ class TreeWordAssigner {
   // Word of each of the n descriptors (row-major n x 128 uint8). Thread-safe.
   std::vector<int32_t> Assign(const uint8_t* descriptors, int64_t n) const;
   int64_t num_words() const { return words_->size(); }
+  // Whether the exact uint8 kernels serve this vocabulary (integer centres).
+  bool uses_byte_kernels() const { return byte_leaves_ != nullptr; }
 
  private:
   TreeWordAssignerOptions options_;
@@ -64,6 +78,12 @@ class TreeWordAssigner {
   // Words under each node of the last level (CSR).
   std::vector<int64_t> leaf_offsets_;
   std::vector<int32_t> leaf_words_;
+  // Integer centres: per level, the children_ rows grouped by parent; the
+  // leaf_words_ rows grouped by leaf (null otherwise).
+  std::vector<std::unique_ptr<ByteDescriptorScan>> byte_levels_;
+  std::unique_ptr<ByteDescriptorScan> byte_leaves_;
+
+  std::vector<int32_t> AssignBytes(const uint8_t* descriptors, int64_t n) const;
 };
 
 }  // namespace hybridmap

@@ -51,6 +51,13 @@ double Agreement(const std::vector<int32_t>& a, const std::vector<int32_t>& b) {
   return static_cast<double>(same) / static_cast<double>(a.size());
 }
 
+// The tree as vocabulary.h5 stores it: node centres rounded to uint8.
+VocabularyTree RoundedTree(VocabularyTree tree) {
+  for (FloatDescriptorMatrix& c : tree.centres)
+    c = c.unaryExpr([](float v) { return static_cast<float>(RoundCentre(v)); }).eval();
+  return tree;
+}
+
 TEST(TreeWordAssigner, BeamCoveringTheTreeIsExact) {
   const Problem p = MakeProblem(300, 500, 3);
   const VocabularyTree tree = BuildVocabularyTree(p.words, 10, 2, 0);
@@ -73,7 +80,8 @@ TEST(TreeWordAssigner, BeamCoveringTheTreeIsExact) {
 
 TEST(TreeWordAssigner, DefaultBeamOn6KWordsAgreesMostlyAndIsFast) {
   const Problem p = MakeProblem(6000, 4000, 11);
-  const VocabularyTree tree = BuildVocabularyTree(p.words, 10, 3, 0);  // the vocabulary defaults
+  // The vocabulary defaults, node centres as stored in vocabulary.h5.
+  const VocabularyTree tree = RoundedTree(BuildVocabularyTree(p.words, 10, 3, 0));
   const int64_t n = p.queries.rows();
   WordAssignerOptions exact_options;
   exact_options.search = SearchMethod::kExact;
@@ -88,15 +96,52 @@ TEST(TreeWordAssigner, DefaultBeamOn6KWordsAgreesMostlyAndIsFast) {
     t0 = ThreadMicros();
     const std::vector<int32_t> words = assigner.Assign(p.queries.data(), n);
     const double us = (ThreadMicros() - t0) / n;
+    options.byte_kernels = false;
+    const TreeWordAssigner int16(p.words, tree, options);
+    t0 = ThreadMicros();
+    EXPECT_EQ(int16.Assign(p.queries.data(), n), words);
+    const double int16_us = (ThreadMicros() - t0) / n;
     const double agreement = Agreement(words, reference);
     std::printf(
-        "6000 words, beam %d: %.1f%% exact, %.2f us CPU per descriptor (exact scan %.2f us)\n",
-        beam, 100.0 * agreement, us, exact_us);
+        "6000 words, beam %d: %.1f%% exact, %.2f us CPU per descriptor (int16 kernels %.2f us, "
+        "exact scan %.2f us)\n",
+        beam, 100.0 * agreement, us, int16_us, exact_us);
     if (beam == TreeWordAssignerOptions().beam) {
       EXPECT_GT(agreement, 0.6);
       EXPECT_LT(us, exact_us);
     }
   }
+}
+
+TEST(TreeWordAssigner, ByteKernelsGiveTheInt16KernelsWords) {
+  const Problem p = MakeProblem(600, 2000, 7);
+  const VocabularyTree tree = RoundedTree(BuildVocabularyTree(p.words, 10, 2, 0));
+  const int64_t n = p.queries.rows();
+  for (int beam : {1, 2, 3, 100}) {
+    TreeWordAssignerOptions bytes, int16;
+    bytes.beam = int16.beam = beam;
+    int16.byte_kernels = false;
+    const TreeWordAssigner a(p.words, tree, bytes), b(p.words, tree, int16);
+    EXPECT_TRUE(a.uses_byte_kernels());
+    EXPECT_FALSE(b.uses_byte_kernels());
+    EXPECT_EQ(a.Assign(p.queries.data(), n), b.Assign(p.queries.data(), n)) << "beam " << beam;
+    bytes.kernel = ScoreKernel::kPortable;
+    EXPECT_EQ(TreeWordAssigner(p.words, tree, bytes).Assign(p.queries.data(), n),
+              b.Assign(p.queries.data(), n))
+        << "portable, beam " << beam;
+  }
+  // Covering beam and no levels: the exact scan's words.
+  const std::vector<int32_t> exact = AssignWordsExact(p.words, p.queries.data(), n);
+  TreeWordAssignerOptions all;
+  all.beam = 100;
+  EXPECT_EQ(TreeWordAssigner(p.words, tree, all).Assign(p.queries.data(), n), exact);
+  const TreeWordAssigner flat(p.words, VocabularyTree(), all);
+  EXPECT_TRUE(flat.uses_byte_kernels());
+  EXPECT_EQ(flat.Assign(p.queries.data(), n), exact);
+  // A fractional centre anywhere: the int16 kernels.
+  FloatDescriptorMatrix fractional = p.words;
+  fractional(5, 3) += 0.5f;
+  EXPECT_FALSE(TreeWordAssigner(fractional, tree, all).uses_byte_kernels());
 }
 
 TEST(TreeWordAssigner, RejectsTreesThatDoNotCoverTheWords) {
