@@ -132,6 +132,43 @@ HYBRIDMAP_AVX512_VNNI void ScoreGroupAvx512(const int8_t* blocks, const int32_t*
   }
 }
 
+// The k least of `num_blocks` blocks of scores (padding lanes are above any
+// real score), ascending by (score, position): k passes of a vector minimum,
+// each taking the first lane holding it.
+HYBRIDMAP_AVX512_VNNI void LeastOfBlocksAvx512(int32_t* scores, int64_t num_blocks, int k,
+                                               int32_t* positions, int32_t* least) {
+  const __m512i kMax = _mm512_set1_epi32(std::numeric_limits<int32_t>::max());
+  if (num_blocks == 1) {  // the common case: kept in a register
+    __m512i v = _mm512_loadu_si512(scores);
+    for (int t = 0; t < k; ++t) {
+      const int32_t m = _mm512_reduce_min_epi32(v);
+      const int lane = __builtin_ctz(_mm512_cmpeq_epi32_mask(v, _mm512_set1_epi32(m)));
+      positions[t] = lane;
+      least[t] = m;
+      v = _mm512_mask_mov_epi32(v, static_cast<__mmask16>(1u << lane), kMax);
+    }
+    return;
+  }
+  for (int t = 0; t < k; ++t) {
+    __m512i v = kMax;
+    for (int64_t b = 0; b < num_blocks; ++b)
+      v = _mm512_min_epi32(v, _mm512_loadu_si512(scores + b * ByteDescriptorScan::kBlock));
+    const int32_t m = _mm512_reduce_min_epi32(v);
+    const __m512i target = _mm512_set1_epi32(m);
+    for (int64_t b = 0; b < num_blocks; ++b) {
+      const __mmask16 hit = _mm512_cmpeq_epi32_mask(
+          _mm512_loadu_si512(scores + b * ByteDescriptorScan::kBlock), target);
+      if (hit != 0) {
+        const int64_t position = b * ByteDescriptorScan::kBlock + __builtin_ctz(hit);
+        positions[t] = static_cast<int32_t>(position);
+        least[t] = m;
+        scores[position] = std::numeric_limits<int32_t>::max();
+        break;
+      }
+    }
+  }
+}
+
 // The two least scores of one padded row and the lowest index of the least:
 // per lane, then across lanes.
 HYBRIDMAP_AVX512_VNNI void TopTwoAvx512(const int32_t* scores, int64_t num_blocks, int32_t* best,
@@ -237,6 +274,35 @@ void ByteDescriptorScan::ScoreGroup(const Query& query, int64_t group, int32_t* 
     for (int k = 0; k < kDescriptorDim; ++k)
       dot += static_cast<int32_t>(query.x[k]) * static_cast<int32_t>(r[k]);
     scores[p - begin] = row_norms_[p] - 2 * dot;
+  }
+}
+
+void ByteDescriptorScan::LeastInGroup(const Query& query, int64_t group, int k, int32_t* positions,
+                                      int32_t* least, int32_t* scores) const {
+  const int64_t count = group_size(group);
+  if (k < 0 || k > count)
+    throw std::invalid_argument("ByteDescriptorScan::LeastInGroup: k must be in [0, " +
+                                std::to_string(count) + "], got " + std::to_string(k));
+  ScoreGroup(query, group, scores);
+#if HYBRIDMAP_X86_KERNELS
+  if (kernel_ == ScoreKernel::kAvx512Vnni) {
+    return LeastOfBlocksAvx512(scores, group_first_block_[group + 1] - group_first_block_[group], k,
+                               positions, least);
+  }
+#endif
+  // Stable insertion of the k least.
+  int num = 0;
+  for (int64_t i = 0; i < count; ++i) {
+    const int32_t score = scores[i];
+    if (num == k && (k == 0 || score >= least[k - 1])) continue;
+    int pos = num < k ? num++ : k - 1;
+    while (pos > 0 && least[pos - 1] > score) {
+      least[pos] = least[pos - 1];
+      positions[pos] = positions[pos - 1];
+      --pos;
+    }
+    least[pos] = score;
+    positions[pos] = static_cast<int32_t>(i);
   }
 }
 

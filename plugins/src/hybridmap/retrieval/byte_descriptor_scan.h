@@ -67,6 +67,12 @@ class ByteDescriptorScan {
   // the i-th point of `group`; writes up to max_padded_group_size() entries
   // (those past group_size are garbage). Thread-safe (const).
   void ScoreGroup(const Query& query, int64_t group, int32_t* scores) const;
+  // The k <= group_size(group) least scores of `group` and their positions in
+  // it, ascending by (score, position), as a stable sort would give them.
+  // `scores` is scratch of max_padded_group_size() entries (ScoreGroup's).
+  // The AVX-512 kernel selects in vector lanes (no branch per point).
+  void LeastInGroup(const Query& query, int64_t group, int k, int32_t* positions, int32_t* least,
+                    int32_t* scores) const;
 
   // The two nearest points of each of `count` <= kGroup descriptors (128
   // uint8 each): best[i] (-1 without points), d1[i] / d2[i] squared

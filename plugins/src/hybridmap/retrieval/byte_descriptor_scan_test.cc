@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <limits>
 #include <random>
 
@@ -144,6 +145,47 @@ TEST(ByteDescriptorScan, GroupScoresAreExactDistancesLessTheQueryNorm) {
           EXPECT_EQ(scores[i] + norm2, DescriptorDistanceSquared(queries.row(q).data(),
                                                                  points.row(offsets[g] + i).data()))
               << ScoreKernelName(kernel) << " group " << g << " point " << i;
+      }
+    }
+  }
+}
+
+TEST(ByteDescriptorScan, LeastInGroupIsAStableSelection) {
+  // Groups of 1, 10, 16 and 40 points with duplicated rows (tied scores):
+  // the k least must come as a stable sort of (score, position) gives them.
+  const std::vector<int64_t> offsets = {0, 1, 11, 27, 67};
+  DescriptorMatrix points = RandomDescriptors(67, 10, 60);
+  points.row(5) = points.row(3);
+  points.row(9) = points.row(3);
+  points.row(50) = points.row(20);
+  points.row(30) = points.row(60);
+  const DescriptorMatrix queries = RandomDescriptors(6, 11, 60);
+  for (ScoreKernel kernel : SupportedKernels()) {
+    const ByteDescriptorScan scan(points, offsets, kernel);
+    std::vector<int32_t> scratch(scan.max_padded_group_size()), scores(scratch.size());
+    for (int64_t q = 0; q < queries.rows() + 3; ++q) {
+      // The last three queries equal tied points.
+      const uint8_t* x = q < queries.rows() ? queries.row(q).data()
+                                            : points.row(std::vector<int>{3, 20, 60}[q - 6]).data();
+      ByteDescriptorScan::Query query;
+      query.Set(x);
+      for (int64_t g = 0; g < scan.num_groups(); ++g) {
+        const int count = static_cast<int>(scan.group_size(g));
+        scan.ScoreGroup(query, g, scores.data());
+        std::vector<int32_t> order(count);
+        for (int i = 0; i < count; ++i) order[i] = i;
+        std::stable_sort(order.begin(), order.end(),
+                         [&](int32_t a, int32_t b) { return scores[a] < scores[b]; });
+        for (int k : {1, 2, 3, count}) {
+          if (k > count) continue;
+          std::vector<int32_t> positions(k), least(k);
+          scan.LeastInGroup(query, g, k, positions.data(), least.data(), scratch.data());
+          for (int t = 0; t < k; ++t) {
+            EXPECT_EQ(positions[t], order[t])
+                << ScoreKernelName(kernel) << " group " << g << " k " << k << " rank " << t;
+            EXPECT_EQ(least[t], scores[order[t]]);
+          }
+        }
       }
     }
   }

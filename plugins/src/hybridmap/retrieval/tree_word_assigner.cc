@@ -112,6 +112,7 @@ std::vector<int32_t> TreeWordAssigner::AssignBytes(const uint8_t* descriptors, i
   for (const auto& level : byte_levels_)
     max_group = std::max(max_group, level->max_padded_group_size());
   std::vector<int32_t> kept_buf(beam), next_buf(beam), next_scores(beam);
+  std::vector<int32_t> positions(beam), least(beam);
   std::vector<int32_t> scores(static_cast<size_t>(std::max<int64_t>(max_group, 1)));
   ByteDescriptorScan::Query query;
   for (int64_t i = 0; i < n; ++i) {
@@ -127,36 +128,38 @@ std::vector<int32_t> TreeWordAssigner::AssignBytes(const uint8_t* descriptors, i
       for (int k = 0; k < num_kept; ++k) {
         const int64_t begin = offsets[kept[k]];
         const int count = static_cast<int>(offsets[kept[k] + 1] - begin);
-        byte_levels_[l]->ScoreGroup(query, kept[k], scores.data());
-        // As Assign: the `beam` least (score, node), ties to the lower node id.
-        for (int c = 0; c < count; ++c) {
-          const int32_t score = scores[c];
-          if (num_next == beam && score >= next_scores[beam - 1]) continue;
+        const int take = std::min(beam, count);
+        byte_levels_[l]->LeastInGroup(query, kept[k], take, positions.data(), least.data(),
+                                      scores.data());
+        // As Assign: the `beam` least (score, node) in the order the children
+        // are met (kept order, then child order); a group's least come
+        // ascending, so its first rejected one ends it.
+        for (int c = 0; c < take; ++c) {
+          const int32_t score = least[c];
+          if (num_next == beam && score >= next_scores[beam - 1]) break;
           int pos = num_next < beam ? num_next++ : beam - 1;
           while (pos > 0 && next_scores[pos - 1] > score) {
             next[pos] = next[pos - 1];
             next_scores[pos] = next_scores[pos - 1];
             --pos;
           }
-          next[pos] = children[begin + c];
+          next[pos] = children[begin + positions[c]];
           next_scores[pos] = score;
         }
       }
       std::swap(kept, next);
       num_kept = num_next;
     }
-    // Exact distances: the least (score, word) wins.
+    // Exact distances: the least (score, word) wins; a leaf's words ascend,
+    // so its first least is its lowest word of least score.
     int32_t best = -1, best_score = std::numeric_limits<int32_t>::max();
     for (int k = 0; k < num_kept; ++k) {
       const int64_t begin = leaf_offsets_[kept[k]];
-      const int count = static_cast<int>(leaf_offsets_[kept[k] + 1] - begin);
-      byte_leaves_->ScoreGroup(query, kept[k], scores.data());
-      for (int c = 0; c < count; ++c) {
-        const int32_t w = leaf_words_[begin + c];
-        if (scores[c] < best_score || (scores[c] == best_score && w < best)) {
-          best_score = scores[c];
-          best = w;
-        }
+      byte_leaves_->LeastInGroup(query, kept[k], 1, positions.data(), least.data(), scores.data());
+      const int32_t w = leaf_words_[begin + positions[0]];
+      if (least[0] < best_score || (least[0] == best_score && w < best)) {
+        best_score = least[0];
+        best = w;
       }
     }
     out[i] = best;

@@ -11,10 +11,12 @@
 // read from file) they use ByteDescriptorScan's exact uint8 kernels instead,
 // each node's children and each leaf's words laid out as one group: the same
 // integer ordering, hence the same words, without the float tie-break (the
-// float distance of integer centres is exact) and faster: 0.88 -> 0.69 us per
-// descriptor at 6K words, beam 2 (tree_word_assigner_test); DTU scan37,
-// 1,172 words, 13K features a query: 17.1 -> 11.8 ms median per query (wall,
-// least of 4 runs at load average 11 on 2 cores).
+// float distance of integer centres is exact), and each group's least are
+// selected in vector lanes (ByteDescriptorScan::LeastInGroup) instead of a
+// branch per node or word: 0.88 -> 0.43 us per descriptor at 6K words, beam 2
+// (tree_word_assigner_test); DTU scan37, 1,172 words, 13K features a query:
+// 13.1 -> 4.4 ms median per query (wall, least of 4 runs at load average 12
+// on 2 cores).
 //
 // Cost per descriptor with branching b, L levels and K words: about
 // beam x (b x L + K / b^L) comparisons (b = 10, L = 3, K = 6,000, beam 1: ~36
