@@ -1,0 +1,164 @@
+#!/usr/bin/env python3
+"""Per-query localization time of one localize binary against another on existing maps.
+
+Reads the outputs of a sweep (bench_operating_point.py or a config with a
+`sweep:` block): `<results>/<scene>/queries.h5`,
+`<results>/<scene>/sweep/<method>/<budget>/map.h5` and the vocabulary (the
+map's, or `--vocabulary`). On the timed map (default DTU scan37, hybrid, 1.5%)
+it runs the candidate binary with the default query word assignment (the
+vocabulary-tree descent), the same with the exact scan, and the baseline binary
+(if given), interleaved `--reps` times, single-threaded; the machine may be
+shared, so per query it takes the least time of the repetitions for every
+stage and reports the median over queries of those (plus the plain median of
+each run, the thread CPU time and the load average). On every map of
+`--scenes` x `--budgets` it compares registrations and poses of the candidate
+with the baseline (and with the exact scan). The last line is machine-readable:
+
+    median_ms=<ms> cpu_median_ms=<ms> baseline_median_ms=<ms> baseline_cpu_median_ms=<ms> ratio=<cpu candidate / baseline> registered=<n> exact_registered=<n> queries=<n> load=<1-min average>
+
+Usage: .venv/bin/python tests/benchmarks/bench_query_speed.py --results DIR \\
+    [--localize plugins/build/bin/localize] [--baseline OTHER_BIN] [--reps 3] \\
+    [--timed dtu:0.015] [--scenes dtu fountain entry temple] [--budgets 0.015 0.03]
+"""
+
+import argparse
+import csv
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+STAGES = ["ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total", "cpu_ms_total"]
+
+
+def localize(binary: Path, results: Path, scene: str, method: str, budget: str, vocabulary, out: Path, extra):
+    command = [
+        str(binary),
+        "--map",
+        str(results / scene / "sweep" / method / budget / "map.h5"),
+        "--queries",
+        str(results / scene / "queries.h5"),
+        "--poses",
+        str(out.with_suffix(".txt")),
+        "--csv",
+        str(out.with_suffix(".csv")),
+        "--threads",
+        "1",
+        *extra,
+    ]
+    if vocabulary is not None:
+        command += ["--vocabulary", str(vocabulary)]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit(f"{binary} failed on {scene} {method} {budget}: {done.stderr.strip()}")
+    with open(out.with_suffix(".csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    return rows, out.with_suffix(".txt").read_text()
+
+
+def registered(rows) -> int:
+    return sum(int(r["registered"]) for r in rows)
+
+
+def summary(runs) -> dict:
+    """Median over queries of each stage's least time over the runs."""
+    n = len(runs[0])
+    return {k: statistics.median(min(float(run[q][k]) for run in runs) for q in range(n)) for k in STAGES}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--results", type=Path, required=True, help="results/ folder of a sweep")
+    parser.add_argument("--localize", type=Path, default=ROOT / "plugins" / "build" / "bin" / "localize")
+    parser.add_argument("--baseline", type=Path, help="localize binary to compare with (e.g. a build of main)")
+    parser.add_argument("--vocabulary", type=Path, help="vocabulary.h5 (default: the maps' vocabulary_path)")
+    parser.add_argument("--method", default="hybrid")
+    parser.add_argument("--timed", default="dtu:0.015", help="scene:budget of the timed map")
+    parser.add_argument("--scenes", nargs="+", default=["dtu", "fountain", "entry", "temple"])
+    parser.add_argument("--budgets", nargs="+", default=["0.015", "0.03"])
+    parser.add_argument("--reps", type=int, default=3)
+    args = parser.parse_args()
+
+    timed_scene, timed_budget = args.timed.split(":")
+    variants = [
+        ("candidate", args.localize, []),
+        ("exact", args.localize, ["--localization.query_assignment", "exact"]),
+    ]
+    if args.baseline is not None:
+        variants.insert(0, ("baseline", args.baseline, []))
+    print(
+        f"data: {args.results}; method {args.method}; timed map {timed_scene} at {timed_budget}; "
+        f"{args.reps} interleaved runs of {', '.join(v[0] for v in variants)}; defaults otherwise, 1 thread"
+    )
+    loads = []
+    with tempfile.TemporaryDirectory(prefix="bench-query-speed-") as tmp:
+        runs = {name: [] for name, _, _ in variants}
+        for rep in range(args.reps):
+            for name, binary, extra in variants:
+                out = Path(tmp) / f"{name}-{rep}"
+                rows, _ = localize(
+                    binary, args.results, timed_scene, args.method, timed_budget, args.vocabulary, out, extra
+                )
+                runs[name].append(rows)
+                loads.append(os.getloadavg()[0])
+        print(
+            f"\n{'variant':<10} {'registered':>10} "
+            + " ".join(f"{k:>13}" for k in STAGES)
+            + "  per-run median ms_total"
+        )
+        stats = {}
+        for name, _, _ in variants:
+            stats[name] = summary(runs[name])
+            regs = ",".join(str(registered(r)) for r in runs[name])
+            medians = ",".join(f"{statistics.median(float(x['ms_total']) for x in r):.1f}" for r in runs[name])
+            print(f"{name:<10} {regs:>10} " + " ".join(f"{stats[name][k]:>13.2f}" for k in STAGES) + f"  {medians}")
+        print(f"(median over {len(runs['candidate'][0])} queries of each stage's least time over {args.reps} runs, ms)")
+        print(
+            f"load average (1 min) during the timed runs: {min(loads):.2f} - {max(loads):.2f} on {os.cpu_count()} cores"
+        )
+
+        print(f"\n{'scene':<10} {'budget':>7} {'queries':>7} {'candidate':>9} {'exact':>6} {'baseline':>8}  poses")
+        for scene in args.scenes:
+            for budget in args.budgets:
+                if not (args.results / scene / "sweep" / args.method / budget / "map.h5").is_file():
+                    print(f"{scene:<10} {budget:>7}  (no map)")
+                    continue
+                got = {}
+                for name, binary, extra in variants:
+                    got[name] = localize(
+                        binary,
+                        args.results,
+                        scene,
+                        args.method,
+                        budget,
+                        args.vocabulary,
+                        Path(tmp) / f"all-{name}",
+                        extra,
+                    )
+                base = got.get("baseline")
+                same = (
+                    ""
+                    if base is None
+                    else ("identical to baseline" if base[1] == got["candidate"][1] else "differ from baseline")
+                )
+                print(
+                    f"{scene:<10} {budget:>7} {len(got['candidate'][0]):>7} {registered(got['candidate'][0]):>9} "
+                    f"{registered(got['exact'][0]):>6} {registered(base[0]) if base else '-':>8}  {same}"
+                )
+    c = stats["candidate"]
+    b = stats.get("baseline")
+    print(
+        f"median_ms={c['ms_total']:.2f} cpu_median_ms={c['cpu_ms_total']:.2f} "
+        f"baseline_median_ms={b['ms_total'] if b else float('nan'):.2f} "
+        f"baseline_cpu_median_ms={b['cpu_ms_total'] if b else float('nan'):.2f} "
+        f"ratio={c['cpu_ms_total'] / b['cpu_ms_total'] if b else float('nan'):.3f} "
+        f"registered={registered(runs['candidate'][0])} exact_registered={registered(runs['exact'][0])} "
+        f"queries={len(runs['candidate'][0])} load={statistics.median(loads):.2f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
