@@ -333,16 +333,16 @@ void ByteDescriptorScan::NearestTwo(const uint8_t* const* descriptors, int count
     }
     for (int i = 0; i < count; ++i) {
       // Scores are distances less |x|^2 - 256 |x|_1 (see the header).
-      int64_t norm2 = 0, l1 = 0;
-      for (int k = 0; k < kDescriptorDim; ++k) {
-        norm2 += static_cast<int64_t>(descriptors[i][k]) * descriptors[i][k];
-        l1 += descriptors[i][k];
-      }
+      // int32 sums in separate loops vectorize (|x|^2 <= 128 * 255^2 < 2^23).
+      int32_t norm2 = 0, l1 = 0;
+      for (int k = 0; k < kDescriptorDim; ++k)
+        norm2 += static_cast<int32_t>(descriptors[i][k]) * descriptors[i][k];
+      for (int k = 0; k < kDescriptorDim; ++k) l1 += descriptors[i][k];
       int32_t b = -1, s1 = 0, s2 = 0;
       TopTwoAvx512(scores->data() + i * padded, num_blocks, &b, &s1, &s2);
       best[i] = b;
-      d1[i] = s1 + norm2 - 256 * l1;
-      if (num_points_ >= 2) d2[i] = s2 + norm2 - 256 * l1;
+      d1[i] = static_cast<int64_t>(s1) + norm2 - 256 * l1;
+      if (num_points_ >= 2) d2[i] = static_cast<int64_t>(s2) + norm2 - 256 * l1;
     }
     return;
   }
