@@ -25,11 +25,13 @@
 // word more often. The map's words come from the exact scan (or a kd-forest),
 // so a wrongly descended feature loses its match. On 6K synthetic words
 // (tree_word_assigner_test) beam 1 / 2 / 3 find the exact word for 53% /
-// 68% / 75% of raw descriptors at ~0.5 / ~0.9 / ~1.2 us (exact scan ~10 us).
-// On the shared scenes (tests/benchmarks/bench_matching.py, hybrid maps at
-// 1-5%) beam 2 registers as many queries as the exact scan (82 of 106; beam 1:
-// 80), DTU scan37 (13K features) at 1.5%: 15/16 as exact, 13.7 ms CPU per
-// query in total against 150 ms with the exact scan.
+// 68% / 74% of raw descriptors at ~0.4 / ~0.45 / ~0.65 us with the byte
+// kernels (exact scan ~10 us). On the shared scenes
+// (tests/benchmarks/bench_matching.py, hybrid maps at 1-5%) beam 2 registers
+// as many queries as the exact scan (82 of 106; beam 1: 80), DTU scan37 (13K
+// features) at 1.5%: 15/16 as exact, 7.7 ms CPU per query in total against
+// 23.9 ms with the exact scan (tests/benchmarks/bench_query_speed.py, load
+// average 9.8 on 2 cores; 14.2 ms before the byte kernels).
 #pragma once
 
 #include <cstdint>
