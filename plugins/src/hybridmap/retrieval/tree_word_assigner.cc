@@ -91,8 +91,11 @@ TreeWordAssigner::TreeWordAssigner(const FloatDescriptorMatrix& words, const Voc
   Group(
       K, parents, [&](int64_t w) { return L > 0 ? tree.fine_to_coarse(w, L - 1) : 0; },
       &leaf_offsets_, &leaf_words_);
-  // Integer centres: the exact uint8 kernels (all levels and the words, or none).
-  if (!options.byte_kernels) return;
+  // Integer centres: the exact uint8 kernels (all levels and the words, or
+  // none), with AVX-512 VNNI only: ByteDescriptorScan's portable group scores
+  // are slower than the int16 AVX2 kernels (6K words, beam 2: ~2.0 against
+  // ~0.8 us per descriptor).
+  if (!options.byte_kernels || words_->kernel() != ScoreKernel::kAvx512Vnni) return;
   std::vector<std::unique_ptr<ByteDescriptorScan>> byte_levels;
   DescriptorMatrix rows;
   for (int l = 1; l <= L; ++l) {

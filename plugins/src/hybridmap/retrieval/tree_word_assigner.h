@@ -8,7 +8,8 @@
 // distance, ties to the lower id). Node and word comparisons use the int16
 // score kernels of quantized_words.h; when every word and node centre is an
 // integer (vocabulary.h5 stores them as uint8, so always for vocabularies
-// read from file) they use ByteDescriptorScan's exact uint8 kernels instead,
+// read from file) and the CPU has AVX-512 VNNI, they use ByteDescriptorScan's
+// exact uint8 kernels instead,
 // each node's children and each leaf's words laid out as one group: the same
 // integer ordering, hence the same words, without the float tie-break (the
 // float distance of integer centres is exact), and each group's least are
@@ -50,8 +51,9 @@ struct TreeWordAssignerOptions {
   int beam = 2;
   // Integer score kernel (quantized_words.h); every kernel gives the same words.
   ScoreKernel kernel = ScoreKernel::kAuto;
-  // Integer centres: the exact uint8 kernels (byte_descriptor_scan.h); false:
-  // always the int16 kernels. Both give the same words.
+  // Integer centres and the AVX-512 VNNI kernel: the exact uint8 kernels
+  // (byte_descriptor_scan.h); false: always the int16 kernels. Both give the
+  // same words.
   bool byte_kernels = true;
 
   void Check() const;  // throws std::invalid_argument naming the field
@@ -68,7 +70,8 @@ class TreeWordAssigner {
   // Word of each of the n descriptors (row-major n x 128 uint8). Thread-safe.
   std::vector<int32_t> Assign(const uint8_t* descriptors, int64_t n) const;
   int64_t num_words() const { return words_->size(); }
-  // Whether the exact uint8 kernels serve this vocabulary (integer centres).
+  // Whether the exact uint8 kernels serve this vocabulary (integer centres,
+  // AVX-512 VNNI).
   bool uses_byte_kernels() const { return byte_leaves_ != nullptr; }
 
  private:

@@ -117,18 +117,20 @@ TEST(TreeWordAssigner, ByteKernelsGiveTheInt16KernelsWords) {
   const Problem p = MakeProblem(600, 2000, 7);
   const VocabularyTree tree = RoundedTree(BuildVocabularyTree(p.words, 10, 2, 0));
   const int64_t n = p.queries.rows();
+  // The byte path runs with AVX-512 VNNI only (ByteDescriptorScan's own tests
+  // cover its portable kernel).
+  const bool avx512 = ScoreKernelSupported(ScoreKernel::kAvx512Vnni);
   for (int beam : {1, 2, 3, 100}) {
     TreeWordAssignerOptions bytes, int16;
     bytes.beam = int16.beam = beam;
     int16.byte_kernels = false;
     const TreeWordAssigner a(p.words, tree, bytes), b(p.words, tree, int16);
-    EXPECT_TRUE(a.uses_byte_kernels());
+    EXPECT_EQ(a.uses_byte_kernels(), avx512);
     EXPECT_FALSE(b.uses_byte_kernels());
     EXPECT_EQ(a.Assign(p.queries.data(), n), b.Assign(p.queries.data(), n)) << "beam " << beam;
+    // The portable kernel keeps the int16 path (faster there).
     bytes.kernel = ScoreKernel::kPortable;
-    EXPECT_EQ(TreeWordAssigner(p.words, tree, bytes).Assign(p.queries.data(), n),
-              b.Assign(p.queries.data(), n))
-        << "portable, beam " << beam;
+    EXPECT_FALSE(TreeWordAssigner(p.words, tree, bytes).uses_byte_kernels());
   }
   // Covering beam and no levels: the exact scan's words.
   const std::vector<int32_t> exact = AssignWordsExact(p.words, p.queries.data(), n);
@@ -136,7 +138,7 @@ TEST(TreeWordAssigner, ByteKernelsGiveTheInt16KernelsWords) {
   all.beam = 100;
   EXPECT_EQ(TreeWordAssigner(p.words, tree, all).Assign(p.queries.data(), n), exact);
   const TreeWordAssigner flat(p.words, VocabularyTree(), all);
-  EXPECT_TRUE(flat.uses_byte_kernels());
+  EXPECT_EQ(flat.uses_byte_kernels(), avx512);
   EXPECT_EQ(flat.Assign(p.queries.data(), n), exact);
   // A fractional centre anywhere: the int16 kernels.
   FloatDescriptorMatrix fractional = p.words;
