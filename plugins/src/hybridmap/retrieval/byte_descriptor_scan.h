@@ -11,8 +11,9 @@
 // are stored in interleaved blocks of 16 (one vector holds 4 dimensions of 16
 // points; each group starts a block), and 8 queries share each loaded block
 // in NearestTwo. The two least distances of each query are kept per lane and
-// reduced once per query. The AVX2 kernel (NearestTwo: the portable loop
-// compiled for AVX2) and the portable C++ one give the same integers, so
+// reduced once per query. Without AVX-512 VNNI, NearestTwo uses
+// QuantizedWords' int16 scan (exact for uint8 points; faster there than a
+// byte loop) and ScoreGroup a portable loop; all give the same integers, so
 // results never depend on the machine. Ties go to the lower point index.
 //
 // Measured on DTU scan37 at 1.5% (147 full points, 13K features a query,
@@ -23,6 +24,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "hybridmap/retrieval/quantized_words.h"
@@ -92,6 +94,8 @@ class ByteDescriptorScan {
   std::vector<int32_t> row_norms_;  // [N] |p|^2
   std::vector<int8_t> blocks_;      // [blocks, 32 quads, 16 points, 4] p - 128 (AVX-512)
   std::vector<int32_t> norms_;      // [blocks * 16] |p|^2, padding huge
+  // NearestTwo without AVX-512 VNNI: the int16 scan (null otherwise).
+  std::unique_ptr<QuantizedWords> int16_;
 };
 
 }  // namespace hybridmap
