@@ -6,11 +6,12 @@ clients (default 1, 4, 16), each on one keep-alive connection, for a bounded
 number of requests:
   - features uploaded: the scene's query features (queries.h5) as JSON with
     base64 arrays and the query's camera (what a client extracting its own
-    SIFT sends), and the same as multipart/form-data with raw binary parts
-    (`multipart` rows: no base64 to decode);
+    SIFT sends), the same as multipart/form-data with raw binary parts
+    (`multipart` rows) and as an .npz archive (`npz` rows, Content-Type
+    application/x-npz: nothing to decode, what the README recommends);
   - images uploaded: the query photos (JPEG), SIFT on the server (bounded to
     --image-requests, these take seconds each on 2 cores);
-then, with 4 clients on features, publishes a new version of the map a
+then, with 4 clients on npz features, publishes a new version of the map a
 quarter of the way in, goes on until the new version has answered a quarter
 of the requests too, and counts the requests that fail across the switch.
 
@@ -21,7 +22,7 @@ inputs are there, it is compressed with the schema's defaults). Last line:
 
     clients=4 p50_ms=.. p99_ms=.. rps=.. errors=.. reload_failed=..
 
-(features uploaded, 4 clients). Target: p50 <= 25 ms, p99 <= 60 ms, zero
+(npz features uploaded, 4 clients). Target: p50 <= 25 ms, p99 <= 60 ms, zero
 errors, zero failed across the reload, on 2 cores.
 
     .venv/bin/python tests/benchmarks/bench_service.py [--scene fountain] [--requests 400]
@@ -186,6 +187,21 @@ def multipart_features(keypoints, descriptors, camera) -> tuple[bytes, str]:
     return body, f"multipart/form-data; boundary={boundary}"
 
 
+def npz_features(keypoints, descriptors, camera) -> tuple[bytes, str]:
+    """The features as an .npz archive (np.savez; what the README recommends
+    to clients that extract their own SIFT: nothing to decode on the server)."""
+    import io
+
+    buffer = io.BytesIO()
+    np.savez(
+        buffer,
+        keypoints=keypoints.astype(np.float32),
+        descriptors=descriptors.astype(np.uint8),
+        camera=json.dumps(camera.to_dict()),
+    )
+    return buffer.getvalue(), "application/x-npz"
+
+
 def run_clients(port, scene, bodies, clients, total, on_progress=None, until=None, max_seconds=300.0):
     """`total` requests spread over `clients` threads, and more while
     `until(versions)` is false (at most `max_seconds`); returns latencies (s),
@@ -271,11 +287,12 @@ def main() -> int:
         map_path = prepare_map(results, work, args.scene, args.budget)
         vocabulary = results / "vocabulary.h5"
         queries = list(iter_queries(results / "queries.h5"))
-        feature_bodies, multipart_bodies = [], []
+        feature_bodies, multipart_bodies, npz_bodies = [], [], []
         for _, name, camera, keypoints, descriptors in queries:
             if camera is None or not len(keypoints):
                 continue
             multipart_bodies.append(multipart_features(keypoints, descriptors, camera))
+            npz_bodies.append(npz_features(keypoints, descriptors, camera))
             feature_bodies.append(
                 (
                     json.dumps(
@@ -342,6 +359,7 @@ def main() -> int:
             for input_kind, bodies, counts, total in (
                 ("features", feature_bodies, clients, args.requests),
                 ("multipart", multipart_bodies, clients, args.requests),
+                ("npz", npz_bodies, clients, args.requests),
                 ("images", image_bodies, [c for c in clients if c <= 4], args.image_requests),
             ):
                 if not bodies:
@@ -381,7 +399,7 @@ def main() -> int:
                 )
 
             latencies, errors, elapsed, versions, native = run_clients(
-                args.port, args.scene, feature_bodies, 4, args.reload_requests, on_progress, until=switched_under_load
+                args.port, args.scene, npz_bodies, 4, args.reload_requests, on_progress, until=switched_under_load
             )
             second = json.loads(request(args.port, "GET", "/v1/scenes")[1])["scenes"][0]["version"]
             switched = second != first and second in versions
@@ -396,7 +414,7 @@ def main() -> int:
                 print("  failures:", errors[:3])
         finally:
             stop_server(server)
-        target = next((s for kind, c, s in rows if kind == "features" and c == 4), None) or rows[0][2]
+        target = next((s for kind, c, s in rows if kind == "npz" and c == 4), None) or rows[0][2]
         print(
             f"clients=4 p50_ms={target['p50_ms']:.1f} p99_ms={target['p99_ms']:.1f} rps={target['rps']:.1f} "
             f"errors={target['errors']} reload_failed={len(errors) + (0 if switched else 1)}"

@@ -97,6 +97,25 @@ def test_features_equal_the_binary(server, query):
     response = post(server, files=files, data={"width": "400", "height": "300"})
     assert response.status_code == 200, response.text
     assert response.json()["camera"]["source"] == "guessed"
+    # An .npz archive (plain and compressed), the camera as a JSON member: the same pose.
+    for save in (np.savez, np.savez_compressed):
+        response = post(server, content=npz(save, query), headers={"Content-Type": "application/x-npz"})
+        assert response.status_code == 200, response.text
+        result = response.json()
+        assert result["registered"] and result["input"] == "features" and result["camera"]["source"] == "known"
+        got = np.array(result["cam_from_world"]["qvec"] + result["cam_from_world"]["tvec"])
+        np.testing.assert_allclose(got, query["pose"], atol=1e-9)
+
+
+def npz(save, query, **members) -> bytes:
+    buffer = io.BytesIO()
+    arrays = {
+        "keypoints": query["keypoints"].astype(np.float32),
+        "descriptors": query["descriptors"],
+        "camera": json.dumps(query["camera"].to_dict()),
+    }
+    save(buffer, **{**arrays, **members})
+    return buffer.getvalue()
 
 
 def test_photo_upload(server, query):
@@ -187,6 +206,19 @@ def test_bad_requests(server, query):
         400,
         "malformed camera",
     )
+    x_npz = {"Content-Type": "application/x-npz"}
+    assert_error(timed(lambda: post(server, content=b"PK\x03\x04junk", headers=x_npz)), 400, "not a readable .npz")
+    assert_error(
+        timed(
+            lambda: post(server, content=npz(np.savez, query, descriptors=query["descriptors"][:, :64]), headers=x_npz)
+        ),
+        400,
+        "wrong descriptor size",
+    )
+    # A decompression bomb: 1 KB of upload that would expand to 80 MB.
+    bomb = npz(np.savez_compressed, query, descriptors=np.zeros((640_000, 128), np.uint8))
+    assert len(bomb) < 1024 * 1024
+    assert_error(timed(lambda: post(server, content=bomb, headers=x_npz)), 413, "expands to")
     # The server is still healthy and fast after all of them.
     start = time.monotonic()
     assert post(server, json=features_json(query)).status_code == 200

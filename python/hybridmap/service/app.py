@@ -14,7 +14,9 @@ A localization request is one of
   - features, as JSON {"keypoints": [[x, y], ...] | base64 float32,
     "descriptors": [[128 ints], ...] | base64 uint8, "width": W, "height": H}
     or as multipart fields `keypoints` (raw little-endian float32 [N, 2]) and
-    `descriptors` (raw uint8 [N, 128]) with `width` / `height`;
+    `descriptors` (raw uint8 [N, 128]) with `width` / `height`, or as an .npz
+    archive (Content-Type application/x-npz, np.savez) with the same members
+    (`camera` a JSON string): the cheapest to decode;
 optionally with a camera: `camera` = {"model", "width", "height", "params"}
 (COLMAP order; a known camera) or `focal_px` (a known focal, principal point at
 the centre). Features without a camera are localized with a guessed focal
@@ -62,6 +64,9 @@ from .registry import MapRegistry
 LOGGER = logging.getLogger("hybridmap.service")
 STATIC = Path(__file__).resolve().parent / "static"
 IMAGE_TYPES = ("image/jpeg", "image/png")
+# Features as a NumPy .npz archive (np.savez): the upload the server decodes
+# for free (no base64, no multipart parsing), for clients that send 10K+ SIFT.
+NPZ_TYPES = ("application/x-npz", "application/npz")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,6 +113,10 @@ def _decode_array(value: Any, dtype: np.dtype, columns: int, what: str) -> np.nd
         return _from_bytes(raw, dtype, columns, what)
     if isinstance(value, (bytes, bytearray)):
         return _from_bytes(bytes(value), dtype, columns, what)
+    if isinstance(value, np.ndarray):  # an .npz member
+        if value.dtype.kind not in "uif":
+            raise ApiError(400, f"malformed features: {what} must be numbers, got dtype {value.dtype}")
+        return _checked_rows(value.reshape(0, columns) if value.size == 0 else value, columns, what)
     if not isinstance(value, list):
         raise ApiError(400, f"malformed features: {what} must be a list of rows or a base64 string")
     try:
@@ -116,13 +125,46 @@ def _decode_array(value: Any, dtype: np.dtype, columns: int, what: str) -> np.nd
         raise ApiError(400, f"malformed features: {what} must be a list of rows of numbers") from None
     if array.size == 0:
         array = array.reshape(0, columns)
+    return _checked_rows(array, columns, what)
+
+
+def _checked_rows(array: np.ndarray, columns: int, what: str) -> np.ndarray:
     if array.ndim != 2:
-        raise ApiError(400, f"malformed features: {what} must be a 2-D list, got shape {list(array.shape)}")
+        raise ApiError(400, f"malformed features: {what} must be 2-D, got shape {list(array.shape)}")
     if array.shape[1] != columns:
         if what == "descriptors":
             raise ApiError(400, f"wrong descriptor size: {array.shape[1]}, expected {DESCRIPTOR_SIZE} (SIFT)")
         raise ApiError(400, f"malformed features: {what} rows must have {columns} values, got {array.shape[1]}")
     return array
+
+
+def _npz_fields(body: bytes, max_bytes: int) -> dict[str, Any]:
+    """The members of an .npz upload: arrays, and 0-d members (width, height,
+    focal_px, camera as a JSON string) as Python values. The members' sizes
+    are checked before anything is decompressed (np.savez_compressed is
+    accepted, a decompression bomb is not)."""
+    import io
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(io.BytesIO(body)) as archive:
+            expanded = sum(info.file_size for info in archive.infolist())
+            if expanded > max_bytes:
+                raise ApiError(413, f"upload too large: the .npz expands to {expanded} bytes > {max_bytes}")
+            fields: dict[str, Any] = {}
+            for name in archive.namelist():
+                with archive.open(name) as member:
+                    value = np.lib.format.read_array(member, allow_pickle=False)
+                key = name.removesuffix(".npy")
+                fields[key] = value.item() if value.ndim == 0 else value
+    except ApiError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as err:
+        raise ApiError(400, f"malformed features: not a readable .npz archive ({str(err).splitlines()[0]})") from None
+    for key, value in fields.items():
+        if isinstance(value, bytes):
+            fields[key] = value.decode(errors="replace")
+    return fields
 
 
 def _from_bytes(raw: bytes, dtype: np.dtype, columns: int, what: str) -> np.ndarray:
@@ -133,13 +175,7 @@ def _from_bytes(raw: bytes, dtype: np.dtype, columns: int, what: str) -> np.ndar
             array = np.load(io.BytesIO(raw), allow_pickle=False)
         except Exception:
             raise ApiError(400, f"malformed features: {what} is not a readable .npy array") from None
-        if array.ndim != 2:
-            raise ApiError(400, f"malformed features: {what} must be 2-D, got shape {list(array.shape)}")
-        if array.shape[1] != columns:
-            if what == "descriptors":
-                raise ApiError(400, f"wrong descriptor size: {array.shape[1]}, expected {DESCRIPTOR_SIZE} (SIFT)")
-            raise ApiError(400, f"malformed features: {what} must have {columns} columns")
-        return array
+        return _checked_rows(array, columns, what)
     item = np.dtype(dtype).itemsize * columns
     if len(raw) % item:
         if what == "descriptors" and len(raw) % np.dtype(dtype).itemsize == 0:
@@ -349,6 +385,8 @@ class Service:
         content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
         if content_type in IMAGE_TYPES or content_type == "application/octet-stream":
             return "image", {"image": body}
+        if content_type in NPZ_TYPES:
+            return "features", _npz_fields(body, 4 * self.config.max_upload_bytes)
         if content_type == "application/json":
             try:
                 fields = json.loads(body)
@@ -387,7 +425,7 @@ class Service:
         raise ApiError(
             415,
             f"unsupported Content-Type {content_type}: send image/jpeg, image/png, "
-            "multipart/form-data or application/json",
+            "multipart/form-data, application/json or application/x-npz",
         )
 
     # ------------------------------------------------------------ localize
