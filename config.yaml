@@ -12,4 +12,3 @@ scenes:
 
 sfm:
   max_image_size: 1600
-  matcher: exhaustive

@@ -135,8 +135,56 @@ properties:
         default: 8192
       matcher:
         type: string
-        enum: [exhaustive, sequential, vocab_tree]
-        default: exhaustive
+        enum: [auto, exhaustive, retrieval, sequential, vocab_tree, spatial]
+        default: auto
+        description: >
+          Which image pairs are matched. auto (default): exhaustive up to
+          `exhaustive_max_images` mapping images, retrieval above. exhaustive:
+          every pair (N (N - 1) / 2). retrieval: each image with its
+          `retrieval_neighbours` most similar images by bag-of-visual-words
+          tf-idf, over a vocabulary trained on the scene's own SIFT descriptors
+          (workflow/lib/retrieval_pairs.py; at most N k pairs); photos added to
+          a mapped scene are matched with their retrieved neighbours only.
+          sequential: each image with the next `sequential_overlap` by name
+          order. vocab_tree: COLMAP's retrieval with the tree file
+          `vocab_tree_path`. spatial: each image with its `spatial_neighbours`
+          nearest images by EXIF GPS position (COLMAP's spatial matcher);
+          fails naming the images without GPS.
+      exhaustive_max_images:
+        type: integer
+        minimum: 2
+        default: 100
+        description: >
+          matcher auto: exhaustive matching up to this many mapping images,
+          retrieval above. At 100 images exhaustive matches 4950 pairs and
+          retrieval (k = 20) about 1500, a factor ~3 that grows linearly with
+          the image count (measured on DTU scan 37 and the synthetic scenes;
+          README "SfM matching"); below it the vocabulary's few seconds and the
+          missed pairs are not worth it.
+      retrieval_neighbours:
+        type: integer
+        minimum: 1
+        default: 20
+        description: >
+          matcher retrieval: partners ranked by tf-idf similarity per image
+          (k). 20 keeps every true neighbour of a photo sequence with up to
+          ~10 overlapping views on either side, as sequential_overlap 10 does.
+      retrieval_vocabulary_size:
+        type: integer
+        minimum: 4
+        default: 4096
+        description: >
+          matcher retrieval: words of the vocabulary, a two-level k-means tree
+          of b x b words (b = ceil(sqrt(size))) trained on a seeded sample of
+          at most 100K of the database's SIFT descriptors (seed: sfm.seed).
+          A descriptor's word costs 2 b distances. On DTU scan 37 (49 images)
+          at k = 20, 4096 words cover 95% of the pairs exhaustive matching
+          verifies with >= 100 inliers, 1024 words 89%.
+      spatial_neighbours:
+        type: integer
+        minimum: 1
+        default: 20
+        description: matcher spatial - nearest images by GPS position matched per image.
       sequential_overlap:
         type: integer
         minimum: 1
@@ -156,6 +204,18 @@ properties:
         type: boolean
         default: false
         description: Let bundle adjustment refine cameras given in `intrinsics`.
+      mapper:
+        type: string
+        enum: [incremental, global]
+        default: incremental
+        description: >
+          incremental (default): COLMAP's incremental mapper. global: GLOMAP
+          (pycolmap.global_mapping: rotation averaging, then global
+          positioning and bundle adjustment), on the same matches. Known
+          intrinsics stay fixed and Sim3 alignment to reference_poses follows
+          in both. Photos added to a mapped scene are registered into the
+          stored model by the incremental mapper either way; changing the
+          mapper remaps from scratch on the stored matches.
       full_rebuild:
         type: boolean
         default: false

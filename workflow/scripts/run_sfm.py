@@ -1,4 +1,6 @@
-"""Structure-from-motion with pycolmap: SIFT, matching, incremental mapping,
+"""Structure-from-motion with pycolmap: SIFT, matching (exhaustive, by
+retrieval, sequential, vocabulary tree or GPS; `auto` picks exhaustive or
+retrieval by the image count), incremental or global (GLOMAP) mapping,
 largest model, optional Sim3 alignment to reference poses.
 
 Outputs a COLMAP binary model folder and the COLMAP database, both written
@@ -10,7 +12,10 @@ Adding photos: a copy of the last database and model is kept in
 When the new image set contains the old one and the feature and matching
 settings are unchanged, only the new photos are extracted, only pairs that
 involve them are matched (COLMAP skips pairs already in the database), and
-mapping continues from the previous model. A photo replaced by another under
+mapping continues from the previous model (the incremental mapper registers
+the new photos into it, whichever mapper built it). With the retrieval
+matcher the new photos are matched with their `retrieval_neighbours`
+best-ranked old photos and with each other only (retrieval_pairs.py). A photo replaced by another under
 the same name (the state keeps the SHA-256 of every photo) or a removed photo
 rebuilds from scratch, as `sfm.full_rebuild: true` does.
 """
@@ -20,13 +25,21 @@ import hashlib
 import json
 import os
 import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
+# numpy's OpenBLAS on one thread (unless the caller set it): the retrieval
+# products are small (an image's descriptors x 64 centres), and threaded BLAS
+# on them was 30x slower on a loaded 2-core machine (3 ms vs 90 ms per image,
+# README "SfM matching"). Read when numpy loads; COLMAP does not use it.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 
 from config_defaults import block_defaults
+from retrieval_pairs import RetrievalIndex, RetrievalOptions, build_vocabulary, retrieval_pairs
 from scene_sources import IMAGE_EXTENSIONS, list_images
 from stage_io import StageError, atomic_output, get_logger, remove_stale_temporaries, run_stage, setup_logging
 from text_formats import Camera, FormatError, Pose, check_name, read_intrinsics, read_name_list, read_poses
@@ -39,10 +52,15 @@ class SfmOptions:
     max_image_size: int
     max_num_features: int
     matcher: str
+    exhaustive_max_images: int
+    retrieval_neighbours: int
+    retrieval_vocabulary_size: int
+    spatial_neighbours: int
     sequential_overlap: int
     vocab_tree_path: str | None
     min_registered_fraction: float
     refine_known_intrinsics: bool
+    mapper: str
     full_rebuild: bool
     seed: int
     max_alignment_error: float
@@ -51,6 +69,15 @@ class SfmOptions:
     @classmethod
     def from_config(cls, block: dict) -> "SfmOptions":
         return cls(**{**block_defaults("sfm"), **block})
+
+    def retrieval(self) -> RetrievalOptions:
+        return RetrievalOptions(self.retrieval_neighbours, self.retrieval_vocabulary_size, self.seed)
+
+    def resolved_matcher(self, num_images: int) -> str:
+        """`auto`: exhaustive up to `exhaustive_max_images` mapping images, retrieval above."""
+        if self.matcher != "auto":
+            return self.matcher
+        return "exhaustive" if num_images <= self.exhaustive_max_images else "retrieval"
 
 
 EXIF_ORIENTATION = 0x0112
@@ -265,21 +292,119 @@ def apply_known_intrinsics(scene: str, database: Path, intrinsics: dict[str, Cam
     return count
 
 
-def match_features(database: Path, options: SfmOptions, num_threads: int) -> None:
+def matching_options(num_threads: int):
     import pycolmap
 
     matching = pycolmap.FeatureMatchingOptions()
     matching.num_threads = num_threads
     matching.use_gpu = False
-    if options.matcher == "exhaustive":
+    return matching
+
+
+def check_gps(scene: str, database: Path) -> None:
+    """matcher spatial needs an EXIF GPS position (COLMAP's pose prior) for
+    every image: an image without one would never be matched."""
+    import pycolmap
+
+    with pycolmap.Database.open(database) as db:
+        with_prior = {prior.corr_data_id.id for prior in db.read_all_pose_priors()}
+        missing = sorted(image.name for image in db.read_all_images() if image.image_id not in with_prior)
+        total = db.num_images()
+    if missing:
+        raise StageError(
+            f"scene {scene}: sfm.matcher spatial pairs images by their EXIF GPS position, but "
+            f"{len(missing)} of {total} image(s) carry none: {_some(missing)}; use matcher auto or "
+            "retrieval for photos without GPS"
+        )
+
+
+def match_by_retrieval(
+    scene: str,
+    database: Path,
+    options: SfmOptions,
+    num_threads: int,
+    previous_index: RetrievalIndex | None,
+    new_names: list[str] | None,
+) -> RetrievalIndex:
+    """Ranks the images by tf-idf similarity (retrieval_pairs.py) and matches
+    exactly the chosen pairs. `new_names`: only pairs that involve a new image
+    (adding photos); `previous_index`: the vocabulary and word counts of the
+    previous run, extended here by the new images. Returns the index."""
+    import pycolmap
+
+    logger = get_logger()
+    retrieval = options.retrieval()
+    with pycolmap.Database.open(database) as db:
+        # By name: image ids follow the order in which extraction threads finished.
+        images = sorted(((image.image_id, image.name) for image in db.read_all_images()), key=lambda i: i[1])
+        start = time.time()
+        index = previous_index
+        if index is None:
+            try:
+                vocabulary = build_vocabulary(db, [i for i, _ in images], retrieval.vocabulary_size, retrieval.seed)
+            except ValueError as err:
+                raise StageError(f"scene {scene}: {err}") from err
+            index = RetrievalIndex.empty(vocabulary)
+            logger.info(
+                "retrieval vocabulary: a %d x %d word tree from the database's descriptors in %.2f s",
+                vocabulary.branching,
+                vocabulary.branching,
+                time.time() - start,
+            )
+        start, before = time.time(), len(index.names)
+        index.add_images(db, images)
+        added = len(index.names) - before
+        logger.info(
+            "assigned words to %d image(s) in %.2f s (%.1f ms per image)",
+            added,
+            time.time() - start,
+            1000 * (time.time() - start) / max(added, 1),
+        )
+    spaced = [name for _, name in images if any(c.isspace() for c in name)]
+    if spaced:
+        raise StageError(
+            f"scene {scene}: matcher retrieval hands COLMAP a pair list with names separated by spaces, "
+            f"which {len(spaced)} photo name(s) contain: {_some(spaced, 3)}; rename them or use matcher exhaustive"
+        )
+    pairs = retrieval_pairs(index, retrieval.neighbours, new_names, options.exhaustive_max_images)
+    logger.info(
+        "retrieval: %d pairs (%s, top %d per image; exhaustive would be %d)",
+        len(pairs),
+        f"{len(new_names)} new image(s)" if new_names is not None else "all images",
+        retrieval.neighbours,
+        len(images) * (len(images) - 1) // 2 - (0 if new_names is None else before * (before - 1) // 2),
+    )
+    with tempfile.TemporaryDirectory(prefix="retrieval-pairs-") as work_dir:
+        pairing = pycolmap.ImportedPairingOptions()
+        pairing.match_list_path = Path(work_dir) / "pairs.txt"
+        pairing.match_list_path.write_text("".join(f"{a} {b}\n" for a, b in pairs))
+        pycolmap.match_image_pairs(
+            database,
+            matching_options=matching_options(num_threads),
+            pairing_options=pairing,
+            device=pycolmap.Device.cpu,
+        )
+    return index
+
+
+def match_features(database: Path, matcher: str, options: SfmOptions, num_threads: int) -> None:
+    """The pycolmap matchers that pick their own pairs (not retrieval)."""
+    import pycolmap
+
+    matching = matching_options(num_threads)
+    if matcher == "spatial":
+        pairing = pycolmap.SpatialPairingOptions()
+        pairing.max_num_neighbors = options.spatial_neighbours
+        pycolmap.match_spatial(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+    elif matcher == "exhaustive":
         pycolmap.match_exhaustive(database, matching_options=matching, device=pycolmap.Device.cpu)
-    elif options.matcher == "sequential":
+    elif matcher == "sequential":
         pairing = pycolmap.SequentialPairingOptions()
         pairing.overlap = options.sequential_overlap
         pycolmap.match_sequential(
             database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
         )
-    elif options.matcher == "vocab_tree":
+    elif matcher == "vocab_tree":
         if not options.vocab_tree_path or not Path(options.vocab_tree_path).is_file():
             raise StageError(
                 f"sfm.vocab_tree_path {options.vocab_tree_path!r} is not a file (needed by matcher vocab_tree)"
@@ -290,7 +415,7 @@ def match_features(database: Path, options: SfmOptions, num_threads: int) -> Non
             database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
         )
     else:
-        raise StageError(f"sfm.matcher: unknown matcher {options.matcher!r}")
+        raise StageError(f"sfm.matcher: unknown matcher {matcher!r}")
 
 
 def map_largest_model(
@@ -304,18 +429,37 @@ def map_largest_model(
     num_images: int,
     previous_model: Path | None = None,
 ):
+    """Runs the mapper (sfm.mapper; the incremental one when continuing
+    `previous_model`) and returns the model with the most registered images
+    and the number of models."""
     import pycolmap
 
-    pipeline = pycolmap.IncrementalPipelineOptions()
-    pipeline.num_threads = num_threads
-    pipeline.random_seed = options.seed
-    if fix_intrinsics:
-        pipeline.ba_refine_focal_length = False
-        pipeline.ba_refine_principal_point = False
-        pipeline.ba_refine_extra_params = False
-    models = pycolmap.incremental_mapping(
-        database, image_dir, work_dir, options=pipeline, input_path=previous_model or ""
-    )
+    if options.mapper == "global" and previous_model is None:
+        pipeline = pycolmap.GlobalPipelineOptions()
+        pipeline.num_threads = num_threads
+        pipeline.random_seed = options.seed
+        mapper = pipeline.mapper
+        mapper.global_positioning.use_gpu = False
+        mapper.bundle_adjustment.ceres.use_gpu = False
+        if fix_intrinsics:
+            # The same as the incremental path: known cameras stay as given.
+            mapper.bundle_adjustment.refine_focal_length = False
+            mapper.bundle_adjustment.refine_principal_point = False
+            mapper.bundle_adjustment.refine_extra_params = False
+        models = pycolmap.global_mapping(database, image_dir, work_dir, options=pipeline)
+    elif options.mapper in ("incremental", "global"):
+        pipeline = pycolmap.IncrementalPipelineOptions()
+        pipeline.num_threads = num_threads
+        pipeline.random_seed = options.seed
+        if fix_intrinsics:
+            pipeline.ba_refine_focal_length = False
+            pipeline.ba_refine_principal_point = False
+            pipeline.ba_refine_extra_params = False
+        models = pycolmap.incremental_mapping(
+            database, image_dir, work_dir, options=pipeline, input_path=previous_model or ""
+        )
+    else:
+        raise StageError(f"sfm.mapper: unknown mapper {options.mapper!r}")
     if not models:
         raise StageError(
             f"scene {scene}: SfM produced no model from {num_images} images; likely cause: too few "
@@ -489,11 +633,33 @@ def previous_state(
     return list(previous), "previous run reusable"
 
 
-def save_state(state_dir: Path, database: Path, model: Path, fingerprint: str, digests: dict[str, str]) -> None:
+RETRIEVAL_FILE = "retrieval.npz"
+
+
+def previous_mapper(state_dir: Path) -> str:
+    """The mapper that built the stored model (runs before sfm.mapper: incremental)."""
+    try:
+        return json.loads((state_dir / STATE_FILE).read_text()).get("mapper", "incremental")
+    except (OSError, ValueError):
+        return "incremental"
+
+
+def save_state(
+    state_dir: Path,
+    database: Path,
+    model: Path,
+    fingerprint: str,
+    digests: dict[str, str],
+    mapper: str,
+    retrieval: tuple[RetrievalIndex, RetrievalOptions] | None,
+) -> None:
     with atomic_output(state_dir, is_dir=True) as tmp:
         shutil.copyfile(database, tmp / "database.db")
         shutil.copytree(model, tmp / "model")
-        (tmp / STATE_FILE).write_text(json.dumps({"fingerprint": fingerprint, "images": digests}, indent=1))
+        if retrieval is not None:
+            retrieval[0].save(tmp / RETRIEVAL_FILE, retrieval[1])
+        state = {"fingerprint": fingerprint, "images": digests, "mapper": mapper}
+        (tmp / STATE_FILE).write_text(json.dumps(state, indent=1))
 
 
 def main(
@@ -564,8 +730,30 @@ def main(
             )
         with pycolmap.Database.open(database_tmp) as db:
             pairs_before = db.num_matched_image_pairs()
-        logger.info("matching features (%s)", options.matcher)
-        match_features(database_tmp, options, num_threads)
+        matcher = options.resolved_matcher(len(names))
+        logger.info(
+            "matching features (%s%s)",
+            matcher,
+            f"; auto: {len(names)} images, exhaustive up to {options.exhaustive_max_images}"
+            if options.matcher == "auto"
+            else "",
+        )
+        retrieval = None
+        if matcher == "retrieval":
+            index = RetrievalIndex.load(state_dir / RETRIEVAL_FILE, options.retrieval()) if previous else None
+            index = match_by_retrieval(
+                scene,
+                database_tmp,
+                options,
+                num_threads,
+                index,
+                new_names if previous is not None else None,
+            )
+            retrieval = (index, options.retrieval())
+        else:
+            if matcher == "spatial":
+                check_gps(scene, database_tmp)
+            match_features(database_tmp, matcher, options, num_threads)
         with pycolmap.Database.open(database_tmp) as db:
             logger.info(
                 "matched %d new image pairs; %d verified pairs in all",
@@ -574,10 +762,24 @@ def main(
             )
 
         fix_intrinsics = bool(known) and len(known) == len(names) and not options.refine_known_intrinsics
+        continue_model = previous is not None
+        if continue_model and previous_mapper(state_dir) != options.mapper:
+            logger.info(
+                "the stored model was built by the %s mapper: mapping from scratch on the stored matches",
+                previous_mapper(state_dir),
+            )
+            continue_model = False
+        mapper_name = "incremental" if continue_model else options.mapper
         with atomic_output(model_out, is_dir=True) as model_tmp:
             mapping_dir = model_tmp / "mapping"
             mapping_dir.mkdir()
-            logger.info("incremental mapping%s", " with fixed intrinsics" if fix_intrinsics else "")
+            logger.info(
+                "%s mapping%s%s",
+                mapper_name,
+                " from the previous model" if continue_model else "",
+                " with fixed intrinsics" if fix_intrinsics else "",
+            )
+            mapping_start = time.time()
             rec, num_models = map_largest_model(
                 scene,
                 database_tmp,
@@ -587,8 +789,9 @@ def main(
                 num_threads,
                 fix_intrinsics,
                 len(names),
-                previous_model=state_dir / "model" if previous is not None else None,
+                previous_model=state_dir / "model" if continue_model else None,
             )
+            logger.info("mapping took %.1f s", time.time() - mapping_start)
             fraction = rec.num_reg_images() / len(names)
             logger.info(
                 "largest of %d model(s): %d/%d images registered, %d points, mean reprojection error %.3f px",
@@ -614,7 +817,7 @@ def main(
                 )
             shutil.rmtree(mapping_dir)
             rec.write(model_tmp)
-            save_state(state_dir, database_tmp, model_tmp, fingerprint, digests)
+            save_state(state_dir, database_tmp, model_tmp, fingerprint, digests, options.mapper, retrieval)
     logger.info("scene %s: SfM done in %.1f s", scene, time.time() - start)
 
 
