@@ -176,7 +176,8 @@ properties:
         description: >
           matcher retrieval: words of the vocabulary, a two-level k-means tree
           of b x b words (b = ceil(sqrt(size))) trained on a seeded sample of
-          at most 100K of the database's SIFT descriptors (seed: sfm.seed).
+          at most 100K of the database's SIFT descriptors (seed: sfm.seed;
+          fewer words when the scene has fewer descriptors than words).
           A descriptor's word costs 2 b distances. On DTU scan 37 (49 images)
           at k = 20, 4096 words cover 95% of the pairs exhaustive matching
           verifies with >= 100 inliers, 1024 words 89%.

@@ -106,7 +106,7 @@ def test_spatial_without_gps_fails_naming_the_photos(tiny_workflow, tmp_path):
 
 
 def write_gps(path, latitude: float, longitude: float) -> None:
-    """Re-saves a JPEG with an EXIF GPS position (degrees, north/east)."""
+    """Re-saves a JPEG with an EXIF GPS position (degrees north / east, 400 m up)."""
 
     def dms(value):
         minutes, seconds = divmod(abs(value) * 3600, 60)
@@ -116,7 +116,8 @@ def write_gps(path, latitude: float, longitude: float) -> None:
     with Image.open(path) as image:
         image.load()
         exif = Image.Exif()
-        exif[0x8825] = {1: "N", 2: dms(latitude), 3: "E", 4: dms(longitude)}
+        # COLMAP takes a position only with the altitude (tags 5, 6) too.
+        exif[0x8825] = {1: "N", 2: dms(latitude), 3: "E", 4: dms(longitude), 5: 0, 6: 400.0}
         image.save(path, exif=exif, quality=95)
 
 
@@ -126,11 +127,16 @@ def test_spatial_matches_gps_neighbours(tiny_workflow, tmp_path):
     gt = read_poses(data / "gt" / "poses.txt")
     names = list_images(tmp_path / "photos")
     # Camera centres (scene units ~ metres) as small offsets from a point in Lausanne.
-    for name in names:
-        x, y, _ = gt[name].center()
+    positions = {name: gt[name].center() for name in names}
+    for name, (x, y, _) in positions.items():
         write_gps(tmp_path / "photos" / name, 46.52 + y * 1e-5, 6.57 + x * 1e-5)
     k = 2
     config = {"scenes": {"gps": scene}, "sfm": {"max_image_size": 640, "matcher": "spatial", "spatial_neighbours": k}}
     run_workflow(tmp_path, config, "results/gps/sfm/model")
     pairs = matched_pairs(tmp_path / "results" / "gps" / "sfm" / "database.db")
     assert 0 < len(pairs) <= len(names) * k < len(names) * (len(names) - 1) // 2
+    # Each photo is paired with its nearest photo by GPS (east-north metres).
+    metres = {name: np.array([x * np.cos(np.radians(46.52)), y]) for name, (x, y, _) in positions.items()}
+    for name in names:
+        nearest = min((n for n in names if n != name), key=lambda n: np.linalg.norm(metres[n] - metres[name]))
+        assert tuple(sorted((name, nearest))) in pairs, name

@@ -119,8 +119,8 @@ def branching_for(size: int) -> int:
 
 
 def build_vocabulary(db, image_ids: list[int], size: int, seed: int) -> Vocabulary:
-    """A two-level k-means tree of branching_for(size)^2 words trained on a
-    seeded sample of at most TRAINING_DESCRIPTORS descriptors, an equal share
+    """A two-level k-means tree of branching_for(size)^2 words (fewer when
+    there are fewer descriptors) trained on a seeded sample of at most TRAINING_DESCRIPTORS descriptors, an equal share
     from each image."""
     rng = np.random.default_rng(seed)
     share = max(1, -(-TRAINING_DESCRIPTORS // max(1, len(image_ids))))
@@ -131,12 +131,11 @@ def build_vocabulary(db, image_ids: list[int], size: int, seed: int) -> Vocabula
             descriptors = descriptors[np.sort(rng.choice(len(descriptors), size=share, replace=False))]
         sample.append(descriptors)
     data = np.concatenate(sample) if sample else np.zeros((0, 128), np.float32)
-    branching = branching_for(size)
+    # A scene with fewer descriptors than words gets a smaller tree (at
+    # least 2 x 2 words), not a failure.
+    branching = max(2, min(branching_for(size), int(np.sqrt(len(data)))))
     if len(data) < branching**2:
-        raise ValueError(
-            f"{len(data)} SIFT descriptors in the database, fewer than the {branching**2} words of "
-            f"sfm.retrieval_vocabulary_size = {size}"
-        )
+        raise ValueError(f"{len(data)} SIFT descriptors in the database: too few for a retrieval vocabulary")
     top = kmeans(data, branching, seed)
     cells = assign_words(data, top, np.sum(top**2, axis=1))
     children = np.zeros((branching, branching, data.shape[1]), dtype=np.float32)

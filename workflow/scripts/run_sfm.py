@@ -313,8 +313,9 @@ def check_gps(scene: str, database: Path) -> None:
     if missing:
         raise StageError(
             f"scene {scene}: sfm.matcher spatial pairs images by their EXIF GPS position, but "
-            f"{len(missing)} of {total} image(s) carry none: {_some(missing)}; use matcher auto or "
-            "retrieval for photos without GPS"
+            f"{len(missing)} of {total} image(s) carry none: {_some(missing)} (COLMAP reads a position from "
+            "the EXIF GPS latitude, longitude and altitude tags); use matcher auto or retrieval for photos "
+            "without GPS"
         )
 
 
