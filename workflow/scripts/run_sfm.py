@@ -15,9 +15,10 @@ involve them are matched (COLMAP skips pairs already in the database), and
 mapping continues from the previous model (the incremental mapper registers
 the new photos into it, whichever mapper built it). With the retrieval
 matcher the new photos are matched with their `retrieval_neighbours`
-best-ranked old photos and with each other only (retrieval_pairs.py). A photo replaced by another under
-the same name (the state keeps the SHA-256 of every photo) or a removed photo
-rebuilds from scratch, as `sfm.full_rebuild: true` does.
+best-ranked old photos and with each other only (retrieval_pairs.py). A
+photo replaced by another under the same name (the state keeps the SHA-256
+of every photo) or a removed photo rebuilds from scratch, as
+`sfm.full_rebuild: true` does.
 """
 
 import argparse
@@ -319,6 +320,10 @@ def check_gps(scene: str, database: Path) -> None:
         )
 
 
+def exhaustive_pairs(num_images: int) -> int:
+    return num_images * (num_images - 1) // 2
+
+
 def match_by_retrieval(
     scene: str,
     database: Path,
@@ -338,6 +343,12 @@ def match_by_retrieval(
     with pycolmap.Database.open(database) as db:
         # By name: image ids follow the order in which extraction threads finished.
         images = sorted(((image.image_id, image.name) for image in db.read_all_images()), key=lambda i: i[1])
+        spaced = [name for _, name in images if any(c.isspace() for c in name)]
+        if spaced:
+            raise StageError(
+                f"scene {scene}: matcher retrieval hands COLMAP a pair list with names separated by spaces, "
+                f"which {len(spaced)} photo name(s) contain: {_some(spaced, 3)}; rename them or use matcher exhaustive"
+            )
         start = time.time()
         index = previous_index
         if index is None:
@@ -361,19 +372,13 @@ def match_by_retrieval(
             time.time() - start,
             1000 * (time.time() - start) / max(added, 1),
         )
-    spaced = [name for _, name in images if any(c.isspace() for c in name)]
-    if spaced:
-        raise StageError(
-            f"scene {scene}: matcher retrieval hands COLMAP a pair list with names separated by spaces, "
-            f"which {len(spaced)} photo name(s) contain: {_some(spaced, 3)}; rename them or use matcher exhaustive"
-        )
     pairs = retrieval_pairs(index, retrieval.neighbours, new_names, options.exhaustive_max_images)
     logger.info(
         "retrieval: %d pairs (%s, top %d per image; exhaustive would be %d)",
         len(pairs),
         f"{len(new_names)} new image(s)" if new_names is not None else "all images",
         retrieval.neighbours,
-        len(images) * (len(images) - 1) // 2 - (0 if new_names is None else before * (before - 1) // 2),
+        exhaustive_pairs(len(images)) - (0 if new_names is None else exhaustive_pairs(len(images) - len(new_names))),
     )
     with tempfile.TemporaryDirectory(prefix="retrieval-pairs-") as work_dir:
         pairing = pycolmap.ImportedPairingOptions()
@@ -741,7 +746,9 @@ def main(
         )
         retrieval = None
         if matcher == "retrieval":
-            index = RetrievalIndex.load(state_dir / RETRIEVAL_FILE, options.retrieval()) if previous else None
+            index = (
+                RetrievalIndex.load(state_dir / RETRIEVAL_FILE, options.retrieval()) if previous is not None else None
+            )
             index = match_by_retrieval(
                 scene,
                 database_tmp,
