@@ -156,19 +156,23 @@ properties:
         default: 100
         description: >
           matcher auto: exhaustive matching up to this many mapping images,
-          retrieval above. At 100 images exhaustive matches 4950 pairs and
-          retrieval (k = 20) about 1500, a factor ~3 that grows linearly with
-          the image count (measured on DTU scan 37 and the synthetic scenes;
-          README "SfM matching"); below it the vocabulary's few seconds and the
-          missed pairs are not worth it.
+          retrieval above. Retrieval (k = 20) matched 672 of exhaustive's 1176
+          pairs on DTU scan 37 (49 images; about 0.7 N k pairs), so it saves a
+          factor of about (N - 1) / 28: ~3.5x at 100 images, ~9x at 250. Below
+          100 exhaustive costs minutes and keeps every pair (README "SfM
+          matching and mapping"). Also the largest number of photos added at
+          once that are matched with each other exhaustively (above it, by
+          retrieval among themselves too).
       retrieval_neighbours:
         type: integer
         minimum: 1
         default: 20
         description: >
           matcher retrieval: partners ranked by tf-idf similarity per image
-          (k). 20 keeps every true neighbour of a photo sequence with up to
-          ~10 overlapping views on either side, as sequential_overlap 10 does.
+          (k); the pair list is the union of the per-image lists, each pair
+          once (at most N k pairs). At 20 the pairs held 95% of the pairs that
+          exhaustive matching verified with >= 100 inliers on DTU scan 37, at
+          10 77%.
       retrieval_vocabulary_size:
         type: integer
         minimum: 4
