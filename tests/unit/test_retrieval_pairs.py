@@ -6,7 +6,7 @@ import pycolmap
 import pytest
 
 from config_defaults import block_defaults
-from retrieval_pairs import RetrievalIndex, build_vocabulary, retrieval_pairs
+from retrieval_pairs import RetrievalIndex, RetrievalOptions, build_vocabulary, retrieval_pairs
 from run_sfm import SfmOptions
 
 NUM_IMAGES = 30
@@ -119,3 +119,16 @@ def test_auto_matcher_switches_at_the_documented_image_count():
     assert options.resolved_matcher(threshold) == "exhaustive"
     assert options.resolved_matcher(threshold + 1) == "retrieval"
     assert SfmOptions.from_config({"matcher": "exhaustive"}).resolved_matcher(10 * threshold) == "exhaustive"
+
+
+def test_index_is_kept_for_adding_photos(index, tmp_path):
+    options = RetrievalOptions(neighbours=4, vocabulary_size=block_defaults("sfm")["retrieval_vocabulary_size"], seed=0)
+    index.save(tmp_path / "retrieval.npz", options)
+    loaded = RetrievalIndex.load(tmp_path / "retrieval.npz", options)
+    assert loaded.names == index.names
+    assert np.array_equal(loaded.counts, index.counts)
+    assert retrieval_pairs(loaded, 4) == retrieval_pairs(index, 4)
+    # Another vocabulary size or seed: retrained, not reused.
+    assert RetrievalIndex.load(tmp_path / "retrieval.npz", RetrievalOptions(4, 64, 0)) is None
+    assert RetrievalIndex.load(tmp_path / "retrieval.npz", RetrievalOptions(4, options.vocabulary_size, 1)) is None
+    assert RetrievalIndex.load(tmp_path / "missing.npz", options) is None

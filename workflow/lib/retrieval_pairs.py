@@ -17,6 +17,13 @@ and word assignment cost 2 sqrt(words) distances per descriptor instead of
 The vocabulary and the word counts of every image are kept with the SfM
 state (`RetrievalIndex.save`) so that adding photos assigns words to the new
 photos only and ranks them against all.
+
+Why not the existing k-means: the native `train_vocabulary` samples the
+observations of SfM points from scene.h5 files, which do not exist before SfM,
+and has no Python binding; pycolmap 4.2.1's `VisualIndex` builds a
+vocabulary, but its Python `query` fills a copy of the result list, so the
+ranking cannot be read back. scikit-learn / faiss are not installed; a
+two-level Lloyd k-means in numpy is about 30 lines.
 """
 
 from dataclasses import dataclass
@@ -24,12 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-# Enough descriptors for a 1024-word k-means to place its centres (~100 per
-# word), few enough that the k-means takes seconds.
+# Enough descriptors for the default 64 x 64 tree (~1.5K per top cell, ~24
+# per word), few enough that training takes seconds.
 TRAINING_DESCRIPTORS = 100_000
 KMEANS_ITERATIONS = 10
-# Rows of the descriptor x centre products at a time (bounds memory:
-# 8192 x 4096 floats = 128 MB at the largest vocabulary).
+# Rows of the descriptor x centre products at a time (bounds memory).
 ASSIGN_BLOCK = 8192
 
 
@@ -41,12 +47,6 @@ class RetrievalOptions:
     neighbours: int
     vocabulary_size: int
     seed: int
-
-    def check(self) -> None:
-        if self.neighbours < 1:
-            raise ValueError(f"sfm.retrieval_neighbours must be >= 1, not {self.neighbours}")
-        if self.vocabulary_size < 2:
-            raise ValueError(f"sfm.retrieval_vocabulary_size must be >= 2, not {self.vocabulary_size}")
 
 
 def database_descriptors(db, image_id: int) -> np.ndarray:
