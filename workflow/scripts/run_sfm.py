@@ -380,6 +380,8 @@ def match_by_retrieval(
         retrieval.neighbours,
         exhaustive_pairs(len(images)) - (0 if new_names is None else exhaustive_pairs(len(images) - len(new_names))),
     )
+    if not pairs:  # no new photos
+        return index
     with tempfile.TemporaryDirectory(prefix="retrieval-pairs-") as work_dir:
         pairing = pycolmap.ImportedPairingOptions()
         pairing.match_list_path = Path(work_dir) / "pairs.txt"
