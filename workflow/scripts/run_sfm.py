@@ -33,8 +33,9 @@ from pathlib import Path
 
 # numpy's OpenBLAS on one thread (unless the caller set it): the retrieval
 # products are small (an image's descriptors x 64 centres), and threaded BLAS
-# on them was 30x slower on a loaded 2-core machine (3 ms vs 90 ms per image,
-# README "SfM matching and mapping"). Read when numpy loads; COLMAP does not use it.
+# on them was 5-8x slower on the 2-core machine (70 ms vs 9 ms per image,
+# README "SfM matching and mapping"). Read when numpy loads; COLMAP does not
+# use it.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
