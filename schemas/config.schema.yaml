@@ -173,8 +173,61 @@ properties:
         default: 8192
       matcher:
         type: string
-        enum: [exhaustive, sequential, vocab_tree]
-        default: exhaustive
+        enum: [auto, exhaustive, retrieval, sequential, vocab_tree, spatial]
+        default: auto
+        description: >
+          Which image pairs are matched. auto (default): exhaustive up to
+          `exhaustive_max_images` mapping images, retrieval above. exhaustive:
+          every pair (N (N - 1) / 2). retrieval: each image with its
+          `retrieval_neighbours` most similar images by bag-of-visual-words
+          tf-idf, over a vocabulary trained on the scene's own SIFT descriptors
+          (workflow/lib/retrieval_pairs.py; at most N k pairs); photos added to
+          a mapped scene are matched with their retrieved neighbours only.
+          sequential: each image with the next `sequential_overlap` by name
+          order. vocab_tree: COLMAP's retrieval with the tree file
+          `vocab_tree_path`. spatial: each image with its `spatial_neighbours`
+          nearest images by EXIF GPS position (COLMAP's spatial matcher);
+          fails naming the images without GPS.
+      exhaustive_max_images:
+        type: integer
+        minimum: 2
+        default: 100
+        description: >
+          matcher auto: exhaustive matching up to this many mapping images,
+          retrieval above. Retrieval (k = 20) matched 672 of exhaustive's 1176
+          pairs on DTU scan 37 (49 images; about 0.7 N k pairs), so it saves a
+          factor of about (N - 1) / 28: ~3.5x at 100 images, ~9x at 250. Below
+          100 exhaustive costs minutes and keeps every pair (README "SfM
+          matching and mapping"). Also the largest number of photos added at
+          once that are matched with each other exhaustively (above it, by
+          retrieval among themselves too).
+      retrieval_neighbours:
+        type: integer
+        minimum: 1
+        default: 20
+        description: >
+          matcher retrieval: partners ranked by tf-idf similarity per image
+          (k); the pair list is the union of the per-image lists, each pair
+          once (at most N k pairs). At 20 the pairs held 95% of the pairs that
+          exhaustive matching verified with >= 100 inliers on DTU scan 37, at
+          10 77%.
+      retrieval_vocabulary_size:
+        type: integer
+        minimum: 4
+        default: 4096
+        description: >
+          matcher retrieval: words of the vocabulary, a two-level k-means tree
+          of b x b words (b = ceil(sqrt(size))) trained on a seeded sample of
+          at most 100K of the database's SIFT descriptors (seed: sfm.seed;
+          fewer words when the scene has fewer descriptors than words).
+          A descriptor's word costs 2 b distances. On DTU scan 37 (49 images)
+          at k = 20, 4096 words cover 95% of the pairs exhaustive matching
+          verifies with >= 100 inliers, 1024 words 89%.
+      spatial_neighbours:
+        type: integer
+        minimum: 1
+        default: 20
+        description: matcher spatial - nearest images by GPS position matched per image.
       sequential_overlap:
         type: integer
         minimum: 1
@@ -194,6 +247,18 @@ properties:
         type: boolean
         default: false
         description: Let bundle adjustment refine cameras given in `intrinsics`.
+      mapper:
+        type: string
+        enum: [incremental, global]
+        default: incremental
+        description: >
+          incremental (default): COLMAP's incremental mapper. global: GLOMAP
+          (pycolmap.global_mapping: rotation averaging, then global
+          positioning and bundle adjustment), on the same matches. Known
+          intrinsics stay fixed and Sim3 alignment to reference_poses follows
+          in both. Photos added to a mapped scene are registered into the
+          stored model by the incremental mapper either way; changing the
+          mapper remaps from scratch on the stored matches.
       full_rebuild:
         type: boolean
         default: false
