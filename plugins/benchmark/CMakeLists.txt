@@ -5,7 +5,8 @@ add_library(hybridmap::problem_generator ALIAS hybridmap_problem_generator)
 target_include_directories(hybridmap_problem_generator INTERFACE ${PROJECT_SOURCE_DIR})
 target_link_libraries(hybridmap_problem_generator INTERFACE hybridmap::estimators)
 
-foreach(bench bench_solvers bench_ransac bench_descriptors bench_compression generate_synthetic_scene)
+foreach(bench bench_solvers bench_ransac bench_descriptors bench_compression
+              bench_localization_scale generate_synthetic_scene)
   add_executable(${bench} ${bench}.cc)
   target_link_libraries(${bench} PRIVATE hybridmap::stages hybridmap::problem_generator
                         hybridmap_warnings)

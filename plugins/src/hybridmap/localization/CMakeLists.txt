@@ -8,3 +8,5 @@ hybridmap_add_test(active_search_test LINK hybridmap::localization hybridmap::te
                    hybridmap::problem_generator)
 hybridmap_add_test(localizer_test LINK hybridmap::stages hybridmap::testing
                    hybridmap::problem_generator)
+hybridmap_add_test(synthetic_localization_test LINK hybridmap::stages
+                   hybridmap::problem_generator)

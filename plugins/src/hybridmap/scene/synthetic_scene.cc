@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numeric>
 #include <stdexcept>
 
 #include "hybridmap/util/threading.h"
@@ -70,6 +71,8 @@ enum Stream : uint64_t {
   kPrototypeStream = 2ULL << 40,
   kGeometryStream = 3ULL << 40,
   kDescriptorStream = 4ULL << 40,
+  kQueryCameraStream = 5ULL << 40,
+  kQueryFeatureStream = 6ULL << 40,
 };
 
 // SIFT-style normalisation: unit L2, clip at 0.2, unit L2 again, x512.
@@ -178,12 +181,44 @@ double SolveTrackLengthExponent(double mean, int min_length, int max_length) {
 
 namespace {
 
+// A camera at ring position `ring_index` +- `jitter` (in image steps of the
+// ring of num_images), looking inwards at a random target, with a photo size
+// and focal drawn as for every image.
+Camera DrawRingCamera(const SyntheticSceneOptions& options, double ring_index, double jitter,
+                      Rng* rng) {
+  static const int kSizes[][2] = {{1024, 768}, {768, 1024}, {1600, 1200}, {1200, 1600},
+                                  {800, 600},  {600, 800},  {1280, 960},  {500, 375}};
+  Camera cam;
+  const int* size = kSizes[rng->Index(8)];
+  cam.width = size[0];
+  cam.height = size[1];
+  cam.f = 1.2 * std::max(cam.width, cam.height) * rng->Uniform(0.7, 1.3);
+  cam.cx = 0.5 * cam.width;
+  cam.cy = 0.5 * cam.height;
+  const double angle = 2 * kPi * (ring_index + rng->Uniform(-jitter, jitter)) / options.num_images;
+  const double radius = options.ring_radius * rng->Uniform(0.85, 1.15);
+  const Eigen::Vector3d centre(radius * std::cos(angle), radius * std::sin(angle),
+                               1.6 + 0.5 * rng->Normal());
+  const Eigen::Vector3d target(0.3 * options.ring_radius * rng->Normal(),
+                               0.3 * options.ring_radius * rng->Normal(),
+                               0.1 * options.ring_radius * rng->Uniform());
+  // Camera axes: z forward, x right, y down (COLMAP).
+  const Eigen::Vector3d z = (target - centre).normalized();
+  Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ());
+  if (x.norm() < 1e-6) x = Eigen::Vector3d::UnitX();
+  x.normalize();
+  const Eigen::Vector3d y = z.cross(x);
+  cam.R.row(0) = x.transpose();
+  cam.R.row(1) = y.transpose();
+  cam.R.row(2) = z.transpose();
+  cam.t = -cam.R * centre;
+  return cam;
+}
+
 // The ring of cameras (one per image): intrinsics, poses and the image table.
 std::vector<Camera> MakeCameras(const SyntheticSceneOptions& options, Scene* scene_out) {
   const int I = options.num_images;
   Scene& scene = *scene_out;
-  static const int kSizes[][2] = {{1024, 768}, {768, 1024}, {1600, 1200}, {1200, 1600},
-                                  {800, 600},  {600, 800},  {1280, 960},  {500, 375}};
   std::vector<Camera> cameras(I);
   Rng rng(options.seed, kCameraStream);
   scene.cameras.model.assign(I, "SIMPLE_PINHOLE");
@@ -198,29 +233,7 @@ std::vector<Camera> MakeCameras(const SyntheticSceneOptions& options, Scene* sce
   scene.images.image_id.resize(I);
   for (int i = 0; i < I; ++i) {
     Camera& cam = cameras[i];
-    const int* size = kSizes[rng.Index(8)];
-    cam.width = size[0];
-    cam.height = size[1];
-    cam.f = 1.2 * std::max(cam.width, cam.height) * rng.Uniform(0.7, 1.3);
-    cam.cx = 0.5 * cam.width;
-    cam.cy = 0.5 * cam.height;
-    const double angle = 2 * kPi * (i + rng.Uniform(-0.3, 0.3)) / I;
-    const double radius = options.ring_radius * rng.Uniform(0.85, 1.15);
-    const Eigen::Vector3d centre(radius * std::cos(angle), radius * std::sin(angle),
-                                 1.6 + 0.5 * rng.Normal());
-    const Eigen::Vector3d target(0.3 * options.ring_radius * rng.Normal(),
-                                 0.3 * options.ring_radius * rng.Normal(),
-                                 0.1 * options.ring_radius * rng.Uniform());
-    // Camera axes: z forward, x right, y down (COLMAP).
-    const Eigen::Vector3d z = (target - centre).normalized();
-    Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ());
-    if (x.norm() < 1e-6) x = Eigen::Vector3d::UnitX();
-    x.normalize();
-    const Eigen::Vector3d y = z.cross(x);
-    cam.R.row(0) = x.transpose();
-    cam.R.row(1) = y.transpose();
-    cam.R.row(2) = z.transpose();
-    cam.t = -cam.R * centre;
+    cam = DrawRingCamera(options, i, 0.3, &rng);
     const Eigen::Quaterniond q(cam.R);
     scene.cameras.width[i] = cam.width;
     scene.cameras.height[i] = cam.height;
@@ -379,14 +392,8 @@ void AssembleTracks(const SyntheticSceneOptions& options, std::vector<Chunk>* ch
   }
 }
 
-// Descriptors: appearance-cluster prototypes, a noisy copy per point, a noisy
-// copy of that per observation, SIFT-normalised and quantized.
-void GenerateDescriptors(const SyntheticSceneOptions& options, int num_threads,
-                         SceneTracks* tracks_out) {
-  const int64_t P = options.num_points;
-  const int64_t O = tracks_out->image_index.size();
-  SceneTracks& tracks = *tracks_out;
-  // ------------------------------------------------------------- descriptors
+// The appearance-cluster prototypes, SIFT-normalised.
+std::vector<float> MakePrototypes(const SyntheticSceneOptions& options, int num_threads) {
   const int C = options.num_appearance_clusters;
   std::vector<float> prototypes(static_cast<size_t>(C) * kDescriptorDim);
   ParallelFor(0, C, num_threads, [&](int64_t begin, int64_t end, int) {
@@ -401,30 +408,367 @@ void GenerateDescriptors(const SyntheticSceneOptions& options, int num_threads,
       SiftNormalize(v);
     }
   });
+  return prototypes;
+}
+
+// A point's descriptor: a random prototype plus point_noise (the first draws
+// of the point's descriptor stream, so queries can replay them).
+void DrawPointDescriptor(const SyntheticSceneOptions& options, const std::vector<float>& prototypes,
+                         Rng* rng, float* point) {
+  const int C = options.num_appearance_clusters;
+  const float* proto = prototypes.data() + rng->Index(C) * kDescriptorDim;
+  const float point_sigma = static_cast<float>(options.point_noise);
+  for (int k = 0; k < kDescriptorDim; ++k) {
+    point[k] = std::max(0.f, proto[k] + point_sigma * rng->FastNormal());
+  }
+  SiftNormalize(point);
+}
+
+// One observation of a point: its descriptor plus observation_noise, quantized.
+void DrawObservationDescriptor(const SyntheticSceneOptions& options, const float* point, Rng* rng,
+                               uint8_t* out) {
+  float obs[kDescriptorDim];
+  const float obs_sigma = static_cast<float>(options.observation_noise);
+  for (int k = 0; k < kDescriptorDim; ++k) {
+    obs[k] = std::max(0.f, point[k] + obs_sigma * rng->FastNormal());
+  }
+  SiftNormalize(obs);
+  Quantize(obs, out);
+}
+
+// Descriptors: appearance-cluster prototypes, a noisy copy per point, a noisy
+// copy of that per observation, SIFT-normalised and quantized.
+void GenerateDescriptors(const SyntheticSceneOptions& options, int num_threads,
+                         SceneTracks* tracks_out) {
+  const int64_t P = options.num_points;
+  const int64_t O = tracks_out->image_index.size();
+  SceneTracks& tracks = *tracks_out;
+  // ------------------------------------------------------------- descriptors
+  const std::vector<float> prototypes = MakePrototypes(options, num_threads);
   tracks.descriptor.resize(O, kDescriptorDim);
   ParallelFor(0, P, num_threads, [&](int64_t begin, int64_t end, int) {
-    float point[kDescriptorDim], obs[kDescriptorDim];
-    const float point_sigma = static_cast<float>(options.point_noise);
-    const float obs_sigma = static_cast<float>(options.observation_noise);
+    float point[kDescriptorDim];
     for (int64_t p = begin; p < end; ++p) {
       Rng rng(options.seed, kDescriptorStream + static_cast<uint64_t>(p));
-      const float* proto = prototypes.data() + rng.Index(C) * kDescriptorDim;
-      for (int k = 0; k < kDescriptorDim; ++k) {
-        point[k] = std::max(0.f, proto[k] + point_sigma * rng.FastNormal());
-      }
-      SiftNormalize(point);
+      DrawPointDescriptor(options, prototypes, &rng, point);
       for (int64_t o = tracks.offsets[p]; o < tracks.offsets[p + 1]; ++o) {
-        for (int k = 0; k < kDescriptorDim; ++k) {
-          obs[k] = std::max(0.f, point[k] + obs_sigma * rng.FastNormal());
-        }
-        SiftNormalize(obs);
-        Quantize(obs, tracks.descriptor.row(o).data());
+        DrawObservationDescriptor(options, point, &rng, tracks.descriptor.row(o).data());
       }
     }
   });
 }
 
 }  // namespace
+
+void SyntheticQueryOptions::Check() const {
+  auto fail = [](const std::string& field, const std::string& what) {
+    throw std::invalid_argument("SyntheticQueryOptions." + field + " " + what);
+  };
+  if (num_queries < 0) fail("num_queries", "must be >= 0");
+  if (query_arc < 0) fail("query_arc", "must be >= 0");
+  if (visibility_window < 1) fail("visibility_window", "must be >= 1");
+  if (min_features < 1) fail("min_features", "must be >= 1");
+  if (max_features < min_features) fail("max_features", "must be >= min_features");
+  if (!(clutter_fraction >= 0 && clutter_fraction <= 1))
+    fail("clutter_fraction", "must be in [0, 1]");
+  if (camera_source != "exif" && camera_source != "known" && camera_source != "guessed")
+    fail("camera_source", "must be known, exif or guessed, got '" + camera_source + "'");
+}
+
+namespace {
+
+// Ring distance between image positions i and j of a ring of n.
+int RingDistance(int i, int j, int n) {
+  const int d = std::abs(i - j) % n;
+  return std::min(d, n - d);
+}
+
+}  // namespace
+
+SyntheticQueries GenerateSyntheticQueries(const Scene& scene,
+                                          const SyntheticSceneOptions& scene_options,
+                                          const SyntheticQueryOptions& options) {
+  scene_options.Check();
+  options.Check();
+  const int I = scene_options.num_images;
+  if (scene.images.size() != I || scene.points.size() != scene_options.num_points)
+    throw std::invalid_argument("GenerateSyntheticQueries: the scene has " +
+                                std::to_string(scene.images.size()) + " images and " +
+                                std::to_string(scene.points.size()) +
+                                " points, not those of its SyntheticSceneOptions");
+  if (2 * (options.query_arc + options.visibility_window) + 1 > I)
+    throw std::invalid_argument("SyntheticQueryOptions.query_arc + visibility_window (" +
+                                std::to_string(options.query_arc + options.visibility_window) +
+                                ") do not fit in half the ring of " + std::to_string(I) +
+                                " images");
+  const int Q = options.num_queries;
+  const int centre_image = I / 2;
+  const SceneTracks& tracks = scene.tracks;
+  const int64_t P = scene.points.size();
+  const int num_threads = static_cast<int>(
+      std::max<int64_t>(1, std::min<int64_t>(ResolveNumThreads(options.threads), std::max(Q, 1))));
+
+  // Observations of the images near the queries (a ring arc), as (image, point).
+  std::vector<std::pair<int32_t, int32_t>> near;
+  const int reach = options.query_arc + options.visibility_window + 1;
+  for (int64_t p = 0; p < P; ++p) {
+    for (int64_t o = tracks.offsets[p]; o < tracks.offsets[p + 1]; ++o) {
+      const int32_t i = tracks.image_index[o];
+      if (RingDistance(i, centre_image, I) <= reach) near.emplace_back(i, static_cast<int32_t>(p));
+    }
+  }
+  std::sort(near.begin(), near.end());
+
+  const std::vector<float> prototypes = MakePrototypes(scene_options, num_threads);
+  struct PerQuery {
+    Camera camera;
+    std::vector<int64_t> visible;
+    int64_t candidates = 0;
+    RowMatrix<float, 2> keypoint;
+    DescriptorMatrix descriptor;
+  };
+  std::vector<PerQuery> per_query(Q);
+  ParallelFor(0, Q, num_threads, [&](int64_t begin, int64_t end, int) {
+    std::vector<std::pair<int32_t, int32_t>> window_points;  // (point, observations)
+    for (int64_t q = begin; q < end; ++q) {
+      PerQuery& out = per_query[q];
+      Rng rng(scene_options.seed ^ SplitMix(options.seed), kQueryCameraStream + q);
+      const double position = centre_image + rng.Uniform(-options.query_arc, options.query_arc);
+      out.camera = DrawRingCamera(scene_options, position, 0.0, &rng);
+      const int anchor = static_cast<int>(std::lround(position));
+      const int num_features =
+          options.min_features +
+          static_cast<int>(rng.Index(options.max_features - options.min_features + 1));
+      // Candidates: points observed twice or more within the window, projecting into the query.
+      window_points.clear();
+      const auto lo = std::lower_bound(
+          near.begin(), near.end(),
+          std::make_pair(static_cast<int32_t>(anchor - options.visibility_window), int32_t{-1}));
+      for (auto it = lo; it != near.end() && it->first <= anchor + options.visibility_window; ++it)
+        window_points.emplace_back(it->second, 1);
+      std::sort(window_points.begin(), window_points.end());
+      std::vector<std::pair<double, int64_t>> keyed;  // Efraimidis-Spirakis keys
+      std::vector<Eigen::Vector2d> projection;
+      for (size_t a = 0; a < window_points.size();) {
+        size_t b = a;
+        while (b < window_points.size() && window_points[b].first == window_points[a].first) ++b;
+        const int32_t p = window_points[a].first;
+        const int count = static_cast<int>(b - a);
+        a = b;
+        if (count < 2) continue;
+        Eigen::Vector2d uv;
+        if (!Project(out.camera, scene.points.xyz.row(p).transpose(), &uv)) continue;
+        const double u = std::max(rng.Uniform(), 1e-300);
+        keyed.emplace_back(std::log(u) / count, p);
+      }
+      out.candidates = static_cast<int64_t>(keyed.size());
+      const int64_t wanted = std::llround(num_features * (1.0 - options.clutter_fraction));
+      const int64_t take = std::min<int64_t>(wanted, static_cast<int64_t>(keyed.size()));
+      std::partial_sort(keyed.begin(), keyed.begin() + take, keyed.end(),
+                        [](const auto& x, const auto& y) {
+                          return x.first > y.first || (x.first == y.first && x.second < y.second);
+                        });
+      for (int64_t k = 0; k < take; ++k) out.visible.push_back(keyed[k].second);
+      std::sort(out.visible.begin(), out.visible.end());
+      // Features: visible points then clutter, shuffled.
+      out.keypoint.resize(num_features, 2);
+      out.descriptor.resize(num_features, kDescriptorDim);
+      std::vector<int32_t> order(num_features);
+      std::iota(order.begin(), order.end(), 0);
+      for (int k = num_features - 1; k > 0; --k) std::swap(order[k], order[rng.Index(k + 1)]);
+      float point[kDescriptorDim];
+      for (int k = 0; k < num_features; ++k) {
+        const int row = order[k];
+        if (k < take) {
+          const int64_t p = out.visible[k];
+          Rng point_rng(scene_options.seed, kDescriptorStream + static_cast<uint64_t>(p));
+          DrawPointDescriptor(scene_options, prototypes, &point_rng, point);
+          Eigen::Vector2d uv;
+          Project(out.camera, scene.points.xyz.row(p).transpose(), &uv);
+          uv.x() += scene_options.keypoint_noise * rng.Normal();
+          uv.y() += scene_options.keypoint_noise * rng.Normal();
+          out.keypoint(row, 0) =
+              static_cast<float>(std::clamp<double>(uv.x(), 0, out.camera.width));
+          out.keypoint(row, 1) =
+              static_cast<float>(std::clamp<double>(uv.y(), 0, out.camera.height));
+        } else {
+          DrawPointDescriptor(scene_options, prototypes, &rng, point);
+          out.keypoint(row, 0) = static_cast<float>(rng.Uniform(0, out.camera.width));
+          out.keypoint(row, 1) = static_cast<float>(rng.Uniform(0, out.camera.height));
+        }
+        DrawObservationDescriptor(scene_options, point, &rng, out.descriptor.row(row).data());
+      }
+    }
+  });
+
+  SyntheticQueries result;
+  QuerySet& set = result.queries;
+  SceneImages& truth = result.ground_truth;
+  set.scene = scene.name;
+  set.camera_params.setConstant(Q, kMaxCameraParams, std::numeric_limits<double>::quiet_NaN());
+  truth.qvec.resize(Q, 4);
+  truth.tvec.resize(Q, 3);
+  set.feature_offsets.assign(1, 0);
+  result.visible_offsets.assign(1, 0);
+  int64_t F = 0;
+  for (const PerQuery& pq : per_query) F += pq.keypoint.rows();
+  set.keypoint.resize(F, 2);
+  set.descriptor.resize(F, kDescriptorDim);
+  set.scale.assign(F, 0.f);
+  set.orientation.assign(F, 0.f);
+  for (int q = 0; q < Q; ++q) {
+    PerQuery& pq = per_query[q];
+    char name[64];
+    std::snprintf(name, sizeof(name), "synthetic/query_%04d.jpg", q);
+    set.name.push_back(name);
+    set.width.push_back(pq.camera.width);
+    set.height.push_back(pq.camera.height);
+    set.camera_model.push_back("SIMPLE_PINHOLE");
+    set.camera_params(q, 0) = pq.camera.f;
+    set.camera_params(q, 1) = pq.camera.cx;
+    set.camera_params(q, 2) = pq.camera.cy;
+    set.camera_num_params.push_back(3);
+    set.camera_source.push_back(options.camera_source);
+    const int64_t begin = set.feature_offsets.back(), n = pq.keypoint.rows();
+    set.keypoint.middleRows(begin, n) = pq.keypoint;
+    set.descriptor.middleRows(begin, n) = pq.descriptor;
+    set.feature_offsets.push_back(begin + n);
+    const Eigen::Quaterniond rotation(pq.camera.R);
+    truth.name.push_back(name);
+    truth.camera_index.push_back(q);
+    truth.qvec.row(q) << rotation.w(), rotation.x(), rotation.y(), rotation.z();
+    truth.tvec.row(q) = pq.camera.t.transpose();
+    truth.image_id.push_back(q + 1);
+    result.visible_point.insert(result.visible_point.end(), pq.visible.begin(), pq.visible.end());
+    result.visible_offsets.push_back(static_cast<int64_t>(result.visible_point.size()));
+    result.num_candidates.push_back(pq.candidates);
+    pq.keypoint.resize(0, 2);  // release as we go
+    pq.descriptor.resize(0, kDescriptorDim);
+  }
+  return result;
+}
+
+namespace {
+
+// Images of the arc, as a flag per image.
+std::vector<char> ArcImages(int num_images, int centre_image, int half_width) {
+  std::vector<char> in(num_images, 0);
+  for (int i = 0; i < num_images; ++i)
+    in[i] = RingDistance(i, centre_image, num_images) <= half_width;
+  return in;
+}
+
+}  // namespace
+
+int64_t CountSyntheticSceneArcPoints(const Scene& scene, int centre_image, int half_width,
+                                     int min_track_length) {
+  const std::vector<char> in =
+      ArcImages(static_cast<int>(scene.images.size()), centre_image, half_width);
+  const SceneTracks& tracks = scene.tracks;
+  int64_t count = 0;
+  for (int64_t p = 0; p < tracks.num_points(); ++p) {
+    int n = 0;
+    for (int64_t o = tracks.offsets[p]; o < tracks.offsets[p + 1]; ++o)
+      n += in[tracks.image_index[o]];
+    count += n >= min_track_length;
+  }
+  return count;
+}
+
+Scene SyntheticSceneArc(const Scene& scene, int centre_image, int half_width,
+                        int min_track_length) {
+  const int I = static_cast<int>(scene.images.size());
+  if (centre_image < 0 || centre_image >= I || half_width < 0 || min_track_length < 1)
+    throw std::invalid_argument("SyntheticSceneArc: centre_image " + std::to_string(centre_image) +
+                                " must be an image, half_width >= 0 and min_track_length >= 1");
+  const std::vector<char> in = ArcImages(I, centre_image, half_width);
+  std::vector<int32_t> new_image(I, -1);
+  Scene out;
+  out.name = scene.name;
+  std::vector<int> kept_images;
+  for (int i = 0; i < I; ++i) {
+    if (!in[i]) continue;
+    new_image[i] = static_cast<int32_t>(kept_images.size());
+    kept_images.push_back(i);
+  }
+  const int J = static_cast<int>(kept_images.size());
+  // Images and their cameras (one camera per image in synthetic scenes, but
+  // any camera table is carried over by the images that use it).
+  std::vector<int32_t> new_camera(scene.cameras.size(), -1);
+  SceneCameras& cameras = out.cameras;
+  SceneImages& images = out.images;
+  images.qvec.resize(J, 4);
+  images.tvec.resize(J, 3);
+  std::vector<int> kept_cameras;
+  for (int j = 0; j < J; ++j) {
+    const int i = kept_images[j];
+    const int c = scene.images.camera_index[i];
+    if (new_camera[c] < 0) {
+      new_camera[c] = static_cast<int32_t>(kept_cameras.size());
+      kept_cameras.push_back(c);
+    }
+    images.name.push_back(scene.images.name[i]);
+    images.camera_index.push_back(new_camera[c]);
+    images.qvec.row(j) = scene.images.qvec.row(i);
+    images.tvec.row(j) = scene.images.tvec.row(i);
+    images.image_id.push_back(scene.images.image_id[i]);
+  }
+  const int C = static_cast<int>(kept_cameras.size());
+  cameras.params.resize(C, kMaxCameraParams);
+  for (int k = 0; k < C; ++k) {
+    const int c = kept_cameras[k];
+    cameras.model.push_back(scene.cameras.model[c]);
+    cameras.width.push_back(scene.cameras.width[c]);
+    cameras.height.push_back(scene.cameras.height[c]);
+    cameras.params.row(k) = scene.cameras.params.row(c);
+    cameras.num_params.push_back(scene.cameras.num_params[c]);
+  }
+  // Points with enough observations in the arc, tracks cut to it.
+  const SceneTracks& tracks = scene.tracks;
+  std::vector<int64_t> kept_points;
+  int64_t O = 0;
+  for (int64_t p = 0; p < tracks.num_points(); ++p) {
+    int n = 0;
+    for (int64_t o = tracks.offsets[p]; o < tracks.offsets[p + 1]; ++o)
+      n += in[tracks.image_index[o]];
+    if (n >= min_track_length) {
+      kept_points.push_back(p);
+      O += n;
+    }
+  }
+  const int64_t P = static_cast<int64_t>(kept_points.size());
+  const bool with_descriptors = tracks.descriptor.rows() == tracks.num_observations();
+  SceneTracks& t = out.tracks;
+  t.offsets.reserve(P + 1);
+  t.offsets.assign(1, 0);
+  t.image_index.reserve(O);
+  t.point2D_index.reserve(O);
+  t.keypoint.resize(O, 2);
+  if (with_descriptors) t.descriptor.resize(O, kDescriptorDim);
+  out.points.xyz.resize(P, 3);
+  out.points.color.resize(P, 3);
+  out.points.error.reserve(P);
+  out.points.point3D_id.reserve(P);
+  int64_t row = 0;
+  for (int64_t k = 0; k < P; ++k) {
+    const int64_t p = kept_points[k];
+    for (int64_t o = tracks.offsets[p]; o < tracks.offsets[p + 1]; ++o) {
+      const int32_t i = tracks.image_index[o];
+      if (!in[i]) continue;
+      t.image_index.push_back(new_image[i]);
+      t.point2D_index.push_back(tracks.point2D_index[o]);
+      t.keypoint.row(row) = tracks.keypoint.row(o);
+      if (with_descriptors) t.descriptor.row(row) = tracks.descriptor.row(o);
+      ++row;
+    }
+    t.offsets.push_back(row);
+    out.points.xyz.row(k) = scene.points.xyz.row(p);
+    out.points.color.row(k) = scene.points.color.row(p);
+    out.points.error.push_back(scene.points.error[p]);
+    out.points.point3D_id.push_back(scene.points.point3D_id[p]);
+  }
+  return out;
+}
 
 Scene GenerateSyntheticScene(const SyntheticSceneOptions& options, const Progress& progress) {
   options.Check();

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
 #include <numeric>
 
 #include "hybridmap/testing/test_util.h"
@@ -107,6 +109,99 @@ TEST(SyntheticScene, OptionsCheck) {
   o = SyntheticSceneOptions();
   o.mean_track_length = 1.0;
   testing::ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"mean_track_length"});
+}
+
+TEST(SyntheticQueries, VisibleFeaturesProjectAndLookLikeTheirPoints) {
+  SyntheticSceneOptions so = SyntheticSceneOptions::Small(12000, 40);
+  so.threads = 2;
+  const Scene scene = GenerateSyntheticScene(so);
+  SyntheticQueryOptions qo;
+  qo.num_queries = 6;
+  const SyntheticQueries sq = GenerateSyntheticQueries(scene, so, qo);
+  const QuerySet& set = sq.queries;
+  ASSERT_EQ(set.size(), 6);
+  ASSERT_EQ(sq.ground_truth.size(), 6);
+  for (int64_t q = 0; q < set.size(); ++q) {
+    const int64_t F = set.NumFeatures(q);
+    EXPECT_GE(F, qo.min_features);
+    EXPECT_LE(F, qo.max_features);
+    const int64_t V = sq.visible_offsets[q + 1] - sq.visible_offsets[q];
+    // All candidates are observed when there are fewer than wanted.
+    EXPECT_EQ(
+        V, std::min<int64_t>(sq.num_candidates[q], std::llround(F * (1.0 - qo.clutter_fraction))));
+    EXPECT_GT(V, 200);
+    const auto qv = sq.ground_truth.qvec.row(q);
+    const Eigen::Matrix3d R = Eigen::Quaterniond(qv(0), qv(1), qv(2), qv(3)).toRotationMatrix();
+    const Eigen::Vector3d t = sq.ground_truth.tvec.row(q).transpose();
+    const double f = set.camera_params(q, 0), cx = set.camera_params(q, 1),
+                 cy = set.camera_params(q, 2);
+    // Each visible point has a feature at its projection whose descriptor is as
+    // close to the point's observations as two observations are to each other.
+    const int64_t begin = set.feature_offsets[q];
+    int found = 0;
+    double same = 0;
+    for (int64_t k = sq.visible_offsets[q]; k < sq.visible_offsets[q] + 20; ++k) {
+      const int64_t p = sq.visible_point[k];
+      const Eigen::Vector3d x = R * scene.points.xyz.row(p).transpose() + t;
+      ASSERT_GT(x.z(), 0);
+      const Eigen::Vector2d uv(f * x.x() / x.z() + cx, f * x.y() / x.z() + cy);
+      for (int64_t i = begin; i < begin + F; ++i) {
+        if ((set.keypoint.row(i).cast<double>().transpose() - uv).norm() > 4 * so.keypoint_noise)
+          continue;
+        const double d = (set.descriptor.row(i).cast<float>() -
+                          scene.tracks.descriptor.row(scene.tracks.offsets[p]).cast<float>())
+                             .norm();
+        if (d > 300) continue;  // another feature at the same pixel
+        ++found;
+        same += d;
+        break;
+      }
+    }
+    EXPECT_EQ(found, 20);
+    EXPECT_LT(same / 20, 250);
+    EXPECT_EQ(set.camera_source[q], "exif");
+  }
+}
+
+TEST(SyntheticQueries, ArcsAreNestedAndHoldTheVisiblePoints) {
+  SyntheticSceneOptions so = SyntheticSceneOptions::Small(20000, 80);
+  const Scene scene = GenerateSyntheticScene(so);
+  SyntheticQueryOptions qo;
+  qo.num_queries = 4;
+  const SyntheticQueries sq = GenerateSyntheticQueries(scene, so, qo);
+  const int centre = so.num_images / 2, half = qo.query_arc + qo.visibility_window + 1;
+  const Scene small = SyntheticSceneArc(scene, centre, half);
+  const Scene wide = SyntheticSceneArc(scene, centre, half + 10);
+  EXPECT_NO_THROW(small.Validate("arc"));
+  EXPECT_EQ(small.images.size(), 2 * half + 1);
+  EXPECT_EQ(small.points.size(), CountSyntheticSceneArcPoints(scene, centre, half));
+  EXPECT_LT(small.points.size(), wide.points.size());
+  std::vector<int64_t> small_rows, wide_rows;
+  for (int64_t id : small.points.point3D_id) small_rows.push_back(id - 1);
+  for (int64_t id : wide.points.point3D_id) wide_rows.push_back(id - 1);
+  EXPECT_TRUE(
+      std::includes(wide_rows.begin(), wide_rows.end(), small_rows.begin(), small_rows.end()));
+  std::vector<int64_t> visible = sq.visible_point;
+  std::sort(visible.begin(), visible.end());
+  visible.erase(std::unique(visible.begin(), visible.end()), visible.end());
+  EXPECT_TRUE(std::includes(small_rows.begin(), small_rows.end(), visible.begin(), visible.end()));
+  const Scene all = SyntheticSceneArc(scene, centre, so.num_images / 2);
+  EXPECT_EQ(all.points.size(), scene.points.size());
+  EXPECT_EQ(all.tracks.descriptor, scene.tracks.descriptor);
+}
+
+TEST(SyntheticQueries, OptionsCheck) {
+  SyntheticQueryOptions o;
+  o.clutter_fraction = 1.5;
+  testing::ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"clutter_fraction"});
+  o = SyntheticQueryOptions();
+  o.max_features = 10;
+  testing::ExpectThrowWith<std::invalid_argument>([&] { o.Check(); }, {"max_features"});
+  const SyntheticSceneOptions so = SyntheticSceneOptions::Small(500, 20);
+  const Scene scene = GenerateSyntheticScene(so);
+  testing::ExpectThrowWith<std::invalid_argument>(
+      [&] { GenerateSyntheticQueries(scene, so, SyntheticQueryOptions()); },
+      {"query_arc", "20 images"});
 }
 
 }  // namespace

@@ -13,6 +13,36 @@
 
 namespace hybridmap {
 
+std::vector<char> SelectTrainingSample(int64_t total, int64_t count, uint64_t seed) {
+  const int64_t M = std::min(total, count);
+  std::vector<char> selected(static_cast<size_t>(total), M == total ? 1 : 0);
+  if (M < total) {
+    std::mt19937_64 rng(seed ^ 0x5A3D1EULL);
+    int64_t needed = M;
+    for (int64_t i = 0; i < total && needed > 0; ++i) {
+      if (Uniform01(&rng) * static_cast<double>(total - i) < static_cast<double>(needed)) {
+        selected[i] = 1;
+        --needed;
+      }
+    }
+  }
+  return selected;
+}
+
+DescriptorMatrix SampleTrainingRows(const DescriptorMatrix& observations, int64_t max_descriptors,
+                                    uint64_t seed) {
+  if (max_descriptors < 1)
+    throw std::invalid_argument("vocabulary.max_training_descriptors must be >= 1");
+  const int64_t total = observations.rows();
+  const std::vector<char> selected = SelectTrainingSample(total, max_descriptors, seed);
+  DescriptorMatrix out(std::min(total, max_descriptors), kDescriptorDim);
+  int64_t row = 0;
+  for (int64_t o = 0; o < total; ++o) {
+    if (selected[o]) out.row(row++) = observations.row(o);
+  }
+  return out;
+}
+
 DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene_paths,
                                            int64_t max_descriptors, uint64_t seed,
                                            std::vector<int64_t>* per_scene,
@@ -37,18 +67,7 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
     throw InputError("no observation descriptors in " + list + ": the scenes are empty");
   }
   const int64_t M = std::min(total, max_descriptors);
-  // Selection sampling (Knuth, Algorithm S): sorted, uniform, no replacement.
-  std::vector<char> selected(static_cast<size_t>(total), M == total ? 1 : 0);
-  if (M < total) {
-    std::mt19937_64 rng(seed ^ 0x5A3D1EULL);
-    int64_t needed = M;
-    for (int64_t i = 0; i < total && needed > 0; ++i) {
-      if (Uniform01(&rng) * static_cast<double>(total - i) < static_cast<double>(needed)) {
-        selected[i] = 1;
-        --needed;
-      }
-    }
-  }
+  const std::vector<char> selected = SelectTrainingSample(total, M, seed);
   DescriptorMatrix out(M, kDescriptorDim);
   if (per_scene != nullptr) per_scene->clear();
   if (scene_names != nullptr) scene_names->clear();

@@ -22,6 +22,17 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
                                            std::vector<std::string>* scene_names = nullptr,
                                            const Progress& progress = {});
 
+// Selection sampling (Knuth, Algorithm S) of the training descriptors: flags
+// of a uniform sample of min(count, total) of [0, total), without
+// replacement, seeded. SampleTrainingDescriptors numbers the observations of
+// all its scenes consecutively and takes the flagged ones.
+std::vector<char> SelectTrainingSample(int64_t total, int64_t count, uint64_t seed);
+
+// The sample SampleTrainingDescriptors draws from a single scene, from
+// observation descriptors in memory (benchmarks on generated scenes).
+DescriptorMatrix SampleTrainingRows(const DescriptorMatrix& observations, int64_t max_descriptors,
+                                    uint64_t seed);
+
 // The size rule of vocabulary.size 0: round(num_points / points_per_word)
 // clamped to [min_size, max_size] and to the training descriptors. Why: the
 // words must be specific enough that a query feature's word holds few

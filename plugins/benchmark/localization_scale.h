@@ -1,0 +1,223 @@
+// The map-building and localization pipeline of the localization scale
+// benchmark (bench_localization_scale.cc), shared with its test
+// (src/hybridmap/localization/synthetic_localization_test.cc), on a synthetic
+// scene and its queries (scene/synthetic_scene.h), in memory.
+//
+// Each stage runs the algorithm its workflow stage runs, with that stage's
+// default options (the config schema's defaults):
+//   descriptors  average_descriptors, integer_mean (ComputeIntegerMeans);
+//   vocabulary   train_vocabulary with vocabulary.size 0: the size rule
+//                points / 30 clamped to [250, 6000] (VocabularySizeForPoints),
+//                k-means on up to 500,000 sampled observation descriptors,
+//                the vocabulary tree; written to and read back from a scratch
+//                vocabulary.h5, so the centres are the stored uint8 ones;
+//   words        assign_words (WordAssigner, default trees / checks);
+//   compress     BuildMap at the default CompressionOptions (hybrid, 1.5%);
+//                the observation descriptors are dropped first, as the
+//                compress stage reads the scene without them;
+//   localize     Localizer at the default LocalizationOptions (one thread,
+//                query words by the vocabulary tree, VPS with the global
+//                ratio test, multi-matches, P3P for known / EXIF focals).
+// `threads` applies to the setup stages only (descriptors, vocabulary,
+// words); compression is single-threaded and localization runs one query at a
+// time on one thread (LocalizationOptions::threads = 1).
+//
+// Memory: before each stage the process's peak resident set is reset to its
+// current size (/proc/self/clear_refs, "5"), and VmHWM read after it, so a
+// stage's peak is what the process held at its start plus the stage's own
+// working memory at its highest; both are reported.
+#pragma once
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "hybridmap/compression/map_builder.h"
+#include "hybridmap/localization/localizer.h"
+#include "hybridmap/retrieval/vocabulary_io.h"
+#include "hybridmap/retrieval/word_assigner.h"
+#include "hybridmap/scene/descriptors.h"
+#include "hybridmap/scene/synthetic_scene.h"
+#include "hybridmap/stages/train_vocabulary.h"
+#include "hybridmap/util/progress.h"
+
+namespace hybridmap {
+
+// A field of /proc/self/status in MB ("VmHWM", "VmRSS"); -1 if unavailable.
+inline double ProcStatusMegabytes(const std::string& field) {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line)) {
+    if (line.rfind(field + ":", 0) == 0) {
+      std::istringstream in(line.substr(field.size() + 1));
+      double kb = 0;
+      in >> kb;
+      return kb / 1024.0;
+    }
+  }
+  return -1;
+}
+
+// Resets VmHWM to the current resident set (Linux >= 4.0).
+inline void ResetPeakResidentSet() {
+  std::ofstream clear("/proc/self/clear_refs");
+  clear << "5";
+}
+
+struct StageMeasure {
+  std::string name;
+  double seconds = 0;
+  double start_mb = 0;  // resident set at the stage's start
+  double peak_mb = 0;   // peak resident set during the stage
+};
+
+struct ScalePipelineOptions {
+  // Threads of the setup stages (descriptors, vocabulary, words).
+  int threads = 1;
+  // Folder for the scratch vocabulary.h5 and the map's fixed-bytes file.
+  std::string scratch_dir = std::filesystem::temp_directory_path().string();
+  // A registered pose is correct within these errors of the ground truth:
+  // camera centre (scene units, ~metres; the ring has radius 100) and rotation.
+  double max_centre_error = 0.5;
+  double max_rotation_error_deg = 1.0;
+  // Localization options (defaults: the workflow's).
+  LocalizationOptions localization;
+  CompressionOptions compression;
+};
+
+struct ScaleRun {
+  int64_t points = 0, observations = 0, images = 0;
+  int64_t words = 0, training_descriptors = 0;
+  int64_t full_points = 0, compressed_points = 0, map_bytes = 0;
+  std::vector<StageMeasure> stages;
+  std::vector<QueryResult> results;
+  // Per query; NaN when not registered.
+  std::vector<double> centre_error, rotation_error_deg;
+  std::vector<char> correct;
+
+  int64_t NumRegistered() const {
+    int64_t n = 0;
+    for (const QueryResult& r : results) n += r.registered;
+    return n;
+  }
+  int64_t NumCorrect() const { return std::count(correct.begin(), correct.end(), 1); }
+};
+
+// Pose errors of a result against ground-truth row q.
+inline void PoseErrors(const QueryResult& r, const SceneImages& truth, int64_t q,
+                       double* centre_error, double* rotation_error_deg) {
+  const auto qv = truth.qvec.row(q);
+  const Eigen::Matrix3d R =
+      Eigen::Quaterniond(qv(0), qv(1), qv(2), qv(3)).normalized().toRotationMatrix();
+  const Eigen::Vector3d t = truth.tvec.row(q).transpose();
+  const Eigen::Vector3d centre = -R.transpose() * t;
+  *centre_error = (r.cam_from_world.Center() - centre).norm();
+  *rotation_error_deg = RotationErrorRad(r.cam_from_world.rotation, R) * 180.0 / M_PI;
+}
+
+// Runs the pipeline on `scene` (consumed) and localizes every query.
+inline ScaleRun RunScalePipeline(Scene scene, const SyntheticQueries& queries,
+                                 const ScalePipelineOptions& options,
+                                 const Progress& progress = {}) {
+  ScaleRun run;
+  run.points = scene.points.size();
+  run.observations = scene.tracks.num_observations();
+  run.images = scene.images.size();
+  auto measure = [&](const std::string& name, auto&& body) {
+    ResetPeakResidentSet();
+    StageMeasure m;
+    m.name = name;
+    m.start_mb = ProcStatusMegabytes("VmRSS");
+    const Timer timer;
+    body();
+    m.seconds = timer.Seconds();
+    m.peak_mb = ProcStatusMegabytes("VmHWM");
+    run.stages.push_back(m);
+    Report(progress, name + ": " + std::to_string(m.seconds) + " s");
+  };
+  HybridMap map;
+  Vocabulary vocabulary;
+  {
+    PointDescriptors means;
+    measure("descriptors", [&] {
+      means = ComputeIntegerMeans(scene.tracks.offsets, scene.tracks.descriptor, options.threads);
+    });
+    measure("vocabulary", [&] {
+      TrainVocabularyOptions vo;
+      vo.threads = options.threads;
+      const DescriptorMatrix training =
+          SampleTrainingRows(scene.tracks.descriptor, vo.max_training_descriptors, vo.seed);
+      vo.size = VocabularySizeForPoints(run.points, training.rows(), vo);
+      run.training_descriptors = training.rows();
+      const Vocabulary trained = TrainVocabulary(training, vo);
+      const std::string path =
+          (std::filesystem::path(options.scratch_dir) /
+           ("bench_localization_scale_vocabulary_" + std::to_string(run.points) + ".h5"))
+              .string();
+      WriteVocabulary(path, trained);
+      vocabulary = ReadVocabulary(path);
+      std::filesystem::remove(path);
+    });
+    run.words = vocabulary.size();
+    scene.tracks.descriptor.resize(0, kDescriptorDim);  // compress reads the scene without them
+    std::vector<int32_t> point_word;
+    measure("words", [&] {
+      WordAssignerOptions wo;
+      wo.threads = options.threads;
+      point_word = WordAssigner(vocabulary.words, wo).Assign(means.descriptor);
+    });
+    measure("compress", [&] {
+      CompressionProblem problem;
+      problem.num_words = static_cast<int32_t>(vocabulary.size());
+      problem.point_descriptor = std::move(means.descriptor);
+      problem.point_word = std::move(point_word);
+      problem.image_size = ImageSizes(scene.cameras, scene.images);
+      problem.tracks = std::move(scene.tracks);
+      MapAttributes provenance;
+      provenance.scene_name = scene.name;
+      provenance.vocabulary_id = vocabulary.id;
+      map = BuildMap(problem, scene.points.xyz, scene.cameras, scene.images, options.compression,
+                     provenance, options.scratch_dir);
+    });
+  }
+  scene = Scene();  // the localize stage holds the map, the vocabulary and the queries
+  run.full_points = map.NumFullPoints();
+  run.compressed_points = map.NumCompressedPoints();
+  run.map_bytes = map.attributes.bytes_used;
+  measure("localize", [&] {
+    const Localizer localizer(map, vocabulary.words, options.localization, &vocabulary.tree);
+    run.results.reserve(queries.queries.size());
+    for (int64_t q = 0; q < queries.queries.size(); ++q)
+      run.results.push_back(localizer.Localize(queries.queries, q));
+  });
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (int64_t q = 0; q < static_cast<int64_t>(run.results.size()); ++q) {
+    const QueryResult& r = run.results[q];
+    double ce = nan, re = nan;
+    if (r.registered) PoseErrors(r, queries.ground_truth, q, &ce, &re);
+    run.centre_error.push_back(ce);
+    run.rotation_error_deg.push_back(re);
+    run.correct.push_back(r.registered && ce <= options.max_centre_error &&
+                          re <= options.max_rotation_error_deg);
+  }
+  return run;
+}
+
+// The q-quantile (0..1, linear interpolation) of `values`; NaN if empty.
+inline double Quantile(std::vector<double> values, double q) {
+  if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::sort(values.begin(), values.end());
+  const double pos = q * static_cast<double>(values.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (pos - static_cast<double>(lo)) * (values[hi] - values[lo]);
+}
+
+}  // namespace hybridmap

@@ -1,0 +1,45 @@
+// End to end at the defaults on a small version of the localization scale
+// benchmark (plugins/benchmark/bench_localization_scale.cc): a synthetic
+// scene of ~12K points on a ring of 40 images (the point density of the
+// Dubrovnik-sized scene), held-out queries with clutter, and the same
+// pipeline (localization_scale.h: size-rule vocabulary, hybrid map at 1.5%,
+// default localizer on one thread).
+#include <gtest/gtest.h>
+
+#include "benchmark/localization_scale.h"
+
+namespace hybridmap {
+namespace {
+
+TEST(SyntheticLocalization, QueriesRegisterWithCorrectPosesAtTheDefaults) {
+  SyntheticSceneOptions so = SyntheticSceneOptions::Small(12400, 40);
+  so.seed = 3;
+  so.threads = 2;
+  const Scene scene = GenerateSyntheticScene(so);
+  SyntheticQueryOptions qo;  // defaults: 2,000-4,000 features, 60% clutter, EXIF focal
+  qo.num_queries = 10;
+  qo.seed = 3;
+  const SyntheticQueries queries = GenerateSyntheticQueries(scene, so, qo);
+  ScalePipelineOptions po;  // default compression (hybrid, 1.5%) and localization options
+  po.threads = 2;
+  const ScaleRun run = RunScalePipeline(scene, queries, po);
+  EXPECT_EQ(run.words, 413);  // 12,400 / 30: the size rule
+  EXPECT_GT(run.full_points, 0);
+  EXPECT_GT(run.compressed_points, 0);
+  ASSERT_EQ(run.results.size(), 10u);
+  int64_t wrong = 0;
+  for (size_t q = 0; q < run.results.size(); ++q) {
+    const QueryResult& r = run.results[q];
+    EXPECT_TRUE(r.error.empty()) << r.error;
+    if (r.registered && !run.correct[q]) {
+      ++wrong;
+      ADD_FAILURE() << r.name << ": centre error " << run.centre_error[q] << ", rotation error "
+                    << run.rotation_error_deg[q] << " deg";
+    }
+  }
+  EXPECT_EQ(wrong, 0);
+  EXPECT_GE(run.NumCorrect(), 9) << run.NumRegistered() << " registered";
+}
+
+}  // namespace
+}  // namespace hybridmap

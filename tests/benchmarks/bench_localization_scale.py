@@ -1,0 +1,170 @@
+#!/usr/bin/env python3
+"""Localization against maps of 10K, 100K, 1M and 1.9M points with the same queries.
+
+Runs the native `bench_localization_scale` tool
+(plugins/benchmark/bench_localization_scale.cc). It generates the
+Dubrovnik-sized synthetic scene of the compression benchmark
+(plugins/src/hybridmap/scene/synthetic_scene.h: 1.9M points, 6,044 ring
+images, power-law tracks, SIFT-like descriptors) and 100 held-out query images
+(GenerateSyntheticQueries: ground-truth poses, SIMPLE_PINHOLE with the EXIF
+focal, 2,000-4,000 features of which 60% are clutter matching no point, the
+rest observations of visible points with the map's descriptor noise). The
+smaller maps are the nested arcs of ring images around the queries holding
+10K, 100K and 1M points (SyntheticSceneArc), each containing every point the
+queries see, so the same queries are localized against every size and only the
+distractors grow.
+
+Per size, at the workflow's defaults (plugins/benchmark/localization_scale.h):
+integer-mean descriptors, a vocabulary by the size rule (points / 30 clamped to
+[250, 6000], k-means on up to 500K observation descriptors), word assignment,
+hybrid compression at 1.5%, then the default localizer on one thread, one query
+at a time. Printed: map sizes, per-stage seconds and peak memory (resident
+set, reset at each stage start), per-query medians of matches and times, and
+per size the registered fraction, the correct fraction (centre within 0.5 m and
+rotation within 1 deg of the ground truth), median and p90 ms per query.
+
+ms per query: the thread's CPU time from the query's descriptors to its pose
+(word assignment, matching, RANSAC, refinement; feature extraction excluded),
+because the machine is shared and the wall time depends on the load (also
+printed: median_wall_ms). The load average is printed before and after.
+
+Usage:
+    python3 tests/benchmarks/bench_localization_scale.py [--bin-dir plugins/build/bin/benchmark]
+        [--plot localization_scale.png] [--check] [-- tool args]
+
+Tool arguments (after `--`) are forwarded, e.g. `-- --points 200000 --images 640
+--sizes 10000,100000,0` for a quick run.
+
+Last line:
+    points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>
+for the largest map; the ratio is its median over that of the map nearest 100K
+points. Exit code: the tool's; 1 with --check if a target of issue #15 is
+missed (>= 95% registered, median <= 20 ms, ratio <= 1.3).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+LAST_LINE = re.compile(
+    r"^points=(?P<points>\d+) registered_pct=(?P<registered>[-\d.]+) median_ms=(?P<median>[-\d.na]+) "
+    r"p90_ms=(?P<p90>[-\d.na]+) ms_ratio_1\.9M_vs_100K=(?P<ratio>[-\d.na]+)$"
+)
+SIZE_LINE = re.compile(r"^size (?P<fields>.*)$")
+
+
+def parse_fields(text: str) -> dict[str, float]:
+    return {k: float(v) for k, v in (item.split("=", 1) for item in text.split())}
+
+
+def load_average() -> str:
+    try:
+        return " ".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:
+        return "unknown"
+
+
+def save_plot(rows: list[dict[str, float]], path: Path) -> bool:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("plot: matplotlib is not installed; no PNG written", file=sys.stderr)
+        return False
+    points = [r["points"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(points, [r["median_ms"] for r in rows], "o-", label="median (CPU ms)")
+    ax.plot(points, [r["p90_ms"] for r in rows], "s--", label="p90 (CPU ms)")
+    ax.plot(points, [r["median_wall_ms"] for r in rows], "^:", label="median (wall ms)")
+    for r in rows:
+        ax.annotate(
+            f"{r['registered_pct']:.0f}%",
+            (r["points"], r["median_ms"]),
+            textcoords="offset points",
+            xytext=(4, -12),
+            fontsize=8,
+        )
+    ax.set_xscale("log")
+    ax.set_xlabel("map size (scene points; hybrid map at 1.5%)")
+    ax.set_ylabel("ms per query (one thread, features excluded)")
+    ax.set_title("Localization time vs map size (same queries; labels: registered)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True
+
+
+def main(argv: list[str]) -> int:
+    if "--" in argv:
+        split = argv.index("--")
+        ours, forwarded = argv[:split], argv[split + 1 :]
+    else:
+        ours, forwarded = argv, []
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--bin-dir",
+        default=os.environ.get("HYBRIDMAP_BENCHMARK_BIN_DIR", str(ROOT / "plugins" / "build" / "bin" / "benchmark")),
+        help="folder of the benchmark binaries (default: $HYBRIDMAP_BENCHMARK_BIN_DIR or plugins/build/bin/benchmark)",
+    )
+    parser.add_argument("--plot", default="localization_scale.png", help="PNG of time vs map size ('' = none)")
+    parser.add_argument("--check", action="store_true", help="fail if the targets of issue #15 are missed")
+    args = parser.parse_args(ours)
+    tool = Path(args.bin_dir) / "bench_localization_scale"
+    if not tool.exists():
+        print(
+            f"bench_localization_scale: {tool} not found; build plugins first "
+            "(cmake -S plugins -B plugins/build && cmake --build plugins/build -j2)",
+            file=sys.stderr,
+        )
+        return 2
+    print(f"load_average before: {load_average()}")
+    proc = subprocess.run([str(tool), *forwarded], stdout=subprocess.PIPE, text=True)
+    lines = proc.stdout.rstrip("\n").splitlines()
+    for line in lines[:-1]:
+        print(line)
+    print(f"load_average after: {load_average()}")
+    if proc.returncode != 0 or not lines:
+        return proc.returncode or 1
+    match = LAST_LINE.match(lines[-1])
+    if not match:
+        print(f"bench_localization_scale: unexpected last line {lines[-1]!r}", file=sys.stderr)
+        return 1
+    rows = [parse_fields(m["fields"]) for m in map(SIZE_LINE.match, lines) if m]
+    if rows:
+        print("curve: points registered_pct correct_pct median_ms p90_ms median_wall_ms")
+        for r in rows:
+            print(
+                f"curve: {r['points']:.0f} {r['registered_pct']:.1f} {r['correct_pct']:.1f} "
+                f"{r['median_ms']:.2f} {r['p90_ms']:.2f} {r['median_wall_ms']:.2f}"
+            )
+        if args.plot and save_plot(rows, Path(args.plot)):
+            print(f"plot: {args.plot}")
+    status = 0
+    if args.check:
+        registered, median, ratio = float(match["registered"]), float(match["median"]), float(match["ratio"])
+        missed = []
+        if registered < 95.0:
+            missed.append(f"registered {registered:.1f}% (>= 95)")
+        if median > 20.0:
+            missed.append(f"median {median:.2f} ms (<= 20)")
+        if ratio < 0 or ratio > 1.3:
+            missed.append(f"ratio {ratio:.3f} (<= 1.3)")
+        if missed:
+            print("targets missed: " + ", ".join(missed), file=sys.stderr)
+            status = 1
+    print(lines[-1])
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
