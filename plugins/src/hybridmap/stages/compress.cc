@@ -49,14 +49,28 @@ void CheckInputsAgree(const CompressInputs& inputs, int64_t num_points,
 
 // One descriptor and word per point: the point's row (integer_mean), or in
 // integer_mean_per_word mode the row averaging the most observations (ties:
-// the first, i.e. lowest word). Moves the tracks out of `scene`.
-CompressionProblem MakeProblem(const CompressInputs& inputs, const PointDescriptors& d,
+// the first, i.e. lowest word). Moves the tracks out of `scene`, and with one
+// row per point the descriptors out of `d` (not copied: at 1.9M points a copy
+// is 240 MB more peak memory).
+CompressionProblem MakeProblem(const CompressInputs& inputs, PointDescriptors* descriptors,
                                const WordAssignment& words, int32_t num_words, Scene* scene) {
   const int64_t num_points = scene->points.size();
+  PointDescriptors& d = *descriptors;
   CompressionProblem problem;
   problem.num_words = num_words;
-  problem.point_descriptor.resize(num_points, kDescriptorDim);
+  // integer_mean (or per-word with one word per point): row p is point p.
+  bool one_row_per_point = d.size() == num_points;
+  for (int64_t p = 0; one_row_per_point && p < num_points; ++p)
+    one_row_per_point = d.offsets[p + 1] == p + 1;
+  if (one_row_per_point) {
+    problem.point_word = words.word;
+    problem.point_descriptor = std::move(d.descriptor);
+    problem.image_size = ImageSizes(scene->cameras, scene->images);
+    problem.tracks = std::move(scene->tracks);
+    return problem;
+  }
   problem.point_word.resize(num_points);
+  problem.point_descriptor.resize(num_points, kDescriptorDim);
   for (int64_t p = 0; p < num_points; ++p) {
     const int64_t begin = d.offsets[p], end = d.offsets[p + 1];
     if (begin == end) {
@@ -103,16 +117,19 @@ HybridMap RunCompress(const CompressInputs& inputs, const CompressionOptions& op
   if (num_points == 0) {
     throw InputError("scene '" + inputs.scene + "' has no points to compress");
   }
-  Report(progress, "reading " + inputs.descriptors);
-  const DescriptorsFile descriptors = ReadDescriptorsFile(inputs.descriptors);
-  Report(progress, "reading " + inputs.words);
-  const WordAssignment words = ReadWords(inputs.words);
-  Report(progress, "reading " + inputs.vocabulary);
-  const Vocabulary vocabulary = ReadVocabulary(inputs.vocabulary);
-
-  CheckInputsAgree(inputs, num_points, descriptors, words, vocabulary);
-  const CompressionProblem problem = MakeProblem(inputs, descriptors.descriptors, words,
-                                                 static_cast<int32_t>(vocabulary.size()), &scene);
+  Vocabulary vocabulary;
+  CompressionProblem problem;
+  {  // the files' contents are released once the problem holds what it needs
+    Report(progress, "reading " + inputs.descriptors);
+    DescriptorsFile descriptors = ReadDescriptorsFile(inputs.descriptors);
+    Report(progress, "reading " + inputs.words);
+    const WordAssignment words = ReadWords(inputs.words);
+    Report(progress, "reading " + inputs.vocabulary);
+    vocabulary = ReadVocabulary(inputs.vocabulary);
+    CheckInputsAgree(inputs, num_points, descriptors, words, vocabulary);
+    problem = MakeProblem(inputs, &descriptors.descriptors, words,
+                          static_cast<int32_t>(vocabulary.size()), &scene);
+  }
   const MapAttributes provenance = Provenance(inputs, scene.name, vocabulary, progress);
 
   const std::filesystem::path out_dir = std::filesystem::absolute(output).parent_path();
