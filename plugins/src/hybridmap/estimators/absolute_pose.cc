@@ -260,31 +260,126 @@ std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryC
 
 namespace {
 
-template <typename Estimator>
-RANSACReport<typename Estimator::M_t, InlierSupport> RunRansac(
-    const AbsolutePoseOptions& options, const HybridMatches& matches, const Estimator& estimator,
-    const MultiMatchSupportMeasurer& measurer) {
+template <typename Estimator, typename Measurer>
+RANSACReport<typename Estimator::M_t, InlierSupport> RunRansac(const AbsolutePoseOptions& options,
+                                                               const HybridMatches& matches,
+                                                               const Estimator& estimator,
+                                                               const Measurer& measurer) {
   if (options.covisibility_sampling && !matches.covis_offsets.empty()) {
     CovisibilitySampler sampler(matches.covis_offsets, matches.covis_images,
                                 options.max_failed_draws);
-    RANSAC<Estimator, MultiMatchSupportMeasurer, CovisibilitySampler> ransac(
-        options.ransac, estimator, measurer, sampler);
+    RANSAC<Estimator, Measurer, CovisibilitySampler> ransac(options.ransac, estimator, measurer,
+                                                            sampler);
     return ransac.Estimate();
   }
   RandomSampler sampler(matches.num_unique);
-  RANSAC<Estimator, MultiMatchSupportMeasurer, RandomSampler> ransac(options.ransac, estimator,
-                                                                     measurer, sampler);
+  RANSAC<Estimator, Measurer, RandomSampler> ransac(options.ransac, estimator, measurer, sampler);
   return ransac.Estimate();
 }
 
+// The hypotheses' scoring of hybrid RANSAC with a pre-test (the T(d,d)
+// pre-verification of randomized RANSAC, Matas & Chum, BMVC 2002): a
+// hypothesis is scored on all multi-matches W only if
+//   (a) a unique match other than its sample's agrees with it (more than
+//       kMinNumSamples inliers in U, the data hypotheses are drawn from), or
+//   (b) one datum of the probe, every kProbeStride-th datum of W (W is
+//       sorted by feature, so the probe spreads over the features), is an
+//       inlier;
+// otherwise only U's residuals are returned, and UniquePretestMeasurer
+// scores such a short residual vector on U alone (W all outliers) without
+// going through the data of W. A sample with a wrong match gives a pose that
+// fits no other unique match and, by chance, no probe datum; the correct pose
+// fits every correct unique match, and (b) keeps the poses that register
+// through W with no fourth correct unique match: on the 1.9M-point map below
+// two queries do so (37 and 47 inliers after refinement) with a single probe
+// inlier before it, so (b) asks for one (two lost both).
+// Why: on large maps most query features carry several multi-matches
+// (1.9M-point synthetic map at 1.5%, tests/benchmarks/
+// bench_localization_scale.py: median 8,127 multi-matches against 100 unique
+// ones, ~10% unique inliers, 2,250 trials), and scoring every hypothesis on
+// every datum took 79 ms of the 117 ms per query (16 ms with the pre-test,
+// the same 98 of 100 queries registered with the same inlier counts).
 template <typename Estimator>
+class UniquePretestEstimator {
+ public:
+  using M_t = typename Estimator::M_t;
+  static constexpr int kMinNumSamples = Estimator::kMinNumSamples;
+  static constexpr int kProbeStride = 8;
+  static constexpr int kMinProbeInliers = 1;
+  // `unique` holds the data [0, |U|), `multi` the data [|U|, n), `probe`
+  // every kProbeStride-th datum of `multi`.
+  UniquePretestEstimator(const Estimator& unique, const Estimator& multi, const Estimator& probe,
+                         double max_squared_error)
+      : unique_(unique), multi_(multi), probe_(probe), max_squared_error_(max_squared_error) {}
+  size_t NumData() const { return unique_.NumData() + multi_.NumData(); }
+  // Samples are drawn from U (the samplers' candidates).
+  void Estimate(const std::vector<size_t>& sample, std::vector<M_t>* models) const {
+    unique_.Estimate(sample, models);
+  }
+  void Residuals(const M_t& model, std::vector<double>* squared_residuals) const {
+    unique_.Residuals(model, squared_residuals);
+    const size_t num_unique = squared_residuals->size();
+    const auto is_inlier = [&](double r) { return r <= max_squared_error_; };
+    if (std::count_if(squared_residuals->begin(), squared_residuals->end(), is_inlier) <=
+        kMinNumSamples) {
+      probe_.Residuals(model, &multi_residuals_);
+      if (std::count_if(multi_residuals_.begin(), multi_residuals_.end(), is_inlier) <
+          kMinProbeInliers)
+        return;  // U only
+    }
+    multi_.Residuals(model, &multi_residuals_);
+    squared_residuals->resize(num_unique + multi_residuals_.size());
+    std::copy(multi_residuals_.begin(), multi_residuals_.end(),
+              squared_residuals->begin() + static_cast<std::ptrdiff_t>(num_unique));
+  }
+
+ private:
+  const Estimator& unique_;
+  const Estimator& multi_;
+  const Estimator& probe_;
+  double max_squared_error_;
+  mutable std::vector<double> multi_residuals_;  // scratch (one RANSAC per estimator)
+};
+
+// The support of UniquePretestEstimator's residuals: all data, or U's alone
+// (a shorter vector: W outliers), whose features are distinct (VPS gives a
+// feature one unique match), so the support is U's inlier count.
+class UniquePretestMeasurer {
+ public:
+  using Support = InlierSupport;
+  UniquePretestMeasurer(const MultiMatchSupportMeasurer& measurer, size_t num_data)
+      : measurer_(measurer), num_data_(num_data) {}
+  Support Evaluate(const std::vector<double>& r, double max_sq, std::vector<char>* mask) const {
+    if (r.size() == num_data_) return measurer_.Evaluate(r, max_sq, mask);
+    Support s;
+    mask->assign(num_data_, 0);
+    for (size_t i = 0; i < r.size(); ++i) {
+      if (!(r[i] <= max_sq)) continue;
+      (*mask)[i] = 1;
+      ++s.num_inliers;
+      s.residual_sum += r[i];
+    }
+    return s;
+  }
+  bool IsLeftBetter(const Support& a, const Support& b) const {
+    return measurer_.IsLeftBetter(a, b);
+  }
+  size_t MaxSupport() const { return measurer_.MaxSupport(); }
+
+ private:
+  const MultiMatchSupportMeasurer& measurer_;
+  size_t num_data_;
+};
+
+template <typename Estimator, typename RansacEstimator>
 void EstimateWith(const AbsolutePoseOptions& options, const HybridMatches& matches,
                   const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,
-                  const Estimator& estimator, const MultiMatchSupportMeasurer& measurer,
-                  double scale, bool refine_focal, double prior_focal_px, const QueryCamera& camera,
-                  AbsolutePoseResult* result) {
+                  const Estimator& estimator, const RansacEstimator& ransac_estimator,
+                  const MultiMatchSupportMeasurer& measurer, double scale, bool refine_focal,
+                  double prior_focal_px, const QueryCamera& camera, AbsolutePoseResult* result) {
   const auto t0 = std::chrono::steady_clock::now();
-  auto report = RunRansac(options, matches, estimator, measurer);
+  auto report = RunRansac(options, matches, ransac_estimator,
+                          UniquePretestMeasurer(measurer, ransac_estimator.NumData()));
   const auto t1 = std::chrono::steady_clock::now();
   result->ransac_ms = Ms(t0, t1);
   result->num_trials = report.num_trials;
@@ -335,16 +430,39 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
   MultiMatchSupportMeasurer measurer(std::move(features), std::move(is_unique));
   std::vector<Eigen::Vector2d> x(n);
   const double focal = camera.MeanFocal();
+  const double max_sq = options.ransac.max_error * options.ransac.max_error;
+  // U and W apart for the pre-test (UniquePretestEstimator); RANSAC without
+  // multi-matches (n = |U|) scores U only anyway.
+  const size_t nu = std::min(n, matches.num_unique);
+  const std::vector<Eigen::Vector3d> Xu(X.begin(), X.begin() + nu), Xw(X.begin() + nu, X.end());
+  std::vector<Eigen::Vector2d> xu, xw, xp;
+  std::vector<Eigen::Vector3d> Xp;
+  auto split = [&] {
+    xu.assign(x.begin(), x.begin() + nu);
+    xw.assign(x.begin() + nu, x.end());
+    for (size_t i = 0; i < xw.size(); i += UniquePretestEstimator<P3PEstimator>::kProbeStride) {
+      xp.push_back(xw[i]);
+      Xp.push_back(Xw[i]);
+    }
+  };
   if (focal_known) {
     for (size_t i = 0; i < n; ++i) x[i] = camera.ImageToNormalized(matches.points2D[i]);
-    P3PEstimator estimator(x, X, focal);
-    EstimateWith(options, matches, x, X, estimator, measurer, focal, false, focal, camera, &result);
+    split();
+    P3PEstimator estimator(x, X, focal), unique(xu, Xu, focal), multi(xw, Xw, focal),
+        probe(xp, Xp, focal);
+    const UniquePretestEstimator<P3PEstimator> pretest(unique, multi, probe, max_sq);
+    EstimateWith(options, matches, x, X, estimator, pretest, measurer, focal, false, focal, camera,
+                 &result);
   } else {
     // Unknown focal: the camera's focal is only a prior; distortion ignored.
     const Eigen::Vector2d pp = camera.PrincipalPoint();
     for (size_t i = 0; i < n; ++i) x[i] = (matches.points2D[i] - pp) / focal;
-    P4PfEstimator estimator(x, X, focal, options.p4pf);
-    EstimateWith(options, matches, x, X, estimator, measurer, focal, true, focal, camera, &result);
+    split();
+    P4PfEstimator estimator(x, X, focal, options.p4pf), unique(xu, Xu, focal, options.p4pf),
+        multi(xw, Xw, focal, options.p4pf), probe(xp, Xp, focal, options.p4pf);
+    const UniquePretestEstimator<P4PfEstimator> pretest(unique, multi, probe, max_sq);
+    EstimateWith(options, matches, x, X, estimator, pretest, measurer, focal, true, focal, camera,
+                 &result);
   }
   result.inlier_mask.resize(matches.points2D.size(), 0);
   return result;
