@@ -82,6 +82,8 @@ int Run(int argc, const char* const* argv) {
   args.Add("max_rotation_error_deg", &po.max_rotation_error_deg,
            "correct pose: rotation error (degrees)");
   args.Add("scratch_dir", &po.scratch_dir, "folder for scratch files");
+  args.Add("save_dir", &po.save_dir,
+           "write each size's map.h5, vocabulary.h5, queries.h5 here ('' = none)");
   if (!args.Parse(argc, argv)) return 0;
   const Progress progress = StderrProgress("bench_localization_scale");
   so.max_track_length = std::min(so.max_track_length, so.num_images);

@@ -87,6 +87,10 @@ struct ScalePipelineOptions {
   // camera centre (scene units, ~metres; the ring has radius 100) and rotation.
   double max_centre_error = 0.5;
   double max_rotation_error_deg = 1.0;
+  // If not empty: map.h5, vocabulary.h5 and queries.h5 of the run are
+  // written there (names prefixed by the point count), for the `localize`
+  // tool.
+  std::string save_dir;
   // Localization options (defaults: the workflow's).
   LocalizationOptions localization;
   CompressionOptions compression;
@@ -120,6 +124,11 @@ inline void PoseErrors(const QueryResult& r, const SceneImages& truth, int64_t q
   const Eigen::Vector3d centre = -R.transpose() * t;
   *centre_error = (r.cam_from_world.Center() - centre).norm();
   *rotation_error_deg = RotationErrorRad(r.cam_from_world.rotation, R) * 180.0 / M_PI;
+}
+
+inline std::string SavePath(const ScalePipelineOptions& options, int64_t points,
+                            const std::string& name) {
+  return (std::filesystem::path(options.save_dir) / (std::to_string(points) + "_" + name)).string();
 }
 
 // Runs the pipeline on `scene` (consumed) and localizes every query.
@@ -163,7 +172,11 @@ inline ScaleRun RunScalePipeline(Scene scene, const SyntheticQueries& queries,
               .string();
       WriteVocabulary(path, trained);
       vocabulary = ReadVocabulary(path);
-      std::filesystem::remove(path);
+      if (options.save_dir.empty()) {
+        std::filesystem::remove(path);
+      } else {
+        std::filesystem::rename(path, SavePath(options, run.points, "vocabulary.h5"));
+      }
     });
     run.words = vocabulary.size();
     scene.tracks.descriptor.resize(0, kDescriptorDim);  // compress reads the scene without them
@@ -186,6 +199,22 @@ inline ScaleRun RunScalePipeline(Scene scene, const SyntheticQueries& queries,
       map = BuildMap(problem, scene.points.xyz, scene.cameras, scene.images, options.compression,
                      provenance, options.scratch_dir);
     });
+  }
+  if (!options.save_dir.empty()) {
+    map.attributes.vocabulary_path = SavePath(options, run.points, "vocabulary.h5");
+    map.attributes.vocabulary_checksum = FileChecksum(map.attributes.vocabulary_path);
+    WriteMap(map, SavePath(options, run.points, "map.h5"));
+    WriteQueries(SavePath(options, run.points, "queries.h5"), queries.queries);
+    // Ground truth as the localize tool's poses.txt: name qw qx qy qz tx ty tz.
+    std::ofstream truth(SavePath(options, run.points, "ground_truth.txt"));
+    truth.precision(12);
+    const SceneImages& gt = queries.ground_truth;
+    for (int64_t q = 0; q < gt.size(); ++q) {
+      truth << gt.name[q];
+      for (int k = 0; k < 4; ++k) truth << ' ' << gt.qvec(q, k);
+      for (int k = 0; k < 3; ++k) truth << ' ' << gt.tvec(q, k);
+      truth << '\n';
+    }
   }
   scene = Scene();  // the localize stage holds the map, the vocabulary and the queries
   run.full_points = map.NumFullPoints();
