@@ -35,6 +35,15 @@ Usage:
 Tool arguments (after `--`) are forwarded, e.g. `-- --points 200000 --images 640
 --sizes 10000,100000,0` for a quick run.
 
+Measured (2 cores, load 1.8-4.6, 8 min 18 s in all): 13K / 100K / 1M / 1.9M points
+registered 98 / 99 / 99 / 98% (all correct), median 4.3 / 15.6 / 20.6 / 54.0 ms, p90
+5.8 / 23.0 / 31.3 / 90.9 ms; last line `points=1886884 registered_pct=98.0 median_ms=54.00
+p90_ms=90.88 ms_ratio_1.9M_vs_100K=3.460`. Where the 1.9M median goes: query word assignment
+(the vocabulary tree of the 1.9M vocabulary is unbalanced: a query word's leaf holds ~1,000
+of the 6,000 words, word-weighted mean, against ~290 at 1M), RANSAC (2,250 trials at ~10%
+unique inliers, after the multi-match pre-test of estimators/absolute_pose.cc), the global
+ratio test over 6,307 full points.
+
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>
 for the largest map; the ratio is its median over that of the map nearest 100K
@@ -116,7 +125,11 @@ def main(argv: list[str]) -> int:
         default=os.environ.get("HYBRIDMAP_BENCHMARK_BIN_DIR", str(ROOT / "plugins" / "build" / "bin" / "benchmark")),
         help="folder of the benchmark binaries (default: $HYBRIDMAP_BENCHMARK_BIN_DIR or plugins/build/bin/benchmark)",
     )
-    parser.add_argument("--plot", default="localization_scale.png", help="PNG of time vs map size ('' = none)")
+    parser.add_argument(
+        "--plot",
+        default="localization_scale.png",
+        help="PNG of time vs map size, written if matplotlib is installed ('' = none)",
+    )
     parser.add_argument("--check", action="store_true", help="fail if the targets of issue #15 are missed")
     args = parser.parse_args(ours)
     tool = Path(args.bin_dir) / "bench_localization_scale"
