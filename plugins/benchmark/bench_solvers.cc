@@ -1,16 +1,48 @@
 // Benchmark of the minimal pose solvers on the shared problem generator
-// (benchmark/problem_generator.h): mean number of solutions, ground-truth hit rate
-// (pose, and focal for P4Pf, within 1e-6) and median runtime per call.
+// (benchmark/problem_generator.h).
 //
-//   bench_solvers [--trials N] [--seed S]
-// Last line: p3p_us=<median> p4pf_us=<median> p6p_us=<median>
+// P3P and P6P-DLT: mean number of solutions, ground-truth hit rate (within
+// 1e-6) and median runtime per call.
+//
+// P4Pf, side by side on identical problems (issue #13): the three solvers of
+// solvers/p4pf.h (minimal = P4PfMinimal, the default; macaulay =
+// P4PfClosedForm; search = P4Pf), 4 correspondences in units of the prior
+// focal, true focal log-uniform in [0.1, 10] priors, image half-width 0.42
+// priors (COLMAP's prior 1.2 max(w, h), so the field of view follows the
+// focal), pixel noise 0, 0.5 and 1 px at an 800 px prior. ns/solve: total
+// time of a pass over all problems divided by their number, the fastest of
+// --reps passes, the solvers interleaved within a pass (the machine is shared:
+// compare the ratios). Success: at 0 px a solution within 1e-6 (rotation,
+// rad; focal, relative) and 1e-5 (camera centre; depths 2-10) of the truth,
+// with noise a solution within 5% focal and 1 degree rotation.
+// Then the localizer's path for a guessed camera: EstimateAbsolutePoseHybrid
+// at the default options (RANSAC with P4Pf, Ceres refinement, acceptance)
+// on MakeRealisticProblem (200 matches, 30% inliers, realistic co-visibility,
+// PINHOLE 640x480 focal 800) with the prior focal = true / factor, factor
+// log-uniform in [0.1, 10]; correct: rotation <= 1 deg, centre <= 0.1, focal
+// within 2%.
+// With --p4pf_out DIR the P4Pf problems are written to DIR/p4pf_<noise>px.txt
+// (tests/benchmarks/bench_p4pf.py runs PoseLib on them).
+//
+//   bench_solvers [--trials N] [--p4pf_trials N] [--ransac_problems N] [--reps R] [--seed S]
+//                 [--p4pf_out DIR]
+// Last line: p3p_us=... p6p_us=... then per P4Pf solver <solver>_ns=,
+// <solver>_exact_pct=, <solver>_close_05px_pct=, <solver>_close_1px_pct=,
+// <solver>_ransac_correct_pct_<noise>px=, <solver>_ransac_ms=.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <fstream>
+#include <iomanip>
 #include <random>
+#include <sstream>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "benchmark/problem_generator.h"
+#include "hybridmap/estimators/absolute_pose.h"
 #include "hybridmap/solvers/p3p.h"
 #include "hybridmap/solvers/p4pf.h"
 #include "hybridmap/solvers/p6p_dlt.h"
@@ -45,14 +77,183 @@ double Us(std::chrono::steady_clock::time_point a) {
   return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - a).count();
 }
 
+// The P4Pf solvers of solvers/p4pf.h by their P4PfOptions::solver names.
+const char* const kP4PfSolvers[] = {"minimal", "macaulay", "search"};
+
+int SolveP4Pf(const std::string& solver, const testing::SyntheticPoseProblem& p,
+              const P4PfOptions& options, std::vector<CameraPoseFocal>* sols) {
+  if (solver == "minimal") return P4PfMinimal(p.points2D, p.points3D, sols, options);
+  if (solver == "macaulay") return P4PfClosedForm(p.points2D, p.points3D, sols, options);
+  return P4Pf(p.points2D, p.points3D, sols, options);
+}
+
+bool P4PfSuccess(const std::vector<CameraPoseFocal>& sols, const testing::SyntheticPoseProblem& p,
+                 bool exact) {
+  for (const auto& s : sols) {
+    const double rot = RotationErrorRad(s.cam_from_world.rotation, p.cam_from_world.rotation);
+    const double focal = std::abs(s.focal - p.focal) / p.focal;
+    if (exact && rot < 1e-6 && focal < 1e-6 &&
+        (s.cam_from_world.Center() - p.cam_from_world.Center()).norm() < 1e-5)
+      return true;
+    if (!exact && rot < M_PI / 180.0 && focal < 0.05) return true;
+  }
+  return false;
+}
+
+void WriteP4PfProblems(const std::string& path, const std::vector<testing::SyntheticPoseProblem>& ps) {
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error("bench_solvers: cannot write " + path);
+  out << std::setprecision(17);
+  for (size_t k = 0; k < ps.size(); ++k) {
+    const auto& p = ps[k];
+    out << "problem " << k << ' ' << p.focal << '\n';
+    out << "R";
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) out << ' ' << p.cam_from_world.rotation(r, c);
+    const auto& t = p.cam_from_world.translation;
+    out << " t " << t.x() << ' ' << t.y() << ' ' << t.z() << '\n';
+    for (int i = 0; i < 4; ++i)
+      out << p.points2D[i].x() << ' ' << p.points2D[i].y() << ' ' << p.points3D[i].x() << ' '
+          << p.points3D[i].y() << ' ' << p.points3D[i].z() << '\n';
+  }
+}
+
+void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const std::string& out_dir,
+               std::ostringstream* last) {
+  const double kPriorPx = 800.0;
+  const double noises_px[] = {0.0, 0.5, 1.0};
+  const P4PfOptions options;
+  std::printf("\nP4Pf: %d problems per noise level, focal log-uniform 0.1x-10x the prior, image "
+              "half-width 0.42 priors, noise in px at a %.0f px prior; ns/solve: fastest of %d "
+              "interleaved passes\n",
+              trials, kPriorPx, reps);
+  std::printf("%-9s %6s %9s %10s %10s %9s\n", "solver", "noise", "success", "solutions", "ns/solve",
+              "vs macaulay");
+  std::mt19937 rng(static_cast<uint32_t>(seed) + 101);
+  std::uniform_real_distribution<double> ulog(std::log(0.1), std::log(10.0));
+  double ns_at0[3] = {0, 0, 0};
+  double success[3][3];
+  for (int n = 0; n < 3; ++n) {
+    std::vector<testing::SyntheticPoseProblem> problems;
+    for (int k = 0; k < trials; ++k) {
+      const double f = std::exp(ulog(rng));
+      problems.push_back(
+          testing::MakePoseProblem(4, &rng, f, noises_px[n] / kPriorPx, std::min(0.42 / f, 1.5)));
+    }
+    if (!out_dir.empty()) {
+      char name[64];
+      std::snprintf(name, sizeof(name), "/p4pf_%.1fpx.txt", noises_px[n]);
+      WriteP4PfProblems(out_dir + name, problems);
+    }
+    double best_ns[3] = {1e30, 1e30, 1e30};
+    std::vector<CameraPoseFocal> sols;
+    for (int r = 0; r < reps; ++r) {
+      for (int s = 0; s < 3; ++s) {
+        const auto t0 = std::chrono::steady_clock::now();
+        long count = 0;
+        for (const auto& p : problems) count += SolveP4Pf(kP4PfSolvers[s], p, options, &sols);
+        const double ns = 1000.0 * Us(t0) / trials;
+        if (count < 0) std::printf("unreachable\n");  // keeps the loop from being elided
+        best_ns[s] = std::min(best_ns[s], ns);
+      }
+    }
+    for (int s = 0; s < 3; ++s) {
+      int hits = 0;
+      long num_solutions = 0;
+      for (const auto& p : problems) {
+        num_solutions += SolveP4Pf(kP4PfSolvers[s], p, options, &sols);
+        hits += P4PfSuccess(sols, p, noises_px[n] == 0.0);
+      }
+      success[s][n] = 100.0 * hits / trials;
+      if (n == 0) ns_at0[s] = best_ns[s];
+      std::printf("%-9s %5.1fpx %8.2f%% %10.2f %10.0f %9.2fx\n", kP4PfSolvers[s], noises_px[n],
+                  success[s][n], static_cast<double>(num_solutions) / trials, best_ns[s],
+                  best_ns[s] / best_ns[1]);
+    }
+  }
+  // RANSAC + refinement, as the localizer runs it for a guessed camera.
+  std::printf("\nRANSAC + refinement (EstimateAbsolutePoseHybrid, defaults, unknown focal): %d "
+              "problems per noise level, 200 matches, 30%% inliers, prior = true focal / factor, "
+              "factor log-uniform 0.1-10\n",
+              ransac_problems);
+  std::printf("%-9s %6s %9s %6s %7s %10s\n", "solver", "noise", "correct", "wrong", "failed",
+              "median_ms");
+  double ransac_correct[3][3], ransac_ms[3] = {0, 0, 0};
+  for (int n = 0; n < 3; ++n) {
+    std::mt19937 prng(static_cast<uint32_t>(seed) + 202 + n);
+    testing::RealisticProblemOptions po;
+    po.inlier_ratio = 0.3;
+    po.noise_px = noises_px[n];
+    std::vector<testing::SyntheticHybridProblem> problems;
+    std::vector<double> factors;
+    for (int k = 0; k < ransac_problems; ++k) {
+      problems.push_back(testing::MakeRealisticProblem(&prng, po));
+      factors.push_back(std::exp(ulog(prng)));
+    }
+    for (int s = 0; s < 3; ++s) {
+      AbsolutePoseOptions pose_options;
+      pose_options.p4pf.solver = kP4PfSolvers[s];
+      int correct = 0, wrong = 0, failed = 0;
+      std::vector<double> times;
+      for (int k = 0; k < ransac_problems; ++k) {
+        const auto& p = problems[k];
+        pose_options.ransac.random_seed = static_cast<uint64_t>(k);
+        const auto t0 = std::chrono::steady_clock::now();
+        const auto r = EstimateAbsolutePoseHybrid(pose_options, p.matches,
+                                                  testing::MakePinhole(p.focal / factors[k]), false);
+        times.push_back(Us(t0) / 1000.0);
+        const bool ok =
+            RotationErrorRad(r.cam_from_world.rotation, p.cam_from_world.rotation) <= M_PI / 180 &&
+            (r.cam_from_world.Center() - p.cam_from_world.Center()).norm() <= 0.1 &&
+            std::abs(r.focal_px - p.focal) <= 0.02 * p.focal;
+        if (!r.success) {
+          ++failed;
+        } else if (ok) {
+          ++correct;
+        } else {
+          ++wrong;
+        }
+      }
+      std::nth_element(times.begin(), times.begin() + times.size() / 2, times.end());
+      ransac_correct[s][n] = 100.0 * correct / ransac_problems;
+      if (n == 2) ransac_ms[s] = times[times.size() / 2];
+      std::printf("%-9s %5.1fpx %8.1f%% %6d %7d %10.2f\n", kP4PfSolvers[s], noises_px[n],
+                  ransac_correct[s][n], wrong, failed, times[times.size() / 2]);
+    }
+  }
+  *last << std::setprecision(2);
+  for (int s = 0; s < 3; ++s) {
+    const std::string name = std::string("p4pf_") + kP4PfSolvers[s];
+    *last << ' ' << name << "_ns=" << std::setprecision(0) << ns_at0[s] << std::setprecision(2)
+          << ' ' << name << "_exact_pct=" << success[s][0] << ' ' << name
+          << "_close_05px_pct=" << success[s][1] << ' ' << name << "_close_1px_pct=" << success[s][2]
+          << ' ' << name << "_ransac_correct_pct_0px=" << ransac_correct[s][0] << ' ' << name
+          << "_ransac_correct_pct_1px=" << ransac_correct[s][2] << ' ' << name
+          << "_ransac_ms_1px=" << ransac_ms[s];
+  }
+}
+
 void RunBench(int argc, char** argv) {
   int trials = 2000;
+  int p4pf_trials = 5000;
+  int ransac_problems = 60;
+  int reps = 5;
   uint64_t seed = 0;
+  std::string p4pf_out;
   ArgParser args("bench_solvers",
-                 "Solution counts, ground-truth hit rates and median runtimes of P3P, P4Pf, P6P.");
+                 "Solution counts, ground-truth hit rates and runtimes of P3P, P6P and the P4Pf "
+                 "solvers side by side (then RANSAC with each P4Pf solver).");
   args.Add("trials", &trials, "random problems per solver");
+  args.Add("p4pf_trials", &p4pf_trials, "P4Pf problems per noise level");
+  args.Add("ransac_problems", &ransac_problems,
+           "RANSAC problems (guessed camera) per noise level and P4Pf solver");
+  args.Add("reps", &reps, "timed passes over the P4Pf problems (the fastest is reported)");
   args.Add("seed", &seed, "seed of the problem generator");
+  args.Add("p4pf_out", &p4pf_out, "folder for the P4Pf problem files (empty: none)");
   if (!args.Parse(argc, argv)) return;
+  if (trials < 1 || p4pf_trials < 1 || ransac_problems < 1 || reps < 1)
+    throw std::invalid_argument("bench_solvers: --trials, --p4pf_trials, --ransac_problems and "
+                                "--reps must be >= 1");
   std::mt19937 rng(static_cast<uint32_t>(seed));
   const Figures p3p = Bench(trials, [&](int, int* n, bool* hit) {
     const auto p = testing::MakePoseProblem(3, &rng);
@@ -61,19 +262,6 @@ void RunBench(int argc, char** argv) {
     *n = P3P(p.bearings, p.points3D, &poses);
     const double us = Us(t0);
     for (const auto& pose : poses) *hit |= testing::PoseError(pose, p.cam_from_world) < 1e-6;
-    return us;
-  });
-  std::uniform_real_distribution<double> uf(0.4, 2.5);
-  const Figures p4pf = Bench(trials, [&](int, int* n, bool* hit) {
-    const double f = uf(rng);
-    const auto p = testing::MakePoseProblem(4, &rng, f);
-    std::vector<CameraPoseFocal> sols;
-    const auto t0 = std::chrono::steady_clock::now();
-    *n = P4Pf(p.points2D, p.points3D, &sols);
-    const double us = Us(t0);
-    for (const auto& s : sols)
-      *hit |= testing::PoseError(s.cam_from_world, p.cam_from_world) < 1e-6 &&
-              std::abs(s.focal - f) < 1e-6 * f;
     return us;
   });
   const Figures p6p = Bench(trials, [&](int, int* n, bool* hit) {
@@ -89,13 +277,15 @@ void RunBench(int argc, char** argv) {
              std::abs(K(0, 0) - 800.0) < 1e-6 * 800.0;
     return us;
   });
-  for (const auto& [name, f] :
-       {std::make_pair("P3P", p3p), std::make_pair("P4Pf", p4pf), std::make_pair("P6P DLT", p6p)}) {
+  for (const auto& [name, f] : {std::make_pair("P3P", p3p), std::make_pair("P6P DLT", p6p)}) {
     std::printf("%-8s solutions %.2f  ground truth %.2f%%  median %.2f us\n", name,
                 f.mean_solutions, 100.0 * f.hit_rate, f.median_us);
   }
-  std::printf("p3p_us=%.3f p4pf_us=%.3f p6p_us=%.3f\n", p3p.median_us, p4pf.median_us,
-              p6p.median_us);
+  std::ostringstream last;
+  last << std::fixed << std::setprecision(3) << "p3p_us=" << p3p.median_us
+       << " p6p_us=" << p6p.median_us;
+  BenchP4Pf(p4pf_trials, ransac_problems, reps, seed, p4pf_out, &last);
+  std::printf("%s\n", last.str().c_str());
 }
 
 }  // namespace

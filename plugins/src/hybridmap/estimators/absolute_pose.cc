@@ -82,7 +82,9 @@ void P4PfEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>
     x[i] = x_[sample[i]];
     X[i] = points3D_[sample[i]];
   }
-  if (options_.closed_form) {
+  if (options_.solver == "minimal") {
+    P4PfMinimal(x, X, models, options_);
+  } else if (options_.solver == "macaulay") {
     P4PfClosedForm(x, X, models, options_);
   } else {
     P4Pf(x, X, models, options_);

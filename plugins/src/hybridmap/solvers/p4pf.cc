@@ -53,6 +53,9 @@ void P4PfOptions::Check() const {
   if (!(max_residual > 0.0)) fail("max_residual must be > 0, got " + std::to_string(max_residual));
   if (polish_iterations < 0)
     fail("polish_iterations must be >= 0, got " + std::to_string(polish_iterations));
+  if (newton_steps < 0) fail("newton_steps must be >= 0, got " + std::to_string(newton_steps));
+  if (solver != "minimal" && solver != "macaulay" && solver != "search")
+    fail("solver must be minimal, macaulay or search, got '" + solver + "'");
 }
 
 double RefinePoseFocal(const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector3d>& X,

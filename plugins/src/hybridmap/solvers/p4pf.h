@@ -30,6 +30,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <string>
 #include <vector>
 
 #include "hybridmap/solvers/camera_pose.h"
@@ -37,10 +38,14 @@
 namespace hybridmap {
 
 struct P4PfOptions {
-  // P4PfEstimator uses P4PfClosedForm (default) or the search solver P4Pf.
-  bool closed_form = true;
+  // Solver of P4PfEstimator: "minimal" (P4PfMinimal, default: up to 8
+  // solutions of the minimal problem, ~2-3 us), "macaulay" (P4PfClosedForm:
+  // one least-squares solution of the over-determined system, ~18 us) or
+  // "search" (P4Pf: focal search plus Levenberg-Marquardt, ~60 us).
+  std::string solver = "minimal";
   // Focal range, in units of the prior focal used for normalisation: the
-  // search range of P4Pf, the accepted range of P4PfClosedForm's solutions.
+  // search range of P4Pf, the accepted range of the closed-form solvers'
+  // solutions.
   double min_focal = 0.05;
   double max_focal = 20.0;
   // Number of logarithmically spaced focal samples for the P3P seeds.
@@ -49,13 +54,16 @@ struct P4PfOptions {
   int max_refined_seeds = 6;
   // Levenberg-Marquardt iterations per seed.
   int max_iterations = 30;
-  // Accept a solution if the RMS image residual (normalised units) is below.
-  // With noisy minimal samples the 8x7 system has no exact solution; RANSAC's
-  // verification decides, so this only drops non-converged seeds.
+  // Accept a solution if the RMS image residual on the 4 points (normalised
+  // units) is below. With noisy minimal samples the 8x7 system has no exact
+  // solution; RANSAC's verification decides, so this only drops non-converged
+  // seeds and, for P4PfMinimal, the roots that violate the fourth equation.
   double max_residual = 1e-2;
   // P4PfClosedForm: Levenberg-Marquardt iterations polishing its solution on
   // the 8 equations (0: none).
   int polish_iterations = 1;
+  // P4PfMinimal: Newton steps polishing each root on its three quadrics.
+  int newton_steps = 2;
 
   void Check() const;  // throws std::invalid_argument naming the field
 };
@@ -92,6 +100,42 @@ int P4PfClosedForm(const std::vector<Eigen::Vector2d>& points2D,
                    const std::vector<Eigen::Vector3d>& points3D,
                    std::vector<CameraPoseFocal>* solutions,
                    const P4PfOptions& options = P4PfOptions());
+
+// Minimal P4Pf (the formulation of Larsson, Kukelova, Oskarsson, Astrom,
+// "Making minimal solvers for absolute pose estimation compact and robust",
+// ICCV 2017, solved as three quadrics in three unknowns as in Kukelova,
+// Heller, Fitzgibbon, "Efficient intersection of three quadrics and
+// applications in computer vision", CVPR 2016 (E3Q3)). Camera matrix
+// P = diag(1, 1, 1/f) [R t] up to scale s, rows P1, P2, P3; world points
+// centred and scaled (X~_i homogeneous).
+//   1. The third component of x~_i x P X~_i = 0, x_i P2.X~_i - y_i P1.X~_i = 0,
+//      involves only p = (P1, P2): 4 linear equations in 8 unknowns, a
+//      4-dimensional null space. Chart: p = n0 + B a, a in R^3, with
+//      phi(p) = sum_i (x_i P1 + y_i P2).X~_i = 1 and phi(B) = 0; phi is
+//      (s / f) sum_i d_i |x_i|^2 (d_i the depths), positive for a camera in
+//      front of the points, so the chart never misses the solution.
+//   2. x_i times the second and y_i times the first component give
+//      |x_i|^2 P3.X~_i = (x_i P1 + y_i P2).X~_i: P3 is affine in a too.
+//   3. With r1, r2, v the rotation parts of P1, P2, P3: r1.r2 = 0,
+//      |r1|^2 = |r2|^2, v.r1 = 0 are three quadrics in a (v.r2 = 0 is the
+//      over-determining fourth). Hiding one unknown and eliminating the
+//      other two's square terms gives a 3x3 polynomial matrix whose
+//      determinant is the degree-8 resultant; its real roots by Sturm
+//      sequences (sturm.h), the two others from the matrix's null vector,
+//      then newton_steps Newton steps on the three quadrics.
+//   4. R = (r1 / s, r2 / s, r1 x r2 / s^2), s / f = v.r3, t from the fourth
+//      column. Kept: solutions with f in [min_focal, max_focal], the four
+//      points in front of the camera and an RMS reprojection residual on the
+//      four points below max_residual (this drops the roots that violate the
+//      fourth equation), sorted by that residual.
+// No solution for coplanar or collinear points (the 4x4 matrix of X~_i is
+// singular) or an image point at the principal point (step 1 loses rank).
+// Input normalisation as for P4Pf (pixels minus principal point over a focal
+// prior, so f is O(1)); options' search fields are unused.
+int P4PfMinimal(const std::vector<Eigen::Vector2d>& points2D,
+                const std::vector<Eigen::Vector3d>& points3D,
+                std::vector<CameraPoseFocal>* solutions,
+                const P4PfOptions& options = P4PfOptions());
 
 // Levenberg-Marquardt polishing of (R, t, f) on N >= 4 correspondences, as
 // used in step 2. Returns the final RMS residual (inf on failure).
