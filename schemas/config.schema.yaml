@@ -747,15 +747,19 @@ properties:
         minimum: 1
         default: 2
         description: Refine / recount rounds, repeated while the inliers grow.
-      p4pf_closed_form:
-        type: boolean
-        default: true
+      p4pf_solver:
+        type: string
+        enum: [minimal, macaulay, search]
+        default: minimal
         description: >
-          Unknown focal: the closed-form P4Pf (depths from a degree-4 Macaulay
-          matrix, one solution, ~18 us, any focal within p4pf_min_focal ..
-          p4pf_max_focal; solvers/p4pf.h P4PfClosedForm); false: the focal
+          Unknown focal: the P4Pf solver (solvers/p4pf.h). minimal: the minimal
+          solver (three quadrics in the camera matrix's null-space chart, a
+          degree-8 resultant, Sturm roots; up to 8 solutions, ~2-4 us, any focal
+          within p4pf_min_focal .. p4pf_max_focal; P4PfMinimal); macaulay: the
+          least-squares closed form (depths from a degree-4 Macaulay matrix, one
+          solution, ~18 us, noise-sensitive; P4PfClosedForm); search: the focal
           search over p4pf_focal_samples P3P seeds plus Levenberg-Marquardt
-          (~60 us, misses focals far from the prior).
+          (~60 us, misses focals far from the prior; P4Pf).
       p4pf_min_focal:
         type: number
         exclusiveMinimum: 0
@@ -774,7 +778,7 @@ properties:
         type: integer
         minimum: 2
         default: 32
-        description: Focal samples seeding the focal-search solver (p4pf_closed_form false).
+        description: Focal samples seeding the focal-search solver (p4pf_solver search).
       seed:
         type: integer
         minimum: 0

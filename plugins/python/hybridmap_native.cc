@@ -164,8 +164,8 @@ NB_MODULE(_native, m) {
   HYBRIDMAP_OPTION("refine_loss_scale", pose.refinement.loss_scale, "robust loss scale, pixels");
   HYBRIDMAP_OPTION("refine_max_iterations", pose.refinement.max_num_iterations, "Ceres iterations");
   HYBRIDMAP_OPTION("refine_rounds", pose.refinement.max_num_rounds, "refine / recount rounds");
-  HYBRIDMAP_OPTION("p4pf_closed_form", pose.p4pf.closed_form,
-                   "unknown focal: closed-form P4Pf (false: focal search + LM)");
+  HYBRIDMAP_OPTION("p4pf_solver", pose.p4pf.solver,
+                   "unknown focal: P4Pf solver, minimal, macaulay or search");
   HYBRIDMAP_OPTION("p4pf_min_focal", pose.p4pf.min_focal,
                    "P4Pf focal range, lower end (x guessed focal)");
   HYBRIDMAP_OPTION("p4pf_max_focal", pose.p4pf.max_focal,

@@ -106,8 +106,8 @@ void RunLocalizeTool(int argc, char** argv) {
                  "Ceres iterations per refinement");
   args.AddConfig("localization.refine_rounds", &o.pose.refinement.max_num_rounds,
                  "refine / recount rounds (repeated while the inliers grow)");
-  args.AddConfig("localization.p4pf_closed_form", &o.pose.p4pf.closed_form,
-                 "unknown focal: closed-form P4Pf (false: the focal search + LM solver)");
+  args.AddConfig("localization.p4pf_solver", &o.pose.p4pf.solver,
+                 "unknown focal: P4Pf solver, minimal (default), macaulay or search");
   args.AddConfig("localization.p4pf_min_focal", &o.pose.p4pf.min_focal,
                  "P4Pf focal search range, lower end, in units of the guessed focal");
   args.AddConfig("localization.p4pf_max_focal", &o.pose.p4pf.max_focal,
