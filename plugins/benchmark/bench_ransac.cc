@@ -10,10 +10,10 @@
 // Correct: rotation error <= 1 deg and camera centre error <= 0.1 (scene
 // depths 2-10). Registered: success with >= min_num_inliers (12) inliers.
 //
-// P4Pf problems (P4PfClosedForm, default options): 4 exact correspondences in units of the prior
-// focal (image half-width 0.42 prior focals, as for COLMAP's guess 1.2 max(w, h)), true focal
-// log-uniform in [0.1, 10] priors, field of view following it. Success: a solution with focal
-// within 1e-4 (relative) and rotation within 1e-4 rad of the truth.
+// P4Pf problems (the default solver of P4PfOptions, P4PfMinimal): 4 exact correspondences in units
+// of the prior focal (image half-width 0.42 prior focals, as for COLMAP's guess 1.2 max(w, h)),
+// true focal log-uniform in [0.1, 10] priors, field of view following it. Success: a solution with
+// focal within 1e-4 (relative) and rotation within 1e-4 rad of the truth.
 //
 //   bench_ransac --out DIR [--problems N] [--ratios 0.1 0.15 ...] [--p4pf_trials N] [--seed S]
 // Writes DIR/ransac_problems.txt, DIR/ransac_ours.csv, DIR/p4pf_problems.txt,
@@ -154,7 +154,7 @@ void RunBench(int argc, char** argv) {
     std::vector<CameraPoseFocal> sols;
     const int reps = 5;
     const auto t0 = std::chrono::steady_clock::now();
-    for (int r = 0; r < reps; ++r) P4PfClosedForm(p.points2D, p.points3D, &sols, p4pf_options);
+    for (int r = 0; r < reps; ++r) P4PfMinimal(p.points2D, p.points3D, &sols, p4pf_options);
     const double t_us = 1000.0 * Ms(t0) / reps;
     bool hit = false;
     for (const auto& s : sols) {

@@ -9,26 +9,25 @@
 // P4PfClosedForm; search = P4Pf), 4 correspondences in units of the prior
 // focal, true focal log-uniform in [0.1, 10] priors, image half-width 0.42
 // priors (COLMAP's prior 1.2 max(w, h), so the field of view follows the
-// focal), pixel noise 0, 0.5 and 1 px at an 800 px prior. ns/solve: total
-// time of a pass over all problems divided by their number, the fastest of
-// --reps passes, the solvers interleaved within a pass (the machine is shared:
-// compare the ratios). Success: at 0 px a solution within 1e-6 (rotation,
-// rad; focal, relative) and 1e-5 (camera centre; depths 2-10) of the truth,
-// with noise a solution within 5% focal and 1 degree rotation.
-// Then the localizer's path for a guessed camera: EstimateAbsolutePoseHybrid
-// at the default options (RANSAC with P4Pf, Ceres refinement, acceptance)
-// on MakeRealisticProblem (200 matches, 30% inliers, realistic co-visibility,
-// PINHOLE 640x480 focal 800) with the prior focal = true / factor, factor
-// log-uniform in [0.1, 10]; correct: rotation <= 1 deg, centre <= 0.1, focal
-// within 2%.
-// With --p4pf_out DIR the P4Pf problems are written to DIR/p4pf_<noise>px.txt
-// (tests/benchmarks/bench_p4pf.py runs PoseLib on them).
+// focal), pixel noise 0, 0.5 and 1 px at an 800 px prior. ns/solve: thread
+// CPU time of a pass over all problems divided by their number, the fastest
+// of --reps passes, the solvers interleaved (the machine is shared: compare
+// the ratios to macaulay, the solver this one replaces). Success: at 0 px a solution within 1e-6
+// (rotation, rad; focal, relative) and 1e-5 (camera centre; depths 2-10) of the truth, with noise a
+// solution within 5% focal and 1 degree rotation. Then the localizer's path for a guessed camera:
+// EstimateAbsolutePoseHybrid at the default options (RANSAC with P4Pf, Ceres refinement,
+// acceptance) on MakeRealisticProblem (200 matches, 30% inliers, realistic co-visibility, PINHOLE
+// 640x480 focal 800) with the prior focal = true / factor, factor log-uniform in [0.1, 10];
+// correct: rotation <= 1 deg, centre <= 0.1, focal within 2%. With --p4pf_out DIR the P4Pf problems
+// are written to DIR/p4pf_<noise>px.txt (tests/benchmarks/bench_p4pf.py runs PoseLib on them).
 //
 //   bench_solvers [--trials N] [--p4pf_trials N] [--ransac_problems N] [--reps R] [--seed S]
 //                 [--p4pf_out DIR]
 // Last line: p3p_us=... p6p_us=... then per P4Pf solver <solver>_ns=,
 // <solver>_exact_pct=, <solver>_close_05px_pct=, <solver>_close_1px_pct=,
 // <solver>_ransac_correct_pct_<noise>px=, <solver>_ransac_ms=.
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -73,6 +72,14 @@ Figures Bench(int trials, const Solve& solve) {
           times[times.size() / 2]};
 }
 
+// CPU time of this thread, ns: on the shared 2-core machine wall time counts
+// other processes' time slices; the solvers' cost is their CPU time.
+double ThreadCpuNs() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return 1e9 * static_cast<double>(ts.tv_sec) + static_cast<double>(ts.tv_nsec);
+}
+
 double Us(std::chrono::steady_clock::time_point a) {
   return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - a).count();
 }
@@ -100,7 +107,8 @@ bool P4PfSuccess(const std::vector<CameraPoseFocal>& sols, const testing::Synthe
   return false;
 }
 
-void WriteP4PfProblems(const std::string& path, const std::vector<testing::SyntheticPoseProblem>& ps) {
+void WriteP4PfProblems(const std::string& path,
+                       const std::vector<testing::SyntheticPoseProblem>& ps) {
   std::ofstream out(path);
   if (!out) throw std::runtime_error("bench_solvers: cannot write " + path);
   out << std::setprecision(17);
@@ -123,10 +131,11 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
   const double kPriorPx = 800.0;
   const double noises_px[] = {0.0, 0.5, 1.0};
   const P4PfOptions options;
-  std::printf("\nP4Pf: %d problems per noise level, focal log-uniform 0.1x-10x the prior, image "
-              "half-width 0.42 priors, noise in px at a %.0f px prior; ns/solve: fastest of %d "
-              "interleaved passes\n",
-              trials, kPriorPx, reps);
+  std::printf(
+      "\nP4Pf: %d problems per noise level, focal log-uniform 0.1x-10x the prior, image "
+      "half-width 0.42 priors, noise in px at a %.0f px prior; ns/solve: thread CPU time, "
+      "fastest of %d interleaved passes\n",
+      trials, kPriorPx, reps);
   std::printf("%-9s %6s %9s %10s %10s %9s\n", "solver", "noise", "success", "solutions", "ns/solve",
               "vs macaulay");
   std::mt19937 rng(static_cast<uint32_t>(seed) + 101);
@@ -149,10 +158,10 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
     std::vector<CameraPoseFocal> sols;
     for (int r = 0; r < reps; ++r) {
       for (int s = 0; s < 3; ++s) {
-        const auto t0 = std::chrono::steady_clock::now();
+        const double t0 = ThreadCpuNs();
         long count = 0;
         for (const auto& p : problems) count += SolveP4Pf(kP4PfSolvers[s], p, options, &sols);
-        const double ns = 1000.0 * Us(t0) / trials;
+        const double ns = (ThreadCpuNs() - t0) / trials;
         if (count < 0) std::printf("unreachable\n");  // keeps the loop from being elided
         best_ns[s] = std::min(best_ns[s], ns);
       }
@@ -172,10 +181,11 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
     }
   }
   // RANSAC + refinement, as the localizer runs it for a guessed camera.
-  std::printf("\nRANSAC + refinement (EstimateAbsolutePoseHybrid, defaults, unknown focal): %d "
-              "problems per noise level, 200 matches, 30%% inliers, prior = true focal / factor, "
-              "factor log-uniform 0.1-10\n",
-              ransac_problems);
+  std::printf(
+      "\nRANSAC + refinement (EstimateAbsolutePoseHybrid, defaults, unknown focal): %d "
+      "problems per noise level, 200 matches, 30%% inliers, prior = true focal / factor, "
+      "factor log-uniform 0.1-10\n",
+      ransac_problems);
   std::printf("%-9s %6s %9s %6s %7s %10s\n", "solver", "noise", "correct", "wrong", "failed",
               "median_ms");
   double ransac_correct[3][3], ransac_ms[3] = {0, 0, 0};
@@ -199,8 +209,8 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
         const auto& p = problems[k];
         pose_options.ransac.random_seed = static_cast<uint64_t>(k);
         const auto t0 = std::chrono::steady_clock::now();
-        const auto r = EstimateAbsolutePoseHybrid(pose_options, p.matches,
-                                                  testing::MakePinhole(p.focal / factors[k]), false);
+        const auto r = EstimateAbsolutePoseHybrid(
+            pose_options, p.matches, testing::MakePinhole(p.focal / factors[k]), false);
         times.push_back(Us(t0) / 1000.0);
         const bool ok =
             RotationErrorRad(r.cam_from_world.rotation, p.cam_from_world.rotation) <= M_PI / 180 &&
@@ -226,8 +236,9 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
     const std::string name = std::string("p4pf_") + kP4PfSolvers[s];
     *last << ' ' << name << "_ns=" << std::setprecision(0) << ns_at0[s] << std::setprecision(2)
           << ' ' << name << "_exact_pct=" << success[s][0] << ' ' << name
-          << "_close_05px_pct=" << success[s][1] << ' ' << name << "_close_1px_pct=" << success[s][2]
-          << ' ' << name << "_ransac_correct_pct_0px=" << ransac_correct[s][0] << ' ' << name
+          << "_close_05px_pct=" << success[s][1] << ' ' << name
+          << "_close_1px_pct=" << success[s][2] << ' ' << name
+          << "_ransac_correct_pct_0px=" << ransac_correct[s][0] << ' ' << name
           << "_ransac_correct_pct_1px=" << ransac_correct[s][2] << ' ' << name
           << "_ransac_ms_1px=" << ransac_ms[s];
   }
@@ -252,8 +263,9 @@ void RunBench(int argc, char** argv) {
   args.Add("p4pf_out", &p4pf_out, "folder for the P4Pf problem files (empty: none)");
   if (!args.Parse(argc, argv)) return;
   if (trials < 1 || p4pf_trials < 1 || ransac_problems < 1 || reps < 1)
-    throw std::invalid_argument("bench_solvers: --trials, --p4pf_trials, --ransac_problems and "
-                                "--reps must be >= 1");
+    throw std::invalid_argument(
+        "bench_solvers: --trials, --p4pf_trials, --ransac_problems and "
+        "--reps must be >= 1");
   std::mt19937 rng(static_cast<uint32_t>(seed));
   const Figures p3p = Bench(trials, [&](int, int* n, bool* hit) {
     const auto p = testing::MakePoseProblem(3, &rng);

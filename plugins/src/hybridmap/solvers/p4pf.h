@@ -63,7 +63,7 @@ struct P4PfOptions {
   // the 8 equations (0: none).
   int polish_iterations = 1;
   // P4PfMinimal: Newton steps polishing each root on its three quadrics.
-  int newton_steps = 2;
+  int newton_steps = 1;
 
   void Check() const;  // throws std::invalid_argument naming the field
 };

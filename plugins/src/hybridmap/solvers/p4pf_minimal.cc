@@ -124,14 +124,14 @@ int SolveThreeQuadrics(const std::array<Quadric, 3>& q, int newton_steps,
   // Row A: u (uw) - w (u^2) reduced; row B: w (uw) - u (w^2); row W: w A.
   const Poly2 Au = Add(Add(Mul(Q[0], P[2]), Mul(Q[1], P[1]), -1.0), R[1]);
   const Poly2 Aw = Add(Add(Mul(Q[0], Q[2]), Mul(P[1], Q[0]), -1.0),
-                    Add(Mul(Add(Q[1], P[0], -1.0), Q[1]), R[0]), -1.0);
-  const Poly3 A1 = Add(Add(Mul(Q[0], R[2]), Mul(P[1], R[0]), -1.0), Mul(Add(Q[1], P[0], -1.0), R[1]),
-                    -1.0);
+                       Add(Mul(Add(Q[1], P[0], -1.0), Q[1]), R[0]), -1.0);
+  const Poly3 A1 =
+      Add(Add(Mul(Q[0], R[2]), Mul(P[1], R[0]), -1.0), Mul(Add(Q[1], P[0], -1.0), R[1]), -1.0);
   const Poly2 Bu = Add(Add(Mul(P[2], P[0]), Mul(Add(P[1], Q[2], -1.0), P[1]), -1.0),
-                    Add(Mul(Q[1], P[2]), R[2]), -1.0);
+                       Add(Mul(Q[1], P[2]), R[2]), -1.0);
   const Poly2 Bw = Add(Add(Mul(P[2], Q[0]), Mul(P[1], Q[1]), -1.0), R[1]);
-  const Poly3 B1 = Add(Add(Mul(P[2], R[0]), Mul(Add(P[1], Q[2], -1.0), R[1]), -1.0), Mul(Q[1], R[2]),
-                    -1.0);
+  const Poly3 B1 =
+      Add(Add(Mul(P[2], R[0]), Mul(Add(P[1], Q[2], -1.0), R[1]), -1.0), Mul(Q[1], R[2]), -1.0);
   // w (Au u + Aw w + A1): Au uw + Aw w^2 + A1 w, with uw and w^2 reduced.
   const Poly3 Wu = Add(Mul(Au, P[1]), Mul(Aw, P[2]), 1.0);
   const Poly3 Ww = Add(Add(Mul(Au, Q[1]), Mul(Aw, Q[2])), A1, -1.0);
@@ -219,8 +219,10 @@ int P4PfMinimal(const std::vector<Eigen::Vector2d>& points2D,
   const double rmax = std::abs(QR(0, 0));
   for (int i = 1; i < 4; ++i)
     if (!(std::abs(QR(i, i)) > 1e-10 * rmax)) return 0;  // a point at the principal point
-  const Eigen::Matrix<double, 8, 8> Qfull = qr.householderQ();
-  const Eigen::Matrix<double, 8, 4> N = Qfull.rightCols<4>();
+  // Null space: the last 4 columns of Q, Q applied to (0; I) (not formed whole).
+  Eigen::Matrix<double, 8, 4> N = Eigen::Matrix<double, 8, 4>::Zero();
+  N.bottomRows<4>().setIdentity();
+  N.applyOnTheLeft(qr.householderQ());
   // Chart phi(p) = sum_i b_i = (s / f) sum_i d_i |x_i|^2 > 0 for a camera in
   // front of the points: p = n0 + B a with phi(n0) = 1, phi(B) = 0.
   const Eigen::Matrix<double, 8, 1> c = G.colwise().sum().transpose();

@@ -113,9 +113,10 @@ TEST(P4PfMinimal, ExactDataFocalsFromATenthToTenTimesThePrior) {
     misranked += hit && !Exact(sols[0], problem, 1e-6);
   }
   const double rate = static_cast<double>(exact) / kTrials;
-  std::printf("[P4PfMinimal] exact (rotation 1e-6 rad, centre 1e-5, focal 1e-6 relative) in %d / "
-              "%d (%.2f%%), mean %.2f solutions\n",
-              exact, kTrials, 100.0 * rate, static_cast<double>(total) / kTrials);
+  std::printf(
+      "[P4PfMinimal] exact (rotation 1e-6 rad, centre 1e-5, focal 1e-6 relative) in %d / "
+      "%d (%.2f%%), mean %.2f solutions\n",
+      exact, kTrials, 100.0 * rate, static_cast<double>(total) / kTrials);
   EXPECT_GE(rate, 0.995);
   EXPECT_EQ(misranked, 0) << "a wrong solution ranked above the true one";
 }
@@ -145,9 +146,10 @@ TEST(P4PfMinimal, PixelNoiseAgainstTheOlderSolvers) {
       P4Pf(problem.points2D, problem.points3D, &sols);
       close_search += any_close(sols);
     }
-    std::printf("[P4PfMinimal] %.1f px noise, focal 0.1x-10x: close (focal 5%%, rotation 1 deg) "
-                "minimal %d, macaulay %d, focal search %d of %d\n",
-                px, close, close_macaulay, close_search, kTrials);
+    std::printf(
+        "[P4PfMinimal] %.1f px noise, focal 0.1x-10x: close (focal 5%%, rotation 1 deg) "
+        "minimal %d, macaulay %d, focal search %d of %d\n",
+        px, close, close_macaulay, close_search, kTrials);
     EXPECT_GE(close, close_macaulay);
     EXPECT_GE(close, 0.5 * kTrials * (px < 0.75 ? 1.15 : 0.85));
   }
@@ -179,9 +181,10 @@ TEST(P4PfMinimal, NearCoplanarPointsGiveTheTruthOrNothing) {
         ++wrong;
       }
     }
-    std::printf("[P4PfMinimal] near-coplanar, relative thickness %g: best solution close %d, "
-                "none %d, other %d of %d\n",
-                thickness, exact, none, wrong, kTrials);
+    std::printf(
+        "[P4PfMinimal] near-coplanar, relative thickness %g: best solution close %d, "
+        "none %d, other %d of %d\n",
+        thickness, exact, none, wrong, kTrials);
     if (thickness == 0.0) {
       EXPECT_EQ(none, kTrials);
     }
