@@ -7,8 +7,9 @@
 // i.e. 8 equations in 7 unknowns (the 4-point problem is over-determined by
 // one equation; Bujnak et al. solve it with a Groebner basis).
 //
-// Formulation used here (decided for simplicity and robustness, documented in
-// the report): a one-dimensional search over f followed by exact polishing.
+// Three solvers (P4PfOptions::solver): P4PfMinimal, the minimal solver and
+// the default; P4PfClosedForm, a least-squares closed form; P4Pf, described
+// here: a one-dimensional search over f followed by exact polishing.
 //   1. For f on a logarithmic grid in [min_focal, max_focal], run P3P on
 //      points 1..3 with bearings (x_i / f, y_i / f, 1) and measure the image
 //      residual of point 4; the grid points with the smallest residuals (and

@@ -156,40 +156,58 @@ TEST(P4PfMinimal, PixelNoiseAgainstTheOlderSolvers) {
 }
 
 // Near-coplanar points: each point moved along its ray (the data stay
-// exact) by a relative depth change of up to `thickness` off a plane.
+// exact) by a relative depth change of up to `thickness` off a plane; then
+// the same with 1 px noise (no exact answer: finite output, and close about
+// half as often as the focal search).
 TEST(P4PfMinimal, NearCoplanarPointsGiveTheTruthOrNothing) {
-  for (const double thickness : {1e-1, 1e-2, 1e-4, 1e-6, 0.0}) {
-    std::mt19937 rng(63);
-    std::uniform_real_distribution<double> u(-1.0, 1.0);
-    const int kTrials = 1000;
-    int exact = 0, none = 0, wrong = 0;
-    for (int trial = 0; trial < kTrials; ++trial) {
-      auto problem = MakePoseProblem(4, &rng, 1.3, 0.0, 0.35, 2.0, 10.0, /*planar=*/true);
-      const CameraPose& T = problem.cam_from_world;
-      for (auto& X : problem.points3D) {
-        const Eigen::Vector3d cam = T.Transform(X) * (1.0 + thickness * u(rng));
-        X = T.rotation.transpose() * (cam - T.translation);
+  for (const double px : {0.0, 1.0}) {
+    for (const double thickness : {1e-1, 1e-2, 1e-4, 1e-6, 0.0}) {
+      std::mt19937 rng(63);
+      std::uniform_real_distribution<double> u(-1.0, 1.0);
+      std::normal_distribution<double> noise(0.0, px / 800.0);
+      const int kTrials = 1000;
+      int close = 0, none = 0, other = 0, close_search = 0;
+      for (int trial = 0; trial < kTrials; ++trial) {
+        auto problem = MakePoseProblem(4, &rng, 1.3, 0.0, 0.35, 2.0, 10.0, /*planar=*/true);
+        const CameraPose& T = problem.cam_from_world;
+        for (auto& X : problem.points3D) {
+          const Eigen::Vector3d cam = T.Transform(X) * (1.0 + thickness * u(rng));
+          X = T.rotation.transpose() * (cam - T.translation);
+        }
+        if (px > 0.0)
+          for (auto& x : problem.points2D) x += Eigen::Vector2d(noise(rng), noise(rng));
+        std::vector<CameraPoseFocal> sols;
+        P4Pf(problem.points2D, problem.points3D, &sols);
+        close_search += !sols.empty() && Close(sols[0], problem);
+        P4PfMinimal(problem.points2D, problem.points3D, &sols);
+        ASSERT_TRUE(AllFinite(sols));
+        if (sols.empty()) {
+          ++none;
+        } else if (Close(sols[0], problem)) {
+          ++close;
+        } else {
+          ++other;
+        }
       }
-      std::vector<CameraPoseFocal> sols;
-      P4PfMinimal(problem.points2D, problem.points3D, &sols);
-      ASSERT_TRUE(AllFinite(sols));
-      if (sols.empty()) {
-        ++none;
-      } else if (Close(sols[0], problem)) {
-        ++exact;
-      } else {
-        ++wrong;
+      std::printf(
+          "[P4PfMinimal] near-coplanar, relative thickness %g, %.0f px noise: best "
+          "solution close %d, none %d, other %d of %d (focal search: close %d)\n",
+          thickness, px, close, none, other, kTrials, close_search);
+      if (thickness == 0.0) {
+        EXPECT_EQ(none, kTrials);
       }
-    }
-    std::printf(
-        "[P4PfMinimal] near-coplanar, relative thickness %g: best solution close %d, "
-        "none %d, other %d of %d\n",
-        thickness, exact, none, wrong, kTrials);
-    if (thickness == 0.0) {
-      EXPECT_EQ(none, kTrials);
-    }
-    if (thickness >= 1e-2) {
-      EXPECT_GE(exact, 0.99 * kTrials);
+      if (px == 0.0) {
+        EXPECT_EQ(other, 0) << "thickness " << thickness;
+        if (thickness >= 1e-4) {
+          EXPECT_GE(close, 0.99 * kTrials);
+        }
+      } else if (thickness >= 1e-2) {
+        // Near-planar minimal samples with noise are ill-conditioned for any
+        // P4Pf; the focal search (least squares on all 8 equations, and P3P
+        // seeds that do not need 3D structure) stays close about twice as
+        // often (measured 0.48-0.50x): a limit of the minimal formulation.
+        EXPECT_GE(close, 0.4 * close_search) << "thickness " << thickness;
+      }
     }
   }
 }
