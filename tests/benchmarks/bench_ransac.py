@@ -16,7 +16,8 @@ the same problems.
 
 P4Pf: 4 exact correspondences in units of the prior focal, true focal
 log-uniform in 0.1x-10x the prior, the field of view following it (image
-half-width 0.42 priors); the project's P4Pf against `poselib.p4pf`. Times per
+half-width 0.42 priors); the project's default P4Pf (P4PfMinimal) against `poselib.p4pf`
+(bench_p4pf.py compares all three of ours with PoseLib at 0, 0.5 and 1 px). Times per
 call: ours in C++ (5 calls per problem), PoseLib's through its Python binding
 (includes the binding's overhead, ~1 us).
 
