@@ -60,8 +60,8 @@ struct P4PfOptions {
   // solution; RANSAC's verification decides, so this only drops non-converged
   // seeds and, for P4PfMinimal, the roots that violate the fourth equation.
   double max_residual = 1e-2;
-  // P4PfClosedForm: Levenberg-Marquardt iterations polishing its solution on
-  // the 8 equations (0: none).
+  // P4PfMinimal and P4PfClosedForm: Levenberg-Marquardt iterations polishing
+  // each solution on the 8 equations (0: none).
   int polish_iterations = 1;
   // P4PfMinimal: Newton steps polishing each root on its three quadrics.
   int newton_steps = 1;
@@ -125,8 +125,9 @@ int P4PfClosedForm(const std::vector<Eigen::Vector2d>& points2D,
 //      sequences (sturm.h), the two others from the matrix's null vector,
 //      then newton_steps Newton steps on the three quadrics.
 //   4. R = (r1 / s, r2 / s, r1 x r2 / s^2), s / f = v.r3, t from the fourth
-//      column. Kept: solutions with f in [min_focal, max_focal], the four
-//      points in front of the camera and an RMS reprojection residual on the
+//      column; polish_iterations of RefinePoseFocal on the 8 equations (with
+//      noise the fourth equation is otherwise ignored). Kept: solutions with f in [min_focal,
+//      max_focal], the four points in front of the camera and an RMS reprojection residual on the
 //      four points below max_residual (this drops the roots that violate the
 //      fourth equation), sorted by that residual.
 // No solution for coplanar or collinear points (the 4x4 matrix of X~_i is

@@ -158,7 +158,7 @@ TEST(P4PfMinimal, PixelNoiseAgainstTheOlderSolvers) {
 // Near-coplanar points: each point moved along its ray (the data stay
 // exact) by a relative depth change of up to `thickness` off a plane; then
 // the same with 1 px noise (no exact answer: finite output, and close about
-// half as often as the focal search).
+// as often as the focal search).
 TEST(P4PfMinimal, NearCoplanarPointsGiveTheTruthOrNothing) {
   for (const double px : {0.0, 1.0}) {
     for (const double thickness : {1e-1, 1e-2, 1e-4, 1e-6, 0.0}) {
@@ -204,9 +204,10 @@ TEST(P4PfMinimal, NearCoplanarPointsGiveTheTruthOrNothing) {
       } else if (thickness >= 1e-2) {
         // Near-planar minimal samples with noise are ill-conditioned for any
         // P4Pf; the focal search (least squares on all 8 equations, and P3P
-        // seeds that do not need 3D structure) stays close about twice as
-        // often (measured 0.48-0.50x): a limit of the minimal formulation.
-        EXPECT_GE(close, 0.4 * close_search) << "thickness " << thickness;
+        // seeds that need no 3D structure) stays close a little more often
+        // (measured 0.81-0.84x with one polishing iteration): a limit of the
+        // minimal formulation.
+        EXPECT_GE(close, 0.7 * close_search) << "thickness " << thickness;
       }
     }
   }
