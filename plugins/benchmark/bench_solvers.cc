@@ -6,7 +6,8 @@
 //
 // P4Pf, side by side on identical problems (issue #13): the three solvers of
 // solvers/p4pf.h (minimal = P4PfMinimal, the default; macaulay =
-// P4PfClosedForm; search = P4Pf), 4 correspondences in units of the prior
+// P4PfClosedForm; search = P4Pf; and minimal1 = P4PfMinimal with one
+// Levenberg-Marquardt polishing iteration), 4 correspondences in units of the prior
 // focal, true focal log-uniform in [0.1, 10] priors, image half-width 0.42
 // priors (COLMAP's prior 1.2 max(w, h), so the field of view follows the
 // focal), pixel noise 0, 0.5 and 1 px at an 800 px prior. ns/solve: thread
@@ -84,13 +85,23 @@ double Us(std::chrono::steady_clock::time_point a) {
   return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - a).count();
 }
 
-// The P4Pf solvers of solvers/p4pf.h by their P4PfOptions::solver names.
-const char* const kP4PfSolvers[] = {"minimal", "macaulay", "search"};
+// The P4Pf solvers of solvers/p4pf.h by their P4PfOptions::solver names, at
+// their defaults, and the minimal one with one Levenberg-Marquardt polishing
+// iteration ("minimal1", minimal_polish_iterations 1).
+constexpr int kNumP4PfVariants = 4;
+const char* const kP4PfSolvers[kNumP4PfVariants] = {"minimal", "macaulay", "search", "minimal1"};
 
-int SolveP4Pf(const std::string& solver, const testing::SyntheticPoseProblem& p,
-              const P4PfOptions& options, std::vector<CameraPoseFocal>* sols) {
-  if (solver == "minimal") return P4PfMinimal(p.points2D, p.points3D, sols, options);
-  if (solver == "macaulay") return P4PfClosedForm(p.points2D, p.points3D, sols, options);
+P4PfOptions P4PfVariant(const std::string& name) {
+  P4PfOptions options;
+  options.solver = name == "minimal1" ? "minimal" : name;
+  if (name == "minimal1") options.minimal_polish_iterations = 1;
+  return options;
+}
+
+int SolveP4Pf(const testing::SyntheticPoseProblem& p, const P4PfOptions& options,
+              std::vector<CameraPoseFocal>* sols) {
+  if (options.solver == "minimal") return P4PfMinimal(p.points2D, p.points3D, sols, options);
+  if (options.solver == "macaulay") return P4PfClosedForm(p.points2D, p.points3D, sols, options);
   return P4Pf(p.points2D, p.points3D, sols, options);
 }
 
@@ -130,7 +141,8 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
                std::ostringstream* last) {
   const double kPriorPx = 800.0;
   const double noises_px[] = {0.0, 0.5, 1.0};
-  const P4PfOptions options;
+  std::vector<P4PfOptions> variants;
+  for (const char* name : kP4PfSolvers) variants.push_back(P4PfVariant(name));
   std::printf(
       "\nP4Pf: %d problems per noise level, focal log-uniform 0.1x-10x the prior, image "
       "half-width 0.42 priors, noise in px at a %.0f px prior; ns/solve: thread CPU time, "
@@ -140,8 +152,8 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
               "vs macaulay");
   std::mt19937 rng(static_cast<uint32_t>(seed) + 101);
   std::uniform_real_distribution<double> ulog(std::log(0.1), std::log(10.0));
-  double ns_at0[3] = {0, 0, 0};
-  double success[3][3];
+  double ns_at0[kNumP4PfVariants] = {};
+  double success[kNumP4PfVariants][3];
   for (int n = 0; n < 3; ++n) {
     std::vector<testing::SyntheticPoseProblem> problems;
     for (int k = 0; k < trials; ++k) {
@@ -154,23 +166,23 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
       std::snprintf(name, sizeof(name), "/p4pf_%.1fpx.txt", noises_px[n]);
       WriteP4PfProblems(out_dir + name, problems);
     }
-    double best_ns[3] = {1e30, 1e30, 1e30};
+    double best_ns[kNumP4PfVariants] = {1e30, 1e30, 1e30, 1e30};
     std::vector<CameraPoseFocal> sols;
     for (int r = 0; r < reps; ++r) {
-      for (int s = 0; s < 3; ++s) {
+      for (int s = 0; s < kNumP4PfVariants; ++s) {
         const double t0 = ThreadCpuNs();
         long count = 0;
-        for (const auto& p : problems) count += SolveP4Pf(kP4PfSolvers[s], p, options, &sols);
+        for (const auto& p : problems) count += SolveP4Pf(p, variants[s], &sols);
         const double ns = (ThreadCpuNs() - t0) / trials;
         if (count < 0) std::printf("unreachable\n");  // keeps the loop from being elided
         best_ns[s] = std::min(best_ns[s], ns);
       }
     }
-    for (int s = 0; s < 3; ++s) {
+    for (int s = 0; s < kNumP4PfVariants; ++s) {
       int hits = 0;
       long num_solutions = 0;
       for (const auto& p : problems) {
-        num_solutions += SolveP4Pf(kP4PfSolvers[s], p, options, &sols);
+        num_solutions += SolveP4Pf(p, variants[s], &sols);
         hits += P4PfSuccess(sols, p, noises_px[n] == 0.0);
       }
       success[s][n] = 100.0 * hits / trials;
@@ -188,7 +200,7 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
       ransac_problems);
   std::printf("%-9s %6s %9s %6s %7s %10s\n", "solver", "noise", "correct", "wrong", "failed",
               "median_ms");
-  double ransac_correct[3][3], ransac_ms[3] = {0, 0, 0};
+  double ransac_correct[kNumP4PfVariants][3], ransac_ms[kNumP4PfVariants] = {};
   for (int n = 0; n < 3; ++n) {
     std::mt19937 prng(static_cast<uint32_t>(seed) + 202 + n);
     testing::RealisticProblemOptions po;
@@ -200,9 +212,9 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
       problems.push_back(testing::MakeRealisticProblem(&prng, po));
       factors.push_back(std::exp(ulog(prng)));
     }
-    for (int s = 0; s < 3; ++s) {
+    for (int s = 0; s < kNumP4PfVariants; ++s) {
       AbsolutePoseOptions pose_options;
-      pose_options.p4pf.solver = kP4PfSolvers[s];
+      pose_options.p4pf = variants[s];
       int correct = 0, wrong = 0, failed = 0;
       std::vector<double> times;
       for (int k = 0; k < ransac_problems; ++k) {
@@ -232,7 +244,7 @@ void BenchP4Pf(int trials, int ransac_problems, int reps, uint64_t seed, const s
     }
   }
   *last << std::setprecision(2);
-  for (int s = 0; s < 3; ++s) {
+  for (int s = 0; s < kNumP4PfVariants; ++s) {
     const std::string name = std::string("p4pf_") + kP4PfSolvers[s];
     *last << ' ' << name << "_ns=" << std::setprecision(0) << ns_at0[s] << std::setprecision(2)
           << ' ' << name << "_exact_pct=" << success[s][0] << ' ' << name

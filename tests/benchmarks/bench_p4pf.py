@@ -1,6 +1,10 @@
 #!/usr/bin/env python3
 """P4Pf solvers side by side: ours (minimal, macaulay, search) and PoseLib's `p4pf`.
 
+Ours: minimal (P4PfMinimal, the default: the bare minimal solver, as PoseLib's),
+minimal1 (the same plus one Levenberg-Marquardt iteration on the 8 equations),
+macaulay (P4PfClosedForm, the solver it replaces) and search (P4Pf).
+
 Data: the native `bench_solvers` tool (plugins/benchmark/bench_solvers.cc) draws
 the problems with the shared generator (plugins/benchmark/problem_generator.h):
 4 correspondences in units of the prior focal, true focal log-uniform in
@@ -23,7 +27,7 @@ Usage:
 
 Last line (one line): the native tool's key=value line, then
     poselib_ns=<ns> poselib_exact_pct=<%> poselib_close_05px_pct=<%> poselib_close_1px_pct=<%>
-    minimal_vs_poselib=<ratio of ns/solve> load_avg=<1-minute load>
+    minimal_vs_poselib=<ratio of ns/solve> minimal1_vs_poselib=<same, polished> load_avg=<1-minute load>
 Exit code 1 with --check if a target of issue #13 is missed (minimal: <= 5 us
 per solve, >= 99.5 % exact).
 """
@@ -142,21 +146,32 @@ def main(argv: list[str]) -> int:
     if poselib is not None:
         version = getattr(poselib, "__version__", "?")
         print(f"\nPoseLib {version} p4pf (filter_solutions) on the same problems, wall time via Python:")
-        print(f"{'noise':>6} {'success':>9} {'solutions':>10} {'ns/solve':>10} {'minimal / PoseLib':>18}")
+        print(
+            f"{'noise':>6} {'success':>9} {'solutions':>10} {'ns/solve':>10} {'minimal / PoseLib':>18} "
+            f"{'minimal1 / PoseLib':>19}"
+        )
         for n in NOISES:
             pct, sols, ns = run_poselib(poselib, problems[n], n == 0.0, args.reps)
             figures[n] = (pct, ns)
-            print(f"{n:5.1f}px {pct:8.2f}% {sols:10.2f} {ns:10.0f} {float(native['p4pf_minimal_ns']) / ns:18.2f}")
+            print(
+                f"{n:5.1f}px {pct:8.2f}% {sols:10.2f} {ns:10.0f} {float(native['p4pf_minimal_ns']) / ns:18.2f} "
+                f"{float(native['p4pf_minimal1_ns']) / ns:19.2f}"
+            )
+        print("(ns/solve of ours at 0 px is thread CPU time; PoseLib's is wall time through Python)")
     load_after = os.getloadavg()[0]
     extra = "poselib_ns=nan poselib_exact_pct=nan poselib_close_05px_pct=nan poselib_close_1px_pct=nan"
-    ratio = math.nan
+    ratio = ratio0 = math.nan
     if figures:
         ratio = float(native["p4pf_minimal_ns"]) / figures[0.0][1]
+        ratio0 = float(native["p4pf_minimal1_ns"]) / figures[0.0][1]
         extra = (
             f"poselib_ns={figures[0.0][1]:.0f} poselib_exact_pct={figures[0.0][0]:.2f} "
             f"poselib_close_05px_pct={figures[0.5][0]:.2f} poselib_close_1px_pct={figures[1.0][0]:.2f}"
         )
-    print(f"{native_last} {extra} minimal_vs_poselib={ratio:.2f} load_avg={load_after:.2f}")
+    print(
+        f"{native_last} {extra} minimal_vs_poselib={ratio:.2f} minimal1_vs_poselib={ratio0:.2f} "
+        f"load_avg={load_after:.2f}"
+    )
     if args.check:
         ns, exact = float(native["p4pf_minimal_ns"]), float(native["p4pf_minimal_exact_pct"])
         if ns > 5000.0 or exact < 99.5:

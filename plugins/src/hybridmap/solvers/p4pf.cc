@@ -54,6 +54,9 @@ void P4PfOptions::Check() const {
   if (polish_iterations < 0)
     fail("polish_iterations must be >= 0, got " + std::to_string(polish_iterations));
   if (newton_steps < 0) fail("newton_steps must be >= 0, got " + std::to_string(newton_steps));
+  if (minimal_polish_iterations < 0)
+    fail("minimal_polish_iterations must be >= 0, got " +
+         std::to_string(minimal_polish_iterations));
   if (solver != "minimal" && solver != "macaulay" && solver != "search")
     fail("solver must be minimal, macaulay or search, got '" + solver + "'");
 }

@@ -60,11 +60,16 @@ struct P4PfOptions {
   // solution; RANSAC's verification decides, so this only drops non-converged
   // seeds and, for P4PfMinimal, the roots that violate the fourth equation.
   double max_residual = 1e-2;
-  // P4PfMinimal and P4PfClosedForm: Levenberg-Marquardt iterations polishing
-  // each solution on the 8 equations (0: none).
+  // P4PfClosedForm: Levenberg-Marquardt iterations polishing its solution on
+  // the 8 equations (0: none).
   int polish_iterations = 1;
   // P4PfMinimal: Newton steps polishing each root on its three quadrics.
   int newton_steps = 1;
+  // P4PfMinimal: Levenberg-Marquardt iterations on the 8 equations per
+  // solution (0: none). One brings noisy samples closer (within 5% focal and
+  // 1 degree: 63% -> 81% at 0.5 px) for ~1.3 us a solve, which the RANSAC
+  // path does not repay (it refines the best model; bench_solvers).
+  int minimal_polish_iterations = 0;
 
   void Check() const;  // throws std::invalid_argument naming the field
 };
@@ -125,11 +130,11 @@ int P4PfClosedForm(const std::vector<Eigen::Vector2d>& points2D,
 //      sequences (sturm.h), the two others from the matrix's null vector,
 //      then newton_steps Newton steps on the three quadrics.
 //   4. R = (r1 / s, r2 / s, r1 x r2 / s^2), s / f = v.r3, t from the fourth
-//      column; polish_iterations of RefinePoseFocal on the 8 equations (with
-//      noise the fourth equation is otherwise ignored). Kept: solutions with f in [min_focal,
-//      max_focal], the four points in front of the camera and an RMS reprojection residual on the
-//      four points below max_residual (this drops the roots that violate the
-//      fourth equation), sorted by that residual.
+//      column; minimal_polish_iterations of RefinePoseFocal on the 8
+//      equations (with noise the fourth equation is otherwise ignored). Kept: solutions with f in
+//      [min_focal, max_focal], the four points in front of the camera and an RMS reprojection
+//      residual on the four points below max_residual (this drops the roots that violate the fourth
+//      equation), sorted by that residual.
 // No solution for coplanar or collinear points (the 4x4 matrix of X~_i is
 // singular) or an image point at the principal point (step 1 loses rank).
 // Input normalisation as for P4Pf (pixels minus principal point over a focal

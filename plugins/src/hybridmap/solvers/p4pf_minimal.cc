@@ -289,12 +289,12 @@ int P4PfMinimal(const std::vector<Eigen::Vector2d>& points2D,
     // Camera frame of the scaled points: R (X - centroid) / scale + t_scaled.
     pose.cam_from_world.rotation = R;
     pose.cam_from_world.translation = scale * t_scaled - R * centroid;
-    if (options.polish_iterations > 0) {
+    if (options.minimal_polish_iterations > 0) {
       // With noise the exact solution of three quadrics ignores the fourth:
-      // Levenberg-Marquardt on all 8 equations (one iteration brings a noisy
-      // sample's pose within 5% focal / 1 degree 12 points more often).
+      // Levenberg-Marquardt on all 8 equations.
       CameraPoseFocal polished = pose;
-      if (std::isfinite(RefinePoseFocal(points2D, points3D, options.polish_iterations, &polished)))
+      if (std::isfinite(
+              RefinePoseFocal(points2D, points3D, options.minimal_polish_iterations, &polished)))
         pose = polished;
     }
     if (!(pose.focal >= options.min_focal && pose.focal <= options.max_focal)) continue;

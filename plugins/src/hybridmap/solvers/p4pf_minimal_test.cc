@@ -129,7 +129,9 @@ TEST(P4PfMinimal, PixelNoiseAgainstTheOlderSolvers) {
   for (const double px : {0.5, 1.0}) {
     std::mt19937 rng(62);
     const int kTrials = 1000;
-    int close = 0, close_macaulay = 0, close_search = 0;
+    int close = 0, close_polished = 0, close_macaulay = 0, close_search = 0;
+    P4PfOptions polish;
+    polish.minimal_polish_iterations = 1;
     for (int trial = 0; trial < kTrials; ++trial) {
       const auto problem = FocalProblem(&rng, LogUniformFocal(&rng), px / 800.0);
       auto any_close = [&](const std::vector<CameraPoseFocal>& sols) {
@@ -141,6 +143,9 @@ TEST(P4PfMinimal, PixelNoiseAgainstTheOlderSolvers) {
       P4PfMinimal(problem.points2D, problem.points3D, &sols);
       ASSERT_TRUE(AllFinite(sols));
       close += any_close(sols);
+      P4PfMinimal(problem.points2D, problem.points3D, &sols, polish);
+      ASSERT_TRUE(AllFinite(sols));
+      close_polished += any_close(sols);
       P4PfClosedForm(problem.points2D, problem.points3D, &sols);
       close_macaulay += any_close(sols);
       P4Pf(problem.points2D, problem.points3D, &sols);
@@ -148,9 +153,10 @@ TEST(P4PfMinimal, PixelNoiseAgainstTheOlderSolvers) {
     }
     std::printf(
         "[P4PfMinimal] %.1f px noise, focal 0.1x-10x: close (focal 5%%, rotation 1 deg) "
-        "minimal %d, macaulay %d, focal search %d of %d\n",
-        px, close, close_macaulay, close_search, kTrials);
+        "minimal %d, minimal + 1 LM iteration %d, macaulay %d, focal search %d of %d\n",
+        px, close, close_polished, close_macaulay, close_search, kTrials);
     EXPECT_GE(close, close_macaulay);
+    EXPECT_GT(close_polished, close);
     EXPECT_GE(close, 0.5 * kTrials * (px < 0.75 ? 1.15 : 0.85));
   }
 }
@@ -158,7 +164,7 @@ TEST(P4PfMinimal, PixelNoiseAgainstTheOlderSolvers) {
 // Near-coplanar points: each point moved along its ray (the data stay
 // exact) by a relative depth change of up to `thickness` off a plane; then
 // the same with 1 px noise (no exact answer: finite output, and close about
-// as often as the focal search).
+// half as often as the focal search).
 TEST(P4PfMinimal, NearCoplanarPointsGiveTheTruthOrNothing) {
   for (const double px : {0.0, 1.0}) {
     for (const double thickness : {1e-1, 1e-2, 1e-4, 1e-6, 0.0}) {
@@ -204,10 +210,10 @@ TEST(P4PfMinimal, NearCoplanarPointsGiveTheTruthOrNothing) {
       } else if (thickness >= 1e-2) {
         // Near-planar minimal samples with noise are ill-conditioned for any
         // P4Pf; the focal search (least squares on all 8 equations, and P3P
-        // seeds that need no 3D structure) stays close a little more often
-        // (measured 0.81-0.84x with one polishing iteration): a limit of the
-        // minimal formulation.
-        EXPECT_GE(close, 0.7 * close_search) << "thickness " << thickness;
+        // seeds that need no 3D structure) stays close about twice as often
+        // (measured 0.48-0.52x at the defaults, 0.81-0.84x with
+        // minimal_polish_iterations 1): a limit of the minimal formulation.
+        EXPECT_GE(close, 0.4 * close_search) << "thickness " << thickness;
       }
     }
   }
