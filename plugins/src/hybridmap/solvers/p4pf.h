@@ -40,9 +40,9 @@ namespace hybridmap {
 
 struct P4PfOptions {
   // Solver of P4PfEstimator: "minimal" (P4PfMinimal, default: up to 8
-  // solutions of the minimal problem, ~2-3 us), "macaulay" (P4PfClosedForm:
-  // one least-squares solution of the over-determined system, ~18 us) or
-  // "search" (P4Pf: focal search plus Levenberg-Marquardt, ~60 us).
+  // solutions of the minimal problem, ~2.6 us), "macaulay" (P4PfClosedForm:
+  // one least-squares solution of the over-determined system, ~13 us) or
+  // "search" (P4Pf: focal search plus Levenberg-Marquardt, ~77 us); CPU time.
   std::string solver = "minimal";
   // Focal range, in units of the prior focal used for normalisation: the
   // search range of P4Pf, the accepted range of the closed-form solvers'
