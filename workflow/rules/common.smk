@@ -18,6 +18,7 @@ sys.path.insert(0, WORKFLOW_LIB)
 os.environ.update(PYTHONPATH=os.pathsep.join(p for p in (WORKFLOW_LIB, os.environ.get("PYTHONPATH")) if p))
 import scene_sources as scenes
 from config_check import config_errors, duplicate_key_errors
+from config_defaults import definition_defaults
 
 SCHEMA = os.path.join(workflow.basedir, "schemas", "config.schema.yaml")
 PLUGIN_BIN = os.path.join(workflow.basedir, "plugins", "build", "bin")
@@ -345,3 +346,13 @@ def uncompressed_map_flags():
     overrides = {key: None for key in plugin_config_flags("compress") if key[0] == "compression"}
     overrides[("compression", "method")] = "none"
     return plugin_flags("compress", overrides)
+
+
+def render_minutes(wildcards):
+    """Run-time bound of render_synthetic: 10 min, plus 4 s per million rays
+    (6x the measured 0.67 s of CPU, 1.4x the wall time measured at a load
+    of 12 on 2 cores; README, Synthetic scenes), whatever the threads."""
+    options = {**definition_defaults("synthetic"), **config["scenes"][wildcards.scene]["synthetic"]}
+    photos = options["num_mapping"] + options["num_queries"]
+    rays = photos * options["width"] * options["height"] * options["supersampling"] ** 2
+    return 10 + int(4.0 * rays / 1e6 / 60)

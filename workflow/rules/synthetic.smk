@@ -1,15 +1,4 @@
 # The embedded default data: a rendered scene with exact ground truth.
-from config_defaults import definition_defaults
-
-
-def render_minutes(wildcards):
-    """Run-time bound of render_synthetic: 10 min, plus 4 s per million rays
-    (6x the measured 0.67 s of CPU, 1.4x the wall time measured at a load
-    of 12 on 2 cores; README, Synthetic scenes), whatever the threads."""
-    options = {**definition_defaults("synthetic"), **config["scenes"][wildcards.scene]["synthetic"]}
-    photos = options["num_mapping"] + options["num_queries"]
-    rays = photos * options["width"] * options["height"] * options["supersampling"] ** 2
-    return 10 + int(4.0 * rays / 1e6 / 60)
 
 
 rule render_synthetic:
