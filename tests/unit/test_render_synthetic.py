@@ -409,17 +409,21 @@ def umeyama(src: np.ndarray, tgt: np.ndarray):
     return s, R, mu_t - s * R @ mu_s
 
 
-def test_colmap_reconstructs_the_tiny_scene(tiny_scene, tmp_path):
+def reconstruct(scene: Path, tmp_path: Path, match) -> tuple[object, list[str], float]:
+    """COLMAP on a rendered scene's mapping photos with the known intrinsics
+    (`match(pycolmap, database, matching_options)` pairs them); returns the
+    largest model, the photo names and each registered centre's distance to
+    the ground truth after a Sim3 fit, as a fraction of the scene extent."""
     pycolmap = pytest.importorskip("pycolmap")
-    cameras = read_intrinsics(tiny_scene / "gt" / "intrinsics.txt")
-    poses = read_poses(tiny_scene / "gt" / "poses.txt")
-    names = sorted(p.name for p in (tiny_scene / "images").glob("*.jpg"))
+    cameras = read_intrinsics(scene / "gt" / "intrinsics.txt")
+    poses = read_poses(scene / "gt" / "poses.txt")
+    names = sorted(p.name for p in (scene / "images").glob("*.jpg"))
     database = tmp_path / "database.db"
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.num_threads = 2
     pycolmap.extract_features(
         database,
-        tiny_scene / "images",
+        scene / "images",
         image_names=names,
         camera_mode=pycolmap.CameraMode.SINGLE,
         reader_options=pycolmap.ImageReaderOptions(
@@ -430,24 +434,31 @@ def test_colmap_reconstructs_the_tiny_scene(tiny_scene, tmp_path):
     )
     matching = pycolmap.FeatureMatchingOptions()
     matching.num_threads = 2
-    pycolmap.match_exhaustive(database, matching_options=matching, device=pycolmap.Device.cpu)
+    match(pycolmap, database, matching)
     mapping = pycolmap.IncrementalPipelineOptions()
     mapping.num_threads = 2
     mapping.random_seed = 0
     (tmp_path / "sparse").mkdir()
-    models = pycolmap.incremental_mapping(database, tiny_scene / "images", tmp_path / "sparse", options=mapping)
+    models = pycolmap.incremental_mapping(database, scene / "images", tmp_path / "sparse", options=mapping)
     assert models, "no model reconstructed"
     model = max(models.values(), key=lambda m: m.num_reg_images())
-    assert model.num_reg_images() >= 0.9 * len(names)
-    assert model.num_points3D() >= 300
-
     registered = [im for im in model.images.values() if im.has_pose]
     src = np.array([im.projection_center() for im in registered])
     tgt = np.array([poses[im.name].center() for im in registered])
     s, R, t = umeyama(src, tgt)
     error = np.linalg.norm(s * src @ R.T + t - tgt, axis=1)
-    extent = json.loads((tiny_scene / "gt" / "scene.json").read_text())["extent"]
-    assert error.max() < 0.01 * extent, error
+    extent = json.loads((scene / "gt" / "scene.json").read_text())["extent"]
+    return model, names, error / extent
+
+
+def test_colmap_reconstructs_the_tiny_scene(tiny_scene, tmp_path):
+    def exhaustive(pycolmap, database, matching):
+        pycolmap.match_exhaustive(database, matching_options=matching, device=pycolmap.Device.cpu)
+
+    model, names, error = reconstruct(tiny_scene, tmp_path, exhaustive)
+    assert model.num_reg_images() >= 0.9 * len(names)
+    assert model.num_points3D() >= 300
+    assert error.max() < 0.01, error
 
 
 # ------------------------------------------------------------ street preset
@@ -619,44 +630,17 @@ def test_culling_does_not_change_the_image():
 def test_colmap_reconstructs_the_tiny_street(street_scene, tmp_path):
     """Sequential matching (the path has no loops) registers every photo of
     the tiny street, and the centres fit the ground truth after a Sim3."""
-    pycolmap = pytest.importorskip("pycolmap")
-    cameras = read_intrinsics(street_scene / "gt" / "intrinsics.txt")
-    poses = read_poses(street_scene / "gt" / "poses.txt")
-    names = sorted(p.name for p in (street_scene / "images").glob("*.jpg"))
-    database = tmp_path / "database.db"
-    extraction = pycolmap.FeatureExtractionOptions()
-    extraction.num_threads = 2
-    pycolmap.extract_features(
-        database,
-        street_scene / "images",
-        image_names=names,
-        camera_mode=pycolmap.CameraMode.SINGLE,
-        reader_options=pycolmap.ImageReaderOptions(
-            camera_model="PINHOLE", camera_params=",".join(f"{v:.17g}" for v in cameras[names[0]].params)
-        ),
-        extraction_options=extraction,
-        device=pycolmap.Device.cpu,
-    )
-    matching = pycolmap.FeatureMatchingOptions()
-    matching.num_threads = 2
-    pairing = pycolmap.SequentialPairingOptions()
-    pairing.overlap = 4
-    pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
-    mapping = pycolmap.IncrementalPipelineOptions()
-    mapping.num_threads = 2
-    mapping.random_seed = 0
-    (tmp_path / "sparse").mkdir()
-    models = pycolmap.incremental_mapping(database, street_scene / "images", tmp_path / "sparse", options=mapping)
-    assert models, "no model reconstructed"
-    model = max(models.values(), key=lambda m: m.num_reg_images())
+
+    def sequential(pycolmap, database, matching):
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = 4
+        pycolmap.match_sequential(
+            database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
+        )
+
+    model, names, error = reconstruct(street_scene, tmp_path, sequential)
     assert model.num_reg_images() == len(names)
-    registered = list(model.images.values())
-    src = np.array([im.projection_center() for im in registered])
-    tgt = np.array([poses[im.name].center() for im in registered])
-    s, R, t = umeyama(src, tgt)
-    error = np.linalg.norm(s * src @ R.T + t - tgt, axis=1)
-    extent = json.loads((street_scene / "gt" / "scene.json").read_text())["extent"]
-    assert error.max() < 0.005 * extent, error
+    assert error.max() < 0.005, error
 
 
 def test_street_renders_the_same_photos_in_two_processes(street_scene, tmp_path):
