@@ -22,23 +22,159 @@
 // ms_ratio_1.9M_vs_100K=<ratio> (the largest map; medians and p90 of the
 // queries' thread CPU ms; the ratio of the largest map's median to that of
 // the size nearest 100K points).
+//
+// B90 mode (--methods, one size): the setup stages (descriptors, vocabulary,
+// words) run once; then the uncompressed reference (method none) and, per
+// method and budget (--budgets, fractions of the uncompressed map's bytes),
+// BuildMap at the default compression options with that method and budget,
+// and the same queries localized. Printed per map: registered, correct, median
+// CPU ms, full / compressed points and bytes; per method its B90, the smallest
+// budget at which it registers >= 90% of what the reference registers (as
+// tests/benchmarks/bench_operating_point.py on the real scenes). Last line:
+// points=<n> hybrid_b90_pct=<%> best_baseline=<method> best_baseline_b90_pct=<%>
+// ratio=<hybrid / best baseline B90> ('-' where no budget reaches 90%).
 #include <cstdio>
+#include <map>
 #include <sstream>
 
 #include "benchmark/localization_scale.h"
 #include "hybridmap/util/cli.h"
+#include "hybridmap/util/errors.h"
 
 namespace hybridmap {
 namespace {
 
-std::vector<int64_t> SplitSizes(const std::string& text) {
-  std::vector<int64_t> out;
+std::vector<std::string> SplitList(const std::string& text) {
+  std::vector<std::string> out;
   std::stringstream in(text);
   std::string item;
   while (std::getline(in, item, ',')) {
-    if (!item.empty()) out.push_back(std::stoll(item));
+    if (!item.empty()) out.push_back(item);
   }
   return out;
+}
+
+std::vector<int64_t> SplitSizes(const std::string& text) {
+  std::vector<int64_t> out;
+  for (const std::string& item : SplitList(text)) out.push_back(std::stoll(item));
+  return out;
+}
+
+std::string PercentText(double fraction) {
+  if (!(fraction >= 0)) return "-";
+  char text[32];
+  std::snprintf(text, sizeof(text), "%g", 100.0 * fraction);
+  return text;
+}
+
+// One map of the B90 sweep.
+struct SweepRow {
+  std::string method;
+  double budget = 0;   // fraction; 1 for the reference
+  bool built = false;  // false: the budget does not cover the fixed bytes
+  int64_t registered = 0, correct = 0;
+  double median_ms = 0, compress_s = 0;
+};
+
+void PrintSweepRow(int64_t points, const SweepRow& row, const ScaleRun& run) {
+  if (!row.built) {
+    std::printf("sweep points=%lld method=%s budget_pct=%s status=below_fixed_bytes\n",
+                static_cast<long long>(points), row.method.c_str(),
+                PercentText(row.budget).c_str());
+    std::fflush(stdout);
+    return;
+  }
+  std::printf(
+      "sweep points=%lld method=%s budget_pct=%s status=ok registered=%lld correct=%lld "
+      "queries=%lld median_ms=%.2f full=%lld compressed=%lld map_bytes=%lld compress_s=%.2f\n",
+      static_cast<long long>(points), row.method.c_str(), PercentText(row.budget).c_str(),
+      static_cast<long long>(row.registered), static_cast<long long>(row.correct),
+      static_cast<long long>(run.results.size()), row.median_ms,
+      static_cast<long long>(run.full_points), static_cast<long long>(run.compressed_points),
+      static_cast<long long>(run.map_bytes), row.compress_s);
+  std::fflush(stdout);
+}
+
+// B90 mode: one setup, then the reference and every method x budget.
+void RunB90(Scene subset, const SyntheticQueries& queries, const ScalePipelineOptions& po,
+            const std::vector<std::string>& methods, std::vector<double> budgets,
+            const Progress& progress) {
+  ScaleRun setup_run;
+  const ScaleSetup setup = PrepareScaleSetup(std::move(subset), po, &setup_run, progress);
+  const int64_t points = setup_run.points;
+  std::printf(
+      "map points=%lld images=%lld observations=%lld words=%lld training_descriptors=%lld\n",
+      static_cast<long long>(points), static_cast<long long>(setup_run.images),
+      static_cast<long long>(setup_run.observations), static_cast<long long>(setup_run.words),
+      static_cast<long long>(setup_run.training_descriptors));
+  for (const StageMeasure& m : setup_run.stages) {
+    std::printf("stage points=%lld name=%s seconds=%.2f start_mb=%.0f peak_mb=%.0f\n",
+                static_cast<long long>(points), m.name.c_str(), m.seconds, m.start_mb, m.peak_mb);
+  }
+  std::fflush(stdout);
+
+  auto localize = [&](const std::string& method, double budget) {
+    CompressionOptions compression = po.compression;
+    compression.method = CompressionMethodFromName(method);
+    if (compression.method != CompressionMethod::kNone) {  // kNone ignores the budget
+      compression.budget = budget;
+      compression.budget_size_bytes = 0;
+    }
+    SweepRow row;
+    row.method = method;
+    row.budget = budget;
+    ScaleRun run;
+    HybridMap map;
+    try {
+      map = CompressScaleMap(setup, compression, po, &run, progress);
+    } catch (const InputError& e) {  // the budget does not cover the fixed bytes
+      Report(progress, method + " at " + PercentText(budget) + "%: " + e.what());
+      PrintSweepRow(points, row, run);
+      return row;
+    }
+    row.compress_s = run.stages.back().seconds;
+    LocalizeScaleQueries(map, setup.vocabulary, queries, po, &run, progress);
+    row.built = true;
+    row.registered = run.NumRegistered();
+    row.correct = run.NumCorrect();
+    std::vector<double> cpu;
+    for (const QueryResult& r : run.results) cpu.push_back(r.cpu_ms_total);
+    row.median_ms = Quantile(cpu, 0.5);
+    PrintSweepRow(points, row, run);
+    return row;
+  };
+
+  const SweepRow reference = localize("none", 1.0);
+  std::sort(budgets.begin(), budgets.end());
+  std::map<std::string, double> b90;  // -1: no budget reaches 90%
+  for (const std::string& method : methods) {
+    b90[method] = -1;
+    for (const double budget : budgets) {
+      const SweepRow row = localize(method, budget);
+      if (b90[method] < 0 && row.built &&
+          static_cast<double>(row.registered) >= 0.9 * static_cast<double>(reference.registered))
+        b90[method] = budget;
+    }
+  }
+  std::string best;
+  for (const std::string& method : methods) {
+    std::printf("b90 points=%lld method=%s b90_pct=%s reference_registered=%lld\n",
+                static_cast<long long>(points), method.c_str(), PercentText(b90[method]).c_str(),
+                static_cast<long long>(reference.registered));
+    if (method == "hybrid" || method == "none" || b90[method] < 0) continue;
+    if (best.empty() || b90[method] < b90[best]) best = method;
+  }
+  const double hybrid = b90.count("hybrid") ? b90["hybrid"] : -1;
+  const double best_b90 = best.empty() ? -1 : b90[best];
+  std::string ratio = "-";
+  if (hybrid > 0 && best_b90 > 0) {
+    char text[32];
+    std::snprintf(text, sizeof(text), "%.3f", hybrid / best_b90);
+    ratio = text;
+  }
+  std::printf("points=%lld hybrid_b90_pct=%s best_baseline=%s best_baseline_b90_pct=%s ratio=%s\n",
+              static_cast<long long>(points), PercentText(hybrid).c_str(),
+              best.empty() ? "-" : best.c_str(), PercentText(best_b90).c_str(), ratio.c_str());
 }
 
 // The smallest half-width >= min_half_width whose arc holds >= n points.
@@ -62,6 +198,7 @@ int Run(int argc, const char* const* argv) {
   SyntheticQueryOptions qo;
   ScalePipelineOptions po;
   std::string sizes_text = "10000,100000,1000000,0";
+  std::string methods_text, budgets_text = "0.0025,0.005,0.0075,0.01,0.015,0.02,0.03,0.05";
   int threads = 2;
   ArgParser args("bench_localization_scale",
                  "Localizes the same synthetic queries against hybrid maps (1.5%) of growing "
@@ -84,7 +221,25 @@ int Run(int argc, const char* const* argv) {
   args.Add("scratch_dir", &po.scratch_dir, "folder for scratch files");
   args.Add("save_dir", &po.save_dir,
            "write each size's map.h5, vocabulary.h5, queries.h5 here ('' = none)");
+  args.Add("methods", &methods_text,
+           "B90 mode: comma-separated compression methods (hybrid, kcover, kcd, random) swept "
+           "over --budgets on one size ('' = the scale mode)");
+  args.Add("budgets", &budgets_text,
+           "B90 mode: comma-separated budgets, fractions of the uncompressed map's bytes");
   if (!args.Parse(argc, argv)) return 0;
+  const std::vector<std::string> methods = SplitList(methods_text);
+  std::vector<double> budgets;
+  for (const std::string& item : SplitList(budgets_text)) budgets.push_back(std::stod(item));
+  for (const std::string& method : methods) {
+    if (CompressionMethodFromName(method) == CompressionMethod::kNone)
+      throw std::invalid_argument("--methods: 'none' is the reference, always run");
+  }
+  for (const double b : budgets) {
+    if (!(b > 0 && b < 1))
+      throw std::invalid_argument("--budgets: " + std::to_string(b) + " is not in (0, 1)");
+  }
+  if (!methods.empty() && (SplitSizes(sizes_text).size() != 1 || budgets.empty()))
+    throw std::invalid_argument("--methods needs exactly one --sizes and at least one --budgets");
   const Progress progress = StderrProgress("bench_localization_scale");
   so.max_track_length = std::min(so.max_track_length, so.num_images);
   so.num_appearance_clusters = static_cast<int>(
@@ -128,6 +283,18 @@ int Run(int argc, const char* const* argv) {
     if (n <= 0 || n > scene.points.size()) n = scene.points.size();
   std::sort(sizes.begin(), sizes.end());
   sizes.erase(std::unique(sizes.begin(), sizes.end()), sizes.end());
+
+  if (!methods.empty()) {
+    const int64_t n = sizes[0];
+    const bool full = n >= scene.points.size();
+    const int half = full ? so.num_images / 2 : HalfWidthForPoints(scene, centre, n, min_half);
+    Report(progress,
+           "map of " + std::to_string(n) + " points: arc of +-" + std::to_string(half) + " images");
+    Scene subset = full ? std::move(scene) : SyntheticSceneArc(scene, centre, half);
+    scene = Scene();
+    RunB90(std::move(subset), queries, po, methods, budgets, progress);
+    return 0;
+  }
 
   struct Row {
     int64_t points;

@@ -34,6 +34,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <sstream>
 #include <string>
@@ -131,75 +132,147 @@ inline std::string SavePath(const ScalePipelineOptions& options, int64_t points,
   return (std::filesystem::path(options.save_dir) / (std::to_string(points) + "_" + name)).string();
 }
 
+// A map's inputs after the setup stages (descriptors, vocabulary, words):
+// what the compress stage reads, so that maps of several methods and budgets
+// can be built from one vocabulary and one word assignment.
+struct ScaleSetup {
+  CompressionProblem problem;
+  RowMatrix<double, 3> xyz;
+  SceneCameras cameras;
+  SceneImages images;
+  MapAttributes provenance;
+  Vocabulary vocabulary;
+};
+
+// Runs `body` as stage `name` of `run`: seconds and peak memory (see above).
+inline void MeasureStage(ScaleRun* run, const Progress& progress, const std::string& name,
+                         const std::function<void()>& body) {
+  ResetPeakResidentSet();
+  StageMeasure m;
+  m.name = name;
+  m.start_mb = ProcStatusMegabytes("VmRSS");
+  const Timer timer;
+  body();
+  m.seconds = timer.Seconds();
+  m.peak_mb = ProcStatusMegabytes("VmHWM");
+  run->stages.push_back(m);
+  Report(progress, name + ": " + std::to_string(m.seconds) + " s");
+}
+
+inline std::string ScratchVocabularyPath(const ScalePipelineOptions& options, int64_t points) {
+  return (std::filesystem::path(options.scratch_dir) /
+          ("bench_localization_scale_vocabulary_" + std::to_string(points) + ".h5"))
+      .string();
+}
+
+// The setup stages on `scene` (consumed): descriptors, vocabulary, words,
+// measured into `run` (sizes, stages). With options.save_dir, the vocabulary
+// is kept there (SavePath); otherwise its scratch file is removed.
+inline ScaleSetup PrepareScaleSetup(Scene scene, const ScalePipelineOptions& options, ScaleRun* run,
+                                    const Progress& progress = {}) {
+  run->points = scene.points.size();
+  run->observations = scene.tracks.num_observations();
+  run->images = scene.images.size();
+  ScaleSetup setup;
+  PointDescriptors means;
+  MeasureStage(run, progress, "descriptors", [&] {
+    means = ComputeIntegerMeans(scene.tracks.offsets, scene.tracks.descriptor, options.threads);
+  });
+  MeasureStage(run, progress, "vocabulary", [&] {
+    TrainVocabularyOptions vo;
+    vo.threads = options.threads;
+    const DescriptorMatrix training =
+        SampleTrainingRows(scene.tracks.descriptor, vo.max_training_descriptors, vo.seed);
+    vo.size = VocabularySizeForPoints(run->points, training.rows(), vo);
+    run->training_descriptors = training.rows();
+    const Vocabulary trained = TrainVocabulary(training, vo);
+    const std::string path = ScratchVocabularyPath(options, run->points);
+    WriteVocabulary(path, trained);
+    setup.vocabulary = ReadVocabulary(path);
+    if (options.save_dir.empty()) {
+      std::filesystem::remove(path);
+    } else {
+      std::filesystem::rename(path, SavePath(options, run->points, "vocabulary.h5"));
+    }
+  });
+  run->words = setup.vocabulary.size();
+  scene.tracks.descriptor.resize(0, kDescriptorDim);  // compress reads the scene without them
+  std::vector<int32_t> point_word;
+  MeasureStage(run, progress, "words", [&] {
+    WordAssignerOptions wo;
+    wo.threads = options.threads;
+    point_word = WordAssigner(setup.vocabulary.words, wo).Assign(means.descriptor);
+  });
+  CompressionProblem& problem = setup.problem;
+  problem.num_words = static_cast<int32_t>(setup.vocabulary.size());
+  problem.point_descriptor = std::move(means.descriptor);
+  problem.point_word = std::move(point_word);
+  problem.image_size = ImageSizes(scene.cameras, scene.images);
+  problem.tracks = std::move(scene.tracks);
+  setup.provenance.scene_name = scene.name;
+  setup.provenance.vocabulary_id = setup.vocabulary.id;
+  setup.xyz = std::move(scene.points.xyz);
+  setup.cameras = std::move(scene.cameras);
+  setup.images = std::move(scene.images);
+  return setup;
+}
+
+// The compress stage (BuildMap) on `setup` with `compression`, measured
+// into `run` (stage "compress", map sizes).
+inline HybridMap CompressScaleMap(const ScaleSetup& setup, const CompressionOptions& compression,
+                                  const ScalePipelineOptions& options, ScaleRun* run,
+                                  const Progress& progress = {}) {
+  HybridMap map;
+  MeasureStage(run, progress, "compress", [&] {
+    map = BuildMap(setup.problem, setup.xyz, setup.cameras, setup.images, compression,
+                   setup.provenance, options.scratch_dir);
+  });
+  run->full_points = map.NumFullPoints();
+  run->compressed_points = map.NumCompressedPoints();
+  run->map_bytes = map.attributes.bytes_used;
+  return map;
+}
+
+// The localize stage: every query against `map`, with pose errors and
+// correctness against the ground truth, into `run`.
+inline void LocalizeScaleQueries(const HybridMap& map, const Vocabulary& vocabulary,
+                                 const SyntheticQueries& queries,
+                                 const ScalePipelineOptions& options, ScaleRun* run,
+                                 const Progress& progress = {}) {
+  run->results.clear();
+  run->centre_error.clear();
+  run->rotation_error_deg.clear();
+  run->correct.clear();
+  MeasureStage(run, progress, "localize", [&] {
+    const Localizer localizer(map, vocabulary.words, options.localization, &vocabulary.tree);
+    run->results.reserve(queries.queries.size());
+    for (int64_t q = 0; q < queries.queries.size(); ++q)
+      run->results.push_back(localizer.Localize(queries.queries, q));
+  });
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (int64_t q = 0; q < static_cast<int64_t>(run->results.size()); ++q) {
+    const QueryResult& r = run->results[q];
+    double ce = nan, re = nan;
+    if (r.registered) PoseErrors(r, queries.ground_truth, q, &ce, &re);
+    run->centre_error.push_back(ce);
+    run->rotation_error_deg.push_back(re);
+    run->correct.push_back(r.registered && ce <= options.max_centre_error &&
+                           re <= options.max_rotation_error_deg);
+  }
+}
+
 // Runs the pipeline on `scene` (consumed) and localizes every query.
 inline ScaleRun RunScalePipeline(Scene scene, const SyntheticQueries& queries,
                                  const ScalePipelineOptions& options,
                                  const Progress& progress = {}) {
   ScaleRun run;
-  run.points = scene.points.size();
-  run.observations = scene.tracks.num_observations();
-  run.images = scene.images.size();
-  auto measure = [&](const std::string& name, auto&& body) {
-    ResetPeakResidentSet();
-    StageMeasure m;
-    m.name = name;
-    m.start_mb = ProcStatusMegabytes("VmRSS");
-    const Timer timer;
-    body();
-    m.seconds = timer.Seconds();
-    m.peak_mb = ProcStatusMegabytes("VmHWM");
-    run.stages.push_back(m);
-    Report(progress, name + ": " + std::to_string(m.seconds) + " s");
-  };
   HybridMap map;
   Vocabulary vocabulary;
   {
-    PointDescriptors means;
-    measure("descriptors", [&] {
-      means = ComputeIntegerMeans(scene.tracks.offsets, scene.tracks.descriptor, options.threads);
-    });
-    measure("vocabulary", [&] {
-      TrainVocabularyOptions vo;
-      vo.threads = options.threads;
-      const DescriptorMatrix training =
-          SampleTrainingRows(scene.tracks.descriptor, vo.max_training_descriptors, vo.seed);
-      vo.size = VocabularySizeForPoints(run.points, training.rows(), vo);
-      run.training_descriptors = training.rows();
-      const Vocabulary trained = TrainVocabulary(training, vo);
-      const std::string path =
-          (std::filesystem::path(options.scratch_dir) /
-           ("bench_localization_scale_vocabulary_" + std::to_string(run.points) + ".h5"))
-              .string();
-      WriteVocabulary(path, trained);
-      vocabulary = ReadVocabulary(path);
-      if (options.save_dir.empty()) {
-        std::filesystem::remove(path);
-      } else {
-        std::filesystem::rename(path, SavePath(options, run.points, "vocabulary.h5"));
-      }
-    });
-    run.words = vocabulary.size();
-    scene.tracks.descriptor.resize(0, kDescriptorDim);  // compress reads the scene without them
-    std::vector<int32_t> point_word;
-    measure("words", [&] {
-      WordAssignerOptions wo;
-      wo.threads = options.threads;
-      point_word = WordAssigner(vocabulary.words, wo).Assign(means.descriptor);
-    });
-    measure("compress", [&] {
-      CompressionProblem problem;
-      problem.num_words = static_cast<int32_t>(vocabulary.size());
-      problem.point_descriptor = std::move(means.descriptor);
-      problem.point_word = std::move(point_word);
-      problem.image_size = ImageSizes(scene.cameras, scene.images);
-      problem.tracks = std::move(scene.tracks);
-      MapAttributes provenance;
-      provenance.scene_name = scene.name;
-      provenance.vocabulary_id = vocabulary.id;
-      map = BuildMap(problem, scene.points.xyz, scene.cameras, scene.images, options.compression,
-                     provenance, options.scratch_dir);
-    });
-  }
+    ScaleSetup setup = PrepareScaleSetup(std::move(scene), options, &run, progress);
+    map = CompressScaleMap(setup, options.compression, options, &run, progress);
+    vocabulary = std::move(setup.vocabulary);
+  }  // the localize stage holds the map, the vocabulary and the queries
   if (!options.save_dir.empty()) {
     map.attributes.vocabulary_path = SavePath(options, run.points, "vocabulary.h5");
     map.attributes.vocabulary_checksum = FileChecksum(map.attributes.vocabulary_path);
@@ -216,26 +289,7 @@ inline ScaleRun RunScalePipeline(Scene scene, const SyntheticQueries& queries,
       truth << '\n';
     }
   }
-  scene = Scene();  // the localize stage holds the map, the vocabulary and the queries
-  run.full_points = map.NumFullPoints();
-  run.compressed_points = map.NumCompressedPoints();
-  run.map_bytes = map.attributes.bytes_used;
-  measure("localize", [&] {
-    const Localizer localizer(map, vocabulary.words, options.localization, &vocabulary.tree);
-    run.results.reserve(queries.queries.size());
-    for (int64_t q = 0; q < queries.queries.size(); ++q)
-      run.results.push_back(localizer.Localize(queries.queries, q));
-  });
-  const double nan = std::numeric_limits<double>::quiet_NaN();
-  for (int64_t q = 0; q < static_cast<int64_t>(run.results.size()); ++q) {
-    const QueryResult& r = run.results[q];
-    double ce = nan, re = nan;
-    if (r.registered) PoseErrors(r, queries.ground_truth, q, &ce, &re);
-    run.centre_error.push_back(ce);
-    run.rotation_error_deg.push_back(re);
-    run.correct.push_back(r.registered && ce <= options.max_centre_error &&
-                          re <= options.max_rotation_error_deg);
-  }
+  LocalizeScaleQueries(map, vocabulary, queries, options, &run, progress);
   return run;
 }
 

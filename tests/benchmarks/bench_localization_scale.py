@@ -28,9 +28,22 @@ ms per query: the thread's CPU time from the query's descriptors to its pose
 because the machine is shared and the wall time depends on the load (also
 printed: median_wall_ms). The load average is printed before and after.
 
+B90 mode (--b90, issue #13 at scale): one map size (default 100K points), the
+vocabulary and words built once, then the uncompressed reference (method none)
+and hybrid, kcover, kcd and random at budgets 0.25, 0.5, 0.75, 1, 1.5, 2, 3 and
+5% of the uncompressed map's bytes, each localizing the same queries. Printed
+per map: registered, correct, median CPU ms, full / compressed points, bytes;
+per method the B90, the smallest budget at which it registers >= 90% of what
+the reference registers (as bench_operating_point.py on the real scenes).
+Last line:
+    points=<n> hybrid_b90_pct=<%> best_baseline=<method> best_baseline_b90_pct=<%> ratio=<r>
+(ratio: hybrid B90 / best baseline B90; '-' where no budget reaches 90%).
+With --check: exit 1 if the ratio is above 0.6 (the issue-#13 target).
+Forwarded tool arguments override the defaults (e.g. `-- --sizes 1000000`).
+
 Usage:
     python3 tests/benchmarks/bench_localization_scale.py [--bin-dir plugins/build/bin/benchmark]
-        [--plot localization_scale.png] [--check] [-- tool args]
+        [--plot localization_scale.png] [--check] [--b90] [-- tool args]
 
 Tool arguments (after `--`) are forwarded, e.g. `-- --points 200000 --images 640
 --sizes 10000,100000,0` for a quick run.
@@ -66,6 +79,16 @@ LAST_LINE = re.compile(
     r"p90_ms=(?P<p90>[-\d.na]+) ms_ratio_1\.9M_vs_100K=(?P<ratio>[-\d.na]+)$"
 )
 SIZE_LINE = re.compile(r"^size (?P<fields>.*)$")
+B90_LAST_LINE = re.compile(
+    r"^points=(?P<points>\d+) hybrid_b90_pct=(?P<hybrid>[-\d.e]+) best_baseline=(?P<best>[-\w]+) "
+    r"best_baseline_b90_pct=(?P<best_b90>[-\d.e]+) ratio=(?P<ratio>[-\d.]+)$"
+)
+SWEEP_LINE = re.compile(r"^sweep (?P<fields>.*)$")
+B90_DEFAULTS = {
+    "--sizes": "100000",
+    "--methods": "hybrid,kcover,kcd,random",
+    "--budgets": "0.0025,0.005,0.0075,0.01,0.015,0.02,0.03,0.05",
+}
 
 
 def parse_fields(text: str) -> dict[str, float]:
@@ -77,6 +100,29 @@ def load_average() -> str:
         return " ".join(f"{v:.2f}" for v in os.getloadavg())
     except OSError:
         return "unknown"
+
+
+def b90_arguments(forwarded: list[str]) -> list[str]:
+    """The B90 mode's defaults for the tool arguments not forwarded."""
+    given = {a.split("=", 1)[0] for a in forwarded if a.startswith("--")}
+    extra = [item for key, value in B90_DEFAULTS.items() if key not in given for item in (key, value)]
+    return [*extra, *forwarded]
+
+
+def print_b90_table(lines: list[str]) -> None:
+    """Registered queries per method (rows) and budget (columns)."""
+    rows = [dict(item.split("=", 1) for item in m["fields"].split()) for m in map(SWEEP_LINE.match, lines) if m]
+    budgets = sorted({r["budget_pct"] for r in rows if r["method"] != "none"}, key=float)
+    reference = next((r for r in rows if r["method"] == "none"), None)
+    if reference:
+        print(
+            f"table: reference (none) registered {reference['registered']}/{reference['queries']}, "
+            f"90% = {0.9 * int(reference['registered']):g}"
+        )
+    print("table: registered per budget (%): method " + " ".join(f"{b:>6}" for b in budgets))
+    for method in dict.fromkeys(r["method"] for r in rows if r["method"] != "none"):
+        cells = {r["budget_pct"]: r.get("registered", "n/a") for r in rows if r["method"] == method}
+        print(f"table: {method:>8} " + " ".join(f"{cells.get(b, ''):>6}" for b in budgets))
 
 
 def save_plot(rows: list[dict[str, float]], path: Path) -> bool:
@@ -130,8 +176,15 @@ def main(argv: list[str]) -> int:
         default="localization_scale.png",
         help="PNG of time vs map size, written if matplotlib is installed ('' = none)",
     )
-    parser.add_argument("--check", action="store_true", help="fail if the targets of issue #15 are missed")
+    parser.add_argument(
+        "--check", action="store_true", help="fail if the targets of issue #15 (--b90: issue #13) are missed"
+    )
+    parser.add_argument(
+        "--b90", action="store_true", help="B90 mode: methods x budgets on one map size (issue #13 at scale)"
+    )
     args = parser.parse_args(ours)
+    if args.b90:
+        forwarded = b90_arguments(forwarded)
     tool = Path(args.bin_dir) / "bench_localization_scale"
     if not tool.exists():
         print(
@@ -141,6 +194,7 @@ def main(argv: list[str]) -> int:
         )
         return 2
     print(f"load_average before: {load_average()}")
+    print("command: " + " ".join([str(tool), *forwarded]))
     proc = subprocess.run([str(tool), *forwarded], stdout=subprocess.PIPE, text=True)
     lines = proc.stdout.rstrip("\n").splitlines()
     for line in lines[:-1]:
@@ -148,6 +202,18 @@ def main(argv: list[str]) -> int:
     print(f"load_average after: {load_average()}")
     if proc.returncode != 0 or not lines:
         return proc.returncode or 1
+    if args.b90:
+        match = B90_LAST_LINE.match(lines[-1])
+        if not match:
+            print(f"bench_localization_scale: unexpected last line {lines[-1]!r}", file=sys.stderr)
+            return 1
+        print_b90_table(lines)
+        status = 0
+        if args.check and (match["ratio"] == "-" or float(match["ratio"]) > 0.6):
+            print(f"target missed: ratio {match['ratio']} (<= 0.6)", file=sys.stderr)
+            status = 1
+        print(lines[-1])
+        return status
     match = LAST_LINE.match(lines[-1])
     if not match:
         print(f"bench_localization_scale: unexpected last line {lines[-1]!r}", file=sys.stderr)
