@@ -86,12 +86,14 @@ void PrintSweepRow(int64_t points, const SweepRow& row, const ScaleRun& run) {
   }
   std::printf(
       "sweep points=%lld method=%s budget_pct=%s status=ok registered=%lld correct=%lld "
-      "queries=%lld median_ms=%.2f full=%lld compressed=%lld map_bytes=%lld compress_s=%.2f\n",
+      "queries=%lld median_ms=%.2f full=%lld compressed=%lld map_bytes=%lld fixed_bytes=%lld "
+      "uncompressed_bytes=%lld compress_s=%.2f\n",
       static_cast<long long>(points), row.method.c_str(), PercentText(row.budget).c_str(),
       static_cast<long long>(row.registered), static_cast<long long>(row.correct),
       static_cast<long long>(run.results.size()), row.median_ms,
       static_cast<long long>(run.full_points), static_cast<long long>(run.compressed_points),
-      static_cast<long long>(run.map_bytes), row.compress_s);
+      static_cast<long long>(run.map_bytes), static_cast<long long>(run.fixed_bytes),
+      static_cast<long long>(run.uncompressed_bytes), row.compress_s);
   std::fflush(stdout);
 }
 

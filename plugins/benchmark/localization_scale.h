@@ -22,6 +22,11 @@
 // words); compression is single-threaded and localization runs one query at a
 // time on one thread (LocalizationOptions::threads = 1).
 //
+// RunScalePipeline runs them all; its parts (PrepareScaleSetup: descriptors,
+// vocabulary, words; CompressScaleMap; LocalizeScaleQueries) let the B90 mode
+// of the benchmark build maps of several methods and budgets from one
+// vocabulary.
+//
 // Memory: before each stage the process's peak resident set is reset to its
 // current size (/proc/self/clear_refs, "5"), and VmHWM read after it, so a
 // stage's peak is what the process held at its start plus the stage's own
@@ -101,6 +106,7 @@ struct ScaleRun {
   int64_t points = 0, observations = 0, images = 0;
   int64_t words = 0, training_descriptors = 0;
   int64_t full_points = 0, compressed_points = 0, map_bytes = 0;
+  int64_t fixed_bytes = 0, uncompressed_bytes = 0;  // of the map's layout (map_file.h)
   std::vector<StageMeasure> stages;
   std::vector<QueryResult> results;
   // Per query; NaN when not registered.
@@ -230,6 +236,8 @@ inline HybridMap CompressScaleMap(const ScaleSetup& setup, const CompressionOpti
   run->full_points = map.NumFullPoints();
   run->compressed_points = map.NumCompressedPoints();
   run->map_bytes = map.attributes.bytes_used;
+  run->fixed_bytes = map.attributes.fixed_bytes;
+  run->uncompressed_bytes = map.attributes.uncompressed_bytes;
   return map;
 }
 
