@@ -74,6 +74,7 @@ struct SweepRow {
   bool built = false;  // false: the budget does not cover the fixed bytes
   int64_t registered = 0, correct = 0;
   double median_ms = 0, compress_s = 0;
+  int64_t point_bytes = 0;  // map bytes minus fixed bytes
 };
 
 void PrintSweepRow(int64_t points, const SweepRow& row, const ScaleRun& run) {
@@ -135,6 +136,7 @@ void RunB90(Scene subset, const SyntheticQueries& queries, const ScalePipelineOp
       return row;
     }
     row.compress_s = run.stages.back().seconds;
+    row.point_bytes = run.map_bytes - run.fixed_bytes;
     LocalizeScaleQueries(map, setup.vocabulary, queries, po, &run, progress);
     row.built = true;
     row.registered = run.NumRegistered();
@@ -149,25 +151,39 @@ void RunB90(Scene subset, const SyntheticQueries& queries, const ScalePipelineOp
   const SweepRow reference = localize("none", 1.0);
   std::sort(budgets.begin(), budgets.end());
   std::map<std::string, double> b90;  // -1: no budget reaches 90%
+  // The point bytes (map minus fixed bytes) of the map at the B90: the
+  // fixed bytes (image table, attributes) are ~0.27% of the uncompressed map
+  // here, a floor under every method's B90.
+  std::map<std::string, int64_t> b90_point_bytes;
   for (const std::string& method : methods) {
     b90[method] = -1;
+    b90_point_bytes[method] = -1;
     for (const double budget : budgets) {
       const SweepRow row = localize(method, budget);
       if (b90[method] < 0 && row.built &&
-          static_cast<double>(row.registered) >= 0.9 * static_cast<double>(reference.registered))
+          static_cast<double>(row.registered) >= 0.9 * static_cast<double>(reference.registered)) {
         b90[method] = budget;
+        b90_point_bytes[method] = row.point_bytes;
+      }
     }
   }
   std::string best;
   for (const std::string& method : methods) {
-    std::printf("b90 points=%lld method=%s b90_pct=%s reference_registered=%lld\n",
-                static_cast<long long>(points), method.c_str(), PercentText(b90[method]).c_str(),
-                static_cast<long long>(reference.registered));
+    std::printf(
+        "b90 points=%lld method=%s b90_pct=%s point_bytes_at_b90=%lld reference_registered=%lld\n",
+        static_cast<long long>(points), method.c_str(), PercentText(b90[method]).c_str(),
+        static_cast<long long>(b90_point_bytes[method]),
+        static_cast<long long>(reference.registered));
     if (method == "hybrid" || method == "none" || b90[method] < 0) continue;
     if (best.empty() || b90[method] < b90[best]) best = method;
   }
   const double hybrid = b90.count("hybrid") ? b90["hybrid"] : -1;
   const double best_b90 = best.empty() ? -1 : b90[best];
+  if (!best.empty() && b90_point_bytes["hybrid"] > 0)
+    std::printf("b90 points=%lld point_bytes_ratio=%.3f (hybrid / %s, bytes beyond the fixed)\n",
+                static_cast<long long>(points),
+                static_cast<double>(b90_point_bytes["hybrid"]) / b90_point_bytes[best],
+                best.c_str());
   std::string ratio = "-";
   if (hybrid > 0 && best_b90 > 0) {
     char text[32];
