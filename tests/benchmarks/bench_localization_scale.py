@@ -38,7 +38,20 @@ the reference registers (as bench_operating_point.py on the real scenes).
 Last line:
     points=<n> hybrid_b90_pct=<%> best_baseline=<method> best_baseline_b90_pct=<%> ratio=<r>
 (ratio: hybrid B90 / best baseline B90; '-' where no budget reaches 90%).
+The fixed bytes (image table, attributes: 0.27% of the uncompressed map at 100K
+points, 0.26% at 1M) are a floor under every method's B90, so the tool also
+prints the point bytes (map minus fixed bytes) at each B90 and their ratio,
+hybrid / best baseline: the paper's budgets count points only.
 With --check: exit 1 if the ratio is above 0.6 (the issue-#13 target).
+
+Measured (2 cores, load 3.0-5.0; reference registers 100/100 at both sizes):
+  100K points (fixed 42.8 KB of 15.8 MB), budgets 0.26-1%, 3 min: B90 hybrid 0.325%,
+  kcover / kcd 0.45%, random none <= 1%; ratio 0.722; point bytes 8,602 vs 28,260 (0.304).
+  With the default grid (0.25-5%) every K-cover method reaches 90% at its floor, 0.5%:
+  ratio 1.000 (0.25% is below the fixed bytes).
+  1M points (fixed 414 KB of 158 MB), budgets 0.31-0.5%, 6.5 min (the uncompressed
+  reference alone: 111 s, 867 ms per query): B90 hybrid, kcover and kcd all 0.39%,
+  random none; ratio 1.000, point-bytes ratio 1.000.
 Forwarded tool arguments override the defaults (e.g. `-- --sizes 1000000`).
 
 Usage:
