@@ -196,16 +196,6 @@ int Run(int argc, const char* const* argv) {
   if (!args.Parse(argc, argv)) return 0;
   const Progress progress = StderrProgress("bench_compression");
 
-  const auto split = [](const std::string& text) {
-    std::vector<std::string> out;
-    std::stringstream in(text);
-    std::string item;
-    while (std::getline(in, item, ',')) {
-      if (!item.empty()) out.push_back(item);
-    }
-    return out;
-  };
-
   Timer setup;
   const BenchScene scene = MakeBenchScene(points, images, num_words, threads, progress);
   const int64_t num_obs = scene.problem.NumObservations();
@@ -216,7 +206,7 @@ int Run(int argc, const char* const* argv) {
 
   double hybrid_s = -1, kcd_s = -1, hybrid_peak = 0;
   std::vector<std::pair<std::string, double>> seconds;
-  for (const std::string& name : split(methods_text)) {
+  for (const std::string& name : SplitCommaList(methods_text)) {
     CompressionOptions o = options;
     o.method = CompressionMethodFromName(name);
     const bool sub = o.method == CompressionMethod::kKCD && kcd_points > 0 &&
@@ -272,7 +262,7 @@ int Run(int argc, const char* const* argv) {
     }
   }
 
-  for (const std::string& n_text : split(scaling_text)) {
+  for (const std::string& n_text : SplitCommaList(scaling_text)) {
     const int64_t n = std::stoll(n_text);
     const int imgs = static_cast<int>(
         std::max<int64_t>(30, static_cast<int64_t>(images) * n / std::max<int64_t>(1, points)));

@@ -35,7 +35,6 @@
 // ratio=<hybrid / best baseline B90> ('-' where no budget reaches 90%).
 #include <cstdio>
 #include <map>
-#include <sstream>
 
 #include "benchmark/localization_scale.h"
 #include "hybridmap/util/cli.h"
@@ -44,19 +43,9 @@
 namespace hybridmap {
 namespace {
 
-std::vector<std::string> SplitList(const std::string& text) {
-  std::vector<std::string> out;
-  std::stringstream in(text);
-  std::string item;
-  while (std::getline(in, item, ',')) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
-}
-
 std::vector<int64_t> SplitSizes(const std::string& text) {
   std::vector<int64_t> out;
-  for (const std::string& item : SplitList(text)) out.push_back(std::stoll(item));
+  for (const std::string& item : SplitCommaList(text)) out.push_back(std::stoll(item));
   return out;
 }
 
@@ -245,9 +234,9 @@ int Run(int argc, const char* const* argv) {
   args.Add("budgets", &budgets_text,
            "B90 mode: comma-separated budgets, fractions of the uncompressed map's bytes");
   if (!args.Parse(argc, argv)) return 0;
-  const std::vector<std::string> methods = SplitList(methods_text);
+  const std::vector<std::string> methods = SplitCommaList(methods_text);
   std::vector<double> budgets;
-  for (const std::string& item : SplitList(budgets_text)) budgets.push_back(std::stod(item));
+  for (const std::string& item : SplitCommaList(budgets_text)) budgets.push_back(std::stod(item));
   for (const std::string& method : methods) {
     if (CompressionMethodFromName(method) == CompressionMethod::kNone)
       throw std::invalid_argument("--methods: 'none' is the reference, always run");

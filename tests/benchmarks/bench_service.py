@@ -61,26 +61,20 @@ IMAGE_FOLDERS = {
 }
 
 
-def prepare_map(results: Path, work: Path, scene: str, budget: float | None) -> Path:
+def prepare_map(results: Path, work: Path, budget: float | None) -> Path:
     if (results / "map.h5").is_file():
         return results / "map.h5"
     inputs = {name: results / f"{name}.h5" for name in ("scene", "descriptors", "words", "vocabulary")}
     missing = [str(p) for p in inputs.values() if not p.is_file()]
     if missing:
         raise SystemExit(f"no map.h5 in {results} and no stage inputs to build one: missing {missing}")
-    if budget is None:
-        import yaml
-
-        experiment = ROOT / "experiments" / f"{scene}.yaml"
-        config = yaml.safe_load(experiment.read_text()) if experiment.is_file() else {}
-        # The schema's 0.015 is below the fixed bytes of these small maps.
-        budget = ((config or {}).get("compression") or {}).get("budget", 0.1)
     output = work / "map.h5"
     command = [
         str(ROOT / "plugins" / "build" / "bin" / "compress"),
         *[f"--{k}={v}" for k, v in inputs.items()],
         f"--output={output}",
-        f"--compression.budget={budget}",
+        # The schema's default budget (1.5%) unless --budget says otherwise.
+        *([f"--compression.budget={budget}"] if budget is not None else []),
     ]
     print("compressing:", " ".join(command), flush=True)
     subprocess.run(command, check=True, capture_output=True)
@@ -269,7 +263,7 @@ def main() -> int:
     parser.add_argument(
         "--budget",
         type=float,
-        help="compression.budget if the map must be built (default: experiments/{scene}.yaml, else 0.1)",
+        help="compression.budget if the map must be built (default: the schema's)",
     )
     parser.add_argument("--results", type=Path, help="folder with map.h5 (or its inputs), vocabulary.h5, queries.h5")
     parser.add_argument("--clients", default="1,4,16")
@@ -284,7 +278,7 @@ def main() -> int:
 
     work = Path(tempfile.mkdtemp(prefix="bench-service-"))
     try:
-        map_path = prepare_map(results, work, args.scene, args.budget)
+        map_path = prepare_map(results, work, args.budget)
         vocabulary = results / "vocabulary.h5"
         queries = list(iter_queries(results / "queries.h5"))
         feature_bodies, multipart_bodies, npz_bodies = [], [], []

@@ -38,6 +38,23 @@ bool IntegerRows(const FloatDescriptorMatrix& centres, const std::vector<int32_t
   return true;
 }
 
+// Offers (node, score) to a beam of at most `beam` nodes kept ascending by
+// score, ties to the node offered first; false when the beam is full and the
+// score does not beat its last.
+bool OfferToBeam(int32_t node, int32_t score, int beam, int32_t* nodes, int32_t* scores,
+                 int* size) {
+  if (*size == beam && score >= scores[beam - 1]) return false;
+  int pos = *size < beam ? (*size)++ : beam - 1;
+  while (pos > 0 && scores[pos - 1] > score) {
+    nodes[pos] = nodes[pos - 1];
+    scores[pos] = scores[pos - 1];
+    --pos;
+  }
+  nodes[pos] = node;
+  scores[pos] = score;
+  return true;
+}
+
 }  // namespace
 
 void TreeWordAssignerOptions::Check() const {
@@ -138,16 +155,9 @@ std::vector<int32_t> TreeWordAssigner::AssignBytes(const uint8_t* descriptors, i
         // are met (kept order, then child order); a group's least come
         // ascending, so its first rejected one ends it.
         for (int c = 0; c < take; ++c) {
-          const int32_t score = least[c];
-          if (num_next == beam && score >= next_scores[beam - 1]) break;
-          int pos = num_next < beam ? num_next++ : beam - 1;
-          while (pos > 0 && next_scores[pos - 1] > score) {
-            next[pos] = next[pos - 1];
-            next_scores[pos] = next_scores[pos - 1];
-            --pos;
-          }
-          next[pos] = children[begin + positions[c]];
-          next_scores[pos] = score;
+          if (!OfferToBeam(children[begin + positions[c]], least[c], beam, next, next_scores.data(),
+                           &num_next))
+            break;
         }
       }
       std::swap(kept, next);
@@ -200,18 +210,8 @@ std::vector<int32_t> TreeWordAssigner::Assign(const uint8_t* descriptors, int64_
         levels_[l]->ScoreWords(query, children + begin, count, scores.data());
         // Keep the `beam` least (score, node), ascending; ties to the lower
         // node id (children come in id order, parents in kept order).
-        for (int c = 0; c < count; ++c) {
-          const int32_t score = scores[c];
-          if (num_next == beam && score >= next_scores[beam - 1]) continue;
-          int pos = num_next < beam ? num_next++ : beam - 1;
-          while (pos > 0 && next_scores[pos - 1] > score) {
-            next[pos] = next[pos - 1];
-            next_scores[pos] = next_scores[pos - 1];
-            --pos;
-          }
-          next[pos] = children[begin + c];
-          next_scores[pos] = score;
-        }
+        for (int c = 0; c < count; ++c)
+          OfferToBeam(children[begin + c], scores[c], beam, next, next_scores.data(), &num_next);
       }
       std::swap(kept, next);
       num_kept = num_next;

@@ -85,4 +85,7 @@ class ArgParser {
 // 1 any other error (bad input, failed output, ...).
 int RunTool(const std::string& program, const std::function<void()>& body);
 
+// The non-empty items of a comma-separated flag value ("a,,b" -> {a, b}).
+std::vector<std::string> SplitCommaList(const std::string& text);
+
 }  // namespace hybridmap
