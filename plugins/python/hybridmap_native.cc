@@ -14,11 +14,15 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <cstring>
 #include <memory>
 #include <string>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
+#include "hybridmap/localization/option_keys.h"
 #include "hybridmap/stages/localize_query.h"
 #include "hybridmap/util/errors.h"
 
@@ -107,91 +111,18 @@ NB_MODULE(_native, m) {
                                               "schema's (schemas/config.schema.yaml).");
   opts.def(nb::init<>())
       .def("check", &LocalizationOptions::Check,
-           "Raises ValueError naming the field of an invalid option.")
-      .def_rw("mode", &LocalizationOptions::mode, "hybrid (VPS + multi-matches) or active_search")
-      .def_rw("min_num_inliers", &LocalizationOptions::min_num_inliers,
-              "inlier query features needed to register a query")
-      .def_rw("seed", &LocalizationOptions::seed, "base seed of the per-query RANSAC seeds");
-#define HYBRIDMAP_OPTION(key, member, doc)                        \
-  opts.def_prop_rw(                                               \
-      key, [](const LocalizationOptions& o) { return o.member; }, \
-      [](LocalizationOptions& o, decltype(LocalizationOptions().member) v) { o.member = v; }, doc)
-  HYBRIDMAP_OPTION("active_search_strategy", active_search.strategy,
-                   "combined, direct or afterwards");
-  HYBRIDMAP_OPTION("active_search_num_neighbors", active_search.num_neighbors,
-                   "N_3D, 3D neighbours proposed per 2D-to-3D match");
-  HYBRIDMAP_OPTION("active_search_ratio_test", active_search.ratio_test,
-                   "ratio test of 3D-to-2D matching");
-  HYBRIDMAP_OPTION("active_search_level_small", active_search.level_small,
-                   "coarse level, few features");
-  HYBRIDMAP_OPTION("active_search_level_large", active_search.level_large,
-                   "coarse level, many features");
-  HYBRIDMAP_OPTION("active_search_level_feature_threshold", active_search.level_feature_threshold,
-                   "queries with at least this many features use level_large");
-  HYBRIDMAP_OPTION("active_search_point_filter", active_search.point_filter,
-                   "visibility filter of candidates");
-  HYBRIDMAP_OPTION("active_search_ransac_prefilter", active_search.ransac_prefilter,
-                   "largest connected component of the visibility subgraph only");
-  HYBRIDMAP_OPTION("active_search_camera_sets", active_search.camera_sets,
-                   "filters on camera sets");
-  HYBRIDMAP_OPTION("active_search_camera_set_k", active_search.camera_set_k,
-                   "images per camera set");
-  HYBRIDMAP_OPTION("active_search_camera_set_max_angle", active_search.camera_set_max_angle_deg,
-                   "maximal viewing-direction difference in a camera set, degrees");
-  HYBRIDMAP_OPTION("ratio_test", matching.ratio_test, "tau, Lowe ratio test of VPS matching");
-  HYBRIDMAP_OPTION("max_num_matches", matching.max_num_matches,
-                   "N_t, stop after this many matched points");
-  HYBRIDMAP_OPTION("accept_single_candidate", matching.accept_single_candidate,
-                   "accept matches in words with a single full point");
-  HYBRIDMAP_OPTION("max_multi_matches_per_feature", matching.max_multi_matches_per_feature,
-                   "multi-match cap per feature (0: none)");
-  HYBRIDMAP_OPTION("inlier_threshold", pose.ransac.max_error, "RANSAC inlier threshold, pixels");
-  HYBRIDMAP_OPTION("confidence", pose.ransac.confidence, "RANSAC confidence");
-  HYBRIDMAP_OPTION("min_inlier_ratio", pose.ransac.min_inlier_ratio,
-                   "R, assumed minimal inlier ratio");
-  HYBRIDMAP_OPTION("min_ransac_iterations", pose.ransac.min_num_trials,
-                   "minimal RANSAC iterations");
-  HYBRIDMAP_OPTION("max_ransac_iterations", pose.ransac.max_num_trials,
-                   "T, cap on RANSAC iterations");
-  HYBRIDMAP_OPTION("covisibility_sampling", pose.covisibility_sampling,
-                   "co-visibility guided sampling");
-  HYBRIDMAP_OPTION("max_failed_draws", pose.max_failed_draws,
-                   "F, failed co-visibility draws per sample");
-  HYBRIDMAP_OPTION("min_inlier_spread", pose.min_inlier_spread,
-                   "pose acceptance: narrowest inlier spread, fraction of the shorter image side");
-  HYBRIDMAP_OPTION("refine", pose.refine, "Ceres refinement of the best pose, then recount");
-  HYBRIDMAP_OPTION("refine_loss", pose.refinement.loss, "cauchy, huber or trivial");
-  HYBRIDMAP_OPTION("refine_loss_scale", pose.refinement.loss_scale, "robust loss scale, pixels");
-  HYBRIDMAP_OPTION("refine_max_iterations", pose.refinement.max_num_iterations, "Ceres iterations");
-  HYBRIDMAP_OPTION("refine_rounds", pose.refinement.max_num_rounds, "refine / recount rounds");
-  HYBRIDMAP_OPTION("p4pf_solver", pose.p4pf.solver,
-                   "unknown focal: P4Pf solver, minimal, macaulay or search");
-  HYBRIDMAP_OPTION("p4pf_min_focal", pose.p4pf.min_focal,
-                   "P4Pf focal range, lower end (x guessed focal)");
-  HYBRIDMAP_OPTION("p4pf_max_focal", pose.p4pf.max_focal,
-                   "P4Pf focal range, upper end (x guessed focal)");
-  HYBRIDMAP_OPTION("p4pf_focal_samples", pose.p4pf.num_focal_samples, "P4Pf focal samples");
-  HYBRIDMAP_OPTION(
-      "ratio_test_scope", matching.ratio_test_scope,
-      "global (two nearest full points of the map) or word (within the feature's word)");
-  HYBRIDMAP_OPTION("search_empty_words", matching.search_empty_words,
-                   "global scope: also search features whose word holds no full point");
-  HYBRIDMAP_OPTION("query_assignment", query_assignment, "tree, forest or exact");
-  HYBRIDMAP_OPTION("query_tree_beam", tree_words.beam, "tree: nodes kept per tree level");
-  HYBRIDMAP_OPTION("query_checks", words.checks, "word centres compared per query descriptor");
-  HYBRIDMAP_OPTION("vocabulary_trees", words.trees,
-                   "kd-trees of the query word assignment (vocabulary.trees)");
-  HYBRIDMAP_OPTION("vocabulary_seed", words.seed,
-                   "seed of the word-assignment kd-forest (vocabulary.seed)");
-#undef HYBRIDMAP_OPTION
-  // One switch for both sides, as the localize binary does.
-  opts.def_prop_rw(
-      "multi_matches", [](const LocalizationOptions& o) { return o.pose.use_multi_matches; },
-      [](LocalizationOptions& o, bool v) {
-        o.pose.use_multi_matches = v;
-        o.matching.multi_matches = v;
-      },
-      "score hypotheses on unique and multi-matches (hybrid); false: unique matches only");
+           "Raises ValueError naming the field of an invalid option.");
+  // Attribute names: the config key without "localization."; vocabulary.*
+  // keys as vocabulary_*.
+  ForEachLocalizationOption([&](std::string key, const char* help, auto access) {
+    using Value = std::remove_reference_t<decltype(access(std::declval<LocalizationOptions&>()))>;
+    const std::string prefix = "localization.";
+    if (key.rfind(prefix, 0) == 0) key.erase(0, prefix.size());
+    std::replace(key.begin(), key.end(), '.', '_');
+    opts.def_prop_rw(
+        key.c_str(), [access](const LocalizationOptions& o) { return access(o); },
+        [access](LocalizationOptions& o, Value v) { access(o) = v; }, help);
+  });
 
   // ------------------------------------------------------------ map
   nb::class_<LocalizationMap>(

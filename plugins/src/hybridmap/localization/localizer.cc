@@ -103,7 +103,10 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
     throw InputError("the vocabulary has " + std::to_string(vocabulary.rows()) +
                      " words but the map's words use " +
                      std::to_string(map.attributes.vocabulary_num_words));
+  // One switch each (localization.min_num_inliers / multi_matches) for the
+  // parts that use them.
   options_.pose.ransac.min_num_inliers = options_.min_num_inliers;
+  options_.matching.multi_matches = options_.pose.use_multi_matches;
   if (options_.query_assignment == "tree") {
     const VocabularyTree* query_tree = tree;
     if (query_tree == nullptr || query_tree->num_levels() < 1) {

@@ -76,7 +76,8 @@ struct VPSOptions {
   bool accept_single_candidate = false;
   // Cap on the compressed points of a feature's word (see above); 0 = no cap.
   int max_multi_matches_per_feature = 0;
-  // Whether to produce multi-matches at all.
+  // Whether to produce multi-matches at all (Localizer sets it from
+  // AbsolutePoseOptions::use_multi_matches: config localization.multi_matches).
   bool multi_matches = true;
 
   void Check() const;  // throws std::invalid_argument naming the field
