@@ -27,6 +27,9 @@ int main(int argc, char** argv) {
     parser.AddConfig("vocabulary.seed", &options.assignment.seed,
                      "seed of the kd-tree randomization");
     parser.Add("threads", &options.threads, "worker threads (<= 0: all cores)");
+    parser.Add("read-chunk-rows", &options.read_chunk_rows,
+               "observation descriptors read and averaged at once (whole points; memory, "
+               "not output)");
     if (!parser.Parse(argc, argv)) return;
     RunAverageDescriptors(inputs, output, options, StderrProgress(program));
   });

@@ -40,6 +40,8 @@ int main(int argc, char** argv) {
                      "vocabulary tree coarse levels (0: deepest with branching^levels <= "
                      "words / 4)");
     parser.Add("threads", &options.threads, "worker threads (<= 0: all cores)");
+    parser.Add("read-chunk-rows", &inputs.read_chunk_rows,
+               "observation descriptors read at once while sampling (memory, not output)");
     if (!parser.Parse(argc, argv)) return;
     RunTrainVocabulary(inputs, output, options, StderrProgress(program));
   });

@@ -282,6 +282,29 @@ void File::ReadRaw(hid_t dataset, const std::string& name, hid_t mem_type, void*
   }
 }
 
+void File::ReadRowsRaw(hid_t dataset, const std::string& name, const std::vector<int64_t>& shape,
+                       int64_t begin, int64_t count, hid_t mem_type, void* out) const {
+  if (shape.empty()) throw InputError(Where(name) + " is a scalar; rows cannot be read");
+  if (begin < 0 || count < 0 || begin > shape[0] - count) {
+    throw InputError(Where(name) + " has " + std::to_string(shape[0]) + " rows; cannot read rows " +
+                     std::to_string(begin) + " .. " + std::to_string(begin + count - 1));
+  }
+  if (count == 0) return;
+  std::vector<hsize_t> start(shape.size(), 0), size(shape.begin(), shape.end());
+  start[0] = static_cast<hsize_t>(begin);
+  size[0] = static_cast<hsize_t>(count);
+  Handle file_space(H5Dget_space(dataset), H5Sclose);
+  Handle mem_space(H5Screate_simple(static_cast<int>(size.size()), size.data(), nullptr), H5Sclose);
+  if (!file_space.valid() || !mem_space.valid() ||
+      H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start.data(), nullptr, size.data(),
+                          nullptr) < 0 ||
+      H5Dread(dataset, mem_type, mem_space.get(), file_space.get(), H5P_DEFAULT, out) < 0) {
+    throw InputError(WithHdf5Detail("cannot read rows " + std::to_string(begin) + " .. " +
+                                    std::to_string(begin + count - 1) + " of " + Where(name) +
+                                    ": the file is truncated or corrupt"));
+  }
+}
+
 std::vector<std::string> File::ReadStrings(const std::string& name, int64_t expected_size) const {
   Handle dataset = OpenDataset(name);
   Handle type(H5Dget_type(dataset.get()), H5Tclose);

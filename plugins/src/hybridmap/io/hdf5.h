@@ -6,9 +6,10 @@
 // non-HDF5 file. HDF5's own automatic error printing is switched off; the
 // innermost HDF5 error description is appended to messages instead.
 //
-// Datasets are read whole. Integer and float datasets must have exactly the
-// documented width (an int64 dataset is not accepted where int32 is
-// documented), so a mismatch between writer and reader is caught early.
+// Datasets are read whole, or in rows (ReadRowsInto: a hyperslab of
+// consecutive rows, for datasets that need not fit in memory). Integer and float datasets must have
+// exactly the documented width (an int64 dataset is not accepted where int32 is documented), so a
+// mismatch between writer and reader is caught early.
 #pragma once
 
 #include <hdf5.h>
@@ -141,6 +142,14 @@ class File {
   void ReadInto(const std::string& name, const Shape& expected, T* out, int64_t num_elements,
                 Finite finite = Finite::kRequired) const;
 
+  // Rows [begin, begin + count) of a dataset of rank >= 1 (a hyperslab along
+  // its first dimension), whose dtype and shape are checked as for Read, into
+  // `out`: count times the elements of one row. Throws InputError for a row
+  // range outside the dataset.
+  template <typename T>
+  void ReadRowsInto(const std::string& name, const Shape& expected, int64_t begin, int64_t count,
+                    T* out, Finite finite = Finite::kRequired) const;
+
   // Checks dtype and shape of a dataset without reading it.
   template <typename T>
   std::vector<int64_t> RequireShape(const std::string& name, const Shape& expected) const {
@@ -200,6 +209,9 @@ class File {
                        bool is_signed, const char* type_name, const Shape& expected,
                        std::vector<int64_t>* shape) const;
   void ReadRaw(hid_t dataset, const std::string& name, hid_t mem_type, void* out) const;
+  // Rows [begin, begin + count) of `dataset` of shape `shape`.
+  void ReadRowsRaw(hid_t dataset, const std::string& name, const std::vector<int64_t>& shape,
+                   int64_t begin, int64_t count, hid_t mem_type, void* out) const;
   void WriteRaw(const std::string& name, const Shape& shape, hid_t mem_type, const void* data);
   Handle OpenObject(const std::string& object) const;
 
@@ -228,6 +240,24 @@ void File::ReadInto(const std::string& name, const Shape& expected, T* out, int6
   if (n > 0) ReadRaw(dataset.get(), name, Traits::Native(), out);
   if constexpr (std::is_floating_point_v<T>) {
     if (finite == Finite::kRequired) CheckFinite(out, n, Where(name));
+  }
+}
+
+template <typename T>
+void File::ReadRowsInto(const std::string& name, const Shape& expected, int64_t begin,
+                        int64_t count, T* out, Finite finite) const {
+  using Traits = TypeTraits<T>;
+  Handle dataset = OpenDataset(name);
+  std::vector<int64_t> shape;
+  CheckDataset(dataset.get(), name, Traits::kClass, sizeof(T), Traits::kSigned, Traits::kName,
+               expected, &shape);
+  ReadRowsRaw(dataset.get(), name, shape, begin, count, Traits::Native(), out);
+  if constexpr (std::is_floating_point_v<T>) {
+    if (finite == Finite::kRequired) {
+      int64_t row_size = 1;
+      for (size_t d = 1; d < shape.size(); ++d) row_size *= shape[d];
+      CheckFinite(out, count * row_size, Where(name));
+    }
   }
 }
 

@@ -65,6 +65,53 @@ TEST(Hdf5, RoundTripAndShapeChecks) {
   ExpectThrowWith<InputError>([&] { f.ReadIntAttribute("name"); }, {"expected a scalar integer"});
 }
 
+TEST(Hdf5, ReadRowsIntoReadsAHyperslabOfRows) {
+  TempDir dir;
+  const std::string path = dir.File("x.h5");
+  std::vector<int32_t> v(5 * 3);
+  for (size_t i = 0; i < v.size(); ++i) v[i] = static_cast<int32_t>(i);
+  const std::vector<float> w = {1, 2, std::numeric_limits<float>::infinity()};
+  {
+    h5::File f = h5::File::Create(path);
+    f.Write<int32_t>("m", {5, 3}, v.data());
+    f.Write<float>("w", {3}, w.data());
+    f.Close();
+  }
+  const h5::File f = h5::File::Open(path);
+  std::vector<int32_t> rows(6, -1);
+  f.ReadRowsInto<int32_t>("m", {5, 3}, 1, 2, rows.data());
+  EXPECT_EQ(rows, (std::vector<int32_t>{3, 4, 5, 6, 7, 8}));
+  f.ReadRowsInto<int32_t>("m", {h5::kAny, 3}, 4, 1, rows.data());
+  EXPECT_EQ(rows[0], 12);
+  EXPECT_EQ(rows[2], 14);
+  f.ReadRowsInto<int32_t>("m", {5, 3}, 5, 0, nullptr);  // empty range at the end
+  float x[2] = {0, 0};
+  f.ReadRowsInto<float>("w", {3}, 0, 2, x);
+  EXPECT_EQ(x[1], 2.f);
+  ExpectThrowWith<InputError>([&] { f.ReadRowsInto<float>("w", {3}, 1, 2, x); },
+                              {path, "'w'", "non-finite"});
+  ExpectThrowWith<InputError>(
+      [&] {
+        f.ReadRowsInto<int32_t>("m", {5, 3}, 4, 2, rows.data());
+      },
+      {path, "'m'", "has 5 rows", "rows 4 .. 5"});
+  ExpectThrowWith<InputError>(
+      [&] {
+        f.ReadRowsInto<int32_t>("m", {5, 3}, -1, 1, rows.data());
+      },
+      {path, "'m'", "has 5 rows"});
+  ExpectThrowWith<InputError>(
+      [&] {
+        f.ReadRowsInto<int32_t>("m", {5, 4}, 0, 1, rows.data());
+      },
+      {path, "'m'", "expected [5, 4]"});
+  ExpectThrowWith<InputError>(
+      [&] {
+        f.ReadRowsInto<int64_t>("m", {5, 3}, 0, 1, nullptr);
+      },
+      {"dtype int32", "expected int64"});
+}
+
 TEST(Hdf5, NonUtf8StringAttributesAreRejectedEscaped) {
   TempDir dir;
   const std::string path = dir.File("x.h5");

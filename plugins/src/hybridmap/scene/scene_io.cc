@@ -91,17 +91,28 @@ Scene ReadScene(const std::string& path, bool with_descriptors) {
   return scene;
 }
 
+SceneDescriptorReader::SceneDescriptorReader(const std::string& path)
+    : file_(h5::File::Open(path)) {
+  file_.RequireFormatVersion(kSceneFormatVersion);
+  if (file_.HasAttribute("scene")) scene_name_ = file_.ReadStringAttribute("scene");
+  const int64_t P = ReadCount(file_, "num_points");
+  const int64_t O = ReadCount(file_, "num_observations");
+  offsets_ = ReadOffsets(file_, P, O);
+  file_.RequireShape<uint8_t>("tracks/descriptor", {O, kDescriptorDim});
+}
+
+void SceneDescriptorReader::Read(int64_t begin, int64_t count, DescriptorMatrix* out) const {
+  out->resize(count, kDescriptorDim);
+  file_.ReadRowsInto<uint8_t>("tracks/descriptor", {num_observations(), kDescriptorDim}, begin,
+                              count, out->data());
+}
+
 SceneTracks ReadSceneDescriptors(const std::string& path, std::string* scene_name) {
-  const h5::File file = h5::File::Open(path);
-  file.RequireFormatVersion(kSceneFormatVersion);
-  if (scene_name != nullptr) {
-    *scene_name = file.HasAttribute("scene") ? file.ReadStringAttribute("scene") : "";
-  }
-  const int64_t P = ReadCount(file, "num_points");
-  const int64_t O = ReadCount(file, "num_observations");
+  const SceneDescriptorReader reader(path);
+  if (scene_name != nullptr) *scene_name = reader.scene_name();
   SceneTracks tracks;
-  tracks.offsets = ReadOffsets(file, P, O);
-  ReadMatrix(file, "tracks/descriptor", O, &tracks.descriptor);
+  tracks.offsets = reader.offsets();
+  reader.Read(0, reader.num_observations(), &tracks.descriptor);
   return tracks;
 }
 

@@ -15,6 +15,37 @@ namespace {
 using testing::ExpectThrowWith;
 using testing::TempDir;
 
+TEST(SceneIo, DescriptorReaderReadsAnyRowRange) {
+  TempDir dir;
+  const Scene scene = GenerateSyntheticScene(testing::TinySceneOptions(200, 8));
+  const std::string path = dir.File("scene.h5");
+  WriteScene(path, scene);
+  {
+    const SceneDescriptorReader reader(path);
+    EXPECT_EQ(reader.path(), path);
+    EXPECT_EQ(reader.scene_name(), scene.name);
+    EXPECT_EQ(reader.offsets(), scene.tracks.offsets);
+    EXPECT_EQ(reader.num_points(), scene.points.size());
+    const int64_t O = scene.tracks.num_observations();
+    EXPECT_EQ(reader.num_observations(), O);
+    DescriptorMatrix rows;
+    for (int64_t begin : {int64_t{0}, int64_t{1}, O / 2, O - 1}) {
+      for (int64_t count : {int64_t{0}, int64_t{1}, O - begin}) {
+        reader.Read(begin, count, &rows);
+        EXPECT_TRUE(rows == scene.tracks.descriptor.middleRows(begin, count))
+            << begin << " " << count;
+      }
+    }
+    ExpectThrowWith<InputError>([&] { reader.Read(O - 1, 2, &rows); },
+                                {path, "tracks/descriptor", "has " + std::to_string(O) + " rows"});
+  }  // closes the file
+  // The whole-file reader is the same reader.
+  EXPECT_TRUE(ReadSceneDescriptors(path).descriptor == scene.tracks.descriptor);
+  testing::DeleteObject(path, "tracks/descriptor");
+  ExpectThrowWith<InputError>([&] { SceneDescriptorReader{path}; },
+                              {path, "missing dataset 'tracks/descriptor'"});
+}
+
 TEST(SceneIo, RoundTripIsExact) {
   TempDir dir;
   const Scene scene = GenerateSyntheticScene(testing::TinySceneOptions(200, 8));

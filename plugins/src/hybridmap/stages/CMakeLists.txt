@@ -6,3 +6,5 @@ hybridmap_add_library(stages
   PUBLIC_LINK hybridmap::localization hybridmap::compression hybridmap::scene
               hybridmap::retrieval)
 hybridmap_add_test(pipeline_io_test LINK hybridmap::stages hybridmap::testing)
+hybridmap_add_test(average_descriptors_test LINK hybridmap::stages hybridmap::testing)
+hybridmap_add_test(train_vocabulary_test LINK hybridmap::stages hybridmap::testing)

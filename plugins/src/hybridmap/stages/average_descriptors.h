@@ -4,9 +4,11 @@
 // RunAverageDescriptors.
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include "hybridmap/retrieval/word_assigner.h"
+#include "hybridmap/scene/scene_io.h"
 #include "hybridmap/util/progress.h"
 
 namespace hybridmap {
@@ -19,6 +21,11 @@ struct AverageDescriptorsOptions {
   WordAssignerOptions assignment;
   // Worker threads; <= 0 means all hardware threads.
   int threads = 1;
+  // Observation descriptors read and averaged at once (CLI
+  // --read-chunk-rows): whole points, so a chunk holds more rows only when
+  // one point's track is longer. The output does not depend on it; memory
+  // does (default kDefaultReadChunkRows, 64 MiB).
+  int64_t read_chunk_rows = kDefaultReadChunkRows;
 
   // Throws std::invalid_argument naming the field.
   void Check() const;
@@ -30,7 +37,10 @@ struct AverageDescriptorsInputs {
 };
 
 // Reads the inputs, averages (scene/descriptors.h), writes descriptors.h5
-// atomically to `output`. Throws on any error, leaving no output.
+// atomically to `output`. The scene's observation descriptors are read
+// read_chunk_rows at a time (SceneDescriptorReader), so the stage holds one
+// chunk and the output, never all observations. Throws on any error, leaving
+// no output.
 void RunAverageDescriptors(const AverageDescriptorsInputs& inputs, const std::string& output,
                            const AverageDescriptorsOptions& options, const Progress& progress = {});
 

@@ -47,10 +47,14 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
                                            int64_t max_descriptors, uint64_t seed,
                                            std::vector<int64_t>* per_scene,
                                            std::vector<std::string>* scene_names,
-                                           const Progress& progress) {
+                                           const Progress& progress, int64_t read_chunk_rows) {
   if (scene_paths.empty()) throw std::invalid_argument("no input scenes given");
   if (max_descriptors < 1)
     throw std::invalid_argument("vocabulary.max_training_descriptors must be >= 1");
+  if (read_chunk_rows < 1) {
+    throw std::invalid_argument("read_chunk_rows must be >= 1, got " +
+                                std::to_string(read_chunk_rows));
+  }
   // Pass 1: counts (checks format and descriptor shape without loading).
   std::vector<int64_t> counts;
   for (const std::string& path : scene_paths) {
@@ -72,16 +76,32 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
   if (per_scene != nullptr) per_scene->clear();
   if (scene_names != nullptr) scene_names->clear();
   int64_t global = 0, row = 0;
+  DescriptorMatrix block;
   for (size_t s = 0; s < scene_paths.size(); ++s) {
-    std::string name;
-    const SceneTracks tracks = ReadSceneDescriptors(scene_paths[s], &name);
-    int64_t taken = 0;
-    for (int64_t o = 0; o < counts[s]; ++o, ++global) {
-      if (!selected[global]) continue;
-      out.row(row++) = tracks.descriptor.row(o);
-      ++taken;
+    const SceneDescriptorReader scene(scene_paths[s]);
+    if (scene.num_observations() != counts[s]) {
+      throw InputError("'" + scene_paths[s] + "' changed while it was read");
     }
+    const char* flags = selected.data() + global;
+    int64_t taken = 0;
+    for (int64_t begin = 0; begin < counts[s]; begin += read_chunk_rows) {
+      const int64_t end = std::min(counts[s], begin + read_chunk_rows);
+      // The sampled rows of [begin, end) lie in [first, last].
+      const char* first = std::find(flags + begin, flags + end, 1);
+      if (first == flags + end) continue;
+      int64_t last = end - 1;
+      while (!flags[last]) --last;
+      const int64_t first_row = first - flags;
+      scene.Read(first_row, last + 1 - first_row, &block);
+      for (int64_t o = first_row; o <= last; ++o) {
+        if (!flags[o]) continue;
+        out.row(row++) = block.row(o - first_row);
+        ++taken;
+      }
+    }
+    global += counts[s];
     if (per_scene != nullptr) per_scene->push_back(taken);
+    const std::string& name = scene.scene_name();
     if (scene_names != nullptr) scene_names->push_back(name.empty() ? scene_paths[s] : name);
     Report(progress, "sampled " + std::to_string(taken) + " of " + std::to_string(counts[s]) +
                          " descriptors from '" + scene_paths[s] + "'");
@@ -135,8 +155,9 @@ void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& 
   }
   std::vector<int64_t> per_scene;
   std::vector<std::string> names;
-  const DescriptorMatrix training = SampleTrainingDescriptors(
-      scene_paths, options.max_training_descriptors, options.seed, &per_scene, &names, progress);
+  const DescriptorMatrix training =
+      SampleTrainingDescriptors(scene_paths, options.max_training_descriptors, options.seed,
+                                &per_scene, &names, progress, inputs.read_chunk_rows);
   if (options.size == 0) {
     const int64_t points = CountScenePoints(scene_paths);
     options.size = VocabularySizeForPoints(points, training.rows(), options);

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "hybridmap/retrieval/vocabulary.h"
+#include "hybridmap/scene/scene_io.h"
 #include "hybridmap/util/progress.h"
 #include "hybridmap/util/types.h"
 
@@ -15,12 +16,17 @@ namespace hybridmap {
 
 // Uniform sample of at most `max_descriptors` observation descriptors from
 // the scenes (all of them if there are fewer). `per_scene` receives how many
-// came from each file. Throws InputError for unreadable/empty scenes.
+// came from each file. Only the sample is held: each scene is read in ranges
+// of at most `read_chunk_rows` rows (SceneDescriptorReader), from the first
+// to the last sampled row of each range, and the sampled rows are kept; the
+// sample does not depend on read_chunk_rows. Throws InputError for
+// unreadable/empty scenes.
 DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene_paths,
                                            int64_t max_descriptors, uint64_t seed,
                                            std::vector<int64_t>* per_scene = nullptr,
                                            std::vector<std::string>* scene_names = nullptr,
-                                           const Progress& progress = {});
+                                           const Progress& progress = {},
+                                           int64_t read_chunk_rows = kDefaultReadChunkRows);
 
 // Selection sampling (Knuth, Algorithm S) of the training descriptors: flags
 // of a uniform sample of min(count, total) of [0, total), without
@@ -51,6 +57,10 @@ int64_t CountScenePoints(const std::vector<std::string>& scene_paths);
 
 struct TrainVocabularyInputs {
   std::vector<std::string> scenes;  // scene.h5 files to sample from
+  // Observation descriptors read at once while sampling (CLI
+  // --read-chunk-rows): how the scenes are read, not what is trained (the
+  // vocabulary does not depend on it); memory does. Must be >= 1.
+  int64_t read_chunk_rows = kDefaultReadChunkRows;
 };
 
 // The stage: sample, resolve the size (size 0: VocabularySizeForPoints),
