@@ -18,7 +18,10 @@ descriptors; --num-points / --num-images for smaller ones). Prints the
 settings, the load average before each run and one row per stage and build;
 the last line is
 
-    points=<n> observations=<n> <stage>_mb=<MB> <stage>_s=<s> [<stage>_base_mb=<MB> <stage>_base_s=<s>] ... identical=<0|1|-> load=<1-min load>
+    points=<n> observations=<n> <stage>_mib=<MiB> <stage>_s=<s> [<stage>_base_mib=<MiB> <stage>_base_s=<s>] ... identical=<0|1|-> load=<1-min load>
+
+(peak resident memory in MiB, 2^20 bytes; GNU time's kilobytes are KiB). Exit
+code 1 if any output differs from the baseline's.
 
 Usage:
     python3 tests/benchmarks/bench_stage_memory.py [--bin-dir plugins/build/bin]
@@ -46,7 +49,7 @@ def load() -> str:
 
 
 def run_measured(command: list[str], log: Path, cwd: Path | None = None) -> tuple[float, float]:
-    """(peak resident MB, wall seconds) of one process, by GNU time: a process
+    """(peak resident MiB, wall seconds) of one process, by GNU time: a process
     forked from this Python would count the interpreter's pages in its
     ru_maxrss (the peak survives exec), GNU time's fork is small."""
     usage = log.absolute().with_suffix(".time")
@@ -195,7 +198,7 @@ def main(argv: list[str]) -> int:
             print(f"{name}: {bin_dir}")
         summary = [f"points={points}", f"observations={observations}"]
         identical: list[bool] = []
-        print(f"{'stage':<22}{'build':<9}{'peak MB':>9}{'wall s':>9}  load before")
+        print(f"{'stage':<22}{'build':<9}{'peak MiB':>10}{'wall s':>9}  load before")
         for stage in stages:
             # Alternate the order per stage so that neither build always runs first.
             order = list(builds) if len(identical) % 2 == 0 else list(reversed(builds))
@@ -205,10 +208,10 @@ def main(argv: list[str]) -> int:
                 results[name] = run_measured(
                     stage_command(stage, builds[name], scene, args), work / name / f"{stage}.log", cwd=work / name
                 )
-                print(f"{stage:<22}{name:<9}{results[name][0]:>9.1f}{results[name][1]:>9.2f}  {before}", flush=True)
-            summary += [f"{stage}_mb={results['current'][0]:.1f}", f"{stage}_s={results['current'][1]:.2f}"]
+                print(f"{stage:<22}{name:<9}{results[name][0]:>10.1f}{results[name][1]:>9.2f}  {before}", flush=True)
+            summary += [f"{stage}_mib={results['current'][0]:.1f}", f"{stage}_s={results['current'][1]:.2f}"]
             if "base" in results:
-                summary += [f"{stage}_base_mb={results['base'][0]:.1f}", f"{stage}_base_s={results['base'][1]:.2f}"]
+                summary += [f"{stage}_base_mib={results['base'][0]:.1f}", f"{stage}_base_s={results['base'][1]:.2f}"]
                 differ = differing_contents(work / "current" / STAGE_OUTPUT[stage], work / "base" / STAGE_OUTPUT[stage])
                 same = not differ
                 identical.append(same)
