@@ -69,7 +69,7 @@ void AverageDescriptorsOptions::Check() const {
   ParseDescriptorMode(mode, "descriptors.mode");
   assignment.Check();
   if (read_chunk_rows < 1) {
-    throw std::invalid_argument("read_chunk_rows must be >= 1, got " +
+    throw std::invalid_argument("read_chunk_rows (--read-chunk-rows) must be >= 1, got " +
                                 std::to_string(read_chunk_rows));
   }
 }

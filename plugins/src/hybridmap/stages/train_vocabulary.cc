@@ -52,7 +52,7 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
   if (max_descriptors < 1)
     throw std::invalid_argument("vocabulary.max_training_descriptors must be >= 1");
   if (read_chunk_rows < 1) {
-    throw std::invalid_argument("read_chunk_rows must be >= 1, got " +
+    throw std::invalid_argument("read_chunk_rows (--read-chunk-rows) must be >= 1, got " +
                                 std::to_string(read_chunk_rows));
   }
   // Pass 1: counts (checks format and descriptor shape without loading).
