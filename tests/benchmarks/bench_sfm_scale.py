@@ -39,6 +39,19 @@ planes' bounding box), max and median, and in metres. Render time per photo
 comes from the render log. PNG plots (time per stage vs photos) are written
 next to the work dir's results when matplotlib is installed.
 
+--to-map runs the workflow on to `map.h5` (export_scene, average_descriptors,
+train_vocabulary, assign_words, compress at the schema's defaults: hybrid at
+1.5%) and prints every stage's wall time and peak memory from its benchmark
+file, and their sum: photos to map.h5 (rendering excluded).
+
+--add A measures adding photos (run_sfm's incremental update): each size n
+is rendered with n + A mapping photos, the first build maps n of them (A
+held out, spread evenly along the street), then the A photos are added to
+the images folder and the same targets are rebuilt. Printed: the rebuild's
+wall time per stage, its share of the first build, and registered photos and
+centre error after the addition. The images folders are folders of links
+in the variant's work dir.
+
 The last line is machine-readable, for the largest size of the scalable
 variant (retrieval, or sequential without it):
 
@@ -47,11 +60,14 @@ variant (retrieval, or sequential without it):
 wall_s is the sfm stage's wall time, pairs the matched pairs, centre_err the
 max over registered photos, retrieval_vs_exhaustive_registered the ratio of
 registered photos at the largest size both variants ran ("na" when none),
-peak_mb the sfm stage's max_rss.
+peak_mb the sfm stage's max_rss. With --to-map, `to_map_s=` (sum of the
+stages' wall times) is appended; with --add, `add_s=` and `add_pct_of_build=`
+(the rebuild's sum over the first build's, both to the same target).
 
 Usage:
     .venv/bin/python tests/benchmarks/bench_sfm_scale.py [--sizes 100 250 500 1000]
         [--workdir DIR] [--cores 2] [--exhaustive-max 250] [--mappers incremental global]
+        [--to-map] [--add 20]
 
 A second run reuses what the work dir holds (Snakemake only redoes what changed).
 """
@@ -107,6 +123,8 @@ class Result:
     centre_max_pct: float = float("nan")
     centre_median_pct: float = float("nan")
     centre_rms_m: float = float("nan")
+    # --to-map / --add: rule -> (wall s, peak MB) from the benchmark files
+    rules: dict = field(default_factory=dict)
 
 
 def sfm_schema(checkout: Path) -> dict:
@@ -217,6 +235,54 @@ def evaluate(result: Result, workdir: Path, scene: str, data: Path) -> None:
     result.ok = True
 
 
+# Rules from photos to map.h5, in order (workflow/rules/*.smk benchmark paths).
+MAP_RULES = ("sfm", "export_scene", "average_descriptors", "train_vocabulary", "assign_words", "compress")
+
+
+def rule_rows(workdir: Path, scene: str) -> dict[str, tuple[float, float]]:
+    """(wall s, peak MB) of each rule in MAP_RULES that has run for `scene`
+    (train_vocabulary: the scene's own or the config's shared vocabulary)."""
+    rows = {}
+    for rule in MAP_RULES:
+        for name in (scene, "_shared"):
+            path = workdir / "benchmarks" / rule / f"{name}.tsv"
+            if path.is_file():
+                row = benchmark_row(path)
+                rows[rule] = (float(row["s"]), float(row["max_rss"]))
+                break
+    return rows
+
+
+def print_rules(title: str, rows: dict, reference: dict | None = None) -> None:
+    print(title)
+    for rule, (wall, peak) in rows.items():
+        share = (
+            f"  ({100.0 * wall / reference[rule][0]:5.1f}% of the first build)"
+            if reference and rule in reference
+            else ""
+        )
+        print(f"  {rule:20s} {wall:8.1f} s  peak {peak:6.0f} MB{share}")
+    print(f"  {'sum':20s} {sum(wall for wall, _ in rows.values()):8.1f} s")
+
+
+def held_out(total: int, count: int) -> set[int]:
+    """`count` photo indices spread evenly over `total` (none at the ends)."""
+    return {int((i + 0.5) * total / count) for i in range(count)}
+
+
+def link_images(source: Path, folder: Path, names: list[str]) -> None:
+    """`folder` holds links to exactly `names` of `source` (added or removed as needed)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    wanted = set(names)
+    for link in folder.iterdir():
+        if link.name not in wanted:
+            link.unlink()
+    for name in names:
+        link = folder / name
+        if not link.is_symlink():
+            link.symlink_to(source / name)
+
+
 def render_summary(workdir: Path, scene: str) -> str:
     log = workdir / "logs" / "render_synthetic" / f"{scene}.log"
     text = log.read_text(errors="replace") if log.is_file() else ""
@@ -284,6 +350,8 @@ def main() -> None:
     parser.add_argument("--mappers", nargs="+", default=["incremental"])
     parser.add_argument("--retrieval-neighbours", type=int, help="sfm.retrieval_neighbours (default: the schema's)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--to-map", action="store_true", help="run on to map.h5 and time every stage")
+    parser.add_argument("--add", type=int, default=0, help="photos added after the first build (0: none)")
     parser.add_argument(
         "--rerun-triggers", nargs="+", help="passed to snakemake (e.g. `mtime` to keep results across code edits)"
     )
@@ -304,9 +372,12 @@ def main() -> None:
         "supersampling": args.supersampling,
         "seed": args.seed,
     }
-    scenes = {f"street{n}": {"synthetic": {**synthetic, "num_mapping": n}} for n in sizes}
+    rendered = {n: f"street{n}" + (f"add{args.add}" if args.add else "") for n in sizes}
+    scenes = {rendered[n]: {"synthetic": {**synthetic, "num_mapping": n + args.add}} for n in sizes}
     render_dir = workdir / "render"
-    print(f"scene: street preset, {synthetic}; sizes {sizes}; data in {render_dir}/results/street{{n}}/data")
+    print(
+        f"scene: street preset, {synthetic}; sizes {sizes} (+{args.add} to add); data in {render_dir}/results/<scene>/data"
+    )
     snakemake(
         ROOT,
         render_dir,
@@ -343,28 +414,48 @@ def main() -> None:
             continue
         config = {"sfm": {**sfm, "matcher": matcher, **({"mapper": mapper} if "mapper" in schema else {})}}
         config["scenes"] = {}
+        variant_dir = workdir / f"sfm-{variant}"
+        additions = {}
         for n in run_sizes:
-            data = render_dir / "results" / f"street{n}" / "data"
+            data = render_dir / "results" / rendered[n] / "data"
+            images = data / "images"
+            if args.add:
+                names = sorted(path.name for path in images.iterdir())
+                drop = held_out(len(names), args.add)
+                additions[n] = (images, variant_dir / "images" / f"street{n}", names)
+                link_images(images, additions[n][1], [name for i, name in enumerate(names) if i not in drop])
+                images = additions[n][1]
             config["scenes"][f"street{n}"] = {
-                "images": str(data / "images"),
+                "images": str(images),
                 "queries": str(data / "queries"),
                 "intrinsics": str(data / "gt" / "intrinsics.txt"),
                 "reference_poses": str(data / "gt" / "poses.txt"),
             }
-        variant_dir = workdir / f"sfm-{variant}"
+        targets = [f"results/street{n}/{'map.h5' if args.to_map else 'sfm/model'}" for n in run_sizes]
         print(f"\nvariant {variant}: sizes {run_sizes} in {variant_dir}", flush=True)
-        snakemake(
-            checkout,
-            variant_dir,
-            config,
-            [f"results/street{n}/sfm/model" for n in run_sizes],
-            args.cores,
-            args.rerun_triggers,
-        )
+        snakemake(checkout, variant_dir, config, targets, args.cores, args.rerun_triggers)
         for n in run_sizes:
+            data = render_dir / "results" / rendered[n] / "data"
             result = Result(n, variant)
-            evaluate(result, variant_dir, f"street{n}", render_dir / "results" / f"street{n}" / "data")
+            evaluate(result, variant_dir, f"street{n}", data)
+            result.rules = rule_rows(variant_dir, f"street{n}") if args.to_map or args.add else {}
             results.append(result)
+            if args.to_map or args.add:
+                print_rules(f"  {variant} {n} photos, first build to {targets[0].split('/', 2)[2]}:", result.rules)
+        if not args.add:
+            continue
+        for n, (source, folder, names) in additions.items():
+            link_images(source, folder, names)
+        print(f"variant {variant}: adding {args.add} photos to each size", flush=True)
+        snakemake(checkout, variant_dir, config, targets, args.cores, args.rerun_triggers)
+        for n in run_sizes:
+            data = render_dir / "results" / rendered[n] / "data"
+            added = Result(n + args.add, f"{variant}+add{args.add}")
+            evaluate(added, variant_dir, f"street{n}", data)
+            added.rules = rule_rows(variant_dir, f"street{n}")
+            first = next(r for r in results if r.size == n and r.variant == variant)
+            print_rules(f"  {variant} {n} + {args.add} photos, rebuild:", added.rules, first.rules)
+            results.append(added)
 
     print(
         f"\n{'images':>6s} {'variant':22s} {'wall s':>7s} {'cpu s':>7s} {'feat.':>6s} {'pairs':>6s} {'match':>6s} {'map':>6s} "
@@ -387,6 +478,7 @@ def main() -> None:
 
     scalable = chosen[0][0] if chosen else None
     primary = sorted((r for r in results if r.variant == scalable and r.ok), key=lambda r: r.size)
+    additions = {r.size - args.add: r for r in results if r.variant == f"{scalable}+add{args.add}" and r.ok}
     ratio = "na"
     for n in reversed(sizes):
         by_variant = {r.variant: r for r in results if r.size == n and r.ok}
@@ -407,10 +499,17 @@ def main() -> None:
               f"retrieval_vs_exhaustive_registered={ratio} peak_mb=na")  # fmt: skip
         return
     last = primary[-1]
+    extra = ""
+    if args.to_map or args.add:
+        build_s = sum(wall for wall, _ in last.rules.values())
+        extra += f" to_map_s={build_s:.1f}" if args.to_map else ""
+        if last.size in additions:
+            add_s = sum(wall for wall, _ in additions[last.size].rules.values())
+            extra += f" add_s={add_s:.1f} add_pct_of_build={100.0 * add_s / build_s:.2f}"
     print(
         f"images={last.size} wall_s={last.wall_s:.1f} pairs={last.pairs} "
         f"registered_pct={100.0 * last.registered / last.size:.1f} centre_err_pct_extent={last.centre_max_pct:.4f} "
-        f"retrieval_vs_exhaustive_registered={ratio} peak_mb={last.peak_mb:.0f}"
+        f"retrieval_vs_exhaustive_registered={ratio} peak_mb={last.peak_mb:.0f}{extra}"
     )
 
 
