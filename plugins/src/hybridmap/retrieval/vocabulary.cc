@@ -45,8 +45,33 @@ int64_t SampleByWeight(const std::vector<float>& d2, double total, std::mt19937_
   return n - 1;
 }
 
-// Exact k-means of a few float points (tree nodes): k-means++ init, then
-// Lloyd until stable. Returns a label in [0, k) per point.
+// Labels of `n` points for `k` centres, each centre taking at most
+// `capacity` points (k * capacity >= n): the (point, centre) pairs in
+// ascending squared distance (ties: lower point, then lower centre), a pair
+// taken when its point is still free and its centre has room. `d2` is n x k,
+// row-major.
+std::vector<int> AssignWithCapacity(const std::vector<float>& d2, int n, int k, int capacity) {
+  std::vector<int64_t> pairs(static_cast<size_t>(n) * k);
+  std::iota(pairs.begin(), pairs.end(), int64_t{0});
+  std::sort(pairs.begin(), pairs.end(),
+            [&](int64_t a, int64_t b) { return d2[a] < d2[b] || (d2[a] == d2[b] && a < b); });
+  std::vector<int> labels(n, -1), load(k, 0);
+  int assigned = 0;
+  for (const int64_t pair : pairs) {
+    const int i = static_cast<int>(pair / k), c = static_cast<int>(pair % k);
+    if (labels[i] >= 0 || load[c] == capacity) continue;
+    labels[i] = c;
+    ++load[c];
+    if (++assigned == n) break;
+  }
+  return labels;
+}
+
+// Balanced k-means of a tree node's words: at most ceil(n / k) words per
+// child (see vocabulary.h). k-means++ seeding and Lloyd until stable, then
+// Lloyd steps with the capacity-constrained assignment (AssignWithCapacity)
+// instead of the nearest centre, until the labels repeat or 100 steps.
+// Returns a label in [0, k) per point.
 std::vector<int> ClusterCentres(const FloatDescriptorMatrix& words,
                                 const std::vector<int32_t>& members, int k, std::mt19937_64* rng) {
   const int n = static_cast<int>(members.size());
@@ -69,22 +94,7 @@ std::vector<int> ClusterCentres(const FloatDescriptorMatrix& words,
     if (c + 1 == k) break;
     chosen = static_cast<int>(SampleByWeight(d2, total, rng));
   }
-  for (int it = 0; it < 100; ++it) {
-    bool changed = false;
-    for (int i = 0; i < n; ++i) {
-      int best = 0;
-      float best_d = std::numeric_limits<float>::infinity();
-      for (int c = 0; c < k; ++c) {
-        const float d = SquaredDistance(point(i), centres.row(c).data(), kDescriptorDim);
-        if (d < best_d) {
-          best_d = d;
-          best = c;
-        }
-      }
-      if (it == 0 || labels[i] != best) changed = true;
-      labels[i] = best;
-    }
-    if (!changed) break;
+  const auto move_centres = [&] {
     Eigen::MatrixXd sums = Eigen::MatrixXd::Zero(k, kDescriptorDim);
     std::vector<int> counts(k, 0);
     for (int i = 0; i < n; ++i) {
@@ -94,6 +104,36 @@ std::vector<int> ClusterCentres(const FloatDescriptorMatrix& words,
     for (int c = 0; c < k; ++c) {
       if (counts[c] > 0) centres.row(c) = (sums.row(c) / counts[c]).cast<float>();
     }
+  };
+  std::vector<float> distances(static_cast<size_t>(n) * k);
+  const auto measure_distances = [&] {
+    for (int i = 0; i < n; ++i)
+      for (int c = 0; c < k; ++c)
+        distances[static_cast<size_t>(i) * k + c] =
+            SquaredDistance(point(i), centres.row(c).data(), kDescriptorDim);
+  };
+  // Plain k-means.
+  for (int it = 0; it < 100; ++it) {
+    measure_distances();
+    bool changed = false;
+    for (int i = 0; i < n; ++i) {
+      const float* row = distances.data() + static_cast<size_t>(i) * k;
+      const int best = static_cast<int>(std::min_element(row, row + k) - row);
+      if (it == 0 || labels[i] != best) changed = true;
+      labels[i] = best;
+    }
+    if (!changed) break;
+    move_centres();
+  }
+  // Capacity-constrained steps from the k-means centres.
+  const int capacity = (n + k - 1) / k;
+  for (int it = 0; it < 100; ++it) {
+    measure_distances();
+    std::vector<int> next = AssignWithCapacity(distances, n, k, capacity);
+    const bool stable = it > 0 && next == labels;
+    labels.swap(next);
+    if (stable) break;
+    move_centres();
   }
   return labels;
 }

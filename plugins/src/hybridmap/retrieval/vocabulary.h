@@ -27,12 +27,36 @@
 // only a few points per word the word-based matching and compression lose
 // their meaning (use ~1 word per 10-50 points).
 //
-// Vocabulary tree (branching b = 10, L = 3 levels: 10, 100, 1000 nodes):
-// the word centres are clustered hierarchically, exact k-means with b
-// centres at each node (k-means++ seeded); a node with at most b words gives
-// each word its own child. Node ids on level l are parent * b + child in
-// [0, b^l) (some nodes may be empty); `fine_to_coarse(w, l - 1)` is the node
-// of word w on level l, so a fine assignment gives the coarse ones by lookup.
+// Vocabulary tree (branching b = 10, L = 3 levels: 10, 100, 1000 nodes): the
+// word centres are clustered hierarchically into b children per node by
+// balanced k-means: exact k-means (k-means++ seeded, Lloyd until stable), then
+// Lloyd steps whose assignment is capacity-constrained, each child taking at
+// most ceil(n / b) of its node's n words: the (word, centre) pairs in
+// ascending distance, a pair taken while its word is free and its centre has
+// room (greedy; ties to the lower word, then the lower centre), until the
+// labels repeat (at most 100 steps). So a node of level l holds at most
+// ceil(K / b) divided by b and rounded up l - 1 more times (leaves: 6 words at
+// 6,000 words, 3 levels; when b^L divides K, exactly K / b^l). Why: the word
+// centres are clustered (dense regions of descriptor space hold many words),
+// and plain k-means keeps a dense region in one child; on the Dubrovnik-sized
+// synthetic scene (tests/benchmarks/bench_localization_scale.py, 6,000 words)
+// one level-1 child kept 3,173 of the 6,000 words, 221 of 1,000 leaves were
+// used and a query feature's leaf held ~1,000 words, so the tree descent
+// (tree_word_assigner.h) scanned about a third of the vocabulary per feature.
+// The greedy constrained assignment is the simple, deterministic heuristic for
+// the balanced assignment (the exact one is an assignment problem, solved by
+// the Hungarian algorithm in Malinen & Franti's balanced k-means, 2014, at
+// O(n^3) per step). A word moved off its nearest child is found by a query
+// near it only if the descent's beam keeps both children (exact-word rates and
+// their cost in tree_word_assigner.h). A node with at most b words gives each
+// word its own child. Deterministic for the seed. Node ids on level l are
+// parent * b + child in [0, b^l) (nodes may be empty);
+// `fine_to_coarse(w, l - 1)` is the node of word w on level l, so a fine
+// assignment gives the coarse ones by lookup. vocabulary.h5 stores the tree
+// (format unchanged), so files trained before the balanced construction keep
+// their plain k-means tree; plugins/benchmark/rebuild_vocabulary_tree rebuilds
+// it from the stored words (same words and id; maps must be compressed again,
+// as they record the vocabulary file's checksum).
 #pragma once
 
 #include <cmath>
@@ -147,6 +171,7 @@ struct KMeansResult {
 KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& options,
                     const Progress& progress = {});
 
+// The balanced tree above; `seed` drives the k-means++ seeding.
 VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branching, int levels,
                                    uint64_t seed);
 

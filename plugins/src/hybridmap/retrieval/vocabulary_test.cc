@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <random>
 
@@ -159,6 +160,88 @@ TEST(VocabularyTree, LookupIsAPathAndCountsAddUp) {
     closest += best == v.tree.Coarse(w, 1);
   }
   EXPECT_GT(closest, 270);
+}
+
+// Children of each node hold at most ceil(words of the node / b) words, so
+// level l holds at most ceil(...ceil(K / b)... / b) (l times) per node; every
+// word is in exactly one node per level, on a path; node counts and centres
+// match their words.
+void ExpectBalancedTree(const VocabularyTree& tree, const FloatDescriptorMatrix& words) {
+  const int64_t K = words.rows();
+  const int b = tree.branching;
+  ASSERT_EQ(tree.fine_to_coarse.rows(), K);
+  int64_t parents = 1;
+  std::vector<int64_t> parent_words(1, K);
+  for (int l = 1; l <= tree.num_levels(); ++l) {
+    const int64_t nodes = parents * b;
+    ASSERT_EQ(static_cast<int64_t>(tree.num_words[l - 1].size()), nodes);
+    std::vector<int64_t> count(nodes, 0);
+    Eigen::MatrixXd sums = Eigen::MatrixXd::Zero(nodes, kDescriptorDim);
+    for (int64_t w = 0; w < K; ++w) {
+      const int32_t node = tree.Coarse(static_cast<int32_t>(w), l);
+      ASSERT_GE(node, 0);
+      ASSERT_LT(node, nodes);
+      if (l > 1) {
+        ASSERT_EQ(node / b, tree.Coarse(static_cast<int32_t>(w), l - 1));
+      }
+      ++count[node];
+      sums.row(node) += words.row(w).cast<double>();
+    }
+    for (int64_t n = 0; n < nodes; ++n) {
+      EXPECT_EQ(tree.num_words[l - 1][n], count[n]) << "level " << l << " node " << n;
+      const int64_t parent_count = parent_words[n / b];
+      EXPECT_LE(count[n], (parent_count + b - 1) / b)
+          << "level " << l << " node " << n << " of a parent with " << parent_count << " words";
+      if (count[n] > 0) {
+        EXPECT_LT((tree.centres[l - 1].row(n).cast<double>() - sums.row(n) / count[n]).norm(),
+                  1e-2);
+      }
+    }
+    parent_words = count;
+    parents = nodes;
+  }
+}
+
+TEST(VocabularyTree, BalancedOnSkewedClusteredWords) {
+  // 6,000 words in 30 tight Zipf-sized clusters (the largest holds 1,512):
+  // plain k-means keeps clusters together and breaks the bound at every level
+  // (without the capacity-constrained steps this test fails on hundreds of
+  // nodes, leaves of up to 63 words); the constrained steps bound every child.
+  const testing::SkewedWords skewed = testing::MakeSkewedWords(6000, 30, 6, 2);
+  const VocabularyTree tree = BuildVocabularyTree(skewed.words, 10, 3, 0);
+  ASSERT_EQ(tree.num_levels(), 3);
+  ExpectBalancedTree(tree, skewed.words);
+  // The bound: 600 words per level-1 node, 60 per level-2 node, 6 per leaf.
+  EXPECT_LE(*std::max_element(tree.num_words[0].begin(), tree.num_words[0].end()), 600);
+  EXPECT_LE(*std::max_element(tree.num_words[2].begin(), tree.num_words[2].end()), 6);
+  // Every leaf is used: 6,000 words in 1,000 leaves of at most 6.
+  EXPECT_EQ(std::count(tree.num_words[2].begin(), tree.num_words[2].end(), 0), 0);
+  // Balance does not scatter the clusters: a leaf's words are mostly of one
+  // cluster (the clusters are far apart, a leaf is a few words).
+  std::vector<std::vector<int>> leaf_clusters(1000);
+  for (int w = 0; w < 6000; ++w) leaf_clusters[tree.Coarse(w, 3)].push_back(skewed.cluster_of[w]);
+  int mixed = 0;
+  for (const std::vector<int>& c : leaf_clusters)
+    mixed += std::count(c.begin(), c.end(), c.front()) != static_cast<int>(c.size());
+  EXPECT_LT(mixed, 60) << "leaves holding words of more than one cluster";
+}
+
+TEST(VocabularyTree, BalancedWithUnevenSizesAndDeterministic) {
+  // 1,234 words (not a multiple of b at any level), branching 7, 3 levels.
+  const testing::SkewedWords skewed = testing::MakeSkewedWords(1234, 12, 6, 5);
+  const VocabularyTree a = BuildVocabularyTree(skewed.words, 7, 3, 42);
+  ExpectBalancedTree(a, skewed.words);
+  const VocabularyTree b = BuildVocabularyTree(skewed.words, 7, 3, 42);
+  EXPECT_EQ(a.fine_to_coarse, b.fine_to_coarse);
+  for (int l = 0; l < 3; ++l) {
+    EXPECT_EQ(a.centres[l], b.centres[l]);
+    EXPECT_EQ(a.num_words[l], b.num_words[l]);
+  }
+  // Fewer words than children: one word per child.
+  const FloatDescriptorMatrix few = skewed.words.topRows(5);
+  const VocabularyTree small = BuildVocabularyTree(few, 7, 2, 0);
+  ExpectBalancedTree(small, few);
+  for (int w = 0; w < 5; ++w) EXPECT_EQ(small.num_words[1][small.Coarse(w, 2)], 1);
 }
 
 TEST(TrainVocabularyOptions, CheckNamesField) {

@@ -4,14 +4,19 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <random>
 #include <string>
+#include <vector>
 
 #include "hybridmap/io/hdf5.h"
 #include "hybridmap/scene/synthetic_scene.h"
+#include "hybridmap/util/types.h"
 
 namespace hybridmap {
 namespace testing {
@@ -53,6 +58,43 @@ inline SyntheticSceneOptions TinySceneOptions(int64_t points = 300, int images =
   SyntheticSceneOptions o = SyntheticSceneOptions::Small(points, images);
   o.seed = 7;
   return o;
+}
+
+// Word centres in `num_clusters` tight clusters of Zipf sizes (cluster r of
+// 1..num_clusters holds a share ~1/r of the words): the skew of clustered
+// descriptor spaces that plain k-means turns into an unbalanced vocabulary
+// tree (one child keeping the largest clusters). Cluster centres have uniform
+// integer entries in [20, 235], words are a centre plus uniform integer noise
+// in [-noise, noise] per entry; row i belongs to cluster cluster_of[i].
+struct SkewedWords {
+  FloatDescriptorMatrix words;
+  std::vector<int> cluster_of;
+};
+inline SkewedWords MakeSkewedWords(int num_words, int num_clusters, int noise, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::vector<double> share(num_clusters);
+  double total = 0;
+  for (int r = 0; r < num_clusters; ++r) total += share[r] = 1.0 / (r + 1);
+  FloatDescriptorMatrix centres(num_clusters, kDescriptorDim);
+  for (int r = 0; r < num_clusters; ++r)
+    for (int d = 0; d < kDescriptorDim; ++d) centres(r, d) = static_cast<float>(20 + rng() % 216);
+  SkewedWords out;
+  out.words.resize(num_words, kDescriptorDim);
+  out.cluster_of.resize(num_words);
+  int row = 0;
+  for (int r = 0; r < num_clusters; ++r) {
+    const int end = r + 1 == num_clusters
+                        ? num_words
+                        : std::min(num_words, row + static_cast<int>(num_words * share[r] / total));
+    for (; row < end; ++row) {
+      out.cluster_of[row] = r;
+      for (int d = 0; d < kDescriptorDim; ++d) {
+        const int offset = static_cast<int>(rng() % (2 * noise + 1)) - noise;
+        out.words(row, d) = centres(r, d) + static_cast<float>(offset);
+      }
+    }
+  }
+  return out;
 }
 
 // Rewrites one dataset of an existing file (delete + write).
