@@ -6,7 +6,8 @@ target_include_directories(hybridmap_problem_generator INTERFACE ${PROJECT_SOURC
 target_link_libraries(hybridmap_problem_generator INTERFACE hybridmap::estimators)
 
 foreach(bench bench_solvers bench_ransac bench_descriptors bench_compression
-              bench_localization_scale generate_synthetic_scene)
+              bench_localization_scale generate_synthetic_scene
+              rebuild_vocabulary_tree)
   add_executable(${bench} ${bench}.cc)
   target_link_libraries(${bench} PRIVATE hybridmap::stages hybridmap::problem_generator
                         hybridmap_warnings)
