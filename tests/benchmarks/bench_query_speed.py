@@ -18,7 +18,12 @@ with the baseline (and with the exact scan). The last line is machine-readable:
 
 Usage: .venv/bin/python tests/benchmarks/bench_query_speed.py --results DIR \\
     [--localize plugins/build/bin/localize] [--baseline OTHER_BIN] [--reps 3] \\
-    [--timed dtu:0.015] [--scenes dtu fountain entry temple] [--budgets 0.015 0.03]
+    [--timed dtu:0.015] [--scenes dtu fountain entry temple] [--budgets 0.015 0.03] \\
+    [--baseline-results DIR --baseline-vocabulary FILE]
+
+A change of the vocabulary tree (a new vocabulary.h5 with the same words) needs maps compressed
+with the new file (the map records its vocabulary's checksum): --results holds those, and
+--baseline-results / --baseline-vocabulary the maps and vocabulary the baseline runs on.
 """
 
 import argparse
@@ -75,6 +80,16 @@ def main() -> None:
     parser.add_argument("--localize", type=Path, default=ROOT / "plugins" / "build" / "bin" / "localize")
     parser.add_argument("--baseline", type=Path, help="localize binary to compare with (e.g. a build of main)")
     parser.add_argument("--vocabulary", type=Path, help="vocabulary.h5 (default: the maps' vocabulary_path)")
+    parser.add_argument(
+        "--baseline-results",
+        type=Path,
+        help="results/ folder of the baseline runs (default: --results): with --baseline-vocabulary, maps built "
+        "on another vocabulary file, e.g. the same words with another tree (plugins/benchmark/"
+        "rebuild_vocabulary_tree.cc); the maps must hold the same points for the comparison to mean anything",
+    )
+    parser.add_argument(
+        "--baseline-vocabulary", type=Path, help="vocabulary.h5 of the baseline runs (default: --vocabulary)"
+    )
     parser.add_argument("--method", default="hybrid")
     parser.add_argument("--timed", default="dtu:0.015", help="scene:budget of the timed map")
     parser.add_argument("--scenes", nargs="+", default=["dtu", "fountain", "entry", "temple"])
@@ -83,25 +98,27 @@ def main() -> None:
     args = parser.parse_args()
 
     timed_scene, timed_budget = args.timed.split(":")
+    baseline_results = args.baseline_results or args.results
+    baseline_vocabulary = args.baseline_vocabulary or args.vocabulary
     variants = [
-        ("candidate", args.localize, []),
-        ("exact", args.localize, ["--localization.query_assignment", "exact"]),
+        ("candidate", args.localize, args.results, args.vocabulary, []),
+        ("exact", args.localize, args.results, args.vocabulary, ["--localization.query_assignment", "exact"]),
     ]
     if args.baseline is not None:
-        variants.insert(0, ("baseline", args.baseline, []))
+        variants.insert(0, ("baseline", args.baseline, baseline_results, baseline_vocabulary, []))
     print(
         f"data: {args.results}; method {args.method}; timed map {timed_scene} at {timed_budget}; "
-        f"{args.reps} interleaved runs of {', '.join(v[0] for v in variants)}; defaults otherwise, 1 thread"
+        f"{args.reps} interleaved runs of {', '.join(v[0] for v in variants)}; defaults otherwise, 1 thread; "
+        f"vocabulary {args.vocabulary or 'of the maps'}; baseline: {baseline_results}, vocabulary "
+        f"{baseline_vocabulary or 'of the maps'}"
     )
     loads = []
     with tempfile.TemporaryDirectory(prefix="bench-query-speed-") as tmp:
-        runs = {name: [] for name, _, _ in variants}
+        runs = {name: [] for name, _, _, _, _ in variants}
         for rep in range(args.reps):
-            for name, binary, extra in variants:
+            for name, binary, results, vocabulary, extra in variants:
                 out = Path(tmp) / f"{name}-{rep}"
-                rows, _ = localize(
-                    binary, args.results, timed_scene, args.method, timed_budget, args.vocabulary, out, extra
-                )
+                rows, _ = localize(binary, results, timed_scene, args.method, timed_budget, vocabulary, out, extra)
                 runs[name].append(rows)
                 loads.append(os.getloadavg()[0])
         print(
@@ -110,7 +127,7 @@ def main() -> None:
             + "  per-run median ms_total"
         )
         stats = {}
-        for name, _, _ in variants:
+        for name, _, _, _, _ in variants:
             stats[name] = summary(runs[name])
             regs = ",".join(str(registered(r)) for r in runs[name])
             medians = ",".join(f"{statistics.median(float(x['ms_total']) for x in r):.1f}" for r in runs[name])
@@ -127,14 +144,14 @@ def main() -> None:
                     print(f"{scene:<10} {budget:>7}  (no map)")
                     continue
                 got = {}
-                for name, binary, extra in variants:
+                for name, binary, results, vocabulary, extra in variants:
                     got[name] = localize(
                         binary,
-                        args.results,
+                        results,
                         scene,
                         args.method,
                         budget,
-                        args.vocabulary,
+                        vocabulary,
                         Path(tmp) / f"all-{name}",
                         extra,
                     )
