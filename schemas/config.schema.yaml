@@ -598,8 +598,9 @@ properties:
           Word assignment of the query features. tree: descent of the
           vocabulary tree of vocabulary.h5 (Nister & Stewenius; what Active
           Search uses), keeping query_tree_beam nodes per level, then the
-          nearest of the words under the kept leaves (~70 comparisons per
-          feature instead of 6,000 at 6K words with branching 10, 3 levels);
+          nearest of the words under the kept leaves (~110 comparisons per
+          feature instead of 6,000 at 6K words with branching 10, 3 levels,
+          beam 3);
           forest: the kd-forest of the map's words (vocabulary.trees / seed)
           with query_checks; exact: the exact scan of all words (the map's
           words are assigned this way). Measured on the shared scenes in
@@ -607,10 +608,16 @@ properties:
       query_tree_beam:
         type: integer
         minimum: 1
-        default: 2
+        default: 3
         description: >
           query_assignment tree: nodes kept per tree level (1 = greedy
           descent); more finds the exact word more often at proportional cost.
+          3 since the balanced vocabulary tree (leaves of <= 6 words at 6,000
+          words): it splits dense regions of words that plain k-means kept in
+          one large leaf, so beam 2 finds the exact word less often (DTU
+          scan37: 63% against 68% with the plain tree; beam 3: 74% at 0.34 us
+          a feature) and registered 96 instead of 98 of 100 queries on the
+          1.9M-point synthetic map (beam 3: 98).
       query_checks:
         type: integer
         minimum: 1

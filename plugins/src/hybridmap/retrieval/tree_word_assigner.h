@@ -20,19 +20,31 @@
 // on 2 cores).
 //
 // Cost per descriptor with branching b, L levels and K words: about
-// beam x (b x L + K / b^L) comparisons (b = 10, L = 3, K = 6,000, beam 1: ~36
-// of the exact scan's 6,000). It is approximate: a descriptor near a node
+// beam x (b x L + K / b^L) comparisons, a bound since the tree is balanced
+// (vocabulary.h: a leaf holds at most 6 words at b = 10, L = 3, K = 6,000;
+// beam 3: ~108 of the exact scan's 6,000). The plain k-means tree before it
+// kept dense regions of words in large leaves (~1,000 words per query
+// feature's leaf on the 1.9M-point synthetic map), which cost more and found
+// the exact word more often. It is approximate: a descriptor near a node
 // boundary may descend into the wrong branch; a larger beam finds the exact
 // word more often. The map's words come from the exact scan (or a kd-forest),
-// so a wrongly descended feature loses its match. On 6K synthetic words
-// (tree_word_assigner_test) beam 1 / 2 / 3 find the exact word for 53% /
-// 68% / 74% of raw descriptors at ~0.4 / ~0.45 / ~0.65 us with the byte
-// kernels (exact scan ~10 us). On the shared scenes
-// (tests/benchmarks/bench_matching.py, hybrid maps at 1-5%) beam 2 registers
-// as many queries as the exact scan (82 of 106; beam 1: 80), DTU scan37 (13K
-// features) at 1.5%: 15/16 as exact, 7.7 ms CPU per query in total against
-// 23.9 ms with the exact scan (tests/benchmarks/bench_query_speed.py, load
-// average 9.8 on 2 cores; 14.2 ms before the byte kernels).
+// so a wrongly descended feature loses its match. Exact-word rate and CPU per
+// descriptor, beam 1 / 2 / 3 / 4 (plugins/benchmark/rebuild_vocabulary_tree
+// --queries, load ~7 on 2 cores): the 6,000-word vocabulary of the 1.9M-point
+// synthetic map (tests/benchmarks/bench_localization_scale.py), balanced tree
+// 20 / 32 / 40 / 47% at 0.27 / 0.41 / 0.55 / 0.76 us, plain tree 51 / 66 /
+// 76 / 84% at 1.9 / 1.9 / 2.6 / 3.2 us (at equal exact-word rates the two
+// cost about the same: balanced beam 8, 64% at 2.1 us); the shared 1,172-word
+// vocabulary on DTU scan37's query features, balanced 42 / 63 / 74 / 81%,
+// plain 46 / 68 / 79 / 86%, both 0.19 / 0.25 / 0.34 / 0.44 us. On 6K
+// synthetic words (tree_word_assigner_test) beam 1 / 2 / 3: 52% / 67% / 74%
+// at ~0.35 / ~0.4 / ~0.6 us with the byte kernels (exact scan ~9 us). The
+// default beam is 3: with the balanced tree, beam 2 registered 96 of 100
+// queries on the 1.9M-point map (plain tree and beam 3: 98). DTU scan37 and the
+// shared scenes at 1.5% and 3% (tests/benchmarks/bench_query_speed.py, hybrid):
+// 63 of 74 queries registered as with main's plain tree and beam 2 (dtu 3%:
+// 15 against 16, temple 1.5%: 6 against 5), 6.8 against 6.5 ms CPU per query
+// on DTU at 1.5% (load 6.7 on 2 cores).
 #pragma once
 
 #include <cstdint>
@@ -48,7 +60,7 @@ namespace hybridmap {
 
 struct TreeWordAssignerOptions {
   // Nodes kept per level (config localization.query_tree_beam).
-  int beam = 2;
+  int beam = 3;
   // Integer score kernel (quantized_words.h); every kernel gives the same words.
   ScoreKernel kernel = ScoreKernel::kAuto;
   // Integer centres and the AVX-512 VNNI kernel: the exact uint8 kernels

@@ -6,12 +6,15 @@
 #include <gtest/gtest.h>
 #include <time.h>
 
+#include <algorithm>
 #include <cstdio>
+#include <random>
 
 #include "hybridmap/retrieval/vocabulary.h"
 #include "hybridmap/retrieval/word_assigner.h"
 #include "hybridmap/scene/descriptors.h"
 #include "hybridmap/scene/synthetic_scene.h"
+#include "hybridmap/testing/test_util.h"
 
 namespace hybridmap {
 namespace {
@@ -109,6 +112,43 @@ TEST(TreeWordAssigner, DefaultBeamOn6KWordsAgreesMostlyAndIsFast) {
     if (beam == TreeWordAssignerOptions().beam) {
       EXPECT_GT(agreement, 0.6);
       EXPECT_LT(us, exact_us);
+    }
+  }
+}
+
+TEST(TreeWordAssigner, BalancedTreeOnSkewedWordsBoundsTheScanAndFindsTheExactWord) {
+  // The skew that made plain k-means trees unbalanced (6,000 words in 30
+  // Zipf-sized tight clusters); queries: a random word plus uniform noise of
+  // +-12 per entry (twice the clusters' spread). Measured, beam 1 / 2 / 3 / 4:
+  // 36 / 53 / 64 / 73% exact (the plain k-means tree: 41 / 60 / 69 / 75%,
+  // leaves of up to 63 words, at about the same cost at these sizes).
+  const testing::SkewedWords skewed = testing::MakeSkewedWords(6000, 30, 6, 2);
+  const FloatDescriptorMatrix& words = skewed.words;
+  const VocabularyTree tree = RoundedTree(BuildVocabularyTree(words, 10, 3, 0));
+  std::mt19937_64 rng(9);
+  const int64_t n = 3000;
+  DescriptorMatrix queries(n, kDescriptorDim);
+  for (int64_t q = 0; q < n; ++q) {
+    const int64_t w = static_cast<int64_t>(rng() % 6000);
+    for (int d = 0; d < kDescriptorDim; ++d) {
+      const int v = static_cast<int>(words(w, d)) + static_cast<int>(rng() % 25) - 12;
+      queries(q, d) = static_cast<uint8_t>(std::clamp(v, 0, 255));
+    }
+  }
+  const std::vector<int32_t> reference = AssignWordsExact(words, queries.data(), n);
+  // A leaf holds at most 6 words (vocabulary_test), so beam x 6 candidates.
+  EXPECT_LE(*std::max_element(tree.num_words[2].begin(), tree.num_words[2].end()), 6);
+  for (int beam : {1, 2, 3, 4}) {
+    TreeWordAssignerOptions options;
+    options.beam = beam;
+    const TreeWordAssigner assigner(words, tree, options);
+    const double t0 = ThreadMicros();
+    const double agreement = Agreement(assigner.Assign(queries.data(), n), reference);
+    const double us = (ThreadMicros() - t0) / n;
+    std::printf("skewed 6000 words, beam %d: %.1f%% exact, %.2f us CPU per descriptor\n", beam,
+                100.0 * agreement, us);
+    if (beam == TreeWordAssignerOptions().beam) {
+      EXPECT_GT(agreement, 0.6);
     }
   }
 }
