@@ -61,14 +61,20 @@ Usage:
 Tool arguments (after `--`) are forwarded, e.g. `-- --points 200000 --images 640
 --sizes 10000,100000,0` for a quick run.
 
-Measured (2 cores, load 1.8-4.6, 8 min 18 s in all): 13K / 100K / 1M / 1.9M points
-registered 98 / 99 / 99 / 98% (all correct), median 4.3 / 15.6 / 20.6 / 54.0 ms, p90
-5.8 / 23.0 / 31.3 / 90.9 ms; last line `points=1886884 registered_pct=98.0 median_ms=54.00
-p90_ms=90.88 ms_ratio_1.9M_vs_100K=3.460`. Where the 1.9M median goes: query word assignment
-(the vocabulary tree of the 1.9M vocabulary is unbalanced: a query word's leaf holds ~1,000
-of the 6,000 words, word-weighted mean, against ~290 at 1M), RANSAC (2,250 trials at ~10%
-unique inliers, after the multi-match pre-test of estimators/absolute_pose.cc), the global
-ratio test over 6,307 full points.
+Measured (2 cores, load 1.8-4.6, 8 min 18 s in all), before the balanced vocabulary tree:
+13K / 100K / 1M / 1.9M points registered 98 / 99 / 99 / 98% (all correct), median 4.3 / 15.6 /
+20.6 / 54.0 ms; the vocabulary tree of the 1.9M vocabulary was unbalanced (a query word's leaf
+held ~1,000 of the 6,000 words, word-weighted mean, against ~290 at 1M).
+With the balanced tree (retrieval/vocabulary.h: at most 6 words a leaf) and query_tree_beam 3,
+in the same session as main's binary (2 cores, load 4.9-8.6 and 5.0-6.8, ~10 min each): main 2.02 / 5.95 /
+8.15 / 27.87 ms, 98 / 99 / 99 / 98% registered, ratio 4.686; balanced 1.89 / 4.10 / 9.95 / 24.82
+ms, 98 / 99 / 99 / 99%, p90 at 1.9M 83.1 ms, last line `points=1886884 registered_pct=99.0
+median_ms=24.82 p90_ms=83.12 ms_ratio_1.9M_vs_100K=6.046`. Stage medians at 1.9M (wall, load
+~4): words 2.4 ms, matching 2.7 ms, RANSAC 17.7 ms (1,733 trials median; main: 2,250). The
+saved maps localized again by `localize`, main's and the balanced binary interleaved, least CPU
+of 3 runs per query (load 3.8): 100K 5.55 -> 2.61 ms, 1M 8.59 -> 7.36 ms, 1.9M 22.41 -> 18.48
+ms. What is left at 1.9M is RANSAC (~10% unique inliers) and the global ratio test; the
+1.9M / 100K ratio grows, as the balanced tree speeds up the 100K map's words too.
 
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>
