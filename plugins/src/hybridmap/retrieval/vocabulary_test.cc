@@ -317,6 +317,11 @@ TEST_F(TrainStageTest, SeveralScenesAndSamplingCap) {
   EXPECT_EQ(v.options.training_checks, o.training_checks);
   EXPECT_EQ(v.tree.num_levels(), 1);  // tree_levels 0: 30 words, 10 nodes
   EXPECT_EQ(v.options.tree_levels, 1);
+  // The stored tree is the balanced one (3 words a node) and the tree
+  // rebuilt from the stored (rounded) words with the stored seed is balanced too.
+  for (const int32_t n : v.tree.num_words[0]) EXPECT_EQ(n, 3);
+  const VocabularyTree rebuilt = BuildVocabularyTree(v.words, 10, 1, v.options.seed);
+  ExpectBalancedTree(rebuilt, v.words);
 }
 
 TEST_F(TrainStageTest, VocabularyLargerThanTrainingSetIsClearError) {
