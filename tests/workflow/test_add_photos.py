@@ -42,8 +42,10 @@ def test_adding_photos_processes_only_new_images(tiny_workflow, tmp_path):
     # ... and matched only the pairs that involve one of them.
     expected_pairs = len(first) * len(added) + len(added) * (len(added) - 1) // 2
     assert f"matched {expected_pairs} new image pairs" in text
+    # Registered into the old model without a global bundle adjustment.
+    assert "registered 2 new image(s) into the previous model (local bundle adjustment only)" in text
     rec = pycolmap.Reconstruction(tmp_path / target)
-    assert rec.num_reg_images() >= len(all_names) - 1
+    assert rec.num_reg_images() == len(all_names)
 
     # A full rebuild can still be asked for.
     config["sfm"]["full_rebuild"] = True

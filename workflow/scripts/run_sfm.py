@@ -12,8 +12,10 @@ Adding photos: a copy of the last database and model is kept in
 When the new image set contains the old one and the feature and matching
 settings are unchanged, only the new photos are extracted, only pairs that
 involve them are matched (COLMAP skips pairs already in the database), and
-mapping continues from the previous model (the incremental mapper registers
-the new photos into it, whichever mapper built it). With the retrieval
+the new photos are registered into the previous model (whichever mapper
+built it) with triangulation and local bundle adjustment per photo, as
+COLMAP's incremental mapper does, but without its final global bundle
+adjustment unless `sfm.add_global_bundle_adjustment` is set. With the retrieval
 matcher the new photos are matched with their `retrieval_neighbours`
 best-ranked old photos and with each other only (retrieval_pairs.py). A
 photo replaced by another under the same name (the state keeps the SHA-256
@@ -64,6 +66,7 @@ class SfmOptions:
     refine_known_intrinsics: bool
     mapper: str
     full_rebuild: bool
+    add_global_bundle_adjustment: bool
     seed: int
     max_alignment_error: float
     max_alignment_rotation_error: float
@@ -427,6 +430,71 @@ def match_features(database: Path, matcher: str, options: SfmOptions, num_thread
         raise StageError(f"sfm.matcher: unknown matcher {matcher!r}")
 
 
+def incremental_options(options: SfmOptions, num_threads: int, fix_intrinsics: bool):
+    """COLMAP's incremental pipeline options as the sfm block sets them."""
+    import pycolmap
+
+    pipeline = pycolmap.IncrementalPipelineOptions()
+    pipeline.num_threads = num_threads
+    pipeline.random_seed = options.seed
+    if fix_intrinsics:
+        pipeline.ba_refine_focal_length = False
+        pipeline.ba_refine_principal_point = False
+        pipeline.ba_refine_extra_params = False
+    return pipeline
+
+
+def register_new_images(database: Path, previous_model: Path, pipeline):
+    """The previous model with the database's unregistered images registered
+    into it, each followed by triangulation and COLMAP's local bundle
+    adjustment (its image's neighbourhood), as the incremental mapper does per
+    image, but without the global bundle adjustment over the whole model that
+    `incremental_mapping` runs at the end: on the 1,000-photo street that one
+    took over 10 minutes for 20 new photos, against 36 s for this
+    (README "Add photos"). Images that cannot be registered stay
+    unregistered (sfm.min_registered_fraction then decides)."""
+    import pycolmap
+
+    rec = pycolmap.Reconstruction(previous_model)
+    cache_options = pycolmap.DatabaseCacheOptions()
+    cache_options.min_num_matches = pipeline.min_num_matches
+    cache_options.ignore_watermarks = pipeline.ignore_watermarks
+    with pycolmap.Database.open(database) as db:
+        cache = pycolmap.DatabaseCache.create(db, cache_options)
+    mapper = pycolmap.IncrementalMapper(cache)
+    mapper.begin_reconstruction(rec)
+    mapper_options, triangulation = pipeline.get_mapper(), pipeline.get_triangulation()
+    local_bundle_adjustment = pipeline.get_local_bundle_adjustment()
+    registered = 0
+    while True:
+        # Best-connected candidate first; candidates change with each registration.
+        image_id = next(
+            (
+                i
+                for i in mapper.find_next_images(mapper_options, False)
+                if mapper.register_next_image(mapper_options, i)
+            ),
+            None,
+        )
+        if image_id is None:
+            break
+        mapper.triangulate_image(triangulation, image_id)
+        mapper.iterative_local_refinement(
+            pipeline.ba_local_max_refinements,
+            pipeline.ba_local_max_refinement_change,
+            mapper_options,
+            local_bundle_adjustment,
+            triangulation,
+            image_id,
+        )
+        registered += 1
+    mapper.complete_and_merge_tracks(triangulation)
+    mapper.filter_points(mapper_options)
+    mapper.end_reconstruction(False)
+    get_logger().info("registered %d new image(s) into the previous model (local bundle adjustment only)", registered)
+    return rec
+
+
 def map_largest_model(
     scene: str,
     database: Path,
@@ -456,14 +524,12 @@ def map_largest_model(
             mapper.bundle_adjustment.refine_principal_point = False
             mapper.bundle_adjustment.refine_extra_params = False
         models = pycolmap.global_mapping(database, image_dir, work_dir, options=pipeline)
+    elif previous_model is not None and not options.add_global_bundle_adjustment:
+        models = {
+            0: register_new_images(database, previous_model, incremental_options(options, num_threads, fix_intrinsics))
+        }
     elif options.mapper in ("incremental", "global"):
-        pipeline = pycolmap.IncrementalPipelineOptions()
-        pipeline.num_threads = num_threads
-        pipeline.random_seed = options.seed
-        if fix_intrinsics:
-            pipeline.ba_refine_focal_length = False
-            pipeline.ba_refine_principal_point = False
-            pipeline.ba_refine_extra_params = False
+        pipeline = incremental_options(options, num_threads, fix_intrinsics)
         models = pycolmap.incremental_mapping(
             database, image_dir, work_dir, options=pipeline, input_path=previous_model or ""
         )
