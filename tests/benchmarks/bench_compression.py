@@ -23,13 +23,13 @@ missed and --check is given.
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from native_tool_args import add_bin_dir_argument, split_forwarded
+
 LAST_LINE = re.compile(
     r"^hybrid_s=(?P<hybrid>[-\d.]+) kcd_s=(?P<kcd>[-\d.]+) points=(?P<points>\d+) "
     r"observations=(?P<obs>\d+) peak_mb=(?P<peak>[-\d.]+)$"
@@ -37,17 +37,9 @@ LAST_LINE = re.compile(
 
 
 def main(argv: list[str]) -> int:
-    if "--" in argv:
-        split = argv.index("--")
-        ours, forwarded = argv[:split], argv[split + 1 :]
-    else:
-        ours, forwarded = argv, []
+    ours, forwarded = split_forwarded(argv)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--bin-dir",
-        default=os.environ.get("HYBRIDMAP_BENCHMARK_BIN_DIR", str(ROOT / "plugins" / "build" / "bin" / "benchmark")),
-        help="folder of the benchmark binaries (default: $HYBRIDMAP_BENCHMARK_BIN_DIR or plugins/build/bin/benchmark)",
-    )
+    add_bin_dir_argument(parser)
     parser.add_argument("--check", action="store_true", help="fail if the targets are missed")
     args = parser.parse_args(ours)
     tool = Path(args.bin_dir) / "bench_compression"

@@ -92,7 +92,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from native_tool_args import add_bin_dir_argument, split_forwarded
+
 LAST_LINE = re.compile(
     r"^points=(?P<points>\d+) registered_pct=(?P<registered>[-\d.]+) median_ms=(?P<median>[-\d.na]+) "
     r"p90_ms=(?P<p90>[-\d.na]+) ms_ratio_1\.9M_vs_100K=(?P<ratio>[-\d.na]+)$"
@@ -179,17 +180,9 @@ def save_plot(rows: list[dict[str, float]], path: Path) -> bool:
 
 
 def main(argv: list[str]) -> int:
-    if "--" in argv:
-        split = argv.index("--")
-        ours, forwarded = argv[:split], argv[split + 1 :]
-    else:
-        ours, forwarded = argv, []
+    ours, forwarded = split_forwarded(argv)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--bin-dir",
-        default=os.environ.get("HYBRIDMAP_BENCHMARK_BIN_DIR", str(ROOT / "plugins" / "build" / "bin" / "benchmark")),
-        help="folder of the benchmark binaries (default: $HYBRIDMAP_BENCHMARK_BIN_DIR or plugins/build/bin/benchmark)",
-    )
+    add_bin_dir_argument(parser)
     parser.add_argument(
         "--plot",
         default="localization_scale.png",

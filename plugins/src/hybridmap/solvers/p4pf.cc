@@ -113,15 +113,20 @@ double RefinePoseFocal(const std::vector<Eigen::Vector2d>& x, const std::vector<
   return std::sqrt(cost / static_cast<double>(n));
 }
 
+bool HasFourFiniteCorrespondences(const std::vector<Eigen::Vector2d>& points2D,
+                                  const std::vector<Eigen::Vector3d>& points3D) {
+  if (points2D.size() < 4 || points3D.size() < 4) return false;
+  for (int i = 0; i < 4; ++i)
+    if (!points2D[i].allFinite() || !points3D[i].allFinite()) return false;
+  return true;
+}
+
 int P4Pf(const std::vector<Eigen::Vector2d>& points2D, const std::vector<Eigen::Vector3d>& points3D,
          std::vector<CameraPoseFocal>* solutions, const P4PfOptions& options) {
   solutions->clear();
-  if (points2D.size() < 4 || points3D.size() < 4) return 0;
+  if (!HasFourFiniteCorrespondences(points2D, points3D)) return 0;
   std::vector<Eigen::Vector2d> x(points2D.begin(), points2D.begin() + 4);
   std::vector<Eigen::Vector3d> X(points3D.begin(), points3D.begin() + 4);
-  for (int i = 0; i < 4; ++i) {
-    if (!x[i].allFinite() || !X[i].allFinite()) return 0;
-  }
   struct Seed {
     double residual;
     int grid_index;

@@ -74,6 +74,11 @@ struct P4PfOptions {
   void Check() const;  // throws std::invalid_argument naming the field
 };
 
+// The precondition of every P4Pf solver: at least four correspondences, the
+// first four finite (otherwise a solver returns no solution).
+bool HasFourFiniteCorrespondences(const std::vector<Eigen::Vector2d>& points2D,
+                                  const std::vector<Eigen::Vector3d>& points3D);
+
 int P4Pf(const std::vector<Eigen::Vector2d>& points2D, const std::vector<Eigen::Vector3d>& points3D,
          std::vector<CameraPoseFocal>* solutions, const P4PfOptions& options = P4PfOptions());
 

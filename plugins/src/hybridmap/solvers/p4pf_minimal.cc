@@ -190,9 +190,7 @@ int P4PfMinimal(const std::vector<Eigen::Vector2d>& points2D,
                 const std::vector<Eigen::Vector3d>& points3D,
                 std::vector<CameraPoseFocal>* solutions, const P4PfOptions& options) {
   solutions->clear();
-  if (points2D.size() < 4 || points3D.size() < 4) return 0;
-  for (int i = 0; i < 4; ++i)
-    if (!points2D[i].allFinite() || !points3D[i].allFinite()) return 0;
+  if (!HasFourFiniteCorrespondences(points2D, points3D)) return 0;
   // World points centred and scaled to unit mean distance (conditioning).
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
   for (int i = 0; i < 4; ++i) centroid += 0.25 * points3D[i];
