@@ -818,13 +818,10 @@ properties:
         type: boolean
         default: true
         description: >
-          Co-visibility guided sampling: further sample matches must share an
-          observing database image with the first; false: uniform sampling.
-      max_failed_draws:
-        type: integer
-        minimum: 1
-        default: 10
-        description: F, failed co-visibility draws after which a sample is dropped.
+          Co-visibility guided sampling: further sample matches are drawn
+          among those sharing an observing database image with the first,
+          and RANSAC's stopping rule counts the trials this sampling needs;
+          false: uniform sampling.
       min_num_inliers:
         type: integer
         minimum: 0

@@ -61,7 +61,6 @@ BAD_VALUES = {
         {"min_inlier_ratio": 2},
         {"inlier_threshold": 0},
         {"max_ransac_iterations": 0},
-        {"max_failed_draws": 0},
         {"refine_loss": "l1"},
         {"p4pf_focal_samples": 1},
         {"unknown": 1},

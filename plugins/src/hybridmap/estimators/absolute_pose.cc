@@ -206,9 +206,6 @@ void AbsolutePoseOptions::Check() const {
   ransac.Check();
   refinement.Check();
   p4pf.Check();
-  if (max_failed_draws < 1)
-    throw std::invalid_argument("AbsolutePoseOptions: max_failed_draws must be >= 1, got " +
-                                std::to_string(max_failed_draws));
   if (!(min_inlier_spread >= 0.0 && min_inlier_spread < 1.0))
     throw std::invalid_argument("AbsolutePoseOptions: min_inlier_spread must be in [0, 1), got " +
                                 std::to_string(min_inlier_spread));
@@ -268,8 +265,7 @@ RANSACReport<typename Estimator::M_t, InlierSupport> RunRansac(const AbsolutePos
                                                                const Estimator& estimator,
                                                                const Measurer& measurer) {
   if (options.covisibility_sampling && !matches.covis_offsets.empty()) {
-    CovisibilitySampler sampler(matches.covis_offsets, matches.covis_images,
-                                options.max_failed_draws);
+    CovisibilitySampler sampler(matches.covis_offsets, matches.covis_images);
     RANSAC<Estimator, Measurer, CovisibilitySampler> ransac(options.ransac, estimator, measurer,
                                                             sampler);
     return ransac.Estimate();

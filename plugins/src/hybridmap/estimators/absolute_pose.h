@@ -174,8 +174,6 @@ struct AbsolutePoseOptions {
   RANSACOptions ransac;
   // Co-visibility guided sampling (Camposeco et al. 2019); false: uniform.
   bool covisibility_sampling = true;
-  // F: failed co-visibility draws before a sample is dropped.
-  int max_failed_draws = 10;
   // Score hypotheses on U and W (hybrid); false: on U only.
   bool use_multi_matches = true;
   // Non-linear refinement of the best pose (Ceres) followed by a recount.

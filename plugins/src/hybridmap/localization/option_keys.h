@@ -93,8 +93,6 @@ void ForEachLocalizationOption(Visitor&& visit) {
   HYBRIDMAP_LOCALIZATION_OPTION(
       "localization.covisibility_sampling", pose.covisibility_sampling,
       "co-visibility guided sampling of the unique matches (false: uniform)");
-  HYBRIDMAP_LOCALIZATION_OPTION("localization.max_failed_draws", pose.max_failed_draws,
-                                "F, failed co-visibility draws before a sample is dropped");
   HYBRIDMAP_LOCALIZATION_OPTION("localization.min_num_inliers", min_num_inliers,
                                 "inlier query features needed to register a query");
   HYBRIDMAP_LOCALIZATION_OPTION(

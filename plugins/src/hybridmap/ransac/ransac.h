@@ -14,7 +14,9 @@
 //   Sampler
 //     size_t NumCandidates() const;           // data [0, NumCandidates()) can be sampled
 //     bool Sample(size_t sample_size, std::mt19937_64* rng, std::vector<size_t>* sample);
-//         // false: the sample was dropped (e.g. after F failed co-visibility draws)
+//         // false: the sample was dropped (e.g. a first match without co-visible partners)
+//     double AllInlierProbability(const std::vector<char>& inlier_mask, size_t sample_size) const;
+//         // probability that one Sample() draws only data of inlier_mask
 //
 //   SupportMeasurer
 //     using Support = ...;
@@ -30,9 +32,9 @@
 // first, then W.
 //
 // Termination: the trial bound adapts to the best hypothesis found so far,
-//   k = log(1 - confidence) / log(1 - eps^n),
-//   eps = max(best inlier ratio among the candidates, min_inlier_ratio,
-//             min_num_inliers / MaxSupport()),
+//   k = log(1 - confidence) / log(1 - p),
+//   p = max(P(a sample is all inliers of the best hypothesis), eps_floor^n),
+//   eps_floor = max(min_inlier_ratio, min_num_inliers / MaxSupport()),
 // recomputed whenever the best hypothesis improves, and never exceeds
 // max_num_trials (the hard cap T of Camposeco et al., Algorithm 1). Dropped
 // samples count as trials (Algorithm 1, line 12). The floor
@@ -45,6 +47,13 @@
 // so R defaults to 0 here and the bound follows the data: until a hypothesis
 // with more than the floor's inliers is found, RANSAC runs the floor's
 // (usually T's) trials; once one is found, the bound for its ratio.
+// P comes from the sampler (AllInlierProbability): eps^n with eps the best
+// hypothesis's inlier ratio among the candidates for uniform sampling
+// (hypergeometric, without replacement), and the probability of the guided
+// draws for co-visibility sampling, which is far above eps^n when wrong
+// matches are spread over the map: with eps^n, RANSAC ran 1,733 trials
+// (median) on the 1.9M-point synthetic map at ~10% correct unique matches,
+// long after it had found the pose.
 #pragma once
 
 #include <algorithm>
@@ -104,18 +113,27 @@ struct RANSACReport {
   Model model;
 };
 
-// Trials needed to draw an all-inlier sample of size n with probability
-// `confidence` when the inlier ratio is `inlier_ratio`.
-inline size_t RANSACNumTrials(double inlier_ratio, int sample_size, double confidence,
-                              size_t max_trials) {
-  if (inlier_ratio >= 1.0) return 1;
-  if (inlier_ratio <= 0.0) return max_trials;
-  const double p_good = std::pow(inlier_ratio, sample_size);
+// Trials needed to draw an all-inlier sample with probability `confidence`
+// when one sample is all inliers with probability `p_good`.
+inline size_t RANSACNumTrialsForSampleProbability(double p_good, double confidence,
+                                                  size_t max_trials) {
+  if (p_good >= 1.0) return 1;
+  if (!(p_good > 0.0)) return max_trials;
   const double denom = std::log1p(-p_good);
   if (!(denom < 0.0)) return max_trials;
   const double k = std::ceil(std::log(1.0 - confidence) / denom);
   if (!(k < static_cast<double>(max_trials))) return max_trials;
   return std::max<size_t>(1, static_cast<size_t>(k));
+}
+
+// Trials needed to draw an all-inlier sample of size n with probability
+// `confidence` when the inlier ratio is `inlier_ratio` (uniform sampling
+// with replacement: p = inlier_ratio^n).
+inline size_t RANSACNumTrials(double inlier_ratio, int sample_size, double confidence,
+                              size_t max_trials) {
+  if (inlier_ratio >= 1.0) return 1;
+  return RANSACNumTrialsForSampleProbability(std::pow(std::max(0.0, inlier_ratio), sample_size),
+                                             confidence, max_trials);
 }
 
 template <typename Estimator, typename SupportMeasurer, typename Sampler>
@@ -146,8 +164,9 @@ class RANSAC {
     const double ratio_floor = std::min(
         1.0, std::max(options_.min_inlier_ratio, static_cast<double>(options_.min_num_inliers) /
                                                      static_cast<double>(max_support)));
+    const double p_floor = std::pow(ratio_floor, Estimator::kMinNumSamples);
     size_t dyn_max_trials =
-        RANSACNumTrials(ratio_floor, Estimator::kMinNumSamples, options_.confidence, max_trials);
+        RANSACNumTrialsForSampleProbability(p_floor, options_.confidence, max_trials);
 
     std::mt19937_64 rng(options_.random_seed);
     std::vector<size_t> sample;
@@ -174,12 +193,10 @@ class RANSAC {
           report.support = support;
           report.model = model;
           report.inlier_mask = mask;
-          size_t candidate_inliers = 0;
-          for (size_t i = 0; i < num_candidates; ++i) candidate_inliers += mask[i] ? 1 : 0;
-          const double ratio =
-              static_cast<double>(candidate_inliers) / static_cast<double>(num_candidates);
-          dyn_max_trials = RANSACNumTrials(std::max(ratio, ratio_floor), Estimator::kMinNumSamples,
-                                           options_.confidence, max_trials);
+          const double p_all_inliers =
+              sampler_.AllInlierProbability(mask, Estimator::kMinNumSamples);
+          dyn_max_trials = RANSACNumTrialsForSampleProbability(std::max(p_all_inliers, p_floor),
+                                                               options_.confidence, max_trials);
         }
       }
     }

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <random>
@@ -26,6 +27,8 @@ double CenterError(const CameraPose& a, const CameraPose& b) {
 TEST(RANSACNumTrials, MatchesFormula) {
   // log(0.05) / log(1 - 0.2^3) = 372.97
   EXPECT_EQ(RANSACNumTrials(0.2, 3, 0.95, 10000), 373u);
+  EXPECT_EQ(RANSACNumTrialsForSampleProbability(0.008, 0.95, 10000), 373u);
+  EXPECT_EQ(RANSACNumTrialsForSampleProbability(0.0, 0.95, 10000), 10000u);
   EXPECT_EQ(RANSACNumTrials(1.0, 3, 0.95, 10000), 1u);
   EXPECT_EQ(RANSACNumTrials(0.0, 3, 0.95, 10000), 10000u);
   EXPECT_EQ(RANSACNumTrials(0.01, 4, 0.95, 10000), 10000u);  // capped at T
@@ -65,21 +68,44 @@ TEST(MultiMatchSupportMeasurer, FeatureCountsOnce) {
   EXPECT_THROW(m.Evaluate({1.0}, 1.0, &mask), std::invalid_argument);
 }
 
-TEST(CovisibilitySampler, DrawsOnlyCovisibleSamples) {
-  std::mt19937 gen(5);
-  std::uniform_int_distribution<int> img(0, 59), len(1, 4);
+std::vector<int64_t> RandomCovisibility(std::mt19937* gen, int n, int num_images,
+                                        std::vector<int32_t>* images) {
+  std::uniform_int_distribution<int> img(0, num_images - 1), len(1, 4);
   std::vector<int64_t> offsets = {0};
-  std::vector<int32_t> images;
-  const int n = 300;
+  images->clear();
   for (int i = 0; i < n; ++i) {
     std::vector<int32_t> im;
-    for (int k = len(gen); k > 0; --k) im.push_back(img(gen));
+    for (int k = len(*gen); k > 0; --k) im.push_back(img(*gen));
     std::sort(im.begin(), im.end());
     im.erase(std::unique(im.begin(), im.end()), im.end());
-    images.insert(images.end(), im.begin(), im.end());
-    offsets.push_back(static_cast<int64_t>(images.size()));
+    images->insert(images->end(), im.begin(), im.end());
+    offsets.push_back(static_cast<int64_t>(images->size()));
   }
-  CovisibilitySampler sampler(offsets, images, 10);
+  return offsets;
+}
+
+// Shared observing image, by a scan of both sorted lists (the reference).
+bool ShareImage(const std::vector<int64_t>& offsets, const std::vector<int32_t>& images, size_t a,
+                size_t b) {
+  for (int64_t i = offsets[a]; i < offsets[a + 1]; ++i)
+    for (int64_t j = offsets[b]; j < offsets[b + 1]; ++j)
+      if (images[i] == images[j]) return true;
+  return false;
+}
+
+TEST(CovisibilitySampler, DrawsOnlyCovisibleSamples) {
+  std::mt19937 gen(5);
+  std::vector<int32_t> images;
+  const int n = 300;
+  const std::vector<int64_t> offsets = RandomCovisibility(&gen, n, 60, &images);
+  CovisibilitySampler sampler(offsets, images);
+  for (size_t a = 0; a < 40; ++a) {
+    for (size_t b = 0; b < static_cast<size_t>(n); ++b) {
+      if (a != b) {
+        EXPECT_EQ(sampler.CoVisible(a, b), ShareImage(offsets, images, a, b));
+      }
+    }
+  }
   std::mt19937_64 rng(1);
   std::vector<size_t> sample;
   int accepted = 0, dropped = 0;
@@ -95,18 +121,64 @@ TEST(CovisibilitySampler, DrawsOnlyCovisibleSamples) {
     EXPECT_NE(sample[0], sample[1]);
     EXPECT_NE(sample[1], sample[2]);
     EXPECT_NE(sample[0], sample[2]);
-    EXPECT_TRUE(sampler.CoVisible(sample[0], sample[1]));
-    EXPECT_TRUE(sampler.CoVisible(sample[0], sample[2]));
+    EXPECT_TRUE(ShareImage(offsets, images, sample[0], sample[1]));
+    EXPECT_TRUE(ShareImage(offsets, images, sample[0], sample[2]));
   }
   std::printf("[CovisibilitySampler] %d accepted, %d dropped of 20000\n", accepted, dropped);
-  EXPECT_GT(accepted, 0);
-  EXPECT_GT(dropped, 0);
+  // Every candidate has partners here (300 points over 60 images): no sample
+  // is dropped, and every candidate comes first.
+  EXPECT_EQ(dropped, 0);
+  for (int h : first_hits) EXPECT_GT(h, 0);
   // An isolated point (no shared image) as the only choice: always dropped.
-  CovisibilitySampler isolated({0, 1, 2, 3}, {0, 1, 2}, 5);
+  CovisibilitySampler isolated({0, 1, 2, 3}, {0, 1, 2});
   for (int t = 0; t < 100; ++t) EXPECT_FALSE(isolated.Sample(2, &rng, &sample));
   // Unsorted images are a programmer error.
-  EXPECT_THROW(CovisibilitySampler({0, 2}, {3, 1}, 5), std::invalid_argument);
-  EXPECT_THROW(CovisibilitySampler({0, 1}, {3}, 0), std::invalid_argument);
+  EXPECT_THROW(CovisibilitySampler({0, 2}, {3, 1}), std::invalid_argument);
+  EXPECT_THROW(CovisibilitySampler({0, 1}, {3, 4}), std::invalid_argument);
+}
+
+// AllInlierProbability is the frequency of all-inlier samples (what the
+// RANSAC stopping rule needs of it), for both samplers.
+TEST(Samplers, AllInlierProbabilityMatchesTheSampleFrequency) {
+  std::mt19937 gen(11);
+  std::vector<int32_t> images;
+  const int n = 120;
+  const std::vector<int64_t> offsets = RandomCovisibility(&gen, n, 40, &images);
+  std::vector<char> mask(n, 0);
+  // Inliers: the candidates seen by images 0-9 (a co-visible cluster), plus
+  // a few scattered ones.
+  for (int i = 0; i < n; ++i) {
+    bool near = false;
+    for (int64_t k = offsets[i]; k < offsets[i + 1]; ++k) near = near || images[k] < 10;
+    mask[i] = near || i % 17 == 0;
+  }
+  mask.resize(n + 50, 1);  // data beyond the candidates (multi-matches) do not count
+  CovisibilitySampler covis(offsets, images);
+  RandomSampler uniform(n);
+  std::mt19937_64 rng(2);
+  std::vector<size_t> sample;
+  for (const size_t size : {size_t{3}, size_t{4}}) {
+    const int trials = 200000;
+    int covis_hits = 0, uniform_hits = 0;
+    auto all_in = [&](const std::vector<size_t>& s) {
+      return std::all_of(s.begin(), s.end(), [&](size_t i) { return mask[i] != 0; });
+    };
+    for (int t = 0; t < trials; ++t) {
+      if (covis.Sample(size, &rng, &sample) && all_in(sample)) ++covis_hits;
+      if (uniform.Sample(size, &rng, &sample) && all_in(sample)) ++uniform_hits;
+    }
+    const double pc = covis.AllInlierProbability(mask, size);
+    const double pu = uniform.AllInlierProbability(mask, size);
+    std::printf(
+        "[Samplers] n=%zu: co-visibility %.4f (sampled %.4f), uniform %.4f (sampled %.4f)\n", size,
+        pc, covis_hits / double(trials), pu, uniform_hits / double(trials));
+    EXPECT_NEAR(covis_hits / double(trials), pc, 0.1 * pc + 1e-3);
+    EXPECT_NEAR(uniform_hits / double(trials), pu, 0.1 * pu + 1e-3);
+    // The clustered inliers make guided samples far likelier to be clean.
+    EXPECT_GT(pc, pu);
+  }
+  EXPECT_DOUBLE_EQ(AllGoodDrawProbability(10, 100, 3), 10.0 / 100 * 9.0 / 99 * 8.0 / 98);
+  EXPECT_EQ(AllGoodDrawProbability(2, 100, 3), 0.0);
 }
 
 struct Stats {

@@ -7,6 +7,14 @@
 
 namespace hybridmap {
 
+double AllGoodDrawProbability(size_t good, size_t total, size_t sample_size) {
+  if (good < sample_size || total < sample_size) return 0.0;
+  double p = 1.0;
+  for (size_t j = 0; j < sample_size; ++j)
+    p *= static_cast<double>(good - j) / static_cast<double>(total - j);
+  return p;
+}
+
 bool RandomSampler::Sample(size_t sample_size, std::mt19937_64* rng, std::vector<size_t>* sample) {
   sample->clear();
   if (sample_size > num_candidates_) return false;
@@ -18,40 +26,76 @@ bool RandomSampler::Sample(size_t sample_size, std::mt19937_64* rng, std::vector
   return true;
 }
 
-CovisibilitySampler::CovisibilitySampler(std::vector<int64_t> offsets, std::vector<int32_t> images,
-                                         int max_failed_draws)
-    : offsets_(std::move(offsets)),
-      images_(std::move(images)),
-      max_failed_draws_(max_failed_draws) {
-  if (max_failed_draws_ < 1)
-    throw std::invalid_argument("CovisibilitySampler: max_failed_draws must be >= 1, got " +
-                                std::to_string(max_failed_draws_));
-  if (offsets_.empty() || offsets_.front() != 0 ||
-      offsets_.back() != static_cast<int64_t>(images_.size()))
+double RandomSampler::AllInlierProbability(const std::vector<char>& inlier_mask,
+                                           size_t sample_size) const {
+  const size_t n = std::min(num_candidates_, inlier_mask.size());
+  const size_t good = static_cast<size_t>(
+      std::count_if(inlier_mask.begin(), inlier_mask.begin() + static_cast<std::ptrdiff_t>(n),
+                    [](char c) { return c != 0; }));
+  return AllGoodDrawProbability(good, num_candidates_, sample_size);
+}
+
+CovisibilitySampler::CovisibilitySampler(const std::vector<int64_t>& offsets,
+                                         const std::vector<int32_t>& images) {
+  if (offsets.empty() || offsets.front() != 0 ||
+      offsets.back() != static_cast<int64_t>(images.size()))
     throw std::invalid_argument(
         "CovisibilitySampler: offsets must start at 0 and end at images.size()");
-  for (size_t i = 0; i + 1 < offsets_.size(); ++i) {
-    if (offsets_[i + 1] < offsets_[i])
+  const size_t n = offsets.size() - 1;
+  int32_t max_image = -1;
+  for (size_t i = 0; i < n; ++i) {
+    if (offsets[i + 1] < offsets[i])
       throw std::invalid_argument("CovisibilitySampler: offsets must be non-decreasing");
-    if (!std::is_sorted(images_.begin() + offsets_[i], images_.begin() + offsets_[i + 1]))
+    if (!std::is_sorted(images.begin() + offsets[i], images.begin() + offsets[i + 1]))
       throw std::invalid_argument("CovisibilitySampler: observing images of candidate " +
                                   std::to_string(i) + " are not sorted");
+  }
+  for (const int32_t image : images) {
+    if (image < 0)
+      throw std::invalid_argument("CovisibilitySampler: negative image index " +
+                                  std::to_string(image));
+    max_image = std::max(max_image, image);
+  }
+  // Candidates of each observing image as a bitset, then each candidate's
+  // partners as the union over its images: O(observations x n / 64), where
+  // pairs per shared image would be quadratic in the candidates an image
+  // shares (long tracks on large maps).
+  const size_t words = (n + 63) / 64;
+  std::vector<int32_t> slot(static_cast<size_t>(max_image + 1), -1);
+  std::vector<uint64_t> image_bits;
+  for (size_t i = 0; i < n; ++i) {
+    for (int64_t k = offsets[i]; k < offsets[i + 1]; ++k) {
+      int32_t& s = slot[images[k]];
+      if (s < 0) {
+        s = static_cast<int32_t>(image_bits.size() / words);
+        image_bits.resize(image_bits.size() + words, 0);
+      }
+      image_bits[static_cast<size_t>(s) * words + i / 64] |= uint64_t{1} << (i % 64);
+    }
+  }
+  std::vector<uint64_t> row(words);
+  partner_offsets_.reserve(n + 1);
+  partner_offsets_.push_back(0);
+  for (size_t i = 0; i < n; ++i) {
+    std::fill(row.begin(), row.end(), 0);
+    for (int64_t k = offsets[i]; k < offsets[i + 1]; ++k) {
+      const uint64_t* bits = image_bits.data() + static_cast<size_t>(slot[images[k]]) * words;
+      for (size_t w = 0; w < words; ++w) row[w] |= bits[w];
+    }
+    row[i / 64] &= ~(uint64_t{1} << (i % 64));
+    for (size_t w = 0; w < words; ++w) {
+      for (uint64_t b = row[w]; b != 0; b &= b - 1)
+        partners_.push_back(
+            static_cast<uint32_t>(w * 64 + static_cast<size_t>(__builtin_ctzll(b))));
+    }
+    partner_offsets_.push_back(static_cast<int64_t>(partners_.size()));
   }
 }
 
 bool CovisibilitySampler::CoVisible(size_t a, size_t b) const {
-  auto ia = images_.begin() + offsets_[a], ea = images_.begin() + offsets_[a + 1];
-  auto ib = images_.begin() + offsets_[b], eb = images_.begin() + offsets_[b + 1];
-  while (ia != ea && ib != eb) {
-    if (*ia < *ib) {
-      ++ia;
-    } else if (*ib < *ia) {
-      ++ib;
-    } else {
-      return true;
-    }
-  }
-  return false;
+  const auto begin = partners_.begin() + partner_offsets_[a];
+  const auto end = partners_.begin() + partner_offsets_[a + 1];
+  return std::binary_search(begin, end, static_cast<uint32_t>(b));
 }
 
 bool CovisibilitySampler::Sample(size_t sample_size, std::mt19937_64* rng,
@@ -60,23 +104,37 @@ bool CovisibilitySampler::Sample(size_t sample_size, std::mt19937_64* rng,
   const size_t n = NumCandidates();
   if (sample_size == 0) return true;
   if (sample_size > n) return false;
-  std::uniform_int_distribution<size_t> dist(0, n - 1);
-  const size_t first = dist(*rng);
+  const size_t first = std::uniform_int_distribution<size_t>(0, n - 1)(*rng);
   sample->push_back(first);
-  int failed = 0;
-  while (sample->size() < sample_size && failed < max_failed_draws_) {
-    const size_t i = dist(*rng);
-    if (std::find(sample->begin(), sample->end(), i) != sample->end()) {
-      ++failed;  // a repeated index is a failed draw too (guarantees termination)
-      continue;
-    }
-    if (CoVisible(first, i)) {
-      sample->push_back(i);
-    } else {
-      ++failed;
-    }
+  if (sample_size == 1) return true;
+  const int64_t begin = partner_offsets_[first];
+  const size_t num_partners = static_cast<size_t>(partner_offsets_[first + 1] - begin);
+  if (num_partners + 1 < sample_size) return false;
+  // Distinct partners by rejection of repeats: sample_size is 3-4 and a first
+  // with enough partners has at least sample_size - 1, so this ends quickly.
+  std::uniform_int_distribution<size_t> dist(0, num_partners - 1);
+  while (sample->size() < sample_size) {
+    const size_t i = partners_[begin + static_cast<int64_t>(dist(*rng))];
+    if (std::find(sample->begin() + 1, sample->end(), i) == sample->end()) sample->push_back(i);
   }
-  return sample->size() == sample_size;
+  return true;
+}
+
+double CovisibilitySampler::AllInlierProbability(const std::vector<char>& inlier_mask,
+                                                 size_t sample_size) const {
+  const size_t n = NumCandidates();
+  if (sample_size == 0) return 1.0;
+  if (inlier_mask.size() < n || n == 0) return 0.0;
+  double sum = 0.0;
+  for (size_t i = 0; i < n; ++i) {
+    if (!inlier_mask[i]) continue;
+    size_t good = 0;
+    for (int64_t k = partner_offsets_[i]; k < partner_offsets_[i + 1]; ++k)
+      good += inlier_mask[partners_[k]] ? 1 : 0;
+    sum += AllGoodDrawProbability(
+        good, static_cast<size_t>(partner_offsets_[i + 1] - partner_offsets_[i]), sample_size - 1);
+  }
+  return sum / static_cast<double>(n);
 }
 
 }  // namespace hybridmap
