@@ -18,6 +18,54 @@ namespace {
 
 constexpr double kBehindCamera = std::numeric_limits<double>::max();
 
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+// Compiled for AVX-512 and AVX2 besides the baseline, chosen at load time:
+// the binaries stay portable (no -march=native) and the loop gets 4-8 lanes.
+#define HYBRIDMAP_VECTORIZE_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define HYBRIDMAP_VECTORIZE_CLONES
+#endif
+
+// residuals[i] = scale_sq * ||(P X_i)_xy / (P X_i)_z - x_i||^2, or kBehindCamera
+// if (P X_i)_z <= 0: the scoring of every RANSAC hypothesis against every
+// match, the hot loop of localization on large maps (9K matches a query on
+// the 1.9M-point synthetic map). P is 3x4 column-major; x and X are packed
+// Eigen vectors (2 and 3 doubles each). Branch-free so that it vectorizes.
+HYBRIDMAP_VECTORIZE_CLONES
+void ProjectedSquaredErrors(const double* P, double scale_sq, const double* x, const double* X,
+                            size_t n, double* residuals) {
+  const double p00 = P[0], p10 = P[1], p20 = P[2], p01 = P[3], p11 = P[4], p21 = P[5];
+  const double p02 = P[6], p12 = P[7], p22 = P[8], p03 = P[9], p13 = P[10], p23 = P[11];
+  for (size_t i = 0; i < n; ++i) {
+    const double wx = X[3 * i], wy = X[3 * i + 1], wz = X[3 * i + 2];
+    const double u = p00 * wx + p01 * wy + p02 * wz + p03;
+    const double v = p10 * wx + p11 * wy + p12 * wz + p13;
+    const double z = p20 * wx + p21 * wy + p22 * wz + p23;
+    const double du = u / z - x[2 * i], dv = v / z - x[2 * i + 1];
+    const double e = scale_sq * (du * du + dv * dv);
+    residuals[i] = z > 0.0 ? e : kBehindCamera;
+  }
+}
+
+void ProjectedSquaredErrors(const Eigen::Matrix<double, 3, 4>& P, double scale_sq,
+                            const std::vector<Eigen::Vector2d>& x,
+                            const std::vector<Eigen::Vector3d>& X, std::vector<double>* residuals) {
+  static_assert(sizeof(Eigen::Vector3d) == 3 * sizeof(double), "packed Eigen::Vector3d");
+  static_assert(sizeof(Eigen::Vector2d) == 2 * sizeof(double), "packed Eigen::Vector2d");
+  residuals->resize(X.size());
+  if (X.empty()) return;
+  ProjectedSquaredErrors(P.data(), scale_sq, x[0].data(), X[0].data(), X.size(), residuals->data());
+}
+
+// [R | t] with the rows of the image plane scaled by `focal`.
+Eigen::Matrix<double, 3, 4> ProjectionOf(const CameraPose& pose, double focal) {
+  Eigen::Matrix<double, 3, 4> P;
+  P.leftCols<3>() = pose.rotation;
+  P.col(3) = pose.translation;
+  P.topRows<2>() *= focal;
+  return P;
+}
+
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
@@ -60,11 +108,7 @@ void P3PEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>*
 }
 
 void P3PEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
-  r->resize(points3D_.size());
-  for (size_t i = 0; i < points3D_.size(); ++i) {
-    const Eigen::Vector3d p = model.Transform(points3D_[i]);
-    (*r)[i] = p.z() > 0.0 ? scale_sq_ * (p.head<2>() / p.z() - x_[i]).squaredNorm() : kBehindCamera;
-  }
+  ProjectedSquaredErrors(ProjectionOf(model, 1.0), scale_sq_, x_, points3D_, r);
 }
 
 P4PfEstimator::P4PfEstimator(const std::vector<Eigen::Vector2d>& x,
@@ -92,12 +136,8 @@ void P4PfEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>
 }
 
 void P4PfEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
-  r->resize(points3D_.size());
-  for (size_t i = 0; i < points3D_.size(); ++i) {
-    const Eigen::Vector3d p = model.cam_from_world.Transform(points3D_[i]);
-    (*r)[i] = p.z() > 0.0 ? scale_sq_ * (model.focal * p.head<2>() / p.z() - x_[i]).squaredNorm()
-                          : kBehindCamera;
-  }
+  ProjectedSquaredErrors(ProjectionOf(model.cam_from_world, model.focal), scale_sq_, x_, points3D_,
+                         r);
 }
 
 P6PDLTEstimator::P6PDLTEstimator(const std::vector<Eigen::Vector2d>& x,
@@ -117,11 +157,7 @@ void P6PDLTEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_
 }
 
 void P6PDLTEstimator::Residuals(const M_t& P, std::vector<double>* r) const {
-  r->resize(points3D_.size());
-  for (size_t i = 0; i < points3D_.size(); ++i) {
-    const Eigen::Vector3d p = P * points3D_[i].homogeneous();
-    (*r)[i] = p.z() > 0.0 ? (p.head<2>() / p.z() - x_[i]).squaredNorm() : kBehindCamera;
-  }
+  ProjectedSquaredErrors(P, 1.0, x_, points3D_, r);
 }
 
 void PoseRefinementOptions::Check() const {
