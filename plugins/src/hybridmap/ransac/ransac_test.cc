@@ -181,6 +181,56 @@ TEST(Samplers, AllInlierProbabilityMatchesTheSampleFrequency) {
   EXPECT_EQ(AllGoodDrawProbability(2, 100, 3), 0.0);
 }
 
+// One-datum "models" (the value of the sampled datum), for the stopping rule.
+struct ValueEstimator {
+  using M_t = double;
+  static constexpr int kMinNumSamples = 1;
+  std::vector<double> values;
+  size_t NumData() const { return values.size(); }
+  void Estimate(const std::vector<size_t>& sample, std::vector<double>* models) const {
+    models->assign(1, values[sample[0]]);
+  }
+  void Residuals(const double& model, std::vector<double>* r) const {
+    r->resize(values.size());
+    for (size_t i = 0; i < values.size(); ++i) (*r)[i] = (values[i] - model) * (values[i] - model);
+  }
+};
+
+// Uniform draws, and a given probability that a sample is all inliers.
+struct FixedProbabilitySampler {
+  RandomSampler uniform;
+  double p;
+  size_t NumCandidates() const { return uniform.NumCandidates(); }
+  bool Sample(size_t n, std::mt19937_64* rng, std::vector<size_t>* sample) {
+    return uniform.Sample(n, rng, sample);
+  }
+  double AllInlierProbability(const std::vector<char>&, size_t) const { return p; }
+};
+
+// RANSAC stops by the sampler's probability of an all-inlier sample, not by
+// eps^n: once the one consistent model is found, it runs exactly the trials
+// that probability needs.
+TEST(RANSAC, StopsByTheSamplersAllInlierProbability) {
+  ValueEstimator estimator;
+  for (int i = 0; i < 100; ++i) estimator.values.push_back(i < 60 ? 5.0 : 100.0 + 10.0 * i);
+  InlierSupportMeasurer measurer(estimator.NumData());
+  RANSACOptions options;
+  options.max_error = 0.5;
+  options.min_num_inliers = 0;
+  for (const double p : {0.05, 0.5}) {
+    FixedProbabilitySampler sampler{RandomSampler(estimator.NumData()), p};
+    RANSAC<ValueEstimator, InlierSupportMeasurer, FixedProbabilitySampler> ransac(
+        options, estimator, measurer, sampler);
+    const auto report = ransac.Estimate();
+    ASSERT_TRUE(report.success);
+    EXPECT_EQ(report.support.num_inliers, 60u);
+    // log(0.05) / log(1 - p): 59 at p = 0.05, 5 at p = 0.5 (the first draw
+    // is an inlier with probability 0.6, found well before).
+    EXPECT_EQ(report.num_trials, RANSACNumTrialsForSampleProbability(p, 0.95, 10000)) << p;
+  }
+  EXPECT_EQ(RANSACNumTrialsForSampleProbability(0.05, 0.95, 10000), 59u);
+}
+
 struct Stats {
   int ok = 0, total = 0;
   double ms = 0.0;
