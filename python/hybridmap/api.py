@@ -36,9 +36,6 @@ InputError = _native.InputError
 LocalizationOptions = _native.LocalizationOptions
 
 DESCRIPTOR_SIZE = 128
-# Queries of one queries.h5 whose seeds `index` can reproduce (the native entry
-# pads a query set to the index).
-MAX_QUERY_INDEX = 1 << 20
 CAMERA_SOURCES = ("known", "exif", "guessed")
 # COLMAP's focal prior for a camera without EXIF focal length (x max side).
 GUESSED_FOCAL_FACTOR = 1.2
@@ -425,8 +422,8 @@ class Map:
 
         Raises ValueError with a one-line reason for malformed input; a query
         that does not register is a result with registered False."""
-        if not 0 <= int(index) < MAX_QUERY_INDEX:
-            raise ValueError(f"index must be in [0, {MAX_QUERY_INDEX}), got {index}")
+        if not 0 <= int(index) < 1 << 63:
+            raise ValueError(f"index must be a row number >= 0, got {index}")
         kp = _as_keypoints(keypoints)
         desc = _as_descriptors(descriptors)
         if len(kp) != len(desc):

@@ -133,7 +133,7 @@ std::vector<int32_t> Localizer::AssignWords(const uint8_t* descriptors, int64_t 
   return assigner_.Assign(descriptors, n);
 }
 
-QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
+QueryResult Localizer::Localize(const QuerySet& queries, int64_t q, int64_t seed_index) const {
   const auto t0 = Clock::now();
   const double cpu0 = ThreadCpuMs();
   QueryResult r;
@@ -181,7 +181,8 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   const auto t2 = Clock::now();
   r.ms_words = Ms(t1, t2);
   if (active_search_) {
-    r = LocalizeActiveSearch(queries, q, camera, words, t0, t2, r);
+    r = LocalizeActiveSearch(queries, q, QuerySeed(options_.seed, seed_index), camera, words, t0,
+                             t2, r);
     r.cpu_ms_total = ThreadCpuMs() - cpu0;
     return r;
   }
@@ -223,7 +224,7 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
   r.num_multi_matches = static_cast<int64_t>(matches.multi.size());
   // Pose.
   AbsolutePoseOptions pose_options = options_.pose;
-  pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
+  pose_options.ransac.random_seed = QuerySeed(options_.seed, seed_index);
   const AbsolutePoseResult pose =
       EstimateAbsolutePoseHybrid(pose_options, hm, camera, r.focal_known);
   RecordPose(pose, options_.min_num_inliers, &r);
@@ -232,7 +233,7 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q) const {
 }
 
 QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q,
-                                            const QueryCamera& camera,
+                                            uint64_t ransac_seed, const QueryCamera& camera,
                                             const std::vector<int32_t>& words, Clock::time_point t0,
                                             Clock::time_point t2, QueryResult r) const {
   const int64_t begin = queries.feature_offsets[q];
@@ -257,7 +258,7 @@ QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q,
   r.num_3d2d_matches = matches.num_3d2d;
   r.num_prefiltered = matches.num_prefiltered;
   AbsolutePoseOptions pose_options = options_.pose;
-  pose_options.ransac.random_seed = QuerySeed(options_.seed, q);
+  pose_options.ransac.random_seed = ransac_seed;
   const AbsolutePoseResult pose =
       EstimateAbsolutePoseActiveSearch(pose_options, x, X, camera, r.focal_known);
   RecordPose(pose, options_.min_num_inliers, &r);

@@ -117,12 +117,18 @@ class Localizer {
   Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabulary,
             const LocalizationOptions& options, const VocabularyTree* tree = nullptr);
   // Never throws for a bad query: the problem goes to QueryResult::error.
-  QueryResult Localize(const QuerySet& queries, int64_t index) const;
+  // The RANSAC seed is QuerySeed(options.seed, seed_index): `seed_index` is
+  // the query's row in its queries.h5, so that a query localized on its own
+  // (a one-row set, LocalizeQuery) reproduces that row's result.
+  QueryResult Localize(const QuerySet& queries, int64_t index, int64_t seed_index) const;
+  QueryResult Localize(const QuerySet& queries, int64_t index) const {
+    return Localize(queries, index, index);
+  }
   std::vector<QueryResult> LocalizeAll(const QuerySet& queries) const;
 
  private:
-  QueryResult LocalizeActiveSearch(const QuerySet& queries, int64_t q, const QueryCamera& camera,
-                                   const std::vector<int32_t>& words,
+  QueryResult LocalizeActiveSearch(const QuerySet& queries, int64_t q, uint64_t ransac_seed,
+                                   const QueryCamera& camera, const std::vector<int32_t>& words,
                                    std::chrono::steady_clock::time_point t0,
                                    std::chrono::steady_clock::time_point t2, QueryResult r) const;
 

@@ -604,6 +604,17 @@ TEST(LocalizeQuery, EqualsTheStageAndRecordsInliers) {
       }
     }
   }
+  // Any row index seeds a lone query, at no cost (a one-row set).
+  QueryFeatures first;
+  first.camera.model = w.queries.camera_model[0];
+  first.camera.width = w.queries.width[0];
+  first.camera.height = w.queries.height[0];
+  for (int k = 0; k < w.queries.camera_num_params[0]; ++k)
+    first.camera.params.push_back(w.queries.camera_params(0, k));
+  first.camera_source = w.queries.camera_source[0];
+  first.keypoint = w.queries.keypoint.topRows(w.queries.NumFeatures(0));
+  first.descriptor = w.queries.descriptor.topRows(w.queries.NumFeatures(0));
+  EXPECT_TRUE(LocalizeQuery(localizer, first, int64_t{1} << 40).error.empty());
   QueryFeatures bad;
   bad.keypoint.resize(3, 2);
   bad.descriptor.resize(2, kDescriptorDim);

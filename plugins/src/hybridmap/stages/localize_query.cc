@@ -34,38 +34,29 @@ QueryResult LocalizeQuery(const Localizer& localizer, const QueryFeatures& query
     throw std::invalid_argument("keypoints (" + std::to_string(query.keypoint.rows()) +
                                 ") and descriptors (" + std::to_string(query.descriptor.rows()) +
                                 ") differ in number");
-  // A query set whose row `index` is this query; rows before it are empty, so
-  // that the Localizer derives the same per-query seed as for a queries.h5.
-  const int64_t n = index + 1;
-  const int64_t num_features = query.keypoint.rows();
-  QuerySet set;
-  set.scene = "query";
-  set.name.assign(n, std::string());
-  set.name[index] = query.name;
-  set.width.assign(n, 0);
-  set.height.assign(n, 0);
-  set.width[index] = query.camera.width;
-  set.height[index] = query.camera.height;
-  set.camera_model.assign(n, std::string());
-  set.camera_model[index] = query.camera.model;
-  set.camera_params.setConstant(n, kMaxCameraParams, std::numeric_limits<double>::quiet_NaN());
   const int num_params = static_cast<int>(query.camera.params.size());
   if (num_params > kMaxCameraParams)
     throw std::invalid_argument("camera has " + std::to_string(num_params) +
                                 " parameters, at most " + std::to_string(kMaxCameraParams) +
                                 " are supported");
-  for (int k = 0; k < num_params; ++k) set.camera_params(index, k) = query.camera.params[k];
-  set.camera_num_params.assign(n, 0);
-  set.camera_num_params[index] = num_params;
-  set.camera_source.assign(n, std::string());
-  set.camera_source[index] = query.camera_source;
-  set.feature_offsets.assign(n + 1, 0);
-  set.feature_offsets[n] = num_features;
+  // A one-query set, seeded as row `index` of a queries.h5.
+  const int64_t num_features = query.keypoint.rows();
+  QuerySet set;
+  set.scene = "query";
+  set.name = {query.name};
+  set.width = {query.camera.width};
+  set.height = {query.camera.height};
+  set.camera_model = {query.camera.model};
+  set.camera_params.setConstant(1, kMaxCameraParams, std::numeric_limits<double>::quiet_NaN());
+  for (int k = 0; k < num_params; ++k) set.camera_params(0, k) = query.camera.params[k];
+  set.camera_num_params = {num_params};
+  set.camera_source = {query.camera_source};
+  set.feature_offsets = {0, num_features};
   set.keypoint = query.keypoint;
   set.scale.assign(num_features, 0.f);
   set.orientation.assign(num_features, 0.f);
   set.descriptor = query.descriptor;
-  return localizer.Localize(set, index);
+  return localizer.Localize(set, 0, index);
 }
 
 }  // namespace hybridmap
