@@ -846,16 +846,16 @@ def main(
                 previous_mapper(state_dir),
             )
             continue_model = False
-        mapper_name = "incremental" if continue_model else options.mapper
         with atomic_output(model_out, is_dir=True) as model_tmp:
             mapping_dir = model_tmp / "mapping"
             mapping_dir.mkdir()
-            logger.info(
-                "%s mapping%s%s",
-                mapper_name,
-                " from the previous model" if continue_model else "",
-                " with fixed intrinsics" if fix_intrinsics else "",
-            )
+            if continue_model and not options.add_global_bundle_adjustment:
+                mapping_step = "registering the new images into the previous model"
+            elif continue_model:
+                mapping_step = "incremental mapping from the previous model, then global bundle adjustment"
+            else:
+                mapping_step = f"{options.mapper} mapping"
+            logger.info("%s%s", mapping_step, " with fixed intrinsics" if fix_intrinsics else "")
             mapping_start = time.time()
             rec, num_models = map_largest_model(
                 scene,
