@@ -171,6 +171,27 @@ properties:
         type: integer
         minimum: 100
         default: 8192
+        description: >
+          SIFT features per photo at most (COLMAP's default 8192), for query
+          photos and for the mapping photos of scenes with up to
+          `exhaustive_max_images` of them (large_set_max_num_features above).
+      large_set_max_num_features:
+        type: integer
+        minimum: 100
+        default: 4096
+        description: >
+          SIFT features per mapping photo at most when a scene has more than
+          `exhaustive_max_images` mapping photos (the smaller of this and
+          max_num_features; set it to max_num_features to keep one limit).
+          4096 at 1,600 px is COLMAP's medium-quality preset. Why: matching a
+          pair costs features^2 and a large set is matched by retrieval, so
+          build time is photos x neighbours x features^2. On the 1,000-photo
+          street (1024 x 768, 2 cores; tests/benchmarks/bench_sfm_scale.py)
+          8192 features took 12 min to extract and 29 min to match 14,155
+          pairs, and mapping registered 21 photos a minute, on course for
+          well over the 90 minutes that issue #15 allows; 4096 takes the
+          measured times in README "SfM matching and mapping". Photos added
+          to a model keep the limit of the set's new size.
       matcher:
         type: string
         enum: [auto, exhaustive, retrieval, sequential, vocab_tree, spatial]

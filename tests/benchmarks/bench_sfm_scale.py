@@ -11,14 +11,15 @@ bench_operating_point.py. The photos are given to SfM as an ordinary scene
 (images, queries folder, the known intrinsics, reference_poses = the ground
 truth), so that every variant maps the same files.
 
-Settings (printed): photos --width x --height (default 1024 x 768: CPU SIFT
-takes ~1.2 s of CPU per photo and ~2,600 features at sfm.max_num_features
-2048, so that extraction of 1,000 photos is ~10 min on 2 cores; matching cost
-grows with features^2, and 2048 makes a pair ~3x cheaper than 4096),
---supersampling 1 (4x faster rendering than the default 2),
-sfm.max_num_features --max-num-features; the rest are the schema's defaults
-except sfm.max_alignment_error / max_alignment_rotation_error, relaxed so that
-a poor model is measured here instead of failing the stage.
+Settings (printed): photos --width x --height (default 1024 x 768),
+--supersampling 1 (4x faster rendering than the default 2), SIFT features at
+the schema's defaults (sfm.max_num_features 8192, and
+sfm.large_set_max_num_features 4096 above sfm.exhaustive_max_images = 100
+photos: every size here) unless --max-num-features N sets both to N; the rest
+are the schema's defaults except sfm.max_alignment_error /
+max_alignment_rotation_error, relaxed so that a poor model is measured here
+instead of failing the stage. Matching cost grows with features^2: a pair cost
+~0.03 s of CPU at 2048 features, ~0.09 s at 4096 and ~0.13-0.25 s at 8192.
 
 Variants: `retrieval` (sfm.matcher: retrieval) at every size and `exhaustive`
 up to --exhaustive-max images (default 250) on the same photos; --mappers adds
@@ -344,7 +345,9 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=1024)
     parser.add_argument("--height", type=int, default=768)
     parser.add_argument("--supersampling", type=int, default=1)
-    parser.add_argument("--max-num-features", type=int, default=2048)
+    parser.add_argument(
+        "--max-num-features", type=int, default=None, help="SIFT features per photo (default: the schema's)"
+    )
     parser.add_argument("--exhaustive-max", type=int, default=250, help="largest size also matched exhaustively")
     parser.add_argument("--matchers", nargs="+", default=["retrieval", "exhaustive"])
     parser.add_argument("--mappers", nargs="+", default=["incremental"])
@@ -395,11 +398,14 @@ def main() -> None:
     chosen = variants(checkout, args.matchers, args.mappers)
     schema = sfm_schema(checkout)
     sfm = {
-        "max_num_features": args.max_num_features,
         "seed": args.seed,
         "max_alignment_error": 1000.0,
         "max_alignment_rotation_error": 180.0,
     }
+    if args.max_num_features is not None:
+        sfm["max_num_features"] = args.max_num_features
+        if "large_set_max_num_features" in schema:
+            sfm["large_set_max_num_features"] = args.max_num_features
     if args.retrieval_neighbours is not None:
         if "retrieval_neighbours" in schema:
             sfm["retrieval_neighbours"] = args.retrieval_neighbours

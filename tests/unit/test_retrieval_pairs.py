@@ -132,3 +132,14 @@ def test_index_is_kept_for_adding_photos(index, tmp_path):
     assert RetrievalIndex.load(tmp_path / "retrieval.npz", RetrievalOptions(4, 64, 0)) is None
     assert RetrievalIndex.load(tmp_path / "retrieval.npz", RetrievalOptions(4, options.vocabulary_size, 1)) is None
     assert RetrievalIndex.load(tmp_path / "missing.npz", options) is None
+
+
+def test_large_sets_get_the_large_set_feature_limit():
+    options = SfmOptions.from_config({})
+    threshold = options.exhaustive_max_images
+    assert options.resolved_max_num_features(threshold) == options.max_num_features == 8192
+    assert options.resolved_max_num_features(threshold + 1) == options.large_set_max_num_features == 4096
+    # A lower max_num_features holds for large sets too; raising needs both keys.
+    assert SfmOptions.from_config({"max_num_features": 2048}).resolved_max_num_features(10 * threshold) == 2048
+    both = SfmOptions.from_config({"large_set_max_num_features": 8192})
+    assert both.resolved_max_num_features(10 * threshold) == 8192

@@ -55,6 +55,7 @@ class SfmOptions:
 
     max_image_size: int
     max_num_features: int
+    large_set_max_num_features: int
     matcher: str
     exhaustive_max_images: int
     retrieval_neighbours: int
@@ -77,6 +78,13 @@ class SfmOptions:
 
     def retrieval(self) -> RetrievalOptions:
         return RetrievalOptions(self.retrieval_neighbours, self.retrieval_vocabulary_size, self.seed)
+
+    def resolved_max_num_features(self, num_images: int) -> int:
+        """SIFT features per mapping photo: `max_num_features`, at most
+        `large_set_max_num_features` above `exhaustive_max_images` photos."""
+        if num_images <= self.exhaustive_max_images:
+            return self.max_num_features
+        return min(self.max_num_features, self.large_set_max_num_features)
 
     def resolved_matcher(self, num_images: int) -> str:
         """`auto`: exhaustive up to `exhaustive_max_images` mapping images, retrieval above."""
@@ -236,19 +244,27 @@ def check_reference_poses(scene: str, path: Path, reference: dict[str, Pose], na
         )
 
 
-def extraction_options(options: SfmOptions, num_threads: int):
+def extraction_options(options: SfmOptions, num_threads: int, max_num_features: int | None = None):
+    """SIFT extraction at `options`; `max_num_features` overrides options.max_num_features
+    (mapping photos of a large set, SfmOptions.resolved_max_num_features)."""
     import pycolmap
 
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.max_image_size = options.max_image_size
-    extraction.sift.max_num_features = options.max_num_features
+    extraction.sift.max_num_features = max_num_features or options.max_num_features
     extraction.num_threads = num_threads
     extraction.use_gpu = False
     return extraction
 
 
 def extract_features(
-    database: Path, image_dir: Path, names: list[str], options: SfmOptions, num_threads: int, per_image_cameras: bool
+    database: Path,
+    image_dir: Path,
+    names: list[str],
+    options: SfmOptions,
+    num_threads: int,
+    per_image_cameras: bool,
+    max_num_features: int,
 ) -> None:
     import pycolmap
 
@@ -258,7 +274,7 @@ def extract_features(
         image_dir,
         image_names=names,
         camera_mode=camera_mode,
-        extraction_options=extraction_options(options, num_threads),
+        extraction_options=extraction_options(options, num_threads, max_num_features),
         device=pycolmap.Device.cpu,
     )
 
@@ -672,7 +688,14 @@ def sfm_fingerprint(options: SfmOptions, intrinsics: Path | None) -> str:
     """Hash of everything that makes stored features or matches stale."""
     relevant = {
         key: getattr(options, key)
-        for key in ("max_image_size", "max_num_features", "matcher", "sequential_overlap", "vocab_tree_path")
+        for key in (
+            "max_image_size",
+            "max_num_features",
+            "large_set_max_num_features",
+            "matcher",
+            "sequential_overlap",
+            "vocab_tree_path",
+        )
     }
     relevant["intrinsics"] = hashlib.sha256(intrinsics.read_bytes()).hexdigest() if intrinsics else None
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
@@ -793,10 +816,19 @@ def main(
         else:
             shutil.copyfile(state_dir / "database.db", database_tmp)
         if new_names:
+            max_num_features = options.resolved_max_num_features(len(names))
             logger.info(
-                "extracting SIFT features from %d images (max size %d px)", len(new_names), options.max_image_size
+                "extracting SIFT features from %d images (max size %d px, at most %d features%s)",
+                len(new_names),
+                options.max_image_size,
+                max_num_features,
+                f"; {len(names)} photos > {options.exhaustive_max_images}: large_set_max_num_features"
+                if max_num_features != options.max_num_features
+                else "",
             )
-            extract_features(database_tmp, images, new_names, options, num_threads, per_image_cameras=bool(known))
+            extract_features(
+                database_tmp, images, new_names, options, num_threads, bool(known), max_num_features=max_num_features
+            )
         if known:
             logger.info(
                 "using known intrinsics for %d images from %s",
