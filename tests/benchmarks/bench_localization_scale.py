@@ -75,6 +75,18 @@ saved maps localized again by `localize`, main's and the balanced binary interle
 of 3 runs per query (load 3.8): 100K 5.55 -> 2.61 ms, 1M 8.59 -> 7.36 ms, 1.9M 22.41 -> 18.48
 ms. What is left at 1.9M is RANSAC (~10% unique inliers) and the global ratio test; the
 1.9M / 100K ratio grows, as the balanced tree speeds up the 100K map's words too.
+With co-visibility sampling from the first match's co-visible partners, RANSAC stopping by the
+sampler's probability of an all-inlier sample (ransac/sampler.h) and the vectorized
+reprojection errors (2 cores, load 2.6-3.6, --threads 1, SfM of another benchmark running):
+13K / 100K / 1M / 1.9M points 2.55 / 3.00 / 5.57 / 7.89 ms, 98 / 99 / 99 / 99% registered (all
+correct), p90 at 1.9M 15.3 ms; last line `points=1886884 registered_pct=99.0 median_ms=7.89
+p90_ms=15.32 ms_ratio_1.9M_vs_100K=2.626`. Stage medians at 1.9M: words 2.10, matching 2.02,
+RANSAC 2.32 ms (374 trials), refinement 0.44 ms; at 100K words ~1.6, matching ~0.3, RANSAC
+~0.1 ms (11 trials). Interleaved on the saved maps, least CPU of 3 runs per query, the
+previous binary against this one: 100K 2.58 -> 2.89 ms, 1M 7.68 -> 4.92 ms, 1.9M 18.28 -> 6.80
+ms. The growth left is the global ratio test over the full points (559 at 100K, 6,307 at 1.9M:
+an exact scan per searched feature) and the scoring of the multi-matches (728 against 8,952 a
+query), both proportional to the map at a fixed budget fraction.
 
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>
