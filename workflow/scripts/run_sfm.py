@@ -264,8 +264,10 @@ def extract_features(
     options: SfmOptions,
     num_threads: int,
     per_image_cameras: bool,
-    max_num_features: int,
+    max_num_features: int | None = None,
 ) -> None:
+    """SIFT features of `names` into `database`; at most `max_num_features` per photo
+    (default options.max_num_features)."""
     import pycolmap
 
     camera_mode = pycolmap.CameraMode.PER_IMAGE if per_image_cameras else pycolmap.CameraMode.AUTO
