@@ -189,9 +189,9 @@ properties:
           street (1024 x 768, 2 cores; tests/benchmarks/bench_sfm_scale.py)
           8192 features took 12 min to extract and 29 min to match 14,155
           pairs, and mapping registered 21 photos a minute, on course for
-          well over the 90 minutes that issue #15 allows; 4096 takes the
-          measured times in README "SfM matching and mapping". Photos added
-          to a model keep the limit of the set's new size.
+          over 90 minutes; at 4096 the photos went to map.h5 in 82 minutes
+          (README "SfM matching and mapping"). Photos added to a model get
+          the limit of the set's new size.
       matcher:
         type: string
         enum: [auto, exhaustive, retrieval, sequential, vocab_tree, spatial]
