@@ -529,7 +529,11 @@ def map_largest_model(
     and the number of models."""
     import pycolmap
 
+    def log_step(step: str) -> None:
+        get_logger().info("%s%s", step, " with fixed intrinsics" if fix_intrinsics else "")
+
     if options.mapper == "global" and previous_model is None:
+        log_step("global mapping")
         pipeline = pycolmap.GlobalPipelineOptions()
         pipeline.num_threads = num_threads
         pipeline.random_seed = options.seed
@@ -543,10 +547,16 @@ def map_largest_model(
             mapper.bundle_adjustment.refine_extra_params = False
         models = pycolmap.global_mapping(database, image_dir, work_dir, options=pipeline)
     elif previous_model is not None and not options.add_global_bundle_adjustment:
+        log_step("registering the new images into the previous model")
         models = {
             0: register_new_images(database, previous_model, incremental_options(options, num_threads, fix_intrinsics))
         }
     elif options.mapper in ("incremental", "global"):
+        log_step(
+            "incremental mapping from the previous model, then global bundle adjustment"
+            if previous_model is not None
+            else "incremental mapping"
+        )
         pipeline = incremental_options(options, num_threads, fix_intrinsics)
         models = pycolmap.incremental_mapping(
             database, image_dir, work_dir, options=pipeline, input_path=previous_model or ""
@@ -883,13 +893,6 @@ def main(
         with atomic_output(model_out, is_dir=True) as model_tmp:
             mapping_dir = model_tmp / "mapping"
             mapping_dir.mkdir()
-            if continue_model and not options.add_global_bundle_adjustment:
-                mapping_step = "registering the new images into the previous model"
-            elif continue_model:
-                mapping_step = "incremental mapping from the previous model, then global bundle adjustment"
-            else:
-                mapping_step = f"{options.mapper} mapping"
-            logger.info("%s%s", mapping_step, " with fixed intrinsics" if fix_intrinsics else "")
             mapping_start = time.time()
             rec, num_models = map_largest_model(
                 scene,
