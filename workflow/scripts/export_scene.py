@@ -1,7 +1,9 @@
 """Export a COLMAP model and its database to scene.h5 (schemas/scene_h5.md).
 
 Only registered images are exported. Each observation carries its keypoint
-position (from the model) and its SIFT descriptor (from the database).
+position and its SIFT descriptor, both from the database (the model's 2D
+points are the database's keypoints; the first observation of each image is
+checked against the model, so a model from another database is refused).
 """
 
 import argparse
@@ -13,6 +15,8 @@ import numpy as np
 
 from h5layout import SCENE_FORMAT_VERSION, padded_params, write_strings, csr_offsets
 from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging
+
+DESCRIPTOR_ROW = np.dtype((np.void, 128))
 
 
 def read_model(scene: str, model_dir: Path):
@@ -26,58 +30,108 @@ def read_model(scene: str, model_dir: Path):
         raise StageError(f"scene {scene}: cannot read COLMAP model {model_dir}: {err}") from err
 
 
-def read_descriptors(scene: str, database: Path, image_ids: list[int]) -> dict[int, np.ndarray]:
-    import pycolmap
+def image_features(scene: str, db, database: Path, image_id: int) -> tuple[np.ndarray, np.ndarray]:
+    """The keypoints ([n, >= 2], x y first) and SIFT descriptors (uint8
+    [n, 128]) of one image in the database, checked."""
+    if not db.exists_keypoints(image_id) or not db.exists_descriptors(image_id):
+        raise StageError(f"scene {scene}: database {database} has no keypoints or descriptors for image id {image_id}")
+    keypoints = np.asarray(db.read_keypoints(image_id))
+    descriptors = np.asarray(db.read_descriptors(image_id).data)
+    if descriptors.ndim != 2 or descriptors.shape[1] != 128 or descriptors.dtype != np.uint8:
+        raise StageError(
+            f"scene {scene}: database {database}: descriptors of image id {image_id} are "
+            f"{descriptors.dtype} {descriptors.shape}, expected uint8 [n, 128] SIFT"
+        )
+    if keypoints.ndim != 2 or keypoints.shape[1] < 2:
+        raise StageError(
+            f"scene {scene}: database {database}: keypoints of image id {image_id} have shape {keypoints.shape}"
+        )
+    return keypoints, descriptors
 
-    if not database.is_file():
-        raise StageError(f"scene {scene}: COLMAP database {database} does not exist")
-    descriptors = {}
-    with pycolmap.Database.open(database) as db:
-        for image_id in image_ids:
-            if not db.exists_descriptors(image_id):
-                raise StageError(f"scene {scene}: database {database} has no descriptors for image id {image_id}")
-            data = np.asarray(db.read_descriptors(image_id).data)
-            if data.ndim != 2 or data.shape[1] != 128 or data.dtype != np.uint8:
-                raise StageError(
-                    f"scene {scene}: database {database}: descriptors of image id {image_id} are "
-                    f"{data.dtype} {data.shape}, expected uint8 [n, 128] SIFT"
-                )
-            descriptors[image_id] = data
-    return descriptors
+
+def check_keypoints(scene, model_dir, database, image, indices, keypoints, num_descriptors):
+    """The database's keypoints of `image` are the model's: every observed
+    index exists, and the first observation's position agrees (a model from
+    another database fails here instead of exporting wrong keypoints)."""
+    largest = int(indices.max())
+    if largest >= min(len(keypoints), num_descriptors):
+        raise StageError(
+            f"scene {scene}: model {model_dir} image {image.name!r} observes keypoint {largest}, but "
+            f"database {database} has {len(keypoints)} keypoints and {num_descriptors} descriptors for it"
+        )
+    first = int(indices[0])
+    model_xy = np.asarray(image.point2D(first).xy)
+    if np.abs(keypoints[first, :2] - model_xy).max() > 1e-3:
+        raise StageError(
+            f"scene {scene}: model {model_dir} image {image.name!r}: keypoint {first} is at {model_xy.tolist()} "
+            f"in the model but not in database {database}; the model was not made from this database"
+        )
+
+
+def read_points(rec, image_index: dict[int, int]):
+    """Points sorted by id, and their tracks: (point ids, xyz, color, error,
+    observations per point, image row and point2D index of every observation),
+    the observations of each point sorted by (image row, point2D index)."""
+    points = sorted(rec.points3D.items())
+    xyz = np.empty((len(points), 3))
+    color = np.empty((len(points), 3), dtype=np.uint8)
+    error = np.empty(len(points))
+    point_row, image_row, point2d = [], [], []
+    for row, (_, point) in enumerate(points):
+        xyz[row], color[row], error[row] = point.xyz, point.color, point.error
+        for element in point.track.elements:
+            point_row.append(row)
+            image_row.append(image_index[element.image_id])
+            point2d.append(element.point2D_idx)
+    point_row = np.array(point_row, dtype=np.int64)
+    image_row = np.array(image_row, dtype=np.int32)
+    point2d = np.array(point2d, dtype=np.int32)
+    order = np.lexsort((point2d, image_row, point_row))
+    counts = np.bincount(point_row, minlength=len(points))
+    point_ids = np.array([pid for pid, _ in points], dtype=np.int64)
+    return point_ids, xyz, color, error, counts, image_row[order], point2d[order]
 
 
 def export_scene(scene: str, model_dir: Path, database: Path, output: Path) -> dict[str, int]:
+    import pycolmap
+
     logger = get_logger()
     rec = read_model(scene, model_dir)
     images = sorted((img for img in rec.images.values() if img.has_pose), key=lambda img: img.image_id)
     if not images:
         raise StageError(f"scene {scene}: model {model_dir} has no registered image")
+    if not database.is_file():
+        raise StageError(f"scene {scene}: COLMAP database {database} does not exist")
     image_index = {img.image_id: row for row, img in enumerate(images)}
     camera_ids = sorted({img.camera_id for img in images})
     camera_index = {cid: row for row, cid in enumerate(camera_ids)}
-    descriptors = read_descriptors(scene, database, [img.image_id for img in images])
 
-    point_ids = sorted(rec.point3D_ids())
-    if not point_ids:
+    point_ids, xyz, color, error, counts, obs_image, obs_point2d = read_points(rec, image_index)
+    if not len(point_ids):
         raise StageError(f"scene {scene}: model {model_dir} has no 3D points")
-    xyz = np.empty((len(point_ids), 3))
-    color = np.empty((len(point_ids), 3), dtype=np.uint8)
-    error = np.empty(len(point_ids))
-    counts = np.empty(len(point_ids), dtype=np.int64)
-    obs_image, obs_point2d, obs_xy, obs_desc = [], [], [], []
-    for row, pid in enumerate(point_ids):
-        point = rec.points3D[pid]
-        xyz[row], color[row], error[row] = point.xyz, point.color, point.error
-        elements = sorted((image_index[el.image_id], el.point2D_idx) for el in point.track.elements)
-        counts[row] = len(elements)
-        for img_row, p2d in elements:
-            image = images[img_row]
-            obs_image.append(img_row)
-            obs_point2d.append(p2d)
-            obs_xy.append(image.points2D[p2d].xy)
-            obs_desc.append(descriptors[image.image_id][p2d])
-        if (row + 1) % 50000 == 0:
-            logger.info("exported %d/%d points", row + 1, len(point_ids))
+    logger.info("read %d points with %d observations", len(point_ids), len(obs_image))
+
+    # Keypoints and descriptors image by image: only one image's descriptors
+    # are held besides the output (the database's descriptors of all images
+    # are several times the observed ones).
+    obs_xy = np.empty((len(obs_image), 2), dtype=np.float32)
+    obs_desc = np.empty((len(obs_image), 128), dtype=np.uint8)
+    # Rows moved as one 128-byte item each: numpy copies a [n, 128] uint8
+    # fancy-indexed row byte by byte (8.5 s instead of 0.4 s for 4.35M rows).
+    desc_rows = obs_desc.view(DESCRIPTOR_ROW).reshape(-1)
+    by_image = np.argsort(obs_image, kind="stable")
+    bounds = np.searchsorted(obs_image[by_image], np.arange(len(images) + 1))
+    with pycolmap.Database.open(database) as db:
+        for img_row, image in enumerate(images):
+            rows = by_image[bounds[img_row] : bounds[img_row + 1]]
+            indices = obs_point2d[rows]
+            keypoints, descriptors = image_features(scene, db, database, image.image_id)
+            if len(rows):
+                check_keypoints(scene, model_dir, database, image, indices, keypoints, len(descriptors))
+                obs_xy[rows] = keypoints[indices, :2]
+                desc_rows[rows] = np.ascontiguousarray(descriptors).view(DESCRIPTOR_ROW).reshape(-1)[indices]
+            if (img_row + 1) % 200 == 0:
+                logger.info("read keypoints and descriptors of %d/%d images", img_row + 1, len(images))
 
     params, num_params = padded_params([rec.cameras[cid].params for cid in camera_ids])
     with atomic_output(output) as tmp:
@@ -105,13 +159,13 @@ def export_scene(scene: str, model_dir: Path, database: Path, output: Path) -> d
             pts["xyz"] = xyz
             pts["color"] = color
             pts["error"] = error
-            pts["point3D_id"] = np.array(point_ids, dtype=np.int64)
+            pts["point3D_id"] = point_ids
             tracks = f.create_group("tracks")
             tracks["offsets"] = csr_offsets(counts)
-            tracks["image_index"] = np.array(obs_image, dtype=np.int32)
-            tracks["point2D_index"] = np.array(obs_point2d, dtype=np.int32)
-            tracks["keypoint"] = np.array(obs_xy, dtype=np.float32).reshape(-1, 2)
-            tracks["descriptor"] = np.array(obs_desc, dtype=np.uint8).reshape(-1, 128)
+            tracks["image_index"] = obs_image
+            tracks["point2D_index"] = obs_point2d
+            tracks["keypoint"] = obs_xy
+            tracks["descriptor"] = obs_desc
     stats = {"images": len(images), "points": len(point_ids), "observations": len(obs_image)}
     logger.info("scene %s: exported %d images, %d points, %d observations to %s", scene, *stats.values(), output)
     return stats
