@@ -399,9 +399,10 @@ properties:
           `path` overrides both. Measured on the four shared scenes (hybrid at
           1.5% / 3%, README "Vocabulary policy"): the shared vocabulary
           registers as many queries as per-scene ones of the same size at a
-          fraction of the device bytes. Trade-off: adding a scene (or photos
-          to a training scene) retrains the shared vocabulary and so rebuilds
-          every map; give `train_scenes` or `path` to keep maps stable.
+          fraction of the device bytes. Trade-off: adding a scene retrains the
+          shared vocabulary and so rebuilds every map (photos added to a
+          training scene do so only beyond `retrain_growth`); give
+          `train_scenes` or `path` to keep maps stable.
       path:
         type: [string, "null"]
         default: null
@@ -515,6 +516,25 @@ properties:
           tree_branching^l <= words / 4 (leaves hold >= 4 words on average;
           3 for 6,000 words, 2 for 400-3,999 with branching 10), so that the
           node centres (128 B each) stay a small part of the file.
+      retrain_growth:
+        type: number
+        minimum: 0
+        default: 0.1
+        description: >
+          A trained vocabulary is kept (copied from its copy next to it,
+          `<vocabulary>.previous.h5`, instead of training) while it was trained
+          with the same options on the same scenes, none of which lost
+          observations, and their observations grew by less than this fraction
+          since; 0: train on every run. Why: training samples at most
+          `max_training_descriptors` observations (500K of 4.35M for 1,020
+          street photos), so a few added photos change the sample little, while
+          a retrained vocabulary changes every word id: every map that uses it
+          is rebuilt and every device holding it downloads it again. On the
+          1,000-photo street (tests/benchmarks/bench_sfm_scale.py --add 20)
+          training takes 75 s of the 300 s an addition took. A build from
+          scratch trains on all photos, so a map grown photo by photo can use
+          a vocabulary that a fresh build would not (plugins/src/hybridmap/stages/train_vocabulary.h
+          `RetrainReason`).
   compression:
     type: object
     additionalProperties: false

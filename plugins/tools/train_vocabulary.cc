@@ -39,6 +39,13 @@ int main(int argc, char** argv) {
     parser.AddConfig("vocabulary.tree_levels", &options.tree_levels,
                      "vocabulary tree coarse levels (0: deepest with branching^levels <= "
                      "words / 4)");
+    parser.AddConfig("vocabulary.retrain_growth", &inputs.retrain_growth,
+                     "with --previous: keep that vocabulary while the scenes' observations "
+                     "grew by less than this fraction since it was trained (0: always train)");
+    parser.Add("previous", &inputs.previous,
+               "vocabulary kept from an earlier run: copied to --output instead of training "
+               "when the scenes and options are the same and grew little; a newly trained "
+               "vocabulary is copied there");
     parser.Add("threads", &options.threads, "worker threads (<= 0: all cores)");
     parser.Add("read-chunk-rows", &inputs.read_chunk_rows,
                "observation descriptors read at once while sampling (memory, not output)");

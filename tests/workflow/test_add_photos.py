@@ -3,7 +3,9 @@
 import re
 import shutil
 
+import h5py
 import pycolmap
+import yaml
 
 from conftest import run_workflow
 from run_sfm import list_images
@@ -51,3 +53,31 @@ def test_adding_photos_processes_only_new_images(tiny_workflow, tmp_path):
     config["sfm"]["full_rebuild"] = True
     run_workflow(tmp_path, config, target)
     assert "full reconstruction: full rebuild requested" in log.read_text()
+
+
+def test_unchanged_photos_keep_the_vocabulary(tiny_workflow, tmp_path):
+    """Training again on scenes that did not grow keeps the vocabulary byte for
+    byte (vocabulary.retrain_growth), so maps keep their word ids; with
+    retrain_growth 0 it is trained again."""
+    workdir = tmp_path / "work"
+    shutil.copytree(tiny_workflow, workdir, symlinks=True)
+    vocabulary = workdir / "results" / "_shared" / "vocabulary.h5"
+    previous = workdir / "results" / "_shared" / "vocabulary.previous.h5"
+    assert previous.read_bytes() == vocabulary.read_bytes()
+    before = vocabulary.read_bytes()
+    log = workdir / "logs" / "train_vocabulary" / "_shared.log"
+    config = yaml.safe_load((workdir / "test-config.yaml").read_text())
+    run_workflow(workdir, config, "results/tiny/map.h5", "--forcerun", "train_shared_vocabulary")
+    text = log.read_text()
+    assert "kept the vocabulary 'results/_shared/vocabulary.previous.h5'" in text
+    assert "grew by 0.0%" in text and "training" not in text
+    assert vocabulary.read_bytes() == before
+    with h5py.File(workdir / "results" / "tiny" / "map.h5", "r") as f:
+        map_vocabulary = f.attrs["vocabulary_id"]
+    with h5py.File(vocabulary, "r") as f:
+        assert f.attrs["vocabulary_id"] == map_vocabulary
+
+    config.setdefault("vocabulary", {})["retrain_growth"] = 0
+    run_workflow(workdir, config, "results/tiny/map.h5", "--forcerun", "train_shared_vocabulary")
+    text = log.read_text()
+    assert "training a new vocabulary instead of keeping" in text and "retrain_growth is 0" in text

@@ -37,6 +37,9 @@ def test_default_is_one_vocabulary_shared_by_every_scene(tmp_path):
         assert "--vocabulary results/_shared/vocabulary.h5" in text
     # the size rule of the binary (vocabulary.size 0) unless a size is given
     assert "--vocabulary.size=0" in shared and "--vocabulary.points_per_word=30" in shared
+    # the copy it may keep instead of retraining
+    assert "--previous results/_shared/vocabulary.previous.h5" in shared
+    assert "--vocabulary.retrain_growth=0.1" in shared
 
 
 def test_train_scenes_choose_the_training_photos(tmp_path):
@@ -51,6 +54,8 @@ def test_per_scene_policy_trains_one_vocabulary_per_scene(tmp_path):
     trained = rule_jobs(jobs, "train_vocabulary")
     assert len(trained) == 2 and not rule_jobs(jobs, "train_shared_vocabulary")
     assert all("--vocabulary.size=300" in t for t in trained)
+    for scene in ("a", "b"):
+        assert any(f"--previous results/{scene}/vocabulary.previous.h5" in t for t in trained)
     for scene in ("a", "b"):
         assert any(f"--vocabulary results/{scene}/vocabulary.h5" in t for t in rule_jobs(jobs, "assign_words"))
 

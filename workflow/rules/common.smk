@@ -173,7 +173,7 @@ _PLUGIN_COMMANDS = {
     "average_descriptors": "{input.binary:q} --input {input.scene:q} --output {output.descriptors:q}"
     " {params.vocabulary} {params.flags} --threads {threads}",
     "train_vocabulary": "{input.binary:q} --input {input.scenes:q} --output {output.vocabulary:q}"
-    " {params.flags} --threads {threads}",
+    " --previous {params.previous:q} {params.flags} --threads {threads}",
     "assign_words": "{input.binary:q} --input {input.descriptors:q} --vocabulary {input.vocabulary:q}"
     " --output {output.words:q} {params.flags} --threads {threads}",
     "compress": "{input.binary:q} --scene {input.scene:q} --descriptors {input.descriptors:q}"
@@ -211,6 +211,12 @@ def sweep_step_command(tool, step_options):
 
 
 SHARED_VOCABULARY = "results/_shared/vocabulary.h5"
+
+
+def previous_vocabulary(vocabulary):
+    """The copy train_vocabulary keeps of `vocabulary` between runs, to keep
+    it instead of retraining (vocabulary.retrain_growth)."""
+    return str(Path(vocabulary).with_suffix(".previous.h5"))
 
 
 # The vocabulary policy, decided here only (schemas/config.schema.yaml

@@ -32,6 +32,9 @@ rule train_vocabulary:
         vocabulary="results/{scene}/vocabulary.h5",
     params:
         flags=lambda wildcards: plugin_flags("train_vocabulary"),
+        # Not an output: Snakemake removes outputs before a job runs, and this
+        # copy is what the job may keep (vocabulary.retrain_growth).
+        previous=lambda wildcards, output: previous_vocabulary(output.vocabulary),
     log:
         "logs/train_vocabulary/{scene}.log",
     benchmark:

@@ -40,4 +40,13 @@ void AtomicOutput::Commit() {
   committed_ = true;
 }
 
+void CopyFileAtomically(const std::string& from, const std::string& to) {
+  AtomicOutput out(to);
+  std::error_code ec;
+  std::filesystem::copy_file(from, out.temp_path(),
+                             std::filesystem::copy_options::overwrite_existing, ec);
+  if (ec) throw OutputError("cannot copy '" + from + "' to '" + to + "': " + ec.message());
+  out.Commit();
+}
+
 }  // namespace hybridmap

@@ -35,4 +35,8 @@ class AtomicOutput {
   bool committed_ = false;
 };
 
+// Copies the file `from` to `to` atomically (through an AtomicOutput).
+// Throws OutputError naming both files.
+void CopyFileAtomically(const std::string& from, const std::string& to);
+
 }  // namespace hybridmap

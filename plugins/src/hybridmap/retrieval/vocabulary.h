@@ -138,6 +138,12 @@ struct Vocabulary {
   double mean_squared_error = 0;  // of the training descriptors
   std::vector<std::string> source_scenes;
   std::vector<int64_t> source_num_descriptors;  // sampled from each scene
+  // Observations each scene had when the vocabulary was trained, and the
+  // training options asked for (stages/train_vocabulary.h TrainingRequest):
+  // what the stage compares to keep a vocabulary instead of retraining it.
+  // Empty for files written before they were recorded.
+  std::vector<int64_t> source_num_observations;
+  std::string training_request;
 
   int64_t size() const { return words.rows(); }
   // Sizes, ranges and finiteness; throws InputError mentioning `source`.

@@ -55,6 +55,7 @@ void WriteVocabulary(const std::string& path, const Vocabulary& v) {
     attr("trees", int64_t{o.trees});
     attr("training_checks", int64_t{o.training_checks});
     attr("mean_squared_error", v.mean_squared_error);
+    if (!v.training_request.empty()) attr("training_request", v.training_request);
 
     const auto write_centres = [&](const std::string& name, const FloatDescriptorMatrix& c) {
       DescriptorMatrix rounded(c.rows(), kDescriptorDim);
@@ -82,6 +83,17 @@ void WriteVocabulary(const std::string& path, const Vocabulary& v) {
     h5::WriteSmallDataset<int64_t>(file, where, "training/num_descriptors",
                                    {static_cast<int64_t>(v.source_num_descriptors.size())},
                                    H5T_NATIVE_INT64, v.source_num_descriptors.data());
+    if (!v.source_num_observations.empty()) {
+      if (v.source_num_observations.size() != v.source_scenes.size()) {
+        throw std::invalid_argument("WriteVocabulary: source_num_observations has " +
+                                    std::to_string(v.source_num_observations.size()) +
+                                    " entries for " + std::to_string(v.source_scenes.size()) +
+                                    " scenes");
+      }
+      h5::WriteSmallDataset<int64_t>(file, where, "training/num_observations",
+                                     {static_cast<int64_t>(v.source_num_observations.size())},
+                                     H5T_NATIVE_INT64, v.source_num_observations.data());
+    }
     if (H5Fflush(file, H5F_SCOPE_GLOBAL) < 0 || H5Fclose(handle.Release()) < 0) {
       throw OutputError(h5::WithHdf5Detail("cannot write '" + where + "'"));
     }
@@ -144,6 +156,15 @@ Vocabulary ReadVocabulary(const std::string& path) {
   v.source_scenes = file.ReadStrings("training/scene");
   v.source_num_descriptors = file.Read<int64_t>("training/num_descriptors",
                                                 {static_cast<int64_t>(v.source_scenes.size())});
+  // Recorded since the stage keeps vocabularies on small growth; older files
+  // have neither (the stage then retrains).
+  if (file.Exists("training/num_observations")) {
+    v.source_num_observations = file.Read<int64_t>("training/num_observations",
+                                                   {static_cast<int64_t>(v.source_scenes.size())});
+  }
+  if (file.HasAttribute("training_request")) {
+    v.training_request = file.ReadStringAttribute("training_request");
+  }
   v.Validate(path);
   if (VocabularyId(v.words) != v.id) {
     throw InputError("'" + path + "': attribute vocabulary_id (" + v.id +

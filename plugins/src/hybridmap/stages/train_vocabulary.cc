@@ -1,10 +1,14 @@
 #include "hybridmap/stages/train_vocabulary.h"
 
 #include <algorithm>
+#include <cstdio>
+#include <filesystem>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <stdexcept>
 
+#include "hybridmap/io/atomic_file.h"
 #include "hybridmap/io/hdf5.h"
 #include "hybridmap/retrieval/vocabulary_io.h"
 #include "hybridmap/scene/scene_io.h"
@@ -12,6 +16,39 @@
 #include "hybridmap/util/random.h"
 
 namespace hybridmap {
+namespace {
+
+std::string Percent(double fraction) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.1f%%", 100.0 * fraction);
+  return buf;
+}
+
+std::string QuotedList(const std::vector<std::string>& names) {
+  std::string list;
+  for (const std::string& n : names) list += (list.empty() ? "'" : ", '") + n + "'";
+  return list;
+}
+
+// The vocabulary at `path` if it exists and RetrainReason finds nothing;
+// otherwise nothing, and the reason is reported.
+std::optional<Vocabulary> KeepableVocabulary(const std::string& path, const std::string& request,
+                                             const SceneObservationCounts& now,
+                                             double retrain_growth, const Progress& progress) {
+  if (path.empty() || !std::filesystem::exists(path)) return std::nullopt;
+  std::string reason;
+  try {
+    Vocabulary previous = ReadVocabulary(path);
+    reason = RetrainReason(previous, request, now, retrain_growth);
+    if (reason.empty()) return previous;
+  } catch (const std::exception& error) {  // a cache: report it and train a new one
+    reason = std::string("it cannot be read: ") + error.what();
+  }
+  Report(progress, "training a new vocabulary instead of keeping '" + path + "': " + reason);
+  return std::nullopt;
+}
+
+}  // namespace
 
 std::vector<char> SelectTrainingSample(int64_t total, int64_t count, uint64_t seed) {
   const int64_t M = std::min(total, count);
@@ -55,20 +92,11 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
     throw std::invalid_argument("read_chunk_rows (--read-chunk-rows) must be >= 1, got " +
                                 std::to_string(read_chunk_rows));
   }
-  // Pass 1: counts (checks format and descriptor shape without loading).
-  std::vector<int64_t> counts;
-  for (const std::string& path : scene_paths) {
-    const h5::File file = h5::File::Open(path);
-    file.RequireFormatVersion(kSceneFormatVersion);
-    const int64_t O = file.ReadIntAttribute("num_observations");
-    file.RequireShape<uint8_t>("tracks/descriptor", {O, kDescriptorDim});
-    counts.push_back(O);
-  }
+  const std::vector<int64_t> counts = CountSceneObservations(scene_paths).observations;
   const int64_t total = std::accumulate(counts.begin(), counts.end(), int64_t{0});
   if (total == 0) {
-    std::string list;
-    for (const std::string& p : scene_paths) list += (list.empty() ? "'" : ", '") + p + "'";
-    throw InputError("no observation descriptors in " + list + ": the scenes are empty");
+    throw InputError("no observation descriptors in " + QuotedList(scene_paths) +
+                     ": the scenes are empty");
   }
   const int64_t M = std::min(total, max_descriptors);
   const std::vector<char> selected = SelectTrainingSample(total, M, seed);
@@ -126,6 +154,65 @@ int VocabularySizeForPoints(int64_t num_points, int64_t num_descriptors,
   return static_cast<int>(std::max<int64_t>(size, 1));
 }
 
+SceneObservationCounts CountSceneObservations(const std::vector<std::string>& scene_paths) {
+  SceneObservationCounts counts;
+  for (const std::string& path : scene_paths) {
+    const h5::File file = h5::File::Open(path);
+    file.RequireFormatVersion(kSceneFormatVersion);
+    const int64_t O = file.ReadIntAttribute("num_observations");
+    file.RequireShape<uint8_t>("tracks/descriptor", {O, kDescriptorDim});
+    const std::string name = file.HasAttribute("scene") ? file.ReadStringAttribute("scene") : "";
+    counts.names.push_back(name.empty() ? path : name);
+    counts.observations.push_back(O);
+  }
+  return counts;
+}
+
+std::string TrainingRequest(const TrainVocabularyOptions& o) {
+  return "size=" + std::to_string(o.size) +
+         " points_per_word=" + std::to_string(o.points_per_word) +
+         " min_size=" + std::to_string(o.min_size) + " max_size=" + std::to_string(o.max_size) +
+         " max_training_descriptors=" + std::to_string(o.max_training_descriptors) +
+         " iterations=" + std::to_string(o.iterations) + " init=" + o.init +
+         " seed=" + std::to_string(o.seed) + " trees=" + std::to_string(o.trees) +
+         " training_checks=" + std::to_string(o.training_checks) +
+         " tree_branching=" + std::to_string(o.tree_branching) +
+         " tree_levels=" + std::to_string(o.tree_levels);
+}
+
+std::string RetrainReason(const Vocabulary& previous, const std::string& request,
+                          const SceneObservationCounts& now, double retrain_growth) {
+  if (!(retrain_growth > 0)) return "vocabulary.retrain_growth is 0";
+  if (previous.training_request.empty() || previous.source_num_observations.empty()) {
+    return "it does not record what it was trained on (written by an older train_vocabulary)";
+  }
+  if (previous.training_request != request) {
+    return "it was trained with other options (" + previous.training_request + ")";
+  }
+  if (previous.source_scenes != now.names) {
+    return "it was trained on " + QuotedList(previous.source_scenes) + ", the scenes now are " +
+           QuotedList(now.names);
+  }
+  int64_t then_total = 0, now_total = 0;
+  for (size_t s = 0; s < now.names.size(); ++s) {
+    const int64_t then = previous.source_num_observations[s];
+    if (now.observations[s] < then) {
+      return "scene '" + now.names[s] + "' has " + std::to_string(now.observations[s]) +
+             " observations, fewer than the " + std::to_string(then) + " it was trained on";
+    }
+    then_total += then;
+    now_total += now.observations[s];
+  }
+  const double growth =
+      then_total > 0 ? static_cast<double>(now_total - then_total) / then_total : 1.0;
+  if (growth >= retrain_growth) {
+    return "the observations grew by " + Percent(growth) + " since it was trained (" +
+           std::to_string(then_total) + " -> " + std::to_string(now_total) +
+           "), vocabulary.retrain_growth is " + Percent(retrain_growth);
+  }
+  return "";
+}
+
 int64_t CountScenePoints(const std::vector<std::string>& scene_paths) {
   int64_t points = 0;
   for (const std::string& path : scene_paths) {
@@ -153,6 +240,28 @@ void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& 
   } else {
     options.Check();
   }
+  if (!(inputs.retrain_growth >= 0)) {
+    throw std::invalid_argument("vocabulary.retrain_growth must be >= 0, got " +
+                                std::to_string(inputs.retrain_growth));
+  }
+  const std::string request = TrainingRequest(requested);
+  const SceneObservationCounts now = CountSceneObservations(scene_paths);
+  if (const std::optional<Vocabulary> kept =
+          KeepableVocabulary(inputs.previous, request, now, inputs.retrain_growth, progress)) {
+    int64_t then_total = 0, now_total = 0;
+    for (size_t s = 0; s < now.observations.size(); ++s) {
+      then_total += kept->source_num_observations[s];
+      now_total += now.observations[s];
+    }
+    CopyFileAtomically(inputs.previous, output_path);
+    Report(progress, "kept the vocabulary '" + inputs.previous + "' (id " + kept->id + ", " +
+                         std::to_string(kept->size()) + " words): the observations grew by " +
+                         Percent(static_cast<double>(now_total - then_total) / then_total) +
+                         " since it was trained (" + std::to_string(then_total) + " -> " +
+                         std::to_string(now_total) + "), below vocabulary.retrain_growth " +
+                         Percent(inputs.retrain_growth) + "; wrote " + output_path);
+    return;
+  }
   std::vector<int64_t> per_scene;
   std::vector<std::string> names;
   const DescriptorMatrix training =
@@ -170,20 +279,24 @@ void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& 
     options.Check();
   }
   if (options.size > training.rows()) {
-    std::string list;
-    for (const std::string& p : scene_paths) list += (list.empty() ? "'" : ", '") + p + "'";
     throw InputError("vocabulary.size = " + std::to_string(options.size) +
                      " is larger than the number of training descriptors (" +
-                     std::to_string(training.rows()) + " observations in " + list +
-                     "); lower vocabulary.size or add scenes");
+                     std::to_string(training.rows()) + " observations in " +
+                     QuotedList(scene_paths) + "); lower vocabulary.size or add scenes");
   }
   Report(progress, "training " + std::to_string(options.size) + " words on " +
                        std::to_string(training.rows()) + " descriptors");
   Vocabulary vocabulary = TrainVocabulary(training, options, progress);
   vocabulary.source_scenes = names;
   vocabulary.source_num_descriptors = per_scene;
+  vocabulary.source_num_observations = now.observations;
+  vocabulary.training_request = request;
   WriteVocabulary(output_path, vocabulary);
   Report(progress, "wrote " + output_path + " (id " + vocabulary.id + ")");
+  if (!inputs.previous.empty()) {
+    CopyFileAtomically(output_path, inputs.previous);
+    Report(progress, "kept a copy as '" + inputs.previous + "' for later runs");
+  }
 }
 
 }  // namespace hybridmap

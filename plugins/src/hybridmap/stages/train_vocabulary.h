@@ -55,16 +55,51 @@ int VocabularySizeForPoints(int64_t num_points, int64_t num_descriptors,
 // 3D points of the scenes (their num_points attributes).
 int64_t CountScenePoints(const std::vector<std::string>& scene_paths);
 
+// Names (the `scene` attribute, or the path when there is none) and
+// observation counts of scene.h5 files, checking their format and descriptor
+// dataset without reading descriptors. Throws InputError.
+struct SceneObservationCounts {
+  std::vector<std::string> names;
+  std::vector<int64_t> observations;
+};
+SceneObservationCounts CountSceneObservations(const std::vector<std::string>& scene_paths);
+
+// The training options as asked for (before the size rule resolves size 0),
+// as one canonical text; threads are left out (they do not change the
+// result). Recorded in vocabulary.h5 (`training_request`).
+std::string TrainingRequest(const TrainVocabularyOptions& options);
+
+// Why `previous` must be retrained for scenes that now have `now` (with the
+// options `request`, TrainingRequest), or "" when it can be kept: it was
+// trained with the same request on the same scenes (by name, in order),
+// no scene has fewer observations than then, and all of them together grew
+// by less than `retrain_growth` (a fraction of the observations then; 0:
+// never kept). Why keep it: training samples at most max_training_descriptors
+// of the observations, so photos adding a few percent change the sample
+// little, while a retrained vocabulary changes every word id, so every map
+// that uses it is rebuilt and every device holding it downloads it again.
+std::string RetrainReason(const Vocabulary& previous, const std::string& request,
+                          const SceneObservationCounts& now, double retrain_growth);
+
 struct TrainVocabularyInputs {
   std::vector<std::string> scenes;  // scene.h5 files to sample from
   // Observation descriptors read at once while sampling (CLI
   // --read-chunk-rows): how the scenes are read, not what is trained (the
   // vocabulary does not depend on it); memory does. Must be >= 1.
   int64_t read_chunk_rows = kDefaultReadChunkRows;
+  // Where the stage keeps a copy of the vocabulary it writes (CLI
+  // --previous; "" : none). When the file exists and RetrainReason finds
+  // nothing, it is copied to the output instead of training; otherwise the
+  // new vocabulary is trained and copied there. An unreadable file is
+  // reported and replaced, never an error: it is only a cache.
+  std::string previous = "";
+  // config vocabulary.retrain_growth (RetrainReason), >= 0.
+  double retrain_growth = 0.1;
 };
 
-// The stage: sample, resolve the size (size 0: VocabularySizeForPoints),
-// train (retrieval/vocabulary.h), write vocabulary.h5 atomically to `output`.
+// The stage: keep the previous vocabulary (above), or sample, resolve the
+// size (size 0: VocabularySizeForPoints), train (retrieval/vocabulary.h),
+// write vocabulary.h5 atomically to `output` (and to inputs.previous).
 void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& output,
                         const TrainVocabularyOptions& options, const Progress& progress = {});
 
