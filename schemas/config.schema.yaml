@@ -533,7 +533,9 @@ properties:
           1,000-photo street (tests/benchmarks/bench_sfm_scale.py --add 20)
           training takes 75 s of the 300 s an addition took. A build from
           scratch trains on all photos, so a map grown photo by photo can use
-          a vocabulary that a fresh build would not (plugins/src/hybridmap/stages/train_vocabulary.h
+          a vocabulary that a fresh build would not. Counts are compared, not
+          contents: photos replaced under their old names keep the vocabulary
+          when the counts allow (plugins/src/hybridmap/stages/train_vocabulary.h
           `RetrainReason`).
   compression:
     type: object
