@@ -248,11 +248,10 @@ void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& 
   const SceneObservationCounts now = CountSceneObservations(scene_paths);
   if (const std::optional<Vocabulary> kept =
           KeepableVocabulary(inputs.previous, request, now, inputs.retrain_growth, progress)) {
-    int64_t then_total = 0, now_total = 0;
-    for (size_t s = 0; s < now.observations.size(); ++s) {
-      then_total += kept->source_num_observations[s];
-      now_total += now.observations[s];
-    }
+    const int64_t then_total = std::accumulate(kept->source_num_observations.begin(),
+                                               kept->source_num_observations.end(), int64_t{0});
+    const int64_t now_total =
+        std::accumulate(now.observations.begin(), now.observations.end(), int64_t{0});
     CopyFileAtomically(inputs.previous, output_path);
     Report(progress, "kept the vocabulary '" + inputs.previous + "' (id " + kept->id + ", " +
                          std::to_string(kept->size()) + " words): the observations grew by " +
