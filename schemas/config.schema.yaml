@@ -189,8 +189,9 @@ properties:
           street (1024 x 768, 2 cores; tests/benchmarks/bench_sfm_scale.py)
           8192 features took 12 min to extract and 29 min to match 14,155
           pairs, and mapping registered 21 photos a minute, on course for
-          over 90 minutes; at 4096 the photos went to map.h5 in 82 minutes
-          (README "SfM matching and mapping"). Photos added to a model get
+          over 90 minutes; at 4096 the photos went to map.h5 in 71 minutes
+          (82 beside a CI run; README "SfM matching and mapping"). Photos
+          added to a model get
           the limit of the set's new size.
       matcher:
         type: string
@@ -531,7 +532,9 @@ properties:
           a retrained vocabulary changes every word id: every map that uses it
           is rebuilt and every device holding it downloads it again. On the
           1,000-photo street (tests/benchmarks/bench_sfm_scale.py --add 20)
-          training takes 75 s of the 300 s an addition took. A build from
+          training took 75 s of the 300 s an addition took; keeping the
+          vocabulary, with the faster export, the addition takes 169 s (3.9%
+          of the 71-minute build). A build from
           scratch trains on all photos, so a map grown photo by photo can use
           a vocabulary that a fresh build would not. Counts are compared, not
           contents: photos replaced under their old names keep the vocabulary
