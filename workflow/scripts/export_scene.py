@@ -116,8 +116,9 @@ def export_scene(scene: str, model_dir: Path, database: Path, output: Path) -> d
     # are several times the observed ones).
     obs_xy = np.empty((len(obs_image), 2), dtype=np.float32)
     obs_desc = np.empty((len(obs_image), 128), dtype=np.uint8)
-    # Rows moved as one 128-byte item each: numpy copies a [n, 128] uint8
-    # fancy-indexed row byte by byte (8.5 s instead of 0.4 s for 4.35M rows).
+    # Rows moved as one 128-byte item each (a void dtype view): numpy copies
+    # a fancy-indexed row of a [n, 128] uint8 array element by element, and a
+    # void item with one copy.
     desc_rows = obs_desc.view(DESCRIPTOR_ROW).reshape(-1)
     by_image = np.argsort(obs_image, kind="stable")
     bounds = np.searchsorted(obs_image[by_image], np.arange(len(images) + 1))
