@@ -87,6 +87,10 @@ struct StageMeasure {
 struct ScalePipelineOptions {
   // Threads of the setup stages (descriptors, vocabulary, words).
   int threads = 1;
+  // Words of every size's vocabulary; 0: the workflow's size rule
+  // (VocabularySizeForPoints: ~3,340 words at 100K points, 6,000 from 180K),
+  // so that a fixed size separates the search's growth from the vocabulary's.
+  int vocabulary_size = 0;
   // Folder for the scratch vocabulary.h5 and the map's fixed-bytes file.
   std::string scratch_dir = std::filesystem::temp_directory_path().string();
   // A registered pose is correct within these errors of the ground truth:
@@ -189,7 +193,9 @@ inline ScaleSetup PrepareScaleSetup(Scene scene, const ScalePipelineOptions& opt
     vo.threads = options.threads;
     const DescriptorMatrix training =
         SampleTrainingRows(scene.tracks.descriptor, vo.max_training_descriptors, vo.seed);
-    vo.size = VocabularySizeForPoints(run->points, training.rows(), vo);
+    vo.size = options.vocabulary_size > 0
+                  ? options.vocabulary_size
+                  : VocabularySizeForPoints(run->points, training.rows(), vo);
     run->training_descriptors = training.rows();
     const Vocabulary trained = TrainVocabulary(training, vo);
     const std::string path = ScratchVocabularyPath(options, run->points);

@@ -87,6 +87,12 @@ previous binary against this one: 100K 2.58 -> 2.89 ms, 1M 7.68 -> 4.92 ms, 1.9M
 ms. The growth left is the global ratio test over the full points (559 at 100K, 6,307 at 1.9M:
 an exact scan per searched feature) and the scoring of the multi-matches (728 against 8,952 a
 query), both proportional to the map at a fixed budget fraction.
+The size rule gives the 100K map a smaller vocabulary (3,341 words) than the others (6,000),
+so the ratio also measures the vocabulary; `-- --vocabulary_size 6000` gives every size the
+same. Both, one after the other at load 0.3-1.5 (`-- --sizes 100000,0 [--vocabulary_size 6000]`):
+size rule 100K 3.18 ms (words 1.83) -> 1.9M 7.10 ms, ratio 2.23; 6,000 words at both 100K
+3.47 ms (words 2.06) -> 7.20 ms, ratio 2.08. With one vocabulary the words stage is flat
+(2.06 -> 1.96 ms); matching (0.33 -> 1.83 ms) and RANSAC (0.12 -> 2.23 ms) are the growth.
 
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>
