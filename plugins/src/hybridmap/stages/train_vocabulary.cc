@@ -30,6 +30,24 @@ std::string QuotedList(const std::vector<std::string>& names) {
   return list;
 }
 
+// Observations of all scenes when `previous` was trained and now.
+struct ObservationGrowth {
+  int64_t then = 0;
+  int64_t now = 0;
+  double fraction() const { return then > 0 ? static_cast<double>(now - then) / then : 1.0; }
+  std::string Describe() const {
+    return "the observations grew by " + Percent(fraction()) + " since it was trained (" +
+           std::to_string(then) + " -> " + std::to_string(now) + ")";
+  }
+};
+
+ObservationGrowth GrowthSince(const Vocabulary& previous, const SceneObservationCounts& now) {
+  const auto sum = [](const std::vector<int64_t>& v) {
+    return std::accumulate(v.begin(), v.end(), int64_t{0});
+  };
+  return {sum(previous.source_num_observations), sum(now.observations)};
+}
+
 // The vocabulary at `path` if it exists and RetrainReason finds nothing;
 // otherwise nothing, and the reason is reported.
 std::optional<Vocabulary> KeepableVocabulary(const std::string& path, const std::string& request,
@@ -92,7 +110,8 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
     throw std::invalid_argument("read_chunk_rows (--read-chunk-rows) must be >= 1, got " +
                                 std::to_string(read_chunk_rows));
   }
-  const std::vector<int64_t> counts = CountSceneObservations(scene_paths).observations;
+  const SceneObservationCounts scenes = CountSceneObservations(scene_paths);
+  const std::vector<int64_t>& counts = scenes.observations;
   const int64_t total = std::accumulate(counts.begin(), counts.end(), int64_t{0});
   if (total == 0) {
     throw InputError("no observation descriptors in " + QuotedList(scene_paths) +
@@ -102,7 +121,7 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
   const std::vector<char> selected = SelectTrainingSample(total, M, seed);
   DescriptorMatrix out(M, kDescriptorDim);
   if (per_scene != nullptr) per_scene->clear();
-  if (scene_names != nullptr) scene_names->clear();
+  if (scene_names != nullptr) *scene_names = scenes.names;
   int64_t global = 0, row = 0;
   DescriptorMatrix block;
   for (size_t s = 0; s < scene_paths.size(); ++s) {
@@ -129,8 +148,6 @@ DescriptorMatrix SampleTrainingDescriptors(const std::vector<std::string>& scene
     }
     global += counts[s];
     if (per_scene != nullptr) per_scene->push_back(taken);
-    const std::string& name = scene.scene_name();
-    if (scene_names != nullptr) scene_names->push_back(name.empty() ? scene_paths[s] : name);
     Report(progress, "sampled " + std::to_string(taken) + " of " + std::to_string(counts[s]) +
                          " descriptors from '" + scene_paths[s] + "'");
   }
@@ -193,22 +210,16 @@ std::string RetrainReason(const Vocabulary& previous, const std::string& request
     return "it was trained on " + QuotedList(previous.source_scenes) + ", the scenes now are " +
            QuotedList(now.names);
   }
-  int64_t then_total = 0, now_total = 0;
   for (size_t s = 0; s < now.names.size(); ++s) {
     const int64_t then = previous.source_num_observations[s];
     if (now.observations[s] < then) {
       return "scene '" + now.names[s] + "' has " + std::to_string(now.observations[s]) +
              " observations, fewer than the " + std::to_string(then) + " it was trained on";
     }
-    then_total += then;
-    now_total += now.observations[s];
   }
-  const double growth =
-      then_total > 0 ? static_cast<double>(now_total - then_total) / then_total : 1.0;
-  if (growth >= retrain_growth) {
-    return "the observations grew by " + Percent(growth) + " since it was trained (" +
-           std::to_string(then_total) + " -> " + std::to_string(now_total) +
-           "), vocabulary.retrain_growth is " + Percent(retrain_growth);
+  const ObservationGrowth growth = GrowthSince(previous, now);
+  if (growth.fraction() >= retrain_growth) {
+    return growth.Describe() + ", vocabulary.retrain_growth is " + Percent(retrain_growth);
   }
   return "";
 }
@@ -248,16 +259,10 @@ void RunTrainVocabulary(const TrainVocabularyInputs& inputs, const std::string& 
   const SceneObservationCounts now = CountSceneObservations(scene_paths);
   if (const std::optional<Vocabulary> kept =
           KeepableVocabulary(inputs.previous, request, now, inputs.retrain_growth, progress)) {
-    const int64_t then_total = std::accumulate(kept->source_num_observations.begin(),
-                                               kept->source_num_observations.end(), int64_t{0});
-    const int64_t now_total =
-        std::accumulate(now.observations.begin(), now.observations.end(), int64_t{0});
     CopyFileAtomically(inputs.previous, output_path);
     Report(progress, "kept the vocabulary '" + inputs.previous + "' (id " + kept->id + ", " +
-                         std::to_string(kept->size()) + " words): the observations grew by " +
-                         Percent(static_cast<double>(now_total - then_total) / then_total) +
-                         " since it was trained (" + std::to_string(then_total) + " -> " +
-                         std::to_string(now_total) + "), below vocabulary.retrain_growth " +
+                         std::to_string(kept->size()) + " words): " +
+                         GrowthSince(*kept, now).Describe() + ", below vocabulary.retrain_growth " +
                          Percent(inputs.retrain_growth) + "; wrote " + output_path);
     return;
   }
