@@ -792,6 +792,21 @@ properties:
           hundred full points; on a dense map (method none, DTU: 16K full
           points) word is as good (16/16) and cheaper (matching ~1.5 ms
           instead of ~60 ms).
+      ratio_test_cell_points:
+        type: integer
+        minimum: 0
+        default: 500
+        description: >
+          ratio_test_scope global on large maps: the two nearest full points
+          are searched among those whose word lies under the query word's
+          node on a coarse vocabulary-tree level, the deepest level whose
+          nodes hold on average at least this many full points; the whole
+          map when no level does (fewer than 5,000 full points with the
+          default 10-branch tree), so smaller maps keep the exact global
+          test. 0: always the whole map. Keeps the matching cost per query
+          feature near this number instead of growing with the map (1.9M-point
+          synthetic map at 1.5%, 6,307 full points, 10 cells:
+          tests/benchmarks/bench_localization_scale.py).
       search_empty_words:
         type: boolean
         default: true
@@ -868,6 +883,28 @@ properties:
           among those sharing an observing database image with the first,
           and RANSAC's stopping rule counts the trials this sampling needs;
           false: uniform sampling.
+      sampling_weights:
+        type: string
+        enum: [ratio, uniform]
+        default: ratio
+        description: >
+          Draws of co-visibility sampling. ratio: each match in proportion
+          to max(sampling_weight_floor, (1 - r / ratio_test)^2), r its Lowe
+          ratio d1 / d2 (a small ratio is likelier a correct match), the
+          stopping rule following the same draws, so it keeps its
+          confidence; uniform: the paper's uniform draws. Median RANSAC
+          trials on the 1.9M-point synthetic map at 1.5% (12% correct unique
+          matches): 374 uniform, 28 ratio, same registrations
+          (tests/benchmarks/bench_localization_scale.py).
+      sampling_weight_floor:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.02
+        description: >
+          Least sampling weight of a match (sampling_weights ratio), relative
+          to a match of ratio 0: matches that pass the ratio test narrowly
+          are still drawn.
       min_num_inliers:
         type: integer
         minimum: 0

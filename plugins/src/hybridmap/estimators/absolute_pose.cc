@@ -236,6 +236,21 @@ void HybridMatches::Check() const {
     throw std::invalid_argument(
         "HybridMatches: covis_offsets must have num_unique + 1 entries, has " +
         std::to_string(covis_offsets.size()));
+  if (!sample_weights.empty() && sample_weights.size() != num_unique)
+    throw std::invalid_argument("HybridMatches: sample_weights must have num_unique entries, has " +
+                                std::to_string(sample_weights.size()));
+}
+
+std::vector<double> RatioSamplingWeights(const std::vector<float>& ratios, double ratio_test,
+                                         double floor) {
+  if (!(ratio_test > 0.0) || !(floor > 0.0 && floor <= 1.0))
+    throw std::invalid_argument("RatioSamplingWeights: ratio_test must be > 0 and floor in (0, 1]");
+  std::vector<double> weights(ratios.size());
+  for (size_t i = 0; i < ratios.size(); ++i) {
+    const double margin = std::max(0.0, 1.0 - static_cast<double>(ratios[i]) / ratio_test);
+    weights[i] = std::max(floor, margin * margin);
+  }
+  return weights;
 }
 
 void AbsolutePoseOptions::Check() const {
@@ -245,6 +260,14 @@ void AbsolutePoseOptions::Check() const {
   if (!(min_inlier_spread >= 0.0 && min_inlier_spread < 1.0))
     throw std::invalid_argument("AbsolutePoseOptions: min_inlier_spread must be in [0, 1), got " +
                                 std::to_string(min_inlier_spread));
+  if (sampling_weights != "ratio" && sampling_weights != "uniform")
+    throw std::invalid_argument(
+        "AbsolutePoseOptions: sampling_weights must be 'ratio' or 'uniform', got '" +
+        sampling_weights + "'");
+  if (!(sampling_weight_floor > 0.0 && sampling_weight_floor <= 1.0))
+    throw std::invalid_argument(
+        "AbsolutePoseOptions: sampling_weight_floor must be in (0, 1], got " +
+        std::to_string(sampling_weight_floor));
 }
 
 std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,
@@ -301,7 +324,9 @@ RANSACReport<typename Estimator::M_t, InlierSupport> RunRansac(const AbsolutePos
                                                                const Estimator& estimator,
                                                                const Measurer& measurer) {
   if (options.covisibility_sampling && !matches.covis_offsets.empty()) {
-    CovisibilitySampler sampler(matches.covis_offsets, matches.covis_images);
+    CovisibilitySampler sampler(
+        matches.covis_offsets, matches.covis_images,
+        options.sampling_weights == "ratio" ? matches.sample_weights : std::vector<double>{});
     RANSAC<Estimator, Measurer, CovisibilitySampler> ransac(options.ransac, estimator, measurer,
                                                             sampler);
     return ransac.Estimate();

@@ -167,6 +167,10 @@ struct HybridMatches {
   // num_unique + 1 offsets, sorted ranges); empty disables co-visibility sampling.
   std::vector<int64_t> covis_offsets;
   std::vector<int32_t> covis_images;
+  // Sampling weight of each unique match (num_unique entries, finite, > 0;
+  // RatioSamplingWeights), or empty for uniform draws. Used by co-visibility
+  // sampling only.
+  std::vector<double> sample_weights;
   void Check() const;  // sizes consistent; throws std::invalid_argument
 };
 
@@ -174,6 +178,16 @@ struct AbsolutePoseOptions {
   RANSACOptions ransac;
   // Co-visibility guided sampling (Camposeco et al. 2019); false: uniform.
   bool covisibility_sampling = true;
+  // Draws of co-visibility sampling (config localization.sampling_weights):
+  // "ratio" (default): in proportion to the unique matches' ratio-test
+  // margins (RatioSamplingWeights; the localizer fills
+  // HybridMatches::sample_weights); "uniform": the paper's uniform draws.
+  std::string sampling_weights = "ratio";
+  // Floor of the ratio weights, relative to a match with d1 = 0
+  // (localization.sampling_weight_floor): every match keeps at least this
+  // weight, so a query whose correct matches all pass the ratio test narrowly
+  // is still sampled.
+  double sampling_weight_floor = 0.02;
   // Score hypotheses on U and W (hybrid); false: on U only.
   bool use_multi_matches = true;
   // Non-linear refinement of the best pose (Ceres) followed by a recount.
@@ -223,6 +237,23 @@ std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryC
                                 const std::vector<char>& inlier_mask, size_t num_inliers,
                                 int min_sample_size, const CameraPose& cam_from_world,
                                 double focal_ratio);
+
+// Sampling weights of matches with Lowe ratios `ratios` (d1 / d2 of
+// descriptor distances, below `ratio_test`): max(floor, (1 - ratio /
+// ratio_test)^2). Lowe's ratio is the best single predictor of a correct
+// match (Lowe, IJCV 2004, Fig. 11). Measured on the unique matches of the
+// localizer (inliers of the final pose against the rest, ratio medians):
+// 1.9M-point synthetic map 0.28 against 0.51 (12 of 100 correct), the shared
+// scenes at 1.5-3% 0.24-0.52 against 0.61-0.68. With these weights RANSAC's
+// stopping rule needs far fewer trials for the same confidence (ransac.h,
+// sampler.h): median 374 -> 28 at 1.9M points, 11 -> 4 at 100K
+// (tests/benchmarks/bench_localization_scale.py), 2-9 -> 2-3 on the shared
+// scenes' hybrid maps at 1.5% and 3%, with the same or one more registered
+// query per map. Of the weight functions tried on the logged matches of
+// these runs, the square of the margin with this floor needed the fewest
+// trials at every size (the margin alone: 72 at 1.9M).
+std::vector<double> RatioSamplingWeights(const std::vector<float>& ratios, double ratio_test,
+                                         double floor);
 
 // Hybrid pose estimation: P3P if `focal_known`, else P4Pf with the camera's
 // focal as prior; hypotheses from U, scored on U and W; refinement; recount.

@@ -103,12 +103,15 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
     throw InputError("the vocabulary has " + std::to_string(vocabulary.rows()) +
                      " words but the map's words use " +
                      std::to_string(map.attributes.vocabulary_num_words));
+  compressed_xyz_by_word_.reserve(matcher_.compressed_points_by_word().size());
+  for (const int32_t p : matcher_.compressed_points_by_word())
+    compressed_xyz_by_word_.push_back(map.compressed_xyz.row(p).transpose());
   // One switch each (localization.min_num_inliers / multi_matches) for the
   // parts that use them.
   options_.pose.ransac.min_num_inliers = options_.min_num_inliers;
   options_.matching.multi_matches = options_.pose.use_multi_matches;
+  const VocabularyTree* query_tree = tree;
   if (options_.query_assignment == "tree") {
-    const VocabularyTree* query_tree = tree;
     if (query_tree == nullptr || query_tree->num_levels() < 1) {
       own_tree_ = std::make_unique<VocabularyTree>(BuildVocabularyTree(vocabulary, 10, 3, 0));
       query_tree = own_tree_.get();
@@ -116,8 +119,22 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
     tree_assigner_ =
         std::make_unique<TreeWordAssigner>(vocabulary, *query_tree, options_.tree_words);
   }
-  if (options_.mode == "hybrid" && options_.matching.ratio_test_scope == "global")
-    matcher_.BuildGlobalIndex();
+  if (options_.mode == "hybrid" && options_.matching.ratio_test_scope == "global") {
+    // Ratio-test cells: the nodes of a coarse level of the vocabulary tree
+    // (vps_matcher.h), none without a tree.
+    const int level = query_tree == nullptr
+                          ? 0
+                          : RatioTestCellLevel(map.NumFullPoints(), query_tree->branching,
+                                               query_tree->num_levels(),
+                                               options_.matching.ratio_test_cell_points);
+    std::vector<int32_t> word_cell;
+    if (level > 0) {
+      word_cell.resize(static_cast<size_t>(vocabulary.rows()));
+      for (int64_t w = 0; w < vocabulary.rows(); ++w)
+        word_cell[w] = query_tree->fine_to_coarse(w, level - 1);
+    }
+    matcher_.BuildGlobalIndex(word_cell);
+  }
   if (options_.mode == "active_search") {
     if (tree == nullptr || tree->num_levels() < 1)
       throw std::invalid_argument(
@@ -212,10 +229,16 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q, int64_t seed
     hm.covis_offsets.push_back(static_cast<int64_t>(hm.covis_images.size()));
   }
   hm.num_unique = nu;
+  if (options_.pose.sampling_weights == "ratio") {
+    std::vector<float> ratios(nu);
+    for (size_t i = 0; i < nu; ++i) ratios[i] = matches.unique[i].ratio;
+    hm.sample_weights = RatioSamplingWeights(ratios, options_.matching.ratio_test,
+                                             options_.pose.sampling_weight_floor);
+  }
   for (size_t k = 0; k < nm; ++k) {
     const MultiMatch& m = matches.multi[k];
     hm.points2D.push_back(keypoint(m.feature));
-    hm.points3D.push_back(map_.compressed_xyz.row(m.point).transpose());
+    hm.points3D.push_back(compressed_xyz_by_word_[m.slot]);
     hm.feature_index.push_back(m.feature);
   }
   const auto t3 = Clock::now();

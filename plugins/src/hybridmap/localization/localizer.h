@@ -10,7 +10,8 @@
 //      against the two nearest full points of the map by default,
 //      localization.ratio_test_scope) and multi-matches against the
 //      compressed points (W), vps_matcher.h;
-//   3. RANSAC with hypotheses from U (co-visibility guided sampling) scored on
+//   3. RANSAC with hypotheses from U (co-visibility guided sampling, draws
+//      weighted by the ratio-test margin: localization.sampling_weights) scored on
 //      U and W (MultiMatchSupportMeasurer): P3P when the camera is known
 //      (camera_source known / exif), P4Pf when it is guessed;
 //   4. Ceres refinement of the best pose on its inliers and a recount;
@@ -140,6 +141,11 @@ class Localizer {
   std::unique_ptr<VocabularyTree> own_tree_;  // query_assignment "tree" without a given tree
   std::unique_ptr<TreeWordAssigner> tree_assigner_;
   VPSMatcher matcher_;
+  // Compressed point positions in the matcher's word order (MultiMatch::slot):
+  // a query's multi-matches then read each word's points from one place
+  // instead of one random row of the map each (9K multi-matches a query on
+  // the 1.9M-point synthetic map).
+  std::vector<Eigen::Vector3d> compressed_xyz_by_word_;
   std::unique_ptr<ActiveSearchMatcher> active_search_;
 };
 

@@ -67,6 +67,10 @@ void ForEachLocalizationOption(Visitor&& visit) {
       "ratio_test_scope global: also search features whose word holds no full point (last, "
       "until N_t)");
   HYBRIDMAP_LOCALIZATION_OPTION(
+      "localization.ratio_test_cell_points", matching.ratio_test_cell_points,
+      "ratio_test_scope global: least average full points of a vocabulary-tree cell the two "
+      "nearest are searched in (0: the whole map)");
+  HYBRIDMAP_LOCALIZATION_OPTION(
       "localization.max_num_matches", matching.max_num_matches,
       "N_t, stop VPS matching after this many matched points (<= 0: no limit)");
   HYBRIDMAP_LOCALIZATION_OPTION(
@@ -93,6 +97,11 @@ void ForEachLocalizationOption(Visitor&& visit) {
   HYBRIDMAP_LOCALIZATION_OPTION(
       "localization.covisibility_sampling", pose.covisibility_sampling,
       "co-visibility guided sampling of the unique matches (false: uniform)");
+  HYBRIDMAP_LOCALIZATION_OPTION(
+      "localization.sampling_weights", pose.sampling_weights,
+      "draws of co-visibility sampling: ratio (in proportion to the ratio-test margin) or uniform");
+  HYBRIDMAP_LOCALIZATION_OPTION("localization.sampling_weight_floor", pose.sampling_weight_floor,
+                                "least sampling weight of a match (ratio weights)");
   HYBRIDMAP_LOCALIZATION_OPTION("localization.min_num_inliers", min_num_inliers,
                                 "inlier query features needed to register a query");
   HYBRIDMAP_LOCALIZATION_OPTION(

@@ -11,7 +11,8 @@
 namespace hybridmap {
 namespace {
 
-TEST(SyntheticLocalization, QueriesRegisterWithCorrectPosesAtTheDefaults) {
+// Registered and correct counts of the small scene's 10 queries with `po`.
+ScaleRun RunSmallScene(ScalePipelineOptions po) {
   SyntheticSceneOptions so = SyntheticSceneOptions::Small(12400, 40);
   so.seed = 3;
   so.threads = 2;
@@ -20,10 +21,11 @@ TEST(SyntheticLocalization, QueriesRegisterWithCorrectPosesAtTheDefaults) {
   qo.num_queries = 10;
   qo.seed = 3;
   const SyntheticQueries queries = GenerateSyntheticQueries(scene, so, qo);
-  ScalePipelineOptions po;  // default compression (hybrid, 1.5%) and localization options
   po.threads = 2;
-  const ScaleRun run = RunScalePipeline(scene, queries, po);
-  EXPECT_EQ(run.words, 413);  // 12,400 / 30: the size rule
+  return RunScalePipeline(scene, queries, po);
+}
+
+void ExpectCorrectPoses(const ScaleRun& run) {
   EXPECT_GT(run.full_points, 0);
   EXPECT_GT(run.compressed_points, 0);
   ASSERT_EQ(run.results.size(), 10u);
@@ -39,6 +41,26 @@ TEST(SyntheticLocalization, QueriesRegisterWithCorrectPosesAtTheDefaults) {
   }
   EXPECT_EQ(wrong, 0);
   EXPECT_GE(run.NumCorrect(), 9) << run.NumRegistered() << " registered";
+}
+
+TEST(SyntheticLocalization, QueriesRegisterWithCorrectPosesAtTheDefaults) {
+  // Default compression (hybrid, 1.5%) and localization options.
+  const ScaleRun run = RunSmallScene(ScalePipelineOptions());
+  EXPECT_EQ(run.words, 413);  // 12,400 / 30: the size rule
+  ExpectCorrectPoses(run);
+}
+
+// The parts of the defaults that only large maps reach, on the small scene:
+// ratio-test cells (the 1.9M-point map's ~630 full points a cell are ~10 a
+// cell here, a harder test for the approximation) and uniform draws (the
+// paper's sampling, against the ratio weights of the default).
+TEST(SyntheticLocalization, RatioTestCellsAndUniformDrawsStillRegister) {
+  ScalePipelineOptions cells;
+  cells.localization.matching.ratio_test_cell_points = 8;
+  ExpectCorrectPoses(RunSmallScene(cells));
+  ScalePipelineOptions uniform;
+  uniform.localization.pose.sampling_weights = "uniform";
+  ExpectCorrectPoses(RunSmallScene(uniform));
 }
 
 }  // namespace

@@ -34,25 +34,50 @@ void BuildInvertedFile(const std::vector<int32_t>& words, int64_t num_words, con
 class UniqueMatches {
  public:
   explicit UniqueMatches(std::vector<UniqueMatch>* unique) : unique_(unique) {}
-  void Offer(int32_t feature, int32_t point, int64_t d1) {
+  void Offer(int32_t feature, int32_t point, int64_t d1, int64_t d2) {
     const float distance = static_cast<float>(std::sqrt(static_cast<double>(d1)));
+    const float ratio =
+        d2 == std::numeric_limits<int64_t>::max()
+            ? 1.f
+            : (d2 > 0 ? static_cast<float>(std::sqrt(static_cast<double>(d1) / d2)) : 0.f);
     auto it = std::lower_bound(slots_.begin(), slots_.end(), std::make_pair(point, -1));
     if (it != slots_.end() && it->first == point) {
       UniqueMatch& m = (*unique_)[it->second];
       if (distance < m.distance) {
         m.feature = feature;
         m.distance = distance;
+        m.ratio = ratio;
       }
       return;
     }
     slots_.insert(it, std::make_pair(point, static_cast<int32_t>(unique_->size())));
-    unique_->push_back({feature, point, distance});
+    unique_->push_back({feature, point, distance, ratio});
   }
 
  private:
   std::vector<UniqueMatch>* unique_;
   std::vector<std::pair<int32_t, int32_t>> slots_;  // (point, index into unique_), sorted
 };
+
+// Feature indices [0, n) in VPS's priority order: ascending cost(i), ties by
+// index; features of negative cost are left out. One sort of packed (cost,
+// index) keys: a stable sort comparing costs looked up per comparison took
+// ~0.3 ms for 3,000 query features.
+template <typename Cost>
+std::vector<int32_t> PriorityOrder(int64_t n, Cost cost) {
+  std::vector<uint64_t> keys;
+  keys.reserve(static_cast<size_t>(n));
+  for (int64_t i = 0; i < n; ++i) {
+    const int64_t c = cost(static_cast<int32_t>(i));
+    if (c < 0) continue;
+    const uint64_t capped = static_cast<uint64_t>(std::min<int64_t>(c, 0xffffffffLL));
+    keys.push_back(capped << 32 | static_cast<uint64_t>(i));
+  }
+  std::sort(keys.begin(), keys.end());
+  std::vector<int32_t> order(keys.size());
+  for (size_t k = 0; k < keys.size(); ++k) order[k] = static_cast<int32_t>(keys[k] & 0xffffffffu);
+  return order;
+}
 
 }  // namespace
 
@@ -63,6 +88,9 @@ void VPSOptions::Check() const {
   if (ratio_test_scope != "global" && ratio_test_scope != "word")
     throw std::invalid_argument("VPSOptions: ratio_test_scope must be 'global' or 'word', got '" +
                                 ratio_test_scope + "'");
+  if (ratio_test_cell_points < 0)
+    throw std::invalid_argument("VPSOptions: ratio_test_cell_points must be >= 0, got " +
+                                std::to_string(ratio_test_cell_points));
   if (max_multi_matches_per_feature < 0)
     throw std::invalid_argument("VPSOptions: max_multi_matches_per_feature must be >= 0, got " +
                                 std::to_string(max_multi_matches_per_feature));
@@ -107,19 +135,69 @@ bool VPSMatcher::PassesRatioTest(int64_t d1, int64_t d2, const VPSOptions& optio
   return static_cast<double>(d1) < tau2 * static_cast<double>(d2);
 }
 
-void VPSMatcher::BuildGlobalIndex() {
-  global_ = std::make_shared<const ByteDescriptorScan>(full_descriptors_);
+int RatioTestCellLevel(int64_t num_full_points, int branching, int num_levels,
+                       int min_cell_points) {
+  if (min_cell_points <= 0 || branching < 2) return 0;
+  int level = 0;
+  double nodes = 1.0;
+  for (int l = 1; l <= num_levels; ++l) {
+    nodes *= branching;
+    if (static_cast<double>(num_full_points) / nodes < min_cell_points) break;
+    level = l;
+  }
+  return level;
+}
+
+void VPSMatcher::BuildGlobalIndex(const std::vector<int32_t>& word_cell) {
+  int32_t num_cells = 1;
+  if (!word_cell.empty()) {
+    if (static_cast<int64_t>(word_cell.size()) != num_words_)
+      throw std::invalid_argument(
+          "VPSMatcher::BuildGlobalIndex: " + std::to_string(word_cell.size()) + " word cells for " +
+          std::to_string(num_words_) + " words");
+    for (const int32_t c : word_cell) {
+      if (c < 0) throw std::invalid_argument("VPSMatcher::BuildGlobalIndex: negative word cell");
+      num_cells = std::max(num_cells, c + 1);
+    }
+  }
+  word_cell_ = word_cell;
+  cell_points_.assign(num_cells, {});
+  const int64_t num_full = full_descriptors_.rows();
+  for (int64_t w = 0; w < num_words_; ++w) {
+    const int32_t c = word_cell.empty() ? 0 : word_cell[w];
+    for (int64_t k = full_offsets_[w]; k < full_offsets_[w + 1]; ++k)
+      cell_points_[c].push_back(full_points_[k]);
+  }
+  cells_.clear();
+  for (std::vector<int32_t>& points : cell_points_) {
+    std::sort(points.begin(), points.end());
+    if (static_cast<int64_t>(points.size()) == num_full) {
+      cells_.push_back(std::make_shared<const ByteDescriptorScan>(full_descriptors_));
+      continue;
+    }
+    DescriptorMatrix rows(static_cast<int64_t>(points.size()), kDescriptorDim);
+    for (size_t i = 0; i < points.size(); ++i)
+      rows.row(static_cast<int64_t>(i)) = full_descriptors_.row(points[i]);
+    cells_.push_back(std::make_shared<const ByteDescriptorScan>(rows));
+  }
   global_built_ = true;
 }
 
 void VPSMatcher::NearestTwoGlobal(const uint8_t* const* descriptors, int count, int32_t* best,
-                                  int64_t* d1, int64_t* d2, std::vector<int32_t>* scores) const {
+                                  int64_t* d1, int64_t* d2, std::vector<int32_t>* scores,
+                                  int32_t cell) const {
   if (!global_built_)
     throw std::logic_error("VPSMatcher::NearestTwoGlobal: BuildGlobalIndex() was not called");
   if (count < 0 || count > ByteDescriptorScan::kGroup)
     throw std::invalid_argument("VPSMatcher::NearestTwoGlobal: count must be in [0, 8], got " +
                                 std::to_string(count));
-  global_->NearestTwo(descriptors, count, best, d1, d2, scores);
+  if (cell < 0 || cell >= num_cells())
+    throw std::invalid_argument("VPSMatcher::NearestTwoGlobal: cell " + std::to_string(cell) +
+                                " outside [0, " + std::to_string(num_cells()) + ")");
+  cells_[cell]->NearestTwo(descriptors, count, best, d1, d2, scores);
+  const std::vector<int32_t>& points = cell_points_[cell];
+  for (int i = 0; i < count; ++i)
+    if (best[i] >= 0) best[i] = points[best[i]];
 }
 
 VPSResult VPSMatcher::Match(const uint8_t* descriptors, const std::vector<int32_t>& query_words,
@@ -144,14 +222,11 @@ VPSResult VPSMatcher::MatchInWords(const uint8_t* descriptors,
                                    const VPSOptions& options) const {
   VPSResult result;
   const int64_t n = static_cast<int64_t>(query_words.size());
-  // Prioritisation: ascending search cost, ties by feature index.
-  std::vector<int32_t> order;
-  order.reserve(n);
-  for (int64_t i = 0; i < n; ++i) {
-    if (NumFullPointsInWord(query_words[i]) > 0) order.push_back(static_cast<int32_t>(i));
-  }
-  std::stable_sort(order.begin(), order.end(), [&](int32_t a, int32_t b) {
-    return NumFullPointsInWord(query_words[a]) < NumFullPointsInWord(query_words[b]);
+  // Prioritisation: ascending search cost, ties by feature index; features
+  // of words without full points are not searched.
+  const std::vector<int32_t> order = PriorityOrder(n, [&](int32_t f) {
+    const int64_t k = NumFullPointsInWord(query_words[f]);
+    return k > 0 ? k : int64_t{-1};
   });
 
   const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
@@ -167,7 +242,7 @@ VPSResult VPSMatcher::MatchInWords(const uint8_t* descriptors,
     ++result.num_features_searched;
     if (best < 0) continue;
     if (!PassesRatioTest(d1, d2, options)) continue;
-    matches.Offer(f, best, d1);
+    matches.Offer(f, best, d1, d2);
   }
   return result;
 }
@@ -181,37 +256,59 @@ VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors,
   const int64_t n = static_cast<int64_t>(query_words.size());
   // Prioritisation: ascending number of full points in the feature's word
   // (ties by feature index), features of empty words last.
-  auto rank = [&](int32_t f) {
+  const std::vector<int32_t> order = PriorityOrder(n, [&](int32_t f) {
     const int64_t k = NumFullPointsInWord(query_words[f]);
-    return k > 0 ? k : std::numeric_limits<int64_t>::max();
-  };
-  std::vector<int32_t> order;
-  order.reserve(n);
-  for (int64_t i = 0; i < n; ++i)
-    if (options.search_empty_words || NumFullPointsInWord(query_words[i]) > 0)
-      order.push_back(static_cast<int32_t>(i));
-  std::stable_sort(order.begin(), order.end(),
-                   [&](int32_t a, int32_t b) { return rank(a) < rank(b); });
+    if (k > 0) return k;
+    return options.search_empty_words ? std::numeric_limits<int64_t>::max() : int64_t{-1};
+  });
 
   const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
                                                    : std::numeric_limits<size_t>::max();
   UniqueMatches matches(&result.unique);
   constexpr int kGroup = ByteDescriptorScan::kGroup;
+  // Features are scanned a chunk at a time, those of one cell together (8
+  // share each loaded block of the scan), and decided one at a time in
+  // priority order, so N_t stops exactly as in sequence. With cells a chunk
+  // is larger, so that a cell gathers several features.
+  const size_t chunk = cells_.size() == 1 ? kGroup : 64;
   std::vector<int32_t> scores;
+  std::vector<int32_t> best(chunk), slot_cell(chunk), by_cell(chunk);
+  std::vector<int64_t> d1(chunk), d2(chunk);
   const uint8_t* group[kGroup];
-  int32_t best[kGroup];
-  int64_t d1[kGroup], d2[kGroup];
-  for (size_t begin = 0; begin < order.size() && result.unique.size() < limit; begin += kGroup) {
-    const int count = static_cast<int>(std::min<size_t>(kGroup, order.size() - begin));
-    for (int i = 0; i < count; ++i)
-      group[i] = descriptors + static_cast<int64_t>(order[begin + i]) * kDescriptorDim;
-    NearestTwoGlobal(group, count, best, d1, d2, &scores);
-    // Decided one feature at a time, so N_t stops exactly as in sequence.
-    for (int i = 0; i < count && result.unique.size() < limit; ++i) {
+  int32_t group_best[kGroup];
+  int64_t group_d1[kGroup], group_d2[kGroup];
+  auto cell_of = [&](int32_t f) { return word_cell_.empty() ? 0 : word_cell_[query_words[f]]; };
+  for (size_t begin = 0; begin < order.size() && result.unique.size() < limit; begin += chunk) {
+    const size_t count = std::min(chunk, order.size() - begin);
+    for (size_t i = 0; i < count; ++i) {
+      slot_cell[i] = cell_of(order[begin + i]);
+      by_cell[i] = static_cast<int32_t>(i);
+    }
+    std::stable_sort(by_cell.begin(), by_cell.begin() + static_cast<std::ptrdiff_t>(count),
+                     [&](int32_t a, int32_t b) { return slot_cell[a] < slot_cell[b]; });
+    for (size_t run = 0; run < count;) {
+      const int32_t cell = slot_cell[by_cell[run]];
+      size_t run_end = run;
+      while (run_end < count && slot_cell[by_cell[run_end]] == cell) ++run_end;
+      for (size_t g = run; g < run_end; g += kGroup) {
+        const int n = static_cast<int>(std::min<size_t>(kGroup, run_end - g));
+        for (int i = 0; i < n; ++i)
+          group[i] =
+              descriptors + static_cast<int64_t>(order[begin + by_cell[g + i]]) * kDescriptorDim;
+        NearestTwoGlobal(group, n, group_best, group_d1, group_d2, &scores, cell);
+        for (int i = 0; i < n; ++i) {
+          best[by_cell[g + i]] = group_best[i];
+          d1[by_cell[g + i]] = group_d1[i];
+          d2[by_cell[g + i]] = group_d2[i];
+        }
+      }
+      run = run_end;
+    }
+    for (size_t i = 0; i < count && result.unique.size() < limit; ++i) {
       ++result.num_features_searched;
-      result.num_distance_computations += num_full_points();
+      result.num_distance_computations += cells_[slot_cell[i]]->size();
       if (best[i] < 0 || !PassesRatioTest(d1[i], d2[i], options)) continue;
-      matches.Offer(order[begin + i], best[i], d1[i]);
+      matches.Offer(order[begin + i], best[i], d1[i], d2[i]);
     }
   }
   return result;
@@ -228,7 +325,8 @@ void VPSMatcher::AddMultiMatches(const std::vector<int32_t>& query_words, const 
     if (options.max_multi_matches_per_feature > 0 && count > options.max_multi_matches_per_feature)
       continue;
     for (int64_t k = compressed_offsets_[w]; k < compressed_offsets_[w + 1]; ++k) {
-      result->multi.push_back({static_cast<int32_t>(i), compressed_points_[k]});
+      result->multi.push_back(
+          {static_cast<int32_t>(i), compressed_points_[k], static_cast<int32_t>(k)});
     }
   }
 }

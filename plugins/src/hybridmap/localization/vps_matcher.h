@@ -22,6 +22,20 @@
 //     The second neighbour exists whenever the map has two full points, so
 //     the test works at any density of full points. This is the "standard
 //     ratio test against the full points" of Camposeco et al. (Sec. 4).
+//     On maps with many full points the scan is restricted to a cell: the
+//     full points whose word lies under the query word's node on a coarse
+//     vocabulary-tree level, the deepest level whose nodes hold on average
+//     at least `ratio_test_cell_points` full points (RatioTestCellLevel; 500
+//     by default: level 1 of a 10-branch tree from 5,000 full points on, the
+//     whole map below, so maps up to a few thousand full points keep the
+//     exact global test). The cost per searched feature then stays near
+//     that number instead of growing with the map. Measured on the
+//     1.9M-point synthetic map at 1.5% (6,307 full points, 10 cells of ~630,
+//     tests/benchmarks/bench_localization_scale.py, one thread): matching
+//     1.92 -> 0.66 ms median per query (with the faster priority sort and
+//     word-ordered multi-matches of the same change), 98 instead of 99 of
+//     100 queries registered, all correct. A nearest neighbour in another
+//     cell is missed, so the test is approximate there.
 //     Compressed maps at small budgets hold 30-1,000 full points spread over
 //     distinct words by the occupancy penalty (at 1.5% of 6K words no word
 //     holds two), where the in-word test finds 0-1 matches per query.
@@ -66,6 +80,10 @@ struct VPSOptions {
   // (after all others, while fewer than N_t points are matched); false:
   // only the features VPS searches (words holding full points).
   bool search_empty_words = true;
+  // Scope "global": least average full points of a ratio-test cell (see
+  // above; config localization.ratio_test_cell_points); 0: always the whole
+  // map. Applied by the Localizer when it builds the index.
+  int ratio_test_cell_points = 500;
   // N_t: stop after this many matched 3D points; 0 or negative = no limit.
   int max_num_matches = 100;
   // Scope "word" only: a word with a single full point offers no second
@@ -87,11 +105,19 @@ struct UniqueMatch {
   int32_t feature = -1;  // query feature index
   int32_t point = -1;    // full point index in the map
   float distance = 0.f;  // L2 descriptor distance to the nearest
+  // Lowe ratio d1 / d2 of the distances to the nearest and second nearest
+  // (the ratio test's value, below tau); 1 when the match had no second
+  // neighbour (ratio_test_scope "word", accept_single_candidate).
+  float ratio = 1.f;
 };
 
 struct MultiMatch {
   int32_t feature = -1;  // query feature index
   int32_t point = -1;    // compressed point index in the map
+  // Position of the point in the compressed points' inverted file
+  // (VPSMatcher::compressed_points_by_word()): consecutive for one word, so
+  // data kept in that order is read sequentially.
+  int32_t slot = -1;
 };
 
 struct VPSResult {
@@ -104,6 +130,12 @@ struct VPSResult {
 // Inverted files of a map: full and compressed points per word.
 class ByteDescriptorScan;
 
+// The vocabulary-tree level of the ratio-test cells (see above): the deepest
+// level l in [1, num_levels] whose b^l nodes hold on average at least
+// `min_cell_points` full points, or 0 (the whole map) if none does or
+// min_cell_points is 0.
+int RatioTestCellLevel(int64_t num_full_points, int branching, int num_levels, int min_cell_points);
+
 class VPSMatcher {
  public:
   // `full_descriptors` (F x 128) and `full_word` (F) describe the full points,
@@ -113,11 +145,15 @@ class VPSMatcher {
   VPSMatcher(const DescriptorMatrix& full_descriptors, const std::vector<int32_t>& full_word,
              const std::vector<int32_t>& compressed_word, int64_t num_words);
 
-  // Prepares the exact global scan of the full points (two byte copies,
-  // ~0.26 KB per full point) that ratio_test_scope "global" needs. Not thread-safe;
-  // call once before matching.
-  void BuildGlobalIndex();
+  // Prepares the exact scan of the full points (two byte copies, ~0.26 KB
+  // per full point) that ratio_test_scope "global" needs: over all full
+  // points, or, given `word_cell` (num_words entries >= 0: the cell of each
+  // word), per cell, the two nearest of a query feature then being searched
+  // among the full points of its word's cell. Not thread-safe; call once
+  // before matching. Throws std::invalid_argument on a malformed word_cell.
+  void BuildGlobalIndex(const std::vector<int32_t>& word_cell = {});
   bool has_global_index() const { return global_built_; }
+  int64_t num_cells() const { return static_cast<int64_t>(cells_.size()); }
 
   // Matches `num_features` query descriptors (row-major, 128 uint8 each)
   // with words `query_words`. Thread-safe (const, no shared scratch). Scope
@@ -135,12 +171,13 @@ class VPSMatcher {
   // Lowe's ratio test of VPS on squared distances d1 <= d2 (single candidate:
   // d2 == INT64_MAX, decided by options.accept_single_candidate).
   static bool PassesRatioTest(int64_t d1, int64_t d2, const VPSOptions& options);
-  // The two nearest full points of the whole map for `count` <= 8 descriptors
+  // The two nearest full points of cell `cell` (the whole map with a
+  // BuildGlobalIndex() without cells) for `count` <= 8 descriptors
   // (row-major) by the exact scan: best[i] (-1 without full points), d1[i] /
   // d2[i] squared distances (INT64_MAX when absent); ties go to the lower
   // point index. Needs BuildGlobalIndex(). `scores` is scratch space.
   void NearestTwoGlobal(const uint8_t* const* descriptors, int count, int32_t* best, int64_t* d1,
-                        int64_t* d2, std::vector<int32_t>* scores) const;
+                        int64_t* d2, std::vector<int32_t>* scores, int32_t cell = 0) const;
   int64_t num_full_points() const { return full_descriptors_.rows(); }
 
   int64_t num_words() const { return num_words_; }
@@ -150,6 +187,8 @@ class VPSMatcher {
   int64_t NumCompressedPointsInWord(int32_t word) const {
     return compressed_offsets_[word + 1] - compressed_offsets_[word];
   }
+  // The compressed points grouped by word (MultiMatch::slot indexes it).
+  const std::vector<int32_t>& compressed_points_by_word() const { return compressed_points_; }
 
  private:
   const DescriptorMatrix& full_descriptors_;
@@ -158,7 +197,11 @@ class VPSMatcher {
   std::vector<int32_t> full_points_;
   std::vector<int64_t> compressed_offsets_;
   std::vector<int32_t> compressed_points_;
-  std::shared_ptr<const ByteDescriptorScan> global_;  // exact scan of the full descriptors
+  // Exact scans of the full descriptors, one per cell (one cell: all), and
+  // each cell's full points (ascending, so ties keep the lower point index).
+  std::vector<std::shared_ptr<const ByteDescriptorScan>> cells_;
+  std::vector<std::vector<int32_t>> cell_points_;
+  std::vector<int32_t> word_cell_;  // empty: one cell
   bool global_built_ = false;
 
   VPSResult MatchInWords(const uint8_t* descriptors, const std::vector<int32_t>& query_words,

@@ -321,5 +321,79 @@ TEST(VPSMatcher, GlobalScanIsExactAndKeepsPrioritisationAndEarlyStop) {
   EXPECT_TRUE(single.Match(w.query.data(), w.query_words, VPSOptions()).unique.empty());
 }
 
+// Ratio-test cells (large maps): the two nearest are exact within the query
+// word's cell, the rule picks the deepest level keeping the average, and
+// one cell is the global scan.
+TEST(VPSMatcher, RatioTestCellsAreExactWithinTheCell) {
+  EXPECT_EQ(RatioTestCellLevel(6307, 10, 3, 500), 1);  // 1.9M-point map: 631 a cell
+  EXPECT_EQ(RatioTestCellLevel(3748, 10, 3, 500), 0);  // 1M points: the whole map
+  EXPECT_EQ(RatioTestCellLevel(6307, 10, 3, 50), 2);
+  EXPECT_EQ(RatioTestCellLevel(1000000, 10, 3, 50), 3);  // never below the leaves
+  EXPECT_EQ(RatioTestCellLevel(6307, 10, 3, 0), 0);      // 0: always the whole map
+
+  const int num_words = 500;
+  const SparseWorld w = MakeSparseWorld(num_words, 120, 100, 100, 18.0, 4);
+  // Cells: 7 groups of words (as a coarse tree level would give), one empty.
+  std::vector<int32_t> word_cell(num_words);
+  for (int word = 0; word < num_words; ++word) word_cell[word] = word % 7 == 3 ? 6 : word % 6;
+  VPSMatcher matcher(w.full, w.full_word, {}, num_words);
+  matcher.BuildGlobalIndex(word_cell);
+  EXPECT_EQ(matcher.num_cells(), 7);
+  std::vector<int32_t> scores;
+  for (int64_t f = 0; f < w.query.rows(); ++f) {
+    const int32_t cell = word_cell[w.query_words[f]];
+    const uint8_t* d = w.query.row(f).data();
+    int32_t best = -2;
+    int64_t d1 = 0, d2 = 0;
+    matcher.NearestTwoGlobal(&d, 1, &best, &d1, &d2, &scores, cell);
+    int64_t e1 = INT64_MAX, e2 = INT64_MAX;
+    int32_t eb = -1;
+    for (int p = 0; p < w.full.rows(); ++p) {
+      if (word_cell[w.full_word[p]] != cell) continue;
+      const int64_t dist = DescriptorDistanceSquared(d, w.full.row(p).data());
+      if (dist < e1) {
+        e2 = e1;
+        e1 = dist;
+        eb = p;
+      } else if (dist < e2) {
+        e2 = dist;
+      }
+    }
+    ASSERT_EQ(best, eb);
+    ASSERT_EQ(d1, e1);
+    ASSERT_EQ(d2, e2);
+  }
+  // Matching through the cells decides each feature on its cell's two
+  // nearest, in the same priority order, and stops at N_t exactly.
+  VPSOptions options;
+  options.max_num_matches = 10;
+  const VPSResult r = matcher.Match(w.query.data(), w.query_words, options);
+  ASSERT_LE(r.unique.size(), 10u);
+  for (const UniqueMatch& m : r.unique) {
+    EXPECT_EQ(word_cell[w.full_word[m.point]], word_cell[w.query_words[m.feature]]);
+    EXPECT_GT(m.ratio, 0.f);
+    EXPECT_LT(m.ratio, 0.7f);
+  }
+  // One cell holding every word is the global scan.
+  VPSMatcher global(w.full, w.full_word, {}, num_words),
+      one_cell(w.full, w.full_word, {}, num_words);
+  global.BuildGlobalIndex();
+  one_cell.BuildGlobalIndex(std::vector<int32_t>(num_words, 0));
+  const VPSResult a = global.Match(w.query.data(), w.query_words, VPSOptions());
+  const VPSResult b = one_cell.Match(w.query.data(), w.query_words, VPSOptions());
+  ASSERT_EQ(a.unique.size(), b.unique.size());
+  for (size_t k = 0; k < a.unique.size(); ++k) {
+    EXPECT_EQ(a.unique[k].feature, b.unique[k].feature);
+    EXPECT_EQ(a.unique[k].point, b.unique[k].point);
+    EXPECT_EQ(a.unique[k].ratio, b.unique[k].ratio);
+  }
+  EXPECT_THROW(matcher.BuildGlobalIndex(std::vector<int32_t>(num_words - 1, 0)),
+               std::invalid_argument);
+  EXPECT_THROW(matcher.BuildGlobalIndex(std::vector<int32_t>(num_words, -1)),
+               std::invalid_argument);
+  options.ratio_test_cell_points = -1;
+  EXPECT_THROW(options.Check(), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace hybridmap

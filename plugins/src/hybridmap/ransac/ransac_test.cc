@@ -6,7 +6,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <numeric>
 #include <random>
 
 #include "benchmark/problem_generator.h"
@@ -179,6 +181,67 @@ TEST(Samplers, AllInlierProbabilityMatchesTheSampleFrequency) {
   }
   EXPECT_DOUBLE_EQ(AllGoodDrawProbability(10, 100, 3), 10.0 / 100 * 9.0 / 99 * 8.0 / 98);
   EXPECT_EQ(AllGoodDrawProbability(2, 100, 3), 0.0);
+}
+
+// Weighted co-visibility sampling (match-quality weights): the first match is
+// drawn in proportion to its weight, further ones in proportion among the
+// remaining partners, and AllInlierProbability is again the sampled
+// frequency of clean samples, for sample sizes 3 and 4 and for weights that
+// favour the inliers or the outliers.
+TEST(CovisibilitySampler, WeightedDrawsFollowTheWeightsAndTheirProbability) {
+  std::mt19937 gen(13);
+  std::vector<int32_t> images;
+  const int n = 100;
+  const std::vector<int64_t> offsets = RandomCovisibility(&gen, n, 30, &images);
+  std::vector<char> mask(n, 0);
+  for (int i = 0; i < n; ++i) mask[i] = i % 5 == 0;  // 20% inliers
+  std::uniform_real_distribution<double> noise(0.5, 1.5);
+  for (const double inlier_weight : {8.0, 0.25}) {
+    std::vector<double> weights(n);
+    for (int i = 0; i < n; ++i) weights[i] = (mask[i] ? inlier_weight : 1.0) * noise(gen);
+    CovisibilitySampler weighted(offsets, images, weights);
+    CovisibilitySampler uniform(offsets, images);
+    std::mt19937_64 rng(3);
+    std::vector<size_t> sample;
+    for (const size_t size : {size_t{3}, size_t{4}}) {
+      const int trials = 200000;
+      int hits = 0;
+      std::vector<int> first(n, 0);
+      for (int t = 0; t < trials; ++t) {
+        if (!weighted.Sample(size, &rng, &sample)) continue;
+        ++first[sample[0]];
+        hits += std::all_of(sample.begin(), sample.end(), [&](size_t i) { return mask[i] != 0; });
+        for (size_t k = 1; k < sample.size(); ++k)
+          ASSERT_TRUE(weighted.CoVisible(sample[0], sample[k]));
+      }
+      const double p = weighted.AllInlierProbability(mask, size);
+      const double pu = uniform.AllInlierProbability(mask, size);
+      std::printf(
+          "[CovisibilitySampler] inlier weight %.2f, n=%zu: weighted %.4f (sampled %.4f), "
+          "uniform %.4f\n",
+          inlier_weight, size, p, hits / double(trials), pu);
+      EXPECT_NEAR(hits / double(trials), p, 0.1 * p + 1e-3);
+      if (inlier_weight > 1.0) EXPECT_GT(p, 2.0 * pu);
+      if (inlier_weight < 1.0) EXPECT_LT(p, pu);
+      // The first match follows the weights.
+      const double total = std::accumulate(weights.begin(), weights.end(), 0.0);
+      for (const int i : {0, 1, 50, 99})
+        EXPECT_NEAR(first[i] / double(trials), weights[i] / total, 0.2 * weights[i] / total);
+    }
+  }
+  // Equal weights are the uniform sampler.
+  CovisibilitySampler equal(offsets, images, std::vector<double>(n, 2.0));
+  CovisibilitySampler uniform(offsets, images);
+  for (const size_t size : {size_t{3}, size_t{4}})
+    EXPECT_NEAR(equal.AllInlierProbability(mask, size), uniform.AllInlierProbability(mask, size),
+                1e-12);
+  EXPECT_THROW(CovisibilitySampler(offsets, images, std::vector<double>(n - 1, 1.0)),
+               std::invalid_argument);
+  std::vector<double> bad(n, 1.0);
+  bad[7] = 0.0;
+  EXPECT_THROW(CovisibilitySampler(offsets, images, bad), std::invalid_argument);
+  bad[7] = std::nan("");
+  EXPECT_THROW(CovisibilitySampler(offsets, images, bad), std::invalid_argument);
 }
 
 // One-datum "models" (the value of the sampled datum), for the stopping rule.

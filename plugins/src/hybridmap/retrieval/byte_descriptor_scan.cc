@@ -295,14 +295,15 @@ void ByteDescriptorScan::NearestTwo(const uint8_t* const* descriptors, int count
   if (kernel_ == ScoreKernel::kAvx512Vnni) {
     const int64_t padded = static_cast<int64_t>(norms_.size()), num_blocks = padded / kBlock;
     scores->resize(static_cast<size_t>(kGroup * padded));
-    if (count == kGroup) {
-      ScoreBlocksAvx512<kGroup>(blocks_.data(), norms_.data(), num_blocks, descriptors,
-                                scores->data(), padded);
-    } else {
-      for (int i = 0; i < count; ++i)
-        ScoreBlocksAvx512<1>(blocks_.data(), norms_.data(), num_blocks, descriptors + i,
-                             scores->data() + i * padded, padded);
-    }
+    // One pass over the blocks for all `count` queries (VPS's ratio-test
+    // cells often hold fewer than kGroup of a chunk's features).
+    using ScoreFn =
+        void (*)(const int8_t*, const int32_t*, int64_t, const uint8_t* const*, int32_t*, int64_t);
+    static constexpr ScoreFn kScore[kGroup] = {
+        &ScoreBlocksAvx512<1>, &ScoreBlocksAvx512<2>, &ScoreBlocksAvx512<3>, &ScoreBlocksAvx512<4>,
+        &ScoreBlocksAvx512<5>, &ScoreBlocksAvx512<6>, &ScoreBlocksAvx512<7>, &ScoreBlocksAvx512<8>};
+    kScore[count - 1](blocks_.data(), norms_.data(), num_blocks, descriptors, scores->data(),
+                      padded);
     for (int i = 0; i < count; ++i) {
       // Scores are distances less |x|^2 - 256 |x|_1 (see the header).
       // int32 sums in separate loops vectorize (|x|^2 <= 128 * 255^2 < 2^23).
