@@ -795,18 +795,20 @@ properties:
       ratio_test_cell_points:
         type: integer
         minimum: 0
-        default: 500
+        default: 250
         description: >
           ratio_test_scope global on large maps: the two nearest full points
           are searched among those whose word lies under the query word's
           node on a coarse vocabulary-tree level, the deepest level whose
           nodes hold on average at least this many full points; the whole
-          map when no level does (fewer than 5,000 full points with the
+          map when no level does (fewer than 2,500 full points with the
           default 10-branch tree), so smaller maps keep the exact global
           test. 0: always the whole map. Keeps the matching cost per query
-          feature near this number instead of growing with the map (1.9M-point
-          synthetic map at 1.5%, 6,307 full points, 10 cells:
-          tests/benchmarks/bench_localization_scale.py).
+          feature near this number instead of growing with the map. Matching
+          median per query: 1.92 -> 0.66 ms on the 1.9M-point synthetic map
+          at 1.5% (6,307 full points, 10 cells; 98 instead of 99 of 100
+          queries registered), 35.4 -> 4.7 ms on DTU scan37's uncompressed
+          map (same registrations): tests/benchmarks/bench_localization_scale.py.
       search_empty_words:
         type: boolean
         default: true

@@ -93,6 +93,14 @@ same. Both, one after the other at load 0.3-1.5 (`-- --sizes 100000,0 [--vocabul
 size rule 100K 3.18 ms (words 1.83) -> 1.9M 7.10 ms, ratio 2.23; 6,000 words at both 100K
 3.47 ms (words 2.06) -> 7.20 ms, ratio 2.08. With one vocabulary the words stage is flat
 (2.06 -> 1.96 ms); matching (0.33 -> 1.83 ms) and RANSAC (0.12 -> 2.23 ms) are the growth.
+With ratio-test cells (localization.ratio_test_cell_points, vps_matcher.h) and ratio-weighted
+co-visibility sampling (localization.sampling_weights, ransac/sampler.h), at load 1.7-1.8, all
+four sizes in 3 min 5 s: 13K / 100K / 1M / 1.9M points 3.11 / 3.27 / 3.05 / 3.50 ms, 98 / 99 /
+99 / 98% registered (all correct), p90 at 1.9M 4.26 ms; last line `points=1886884
+registered_pct=98.0 median_ms=3.50 p90_ms=4.26 ms_ratio_1.9M_vs_100K=1.071`. Stage medians at
+1.9M: words 1.89, matching 0.66, RANSAC 0.42 ms (28 trials), refinement 0.28 ms. With 6,000
+words at both sizes: 100K 4.42 -> 1.9M 3.44 ms (ratio 0.78; the 100K run's words and refinement
+stages were 35-40% slower than in the run above, so this ratio carries the machine's noise).
 
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>

@@ -505,7 +505,23 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
     }
   };
   if (focal_known) {
-    for (size_t i = 0; i < n; ++i) x[i] = camera.ImageToNormalized(matches.points2D[i]);
+    // Once per query feature, not per datum: a feature has a datum per
+    // multi-match (~9 a feature on the 1.9M-point synthetic map), the same
+    // keypoint in each, and undistortion is iterative.
+    std::vector<Eigen::Vector2d> feature_point;
+    std::vector<char> done;
+    for (size_t i = 0; i < n; ++i) {
+      const size_t f = static_cast<size_t>(matches.feature_index[i]);
+      if (f >= done.size()) {
+        done.resize(f + 1, 0);
+        feature_point.resize(f + 1);
+      }
+      if (!done[f]) {
+        feature_point[f] = camera.ImageToNormalized(matches.points2D[i]);
+        done[f] = 1;
+      }
+      x[i] = feature_point[f];
+    }
     split();
     P3PEstimator estimator(x, X, focal), unique(xu, Xu, focal), multi(xw, Xw, focal),
         probe(xp, Xp, focal);

@@ -25,17 +25,23 @@
 //     On maps with many full points the scan is restricted to a cell: the
 //     full points whose word lies under the query word's node on a coarse
 //     vocabulary-tree level, the deepest level whose nodes hold on average
-//     at least `ratio_test_cell_points` full points (RatioTestCellLevel; 500
-//     by default: level 1 of a 10-branch tree from 5,000 full points on, the
-//     whole map below, so maps up to a few thousand full points keep the
-//     exact global test). The cost per searched feature then stays near
-//     that number instead of growing with the map. Measured on the
-//     1.9M-point synthetic map at 1.5% (6,307 full points, 10 cells of ~630,
-//     tests/benchmarks/bench_localization_scale.py, one thread): matching
-//     1.92 -> 0.66 ms median per query (with the faster priority sort and
-//     word-ordered multi-matches of the same change), 98 instead of 99 of
-//     100 queries registered, all correct. A nearest neighbour in another
-//     cell is missed, so the test is approximate there.
+//     at least `ratio_test_cell_points` full points (RatioTestCellLevel; 250
+//     by default: level 1 of a 10-branch tree from 2,500 full points on, the
+//     whole map below, so every compressed map of the shared scenes keeps
+//     the exact global test). The cost per searched feature then stays near
+//     that number instead of growing with the map. A nearest neighbour in
+//     another cell is missed, so the test is approximate there. Measured
+//     (one thread, median per query, tests/benchmarks/
+//     bench_localization_scale.py and the shared scenes' uncompressed maps):
+//     - 1.9M-point synthetic map at 1.5% (6,307 full points, 10 cells):
+//       matching 1.92 -> 0.66 ms, 98 instead of 99 of 100 queries
+//       registered, all correct. This includes the packed-key priority
+//       sort and the word-ordered multi-matches of the same change.
+//     - 1M points (3,748 full points): 1.39 -> 0.59 ms, 99 registered
+//       either way.
+//     - Method-none maps of the shared scenes (5K-17K full points): the same
+//       registrations (16, 3, 3 and 15 queries). DTU scan37's matching
+//       takes 4.7 ms instead of 35.4 ms.
 //     Compressed maps at small budgets hold 30-1,000 full points spread over
 //     distinct words by the occupancy penalty (at 1.5% of 6K words no word
 //     holds two), where the in-word test finds 0-1 matches per query.
@@ -83,7 +89,7 @@ struct VPSOptions {
   // Scope "global": least average full points of a ratio-test cell (see
   // above; config localization.ratio_test_cell_points); 0: always the whole
   // map. Applied by the Localizer when it builds the index.
-  int ratio_test_cell_points = 500;
+  int ratio_test_cell_points = 250;
   // N_t: stop after this many matched 3D points; 0 or negative = no limit.
   int max_num_matches = 100;
   // Scope "word" only: a word with a single full point offers no second

@@ -330,6 +330,11 @@ TEST(VPSMatcher, RatioTestCellsAreExactWithinTheCell) {
   EXPECT_EQ(RatioTestCellLevel(6307, 10, 3, 50), 2);
   EXPECT_EQ(RatioTestCellLevel(1000000, 10, 3, 50), 3);  // never below the leaves
   EXPECT_EQ(RatioTestCellLevel(6307, 10, 3, 0), 0);      // 0: always the whole map
+  // The default: cells from 2,500 full points on (10-branch tree).
+  const int default_points = VPSOptions().ratio_test_cell_points;
+  EXPECT_EQ(RatioTestCellLevel(2499, 10, 3, default_points), 0);
+  EXPECT_EQ(RatioTestCellLevel(2500, 10, 3, default_points), 1);
+  EXPECT_EQ(RatioTestCellLevel(3748, 10, 3, default_points), 1);
 
   const int num_words = 500;
   const SparseWorld w = MakeSparseWorld(num_words, 120, 100, 100, 18.0, 4);

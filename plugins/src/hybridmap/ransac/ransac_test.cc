@@ -221,8 +221,11 @@ TEST(CovisibilitySampler, WeightedDrawsFollowTheWeightsAndTheirProbability) {
           "uniform %.4f\n",
           inlier_weight, size, p, hits / double(trials), pu);
       EXPECT_NEAR(hits / double(trials), p, 0.1 * p + 1e-3);
-      if (inlier_weight > 1.0) EXPECT_GT(p, 2.0 * pu);
-      if (inlier_weight < 1.0) EXPECT_LT(p, pu);
+      if (inlier_weight > 1.0) {
+        EXPECT_GT(p, 2.0 * pu);
+      } else {
+        EXPECT_LT(p, pu);
+      }
       // The first match follows the weights.
       const double total = std::accumulate(weights.begin(), weights.end(), 0.0);
       for (const int i : {0, 1, 50, 99})
