@@ -196,6 +196,7 @@ def save_plot(rows: list[dict[str, float]], path: Path) -> bool:
     ax.set_xscale("log")
     ax.set_xlabel("map size (scene points; hybrid map at 1.5%)")
     ax.set_ylabel("ms per query (one thread, features excluded)")
+    ax.set_ylim(bottom=0)  # growth reads as a ratio, not as a zoomed difference
     ax.set_title("Localization time vs map size (same queries; labels: registered)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()

@@ -243,6 +243,30 @@ SparseWorld MakeSparseWorld(int num_words, int num_full, int num_seen, int num_o
   return w;
 }
 
+// The two nearest rows of `points` among those `keep` accepts, by brute
+// force (ties to the lower row): the reference for the scans.
+struct BruteForceTwo {
+  int32_t best = -1;
+  int64_t d1 = INT64_MAX, d2 = INT64_MAX;
+};
+template <typename Keep>
+BruteForceTwo NearestTwoByBruteForce(const uint8_t* descriptor, const DescriptorMatrix& points,
+                                     Keep keep) {
+  BruteForceTwo e;
+  for (int p = 0; p < points.rows(); ++p) {
+    if (!keep(p)) continue;
+    const int64_t d = DescriptorDistanceSquared(descriptor, points.row(p).data());
+    if (d < e.d1) {
+      e.d2 = e.d1;
+      e.d1 = d;
+      e.best = p;
+    } else if (d < e.d2) {
+      e.d2 = d;
+    }
+  }
+  return e;
+}
+
 TEST(VPSMatcher, GlobalRatioTestMatchesWhenWordsHoldAtMostOneFullPoint) {
   // 1.5% of a 2 MB map with 6K words: ~32 full points, none sharing a word.
   const SparseWorld w = MakeSparseWorld(1000, 40, 30, 300, 18.0, 1);
@@ -285,21 +309,10 @@ TEST(VPSMatcher, GlobalScanIsExactAndKeepsPrioritisationAndEarlyStop) {
     int64_t d1[8], d2[8];
     matcher.NearestTwoGlobal(group, count, best, d1, d2, &scores);
     for (int i = 0; i < count; ++i) {
-      int64_t e1 = INT64_MAX, e2 = INT64_MAX;
-      int32_t eb = -1;
-      for (int p = 0; p < w.full.rows(); ++p) {
-        const int64_t d = DescriptorDistanceSquared(group[i], w.full.row(p).data());
-        if (d < e1) {
-          e2 = e1;
-          e1 = d;
-          eb = p;
-        } else if (d < e2) {
-          e2 = d;
-        }
-      }
-      ASSERT_EQ(best[i], eb);
-      ASSERT_EQ(d1[i], e1);
-      ASSERT_EQ(d2[i], e2);
+      const BruteForceTwo e = NearestTwoByBruteForce(group[i], w.full, [](int) { return true; });
+      ASSERT_EQ(best[i], e.best);
+      ASSERT_EQ(d1[i], e.d1);
+      ASSERT_EQ(d2[i], e.d2);
     }
   }
   // Prioritisation: features of words holding full points first (all hold
@@ -351,22 +364,11 @@ TEST(VPSMatcher, RatioTestCellsAreExactWithinTheCell) {
     int32_t best = -2;
     int64_t d1 = 0, d2 = 0;
     matcher.NearestTwoGlobal(&d, 1, &best, &d1, &d2, &scores, cell);
-    int64_t e1 = INT64_MAX, e2 = INT64_MAX;
-    int32_t eb = -1;
-    for (int p = 0; p < w.full.rows(); ++p) {
-      if (word_cell[w.full_word[p]] != cell) continue;
-      const int64_t dist = DescriptorDistanceSquared(d, w.full.row(p).data());
-      if (dist < e1) {
-        e2 = e1;
-        e1 = dist;
-        eb = p;
-      } else if (dist < e2) {
-        e2 = dist;
-      }
-    }
-    ASSERT_EQ(best, eb);
-    ASSERT_EQ(d1, e1);
-    ASSERT_EQ(d2, e2);
+    const BruteForceTwo e =
+        NearestTwoByBruteForce(d, w.full, [&](int p) { return word_cell[w.full_word[p]] == cell; });
+    ASSERT_EQ(best, e.best);
+    ASSERT_EQ(d1, e.d1);
+    ASSERT_EQ(d2, e.d2);
   }
   // Matching through the cells decides each feature on its cell's two
   // nearest, in the same priority order, and stops at N_t exactly.
