@@ -27,6 +27,7 @@
 #include "hybridmap/stages/average_descriptors.h"
 #include "hybridmap/stages/compress.h"
 #include "hybridmap/stages/train_vocabulary.h"
+#include "hybridmap/testing/test_util.h"
 #include "hybridmap/util/errors.h"
 
 namespace hybridmap {
@@ -549,15 +550,6 @@ SceneTables MakeTables(const CompressionProblem& problem) {
   return t;
 }
 
-// Unique per test and process: ctest runs test cases in parallel processes.
-std::string TempPath(const std::string& name) {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const std::string test = info ? std::string(info->test_suite_name()) + "_" + info->name() : "t";
-  return (std::filesystem::path(::testing::TempDir()) /
-          ("compression_test_" + test + "_" + std::to_string(::getpid()) + "_" + name))
-      .string();
-}
-
 // Documented bound of the fixed part (schemas/map_h5.md "Bytes"): 4,096
 // bytes plus, per image, qvec + tvec (56), the longest name + 1 and two ids
 // of the ids width, plus, per camera, the longest model + 1, three sizes and
@@ -599,7 +591,7 @@ TEST_P(MapFile, SizeOnDiskMatchesBudget) {
     provenance.vocabulary_id = "0123456789abcdef";
     const HybridMap map =
         BuildMap(problem, t.xyz, t.cameras, t.images, options, provenance, ::testing::TempDir());
-    const std::string path = TempPath("map_size.h5");
+    const std::string path = testing::ProcessTempFile("map_size.h5");
     WriteMap(map, path);
     const int64_t size = static_cast<int64_t>(std::filesystem::file_size(path));
     const MapAttributes& a = map.attributes;
@@ -640,7 +632,7 @@ TEST(MapFileRoundTrip, ReadBackWhatWasWritten) {
                                  ::testing::TempDir(), &selection);
   ASSERT_GT(map.NumFullPoints(), 0);
   ASSERT_GT(map.NumCompressedPoints(), 0);
-  const std::string path = TempPath("map_roundtrip.h5");
+  const std::string path = testing::ProcessTempFile("map_roundtrip.h5");
   WriteMap(map, path);
   const HybridMap back = ReadMap(path);
   EXPECT_EQ(back.full_xyz, map.full_xyz);
@@ -685,7 +677,7 @@ TEST(MapFileRoundTrip, SmallestTypesAndOldFormatError) {
   options.budget = 0.2;
   const HybridMap map =
       BuildMap(problem, t.xyz, t.cameras, t.images, options, {}, ::testing::TempDir());
-  const std::string path = TempPath("map_types.h5");
+  const std::string path = testing::ProcessTempFile("map_types.h5");
   WriteMap(map, path);
   {
     const h5::File file = h5::File::Open(path);
@@ -740,7 +732,7 @@ TEST(MapFileRoundTrip, BudgetBelowFixedBytesIsAnInputError) {
 class CompressTool : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = TempPath("compress_tool");
+    dir_ = testing::ProcessTempFile("compress_tool");
     std::filesystem::remove_all(dir_);
     std::filesystem::create_directories(dir_);
     WriteInputs(dir_ + "/a", 20000, 60, 1);

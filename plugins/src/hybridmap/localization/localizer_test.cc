@@ -25,6 +25,7 @@
 #include "hybridmap/stages/localize.h"
 #include "hybridmap/stages/localize_query.h"
 #include "hybridmap/testing/test_map.h"
+#include "hybridmap/testing/test_util.h"
 
 namespace hybridmap {
 namespace {
@@ -383,15 +384,6 @@ TEST(Localizer, RegistersWhenWordsHoldAtMostOneFullPoint) {
 
 // ---------------------------------------------------------------- files / CLI
 
-// Unique per test and process: ctest runs test cases in parallel processes.
-std::string Temp(const std::string& name) {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const std::string test = info ? std::string(info->test_suite_name()) + "_" + info->name() : "t";
-  return (std::filesystem::path(::testing::TempDir()) /
-          ("localize_test_" + test + "_" + std::to_string(::getpid()) + "_" + name))
-      .string();
-}
-
 std::string ReadText(const std::string& path) {
   std::ifstream f(path);
   std::stringstream s;
@@ -400,7 +392,7 @@ std::string ReadText(const std::string& path) {
 }
 
 int RunLocalizeCli(const std::string& args, std::string* output = nullptr) {
-  const std::string log = Temp("cli.log");
+  const std::string log = testing::ProcessTempFile("cli.log");
   const std::string cmd =
       std::string(HYBRIDMAP_BIN_DIR) + "/localize " + args + " > " + log + " 2>&1";
   const int status = std::system(cmd.c_str());
@@ -413,7 +405,8 @@ struct Files {
 };
 
 Files WriteWorld(World* w, const std::string& tag) {
-  Files f{Temp(tag + "_map.h5"), Temp(tag + "_queries.h5"), Temp(tag + "_vocabulary.h5")};
+  Files f{testing::ProcessTempFile(tag + "_map.h5"), testing::ProcessTempFile(tag + "_queries.h5"),
+          testing::ProcessTempFile(tag + "_vocabulary.h5")};
   Vocabulary v;
   v.words = w->vocabulary;
   v.training_count.assign(kWords, 1);
@@ -430,7 +423,8 @@ Files WriteWorld(World* w, const std::string& tag) {
 TEST(LocalizeTool, WritesPosesAndCsv) {
   World w = MakeWorld();
   const Files f = WriteWorld(&w, "ok");
-  const std::string poses = Temp("poses.txt"), csv = Temp("localization.csv");
+  const std::string poses = testing::ProcessTempFile("poses.txt"),
+                    csv = testing::ProcessTempFile("localization.csv");
   std::string out;
   ASSERT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --poses " + poses +
                                " --csv " + csv + " --threads 2 --localization.seed 3",
@@ -484,7 +478,8 @@ TEST(LocalizeTool, WritesPosesAndCsv) {
 TEST(LocalizeTool, BadInputsFailClearly) {
   World w = MakeWorld();
   const Files f = WriteWorld(&w, "bad");
-  const std::string poses = Temp("bad_poses.txt"), csv = Temp("bad_localization.csv");
+  const std::string poses = testing::ProcessTempFile("bad_poses.txt"),
+                    csv = testing::ProcessTempFile("bad_localization.csv");
   std::filesystem::remove(poses);
   std::filesystem::remove(csv);
   std::string out;
@@ -502,7 +497,7 @@ TEST(LocalizeTool, BadInputsFailClearly) {
             1);
   EXPECT_NE(out.find("no full points"), std::string::npos) << out;
   // Corrupt map: truncated file.
-  const std::string corrupt = Temp("corrupt_map.h5");
+  const std::string corrupt = testing::ProcessTempFile("corrupt_map.h5");
   {
     const std::string bytes = ReadText(f.map);
     std::ofstream c(corrupt, std::ios::binary);
@@ -514,7 +509,7 @@ TEST(LocalizeTool, BadInputsFailClearly) {
             1);
   EXPECT_NE(out.find("corrupt_map.h5"), std::string::npos) << out;
   // Queries with 64-wide descriptors.
-  const std::string narrow = Temp("narrow_queries.h5");
+  const std::string narrow = testing::ProcessTempFile("narrow_queries.h5");
   {
     h5::File file = h5::File::Create(narrow);
     file.WriteAttribute("format_version", int64_t{1});

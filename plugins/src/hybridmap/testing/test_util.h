@@ -21,16 +21,23 @@
 namespace hybridmap {
 namespace testing {
 
-// A fresh folder under the system temp dir, removed at the end of the test.
+// Current test as "<suite>_<name>" ('/' of parameterised names replaced).
+inline std::string CurrentTestName() {
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  std::string name =
+      std::string(info ? info->test_suite_name() : "t") + "_" + (info ? info->name() : "x");
+  for (char& c : name) {
+    if (c == '/') c = '_';
+  }
+  return name;
+}
+
+// A fresh folder under the system temp dir, removed at the end of the test
+// (or of whatever owns it).
 class TempDir {
  public:
-  TempDir() {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    std::string name = std::string("hybridmap_") + (info ? info->test_suite_name() : "t") + "_" +
-                       (info ? info->name() : "x") + "_" + std::to_string(::getpid());
-    for (char& c : name) {
-      if (c == '/') c = '_';
-    }
+  TempDir() : TempDir("hybridmap_" + CurrentTestName() + "_" + std::to_string(::getpid())) {}
+  explicit TempDir(const std::string& name) {
     path_ = std::filesystem::temp_directory_path() / name;
     std::filesystem::remove_all(path_);
     std::filesystem::create_directories(path_);
@@ -53,6 +60,16 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+// A path for file `name` of the current test, in a folder of this test
+// process that is removed when the process exits: for helpers that make
+// files deep inside a test's calls (a TempDir in the test is the first
+// choice). Unique per test and process (ctest runs test cases in parallel
+// processes).
+inline std::string ProcessTempFile(const std::string& name) {
+  static const TempDir dir("hybridmap_test_" + std::to_string(::getpid()));
+  return dir.File(CurrentTestName() + "_" + name);
+}
 
 inline SyntheticSceneOptions TinySceneOptions(int64_t points = 300, int images = 12) {
   SyntheticSceneOptions o = SyntheticSceneOptions::Small(points, images);
