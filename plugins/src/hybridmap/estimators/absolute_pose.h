@@ -168,8 +168,9 @@ struct HybridMatches {
   std::vector<int64_t> covis_offsets;
   std::vector<int32_t> covis_images;
   // Sampling weight of each unique match (num_unique entries, finite, > 0;
-  // RatioSamplingWeights), or empty for uniform draws. Used by co-visibility
-  // sampling only.
+  // RatioSamplingWeights), or empty. Co-visibility sampling draws by them
+  // when AbsolutePoseOptions::sampling_weights is "ratio", uniformly
+  // otherwise or when empty.
   std::vector<double> sample_weights;
   void Check() const;  // sizes consistent; throws std::invalid_argument
 };
@@ -180,8 +181,8 @@ struct AbsolutePoseOptions {
   bool covisibility_sampling = true;
   // Draws of co-visibility sampling (config localization.sampling_weights):
   // "ratio" (default): in proportion to the unique matches' ratio-test
-  // margins (RatioSamplingWeights; the localizer fills
-  // HybridMatches::sample_weights); "uniform": the paper's uniform draws.
+  // margins (HybridMatches::sample_weights, which the localizer fills with
+  // RatioSamplingWeights); "uniform": the paper's uniform draws.
   std::string sampling_weights = "ratio";
   // Floor of the ratio weights, relative to a match with d1 = 0
   // (localization.sampling_weight_floor): every match keeps at least this

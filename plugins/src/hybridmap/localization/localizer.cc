@@ -103,9 +103,12 @@ Localizer::Localizer(const HybridMap& map, const FloatDescriptorMatrix& vocabula
     throw InputError("the vocabulary has " + std::to_string(vocabulary.rows()) +
                      " words but the map's words use " +
                      std::to_string(map.attributes.vocabulary_num_words));
-  compressed_xyz_by_word_.reserve(matcher_.compressed_points_by_word().size());
-  for (const int32_t p : matcher_.compressed_points_by_word())
-    compressed_xyz_by_word_.push_back(map.compressed_xyz.row(p).transpose());
+  // Only hybrid localization with multi-matches reads them.
+  if (options_.mode == "hybrid" && options_.pose.use_multi_matches) {
+    compressed_xyz_by_word_.reserve(matcher_.compressed_points_by_word().size());
+    for (const int32_t p : matcher_.compressed_points_by_word())
+      compressed_xyz_by_word_.push_back(map.compressed_xyz.row(p).transpose());
+  }
   // One switch each (localization.min_num_inliers / multi_matches) for the
   // parts that use them.
   options_.pose.ransac.min_num_inliers = options_.min_num_inliers;
@@ -229,12 +232,11 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q, int64_t seed
     hm.covis_offsets.push_back(static_cast<int64_t>(hm.covis_images.size()));
   }
   hm.num_unique = nu;
-  if (options_.pose.sampling_weights == "ratio") {
-    std::vector<float> ratios(nu);
-    for (size_t i = 0; i < nu; ++i) ratios[i] = matches.unique[i].ratio;
-    hm.sample_weights = RatioSamplingWeights(ratios, options_.matching.ratio_test,
-                                             options_.pose.sampling_weight_floor);
-  }
+  // Whether RANSAC draws by them is its option (sampling_weights).
+  std::vector<float> ratios(nu);
+  for (size_t i = 0; i < nu; ++i) ratios[i] = matches.unique[i].ratio;
+  hm.sample_weights = RatioSamplingWeights(ratios, options_.matching.ratio_test,
+                                           options_.pose.sampling_weight_floor);
   for (size_t k = 0; k < nm; ++k) {
     const MultiMatch& m = matches.multi[k];
     hm.points2D.push_back(keypoint(m.feature));
