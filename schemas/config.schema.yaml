@@ -584,6 +584,22 @@ properties:
         description: >
           q, equal-area cells per database image (rows x cols, rows the
           largest divisor of q not above sqrt(q): 4 is 2x2). hybrid only.
+      min_cell_points:
+        type: integer
+        minimum: 0
+        default: 4
+        description: >
+          hybrid: fewest selected observations a grid cell should get from
+          the full-point budget. When the budget affords an image fewer than
+          cells_per_image x min_cell_points observations (n t / I, as in
+          budget_cover), images are split into clamp(floor(n t / (I x
+          min_cell_points)), 1, cells_per_image) cells; 0 keeps
+          cells_per_image cells at every budget. With one or two selected
+          points per cell the cover puts a point into every cell, short
+          tracks included, where whole images keep the long tracks a query
+          shares: DTU scan37 at 0.3% of the point bytes registers 11 of 16
+          queries with 2x2 cells and 15 with whole images
+          (tests/benchmarks/bench_operating_point.py --budget-basis points).
       K:
         type: integer
         minimum: 1

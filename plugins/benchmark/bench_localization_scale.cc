@@ -235,6 +235,14 @@ int Run(int argc, const char* const* argv) {
            "over --budgets on one size ('' = the scale mode)");
   args.Add("budgets", &budgets_text,
            "B90 mode: comma-separated budgets, fractions of the uncompressed map's bytes");
+  args.Add("cells_per_image", &po.compression.cells_per_image,
+           "compression.cells_per_image of every map (the workflow's default)");
+  args.Add("min_cell_points", &po.compression.min_cell_points,
+           "compression.min_cell_points of the hybrid maps (the workflow's default)");
+  args.Add("budget_cover", &po.compression.budget_cover,
+           "compression.budget_cover of every map (the workflow's default)");
+  args.Add("full_share", &po.compression.full_share,
+           "compression.full_share of the hybrid maps (the workflow's default)");
   if (!args.Parse(argc, argv)) return 0;
   const std::vector<std::string> methods = SplitCommaList(methods_text);
   std::vector<double> budgets;

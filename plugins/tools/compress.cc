@@ -30,6 +30,9 @@ void Run(int argc, const char* const* argv) {
                  "size (200000B, 50kB = 50,000 B, 1.5MB, 64KiB)");
   args.AddConfig("compression.cells_per_image", &options.cells_per_image,
                  "q, grid cells per image (hybrid)");
+  args.AddConfig("compression.min_cell_points", &options.min_cell_points,
+                 "fewer cells per image when the budget gives a cell fewer observations "
+                 "(hybrid; 0: always q)");
   args.AddConfig("compression.K", &options.K, "points each image should see (ceil(K/q) per cell)");
   args.AddConfig("compression.budget_cover", &options.budget_cover,
                  "cap the need of a cell / image at what the full-point budget can cover");

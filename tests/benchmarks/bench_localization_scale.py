@@ -101,6 +101,9 @@ registered_pct=98.0 median_ms=3.50 p90_ms=4.26 ms_ratio_1.9M_vs_100K=1.071`. Sta
 1.9M: words 1.89, matching 0.66, RANSAC 0.42 ms (28 trials), refinement 0.28 ms. With 6,000
 words at both sizes: 100K 4.42 -> 1.9M 3.44 ms (ratio 0.78; the 100K run's words and refinement
 stages were 35-40% slower than in the run above, so this ratio carries the machine's noise).
+With hybrid cells that follow the budget (compression.min_cell_points: fewer than 4 cells per
+image from 100K on; 1.9M: 6,328 full points instead of 6,307), at load 0.8-2.0: 1.96 / 3.05 / 2.99 / 3.39 ms, 98 / 99 / 99 / 98%
+registered (all correct), last line `... median_ms=3.39 p90_ms=4.37 ms_ratio_1.9M_vs_100K=1.109`.
 
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>

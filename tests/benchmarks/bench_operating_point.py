@@ -29,14 +29,25 @@ over all scenes, registered_at_1.5pct the hybrid queries registered at 1.5%
 over all scenes ("n/N").
 
 Also printed per scene: each variant's device bytes (eval.json
-`device_bytes.total`: the map plus its share of the shared vocabulary) and
-whether hybrid meets the issue-#13 targets (B90 <= 3% and <= 0.6 x the best
+`device_bytes.total`: the map plus its share of the shared vocabulary);
+the fixed bytes and each method's point bytes (map minus fixed) at its B90;
+hybrid's B90 over the best baseline's in budget and in point bytes, and
+which budgets of the grid are <= 0.6 x the best baseline's B90 ("none": the
+ratio target cannot be met on this grid whatever hybrid does); and whether
+hybrid meets the issue-#13 targets (B90 <= 3% and <= 0.6 x the best
 baseline's B90).
+
+`--budget-basis points` counts the budgets on the point bytes instead
+(sweep.budget_basis: the paper's budget, fixed bytes apart; every map still
+holds the fixed bytes), e.g. with a finer grid:
+    --budget-basis points --budgets 0.0005 0.00075 0.001 0.00125 0.0015 0.002 \
+        0.0025 0.003 0.0035 0.004 0.005 0.006 0.0075 0.01 0.0125 0.015 0.02 0.03
+registered_at_1.5pct then counts the maps at 1.5% of the point bytes.
 
 Usage:
     .venv/bin/python tests/benchmarks/bench_operating_point.py [--workdir DIR]
         [--scenes fountain entry dtu temple] [--cores 2] [--seed-from DIR]
-        [--rerun-triggers ...]
+        [--rerun-triggers ...] [--budget-basis map|points] [--budgets B ...]
 
 The work dir keeps the SfM results: a second run only redoes what changed.
 `--seed-from DIR` copies the SfM results of an earlier run of the same
@@ -95,6 +106,12 @@ def b90(rows: list[dict], method: str, reference: int) -> float | None:
     return None
 
 
+def b90_point_kb(rows: list[dict], method: str, budget: float) -> float:
+    """Point bytes (map minus fixed bytes) of `method`'s map at `budget`, in kB."""
+    row = next(r for r in rows if r["method"] == method and float(r["budget"]) == budget)
+    return 1e3 * (float(row["map_mb"]) - float(row["fixed_mb"]))
+
+
 def pct(value: float | None) -> str:
     return "-" if value is None else f"{100 * value:g}"
 
@@ -122,6 +139,16 @@ def main() -> None:
         help="passed to snakemake (e.g. `mtime params input` to keep SfM results across code edits)",
     )
     parser.add_argument("--seed-from", type=Path, help="work dir of an earlier run whose SfM results to reuse")
+    parser.add_argument(
+        "--budget-basis",
+        choices=["map", "points"],
+        default="map",
+        help="budgets as fractions of the whole uncompressed map (the issue's) or of its point bytes "
+        "(sweep.budget_basis; the paper's budget, without the fixed bytes)",
+    )
+    parser.add_argument(
+        "--budgets", type=float, nargs="+", default=BUDGETS, help="fractions (default: the issue's grid, 0.005 ... 0.1)"
+    )
     args = parser.parse_args()
 
     scenes = [s for s in args.scenes if (DATA / SCENES[s] / "images").is_dir()]
@@ -145,7 +172,8 @@ def main() -> None:
         "scenes": {s: scene_config(s, workdir) for s in scenes},
         "sweep": {
             "methods": METHODS,
-            "budgets": BUDGETS,
+            "budgets": args.budgets,
+            "budget_basis": args.budget_basis,
             "references": True,
             "ablation_budget": None,
             "picture_budget": None,
@@ -156,7 +184,8 @@ def main() -> None:
     print(
         f"data: {', '.join(SCENES[s] for s in scenes)} from {DATA}; queries = every third image; "
         f"default settings (schemas/config.schema.yaml) but for the sweep; methods {', '.join(METHODS)}; "
-        f"budgets {', '.join(pct(b) for b in BUDGETS)} % of the uncompressed map bytes; localize on 1 thread"
+        f"budgets {', '.join(pct(b) for b in args.budgets)} % of the uncompressed map's "
+        f"{'bytes' if args.budget_basis == 'map' else 'point bytes'}; localize on 1 thread"
     )
     command = [
         sys.executable, "-m", "snakemake", *[f"results/sweep/{s}/table.csv" for s in scenes],
@@ -210,7 +239,21 @@ def main() -> None:
         scene_b90 = {method: b90(sweep, method, ref_registered) for method in METHODS}
         best = min((b for m, b in scene_b90.items() if m in BASELINES and b is not None), default=None)
         print("  B90: " + ", ".join(f"{m} {pct(b)}%" for m, b in scene_b90.items()) + f"; best baseline {pct(best)}%")
+        point_kb = {m: b90_point_kb(sweep, m, b) for m, b in scene_b90.items() if b is not None}
+        best_point_kb = min((kb for m, kb in point_kb.items() if m in BASELINES), default=None)
+        print(
+            f"  fixed bytes {1e3 * float(reference['fixed_mb']):.2f} kB "
+            f"({100 * float(reference['fixed_mb']) / float(reference['map_mb']):.2f}% of the uncompressed map); "
+            "point bytes at the B90: " + ", ".join(f"{m} {kb:.2f} kB" for m, kb in point_kb.items())
+        )
         h = scene_b90["hybrid"]
+        if h is not None and best is not None:
+            on_grid = [b for b in args.budgets if b <= 0.6 * best + 1e-12]
+            print(
+                f"  hybrid / best baseline: {h / best:.3f} in budget, "
+                f"{point_kb['hybrid'] / best_point_kb:.3f} in point bytes; budgets <= 0.6 x {pct(best)}% on the "
+                f"grid: {', '.join(pct(b) + '%' for b in on_grid) if on_grid else 'none'}"
+            )
         print(
             f"  targets: hybrid B90 <= 3%: {'yes' if h is not None and h <= 0.03 else 'NO'}; "
             f"<= 0.6 x best baseline ({'-' if best is None else pct(0.6 * best) + '%'}): "

@@ -86,7 +86,7 @@ def test_sweep_config_expands_to_expected_jobs(tmp_path):
     assert "--compression.method=none" in reference
     # none ignores the other compression keys; passing them would rebuild the
     # reference map whenever, e.g., the budget changes
-    assert not re.search(r"--compression\.(budget|beta|cells_per_image|K|full_share|kcd_distance|seed)=", reference)
+    assert not re.search(r"--compression\.(?!method=)\w+=", reference)
 
 
 @requires_plugins

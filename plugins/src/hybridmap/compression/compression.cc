@@ -83,13 +83,12 @@ CoverSpec CellCover(const CompressionProblem& problem, int cells_per_image, int 
 // Lazy greedy weighted K-cover with covering rounds (see compression.h).
 // weight(p) >= 0 must not increase as points are selected; on_select(p) is
 // called after each selection.
-// The need of CompressionOptions::budget_cover: at most what `budget` can
-// cover with points of mean cost and mean track length.
-int BudgetCoverNeed(const CompressionProblem& problem, const CoverSpec& spec,
-                    const std::vector<int32_t>& num_images, const PointCosts& costs,
-                    int64_t budget) {
+// Observations of the full points `budget` holds at their mean cost and mean
+// track length (n t in CompressionOptions::budget_cover).
+double BudgetObservations(const CompressionProblem& problem, const std::vector<int32_t>& num_images,
+                          const PointCosts& costs, int64_t budget) {
   const int64_t num_points = problem.NumPoints();
-  if (num_points == 0 || spec.num_elements == 0) return spec.need;
+  if (num_points == 0) return 0;
   double cost = 0;
   for (int64_t p = 0; p < num_points; ++p) {
     cost += static_cast<double>(costs.full_point_bytes + costs.image_ref_bytes * num_images[p]);
@@ -97,8 +96,29 @@ int BudgetCoverNeed(const CompressionProblem& problem, const CoverSpec& spec,
   cost /= static_cast<double>(num_points);
   const double points = static_cast<double>(budget) / cost;
   const double track = static_cast<double>(problem.NumObservations()) / num_points;
-  const double need = std::floor(points * track / static_cast<double>(spec.num_elements));
+  return points * track;
+}
+
+// The need of CompressionOptions::budget_cover: at most what `budget` can
+// cover with points of mean cost and mean track length.
+int BudgetCoverNeed(const CompressionProblem& problem, const CoverSpec& spec,
+                    const std::vector<int32_t>& num_images, const PointCosts& costs,
+                    int64_t budget) {
+  if (problem.NumPoints() == 0 || spec.num_elements == 0) return spec.need;
+  const double need = std::floor(BudgetObservations(problem, num_images, costs, budget) /
+                                 static_cast<double>(spec.num_elements));
   return static_cast<int>(std::clamp(need, 1.0, static_cast<double>(spec.need)));
+}
+
+// Cells per image of the hybrid cover (CompressionOptions::min_cell_points).
+int BudgetCellsPerImage(const CompressionProblem& problem, const CompressionOptions& options,
+                        const std::vector<int32_t>& num_images, const PointCosts& costs,
+                        int64_t budget) {
+  if (options.min_cell_points == 0 || problem.NumImages() == 0) return options.cells_per_image;
+  const double per_image = BudgetObservations(problem, num_images, costs, budget) /
+                           static_cast<double>(problem.NumImages());
+  const double cells = std::floor(per_image / options.min_cell_points);
+  return static_cast<int>(std::clamp(cells, 1.0, static_cast<double>(options.cells_per_image)));
 }
 
 CoverSpec WithBudgetCover(CoverSpec spec, const CompressionProblem& problem,
@@ -283,6 +303,9 @@ void CompressionOptions::Check() const {
   }
   if (cells_per_image < 1) {
     ThrowField("cells_per_image", cells_per_image, "must be positive");
+  }
+  if (min_cell_points < 0) {
+    ThrowField("min_cell_points", min_cell_points, "must not be negative");
   }
   if (K < 1) ThrowField("K", K, "must be positive");
   if (beta < 1) ThrowField("beta", beta, "must be positive");
@@ -526,8 +549,10 @@ void SelectHybrid(const CompressionProblem& problem, const CompressionOptions& o
     return std::max(0.0, beta - word_selected[problem.point_word[p]]);
   };
   const auto on_select = [&](int64_t p) { ++word_selected[problem.point_word[p]]; };
+  result.cells_per_image =
+      BudgetCellsPerImage(problem, options, num_images, costs, result.full_budget_bytes);
   GreedyCover(problem,
-              WithBudgetCover(CellCover(problem, options.cells_per_image, options.K), problem,
+              WithBudgetCover(CellCover(problem, result.cells_per_image, options.K), problem,
                               options, num_images, costs, result.full_budget_bytes),
               num_images, rank, costs, result.full_budget_bytes, weight, on_select, &result);
   std::vector<uint8_t> is_full(num_points, 0);

@@ -30,7 +30,9 @@
 // gives no positive gain (every remaining point sits in a word holding beta
 // selected points), full selection stops and, for hybrid, the unspent full
 // budget goes to compressed points. With budget_cover, need is first capped
-// at what the budget can cover (CompressionOptions::budget_cover).
+// at what the budget can cover (CompressionOptions::budget_cover); with
+// min_cell_points, a hybrid budget too small to fill the grid's cells splits
+// the images into fewer cells.
 //
 // Tie-breaking (deterministic for a given seed): equal gains are broken by a
 // seeded random permutation of the point indices (lower rank first), so ties do
@@ -80,6 +82,17 @@ struct CompressionOptions {
   // q: equal-area cells per database image, laid out as rows x cols with rows
   // the largest divisor of q not above sqrt(q) (4 -> 2x2, 6 -> 2x3).
   int cells_per_image = 4;
+  // Fewest selected observations a grid cell should get from the full-point
+  // budget (hybrid); 0: always cells_per_image cells. When the budget affords
+  // an image fewer than cells_per_image * min_cell_points observations (n t /
+  // I, as in budget_cover), the images are split into clamp(floor(n t / (I *
+  // min_cell_points)), 1, cells_per_image) cells. With one or two selected
+  // points per cell the cover fills every cell with whatever points it holds,
+  // short tracks included, where whole images keep the long tracks a query
+  // shares: DTU scan37 at 0.3% of the point bytes registers 11 of 16 queries
+  // with 2x2 cells and 15 with whole images (tests/benchmarks/
+  // bench_operating_point.py --budget-basis points).
+  int min_cell_points = 4;
   // K: selected points each database image should see; a cell needs
   // ceil(K / q) of them (hybrid), an image K (kcover, kcd).
   int K = 100;
@@ -184,6 +197,9 @@ struct CompressionResult {
   int64_t compressed_bytes_used = 0;
   // Covering rounds started (0 for kRandom and kNone).
   int num_rounds = 0;
+  // Grid cells per image the hybrid cover used (CompressionOptions::
+  // min_cell_points); 0 for the other methods.
+  int cells_per_image = 0;
   // Gain recomputations of the lazy greedy.
   int64_t num_gain_evaluations = 0;
 };

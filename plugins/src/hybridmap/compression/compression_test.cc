@@ -149,6 +149,9 @@ TEST(CompressionOptions, CheckNamesField) {
   o.cells_per_image = 0;
   expect_field(o, "cells_per_image");
   o = {};
+  o.min_cell_points = -1;
+  expect_field(o, "min_cell_points");
+  o = {};
   o.K = -1;
   expect_field(o, "K");
   o = {};
@@ -284,12 +287,63 @@ TEST(Hybrid, CoversEveryCellWithTheExpectedPoints) {
       {0, 1, 2, 3, 4, 5, 6, 7}, 2, 8);
   CompressionOptions options;
   options.cells_per_image = 4;
+  options.min_cell_points = 0;  // the grid whatever the budget
   options.K = 4;
   options.full_share = 1.0;
   // Room for exactly four full points.
   const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 400);
   EXPECT_EQ(AsSet(r.full_points), std::set<int64_t>({0, 4, 5, 6}));
   EXPECT_EQ(r.num_rounds, 1);
+}
+
+// A budget of about one point per image: the 2x2 grid would spend the second
+// point on a single-image point in an empty cell; whole images (the cells
+// min_cell_points allows) keep the second two-image point.
+TEST(Hybrid, BudgetTooSmallForTheGridCoversWholeImages) {
+  const CompressionProblem problem = MakeProblem(
+      {
+          {{0, 10, 10}, {1, 10, 10}},  // 0: cell 0 of both
+          {{0, 20, 20}, {1, 20, 20}},  // 1: cell 0 of both
+          {{0, 70, 70}},               // 2: image 0 cell 3
+          {{1, 70, 70}},               // 3: image 1 cell 3
+      },
+      {0, 1, 2, 3}, 2, 4);
+  CompressionOptions options;
+  options.full_share = 1.0;
+  // Two full points: 1.5 observations per image, below 4 x min_cell_points.
+  const CompressionResult whole = SelectPoints(problem, options, UnitCosts(), 200);
+  EXPECT_EQ(whole.cells_per_image, 1);
+  EXPECT_EQ(AsSet(whole.full_points), std::set<int64_t>({0, 1}));
+
+  options.min_cell_points = 0;  // always the 2x2 grid
+  const CompressionResult grid = SelectPoints(problem, options, UnitCosts(), 200);
+  EXPECT_EQ(grid.cells_per_image, 4);
+  ASSERT_EQ(grid.full_points.size(), 2u);
+  EXPECT_LE(grid.full_points[0], 1);  // 0 and 1 tie
+  EXPECT_GE(grid.full_points[1], 2);
+}
+
+// The cells follow the budget's observations per image (n t / I) and give
+// the same selection as that many cells set directly.
+TEST(Hybrid, CellsPerImageFollowTheBudget) {
+  const CompressionProblem problem = RandomProblem(4000, 20, 500, 11);
+  const double track = static_cast<double>(problem.NumObservations()) / problem.NumPoints();
+  CompressionOptions options;
+  options.full_share = 1.0;
+  for (const int points : {10, 40, 80, 200, 2000}) {
+    const double per_image = points * track / 20;
+    const int expected = std::clamp(static_cast<int>(std::floor(per_image / 4)), 1, 4);
+    const CompressionResult r = SelectPoints(problem, options, UnitCosts(), points * 100);
+    EXPECT_EQ(r.cells_per_image, expected) << points << " points";
+    CompressionOptions fixed = options;
+    fixed.cells_per_image = expected;
+    fixed.min_cell_points = 0;
+    const CompressionResult same = SelectPoints(problem, fixed, UnitCosts(), points * 100);
+    EXPECT_EQ(same.cells_per_image, expected);
+    EXPECT_EQ(r.full_points, same.full_points) << points << " points";
+  }
+  options.method = CompressionMethod::kKCover;
+  EXPECT_EQ(SelectPoints(problem, options, UnitCosts(), 4000).cells_per_image, 0);
 }
 
 // With a budget that allows it, every cell of a random scene reaches its

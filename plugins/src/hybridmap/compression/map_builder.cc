@@ -75,7 +75,10 @@ HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>
   Report(progress, CompressionMethodName(options.method) + ": " +
                        std::to_string(result.full_points.size()) + " full, " +
                        std::to_string(result.compressed_points.size()) + " compressed points, " +
-                       std::to_string(result.num_rounds) + " covering rounds");
+                       std::to_string(result.num_rounds) + " covering rounds" +
+                       (options.method == CompressionMethod::kHybrid
+                            ? ", " + std::to_string(result.cells_per_image) + " cells per image"
+                            : std::string()));
 
   const int64_t num_full = static_cast<int64_t>(result.full_points.size());
   map.full_xyz.resize(num_full, 3);

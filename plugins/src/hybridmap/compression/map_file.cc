@@ -73,6 +73,7 @@ void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path)
   attr("budget", fraction);
   attr("compression", PackPairs({{"budget", o.BudgetText()},
                                  {"cells_per_image", std::to_string(o.cells_per_image)},
+                                 {"min_cell_points", std::to_string(o.min_cell_points)},
                                  {"K", std::to_string(o.K)},
                                  {"budget_cover", o.budget_cover ? "1" : "0"},
                                  {"beta", std::to_string(o.beta)},
@@ -336,6 +337,8 @@ HybridMap ReadMap(const std::string& path) {
     };
     o.SetBudget(get("budget"));
     o.cells_per_image = std::stoi(get("cells_per_image"));
+    // Maps written before the option always used cells_per_image cells.
+    o.min_cell_points = c.count("min_cell_points") ? std::stoi(c.at("min_cell_points")) : 0;
     o.K = std::stoi(get("K"));
     o.budget_cover = c.count("budget_cover") == 0 || c.at("budget_cover") == "1";
     o.beta = std::stoi(get("beta"));
