@@ -637,6 +637,21 @@ properties:
         description: >
           Share of the point budget spent on full points (hybrid); the rest,
           and whatever full selection leaves unspent, goes to compressed points.
+      compressed_order:
+        type: string
+        enum: [track, occupancy]
+        default: track
+        description: >
+          hybrid: which of the points left after full selection become
+          compressed points. track: most observing database images first,
+          then lower scene-wide word occupancy; occupancy: the paper's order
+          (Section 3.2), lowest word occupancy first, then more images. A
+          compressed point adds an inlier only when the query sees it, and a
+          point seen by more database images is more likely seen; the
+          occupancy order keeps multi-matches few but spends the budget on
+          rare-word points of short tracks. At 0.15% of the point bytes DTU
+          scan37 registers 15 of 16 queries with track and 9 with occupancy
+          (tests/benchmarks/bench_operating_point.py --budget-basis points).
       kcd_distance:
         type: number
         exclusiveMinimum: 0

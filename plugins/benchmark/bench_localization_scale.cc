@@ -243,7 +243,11 @@ int Run(int argc, const char* const* argv) {
            "compression.budget_cover of every map (the workflow's default)");
   args.Add("full_share", &po.compression.full_share,
            "compression.full_share of the hybrid maps (the workflow's default)");
+  std::string compressed_order = CompressedOrderName(po.compression.compressed_order);
+  args.Add("compressed_order", &compressed_order,
+           "compression.compressed_order of the hybrid maps (the workflow's default)");
   if (!args.Parse(argc, argv)) return 0;
+  po.compression.compressed_order = CompressedOrderFromName(compressed_order);
   const std::vector<std::string> methods = SplitCommaList(methods_text);
   std::vector<double> budgets;
   for (const std::string& item : SplitCommaList(budgets_text)) budgets.push_back(std::stod(item));

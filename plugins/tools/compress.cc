@@ -39,11 +39,15 @@ void Run(int argc, const char* const* argv) {
   args.AddConfig("compression.beta", &options.beta, "selected points per word at which alpha = 0");
   args.AddConfig("compression.full_share", &options.full_share,
                  "share of the point budget for full points (hybrid)");
+  std::string compressed_order = CompressedOrderName(options.compressed_order);
+  args.AddConfig("compression.compressed_order", &compressed_order,
+                 "track (most observing images first) | occupancy (rarest word first; hybrid)");
   args.AddConfig("compression.kcd_distance", &options.kcd_distance,
                  "kcd: descriptor distance at which the penalty vanishes");
   args.AddConfig("compression.seed", &options.seed, "tie-breaking / random seed");
   if (!args.Parse(argc, argv)) return;
   options.method = CompressionMethodFromName(method);
+  options.compressed_order = CompressedOrderFromName(compressed_order);
   options.SetBudget(budget_text);
   options.Check();
   RunCompress(inputs, options, output, StderrProgress("compress"));

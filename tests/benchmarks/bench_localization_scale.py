@@ -102,8 +102,10 @@ registered_pct=98.0 median_ms=3.50 p90_ms=4.26 ms_ratio_1.9M_vs_100K=1.071`. Sta
 words at both sizes: 100K 4.42 -> 1.9M 3.44 ms (ratio 0.78; the 100K run's words and refinement
 stages were 35-40% slower than in the run above, so this ratio carries the machine's noise).
 With hybrid cells that follow the budget (compression.min_cell_points: fewer than 4 cells per
-image from 100K on; 1.9M: 6,328 full points instead of 6,307), at load 0.8-2.0: 1.96 / 3.05 / 2.99 / 3.39 ms, 98 / 99 / 99 / 98%
-registered (all correct), last line `... median_ms=3.39 p90_ms=4.37 ms_ratio_1.9M_vs_100K=1.109`.
+image from 100K on) and compressed points by track length (compression.compressed_order: track;
+a query gets 2.5K multi-matches at 100K and 10.8K at 1.9M, 0.7K and 8.9K before), at load
+1.3-2.4: 3.05 / 3.42 / 3.41 / 3.72 ms, 96 / 99 / 99 / 99% registered (all correct), last line
+`... median_ms=3.72 p90_ms=4.92 ms_ratio_1.9M_vs_100K=1.087`.
 
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>

@@ -234,9 +234,10 @@ void SelectRandom(const CompressionProblem& problem, const std::vector<int32_t>&
 
 // Section 3.2: points not selected as full, lowest scene-wide word occupancy
 // first (ties: more observing images, then seeded rank), as many as fit.
-void SelectCompressed(const CompressionProblem& problem, const std::vector<int32_t>& num_images,
-                      const std::vector<uint32_t>& rank, const std::vector<uint8_t>& is_full,
-                      const PointCosts& costs, int64_t budget, CompressionResult* result) {
+void SelectCompressed(const CompressionProblem& problem, CompressedOrder order,
+                      const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
+                      const std::vector<uint8_t>& is_full, const PointCosts& costs, int64_t budget,
+                      CompressionResult* result) {
   const int64_t num_points = problem.NumPoints();
   std::vector<int32_t> occupancy(problem.num_words, 0);
   for (const int32_t w : problem.point_word) ++occupancy[w];
@@ -245,7 +246,28 @@ void SelectCompressed(const CompressionProblem& problem, const std::vector<int32
   for (int64_t p = 0; p < num_points; ++p) {
     if (!is_full[p]) candidates.push_back(p);
   }
+  // kTrack: each word's longest-track candidate first (longest first), then
+  // the occupancy order; 1 marks those candidates.
+  std::vector<uint8_t> word_first;
+  if (order == CompressedOrder::kTrack) {
+    std::vector<int64_t> by_word = candidates;
+    std::sort(by_word.begin(), by_word.end(), [&](int64_t a, int64_t b) {
+      const int32_t wa = problem.point_word[a], wb = problem.point_word[b];
+      if (wa != wb) return wa < wb;
+      if (num_images[a] != num_images[b]) return num_images[a] > num_images[b];
+      return rank[a] < rank[b];
+    });
+    word_first.assign(num_points, 0);
+    for (size_t k = 0; k < by_word.size(); ++k) {
+      if (k == 0 || problem.point_word[by_word[k]] != problem.point_word[by_word[k - 1]]) {
+        word_first[by_word[k]] = 1;
+      }
+    }
+  }
   const auto before = [&](int64_t a, int64_t b) {
+    if (!word_first.empty() && word_first[a] != word_first[b]) return word_first[a] > word_first[b];
+    const bool by_track = !word_first.empty() && word_first[a];
+    if (by_track && num_images[a] != num_images[b]) return num_images[a] > num_images[b];
     const int32_t oa = occupancy[problem.point_word[a]];
     const int32_t ob = occupancy[problem.point_word[b]];
     if (oa != ob) return oa < ob;
@@ -286,6 +308,23 @@ CompressionMethod CompressionMethodFromName(const std::string& name) {
     if (CompressionMethodName(m) == name) return m;
   }
   ThrowField("method", name, "must be one of hybrid, kcover, kcd, random, none");
+}
+
+std::string CompressedOrderName(CompressedOrder order) {
+  switch (order) {
+    case CompressedOrder::kTrack:
+      return "track";
+    case CompressedOrder::kOccupancy:
+      return "occupancy";
+  }
+  throw std::invalid_argument("unknown CompressedOrder value");
+}
+
+CompressedOrder CompressedOrderFromName(const std::string& name) {
+  for (const CompressedOrder o : {CompressedOrder::kTrack, CompressedOrder::kOccupancy}) {
+    if (CompressedOrderName(o) == name) return o;
+  }
+  ThrowField("compressed_order", name, "must be one of track, occupancy");
 }
 
 void CompressionOptions::Check() const {
@@ -557,7 +596,7 @@ void SelectHybrid(const CompressionProblem& problem, const CompressionOptions& o
               num_images, rank, costs, result.full_budget_bytes, weight, on_select, &result);
   std::vector<uint8_t> is_full(num_points, 0);
   for (const int64_t p : result.full_points) is_full[p] = 1;
-  SelectCompressed(problem, num_images, rank, is_full, costs,
+  SelectCompressed(problem, options.compressed_order, num_images, rank, is_full, costs,
                    point_budget_bytes - result.full_bytes_used, &result);
 }
 

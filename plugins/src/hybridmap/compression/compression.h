@@ -6,7 +6,8 @@
 //    for Visual Localization", CVPR 2019, Section 3. Full points by a weighted
 //    K-cover over image grid cells (Eq. 3) with the word-occupancy weight
 //    alpha(p) = 1 - |P'_w| / beta (Eq. 2); compressed points (position + word)
-//    from the rest, lowest word occupancy first (Section 3.2).
+//    from the rest, longest tracks first (the paper's lowest word occupancy
+//    first, Section 3.2, as an option; CompressionOptions::compressed_order).
 //  - kKCover: Li, Snavely, Huttenlocher, ECCV 2010: K-cover over whole images,
 //    gain = number of not-yet-covered images observing the point.
 //  - kKCD: Cao & Snavely, CVPR 2014 style: K-cover over whole images whose
@@ -37,8 +38,8 @@
 // Tie-breaking (deterministic for a given seed): equal gains are broken by a
 // seeded random permutation of the point indices (lower rank first), so ties do
 // not favour the order in which the scene happens to list its points. Compressed
-// points are ordered by (scene-wide occupancy of their word ascending, number
-// of observing images descending, seeded rank ascending).
+// points are ordered by CompressionOptions::compressed_order, ties by seeded
+// rank ascending.
 //
 // Budget. Costs come from the map layout (see map_file.h): a full point costs
 // full_point_bytes + image_ref_bytes * (number of distinct observing images),
@@ -60,10 +61,24 @@ namespace hybridmap {
 
 enum class CompressionMethod { kHybrid, kKCover, kKCD, kRandom, kNone };
 
+// Order in which hybrid fills its compressed-point budget (the points left
+// after full selection; CompressionOptions::compressed_order).
+enum class CompressedOrder {
+  // First the longest-track candidate of each word (most observing database
+  // images), longest first; then the rest in the kOccupancy order.
+  kTrack,
+  // The paper's (Section 3.2): lowest scene-wide word occupancy first, then
+  // more observing images, then seeded rank.
+  kOccupancy,
+};
+
 // "hybrid", "kcover", "kcd", "random", "none".
 std::string CompressionMethodName(CompressionMethod method);
 // Inverse of CompressionMethodName; throws std::invalid_argument.
 CompressionMethod CompressionMethodFromName(const std::string& name);
+// "track", "occupancy"; and the inverse (throws std::invalid_argument).
+std::string CompressedOrderName(CompressedOrder order);
+CompressedOrder CompressedOrderFromName(const std::string& name);
 
 // Defaults must agree with the `compression:` block of
 // schemas/config.schema.yaml (checked by the tests via `compress
@@ -111,6 +126,19 @@ struct CompressionOptions {
   // Share of the point budget spent on full points (hybrid); the rest, plus
   // whatever full selection leaves unspent, goes to compressed points.
   double full_share = 0.75;
+  // Which of the remaining points become compressed points (hybrid). A
+  // compressed point only adds inliers to a hypothesis when the query sees
+  // it, and a point seen by more database images is more likely seen by a
+  // query. The paper's occupancy order keeps multi-matches few but, at
+  // budgets of fewer compressed points than words, spends them all on
+  // rare-word points of short tracks that queries seldom see; kTrack gives
+  // each word its longest-track point first, so a word still holds at most
+  // one before the occupancy order fills the rest. At 0.2% of the point bytes
+  // DTU scan37 registers 15 of 16 queries with kTrack and 13 with kOccupancy;
+  // at 1.5% of the 1.9M-point synthetic map, a query gets 10.8K multi-matches
+  // instead of 8.9K (tests/benchmarks/bench_operating_point.py --budget-basis
+  // points, bench_localization_scale.py).
+  CompressedOrder compressed_order = CompressedOrder::kTrack;
   // kcd: L2 distance between uint8 SIFT descriptors (norm ~512) at and above
   // which a candidate is not penalised; alpha = min(1, d_min / kcd_distance).
   double kcd_distance = 200.0;

@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <random>
 #include <set>
@@ -440,6 +441,7 @@ TEST(Hybrid, CompressedPointsPreferLowWordOccupancy) {
   options.full_share = 0.77;
   options.K = 1;
   options.cells_per_image = 1;
+  options.compressed_order = CompressedOrder::kOccupancy;
   // 130 bytes: floor(0.77 * 130) = 100 for one full point, 30 for three
   // compressed points.
   const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 130);
@@ -449,28 +451,91 @@ TEST(Hybrid, CompressedPointsPreferLowWordOccupancy) {
   EXPECT_EQ(AsSet({r.compressed_points[1], r.compressed_points[2]}), std::set<int64_t>({2, 3}));
 }
 
+TEST(Hybrid, CompressedPointsPreferLongTracks) {
+  // Point 0 (four images) is the full point; the others compete for two
+  // compressed slots. Points 1 and 2 are seen by one image, each alone in its
+  // word; points 3 and 4 by three images, in words they share with the
+  // one-image points 5 and 6.
+  const CompressionProblem problem = MakeProblem({{{0, 5, 5}, {1, 5, 5}, {2, 5, 5}, {3, 5, 5}},
+                                                  {{0, 6, 6}},
+                                                  {{1, 7, 7}},
+                                                  {{0, 8, 8}, {1, 8, 8}, {2, 8, 8}},
+                                                  {{0, 9, 9}, {1, 9, 9}, {2, 9, 9}},
+                                                  {{2, 9, 9}},
+                                                  {{3, 9, 9}}},
+                                                 {0, 1, 2, 3, 4, 3, 4}, 4, 5);
+  CompressionOptions options;
+  options.full_share = 0.84;
+  options.K = 1;
+  options.cells_per_image = 1;
+  // 120 bytes: floor(0.84 * 120) = 100 for one full point, 20 for two
+  // compressed points.
+  const CompressionResult track = SelectPoints(problem, options, UnitCosts(), 120);
+  EXPECT_EQ(track.full_points, std::vector<int64_t>({0}));
+  EXPECT_EQ(AsSet(track.compressed_points), std::set<int64_t>({3, 4}));
+  // Five slots (floor(0.67 * 150) = 100, 50 left): every word's longest
+  // track first, 3 and 4 before 1 and 2, then one of 5 and 6.
+  CompressionOptions five = options;
+  five.full_share = 0.67;
+  const CompressionResult more = SelectPoints(problem, five, UnitCosts(), 150);
+  ASSERT_EQ(more.compressed_points.size(), 5u);
+  EXPECT_EQ(AsSet({more.compressed_points[0], more.compressed_points[1]}),
+            std::set<int64_t>({3, 4}));
+  EXPECT_EQ(AsSet({more.compressed_points[2], more.compressed_points[3]}),
+            std::set<int64_t>({1, 2}));
+  EXPECT_GE(more.compressed_points[4], 5);
+  options.compressed_order = CompressedOrder::kOccupancy;
+  const CompressionResult occupancy = SelectPoints(problem, options, UnitCosts(), 120);
+  EXPECT_EQ(occupancy.full_points, std::vector<int64_t>({0}));
+  EXPECT_EQ(AsSet(occupancy.compressed_points), std::set<int64_t>({1, 2}));
+}
+
+TEST(CompressedOrder, NamesRoundTrip) {
+  for (const CompressedOrder o : {CompressedOrder::kTrack, CompressedOrder::kOccupancy}) {
+    EXPECT_EQ(CompressedOrderFromName(CompressedOrderName(o)), o);
+  }
+  EXPECT_THROW(CompressedOrderFromName("coverage"), std::invalid_argument);
+}
+
 TEST(Hybrid, CompressedSelectionStopsAtBudget) {
   const CompressionProblem problem = RandomProblem(2000, 10, 300, 3);
-  CompressionOptions options;
-  const PointCosts costs = UnitCosts();
-  const CompressionResult r = SelectPoints(problem, options, costs, 10000);
-  // 7500 for full points (75 points), 2500 + unspent for compressed.
-  EXPECT_EQ(r.full_budget_bytes, 7500);
-  EXPECT_EQ(r.full_points.size(), 75u);
-  EXPECT_EQ(r.compressed_points.size(), 250u);
-  // Occupancy of compressed points' words is no larger than that of any
-  // point left out.
+  const std::vector<int32_t> num_images = CountObservingImages(problem);
   std::vector<int> occupancy(problem.num_words, 0);
   for (const int32_t w : problem.point_word) ++occupancy[w];
-  std::set<int64_t> taken = AsSet(r.full_points);
-  int max_taken = 0;
-  for (const int64_t p : r.compressed_points) {
-    taken.insert(p);
-    max_taken = std::max(max_taken, occupancy[problem.point_word[p]]);
-  }
-  for (int64_t p = 0; p < problem.NumPoints(); ++p) {
-    if (!taken.count(p)) {
-      EXPECT_GE(occupancy[problem.point_word[p]], max_taken);
+  for (const CompressedOrder order : {CompressedOrder::kTrack, CompressedOrder::kOccupancy}) {
+    CompressionOptions options;
+    options.compressed_order = order;
+    const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 10000);
+    // 7500 for full points (75 points), 2500 + unspent for compressed.
+    EXPECT_EQ(r.full_budget_bytes, 7500);
+    EXPECT_EQ(r.full_points.size(), 75u);
+    EXPECT_EQ(r.compressed_points.size(), 250u);
+    std::set<int64_t> full = AsSet(r.full_points), compressed = AsSet(r.compressed_points);
+    if (order == CompressedOrder::kTrack) {
+      // Fewer slots (250) than words (300): one point per word, and no word
+      // left out has a candidate seen by more images than a point taken.
+      std::set<int32_t> words;
+      int fewest_taken = std::numeric_limits<int>::max();
+      for (const int64_t p : r.compressed_points) {
+        EXPECT_TRUE(words.insert(problem.point_word[p]).second) << "word " << problem.point_word[p];
+        fewest_taken = std::min(fewest_taken, num_images[p]);
+      }
+      for (int64_t p = 0; p < problem.NumPoints(); ++p) {
+        if (!full.count(p) && !words.count(problem.point_word[p])) {
+          EXPECT_LE(num_images[p], fewest_taken) << "point " << p;
+        }
+      }
+    } else {
+      // No point left out is in a word with fewer points than a point taken.
+      int most_taken = 0;
+      for (const int64_t p : r.compressed_points) {
+        most_taken = std::max(most_taken, occupancy[problem.point_word[p]]);
+      }
+      for (int64_t p = 0; p < problem.NumPoints(); ++p) {
+        if (!full.count(p) && !compressed.count(p)) {
+          EXPECT_GE(occupancy[problem.point_word[p]], most_taken) << "point " << p;
+        }
+      }
     }
   }
 }

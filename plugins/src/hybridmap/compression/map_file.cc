@@ -78,6 +78,7 @@ void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path)
                                  {"budget_cover", o.budget_cover ? "1" : "0"},
                                  {"beta", std::to_string(o.beta)},
                                  {"full_share", ExactDouble(o.full_share)},
+                                 {"compressed_order", CompressedOrderName(o.compressed_order)},
                                  {"kcd_distance", ExactDouble(o.kcd_distance)},
                                  {"seed", std::to_string(o.seed)}}));
   attr("budget_bytes", a.budget_bytes);
@@ -343,6 +344,10 @@ HybridMap ReadMap(const std::string& path) {
     o.budget_cover = c.count("budget_cover") == 0 || c.at("budget_cover") == "1";
     o.beta = std::stoi(get("beta"));
     o.full_share = std::stod(get("full_share"));
+    // Maps written before the option used the occupancy order.
+    o.compressed_order = c.count("compressed_order")
+                             ? CompressedOrderFromName(c.at("compressed_order"))
+                             : CompressedOrder::kOccupancy;
     o.kcd_distance = std::stod(get("kcd_distance"));
     o.seed = std::stoull(get("seed"));
   } catch (const std::invalid_argument& e) {
