@@ -77,7 +77,7 @@ HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>
                        std::to_string(result.compressed_points.size()) + " compressed points, " +
                        std::to_string(result.num_rounds) + " covering rounds" +
                        (options.method == CompressionMethod::kHybrid
-                            ? ", " + std::to_string(result.cells_per_image) + " cells per image"
+                            ? ", cells per image: " + std::to_string(result.cells_per_image)
                             : std::string()));
 
   const int64_t num_full = static_cast<int64_t>(result.full_points.size());
