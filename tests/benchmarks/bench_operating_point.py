@@ -51,9 +51,13 @@ Usage:
 
 The work dir keeps the SfM results: a second run only redoes what changed.
 `--seed-from DIR` copies the SfM results of an earlier run of the same
-scenes and split (DIR/results/{scene}/{sfm,scene.h5,queries.h5}, times
-kept) into a fresh work dir and runs with `--rerun-triggers mtime`, so that
-only the stages after SfM run (vocabulary, words, maps, localization).
+scenes and split (DIR/results/{scene}/{sfm,scene.h5,queries.h5}) into a
+fresh work dir, stamps the copies as made just now (SfM first, then
+scene.h5 and queries.h5) and runs with `--rerun-triggers mtime`, so that only
+the stages after SfM run (vocabulary, words, maps, localization) even when
+the photos were copied again since that run (../shared/data's files get new
+times when the data is refreshed). The seed is trusted to come from the
+same photos: seed only from a run of these scenes.
 """
 
 from __future__ import annotations
@@ -61,9 +65,11 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import yaml
@@ -157,16 +163,21 @@ def main() -> None:
     workdir = args.workdir.resolve()
     workdir.mkdir(parents=True, exist_ok=True)
     if args.seed_from:
+        made = time.time() - 2  # SfM's outputs, then 1 s later what is made from them
         for scene in scenes:
             source, target = args.seed_from / "results" / scene, workdir / "results" / scene
             target.mkdir(parents=True, exist_ok=True)
-            for name in ("sfm", "scene.h5", "queries.h5"):
-                if (source / name).exists() and not (target / name).exists():
-                    copy = shutil.copytree if (source / name).is_dir() else shutil.copy2
-                    copy(source / name, target / name)
             queries = args.seed_from / f"{scene}-queries.txt"
             if queries.is_file() and not (workdir / queries.name).exists():
                 shutil.copy2(queries, workdir / queries.name)
+                os.utime(workdir / queries.name, (made - 1, made - 1))
+            for name, stamp in (("sfm", made), ("scene.h5", made + 1), ("queries.h5", made + 1)):
+                if (source / name).exists() and not (target / name).exists():
+                    copy = shutil.copytree if (source / name).is_dir() else shutil.copy2
+                    copy(source / name, target / name)
+                    copied = target / name
+                    for path in [copied, *(copied.rglob("*") if copied.is_dir() else [])]:
+                        os.utime(path, (stamp, stamp))
         args.rerun_triggers = args.rerun_triggers or ["mtime"]
     config = {
         "scenes": {s: scene_config(s, workdir) for s in scenes},
