@@ -80,9 +80,6 @@ CoverSpec CellCover(const CompressionProblem& problem, int cells_per_image, int 
   return spec;
 }
 
-// Lazy greedy weighted K-cover with covering rounds (see compression.h).
-// weight(p) >= 0 must not increase as points are selected; on_select(p) is
-// called after each selection.
 // Observations of the full points `budget` holds at their mean cost and mean
 // track length (n t in CompressionOptions::budget_cover).
 double BudgetObservations(const CompressionProblem& problem, const std::vector<int32_t>& num_images,
@@ -99,35 +96,29 @@ double BudgetObservations(const CompressionProblem& problem, const std::vector<i
   return points * track;
 }
 
-// The need of CompressionOptions::budget_cover: at most what `budget` can
-// cover with points of mean cost and mean track length.
-int BudgetCoverNeed(const CompressionProblem& problem, const CoverSpec& spec,
-                    const std::vector<int32_t>& num_images, const PointCosts& costs,
-                    int64_t budget) {
-  if (problem.NumPoints() == 0 || spec.num_elements == 0) return spec.need;
-  const double need = std::floor(BudgetObservations(problem, num_images, costs, budget) /
-                                 static_cast<double>(spec.num_elements));
-  return static_cast<int>(std::clamp(need, 1.0, static_cast<double>(spec.need)));
-}
-
-// Cells per image of the hybrid cover (CompressionOptions::min_cell_points).
+// Cells per image of the hybrid cover (CompressionOptions::min_cell_points),
+// from the budget's BudgetObservations.
 int BudgetCellsPerImage(const CompressionProblem& problem, const CompressionOptions& options,
-                        const std::vector<int32_t>& num_images, const PointCosts& costs,
-                        int64_t budget) {
+                        double observations) {
   if (options.min_cell_points == 0 || problem.NumImages() == 0) return options.cells_per_image;
-  const double per_image = BudgetObservations(problem, num_images, costs, budget) /
-                           static_cast<double>(problem.NumImages());
+  const double per_image = observations / static_cast<double>(problem.NumImages());
   const double cells = std::floor(per_image / options.min_cell_points);
   return static_cast<int>(std::clamp(cells, 1.0, static_cast<double>(options.cells_per_image)));
 }
 
+// CompressionOptions::budget_cover: caps the need of `spec` at what the
+// budget's BudgetObservations cover.
 CoverSpec WithBudgetCover(CoverSpec spec, const CompressionProblem& problem,
-                          const CompressionOptions& options, const std::vector<int32_t>& num_images,
-                          const PointCosts& costs, int64_t budget) {
-  if (options.budget_cover) spec.need = BudgetCoverNeed(problem, spec, num_images, costs, budget);
+                          const CompressionOptions& options, double observations) {
+  if (!options.budget_cover || problem.NumPoints() == 0 || spec.num_elements == 0) return spec;
+  const double need = std::floor(observations / static_cast<double>(spec.num_elements));
+  spec.need = static_cast<int>(std::clamp(need, 1.0, static_cast<double>(spec.need)));
   return spec;
 }
 
+// Lazy greedy weighted K-cover with covering rounds (see compression.h).
+// weight(p) >= 0 must not increase as points are selected; on_select(p) is
+// called after each selection.
 template <typename WeightFn, typename OnSelectFn>
 void GreedyCover(const CompressionProblem& problem, const CoverSpec& spec,
                  const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
@@ -232,8 +223,8 @@ void SelectRandom(const CompressionProblem& problem, const std::vector<int32_t>&
   result->full_bytes_used = budget - remaining;
 }
 
-// Section 3.2: points not selected as full, lowest scene-wide word occupancy
-// first (ties: more observing images, then seeded rank), as many as fit.
+// Section 3.2: points not selected as full, as many as fit, in the order of
+// CompressionOptions::compressed_order.
 void SelectCompressed(const CompressionProblem& problem, CompressedOrder order,
                       const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
                       const std::vector<uint8_t>& is_full, const PointCosts& costs, int64_t budget,
@@ -250,18 +241,17 @@ void SelectCompressed(const CompressionProblem& problem, CompressedOrder order,
   // the occupancy order; 1 marks those candidates.
   std::vector<uint8_t> word_first;
   if (order == CompressedOrder::kTrack) {
-    std::vector<int64_t> by_word = candidates;
-    std::sort(by_word.begin(), by_word.end(), [&](int64_t a, int64_t b) {
-      const int32_t wa = problem.point_word[a], wb = problem.point_word[b];
-      if (wa != wb) return wa < wb;
-      if (num_images[a] != num_images[b]) return num_images[a] > num_images[b];
-      return rank[a] < rank[b];
-    });
-    word_first.assign(num_points, 0);
-    for (size_t k = 0; k < by_word.size(); ++k) {
-      if (k == 0 || problem.point_word[by_word[k]] != problem.point_word[by_word[k - 1]]) {
-        word_first[by_word[k]] = 1;
+    std::vector<int64_t> longest(problem.num_words, -1);
+    for (const int64_t p : candidates) {
+      int64_t& best = longest[problem.point_word[p]];
+      if (best < 0 || num_images[p] > num_images[best] ||
+          (num_images[p] == num_images[best] && rank[p] < rank[best])) {
+        best = p;
       }
+    }
+    word_first.assign(num_points, 0);
+    for (const int64_t p : longest) {
+      if (p >= 0) word_first[p] = 1;
     }
   }
   const auto before = [&](int64_t a, int64_t b) {
@@ -566,8 +556,8 @@ void SelectKCD(const CompressionProblem& problem, const CompressionOptions& opti
                          desc + (p + 1) * kDescriptorDim);
   };
   GreedyCover(problem,
-              WithBudgetCover(ImageCover(problem, options.K), problem, options, num_images, costs,
-                              point_budget_bytes),
+              WithBudgetCover(ImageCover(problem, options.K), problem, options,
+                              BudgetObservations(problem, num_images, costs, point_budget_bytes)),
               num_images, rank, costs, point_budget_bytes, weight, on_select, &result);
 }
 
@@ -588,11 +578,12 @@ void SelectHybrid(const CompressionProblem& problem, const CompressionOptions& o
     return std::max(0.0, beta - word_selected[problem.point_word[p]]);
   };
   const auto on_select = [&](int64_t p) { ++word_selected[problem.point_word[p]]; };
-  result.cells_per_image =
-      BudgetCellsPerImage(problem, options, num_images, costs, result.full_budget_bytes);
+  const double observations =
+      BudgetObservations(problem, num_images, costs, result.full_budget_bytes);
+  result.cells_per_image = BudgetCellsPerImage(problem, options, observations);
   GreedyCover(problem,
               WithBudgetCover(CellCover(problem, result.cells_per_image, options.K), problem,
-                              options, num_images, costs, result.full_budget_bytes),
+                              options, observations),
               num_images, rank, costs, result.full_budget_bytes, weight, on_select, &result);
   std::vector<uint8_t> is_full(num_points, 0);
   for (const int64_t p : result.full_points) is_full[p] = 1;
@@ -635,8 +626,8 @@ CompressionResult SelectPoints(const CompressionProblem& problem, const Compress
       result.full_budget_bytes = point_budget_bytes;
       GreedyCover(
           problem,
-          WithBudgetCover(ImageCover(problem, options.K), problem, options, num_images, costs,
-                          point_budget_bytes),
+          WithBudgetCover(ImageCover(problem, options.K), problem, options,
+                          BudgetObservations(problem, num_images, costs, point_budget_bytes)),
           num_images, rank, costs, point_budget_bytes, [](int64_t) { return 1.0; }, [](int64_t) {},
           &result);
       break;

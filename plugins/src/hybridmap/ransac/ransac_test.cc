@@ -86,6 +86,11 @@ std::vector<int64_t> RandomCovisibility(std::mt19937* gen, int n, int num_images
   return offsets;
 }
 
+// Whether every index of `sample` is marked in `mask` (a clean sample).
+bool AllMarked(const std::vector<char>& mask, const std::vector<size_t>& sample) {
+  return std::all_of(sample.begin(), sample.end(), [&](size_t i) { return mask[i] != 0; });
+}
+
 // Shared observing image, by a scan of both sorted lists (the reference).
 bool ShareImage(const std::vector<int64_t>& offsets, const std::vector<int32_t>& images, size_t a,
                 size_t b) {
@@ -162,12 +167,9 @@ TEST(Samplers, AllInlierProbabilityMatchesTheSampleFrequency) {
   for (const size_t size : {size_t{3}, size_t{4}}) {
     const int trials = 200000;
     int covis_hits = 0, uniform_hits = 0;
-    auto all_in = [&](const std::vector<size_t>& s) {
-      return std::all_of(s.begin(), s.end(), [&](size_t i) { return mask[i] != 0; });
-    };
     for (int t = 0; t < trials; ++t) {
-      if (covis.Sample(size, &rng, &sample) && all_in(sample)) ++covis_hits;
-      if (uniform.Sample(size, &rng, &sample) && all_in(sample)) ++uniform_hits;
+      if (covis.Sample(size, &rng, &sample) && AllMarked(mask, sample)) ++covis_hits;
+      if (uniform.Sample(size, &rng, &sample) && AllMarked(mask, sample)) ++uniform_hits;
     }
     const double pc = covis.AllInlierProbability(mask, size);
     const double pu = uniform.AllInlierProbability(mask, size);
@@ -210,7 +212,7 @@ TEST(CovisibilitySampler, WeightedDrawsFollowTheWeightsAndTheirProbability) {
       for (int t = 0; t < trials; ++t) {
         if (!weighted.Sample(size, &rng, &sample)) continue;
         ++first[sample[0]];
-        hits += std::all_of(sample.begin(), sample.end(), [&](size_t i) { return mask[i] != 0; });
+        hits += AllMarked(mask, sample);
         for (size_t k = 1; k < sample.size(); ++k)
           ASSERT_TRUE(weighted.CoVisible(sample[0], sample[k]));
       }
