@@ -436,7 +436,7 @@ properties:
       points_per_word:
         type: integer
         minimum: 1
-        default: 30
+        default: 100
         description: Size rule (size 0) - training scene points per word.
       min_size:
         type: integer

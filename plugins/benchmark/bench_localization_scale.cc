@@ -223,7 +223,7 @@ int Run(int argc, const char* const* argv) {
   args.Add("threads", &threads,
            "threads of scene generation, descriptors, vocabulary, words (localization: 1)");
   args.Add("vocabulary_size", &po.vocabulary_size,
-           "words of every size's vocabulary (0: the size rule, points / 30 in [250, 6000])");
+           "words of every size's vocabulary (0: the size rule, points / 100 in [250, 6000])");
   args.Add("max_centre_error", &po.max_centre_error, "correct pose: camera centre error (m)");
   args.Add("max_rotation_error_deg", &po.max_rotation_error_deg,
            "correct pose: rotation error (degrees)");

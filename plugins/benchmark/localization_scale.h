@@ -7,7 +7,7 @@
 // default options (the config schema's defaults):
 //   descriptors  average_descriptors, integer_mean (ComputeIntegerMeans);
 //   vocabulary   train_vocabulary with vocabulary.size 0: the size rule
-//                points / 30 clamped to [250, 6000] (VocabularySizeForPoints),
+//                points / 100 clamped to [250, 6000] (VocabularySizeForPoints),
 //                k-means on up to 500,000 sampled observation descriptors,
 //                the vocabulary tree; written to and read back from a scratch
 //                vocabulary.h5, so the centres are the stored uint8 ones;

@@ -47,7 +47,7 @@ TEST(Tools, PrintDefaults) {
   const Result t = RunBinary("train_vocabulary", "--print-defaults", dir);
   EXPECT_EQ(t.code, 0);
   EXPECT_EQ(t.out,
-            "vocabulary:\n  size: 0\n  points_per_word: 30\n  min_size: 250\n  max_size: 6000\n"
+            "vocabulary:\n  size: 0\n  points_per_word: 100\n  min_size: 250\n  max_size: 6000\n"
             "  max_training_descriptors: 500000\n  iterations: 20\n"
             "  init: random\n  seed: 0\n  trees: 16\n  training_checks: 64\n"
             "  tree_branching: 10\n  tree_levels: 0\n  retrain_growth: 0.1\n");

@@ -15,8 +15,8 @@ queries see, so the same queries are localized against every size and only the
 distractors grow.
 
 Per size, at the workflow's defaults (plugins/benchmark/localization_scale.h):
-integer-mean descriptors, a vocabulary by the size rule (points / 30 clamped to
-[250, 6000], k-means on up to 500K observation descriptors), word assignment,
+integer-mean descriptors, a vocabulary by the size rule (points / 100 clamped
+to [250, 6000], k-means on up to 500K observation descriptors), word assignment,
 hybrid compression at 1.5%, then the default localizer on one thread, one query
 at a time. Printed: map sizes, per-stage seconds and peak memory (resident
 set, reset at each stage start), per-query medians of matches and times, and
@@ -106,6 +106,11 @@ image from 100K on) and compressed points by track length (compression.compresse
 a query gets 2.5K multi-matches at 100K and 10.8K at 1.9M, 0.7K and 8.9K before), at load
 1.3-2.4: 3.05 / 3.42 / 3.41 / 3.72 ms, 96 / 99 / 99 / 99% registered (all correct), last line
 `... median_ms=3.72 p90_ms=4.92 ms_ratio_1.9M_vs_100K=1.087`.
+With the size rule at 100 points a word (vocabulary.points_per_word; was 30: 13K 250 words
+instead of 434, 100K 1,002 instead of 3,341, 1M and 1.9M 6,000 either way), at load 1.5-1.7:
+2.36 / 3.22 / 3.29 / 3.94 ms, 98 / 99 / 99 / 99% registered (all correct), last line
+`points=1886884 registered_pct=99.0 median_ms=3.94 p90_ms=4.93 ms_ratio_1.9M_vs_100K=1.223`;
+the 1.9M map is the same as before (3.72 ms then), so its change is the machine's.
 
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>

@@ -36,7 +36,7 @@ def test_default_is_one_vocabulary_shared_by_every_scene(tmp_path):
     for text in rule_jobs(jobs, "assign_words") + rule_jobs(jobs, "localize"):
         assert "--vocabulary results/_shared/vocabulary.h5" in text
     # the size rule of the binary (vocabulary.size 0) unless a size is given
-    assert "--vocabulary.size=0" in shared and "--vocabulary.points_per_word=30" in shared
+    assert "--vocabulary.size=0" in shared and "--vocabulary.points_per_word=100" in shared
     # the copy it may keep instead of retraining
     assert "--previous results/_shared/vocabulary.previous.h5" in shared
     assert "--vocabulary.retrain_growth=0.1" in shared

@@ -46,7 +46,7 @@ void ExpectCorrectPoses(const ScaleRun& run) {
 TEST(SyntheticLocalization, QueriesRegisterWithCorrectPosesAtTheDefaults) {
   // Default compression (hybrid, 1.5%) and localization options.
   const ScaleRun run = RunSmallScene(ScalePipelineOptions());
-  EXPECT_EQ(run.words, 413);  // 12,400 / 30: the size rule
+  EXPECT_EQ(run.words, 250);  // 12,400 / 100 = 124: the size rule's least size
   ExpectCorrectPoses(run);
 }
 

@@ -75,7 +75,7 @@ struct TrainVocabularyOptions {
   // points_per_word / min_size / max_size below), resolved before training;
   // TrainVocabulary itself needs size >= 1.
   int size = 0;
-  int points_per_word = 30;
+  int points_per_word = 100;
   int min_size = 250;
   int max_size = 6000;
   // Cap on the training descriptors sampled from the observations of all

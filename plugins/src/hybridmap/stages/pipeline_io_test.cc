@@ -25,9 +25,10 @@ namespace hybridmap {
 namespace {
 
 TEST(VocabularySizeForPoints, RuleClampedToSizesAndDescriptors) {
-  TrainVocabularyOptions o;  // size 0: 30 points a word, clamped to [250, 6000]
-  EXPECT_EQ(VocabularySizeForPoints(35156, 166000, o), 1172);  // the four shared scenes
-  EXPECT_EQ(VocabularySizeForPoints(1668, 8614, o), 250);      // the tiny test scene
+  TrainVocabularyOptions o;  // size 0: 100 points a word, clamped to [250, 6000]
+  EXPECT_EQ(VocabularySizeForPoints(35156, 166000, o), 352);  // the four shared scenes
+  EXPECT_EQ(VocabularySizeForPoints(100000, 600000, o), 1000);
+  EXPECT_EQ(VocabularySizeForPoints(1668, 8614, o), 250);  // the tiny test scene
   EXPECT_EQ(VocabularySizeForPoints(1900000, 9000000, o), 6000);
   EXPECT_EQ(VocabularySizeForPoints(5000, 100, o), 100);  // never above the descriptors
   o.points_per_word = 10;
