@@ -172,16 +172,25 @@ def load_eval(path: str | os.PathLike | None) -> dict[str, Any] | None:
     return {"registered_fraction": float(fraction), "recall": {str(k): float(v) for k, v in recall.items()}}
 
 
-# The map layout publishing accepts (schemas/map_h5.md, format_version 2).
-MAP_FORMAT_VERSIONS = (2,)
-MAP_DATASETS = {  # name: (dtype kinds, itemsize or None for any, trailing shape)
+# The map layouts publishing accepts (schemas/map_h5.md): format_version 3,
+# and 2 (float64 poses and a camera table), which localization still reads.
+MAP_POINT_DATASETS = {  # name: (dtype kinds, itemsize or None for any, trailing shape)
     "full/xyz": ("f", 4, (3,)), "full/descriptor": ("u", 1, (128,)), "full/word": ("u", None, ()),
     "full/num_images": ("u", None, ()), "full/image_index": ("u", None, ()), "full/point_id": ("u", None, ()),
     "compressed/xyz": ("f", 4, (3,)), "compressed/word": ("u", None, ()), "compressed/point_id": ("u", None, ()),
-    "images/name": ("S", None, ()), "images/qvec": ("f", 8, (4,)), "images/tvec": ("f", 8, (3,)),
-    "images/ids": ("u", None, (2,)), "images/camera_model": ("S", None, ()),
-    "images/camera_size": ("u", None, (3,)), "images/camera_params": ("f", 8, None),
 }  # fmt: skip
+MAP_IMAGE_DATASETS = {
+    3: {
+        "images/name": ("S", None, ()), "images/qvec": ("f", 4, (4,)), "images/tvec": ("f", 4, (3,)),
+        "images/image_id": ("u", None, ()),
+    },
+    2: {
+        "images/name": ("S", None, ()), "images/qvec": ("f", 8, (4,)), "images/tvec": ("f", 8, (3,)),
+        "images/ids": ("u", None, (2,)), "images/camera_model": ("S", None, ()),
+        "images/camera_size": ("u", None, (3,)), "images/camera_params": ("f", 8, None),
+    },
+}  # fmt: skip
+MAP_FORMAT_VERSIONS = tuple(sorted(MAP_IMAGE_DATASETS))
 MAP_CHECKSUMS = ("scene", "descriptors", "words", "vocabulary")
 CHECKSUM_PATTERN = re.compile(r"fnv1a64:[0-9a-f]{16}")
 
@@ -264,7 +273,8 @@ def map_problem(path: str | os.PathLike) -> str | None:
             if words is None or int(words) <= 0:
                 return f"{path}: attribute vocabulary_num_words is missing or not positive"
             rows = {}
-            for name, (kind, size, trailing) in MAP_DATASETS.items():
+            datasets = {**MAP_POINT_DATASETS, **MAP_IMAGE_DATASETS[int(version)]}
+            for name, (kind, size, trailing) in datasets.items():
                 dataset = f.get(name)
                 if not isinstance(dataset, h5py.Dataset):
                     return f"{path}: missing dataset {name} (not a map.h5)"

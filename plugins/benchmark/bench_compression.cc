@@ -160,8 +160,8 @@ Timing TimeMethod(const BenchScene& scene, CompressionOptions options, const std
   for (int r = 0; r < std::max(1, repeat); ++r) {
     ResetPeak();
     const Timer timer;
-    t.map = BuildMap(scene.problem, scene.xyz, scene.cameras, scene.images, options,
-                     MapAttributes(), scratch, &t.selection);
+    t.map = BuildMap(scene.problem, scene.xyz, scene.images, options, MapAttributes(), scratch,
+                     &t.selection);
     const double s = timer.Seconds();
     t.seconds = r == 0 ? s : std::min(t.seconds, s);
     t.peak_mb = std::max(t.peak_mb, PeakMegabytes());

@@ -236,8 +236,8 @@ inline HybridMap CompressScaleMap(const ScaleSetup& setup, const CompressionOpti
                                   const Progress& progress = {}) {
   HybridMap map;
   MeasureStage(run, progress, "compress", [&] {
-    map = BuildMap(setup.problem, setup.xyz, setup.cameras, setup.images, compression,
-                   setup.provenance, options.scratch_dir);
+    map = BuildMap(setup.problem, setup.xyz, setup.images, compression, setup.provenance,
+                   options.scratch_dir);
   });
   run->full_points = map.NumFullPoints();
   run->compressed_points = map.NumCompressedPoints();

@@ -337,6 +337,20 @@ def test_publish_refuses_what_is_not_a_map(tmp_path, kind):
     assert verify(tmp_path / "maps") == []
 
 
+def test_map_problem_accepts_the_formats_localization_reads(tmp_path):
+    """format_version 3, and 2 (float64 poses and a camera table), which
+    localization still reads; a version-3 file with version 2's image table
+    is refused, naming the dataset."""
+    import h5py
+
+    for version in (2, 3):
+        assert publish_map.map_problem(write_stub_map(tmp_path / f"v{version}.h5", b"x", version)) is None
+    mixed = write_stub_map(tmp_path / "mixed.h5", b"x", 2)
+    with h5py.File(mixed, "r+") as f:
+        f.attrs["format_version"] = 3
+    assert "dataset images/qvec has dtype float64" in publish_map.map_problem(mixed)
+
+
 @pytest.mark.parametrize("damage", ["{not json", "[]", ""])
 def test_corrupt_current_sidecar_blocks_publishing_and_every_subcommand_says_so(tmp_path, damage):
     """Issue #14 case 12: a current version whose sidecar is unreadable is not

@@ -643,23 +643,15 @@ INSTANTIATE_TEST_SUITE_P(Methods, AllMethods,
 // ---------------------------------------------------------------- map.h5
 
 struct SceneTables {
-  SceneCameras cameras;
   SceneImages images;
   RowMatrix<double, 3> xyz;
 };
 
 SceneTables MakeTables(const CompressionProblem& problem) {
   SceneTables t;
-  t.cameras.model = {"PINHOLE"};
-  t.cameras.width = {100};
-  t.cameras.height = {100};
-  t.cameras.params.setConstant(1, kMaxCameraParams, NAN);
-  t.cameras.params.row(0).head(4) << 80, 80, 50, 50;
-  t.cameras.num_params = {4};
   const int n = problem.NumImages();
   for (int i = 0; i < n; ++i) {
     t.images.name.push_back("images/frame_" + std::to_string(i) + ".jpg");
-    t.images.camera_index.push_back(0);
     t.images.image_id.push_back(i + 1);
   }
   t.images.qvec.setZero(n, 4);
@@ -670,25 +662,16 @@ SceneTables MakeTables(const CompressionProblem& problem) {
 }
 
 // Documented bound of the fixed part (schemas/map_h5.md "Bytes"): 4,096
-// bytes plus, per image, qvec + tvec (56), the longest name + 1 and two ids
-// of the ids width, plus, per camera, the longest model + 1, three sizes and
-// 8 bytes per parameter column.
-int64_t FixedBytesBound(const SceneCameras& cameras, const SceneImages& images) {
-  size_t name = 0, model = 0;
+// bytes plus, per image, qvec + tvec (28), the longest name + 1 and one id of
+// the ids width.
+int64_t FixedBytesBound(const SceneImages& images) {
+  size_t name = 0;
   for (const std::string& n : images.name) name = std::max(name, n.size());
-  for (const std::string& m : cameras.model) model = std::max(model, m.size());
-  int64_t max_id = cameras.size(), max_size = 0, max_params = 1;
+  int64_t max_id = 0;
   for (const int64_t id : images.image_id) max_id = std::max(max_id, id);
-  for (int64_t c = 0; c < cameras.size(); ++c) {
-    max_size = std::max<int64_t>({max_size, cameras.width[c], cameras.height[c]});
-    max_params = std::max<int64_t>(max_params, cameras.num_params[c]);
-  }
-  const int64_t per_image = 56 + static_cast<int64_t>(name) + 1 +
-                            2 * h5::SmallestUnsignedBytes(static_cast<uint64_t>(max_id));
-  const int64_t per_camera = static_cast<int64_t>(model) + 1 +
-                             3 * h5::SmallestUnsignedBytes(static_cast<uint64_t>(max_size)) +
-                             8 * max_params;
-  return 4096 + per_image * images.size() + per_camera * cameras.size();
+  const int64_t per_image = 28 + static_cast<int64_t>(name) + 1 +
+                            h5::SmallestUnsignedBytes(static_cast<uint64_t>(max_id));
+  return 4096 + per_image * images.size();
 }
 
 class MapFile : public ::testing::TestWithParam<CompressionMethod> {};
@@ -709,7 +692,7 @@ TEST_P(MapFile, SizeOnDiskMatchesBudget) {
     provenance.vocabulary_path = "results/_shared/vocabulary.h5";
     provenance.vocabulary_id = "0123456789abcdef";
     const HybridMap map =
-        BuildMap(problem, t.xyz, t.cameras, t.images, options, provenance, ::testing::TempDir());
+        BuildMap(problem, t.xyz, t.images, options, provenance, ::testing::TempDir());
     const std::string path = testing::ProcessTempFile("map_size.h5");
     WriteMap(map, path);
     const int64_t size = static_cast<int64_t>(std::filesystem::file_size(path));
@@ -718,7 +701,7 @@ TEST_P(MapFile, SizeOnDiskMatchesBudget) {
     EXPECT_GE(size, a.bytes_used - kHdf5AllocationSlack) << "budget " << budget;
     // The fixed part, measured: <= 4 KB plus the documented per-image cost
     // (schemas/map_h5.md "Bytes").
-    EXPECT_LE(a.fixed_bytes, FixedBytesBound(t.cameras, t.images));
+    EXPECT_LE(a.fixed_bytes, FixedBytesBound(t.images));
     EXPECT_EQ(size, a.bytes_used) << "the compact layout is exact";
     if (GetParam() == CompressionMethod::kNone) {
       EXPECT_EQ(a.bytes_used, a.uncompressed_bytes);
@@ -747,8 +730,8 @@ TEST(MapFileRoundTrip, ReadBackWhatWasWritten) {
   provenance.scene_checksum = "fnv1a64:0123456789abcdef";
   provenance.vocabulary_path = "vocabulary.h5";
   CompressionResult selection;
-  const HybridMap map = BuildMap(problem, t.xyz, t.cameras, t.images, options, provenance,
-                                 ::testing::TempDir(), &selection);
+  const HybridMap map =
+      BuildMap(problem, t.xyz, t.images, options, provenance, ::testing::TempDir(), &selection);
   ASSERT_GT(map.NumFullPoints(), 0);
   ASSERT_GT(map.NumCompressedPoints(), 0);
   const std::string path = testing::ProcessTempFile("map_roundtrip.h5");
@@ -762,6 +745,9 @@ TEST(MapFileRoundTrip, ReadBackWhatWasWritten) {
   EXPECT_EQ(back.compressed_xyz, map.compressed_xyz);
   EXPECT_EQ(back.compressed_word, map.compressed_word);
   EXPECT_EQ(back.images.name, map.images.name);
+  EXPECT_EQ(back.images.qvec, map.images.qvec);  // rounded to float32 when built
+  EXPECT_EQ(back.images.tvec, map.images.tvec);
+  EXPECT_EQ(back.images.image_id, map.images.image_id);
   EXPECT_EQ(back.attributes.options.method, CompressionMethod::kHybrid);
   EXPECT_EQ(back.attributes.bytes_used, map.attributes.bytes_used);
   EXPECT_EQ(back.attributes.scene_checksum, provenance.scene_checksum);
@@ -786,18 +772,30 @@ TEST(MapFileRoundTrip, ReadBackWhatWasWritten) {
             images);
 }
 
+// A hybrid map at budget 0.2 of 5000 points, 40 images and 300 words,
+// written to `path`.
+struct WrittenMap {
+  CompressionProblem problem = RandomProblem(5000, 40, 300, 4);
+  HybridMap map;
+};
+WrittenMap WriteTestMap(const std::string& path) {
+  WrittenMap w;
+  const SceneTables t = MakeTables(w.problem);
+  CompressionOptions options;
+  options.budget = 0.2;
+  w.map = BuildMap(w.problem, t.xyz, t.images, options, {}, ::testing::TempDir());
+  WriteMap(w.map, path);
+  return w;
+}
+
 // Integer widths follow the counts: 300 words -> uint16 word ids, 40 images
 // -> uint8 image references, 5000 points -> uint16 point ids; positions are
 // float32. An old file names the file and both versions.
 TEST(MapFileRoundTrip, SmallestTypesAndOldFormatError) {
-  const CompressionProblem problem = RandomProblem(5000, 40, 300, 4);
-  const SceneTables t = MakeTables(problem);
-  CompressionOptions options;
-  options.budget = 0.2;
-  const HybridMap map =
-      BuildMap(problem, t.xyz, t.cameras, t.images, options, {}, ::testing::TempDir());
   const std::string path = testing::ProcessTempFile("map_types.h5");
-  WriteMap(map, path);
+  const WrittenMap written = WriteTestMap(path);
+  const CompressionProblem& problem = written.problem;
+  const HybridMap& map = written.map;
   {
     const h5::File file = h5::File::Open(path);
     const auto width = [&](const std::string& name, int64_t rows) {
@@ -812,8 +810,13 @@ TEST(MapFileRoundTrip, SmallestTypesAndOldFormatError) {
     EXPECT_EQ(width("full/num_images", f), 1);
     EXPECT_EQ(width("full/point_id", f), 2);
     EXPECT_EQ(width("compressed/point_id", c), 2);
+    EXPECT_EQ(width("images/image_id", map.images.size()), 1);
     file.RequireShape<float>("full/xyz", {f, 3});
     file.RequireShape<float>("compressed/xyz", {c, 3});
+    file.RequireShape<float>("images/qvec", {map.images.size(), 4});
+    file.RequireShape<float>("images/tvec", {map.images.size(), 3});
+    // Localization reads no database camera (format 3 keeps none).
+    EXPECT_FALSE(file.Exists("images/camera_params"));
     const PointCosts costs = MapPointCosts(problem);
     EXPECT_EQ(costs.full_point_bytes, 12 + 128 + 2 + 1 + 2);
     EXPECT_EQ(costs.image_ref_bytes, 1);
@@ -831,8 +834,36 @@ TEST(MapFileRoundTrip, SmallestTypesAndOldFormatError) {
     const std::string message = e.what();
     EXPECT_NE(message.find(path), std::string::npos) << message;
     EXPECT_NE(message.find("format_version 1"), std::string::npos) << message;
-    EXPECT_NE(message.find("format_version 2"), std::string::npos) << message;
+    EXPECT_NE(message.find("format_version 3"), std::string::npos) << message;
   }
+}
+
+// Maps of format 2 (float64 poses, images/ids = camera row and COLMAP id, a
+// camera table) still read: the same map, its image table rewritten so.
+TEST(MapFileRoundTrip, ReadsFormatVersion2) {
+  const std::string path = testing::ProcessTempFile("map_format2.h5");
+  const HybridMap map = WriteTestMap(path).map;
+  {
+    h5::File f = h5::File::OpenReadWrite(path);
+    for (const char* name : {"images/qvec", "images/tvec", "images/image_id"}) f.Delete(name);
+    const int64_t n = map.images.size();
+    f.Write<double>("images/qvec", {n, 4}, map.images.qvec.data());
+    f.Write<double>("images/tvec", {n, 3}, map.images.tvec.data());
+    std::vector<uint8_t> ids;  // ids 1..40: uint8, as format 2 wrote them
+    for (int64_t k = 0; k < n; ++k)
+      ids.insert(ids.end(), {0, static_cast<uint8_t>(map.images.image_id[k])});
+    f.Write<uint8_t>("images/ids", {n, 2}, ids.data());
+    f.WriteStrings("images/camera_model", {"PINHOLE"});
+    f.WriteAttribute("format_version", int64_t{2});
+    f.Close();
+  }
+  const HybridMap back = ReadMap(path);
+  EXPECT_EQ(back.images.name, map.images.name);
+  EXPECT_EQ(back.images.qvec, map.images.qvec);
+  EXPECT_EQ(back.images.tvec, map.images.tvec);
+  EXPECT_EQ(back.images.image_id, map.images.image_id);
+  EXPECT_EQ(back.full_xyz, map.full_xyz);
+  EXPECT_EQ(back.compressed_word, map.compressed_word);
 }
 
 TEST(MapFileRoundTrip, BudgetBelowFixedBytesIsAnInputError) {
@@ -840,8 +871,7 @@ TEST(MapFileRoundTrip, BudgetBelowFixedBytesIsAnInputError) {
   const SceneTables t = MakeTables(problem);
   CompressionOptions options;
   options.budget = 0.001;
-  EXPECT_THROW(BuildMap(problem, t.xyz, t.cameras, t.images, options, {}, ::testing::TempDir()),
-               InputError);
+  EXPECT_THROW(BuildMap(problem, t.xyz, t.images, options, {}, ::testing::TempDir()), InputError);
 }
 
 // ---------------------------------------------------------------- tool

@@ -43,10 +43,9 @@ ByteBudget ComputeByteBudget(const CompressionProblem& problem, const Compressio
 }
 
 HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>& xyz,
-                   const SceneCameras& cameras, const SceneImages& images,
-                   const CompressionOptions& options, const MapAttributes& provenance,
-                   const std::string& scratch_dir, CompressionResult* selection,
-                   const Progress& progress) {
+                   const SceneImages& images, const CompressionOptions& options,
+                   const MapAttributes& provenance, const std::string& scratch_dir,
+                   CompressionResult* selection, const Progress& progress) {
   options.Check();
   problem.Check();
   if (xyz.rows() != problem.NumPoints()) {
@@ -57,8 +56,7 @@ HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>
     throw std::invalid_argument("BuildMap: point_descriptor is required");
   }
   HybridMap map;
-  map.cameras = cameras;
-  map.images = images;
+  map.images = MapImagesOf(images);
   map.attributes = provenance;
   map.attributes.options = options;
   map.attributes.vocabulary_num_words = problem.num_words;

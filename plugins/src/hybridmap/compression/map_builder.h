@@ -29,15 +29,15 @@ ByteBudget ComputeByteBudget(const CompressionProblem& problem, const Compressio
                              int64_t fixed_bytes);
 
 // Selects points for `options` and assembles the map: positions from `xyz`
-// ([P, 3]), descriptors and words from `problem`, image table copied.
+// ([P, 3]), descriptors and words from `problem`, the image table from
+// `images` (MapImagesOf).
 // `provenance` supplies the checksum / vocabulary attributes; the options and
 // byte attributes are filled in here. The fixed bytes are measured with a
 // scratch file in `scratch_dir`. `selection` (optional) receives the
 // selection details.
 HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>& xyz,
-                   const SceneCameras& cameras, const SceneImages& images,
-                   const CompressionOptions& options, const MapAttributes& provenance,
-                   const std::string& scratch_dir, CompressionResult* selection = nullptr,
-                   const Progress& progress = {});
+                   const SceneImages& images, const CompressionOptions& options,
+                   const MapAttributes& provenance, const std::string& scratch_dir,
+                   CompressionResult* selection = nullptr, const Progress& progress = {});
 
 }  // namespace hybridmap

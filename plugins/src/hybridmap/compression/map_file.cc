@@ -104,7 +104,7 @@ void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path)
   // Groups sized for their links (no continuation chunks).
   h5::CreateSmallGroup(file, path, "full", 6, 11);
   h5::CreateSmallGroup(file, path, "compressed", 3, 8);
-  h5::CreateSmallGroup(file, path, "images", 7, 13);
+  h5::CreateSmallGroup(file, path, "images", 4, 8);
   const MapLayout layout =
       ChooseMapLayout(a.vocabulary_num_words, map.images.size(), a.scene_num_points);
   const hid_t word_type = h5::SmallestUnsigned(MaxIndex(a.vocabulary_num_words));
@@ -137,40 +137,17 @@ void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path)
                              {layout.point_id_bytes > 0 ? num_compressed : 0}, point_type,
                              map.compressed_point_id.data());
 
-  const SceneCameras& c = map.cameras;
-  const SceneImages& i = map.images;
-  h5::WriteFixedStrings(file, path, "images/camera_model", c.model);
-  // The camera table lives in the images group (one group less: ~140 bytes).
-  // images/camera_size: width, height, num_params per camera.
-  int64_t max_size = 0, max_params = 1;
-  std::vector<int64_t> size(static_cast<size_t>(3 * c.size()));
-  for (int64_t k = 0; k < c.size(); ++k) {
-    size[3 * k] = c.width[k];
-    size[3 * k + 1] = c.height[k];
-    size[3 * k + 2] = c.num_params[k];
-    max_size = std::max<int64_t>({max_size, c.width[k], c.height[k]});
-    max_params = std::max<int64_t>(max_params, c.num_params[k]);
-  }
-  WriteSmallDataset<int64_t>(file, path, "images/camera_size", {c.size(), 3},
-                             h5::SmallestUnsigned(static_cast<uint64_t>(max_size)), size.data());
-  const RowMatrix<double, Eigen::Dynamic> params = c.params.leftCols(max_params);
-  WriteSmallDataset<double>(file, path, "images/camera_params", {c.size(), max_params},
-                            H5T_IEEE_F64LE, params.data());
+  const MapImages& i = map.images;
   h5::WriteFixedStrings(file, path, "images/name", i.name);
-  WriteSmallDataset<double>(file, path, "images/qvec", {i.size(), 4}, H5T_IEEE_F64LE,
+  WriteSmallDataset<double>(file, path, "images/qvec", {i.size(), 4}, H5T_IEEE_F32LE,
                             i.qvec.data());
-  WriteSmallDataset<double>(file, path, "images/tvec", {i.size(), 3}, H5T_IEEE_F64LE,
+  WriteSmallDataset<double>(file, path, "images/tvec", {i.size(), 3}, H5T_IEEE_F32LE,
                             i.tvec.data());
-  // images/ids: camera row and COLMAP image id per image (one dataset less).
-  int64_t max_id = c.size();
-  std::vector<int64_t> ids(static_cast<size_t>(2 * i.size()));
-  for (int64_t k = 0; k < i.size(); ++k) {
-    ids[2 * k] = i.camera_index[k];
-    ids[2 * k + 1] = i.image_id[k];
-    max_id = std::max(max_id, i.image_id[k]);
-  }
-  WriteSmallDataset<int64_t>(file, path, "images/ids", {i.size(), 2},
-                             h5::SmallestUnsigned(static_cast<uint64_t>(max_id)), ids.data());
+  int64_t max_id = 0;
+  for (const int64_t id : i.image_id) max_id = std::max(max_id, id);
+  WriteSmallDataset<int64_t>(file, path, "images/image_id", {i.size()},
+                             h5::SmallestUnsigned(static_cast<uint64_t>(max_id)),
+                             i.image_id.data());
 }
 
 void WriteMapFile(const HybridMap& map, const std::string& path) {
@@ -195,14 +172,9 @@ void CheckMapShapes(const HybridMap& map) {
   if (Size(map.compressed_word.size()) != map.NumCompressedPoints()) {
     fail("compressed_word size != compressed points");
   }
-  const SceneCameras& c = map.cameras;
-  const SceneImages& i = map.images;
-  if (Size(c.width.size()) != c.size() || Size(c.height.size()) != c.size() ||
-      c.params.rows() != c.size() || Size(c.num_params.size()) != c.size()) {
-    fail("camera table columns differ in length");
-  }
-  if (Size(i.camera_index.size()) != i.size() || i.qvec.rows() != i.size() ||
-      i.tvec.rows() != i.size() || Size(i.image_id.size()) != i.size()) {
+  const MapImages& i = map.images;
+  if (i.qvec.rows() != i.size() || i.tvec.rows() != i.size() ||
+      Size(i.image_id.size()) != i.size()) {
     fail("image table columns differ in length");
   }
   // Values must fit the unsigned layout (HDF5 would clamp them silently).
@@ -221,7 +193,6 @@ void CheckMapShapes(const HybridMap& map) {
                 "[0, vocabulary_num_words)");
   }
   check_range(map.full_image_index, i.size(), "full_image_index", "[0, num_images)");
-  check_range(i.camera_index, c.size(), "images.camera_index", "[0, number of cameras)");
   for (int64_t k = 0; k < f; ++k) {
     if (map.full_image_offsets[k + 1] < map.full_image_offsets[k]) {
       fail("full_image_offsets decreases at row " + std::to_string(k));
@@ -229,12 +200,6 @@ void CheckMapShapes(const HybridMap& map) {
   }
   for (const int64_t id : i.image_id) {
     if (id < 0) fail("images.image_id must be >= 0, got " + std::to_string(id));
-  }
-  for (int64_t k = 0; k < c.size(); ++k) {
-    if (c.width[k] < 0 || c.height[k] < 0) fail("camera sizes must be >= 0");
-    if (c.num_params[k] < 0 || c.num_params[k] > kMaxCameraParams) {
-      fail("cameras.num_params must be in [0, " + std::to_string(kMaxCameraParams) + "]");
-    }
   }
   if (a.scene_num_points < 0) fail("scene_num_points must be >= 0");
   if (a.scene_num_points == 0) {
@@ -284,6 +249,15 @@ PointCosts MapPointCosts(const CompressionProblem& problem) {
       ChooseMapLayout(problem.num_words, problem.NumImages(), problem.NumPoints()));
 }
 
+MapImages MapImagesOf(const SceneImages& images) {
+  MapImages m;
+  m.name = images.name;
+  m.qvec = images.qvec.cast<float>().cast<double>();
+  m.tvec = images.tvec.cast<float>().cast<double>();
+  m.image_id = images.image_id;
+  return m;
+}
+
 void WriteMap(const HybridMap& map, const std::string& path) {
   CheckMapShapes(map);
   AtomicOutput out(path);
@@ -296,7 +270,6 @@ int64_t MeasureFixedMapBytes(const HybridMap& map, const std::string& scratch_di
   empty.full_xyz.resize(0, 3);
   empty.full_descriptor.resize(0, kDescriptorDim);
   empty.compressed_xyz.resize(0, 3);
-  empty.cameras = map.cameras;
   empty.images = map.images;
   empty.attributes = map.attributes;
   CheckMapShapes(empty);
@@ -317,8 +290,11 @@ int64_t MeasureFixedMapBytes(const HybridMap& map, const std::string& scratch_di
 
 HybridMap ReadMap(const std::string& path) {
   h5::File file = h5::File::Open(path);
-  h5::RequireFormatVersion(file, kMapFormatVersion, "map file",
-                           "rebuild it with this version of `compress`");
+  const int64_t version =
+      file.HasAttribute("format_version") ? file.ReadIntAttribute("format_version") : -1;
+  if (version != kOldestReadableMapFormatVersion)
+    h5::RequireFormatVersion(file, kMapFormatVersion, "map file",
+                             "rebuild it with this version of `compress`");
   const auto fail = [&](const std::string& what) {
     throw InputError("map file '" + path + "': " + what);
   };
@@ -377,12 +353,12 @@ HybridMap ReadMap(const std::string& path) {
   if (a.scene_num_points < 0) fail("attribute scene_num_points is negative");
 
   const std::vector<int> k32 = {1, 2, 4};  // widths of indices read into int32
-  const auto read_xyz = [&](const char* name) {
-    std::vector<float> flat = file.Read<float>(name, {h5::kAny, 3});
-    std::vector<double> wide(flat.begin(), flat.end());
-    return ToMatrix<3>(std::move(wide));
+  // float32 datasets, widened to the map's double matrices.
+  const auto read_float = [&](const char* name, int64_t rows, int64_t columns) {
+    const std::vector<float> flat = file.Read<float>(name, {rows, columns});
+    return std::vector<double>(flat.begin(), flat.end());
   };
-  map.full_xyz = read_xyz("full/xyz");
+  map.full_xyz = ToMatrix<3>(read_float("full/xyz", h5::kAny, 3));
   const int64_t f = map.NumFullPoints();
   map.full_descriptor =
       ToMatrix<kDescriptorDim>(file.Read<uint8_t>("full/descriptor", {f, kDescriptorDim}));
@@ -397,69 +373,34 @@ HybridMap ReadMap(const std::string& path) {
       h5::ReadUnsigned<int32_t>(file, "full/image_index", {map.full_image_offsets.back()}, k32);
   const int64_t ids = a.scene_num_points > 0 ? f : 0;
   map.full_point_id = h5::ReadUnsigned<int64_t>(file, "full/point_id", {ids}, {1, 2, 4, 8});
-  map.compressed_xyz = read_xyz("compressed/xyz");
+  map.compressed_xyz = ToMatrix<3>(read_float("compressed/xyz", h5::kAny, 3));
   const int64_t c_points = map.NumCompressedPoints();
   map.compressed_word = h5::ReadUnsigned<int32_t>(file, "compressed/word", {c_points}, k32);
   map.compressed_point_id = h5::ReadUnsigned<int64_t>(
       file, "compressed/point_id", {a.scene_num_points > 0 ? c_points : 0}, {1, 2, 4, 8});
 
-  SceneCameras& c = map.cameras;
-  c.model = file.ReadStrings("images/camera_model");
-  const int64_t nc = c.size();
-  const std::vector<int32_t> size =
-      h5::ReadUnsigned<int32_t>(file, "images/camera_size", {nc, 3}, k32);
-  c.width.resize(nc);
-  c.height.resize(nc);
-  c.num_params.resize(nc);
-  for (int64_t k = 0; k < nc; ++k) {
-    c.width[k] = size[3 * k];
-    c.height[k] = size[3 * k + 1];
-    c.num_params[k] = size[3 * k + 2];
-  }
-  std::vector<int64_t> params_shape;
-  const std::vector<double> params = file.Read<double>("images/camera_params", {nc, h5::kAny},
-                                                       &params_shape, h5::Finite::kAllowNonFinite);
-  const int64_t stored = params_shape[1];
-  if (stored < 1 || stored > kMaxCameraParams) {
-    fail("images/camera_params has " + std::to_string(stored) + " columns, expected 1 to " +
-         std::to_string(kMaxCameraParams));
-  }
-  c.params.setConstant(nc, kMaxCameraParams, std::numeric_limits<double>::quiet_NaN());
-  for (int64_t k = 0; k < nc; ++k) {
-    for (int64_t j = 0; j < stored; ++j) c.params(k, j) = params[k * stored + j];
-  }
-  for (const int32_t n : c.num_params) {
-    if (n > stored)
-      fail("images/camera_size num_params value " + std::to_string(n) +
-           " exceeds the columns of images/camera_params");
-  }
-  SceneImages& im = map.images;
+  MapImages& im = map.images;
   im.name = file.ReadStrings("images/name");
   const int64_t ni = im.size();
-  im.qvec = ToMatrix<4>(file.Read<double>("images/qvec", {ni, 4}));
-  im.tvec = ToMatrix<3>(file.Read<double>("images/tvec", {ni, 3}));
-  const std::vector<int64_t> image_ids =
-      h5::ReadUnsigned<int64_t>(file, "images/ids", {ni, 2}, {1, 2, 4, 8});
-  im.camera_index.resize(ni);
-  im.image_id.resize(ni);
-  for (int64_t k = 0; k < ni; ++k) {
-    if (image_ids[2 * k] >= nc) {
-      fail("images/ids camera row " + std::to_string(image_ids[2 * k]) +
-           " is not a row of the camera table");
-    }
-    im.camera_index[k] = static_cast<int32_t>(image_ids[2 * k]);
-    im.image_id[k] = image_ids[2 * k + 1];
+  if (version == kOldestReadableMapFormatVersion) {
+    // Version 2: float64 poses, and the COLMAP id in the second column of
+    // images/ids (the first is a row of the camera table, not kept).
+    im.qvec = ToMatrix<4>(file.Read<double>("images/qvec", {ni, 4}));
+    im.tvec = ToMatrix<3>(file.Read<double>("images/tvec", {ni, 3}));
+    const std::vector<int64_t> ids =
+        h5::ReadUnsigned<int64_t>(file, "images/ids", {ni, 2}, {1, 2, 4, 8});
+    im.image_id.resize(ni);
+    for (int64_t k = 0; k < ni; ++k) im.image_id[k] = ids[2 * k + 1];
+  } else {
+    im.qvec = ToMatrix<4>(read_float("images/qvec", ni, 4));
+    im.tvec = ToMatrix<3>(read_float("images/tvec", ni, 3));
+    im.image_id = h5::ReadUnsigned<int64_t>(file, "images/image_id", {ni}, {1, 2, 4, 8});
   }
 
   // Cross-field validation.
   for (const int32_t image : map.full_image_index) {
     if (image < 0 || image >= ni) {
       fail("full/image_index value " + std::to_string(image) + " is not a row of images/*");
-    }
-  }
-  for (const int32_t camera : im.camera_index) {
-    if (camera < 0 || camera >= nc) {
-      fail("images/ids camera row " + std::to_string(camera) + " is not a row of the camera table");
     }
   }
   const auto check_words = [&](const std::vector<int32_t>& words, const char* name) {

@@ -26,7 +26,10 @@
 
 namespace hybridmap {
 
-constexpr int64_t kMapFormatVersion = 2;
+// 3: the image table without the database cameras, poses as float32.
+// ReadMap also reads version 2 (float64 poses, a camera table it ignores).
+constexpr int64_t kMapFormatVersion = 3;
+constexpr int64_t kOldestReadableMapFormatVersion = 2;
 
 // Reserve on top of the measured fixed bytes: 0, because with the writer's
 // settings (no aggregation blocks, widths fixed before selection) the file
@@ -34,7 +37,7 @@ constexpr int64_t kMapFormatVersion = 2;
 // places objects differently (compression_test checks size == bytes_used).
 constexpr int64_t kHdf5AllocationSlack = 0;
 
-// Integer widths (bytes) of map.h5 (format_version 2), the smallest unsigned
+// Integer widths (bytes) of map.h5 (format_version 2 and 3), the smallest unsigned
 // type holding the largest possible value, chosen per file from counts known
 // before the selection: word ids from vocabulary_num_words, image references
 // from num_images, point ids from scene_num_points (0 when the map is not
@@ -47,7 +50,7 @@ struct MapLayout {
 };
 MapLayout ChooseMapLayout(int64_t num_words, int64_t num_images, int64_t scene_num_points);
 
-// Per-point bytes of map.h5 (format_version 2) for a layout: a full point
+// Per-point bytes of map.h5 (format_version 2 and 3) for a layout: a full point
 // stores full/xyz (3 x float32) + full/descriptor (128 x uint8) + full/word
 // + full/num_images + full/point_id, i.e. 140 + word + count + point id bytes,
 // plus one full/image_index entry per observing image; a compressed point
@@ -81,6 +84,21 @@ struct MapAttributes {
   int64_t scene_num_points = 0;
 };
 
+// The image table of a map: scene.h5's images, row for row (full/image_index
+// refers to these rows), without their cameras: localization reads only the
+// rows; names and poses serve the map's top-down view and the service.
+struct MapImages {
+  std::vector<std::string> name;
+  RowMatrix<double, 4> qvec;      // cam_from_world rotation (w, x, y, z), float32 on disk
+  RowMatrix<double, 3> tvec;      // cam_from_world translation, float32 on disk
+  std::vector<int64_t> image_id;  // COLMAP image id
+  int64_t size() const { return static_cast<int64_t>(name.size()); }
+};
+
+// The image table of a scene as a map stores it (poses rounded to float32,
+// so that a map in memory equals its file).
+MapImages MapImagesOf(const SceneImages& images);
+
 struct HybridMap {
   // Full points: position, mean descriptor, word, observing images (CSR).
   // Positions are stored as float32: values written are read back rounded
@@ -98,9 +116,7 @@ struct HybridMap {
   std::vector<int64_t> full_point_id;
   std::vector<int64_t> compressed_point_id;
 
-  // Image table, copied from scene.h5 (same datasets and meaning).
-  SceneCameras cameras;
-  SceneImages images;
+  MapImages images;
 
   MapAttributes attributes;
 
@@ -115,7 +131,8 @@ void WriteMap(const HybridMap& map, const std::string& path);
 // Reads and validates a map (format_version, dtypes, shapes, CSR offsets,
 // indices in range). Integer datasets may have any of the widths the layout
 // allows (uint8/16/32). Throws InputError naming the file and the field; an
-// old file (format_version 1) names the file and both versions.
+// old file (format_version 1) names the file and both versions; version 2
+// is read too (its camera table is skipped).
 HybridMap ReadMap(const std::string& path);
 
 // Bytes on disk of `map` written without its points (point datasets empty,

@@ -146,7 +146,7 @@ int CoarseLevelFor(int64_t num_features, const ActiveSearchOptions& options, int
 
 // ---------------------------------------------------------------- camera sets
 
-void ImageCentresAndDirections(const SceneImages& images, std::vector<Eigen::Vector3d>* centres,
+void ImageCentresAndDirections(const MapImages& images, std::vector<Eigen::Vector3d>* centres,
                                std::vector<Eigen::Vector3d>* directions) {
   const int64_t n = images.size();
   centres->resize(n);

@@ -128,7 +128,7 @@ std::vector<std::vector<int32_t>> BuildCameraSets(const std::vector<Eigen::Vecto
                                                   const std::vector<Eigen::Vector3d>& directions,
                                                   int k, double max_angle_deg);
 // Camera centres and viewing directions (world frame) of a map's images.
-void ImageCentresAndDirections(const SceneImages& images, std::vector<Eigen::Vector3d>* centres,
+void ImageCentresAndDirections(const MapImages& images, std::vector<Eigen::Vector3d>* centres,
                                std::vector<Eigen::Vector3d>* directions);
 
 // Visibility nodes per point in CSR form (sorted ranges).

@@ -135,8 +135,8 @@ HybridMap RunCompress(const CompressInputs& inputs, const CompressionOptions& op
   const std::filesystem::path out_dir = std::filesystem::absolute(output).parent_path();
   std::filesystem::create_directories(out_dir);
   const Timer timer;
-  HybridMap map = BuildMap(problem, scene.points.xyz, scene.cameras, scene.images, options,
-                           provenance, out_dir.string(), nullptr, progress);
+  HybridMap map = BuildMap(problem, scene.points.xyz, scene.images, options, provenance,
+                           out_dir.string(), nullptr, progress);
   Report(progress, "compressed in " + std::to_string(timer.Seconds()) + " s");
   WriteMap(map, output);
   const MapAttributes& a = map.attributes;

@@ -14,18 +14,11 @@
 namespace hybridmap {
 namespace testing {
 
-// One PINHOLE 640x480 camera (f = 800) and `num_images` identity-rotation
-// images named db_<i>.jpg, spaced `spacing` apart along x.
+// `num_images` identity-rotation images named db_<i>.jpg, spaced `spacing`
+// apart along x.
 inline void SetTestImageTable(int num_images, double spacing, HybridMap* m) {
-  m->cameras.model = {"PINHOLE"};
-  m->cameras.width = {640};
-  m->cameras.height = {480};
-  m->cameras.params.setConstant(1, kMaxCameraParams, NAN);
-  m->cameras.params.row(0).head(4) << 800, 800, 320, 240;
-  m->cameras.num_params = {4};
   for (int i = 0; i < num_images; ++i) {
     m->images.name.push_back("db_" + std::to_string(i) + ".jpg");
-    m->images.camera_index.push_back(0);
     m->images.image_id.push_back(i + 1);
   }
   m->images.qvec.setZero(num_images, 4);
