@@ -49,16 +49,19 @@ def csr_offsets(counts) -> np.ndarray:
     return offsets
 
 
-def open_checked(path: Path, version: int, required: list[str]) -> h5py.File:
-    """Opens an HDF5 file for reading and checks its version and datasets."""
+def open_checked(path: Path, version: int | tuple[int, ...], required: list[str]) -> h5py.File:
+    """Opens an HDF5 file for reading and checks its version (one, or any of
+    several) and datasets."""
     try:
         handle = h5py.File(path, "r")
     except OSError as err:
         raise LayoutError(f"{path}: not a readable HDF5 file ({err})") from err
     found = handle.attrs.get("format_version")
-    if found != version:
+    versions = version if isinstance(version, tuple) else (version,)
+    if found not in versions:
         handle.close()
-        raise LayoutError(f"{path}: format_version is {found}, expected {version}")
+        expected = " or ".join(str(v) for v in versions)
+        raise LayoutError(f"{path}: format_version is {found}, expected {expected}")
     missing = [name for name in required if name not in handle]
     if missing:
         handle.close()

@@ -53,7 +53,8 @@ class ExhaustiveOptions:
 
 def load_map_points(path: Path) -> tuple[np.ndarray, np.ndarray]:
     try:
-        with open_checked(path, 2, ["full/xyz", "full/descriptor"]) as f:  # schemas/map_h5.md
+        # Formats 2 and 3 differ only in the image table (schemas/map_h5.md).
+        with open_checked(path, (2, 3), ["full/xyz", "full/descriptor"]) as f:
             xyz = f["full/xyz"][()].astype(np.float64)  # stored as float32
             descriptors = f["full/descriptor"][()]
     except LayoutError as err:
