@@ -111,6 +111,11 @@ instead of 434, 100K 1,002 instead of 3,341, 1M and 1.9M 6,000 either way), at l
 2.36 / 3.22 / 3.29 / 3.94 ms, 98 / 99 / 99 / 99% registered (all correct), last line
 `points=1886884 registered_pct=99.0 median_ms=3.94 p90_ms=4.93 ms_ratio_1.9M_vs_100K=1.223`;
 the 1.9M map is the same as before (3.72 ms then), so its change is the machine's.
+With map.h5 format 3 (no database cameras, float32 poses: the 1.9M map's fixed part shrinks by
+about 0.3 MB, so 1.5% holds 7,584 full and 57,651 compressed points instead of 6,328 and
+51,444), two runs at load 1.6-1.8: 3.48 / 3.07 / 3.61 / 3.88 ms and 2.27 / 4.07 / 3.44 / 5.05
+ms, 98 / 99 / 99 / 98% registered (all correct), ratios 1.264 and 1.241; last line
+`points=1886884 registered_pct=98.0 median_ms=3.88 p90_ms=5.39 ms_ratio_1.9M_vs_100K=1.264`.
 
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>
