@@ -874,6 +874,27 @@ TEST(MapFileRoundTrip, BudgetBelowFixedBytesIsAnInputError) {
   EXPECT_THROW(BuildMap(problem, t.xyz, t.images, options, {}, ::testing::TempDir()), InputError);
 }
 
+// A budget just above the fixed bytes leaves hybrid's full points (full_share
+// of the rest) no room for one: refused, naming the budget, not written as a
+// map that localize would refuse.
+TEST(MapFileRoundTrip, BudgetWithoutRoomForAFullPointIsAnInputError) {
+  const CompressionProblem problem = RandomProblem(200, 40, 30, 4);
+  const SceneTables t = MakeTables(problem);
+  CompressionOptions options;
+  options.budget = 0.2;
+  const HybridMap reference = BuildMap(problem, t.xyz, t.images, options, {}, ::testing::TempDir());
+  options.budget_size_bytes = reference.attributes.fixed_bytes + 100;  // < 145 B a full point
+  options.budget = 0;
+  try {
+    BuildMap(problem, t.xyz, t.images, options, {}, ::testing::TempDir());
+    ADD_FAILURE() << "a map without full points was built";
+  } catch (const InputError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find("compression.budget"), std::string::npos) << message;
+    EXPECT_NE(message.find("without full points cannot localize"), std::string::npos) << message;
+  }
+}
+
 // ---------------------------------------------------------------- tool
 
 // Inputs of `compress` made by the core stages from a small synthetic scene,

@@ -70,6 +70,16 @@ HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>
 
   const PointCosts costs = MapPointCosts(problem);
   CompressionResult result = SelectPoints(problem, options, costs, budget.point_budget_bytes);
+  if (result.full_points.empty() && problem.NumPoints() > 0) {
+    // Unique matches come only from full points: such a map could not
+    // localize any query, so it is refused here rather than by localize.
+    throw InputError("compression.budget " + options.BudgetText() + " leaves " +
+                     std::to_string(result.full_budget_bytes) +
+                     " bytes for full points, less than one full point (" +
+                     std::to_string(costs.full_point_bytes + costs.image_ref_bytes) +
+                     " bytes or more), and a map without full points cannot localize; raise "
+                     "compression.budget");
+  }
   Report(progress, CompressionMethodName(options.method) + ": " +
                        std::to_string(result.full_points.size()) + " full, " +
                        std::to_string(result.compressed_points.size()) + " compressed points, " +
