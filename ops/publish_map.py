@@ -48,6 +48,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "workflow" / "lib"))
 from config_defaults import block_defaults  # noqa: E402
+from h5layout import MAP_FORMAT_VERSIONS  # noqa: E402
 from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging  # noqa: E402
 
 SIDECAR_FORMAT_VERSION = 1
@@ -172,8 +173,8 @@ def load_eval(path: str | os.PathLike | None) -> dict[str, Any] | None:
     return {"registered_fraction": float(fraction), "recall": {str(k): float(v) for k, v in recall.items()}}
 
 
-# The map layouts publishing accepts (schemas/map_h5.md): format_version 3,
-# and 2 (float64 poses and a camera table), which localization still reads.
+# The map layouts publishing accepts (schemas/map_h5.md): every format
+# localization reads (h5layout.MAP_FORMAT_VERSIONS), by version.
 MAP_POINT_DATASETS = {  # name: (dtype kinds, itemsize or None for any, trailing shape)
     "full/xyz": ("f", 4, (3,)), "full/descriptor": ("u", 1, (128,)), "full/word": ("u", None, ()),
     "full/num_images": ("u", None, ()), "full/image_index": ("u", None, ()), "full/point_id": ("u", None, ()),
@@ -190,7 +191,7 @@ MAP_IMAGE_DATASETS = {
         "images/camera_size": ("u", None, (3,)), "images/camera_params": ("f", 8, None),
     },
 }  # fmt: skip
-MAP_FORMAT_VERSIONS = tuple(sorted(MAP_IMAGE_DATASETS))
+assert set(MAP_IMAGE_DATASETS) == set(MAP_FORMAT_VERSIONS)
 MAP_CHECKSUMS = ("scene", "descriptors", "words", "vocabulary")
 CHECKSUM_PATTERN = re.compile(r"fnv1a64:[0-9a-f]{16}")
 

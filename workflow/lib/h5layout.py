@@ -8,6 +8,9 @@ import numpy as np
 CAMERA_PARAM_COLUMNS = 12
 SCENE_FORMAT_VERSION = 1
 QUERIES_FORMAT_VERSION = 1
+# map.h5 formats localization reads (schemas/map_h5.md): 3, and 2, whose image
+# table has float64 poses and the database cameras.
+MAP_FORMAT_VERSIONS = (2, 3)
 
 
 class LayoutError(ValueError):

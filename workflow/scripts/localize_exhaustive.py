@@ -19,7 +19,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from h5layout import LayoutError, open_checked, read_strings
+from h5layout import MAP_FORMAT_VERSIONS, LayoutError, open_checked, read_strings
 from stage_io import StageError, get_logger, run_stage, setup_logging
 from text_formats import Pose, atomic_write_text, format_poses, rotation_to_quaternion
 
@@ -53,8 +53,8 @@ class ExhaustiveOptions:
 
 def load_map_points(path: Path) -> tuple[np.ndarray, np.ndarray]:
     try:
-        # Formats 2 and 3 differ only in the image table (schemas/map_h5.md).
-        with open_checked(path, (2, 3), ["full/xyz", "full/descriptor"]) as f:
+        # The formats differ only in the image table (schemas/map_h5.md).
+        with open_checked(path, MAP_FORMAT_VERSIONS, ["full/xyz", "full/descriptor"]) as f:
             xyz = f["full/xyz"][()].astype(np.float64)  # stored as float32
             descriptors = f["full/descriptor"][()]
     except LayoutError as err:
