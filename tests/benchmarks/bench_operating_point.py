@@ -3,7 +3,7 @@
 
 On the four scenes of ../shared/data (strecha-fountain-P11, strecha-entry-P10,
 dtu-scan37, middlebury-templeRing; every third image, names[2::3] of the
-sorted names, held out as a query, the rest mapped with the given intrinsics
+sorted names (`--query-split K`: names[K::3]), held out as a query, the rest mapped with the given intrinsics
 and aligned to the ground truth), the workflow runs at its DEFAULT settings
 (SIFT at 1,600 px, the default vocabulary policy and localizer) with the
 compression sweep (workflow/rules/sweep.smk): hybrid, kcover, kcd and random
@@ -18,7 +18,7 @@ method registers at least 90% of what the uncompressed map registers (the
 Active Search reference row; '-' when no budget reaches it). The last line is
 machine-readable:
 
-    scenes=4 hybrid_b90_max_pct= best_baseline_b90_min_pct= hybrid_device_kb_at_b90= median_ms= registered_at_1.5pct=
+    scenes=4 hybrid_b90_max_pct= best_baseline_b90_min_pct= hybrid_device_kb_at_b90= median_ms= registered_at_1.5pct= hybrid_poses_off=
 
 hybrid_b90_max_pct is the largest hybrid B90 over the scenes,
 best_baseline_b90_min_pct the smallest B90 of the best baseline (kcover, kcd
@@ -26,7 +26,11 @@ or random) over the scenes, hybrid_device_kb_at_b90 the largest device bytes
 (map plus its share of the vocabulary, eval.json `device_bytes`) of a hybrid
 map at its B90, median_ms the median ms per query of the hybrid maps at 1.5%
 over all scenes, registered_at_1.5pct the hybrid queries registered at 1.5%
-over all scenes ("n/N").
+over all scenes ("n/N"), hybrid_poses_off the registered hybrid poses of the
+sweep farther than 0.5 m or 5 degrees from the ground truth over all its
+registered poses ("n/N"). The B90 counts registered queries, as the issue
+defines it; the `off` column and hybrid_poses_off show whether wrong poses
+are part of that count.
 
 Also printed per scene: each variant's device bytes (eval.json
 `device_bytes.total`: the map plus its share of the shared vocabulary);
@@ -87,11 +91,16 @@ BUDGETS = [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1]
 BASELINES = ["kcover", "kcd", "random"]
 
 
-def scene_config(key: str, workdir: Path) -> dict:
+def query_list(key: str, query_split: int) -> str:
+    """The query file's text: names[query_split::3] of the scene's sorted image names."""
+    names = sorted(p.name for p in (DATA / SCENES[key] / "images").iterdir())
+    return "\n".join(names[query_split::3]) + "\n"
+
+
+def scene_config(key: str, workdir: Path, query_split: int) -> dict:
     folder = DATA / SCENES[key]
-    names = sorted(p.name for p in (folder / "images").iterdir())
     queries = workdir / f"{key}-queries.txt"
-    text = "\n".join(names[2::3]) + "\n"
+    text = query_list(key, query_split)
     if not queries.is_file() or queries.read_text() != text:  # unchanged: SfM stays cached
         queries.write_text(text)
     gt = folder / "gt"
@@ -116,6 +125,18 @@ def b90_point_kb(rows: list[dict], method: str, budget: float) -> float:
     """Point bytes (map minus fixed bytes) of `method`'s map at `budget`, in kB."""
     row = next(r for r in rows if r["method"] == method and float(r["budget"]) == budget)
     return 1e3 * (float(row["map_mb"]) - float(row["fixed_mb"]))
+
+
+OFF_THRESHOLD = "0.5m_5deg"  # one of evaluation.thresholds (schemas/config.schema.yaml)
+
+
+def poses_off(row: dict) -> int | None:
+    """Registered poses of a sweep row outside OFF_THRESHOLD (its recall counts all queries);
+    None when the evaluation did not use that threshold."""
+    recall = dict(item.split(":") for item in row["recall"].split())
+    if OFF_THRESHOLD not in recall:
+        return None
+    return int(row["registered"]) - round(float(recall[OFF_THRESHOLD]) * int(row["queries"]))
 
 
 def pct(value: float | None) -> str:
@@ -146,6 +167,14 @@ def main() -> None:
     )
     parser.add_argument("--seed-from", type=Path, help="work dir of an earlier run whose SfM results to reuse")
     parser.add_argument(
+        "--query-split",
+        type=int,
+        choices=[0, 1, 2],
+        default=2,
+        help="queries are names[K::3] of the sorted names (default 2, the issue's split; 0 and 1 check "
+        "that the defaults were not fitted to it; a different split needs its own SfM: a fresh work dir)",
+    )
+    parser.add_argument(
         "--budget-basis",
         choices=["map", "points"],
         default="map",
@@ -168,6 +197,11 @@ def main() -> None:
             source, target = args.seed_from / "results" / scene, workdir / "results" / scene
             target.mkdir(parents=True, exist_ok=True)
             queries = args.seed_from / f"{scene}-queries.txt"
+            if queries.is_file() and queries.read_text() != query_list(scene, args.query_split):
+                sys.exit(
+                    f"{args.seed_from} holds the SfM of another query split of {scene} ({queries}); "
+                    "seed only from a run with the same --query-split"
+                )
             if queries.is_file() and not (workdir / queries.name).exists():
                 shutil.copy2(queries, workdir / queries.name)
                 os.utime(workdir / queries.name, (made - 1, made - 1))
@@ -180,7 +214,7 @@ def main() -> None:
                         os.utime(path, (stamp, stamp))
         args.rerun_triggers = args.rerun_triggers or ["mtime"]
     config = {
-        "scenes": {s: scene_config(s, workdir) for s in scenes},
+        "scenes": {s: scene_config(s, workdir, args.query_split) for s in scenes},
         "sweep": {
             "methods": METHODS,
             "budgets": args.budgets,
@@ -193,7 +227,7 @@ def main() -> None:
     config_path = workdir / "bench-config.yaml"
     config_path.write_text(yaml.safe_dump(config))
     print(
-        f"data: {', '.join(SCENES[s] for s in scenes)} from {DATA}; queries = every third image; "
+        f"data: {', '.join(SCENES[s] for s in scenes)} from {DATA}; queries = names[{args.query_split}::3] (every third image); "
         f"default settings (schemas/config.schema.yaml) but for the sweep; methods {', '.join(METHODS)}; "
         f"budgets {', '.join(pct(b) for b in args.budgets)} % of the uncompressed map's "
         f"{'bytes' if args.budget_basis == 'map' else 'point bytes'}; localize on 1 thread"
@@ -209,6 +243,7 @@ def main() -> None:
     subprocess.run(command, check=False)
 
     hybrid_b90s, baseline_b90s, device_at_b90, ms_at_15, registered_15, queries_15 = [], [], [], [], 0, 0
+    hybrid_off, hybrid_registered = 0, 0
     for scene in scenes:
         table = workdir / "results" / "sweep" / scene / "table.csv"
         if not table.is_file():
@@ -228,7 +263,8 @@ def main() -> None:
         )
         print(
             f"  {'method':8s} {'budget%':>7s} {'map kB':>8s} {'dev. kB':>8s} {'full':>5s} {'compr.':>6s} "
-            f"{'reg.':>5s} {'pos.err m':>9s} {'rot.deg':>8s} {'ms/q':>7s}"
+            f"{'reg.':>5s} {'off':>4s} {'pos.err m':>9s} {'rot.deg':>8s} {'ms/q':>7s}"
+            f"   (off: registered but beyond {OFF_THRESHOLD.replace('_', ' / ')})"
         )
         sweep = [r for r in rows if r["kind"] == "sweep"]
         for row in sorted(sweep, key=lambda r: (METHODS.index(r["method"]), float(r["budget"]))):
@@ -236,11 +272,15 @@ def main() -> None:
                 print(f"  {row['method']:8s} {pct(float(row['budget'])):>7s}   failed: {row['reason']}")
                 continue
             device = device_bytes(workdir, scene, row["method"], f"{float(row['budget']):g}")
+            off = poses_off(row)
+            if row["method"] == "hybrid" and off is not None:
+                hybrid_off += off
+                hybrid_registered += int(row["registered"])
             print(
                 f"  {row['method']:8s} {pct(float(row['budget'])):>7s} {1e3 * float(row['map_mb']):8.1f} "
                 f"{'-' if device is None else f'{device / 1e3:.1f}':>8s} {row['full_points']:>5s} "
                 f"{row['compressed_points']:>6s} "
-                f"{row['registered']:>5s} {float(row['median_position_error'] or 'nan'):9.4f} "
+                f"{row['registered']:>5s} {'-' if off is None else off:>4} {float(row['median_position_error'] or 'nan'):9.4f} "
                 f"{float(row['median_rotation_error_deg'] or 'nan'):8.3f} {float(row['median_time_ms']):7.2f}"
             )
             if row["method"] == "hybrid" and float(row["budget"]) == 0.015:
@@ -286,7 +326,8 @@ def main() -> None:
         f"best_baseline_b90_min_pct={pct(min(known_baselines) if known_baselines else None)} "
         f"hybrid_device_kb_at_b90={max(devices) / 1e3 if devices else '-'} "
         f"median_ms={sorted(ms_at_15)[len(ms_at_15) // 2] if ms_at_15 else '-'} "
-        f"registered_at_1.5pct={registered_15}/{queries_15}"
+        f"registered_at_1.5pct={registered_15}/{queries_15} "
+        f"hybrid_poses_off={hybrid_off}/{hybrid_registered}"
     )
 
 
