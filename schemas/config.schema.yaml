@@ -956,6 +956,21 @@ properties:
           min_num_inliers inliers, all in front of the camera, and for unknown
           focal a focal within [p4pf_min_focal, p4pf_max_focal] of the prior
           (CheckPoseAcceptance in estimators/absolute_pose.h).
+      max_rotation_uncertainty_deg:
+        type: number
+        minimum: 0
+        default: 3.0
+        description: >
+          Pose acceptance: with the inlier whose removal matters most left
+          out, the rotation's standard deviation about its least determined
+          axis at 1 px reprojection noise (Gauss-Newton covariance of the
+          inliers) must be at most this many degrees; 0 disables the check.
+          Near the 12-inlier threshold the inliers can lie on one small,
+          nearly planar patch that leaves the rotation free but for one
+          wrong match, which then pins a wrong pose. On the shared scenes'
+          maps of every method at 0.05-10% it rejected the one pose more than
+          5 degrees off and 3 of 2,361 correct ones
+          (LeaveOneOutRotationStdDeg in estimators/absolute_pose.h).
       refine:
         type: boolean
         default: true

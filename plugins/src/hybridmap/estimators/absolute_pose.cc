@@ -5,6 +5,8 @@
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
 
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -260,6 +262,10 @@ void AbsolutePoseOptions::Check() const {
   if (!(min_inlier_spread >= 0.0 && min_inlier_spread < 1.0))
     throw std::invalid_argument("AbsolutePoseOptions: min_inlier_spread must be in [0, 1), got " +
                                 std::to_string(min_inlier_spread));
+  if (!(max_rotation_uncertainty_deg >= 0.0))
+    throw std::invalid_argument(
+        "AbsolutePoseOptions: max_rotation_uncertainty_deg must be >= 0, got " +
+        std::to_string(max_rotation_uncertainty_deg));
   if (sampling_weights != "ratio" && sampling_weights != "uniform")
     throw std::invalid_argument(
         "AbsolutePoseOptions: sampling_weights must be 'ratio' or 'uniform', got '" +
@@ -268,6 +274,55 @@ void AbsolutePoseOptions::Check() const {
     throw std::invalid_argument(
         "AbsolutePoseOptions: sampling_weight_floor must be in (0, 1], got " +
         std::to_string(sampling_weight_floor));
+}
+
+double LeaveOneOutRotationStdDeg(const CameraPose& cam_from_world, double focal_px,
+                                 const std::vector<Eigen::Vector3d>& points3D,
+                                 const std::vector<char>& inlier_mask) {
+  using Jacobian = Eigen::Matrix<double, 2, 6>;
+  constexpr double kInfinite = std::numeric_limits<double>::infinity();
+  const size_t n = std::min(points3D.size(), inlier_mask.size());
+  // d(pixel) / d(w, t) for cam_from_world = (exp([w]) R, t + dt).
+  std::vector<Jacobian> jacobians;
+  Eigen::Matrix<double, 6, 6> normal = Eigen::Matrix<double, 6, 6>::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    if (!inlier_mask[i]) continue;
+    const Eigen::Vector3d rotated = cam_from_world.rotation * points3D[i];
+    const Eigen::Vector3d p = rotated + cam_from_world.translation;
+    if (!(p.z() > 0.0)) continue;
+    Eigen::Matrix<double, 2, 3> projection;
+    projection << focal_px / p.z(), 0.0, -focal_px * p.x() / (p.z() * p.z()), 0.0, focal_px / p.z(),
+        -focal_px * p.y() / (p.z() * p.z());
+    Eigen::Matrix<double, 3, 6> motion;
+    motion.leftCols<3>() << 0.0, rotated.z(), -rotated.y(), -rotated.z(), 0.0, rotated.x(),
+        rotated.y(), -rotated.x(), 0.0;  // -[R X]_x
+    motion.rightCols<3>().setIdentity();
+    jacobians.push_back(projection * motion);
+    normal.noalias() += jacobians.back().transpose() * jacobians.back();
+  }
+  if (jacobians.size() < 4) return kInfinite;
+  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(normal);
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive() ||
+      ldlt.vectorD().minCoeff() <= 1e-12 * ldlt.vectorD().maxCoeff()) {
+    return kInfinite;
+  }
+  const Eigen::Matrix<double, 6, 6> covariance =
+      ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+  // Leaving out inlier i: (H - A_i^T A_i)^-1 = C + C A_i^T (I - A_i C A_i^T)^-1 A_i C
+  // (Woodbury); only its rotation block is needed.
+  double worst = 0.0;
+  for (const Jacobian& a : jacobians) {
+    const Eigen::Matrix<double, 6, 2> ca = covariance * a.transpose();
+    const Eigen::Matrix2d s = Eigen::Matrix2d::Identity() - a * ca;
+    if (!(s.determinant() > 1e-12)) return kInfinite;  // the pose rests on this inlier
+    const Eigen::Matrix3d rotation_block =
+        covariance.topLeftCorner<3, 3>() +
+        ca.topRows<3>() * s.inverse() * ca.topRows<3>().transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen;
+    eigen.computeDirect(rotation_block, Eigen::EigenvaluesOnly);
+    worst = std::max(worst, eigen.eigenvalues().maxCoeff());
+  }
+  return std::sqrt(worst) * 180.0 / EIGEN_PI;
 }
 
 std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,
@@ -309,6 +364,14 @@ std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryC
   if (spread < min_spread)
     return "spread: inlier keypoints spread " + std::to_string(spread) + " px < " +
            std::to_string(min_spread) + " px";
+  if (options.max_rotation_uncertainty_deg > 0.0) {
+    const double uncertainty = LeaveOneOutRotationStdDeg(
+        cam_from_world, camera.MeanFocal() * focal_ratio, points3D, inlier_mask);
+    if (!(uncertainty <= options.max_rotation_uncertainty_deg))
+      return "determinacy: the rotation's deviation without the most influential inlier is " +
+             std::to_string(uncertainty) + " deg at 1 px > " +
+             std::to_string(options.max_rotation_uncertainty_deg) + " deg";
+  }
   if (!(focal_ratio >= options.p4pf.min_focal && focal_ratio <= options.p4pf.max_focal))
     return "focal: " + std::to_string(focal_ratio) + " x the prior, outside [" +
            std::to_string(options.p4pf.min_focal) + ", " + std::to_string(options.p4pf.max_focal) +

@@ -199,6 +199,13 @@ struct AbsolutePoseOptions {
   // inlier keypoints, as a fraction of the image's shorter side (standard
   // deviation along their narrowest direction).
   double min_inlier_spread = 0.02;
+  // Acceptance: largest LeaveOneOutRotationStdDeg of the final pose, degrees
+  // at 1 px reprojection noise; 0 disables the check. 3: on the shared
+  // scenes' maps of every method at 0.05-10% (tests/benchmarks/
+  // bench_operating_point.py, both grids) it rejected the one pose more than
+  // 5 degrees off and 3 of 2,361 correct ones; on hybrid maps with compressed
+  // points chosen to cover the images, 4 of 8 poses off and 1 of 436 correct.
+  double max_rotation_uncertainty_deg = 3.0;
   void Check() const;
 };
 
@@ -229,7 +236,15 @@ struct AbsolutePoseResult {
 //      one patch is ill-conditioned, and wrong matches that agree with a
 //      wrong pose by chance concentrate where a wrong hypothesis projects
 //      many points (e.g. a far-away camera);
-//   4. focal (unknown focal only; focal_ratio = estimated / prior, 1 when
+//   4. determinacy: LeaveOneOutRotationStdDeg of the inliers is at most
+//      max_rotation_uncertainty_deg (0: not checked). Near the 12-inlier
+//      threshold the inliers can lie on one small, nearly planar patch that
+//      leaves the rotation free but for one further inlier, a wrong match
+//      that pins a wrong pose: templeRing query R0018 at 1.5% registered
+//      11.7 degrees off with 12 inliers, 11 of them on a patch that the
+//      true pose fits as well; the rotation's deviation is 0.7 degrees with
+//      all 12 and 3.4 without the thirteenth point;
+//   5. focal (unknown focal only; focal_ratio = estimated / prior, 1 when
 //      known): within [p4pf.min_focal, p4pf.max_focal].
 // Otherwise the reason is returned. points2D_px are pixels, one per datum.
 std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,
@@ -238,6 +253,18 @@ std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryC
                                 const std::vector<char>& inlier_mask, size_t num_inliers,
                                 int min_sample_size, const CameraPose& cam_from_world,
                                 double focal_ratio);
+
+// How well the inliers determine a pose's rotation: the standard deviation,
+// in degrees, of the rotation about its least determined axis at 1 px
+// reprojection noise (the Gauss-Newton covariance of the rotation and
+// translation from the pinhole reprojection of the inliers with focal
+// `focal_px`, held fixed), with the one inlier left out whose removal raises
+// it most (a pose that only one match pins is not determined by its
+// inliers). Infinite with fewer than 4 inliers in front of the camera or a
+// singular normal matrix.
+double LeaveOneOutRotationStdDeg(const CameraPose& cam_from_world, double focal_px,
+                                 const std::vector<Eigen::Vector3d>& points3D,
+                                 const std::vector<char>& inlier_mask);
 
 // Sampling weights of matches with Lowe ratios `ratios` (d1 / d2 of
 // descriptor distances, below `ratio_test`): max(floor, (1 - ratio /

@@ -108,6 +108,10 @@ void ForEachLocalizationOption(Visitor&& visit) {
       "localization.min_inlier_spread", pose.min_inlier_spread,
       "pose acceptance: inlier keypoints' narrowest standard deviation, fraction of the shorter "
       "image side");
+  HYBRIDMAP_LOCALIZATION_OPTION(
+      "localization.max_rotation_uncertainty_deg", pose.max_rotation_uncertainty_deg,
+      "pose acceptance: largest rotation deviation (degrees at 1 px) with the most influential "
+      "inlier left out; 0: not checked");
   HYBRIDMAP_LOCALIZATION_OPTION("localization.refine", pose.refine,
                                 "Ceres refinement of the best pose on its inliers, then recount");
   HYBRIDMAP_LOCALIZATION_OPTION("localization.refine_loss", pose.refinement.loss,

@@ -595,6 +595,56 @@ TEST(PoseAcceptance, SpreadCheiralityAndFocal) {
   EXPECT_THROW(options.Check(), std::invalid_argument);
 }
 
+// A pose resting on one inlier: 11 inliers on a small planar patch (about 40 px
+// across at 1,500 px focal, like the front of templeRing's temple at 0.6 m)
+// leave the rotation nearly free, and one more point pins it.
+TEST(PoseAcceptance, DeterminacyRejectsAPosePinnedByOneInlier) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> on_patch(-0.008, 0.008);
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 11; ++i) points.emplace_back(on_patch(rng), on_patch(rng), 0.6);
+  CameraPose pose;  // identity: the camera looks down +z at the patch
+  std::vector<Eigen::Vector3d> pinned = points;
+  pinned.emplace_back(0.03, -0.04, 0.66);
+  std::vector<Eigen::Vector3d> braced = pinned;
+  braced.emplace_back(-0.04, 0.03, 0.55);
+  braced.emplace_back(0.04, 0.04, 0.7);
+  const double focal = 1500.0;
+  const auto all = [](const std::vector<Eigen::Vector3d>& x) {
+    return std::vector<char>(x.size(), 1);
+  };
+  const double patch_only = LeaveOneOutRotationStdDeg(pose, focal, points, all(points));
+  const double one_pin = LeaveOneOutRotationStdDeg(pose, focal, pinned, all(pinned));
+  const double three_pins = LeaveOneOutRotationStdDeg(pose, focal, braced, all(braced));
+  std::printf("[Determinacy] patch %.2f, patch + 1 point %.2f, patch + 3 points %.2f deg\n",
+              patch_only, one_pin, three_pins);
+  AbsolutePoseOptions options;
+  EXPECT_GT(patch_only, options.max_rotation_uncertainty_deg);
+  EXPECT_GT(one_pin, options.max_rotation_uncertainty_deg);
+  EXPECT_LT(three_pins, options.max_rotation_uncertainty_deg);
+  // Outliers of the mask and points behind the camera do not count.
+  std::vector<char> mask = all(braced);
+  mask[12] = mask[13] = 0;
+  EXPECT_DOUBLE_EQ(LeaveOneOutRotationStdDeg(pose, focal, braced, mask), one_pin);
+  EXPECT_EQ(LeaveOneOutRotationStdDeg(pose, focal, {braced.begin(), braced.begin() + 3},
+                                      std::vector<char>(3, 1)),
+            std::numeric_limits<double>::infinity());
+
+  const QueryCamera camera = MakePinhole(focal);
+  std::vector<Eigen::Vector2d> px;
+  for (const Eigen::Vector3d& x : pinned)
+    px.push_back(focal * x.hnormalized() + Eigen::Vector2d(320.0, 240.0));
+  options.ransac.min_num_inliers = 12;
+  options.min_inlier_spread = 0.0;
+  EXPECT_NE(CheckPoseAcceptance(options, camera, px, pinned, all(pinned), 12, 3, pose, 1.0)
+                .find("determinacy"),
+            std::string::npos);
+  options.max_rotation_uncertainty_deg = 0.0;  // disabled
+  EXPECT_EQ(CheckPoseAcceptance(options, camera, px, pinned, all(pinned), 12, 3, pose, 1.0), "");
+  options.max_rotation_uncertainty_deg = -1.0;
+  EXPECT_THROW(options.Check(), std::invalid_argument);
+}
+
 TEST(RefineAndRecount, KeepsTheBetterModelAndRecountsForeignSupport) {
   std::mt19937 rng(12);
   auto problem = MakeHybridProblem(&rng, 100, 0.3, 0, 1, 0.0, 800.0, 1.0);
