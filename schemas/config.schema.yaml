@@ -1111,7 +1111,10 @@ properties:
         description: >
           Budget of the hybrid ablation (grid cells on / off x multi-match RANSAC
           on / off, Table 1 of Camposeco et al.) under results/{scene}/ablation/;
-          null: no ablation.
+          null: no ablation. "Grid on" is compression.cells_per_image, which
+          compression.min_cell_points reduces at small budgets: where it
+          reaches one cell (templeRing at 1.5%), both variants select the same
+          points; the compress log says the cells used ("cells per image: N").
       picture_budget:
         type: [number, "null"]
         exclusiveMinimum: 0
