@@ -209,6 +209,7 @@ NB_MODULE(_native, m) {
       .def_ro("focal_px", &QueryResult::focal_px)
       .def_ro("focal_known", &QueryResult::focal_known)
       .def_ro("error", &QueryResult::error)
+      .def_ro("rejection", &QueryResult::rejection)
       .def_prop_ro(
           "qvec",
           [](const QueryResult& r) {

@@ -182,6 +182,9 @@ class LocalizationResult:
     inliers: Inliers
     timings: dict[str, float]  # milliseconds: words, matching, ransac, refinement, total
     error: str
+    # Why a query that could be processed did not register ("inliers: 9 < 12",
+    # "determinacy: ...", "ransac: no pose"); "" when registered or when `error` is set.
+    rejection: str = ""
 
     def to_dict(self, with_inliers: bool = True) -> dict[str, Any]:
         out = {
@@ -198,6 +201,7 @@ class LocalizationResult:
             "num_ransac_iterations": self.num_ransac_iterations,
             "timings_ms": {k: round(v, 3) for k, v in self.timings.items()},
             "error": self.error or None,
+            "rejection": self.rejection or None,
         }
         if with_inliers:
             out["inliers"] = {
@@ -453,6 +457,7 @@ class Map:
                 "total": raw.ms_total,
             },
             error=raw.error,
+            rejection=raw.rejection,
         )
 
     # ------------------------------------------------------------ top-down view

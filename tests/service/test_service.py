@@ -123,6 +123,7 @@ def test_photo_upload(server, query):
     assert response.status_code == 200, response.text
     result = response.json()
     assert result["registered"] and result["input"] == "image" and result["num_inliers"] >= 12
+    assert result["rejection"] is None
     assert result["image_size"] == [400, 300] and result["timings_ms"]["features"] > 0
     # Raw body, with the known camera as a focal: the pose is close to the binary's.
     response = post(

@@ -61,6 +61,8 @@ def test_results_equal_the_localize_binary(tiny, tiny_map):
         assert result.num_multi_matches == int(row["multi_matches"])
         assert result.num_inliers == int(row["inliers"])
         assert result.num_ransac_iterations == int(row["ransac_iterations"])
+        assert result.rejection == row["rejection"], name
+        assert bool(result.rejection) == (not result.registered and not result.error), name
         if result.registered:
             expected = poses[name]
             got = np.concatenate([result.cam_from_world.qvec, result.cam_from_world.tvec])
@@ -107,7 +109,10 @@ def test_options_from_config_and_errors(tiny, tiny_map):
     assert options.min_num_inliers == 5000 and options.vocabulary_trees == 16
     q, name, camera, kp, d = next(iter_queries(tiny / "queries.h5"))
     assert not tiny_map.localize(kp, d, camera, options=options, index=q).registered
-    assert not tiny_map.localize(kp, d, camera, options={"min_num_inliers": 5000}, index=q).registered
+    refused = tiny_map.localize(kp, d, camera, options={"min_num_inliers": 5000}, index=q)
+    # RANSAC's bound follows min_num_inliers, so it may stop before any model ("ransac: no pose").
+    assert not refused.registered and refused.rejection.startswith(("inliers: ", "ransac: no pose"))
+    assert refused.to_dict()["rejection"] == refused.rejection
     with pytest.raises(ValueError, match="unknown localization options"):
         hybridmap.localization_options(ratio_tset=0.8)
     with pytest.raises(ValueError, match="ratio_test"):
@@ -131,7 +136,7 @@ def test_bad_features_fail_with_a_reason(tiny, tiny_map):
     with pytest.raises(ValueError, match="not normalised floats"):
         tiny_map.localize(kp, d / 255.0, camera)
     empty = tiny_map.localize(np.zeros((0, 2)), np.zeros((0, 128), np.uint8), camera)
-    assert not empty.registered and empty.error == "no features"
+    assert not empty.registered and empty.error == "no features" and empty.rejection == ""
     unusable = tiny_map.localize(kp, d, hybridmap.Camera("FISHEYE_9000", 400, 300, (1.0,)))
     assert not unusable.registered and "unusable camera" in unusable.error
     # Without a camera: guessed from the keypoints' extent (focal estimated).

@@ -40,6 +40,7 @@ CSV_COLUMNS = [
     "cpu_ms_total",
     "focal_px",
     "error",
+    "rejection",
 ]
 
 
@@ -111,7 +112,7 @@ def localize_query(
     xyz, points, points_sq = map_points
     start, cpu_start = time.perf_counter(), time.thread_time()
     record = dict.fromkeys(CSV_COLUMNS, 0)
-    record.update(name=name, error="")
+    record.update(name=name, error="", rejection="")
     pose = None
     try:
         camera = query_camera(f, row, sources)
@@ -145,6 +146,10 @@ def localize_query(
                     rotation_to_quaternion(cam_from_world.rotation.matrix()),
                     np.asarray(cam_from_world.translation),
                 )
+            else:
+                record["rejection"] = f"inliers: {record['inliers']} < {options.min_inliers}"
+        else:
+            record["rejection"] = "ransac: no pose"
     except ValueError as err:
         record["error"] = str(err)
         get_logger().warning("query %s: %s", name, err)

@@ -100,6 +100,10 @@ struct QueryResult {
   double focal_px = 0.0;
   bool focal_known = true;
   std::string error;  // non-empty for a bad query (no features, unusable camera)
+  // Why a query that could be processed did not register: the failed check of
+  // CheckPoseAcceptance ("inliers: 11 < 12", "determinacy: ..."), or "ransac:
+  // no pose"; "" when registered or when `error` is set.
+  std::string rejection;
   // Inliers of the final pose, one per inlier query feature (its first inlier
   // match, unique matches first): the feature's row within the query and the
   // world position of the matched point. Empty when RANSAC found no model.

@@ -457,11 +457,16 @@ TEST(LocalizeTool, WritesPosesAndCsv) {
   EXPECT_EQ(
       rows[0],
       "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations,ms_words,"
-      "ms_matching,ms_ransac,ms_refinement,ms_total,cpu_ms_total,focal_px,error");
+      "ms_matching,ms_ransac,ms_refinement,ms_total,cpu_ms_total,focal_px,error,rejection");
   EXPECT_EQ(rows[1].rfind("query_known.jpg,1,", 0), 0u);
   EXPECT_EQ(rows[3].rfind("query_empty.jpg,0,0,", 0), 0u);
   EXPECT_NE(rows[3].find("no features"), std::string::npos);
   EXPECT_NE(rows[4].find("unusable camera"), std::string::npos);
+  // rejection: empty when registered or bad (error says why), else the reason.
+  EXPECT_EQ(rows[1].back(), ',');
+  EXPECT_EQ(rows[3].back(), ',');
+  EXPECT_EQ(rows[5].rfind("query_outliers.jpg,0,", 0), 0u);
+  EXPECT_NE(rows[5].back(), ',') << rows[5];
   // Vocabulary given explicitly works too; a different vocabulary is refused.
   EXPECT_EQ(RunLocalizeCli("--map " + f.map + " --queries " + f.queries + " --vocabulary " +
                            f.vocabulary + " --poses " + poses + " --csv " + csv),
