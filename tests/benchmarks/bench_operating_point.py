@@ -197,14 +197,15 @@ def main() -> None:
             source, target = args.seed_from / "results" / scene, workdir / "results" / scene
             target.mkdir(parents=True, exist_ok=True)
             queries = args.seed_from / f"{scene}-queries.txt"
-            if queries.is_file() and queries.read_text() != query_list(scene, args.query_split):
-                sys.exit(
-                    f"{args.seed_from} holds the SfM of another query split of {scene} ({queries}); "
-                    "seed only from a run with the same --query-split"
-                )
-            if queries.is_file() and not (workdir / queries.name).exists():
-                shutil.copy2(queries, workdir / queries.name)
-                os.utime(workdir / queries.name, (made - 1, made - 1))
+            if queries.is_file():
+                if queries.read_text() != query_list(scene, args.query_split):
+                    sys.exit(
+                        f"{args.seed_from} holds the SfM of another query split of {scene} ({queries}); "
+                        "seed only from a run with the same --query-split"
+                    )
+                if not (workdir / queries.name).exists():
+                    shutil.copy2(queries, workdir / queries.name)
+                    os.utime(workdir / queries.name, (made - 1, made - 1))
             for name, stamp in (("sfm", made), ("scene.h5", made + 1), ("queries.h5", made + 1)):
                 if (source / name).exists() and not (target / name).exists():
                     copy = shutil.copytree if (source / name).is_dir() else shutil.copy2

@@ -290,11 +290,9 @@ int64_t MeasureFixedMapBytes(const HybridMap& map, const std::string& scratch_di
 
 HybridMap ReadMap(const std::string& path) {
   h5::File file = h5::File::Open(path);
-  const int64_t version =
-      file.HasAttribute("format_version") ? file.ReadIntAttribute("format_version") : -1;
-  if (version != kOldestReadableMapFormatVersion)
-    h5::RequireFormatVersion(file, kMapFormatVersion, "map file",
-                             "rebuild it with this version of `compress`");
+  const int64_t version = h5::RequireFormatVersion(file, kMapFormatVersion, "map file",
+                                                   "rebuild it with this version of `compress`",
+                                                   kOldestReadableMapFormatVersion);
   const auto fail = [&](const std::string& what) {
     throw InputError("map file '" + path + "': " + what);
   };

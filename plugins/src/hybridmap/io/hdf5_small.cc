@@ -233,19 +233,20 @@ template std::vector<uint8_t> ReadUnsigned<uint8_t>(const File&, const std::stri
                                                     const std::vector<int>&, std::vector<int64_t>*,
                                                     int*);
 
-void RequireFormatVersion(const File& file, int64_t expected, const std::string& what,
-                          const std::string& hint) {
+int64_t RequireFormatVersion(const File& file, int64_t expected, const std::string& what,
+                             const std::string& hint, int64_t oldest) {
   if (!file.HasAttribute("format_version")) {
     throw InputError(what + " '" + file.path() +
                      "' has no root attribute 'format_version' (expected " +
                      std::to_string(expected) + "); " + hint);
   }
   const int64_t version = file.ReadIntAttribute("format_version");
-  if (version != expected) {
+  if (version > expected || version < (oldest < 0 ? expected : oldest)) {
     throw InputError(what + " '" + file.path() + "' has format_version " + std::to_string(version) +
                      ", this reader needs format_version " + std::to_string(expected) + "; " +
                      hint);
   }
+  return version;
 }
 
 }  // namespace h5

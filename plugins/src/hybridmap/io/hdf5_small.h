@@ -81,10 +81,12 @@ std::vector<T> ReadUnsigned(const File& file, const std::string& name, const Sha
                             const std::vector<int>& allowed_bytes,
                             std::vector<int64_t>* shape = nullptr, int* bytes = nullptr);
 
-// Checks the root format_version; throws InputError naming the file, the
-// version found, the version expected and `hint` (what to do about it).
-void RequireFormatVersion(const File& file, int64_t expected, const std::string& what,
-                          const std::string& hint);
+// Checks the root format_version: `expected`, or from `oldest` on when a
+// reader also reads older versions (oldest < 0: `expected` only). Returns the
+// version found; throws InputError naming the file, the version found, the
+// version expected and `hint` (what to do about it).
+int64_t RequireFormatVersion(const File& file, int64_t expected, const std::string& what,
+                             const std::string& hint, int64_t oldest = -1);
 
 }  // namespace h5
 }  // namespace hybridmap

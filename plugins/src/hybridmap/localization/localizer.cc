@@ -24,15 +24,10 @@ void RecordPose(const AbsolutePoseResult& pose, int64_t min_num_inliers, QueryRe
   r->cam_from_world = pose.cam_from_world;
   r->focal_px = pose.focal_px;
   r->registered = pose.success && r->num_inliers >= min_num_inliers;
-  if (r->registered) return;
-  if (!pose.rejection.empty()) {
-    r->rejection = pose.rejection;
-  } else if (!pose.success) {
-    r->rejection = "ransac: no pose";
-  } else {
-    r->rejection =
-        "inliers: " + std::to_string(r->num_inliers) + " < " + std::to_string(min_num_inliers);
-  }
+  // An accepted pose has min_num_inliers (CheckPoseAcceptance, whose
+  // ransac.min_num_inliers the Localizer sets to it), so a query that did not
+  // register was rejected there or got no pose.
+  if (!r->registered) r->rejection = pose.rejection.empty() ? "ransac: no pose" : pose.rejection;
 }
 
 // The inlier features of the final pose and their matched world points (the
