@@ -639,19 +639,31 @@ properties:
           and whatever full selection leaves unspent, goes to compressed points.
       compressed_order:
         type: string
-        enum: [track, occupancy]
-        default: track
+        enum: [cover, track, occupancy]
+        default: cover
         description: >
           hybrid: which of the points left after full selection become
-          compressed points. track: most observing database images first,
-          then lower scene-wide word occupancy; occupancy: the paper's order
-          (Section 3.2), lowest word occupancy first, then more images. A
-          compressed point adds an inlier only when the query sees it, and a
-          point seen by more database images is more likely seen; the
-          occupancy order keeps multi-matches few but spends the budget on
-          rare-word points of short tracks. At 0.15% of the point bytes DTU
-          scan37 registers 15 of 16 queries with track and 9 with occupancy
-          (tests/benchmarks/bench_operating_point.py --budget-basis points).
+          compressed points. cover: a greedy cover of the database images,
+          each image to see the compressed observations the budget holds at
+          the mean track length, a point's gain its observations in images
+          not yet covered times its word's weight 1 - (compressed points
+          selected in the word) / beta; track: each word's point of most
+          observing images first, then lower scene-wide word occupancy;
+          occupancy: the paper's order (Section 3.2), lowest word occupancy
+          first, then more images. A compressed point adds an inlier only
+          when the query sees it: by track length alone the compressed
+          points gather where the tracks are long (templeRing at 0.75% of the
+          point bytes: 0-3 compressed points seen by 5 of its 32 images,
+          50-70 by others) and queries there register on full points alone.
+          On the four shared scenes, every image a query once (tests/
+          benchmarks/bench_operating_point.py --query-split all), cover
+          registered 906 hybrid queries against 885 for track at 0.5-10% of
+          the map bytes (one more than 5 degrees off either way) and 1,492
+          against 1,415 at 0.05-3% of the point bytes (10 off against 3, 7 of
+          them templeRing's at 0.35-0.75%); templeRing's B90 is 1.5% of the
+          map bytes instead of 2%, 0.75% of the point bytes instead of
+          1.25%. A query of the 1.9M-point synthetic map at 1.5% gets 29K
+          multi-matches instead of 12K.
       kcd_distance:
         type: number
         exclusiveMinimum: 0

@@ -41,7 +41,8 @@ void Run(int argc, const char* const* argv) {
                  "share of the point budget for full points (hybrid)");
   std::string compressed_order = CompressedOrderName(options.compressed_order);
   args.AddConfig("compression.compressed_order", &compressed_order,
-                 "track (most observing images first) | occupancy (rarest word first; hybrid)");
+                 "cover (greedy cover of the images) | track (most observing images first) | "
+                 "occupancy (rarest word first); hybrid");
   args.AddConfig("compression.kcd_distance", &options.kcd_distance,
                  "kcd: descriptor distance at which the penalty vanishes");
   args.AddConfig("compression.seed", &options.seed, "tie-breaking / random seed");

@@ -116,6 +116,11 @@ about 0.3 MB, so 1.5% holds 7,584 full and 57,651 compressed points instead of 6
 51,444), two runs at load 1.6-1.8: 3.48 / 3.07 / 3.61 / 3.88 ms and 2.27 / 4.07 / 3.44 / 5.05
 ms, 98 / 99 / 99 / 98% registered (all correct), ratios 1.264 and 1.241; last line
 `points=1886884 registered_pct=98.0 median_ms=3.88 p90_ms=5.39 ms_ratio_1.9M_vs_100K=1.264`.
+With compressed points by a cover of the images (compression.compressed_order: cover, the
+default since), on an AVX2-only machine at load 4-5 (`--sizes 100000,0`, each order in turn):
+a query gets 10.4K multi-matches at 100K and 29.2K at 1.9M instead of 3.9K and 12.0K; 100K
+13.60 against 14.35 ms, 1.9M 16.33 against 12.52 ms (RANSAC 6.51 against 3.32 ms), 99 and 98%
+registered either way, all correct; compressing the 1.9M map 32.8 against 37.6 s.
 
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>

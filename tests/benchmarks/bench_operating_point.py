@@ -52,6 +52,17 @@ Usage:
     .venv/bin/python tests/benchmarks/bench_operating_point.py [--workdir DIR]
         [--scenes fountain entry dtu temple] [--cores 2] [--seed-from DIR]
         [--rerun-triggers ...] [--budget-basis map|points] [--budgets B ...]
+        [--query-split 0|1|2|all]
+
+`--query-split all` runs the three splits, names[0::3], names[1::3] and
+names[2::3], each in WORKDIR/split<K> with its own SfM (`--seed-from DIR`
+seeds from DIR/split<K>), so that every image is a query once; the tables
+are pooled per method and budget (queries, registrations and poses off
+summed, bytes averaged, medians the median of the splits') and the B90 is
+taken on the pooled counts. With 10-11 images (fountain, entry) one split
+holds 3-4 queries and its B90 is decided by one query; the SfM itself differs
+from run to run (COLMAP on 2 threads), which moves a one-split B90 by a grid
+step. Each split's own B90s are printed beside the pooled ones.
 
 The work dir keeps the SfM results: a second run only redoes what changed.
 `--seed-from DIR` copies the SfM results of an earlier run of the same
@@ -71,6 +82,7 @@ import csv
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import time
@@ -154,6 +166,62 @@ def device_bytes(workdir: Path, scene: str, method: str, budget: str) -> int | N
     return int(device) if device is not None else None
 
 
+def pooled_rows(tables: list[Path]) -> list[dict]:
+    """The rows of one scene's sweep tables, one table per query split, pooled: per (kind, method,
+    budget) the queries, registrations and poses off (`off`, poses_off) summed, the map's bytes and
+    points averaged, median errors and times the median of the splits' medians; a row failed in any
+    split is failed. One table: its rows, with `off`."""
+    per_split = []
+    for table in tables:
+        rows = list(csv.DictReader(table.open()))
+        for row in rows:
+            row["off"] = poses_off(row) if row["status"] == "ok" else None
+        per_split.append({(r["kind"], r["method"], r["budget"]): r for r in rows})
+    if len(per_split) == 1:
+        return list(per_split[0].values())
+    pooled = []
+    for key, first in per_split[0].items():
+        group = [rows.get(key) for rows in per_split]
+        if None in group:
+            continue
+        row = dict(first)
+        failed = [r for r in group if r["status"] != "ok"]
+        if failed:
+            row["status"], row["reason"] = "failed", failed[0]["reason"]
+            pooled.append(row)
+            continue
+        for name in ("queries", "registered"):
+            row[name] = str(sum(int(r[name]) for r in group))
+        offs = [r["off"] for r in group]
+        row["off"] = None if None in offs else sum(offs)
+        for name in ("map_mb", "fixed_mb", "full_points", "compressed_points"):
+            row[name] = f"{statistics.mean(float(r[name]) for r in group):g}"
+        for name in ("median_position_error", "median_rotation_error_deg", "median_time_ms"):
+            values = [float(r[name]) for r in group if r[name] not in ("", "nan")]
+            row[name] = str(statistics.median(values)) if values else "nan"
+        pooled.append(row)
+    return pooled
+
+
+def split_b90s(tables: list[Path]) -> list[str]:
+    """'names[K::3] hybrid% / best baseline%' of each query split's table on its own."""
+    out = []
+    for table in tables:
+        rows = pooled_rows([table])
+        reference = next(r for r in rows if r["kind"] == "reference" and r["method"].startswith("active_search"))
+        sweep = [r for r in rows if r["kind"] == "sweep"]
+        b90s = {m: b90(sweep, m, int(reference["registered"])) for m in METHODS}
+        best = min((b for m, b in b90s.items() if m in BASELINES and b is not None), default=None)
+        out.append(f"{table.parents[3].name} {pct(b90s['hybrid'])}% / {pct(best)}%")
+    return out
+
+
+def mean_device_bytes(workdirs: list[Path], scene: str, method: str, budget: str) -> float | None:
+    """device_bytes of a variant, averaged over the query splits' work dirs that have it."""
+    found = [d for d in (device_bytes(w, scene, method, budget) for w in workdirs) if d is not None]
+    return statistics.mean(found) if found else None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--workdir", type=Path, default=Path("/tmp/hybridmap-bench-operating-point"))
@@ -168,11 +236,11 @@ def main() -> None:
     parser.add_argument("--seed-from", type=Path, help="work dir of an earlier run whose SfM results to reuse")
     parser.add_argument(
         "--query-split",
-        type=int,
-        choices=[0, 1, 2],
-        default=2,
+        choices=["0", "1", "2", "all"],
+        default="2",
         help="queries are names[K::3] of the sorted names (default 2, the issue's split; 0 and 1 check "
-        "that the defaults were not fitted to it; a different split needs its own SfM: a fresh work dir)",
+        "that the defaults were not fitted to it; a different split needs its own SfM: a fresh work dir); "
+        "all: the three splits, each in WORKDIR/split<K> (seeded from SEED_FROM/split<K>), counts pooled",
     )
     parser.add_argument(
         "--budget-basis",
@@ -190,17 +258,31 @@ def main() -> None:
     if not scenes:
         sys.exit(f"none of {args.scenes} found in {DATA}")
     workdir = args.workdir.resolve()
+    if args.query_split == "all":
+        splits = [
+            (k, workdir / f"split{k}", args.seed_from / f"split{k}" if args.seed_from else None) for k in range(3)
+        ]
+    else:
+        splits = [(int(args.query_split), workdir, args.seed_from)]
+    for split, split_workdir, seed_from in splits:
+        run_split(args, scenes, split, split_workdir, seed_from)
+    report(args, scenes, [w for _, w, _ in splits])
+
+
+def run_split(args, scenes: list[str], query_split: int, workdir: Path, seed_from: Path | None) -> None:
+    """Runs the sweep of one query split in `workdir` (seeded from `seed_from`'s SfM)."""
+    rerun_triggers = args.rerun_triggers
     workdir.mkdir(parents=True, exist_ok=True)
-    if args.seed_from:
+    if seed_from:
         made = time.time() - 2  # SfM's outputs, then 1 s later what is made from them
         for scene in scenes:
-            source, target = args.seed_from / "results" / scene, workdir / "results" / scene
+            source, target = seed_from / "results" / scene, workdir / "results" / scene
             target.mkdir(parents=True, exist_ok=True)
-            queries = args.seed_from / f"{scene}-queries.txt"
+            queries = seed_from / f"{scene}-queries.txt"
             if queries.is_file():
-                if queries.read_text() != query_list(scene, args.query_split):
+                if queries.read_text() != query_list(scene, query_split):
                     sys.exit(
-                        f"{args.seed_from} holds the SfM of another query split of {scene} ({queries}); "
+                        f"{seed_from} holds the SfM of another query split of {scene} ({queries}); "
                         "seed only from a run with the same --query-split"
                     )
                 if not (workdir / queries.name).exists():
@@ -213,9 +295,9 @@ def main() -> None:
                     copied = target / name
                     for path in [copied, *(copied.rglob("*") if copied.is_dir() else [])]:
                         os.utime(path, (stamp, stamp))
-        args.rerun_triggers = args.rerun_triggers or ["mtime"]
+        rerun_triggers = rerun_triggers or ["mtime"]
     config = {
-        "scenes": {s: scene_config(s, workdir, args.query_split) for s in scenes},
+        "scenes": {s: scene_config(s, workdir, query_split) for s in scenes},
         "sweep": {
             "methods": METHODS,
             "budgets": args.budgets,
@@ -228,7 +310,7 @@ def main() -> None:
     config_path = workdir / "bench-config.yaml"
     config_path.write_text(yaml.safe_dump(config))
     print(
-        f"data: {', '.join(SCENES[s] for s in scenes)} from {DATA}; queries = names[{args.query_split}::3] (every third image); "
+        f"data: {', '.join(SCENES[s] for s in scenes)} from {DATA}; queries = names[{query_split}::3] (every third image); "
         f"default settings (schemas/config.schema.yaml) but for the sweep; methods {', '.join(METHODS)}; "
         f"budgets {', '.join(pct(b) for b in args.budgets)} % of the uncompressed map's "
         f"{'bytes' if args.budget_basis == 'map' else 'point bytes'}; localize on 1 thread"
@@ -239,18 +321,22 @@ def main() -> None:
         "--configfile", str(config_path), "--cores", str(args.cores), "--keep-going",
         "--set-threads", "localize=1", "sweep_localize=1", "reference_localize=1", "exhaustive_localize=1",
     ]  # fmt: skip
-    if args.rerun_triggers:
-        command += ["--rerun-triggers", *args.rerun_triggers]
+    if rerun_triggers:
+        command += ["--rerun-triggers", *rerun_triggers]
     subprocess.run(command, check=False)
 
+
+def report(args, scenes: list[str], workdirs: list[Path]) -> None:
+    """Per scene the sweep table (pooled over `workdirs`, one per query split), the B90s and the last line."""
     hybrid_b90s, baseline_b90s, device_at_b90, ms_at_15, registered_15, queries_15 = [], [], [], [], 0, 0
     hybrid_off, hybrid_registered = 0, 0
     for scene in scenes:
-        table = workdir / "results" / "sweep" / scene / "table.csv"
-        if not table.is_file():
-            print(f"\n{scene}: no table (see {workdir}/logs)")
+        tables = [w / "results" / "sweep" / scene / "table.csv" for w in workdirs]
+        missing = [t for t in tables if not t.is_file()]
+        if missing:
+            print(f"\n{scene}: no table {missing[0]} (see its work dir's logs)")
             continue
-        rows = list(csv.DictReader(table.open()))
+        rows = pooled_rows(tables)
         references = {r["method"].split(" ")[0]: r for r in rows if r["kind"] == "reference"}
         reference = references.get("active_search")
         if not reference or reference["status"] != "ok":
@@ -272,15 +358,15 @@ def main() -> None:
             if row["status"] != "ok":
                 print(f"  {row['method']:8s} {pct(float(row['budget'])):>7s}   failed: {row['reason']}")
                 continue
-            device = device_bytes(workdir, scene, row["method"], f"{float(row['budget']):g}")
-            off = poses_off(row)
+            device = mean_device_bytes(workdirs, scene, row["method"], f"{float(row['budget']):g}")
+            off = row["off"]
             if row["method"] == "hybrid" and off is not None:
                 hybrid_off += off
                 hybrid_registered += int(row["registered"])
             print(
                 f"  {row['method']:8s} {pct(float(row['budget'])):>7s} {1e3 * float(row['map_mb']):8.1f} "
-                f"{'-' if device is None else f'{device / 1e3:.1f}':>8s} {row['full_points']:>5s} "
-                f"{row['compressed_points']:>6s} "
+                f"{'-' if device is None else f'{device / 1e3:.1f}':>8s} {float(row['full_points']):>5.0f} "
+                f"{float(row['compressed_points']):>6.0f} "
                 f"{row['registered']:>5s} {'-' if off is None else off:>4} {float(row['median_position_error'] or 'nan'):9.4f} "
                 f"{float(row['median_rotation_error_deg'] or 'nan'):8.3f} {float(row['median_time_ms']):7.2f}"
             )
@@ -291,6 +377,8 @@ def main() -> None:
         scene_b90 = {method: b90(sweep, method, ref_registered) for method in METHODS}
         best = min((b for m, b in scene_b90.items() if m in BASELINES and b is not None), default=None)
         print("  B90: " + ", ".join(f"{m} {pct(b)}%" for m, b in scene_b90.items()) + f"; best baseline {pct(best)}%")
+        if len(tables) > 1:
+            print("  B90 of each split alone (hybrid / best baseline): " + "; ".join(split_b90s(tables)))
         point_kb = {m: b90_point_kb(sweep, m, b) for m, b in scene_b90.items() if b is not None}
         best_point_kb = min((kb for m, kb in point_kb.items() if m in BASELINES), default=None)
         print(
@@ -315,7 +403,7 @@ def main() -> None:
         hybrid_b90s.append(scene_b90["hybrid"])
         baseline_b90s.append(best)
         if scene_b90["hybrid"] is not None:
-            device_at_b90.append(device_bytes(workdir, scene, "hybrid", f"{scene_b90['hybrid']:g}"))
+            device_at_b90.append(mean_device_bytes(workdirs, scene, "hybrid", f"{scene_b90['hybrid']:g}"))
 
     def worst(values):
         return None if not values or None in values else max(values)
@@ -325,7 +413,7 @@ def main() -> None:
     print(
         f"scenes={len(hybrid_b90s)} hybrid_b90_max_pct={pct(worst(hybrid_b90s))} "
         f"best_baseline_b90_min_pct={pct(min(known_baselines) if known_baselines else None)} "
-        f"hybrid_device_kb_at_b90={max(devices) / 1e3 if devices else '-'} "
+        f"hybrid_device_kb_at_b90={f'{max(devices) / 1e3:.3f}' if devices else '-'} "
         f"median_ms={sorted(ms_at_15)[len(ms_at_15) // 2] if ms_at_15 else '-'} "
         f"registered_at_1.5pct={registered_15}/{queries_15} "
         f"hybrid_poses_off={hybrid_off}/{hybrid_registered}"

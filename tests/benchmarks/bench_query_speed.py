@@ -14,7 +14,13 @@ each run, the thread CPU time and the load average). On every map of
 `--scenes` x `--budgets` it compares registrations and poses of the candidate
 with the baseline (and with the exact scan). The last line is machine-readable:
 
-    median_ms=<ms> cpu_median_ms=<ms> baseline_median_ms=<ms> baseline_cpu_median_ms=<ms> ratio=<cpu candidate / baseline> registered=<n> exact_registered=<n> queries=<n> load=<1-min average>
+    median_ms=<ms> cpu_median_ms=<ms> baseline_median_ms=<ms> baseline_cpu_median_ms=<ms> ratio=<cpu candidate / baseline> registered=<n> exact_registered=<n> queries=<n> load=<1-min average> kernel=<descriptor kernel>
+
+`kernel` is the SIMD kernel of the descriptor scans the candidate ran with
+(localize's summary line: avx512-vnni, avx2 or portable). It decides most of
+the time: DTU scan37 at 1.5% took 8.6 ms a query on a machine with AVX-512
+VNNI and 36 ms on one with AVX2 only (2026-12), so absolute times compare
+only across runs with the same kernel.
 
 Usage: .venv/bin/python tests/benchmarks/bench_query_speed.py --results DIR \\
     [--localize plugins/build/bin/localize] [--baseline OTHER_BIN] [--reps 3] \\
@@ -29,6 +35,7 @@ with the new file (the map records its vocabulary's checksum): --results holds t
 import argparse
 import csv
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -61,7 +68,13 @@ def localize(binary: Path, results: Path, scene: str, method: str, budget: str, 
         sys.exit(f"{binary} failed on {scene} {method} {budget}: {done.stderr.strip()}")
     with open(out.with_suffix(".csv"), newline="") as f:
         rows = list(csv.DictReader(f))
-    return rows, out.with_suffix(".txt").read_text()
+    return rows, out.with_suffix(".txt").read_text(), descriptor_kernel(done.stderr)
+
+
+def descriptor_kernel(stderr: str) -> str:
+    """The descriptor kernel localize's summary line names ('?' for a binary that does not say)."""
+    found = re.search(r"; (\S+) descriptor kernels\)", stderr)
+    return found.group(1) if found else "?"
 
 
 def registered(rows) -> int:
@@ -113,12 +126,15 @@ def main() -> None:
         f"{baseline_vocabulary or 'of the maps'}"
     )
     loads = []
+    kernels = {}
     with tempfile.TemporaryDirectory(prefix="bench-query-speed-") as tmp:
         runs = {name: [] for name, _, _, _, _ in variants}
         for rep in range(args.reps):
             for name, binary, results, vocabulary, extra in variants:
                 out = Path(tmp) / f"{name}-{rep}"
-                rows, _ = localize(binary, results, timed_scene, args.method, timed_budget, vocabulary, out, extra)
+                rows, _, kernels[name] = localize(
+                    binary, results, timed_scene, args.method, timed_budget, vocabulary, out, extra
+                )
                 runs[name].append(rows)
                 loads.append(os.getloadavg()[0])
         print(
@@ -136,6 +152,7 @@ def main() -> None:
         print(
             f"load average (1 min) during the timed runs: {min(loads):.2f} - {max(loads):.2f} on {os.cpu_count()} cores"
         )
+        print("descriptor kernels: " + ", ".join(f"{name} {kernel}" for name, kernel in kernels.items()))
 
         print(f"\n{'scene':<10} {'budget':>7} {'queries':>7} {'candidate':>9} {'exact':>6} {'baseline':>8}  poses")
         for scene in args.scenes:
@@ -173,7 +190,7 @@ def main() -> None:
         f"baseline_cpu_median_ms={b['cpu_ms_total'] if b else float('nan'):.2f} "
         f"ratio={c['cpu_ms_total'] / b['cpu_ms_total'] if b else float('nan'):.3f} "
         f"registered={registered(runs['candidate'][0])} exact_registered={registered(runs['exact'][0])} "
-        f"queries={len(runs['candidate'][0])} load={statistics.median(loads):.2f}"
+        f"queries={len(runs['candidate'][0])} load={statistics.median(loads):.2f} kernel={kernels['candidate']}"
     )
 
 

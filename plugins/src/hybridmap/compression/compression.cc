@@ -116,14 +116,17 @@ CoverSpec WithBudgetCover(CoverSpec spec, const CompressionProblem& problem,
   return spec;
 }
 
-// Lazy greedy weighted K-cover with covering rounds (see compression.h).
+// Lazy greedy weighted K-cover with covering rounds (see compression.h),
+// appending the selected points to *selected and returning the bytes they
+// cost. cost(p) > 0 is a point's bytes, min_cost the least of them;
 // weight(p) >= 0 must not increase as points are selected; on_select(p) is
 // called after each selection.
-template <typename WeightFn, typename OnSelectFn>
-void GreedyCover(const CompressionProblem& problem, const CoverSpec& spec,
-                 const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
-                 const PointCosts& costs, int64_t budget, WeightFn&& weight, OnSelectFn&& on_select,
-                 CompressionResult* result) {
+template <typename CostFn, typename WeightFn, typename OnSelectFn>
+int64_t GreedyCover(const CompressionProblem& problem, const CoverSpec& spec,
+                    const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
+                    int64_t min_cost, int64_t budget, CostFn&& cost, WeightFn&& weight,
+                    OnSelectFn&& on_select, std::vector<int64_t>* selected,
+                    CompressionResult* result) {
   struct Entry {
     double gain;
     uint32_t rank;
@@ -138,9 +141,6 @@ void GreedyCover(const CompressionProblem& problem, const CoverSpec& spec,
   const auto& element = spec.element_of_observation;
   std::vector<int32_t> count(spec.num_elements, 0);
 
-  const auto full_cost = [&](int64_t p) {
-    return costs.full_point_bytes + costs.image_ref_bytes * num_images[p];
-  };
   const auto gain = [&](int64_t p) {
     ++result->num_gain_evaluations;
     int64_t uncovered = 0;
@@ -157,7 +157,6 @@ void GreedyCover(const CompressionProblem& problem, const CoverSpec& spec,
   for (int64_t p = 0; p < num_points; ++p) {
     if (num_images[p] > 0) candidates.push_back(static_cast<int32_t>(p));
   }
-  int64_t min_cost = costs.full_point_bytes + costs.image_ref_bytes;
   int64_t remaining = budget;
   std::vector<Entry> heap;
   std::vector<int32_t> deferred;  // zero gain in this round
@@ -181,7 +180,7 @@ void GreedyCover(const CompressionProblem& problem, const CoverSpec& spec,
       std::pop_heap(heap.begin(), heap.end(), heap_less);
       Entry top = heap.back();
       heap.pop_back();
-      if (full_cost(top.point) > remaining) continue;  // never fits again
+      if (cost(top.point) > remaining) continue;  // never fits again
       top.gain = gain(top.point);
       if (top.gain <= 0) {
         deferred.push_back(top.point);
@@ -194,15 +193,30 @@ void GreedyCover(const CompressionProblem& problem, const CoverSpec& spec,
       }
       const int64_t p = top.point;
       for (int64_t o = offsets[p]; o < offsets[p + 1]; ++o) ++count[element[o]];
-      remaining -= full_cost(p);
-      result->full_points.push_back(p);
+      remaining -= cost(p);
+      selected->push_back(p);
       ++selected_in_round;
       on_select(p);
     }
     if (selected_in_round == 0) break;
     candidates.swap(deferred);
   }
-  result->full_bytes_used = budget - remaining;
+  return budget - remaining;
+}
+
+// GreedyCover of full points (they cost their descriptor and image list) into
+// result->full_points and full_bytes_used.
+template <typename WeightFn, typename OnSelectFn>
+void GreedyCoverFull(const CompressionProblem& problem, const CoverSpec& spec,
+                     const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
+                     const PointCosts& costs, int64_t budget, WeightFn&& weight,
+                     OnSelectFn&& on_select, CompressionResult* result) {
+  const auto cost = [&](int64_t p) {
+    return costs.full_point_bytes + costs.image_ref_bytes * num_images[p];
+  };
+  result->full_bytes_used =
+      GreedyCover(problem, spec, num_images, rank, costs.full_point_bytes + costs.image_ref_bytes,
+                  budget, cost, weight, on_select, &result->full_points, result);
 }
 
 void SelectRandom(const CompressionProblem& problem, const std::vector<int32_t>& num_images,
@@ -225,17 +239,45 @@ void SelectRandom(const CompressionProblem& problem, const std::vector<int32_t>&
 
 // Section 3.2: points not selected as full, as many as fit, in the order of
 // CompressionOptions::compressed_order.
-void SelectCompressed(const CompressionProblem& problem, CompressedOrder order,
+void SelectCompressed(const CompressionProblem& problem, const CompressionOptions& options,
                       const std::vector<int32_t>& num_images, const std::vector<uint32_t>& rank,
                       const std::vector<uint8_t>& is_full, const PointCosts& costs, int64_t budget,
                       CompressionResult* result) {
   const int64_t num_points = problem.NumPoints();
+  const CompressedOrder order = options.compressed_order;
+  std::vector<uint8_t> taken = is_full;
+  if (order == CompressedOrder::kCover && num_points > 0 && problem.NumImages() > 0) {
+    // Each image should see the compressed observations the budget holds at
+    // the mean track length (as budget_cover); a word's weight falls with the
+    // compressed points it holds, alpha = 1 - |W'_w| / beta.
+    CoverSpec spec = ImageCover(problem, 1);
+    const double observations = static_cast<double>(budget / costs.compressed_point_bytes) *
+                                static_cast<double>(problem.NumObservations()) /
+                                static_cast<double>(num_points);
+    spec.need =
+        static_cast<int>(std::clamp(std::floor(observations / problem.NumImages()), 1.0, 1e9));
+    std::vector<int32_t> in_word(problem.num_words, 0);
+    const double beta = options.beta;
+    const auto weight = [&](int64_t p) {
+      return is_full[p] ? 0.0 : std::max(0.0, beta - in_word[problem.point_word[p]]);
+    };
+    const auto on_select = [&](int64_t p) { ++in_word[problem.point_word[p]]; };
+    const auto cost = [&](int64_t) { return costs.compressed_point_bytes; };
+    const int rounds = result->num_rounds;  // num_rounds counts the full points' rounds
+    const int64_t used =
+        GreedyCover(problem, spec, num_images, rank, costs.compressed_point_bytes, budget, cost,
+                    weight, on_select, &result->compressed_points, result);
+    result->num_rounds = rounds;
+    result->compressed_bytes_used = used;
+    budget -= used;
+    for (const int64_t p : result->compressed_points) taken[p] = 1;
+  }
   std::vector<int32_t> occupancy(problem.num_words, 0);
   for (const int32_t w : problem.point_word) ++occupancy[w];
   std::vector<int64_t> candidates;
   candidates.reserve(num_points);
   for (int64_t p = 0; p < num_points; ++p) {
-    if (!is_full[p]) candidates.push_back(p);
+    if (!taken[p]) candidates.push_back(p);
   }
   // kTrack: each word's longest-track candidate first (longest first), then
   // the occupancy order; 1 marks those candidates.
@@ -269,8 +311,9 @@ void SelectCompressed(const CompressionProblem& problem, CompressedOrder order,
   std::nth_element(candidates.begin(), candidates.begin() + num_fit, candidates.end(), before);
   candidates.resize(num_fit);
   std::sort(candidates.begin(), candidates.end(), before);
-  result->compressed_points = std::move(candidates);
-  result->compressed_bytes_used = num_fit * costs.compressed_point_bytes;
+  result->compressed_points.insert(result->compressed_points.end(), candidates.begin(),
+                                   candidates.end());
+  result->compressed_bytes_used += num_fit * costs.compressed_point_bytes;
 }
 
 }  // namespace
@@ -306,15 +349,18 @@ std::string CompressedOrderName(CompressedOrder order) {
       return "track";
     case CompressedOrder::kOccupancy:
       return "occupancy";
+    case CompressedOrder::kCover:
+      return "cover";
   }
   throw std::invalid_argument("unknown CompressedOrder value");
 }
 
 CompressedOrder CompressedOrderFromName(const std::string& name) {
-  for (const CompressedOrder o : {CompressedOrder::kTrack, CompressedOrder::kOccupancy}) {
+  for (const CompressedOrder o :
+       {CompressedOrder::kTrack, CompressedOrder::kOccupancy, CompressedOrder::kCover}) {
     if (CompressedOrderName(o) == name) return o;
   }
-  ThrowField("compressed_order", name, "must be one of track, occupancy");
+  ThrowField("compressed_order", name, "must be one of track, occupancy, cover");
 }
 
 void CompressionOptions::Check() const {
@@ -555,10 +601,11 @@ void SelectKCD(const CompressionProblem& problem, const CompressionOptions& opti
     selected_desc.insert(selected_desc.end(), desc + p * kDescriptorDim,
                          desc + (p + 1) * kDescriptorDim);
   };
-  GreedyCover(problem,
-              WithBudgetCover(ImageCover(problem, options.K), problem, options,
-                              BudgetObservations(problem, num_images, costs, point_budget_bytes)),
-              num_images, rank, costs, point_budget_bytes, weight, on_select, &result);
+  GreedyCoverFull(
+      problem,
+      WithBudgetCover(ImageCover(problem, options.K), problem, options,
+                      BudgetObservations(problem, num_images, costs, point_budget_bytes)),
+      num_images, rank, costs, point_budget_bytes, weight, on_select, &result);
 }
 
 // Method hybrid: full points by the word-weighted cell cover within
@@ -581,13 +628,13 @@ void SelectHybrid(const CompressionProblem& problem, const CompressionOptions& o
   const double observations =
       BudgetObservations(problem, num_images, costs, result.full_budget_bytes);
   result.cells_per_image = BudgetCellsPerImage(problem, options, observations);
-  GreedyCover(problem,
-              WithBudgetCover(CellCover(problem, result.cells_per_image, options.K), problem,
-                              options, observations),
-              num_images, rank, costs, result.full_budget_bytes, weight, on_select, &result);
+  GreedyCoverFull(problem,
+                  WithBudgetCover(CellCover(problem, result.cells_per_image, options.K), problem,
+                                  options, observations),
+                  num_images, rank, costs, result.full_budget_bytes, weight, on_select, &result);
   std::vector<uint8_t> is_full(num_points, 0);
   for (const int64_t p : result.full_points) is_full[p] = 1;
-  SelectCompressed(problem, options.compressed_order, num_images, rank, is_full, costs,
+  SelectCompressed(problem, options, num_images, rank, is_full, costs,
                    point_budget_bytes - result.full_bytes_used, &result);
 }
 
@@ -624,7 +671,7 @@ CompressionResult SelectPoints(const CompressionProblem& problem, const Compress
       break;
     case CompressionMethod::kKCover:
       result.full_budget_bytes = point_budget_bytes;
-      GreedyCover(
+      GreedyCoverFull(
           problem,
           WithBudgetCover(ImageCover(problem, options.K), problem, options,
                           BudgetObservations(problem, num_images, costs, point_budget_bytes)),

@@ -70,13 +70,21 @@ enum class CompressedOrder {
   // The paper's (Section 3.2): lowest scene-wide word occupancy first, then
   // more observing images, then seeded rank.
   kOccupancy,
+  // A greedy cover of the database images: each image should see the
+  // compressed observations the budget holds at the mean track length
+  // (budget / compressed point bytes * mean track / images), a point's gain
+  // is its observations in images not yet covered times its word's weight
+  // alpha = 1 - |W'_w| / beta (W'_w: compressed points selected in its word);
+  // covering rounds as for full points; leftover budget in the kOccupancy
+  // order.
+  kCover,
 };
 
 // "hybrid", "kcover", "kcd", "random", "none".
 std::string CompressionMethodName(CompressionMethod method);
 // Inverse of CompressionMethodName; throws std::invalid_argument.
 CompressionMethod CompressionMethodFromName(const std::string& name);
-// "track", "occupancy"; and the inverse (throws std::invalid_argument).
+// "track", "occupancy", "cover"; and the inverse (throws std::invalid_argument).
 std::string CompressedOrderName(CompressedOrder order);
 CompressedOrder CompressedOrderFromName(const std::string& name);
 
@@ -128,17 +136,23 @@ struct CompressionOptions {
   double full_share = 0.75;
   // Which of the remaining points become compressed points (hybrid). A
   // compressed point only adds inliers to a hypothesis when the query sees
-  // it, and a point seen by more database images is more likely seen by a
-  // query. The paper's occupancy order keeps multi-matches few but, at
-  // budgets of fewer compressed points than words, spends them all on
-  // rare-word points of short tracks that queries seldom see; kTrack gives
-  // each word its longest-track point first, so a word still holds at most
-  // one before the occupancy order fills the rest. At 0.2% of the point bytes
-  // DTU scan37 registers 15 of 16 queries with kTrack and 13 with kOccupancy;
-  // at 1.5% of the 1.9M-point synthetic map, a query gets 10.8K multi-matches
-  // instead of 8.9K (tests/benchmarks/bench_operating_point.py --budget-basis
-  // points, bench_localization_scale.py).
-  CompressedOrder compressed_order = CompressedOrder::kTrack;
+  // it. The paper's occupancy order keeps multi-matches few but, at budgets
+  // of fewer compressed points than words, spends them all on rare-word
+  // points of short tracks that queries seldom see; kTrack gives each word
+  // its longest-track point first (DTU scan37 at 0.2% of the point bytes: 15
+  // of 16 queries against 13 with kOccupancy), but gathers the compressed
+  // points where the tracks are long: templeRing at 0.75% of the point bytes
+  // has 0-3 of its 88 compressed points in 5 of its 32 images and 50-70 in
+  // others, and queries near the former register on full points alone.
+  // kCover spreads them over the images. Measured (tests/benchmarks/
+  // bench_operating_point.py --query-split all: the four shared scenes,
+  // every image a query once): at 0.5-10% of the map bytes 906
+  // registrations against 885 for kTrack (one more than 5 degrees off
+  // either way), templeRing's B90 1.5% against 2%; at 0.05-3% of the point
+  // bytes 1,492 against 1,415 (10 off against 3, 7 of them templeRing's at
+  // 0.35-0.75%). At 1.5% of the 1.9M-point synthetic map a query gets 29K
+  // multi-matches instead of 12K (bench_localization_scale.py).
+  CompressedOrder compressed_order = CompressedOrder::kCover;
   // kcd: L2 distance between uint8 SIFT descriptors (norm ~512) at and above
   // which a candidate is not penalised; alpha = min(1, d_min / kcd_distance).
   double kcd_distance = 200.0;

@@ -11,6 +11,7 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <numeric>
 #include <random>
 #include <set>
 #include <sstream>
@@ -465,6 +466,7 @@ TEST(Hybrid, CompressedPointsPreferLongTracks) {
                                                   {{3, 9, 9}}},
                                                  {0, 1, 2, 3, 4, 3, 4}, 4, 5);
   CompressionOptions options;
+  options.compressed_order = CompressedOrder::kTrack;
   options.full_share = 0.84;
   options.K = 1;
   options.cells_per_image = 1;
@@ -490,8 +492,50 @@ TEST(Hybrid, CompressedPointsPreferLongTracks) {
   EXPECT_EQ(AsSet(occupancy.compressed_points), std::set<int64_t>({1, 2}));
 }
 
+TEST(Hybrid, CompressedCoverReachesEveryImage) {
+  // Point 0, seen by all 8 images, is the full point. Points 1-6 are seen by
+  // images 0-3 (long tracks), points 7-10 by two of images 4-7 each; every
+  // point has a word of its own. Four compressed slots: by track length all
+  // go to images 0-3; the cover (need floor(4 * 40 / 11 / 8) = 1 image
+  // observation) takes one long track, then two short ones that reach
+  // images 4-7, then, in a new round, a long track again.
+  std::vector<std::vector<Obs>> tracks = {{}};
+  for (int i = 0; i < 8; ++i) tracks[0].push_back({i, 5, 5});
+  for (int p = 1; p <= 6; ++p) tracks.push_back({{0, 6, 6}, {1, 6, 6}, {2, 6, 6}, {3, 6, 6}});
+  for (const auto& pair : std::vector<std::pair<int, int>>{{4, 5}, {6, 7}, {4, 6}, {5, 7}})
+    tracks.push_back({{pair.first, 7, 7}, {pair.second, 7, 7}});
+  std::vector<int32_t> words(tracks.size());
+  std::iota(words.begin(), words.end(), 0);
+  const CompressionProblem problem =
+      MakeProblem(tracks, words, 8, static_cast<int32_t>(words.size()));
+  CompressionOptions options;
+  options.compressed_order = CompressedOrder::kTrack;
+  options.K = 1;
+  options.cells_per_image = 1;
+  options.full_share = 0.72;  // floor(0.72 * 140) = 100: one full point, 40 bytes compressed
+  const auto observed = [&](const CompressionResult& r) {
+    std::vector<int> count(8, 0);
+    for (const int64_t p : r.compressed_points)
+      for (const Obs& o : tracks[p]) ++count[o.image];
+    return count;
+  };
+  const CompressionResult track = SelectPoints(problem, options, UnitCosts(), 140);
+  EXPECT_EQ(track.full_points, std::vector<int64_t>({0}));
+  ASSERT_EQ(track.compressed_points.size(), 4u);
+  for (int image = 4; image < 8; ++image) EXPECT_EQ(observed(track)[image], 0) << image;
+  options.compressed_order = CompressedOrder::kCover;
+  const CompressionResult cover = SelectPoints(problem, options, UnitCosts(), 140);
+  EXPECT_EQ(cover.full_points, std::vector<int64_t>({0}));
+  ASSERT_EQ(cover.compressed_points.size(), 4u);
+  EXPECT_EQ(cover.compressed_bytes_used, 40);
+  for (int image = 0; image < 8; ++image) EXPECT_GE(observed(cover)[image], 1) << image;
+  EXPECT_LE(cover.compressed_points[0], 6);       // a long track first
+  EXPECT_EQ(cover.num_rounds, track.num_rounds);  // the full points' rounds only
+}
+
 TEST(CompressedOrder, NamesRoundTrip) {
-  for (const CompressedOrder o : {CompressedOrder::kTrack, CompressedOrder::kOccupancy}) {
+  for (const CompressedOrder o :
+       {CompressedOrder::kTrack, CompressedOrder::kOccupancy, CompressedOrder::kCover}) {
     EXPECT_EQ(CompressedOrderFromName(CompressedOrderName(o)), o);
   }
   EXPECT_THROW(CompressedOrderFromName("coverage"), std::invalid_argument);
@@ -502,7 +546,8 @@ TEST(Hybrid, CompressedSelectionStopsAtBudget) {
   const std::vector<int32_t> num_images = CountObservingImages(problem);
   std::vector<int> occupancy(problem.num_words, 0);
   for (const int32_t w : problem.point_word) ++occupancy[w];
-  for (const CompressedOrder order : {CompressedOrder::kTrack, CompressedOrder::kOccupancy}) {
+  for (const CompressedOrder order :
+       {CompressedOrder::kTrack, CompressedOrder::kOccupancy, CompressedOrder::kCover}) {
     CompressionOptions options;
     options.compressed_order = order;
     const CompressionResult r = SelectPoints(problem, options, UnitCosts(), 10000);
@@ -525,7 +570,7 @@ TEST(Hybrid, CompressedSelectionStopsAtBudget) {
           EXPECT_LE(num_images[p], fewest_taken) << "point " << p;
         }
       }
-    } else {
+    } else if (order == CompressedOrder::kOccupancy) {
       // No point left out is in a word with fewer points than a point taken.
       int most_taken = 0;
       for (const int64_t p : r.compressed_points) {
