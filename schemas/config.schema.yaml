@@ -653,13 +653,13 @@ properties:
           first, then more images. A compressed point adds an inlier only
           when the query sees it: by track length alone the compressed
           points gather where the tracks are long (templeRing at 0.75% of the
-          point bytes: 0-3 compressed points seen by 5 of its 32 images,
-          50-70 by others) and queries there register on full points alone.
+          point bytes: 0-3 compressed points seen by 6 of its 32 images,
+          49-70 by 11) and queries there register on full points alone.
           On the four shared scenes, every image a query once (tests/
           benchmarks/bench_operating_point.py --query-split all), cover
           registered 906 hybrid queries against 885 for track at 0.5-10% of
           the map bytes (one more than 5 degrees off either way) and 1,492
-          against 1,415 at 0.05-3% of the point bytes (10 off against 3, 7 of
+          against 1,415 at 0.05-3% of the point bytes (10 off against 3, 8 of
           them templeRing's at 0.35-0.75%); templeRing's B90 is 1.5% of the
           map bytes instead of 2%, 0.75% of the point bytes instead of
           1.25%. A query of the 1.9M-point synthetic map at 1.5% gets 29K

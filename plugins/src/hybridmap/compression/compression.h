@@ -142,14 +142,14 @@ struct CompressionOptions {
   // its longest-track point first (DTU scan37 at 0.2% of the point bytes: 15
   // of 16 queries against 13 with kOccupancy), but gathers the compressed
   // points where the tracks are long: templeRing at 0.75% of the point bytes
-  // has 0-3 of its 88 compressed points in 5 of its 32 images and 50-70 in
-  // others, and queries near the former register on full points alone.
+  // has 0-3 of its 88 compressed points in 6 of its 32 images and 49-70 in
+  // 11, and queries near the former register on full points alone.
   // kCover spreads them over the images. Measured (tests/benchmarks/
   // bench_operating_point.py --query-split all: the four shared scenes,
   // every image a query once): at 0.5-10% of the map bytes 906
   // registrations against 885 for kTrack (one more than 5 degrees off
   // either way), templeRing's B90 1.5% against 2%; at 0.05-3% of the point
-  // bytes 1,492 against 1,415 (10 off against 3, 7 of them templeRing's at
+  // bytes 1,492 against 1,415 (10 off against 3, 8 of them templeRing's at
   // 0.35-0.75%). At 1.5% of the 1.9M-point synthetic map a query gets 29K
   // multi-matches instead of 12K (bench_localization_scale.py).
   CompressedOrder compressed_order = CompressedOrder::kCover;
