@@ -166,22 +166,25 @@ def device_bytes(workdir: Path, scene: str, method: str, budget: str) -> int | N
     return int(device) if device is not None else None
 
 
-def pooled_rows(tables: list[Path]) -> list[dict]:
-    """The rows of one scene's sweep tables, one table per query split, pooled: per (kind, method,
-    budget) the queries, registrations and poses off (`off`, poses_off) summed, the map's bytes and
-    points averaged, median errors and times the median of the splits' medians; a row failed in any
-    split is failed. One table: its rows, with `off`."""
-    per_split = []
-    for table in tables:
-        rows = list(csv.DictReader(table.open()))
-        for row in rows:
-            row["off"] = poses_off(row) if row["status"] == "ok" else None
-        per_split.append({(r["kind"], r["method"], r["budget"]): r for r in rows})
+def table_rows(table: Path) -> list[dict]:
+    """The rows of a sweep table, each with `off` (poses_off; None for a failed row)."""
+    rows = list(csv.DictReader(table.open()))
+    for row in rows:
+        row["off"] = poses_off(row) if row["status"] == "ok" else None
+    return rows
+
+
+def pooled_rows(per_split: list[list[dict]]) -> list[dict]:
+    """One scene's table_rows, one list per query split, pooled: per (kind, method, budget) the
+    queries, registrations and poses off summed, the map's bytes and points averaged, median errors
+    and times the median of the splits' medians; a row failed in any split is failed. One split:
+    its rows."""
     if len(per_split) == 1:
-        return list(per_split[0].values())
+        return per_split[0]
+    keyed = [{(r["kind"], r["method"], r["budget"]): r for r in rows} for rows in per_split]
     pooled = []
-    for key, first in per_split[0].items():
-        group = [rows.get(key) for rows in per_split]
+    for key, first in keyed[0].items():
+        group = [rows.get(key) for rows in keyed]
         if None in group:
             continue
         row = dict(first)
@@ -203,16 +206,25 @@ def pooled_rows(tables: list[Path]) -> list[dict]:
     return pooled
 
 
-def split_b90s(tables: list[Path]) -> list[str]:
-    """'names[K::3] hybrid% / best baseline%' of each query split's table on its own."""
+def active_search_reference(rows: list[dict]) -> dict | None:
+    """The uncompressed Active Search reference row of a table."""
+    return next((r for r in rows if r["kind"] == "reference" and r["method"].split(" ")[0] == "active_search"), None)
+
+
+def method_b90s(rows: list[dict], reference: int) -> tuple[dict, float | None]:
+    """Each method's B90 over a table's sweep rows, and the best baseline's."""
+    sweep = [r for r in rows if r["kind"] == "sweep"]
+    b90s = {method: b90(sweep, method, reference) for method in METHODS}
+    best = min((b for m, b in b90s.items() if m in BASELINES and b is not None), default=None)
+    return b90s, best
+
+
+def split_b90s(names: list[str], per_split: list[list[dict]]) -> list[str]:
+    """'<split> hybrid% / best baseline%' of each query split's rows on their own."""
     out = []
-    for table in tables:
-        rows = pooled_rows([table])
-        reference = next(r for r in rows if r["kind"] == "reference" and r["method"].startswith("active_search"))
-        sweep = [r for r in rows if r["kind"] == "sweep"]
-        b90s = {m: b90(sweep, m, int(reference["registered"])) for m in METHODS}
-        best = min((b for m, b in b90s.items() if m in BASELINES and b is not None), default=None)
-        out.append(f"{table.parents[3].name} {pct(b90s['hybrid'])}% / {pct(best)}%")
+    for name, rows in zip(names, per_split):
+        b90s, best = method_b90s(rows, int(active_search_reference(rows)["registered"]))
+        out.append(f"{name} {pct(b90s['hybrid'])}% / {pct(best)}%")
     return out
 
 
@@ -336,9 +348,10 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
         if missing:
             print(f"\n{scene}: no table {missing[0]} (see its work dir's logs)")
             continue
-        rows = pooled_rows(tables)
+        per_split = [table_rows(t) for t in tables]
+        rows = pooled_rows(per_split)
         references = {r["method"].split(" ")[0]: r for r in rows if r["kind"] == "reference"}
-        reference = references.get("active_search")
+        reference = active_search_reference(rows)
         if not reference or reference["status"] != "ok":
             print(f"\n{scene}: the uncompressed reference failed")
             continue
@@ -374,11 +387,11 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
                 ms_at_15.append(float(row["median_time_ms"]))
                 registered_15 += int(row["registered"])
                 queries_15 += int(row["queries"])
-        scene_b90 = {method: b90(sweep, method, ref_registered) for method in METHODS}
-        best = min((b for m, b in scene_b90.items() if m in BASELINES and b is not None), default=None)
+        scene_b90, best = method_b90s(rows, ref_registered)
         print("  B90: " + ", ".join(f"{m} {pct(b)}%" for m, b in scene_b90.items()) + f"; best baseline {pct(best)}%")
         if len(tables) > 1:
-            print("  B90 of each split alone (hybrid / best baseline): " + "; ".join(split_b90s(tables)))
+            names = [w.name for w in workdirs]
+            print("  B90 of each split alone (hybrid / best baseline): " + "; ".join(split_b90s(names, per_split)))
         point_kb = {m: b90_point_kb(sweep, m, b) for m, b in scene_b90.items() if b is not None}
         best_point_kb = min((kb for m, kb in point_kb.items() if m in BASELINES), default=None)
         print(

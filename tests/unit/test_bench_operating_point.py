@@ -65,7 +65,8 @@ def test_pooled_b90_counts_every_split_and_differs_from_one_split(tmp_path):
         write_table(tmp_path / f"split{k}" / "results/sweep/s/table.csv", rows)
         for k, rows in enumerate([split0, split1])
     ]
-    pooled = {(r["kind"], r["method"], r["budget"]): r for r in bench.pooled_rows(tables)}
+    per_split = [bench.table_rows(t) for t in tables]
+    pooled = {(r["kind"], r["method"], r["budget"]): r for r in bench.pooled_rows(per_split)}
     reference = pooled[("reference", "active_search", "")]
     assert (reference["registered"], reference["queries"]) == ("7", "7")
     assert float(reference["map_mb"]) == 2.0  # averaged
@@ -77,6 +78,6 @@ def test_pooled_b90_counts_every_split_and_differs_from_one_split(tmp_path):
     sweep = [r for r in pooled.values() if r["kind"] == "sweep"]
     assert bench.b90(sweep, "hybrid", 7) == 0.01
     assert bench.b90(sweep, "kcover", 7) == 0.01
-    one = [r for r in bench.pooled_rows(tables[:1]) if r["kind"] == "sweep"]
+    one = [r for r in bench.pooled_rows(per_split[:1]) if r["kind"] == "sweep"]
     assert bench.b90(one, "hybrid", 3) == 0.005
-    assert bench.split_b90s(tables) == ["split0 0.5% / 1%", "split1 1% / 1%"]
+    assert bench.split_b90s(["split0", "split1"], per_split) == ["split0 0.5% / 1%", "split1 1% / 1%"]

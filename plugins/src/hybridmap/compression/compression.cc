@@ -106,13 +106,19 @@ int BudgetCellsPerImage(const CompressionProblem& problem, const CompressionOpti
   return static_cast<int>(std::clamp(cells, 1.0, static_cast<double>(options.cells_per_image)));
 }
 
+// The need of an element when `observations` are spread over `num_elements`
+// (> 0): floor(observations / num_elements), clamped to [1, cap].
+int NeedForObservations(double observations, int32_t num_elements, int cap) {
+  const double need = std::floor(observations / static_cast<double>(num_elements));
+  return static_cast<int>(std::clamp(need, 1.0, static_cast<double>(cap)));
+}
+
 // CompressionOptions::budget_cover: caps the need of `spec` at what the
 // budget's BudgetObservations cover.
 CoverSpec WithBudgetCover(CoverSpec spec, const CompressionProblem& problem,
                           const CompressionOptions& options, double observations) {
   if (!options.budget_cover || problem.NumPoints() == 0 || spec.num_elements == 0) return spec;
-  const double need = std::floor(observations / static_cast<double>(spec.num_elements));
-  spec.need = static_cast<int>(std::clamp(need, 1.0, static_cast<double>(spec.need)));
+  spec.need = NeedForObservations(observations, spec.num_elements, spec.need);
   return spec;
 }
 
@@ -250,12 +256,11 @@ void SelectCompressed(const CompressionProblem& problem, const CompressionOption
     // Each image should see the compressed observations the budget holds at
     // the mean track length (as budget_cover); a word's weight falls with the
     // compressed points it holds, alpha = 1 - |W'_w| / beta.
-    CoverSpec spec = ImageCover(problem, 1);
+    CoverSpec spec = ImageCover(problem, std::numeric_limits<int>::max());
     const double observations = static_cast<double>(budget / costs.compressed_point_bytes) *
                                 static_cast<double>(problem.NumObservations()) /
                                 static_cast<double>(num_points);
-    spec.need =
-        static_cast<int>(std::clamp(std::floor(observations / problem.NumImages()), 1.0, 1e9));
+    spec.need = NeedForObservations(observations, spec.num_elements, spec.need);
     std::vector<int32_t> in_word(problem.num_words, 0);
     const double beta = options.beta;
     const auto weight = [&](int64_t p) {
