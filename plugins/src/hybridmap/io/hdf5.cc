@@ -143,7 +143,12 @@ File File::Open(const std::string& path) {
 
 File File::Create(const std::string& path) {
   DisableAutoPrint();
-  const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  // No object times (HDF5 stamps every object by default), so that equal
+  // content gives equal bytes: the checksums map.h5 records of its inputs
+  // then change only with the content.
+  Handle fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
+  H5Pset_obj_track_times(fcpl.get(), 0);
+  const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, fcpl.get(), H5P_DEFAULT);
   if (id < 0) {
     throw OutputError(WithHdf5Detail("cannot create HDF5 file '" + path + "'"));
   }
@@ -528,8 +533,10 @@ void File::WriteRaw(const std::string& name, const Shape& shape, hid_t mem_type,
   Handle lcpl(H5Pcreate(H5P_LINK_CREATE), H5Pclose);
   H5Pset_create_intermediate_group(lcpl.get(), 1);
   Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
+  Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+  H5Pset_obj_track_times(dcpl.get(), 0);
   Handle dataset(H5Dcreate2(file_.get(), name.c_str(), mem_type, space.get(), lcpl.get(),
-                            H5P_DEFAULT, H5P_DEFAULT),
+                            dcpl.get(), H5P_DEFAULT),
                  H5Dclose);
   if (!dataset.valid()) {
     throw OutputError(WithHdf5Detail("cannot create " + Where(name)));

@@ -65,6 +65,28 @@ TEST(Hdf5, RoundTripAndShapeChecks) {
   ExpectThrowWith<InputError>([&] { f.ReadIntAttribute("name"); }, {"expected a scalar integer"});
 }
 
+// HDF5 stamps each object with its creation and change times unless told
+// not to; then equal content would give different bytes (and a different
+// checksum in the map's record of its inputs) from one second to the next.
+TEST(Hdf5, FilesRecordNoObjectTimes) {
+  TempDir dir;
+  const std::string path = dir.File("x.h5");
+  {
+    h5::File f = h5::File::Create(path);
+    f.Write<int32_t>("a/b/m", {1, 2}, std::vector<int32_t>{1, 2}.data());
+    f.WriteStrings("s", {"x"});
+    f.Close();
+  }
+  const h5::File f = h5::File::Open(path);
+  for (const char* object : {"/", "a", "a/b", "a/b/m", "s"}) {
+    H5O_info_t info;
+    ASSERT_GE(H5Oget_info_by_name2(f.id(), object, &info, H5O_INFO_TIME, H5P_DEFAULT), 0) << object;
+    EXPECT_EQ(info.ctime, 0) << object;
+    EXPECT_EQ(info.mtime, 0) << object;
+    EXPECT_EQ(info.btime, 0) << object;
+  }
+}
+
 TEST(Hdf5, ReadRowsIntoReadsAHyperslabOfRows) {
   TempDir dir;
   const std::string path = dir.File("x.h5");
