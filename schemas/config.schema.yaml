@@ -300,7 +300,24 @@ properties:
       seed:
         type: integer
         default: 0
-        description: Random seed of COLMAP's RANSAC and mapper.
+        description: >
+          Random seed of COLMAP's RANSAC and mapper. With mapping_threads 1 the
+          same photos and settings give the same model, point for point.
+      mapping_threads:
+        type: integer
+        minimum: 0
+        default: 1
+        description: >
+          Threads of the mapper (incremental or global; 0: the rule's
+          threads). Default 1 because COLMAP's mapping on several threads is
+          not repeatable: two runs on the same database and seed, 2 threads,
+          gave fountain-P11 7,940 and 7,945 points, and the maps built on
+          them differ; on one thread every run gave 7,940. On 2 cores one
+          thread took as long: 15 s a run either way for fountain's 8 mapping
+          photos. Feature extraction and matching keep the rule's threads:
+          images get their database ids in name order before extraction (not
+          in the order the threads finish), and every pair's verification
+          RANSAC is seeded with `seed`.
       max_alignment_error:
         type: number
         exclusiveMinimum: 0

@@ -2,6 +2,7 @@
 when adding photos), spatial without GPS, the global mapper."""
 
 import shutil
+import sqlite3
 
 import numpy as np
 import pycolmap
@@ -140,3 +141,32 @@ def test_spatial_matches_gps_neighbours(tiny_workflow, tmp_path):
     for name in names:
         nearest = min((n for n in names if n != name), key=lambda n: np.linalg.norm(metres[n] - metres[name]))
         assert tuple(sorted((name, nearest))) in pairs, name
+
+
+def database_rows(database, table: str) -> list:
+    """A COLMAP database table's rows, by their first column."""
+    with sqlite3.connect(database) as db:
+        return db.execute(f"SELECT * FROM {table} ORDER BY 1").fetchall()
+
+
+def test_sfm_repeats_exactly(tiny_workflow, tmp_path):
+    """Two SfM runs of the same photos on 2 threads give the same database and
+    model: images get their ids in name order (not in the order the
+    extraction threads finish), every pair's verification RANSAC is seeded,
+    and the mapper runs on sfm.mapping_threads (1)."""
+    runs = []
+    for run in ("first", "second"):
+        workdir = tmp_path / run
+        workdir.mkdir()
+        config = {"scenes": {"again": photo_scene(tiny_workflow, workdir)}, "sfm": {"max_image_size": 640}}
+        run_workflow(workdir, config, "results/again/sfm/model")
+        runs.append(workdir / "results" / "again" / "sfm")
+    names = [name for _, name, *_ in database_rows(runs[0] / "database.db", "images")]
+    assert names == sorted(names), "image ids do not follow the names"
+    for table in ("cameras", "images", "keypoints", "descriptors", "matches", "two_view_geometries"):
+        assert database_rows(runs[0] / "database.db", table) == database_rows(runs[1] / "database.db", table), table
+    first, second = (pycolmap.Reconstruction(run / "model") for run in runs)
+    assert first.num_reg_images() == second.num_reg_images() == len(names)
+    assert sorted(first.points3D) == sorted(second.points3D)
+    for point_id, point in first.points3D.items():
+        np.testing.assert_array_equal(point.xyz, second.points3D[point_id].xyz)

@@ -69,6 +69,7 @@ class SfmOptions:
     full_rebuild: bool
     add_global_bundle_adjustment: bool
     seed: int
+    mapping_threads: int
     max_alignment_error: float
     max_alignment_rotation_error: float
 
@@ -85,6 +86,10 @@ class SfmOptions:
         if num_images <= self.exhaustive_max_images:
             return self.max_num_features
         return min(self.max_num_features, self.large_set_max_num_features)
+
+    def resolved_mapping_threads(self, num_threads: int) -> int:
+        """Threads of the mapper: `mapping_threads`, or the rule's `num_threads` for 0."""
+        return self.mapping_threads or num_threads
 
     def resolved_matcher(self, num_images: int) -> str:
         """`auto`: exhaustive up to `exhaustive_max_images` mapping images, retrieval above."""
@@ -271,6 +276,13 @@ def extract_features(
     import pycolmap
 
     camera_mode = pycolmap.CameraMode.PER_IMAGE if per_image_cameras else pycolmap.CameraMode.AUTO
+    # Images (and their cameras) enter the database in name order first:
+    # extract_features gives an image its id when its features are written,
+    # in the order the extraction threads finish, and the mapper's result
+    # depends on the ids. It keeps ids of images already in the database.
+    with pycolmap.Database.open(database):
+        pass  # creates an empty database, which import_images needs
+    pycolmap.import_images(database, image_dir, camera_mode=camera_mode, image_names=sorted(names))
     pycolmap.extract_features(
         database,
         image_dir,
@@ -324,6 +336,18 @@ def matching_options(num_threads: int):
     return matching
 
 
+def verification_options(seed: int):
+    """COLMAP's geometric verification with every pair's RANSAC seeded by
+    `seed`: unseeded, a pair's samples come from the random state of
+    whichever matching thread takes it, so the verified geometries (and the
+    model) changed from run to run."""
+    import pycolmap
+
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.ransac.random_seed = seed
+    return verification
+
+
 def check_gps(scene: str, database: Path) -> None:
     """matcher spatial needs an EXIF GPS position (COLMAP's pose prior) for
     every image: an image without one would never be matched."""
@@ -363,7 +387,7 @@ def match_by_retrieval(
     logger = get_logger()
     retrieval = options.retrieval()
     with pycolmap.Database.open(database) as db:
-        # By name: image ids follow the order in which extraction threads finished.
+        # By name (ids follow names only for images extracted together).
         images = sorted(((image.image_id, image.name) for image in db.read_all_images()), key=lambda i: i[1])
         spaced = [name for _, name in images if any(c.isspace() for c in name)]
         if spaced:
@@ -412,6 +436,7 @@ def match_by_retrieval(
             database,
             matching_options=matching_options(num_threads),
             pairing_options=pairing,
+            verification_options=verification_options(options.seed),
             device=pycolmap.Device.cpu,
         )
     return index
@@ -422,17 +447,30 @@ def match_features(database: Path, matcher: str, options: SfmOptions, num_thread
     import pycolmap
 
     matching = matching_options(num_threads)
+    verification = verification_options(options.seed)
     if matcher == "spatial":
         pairing = pycolmap.SpatialPairingOptions()
         pairing.max_num_neighbors = options.spatial_neighbours
-        pycolmap.match_spatial(database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+        pycolmap.match_spatial(
+            database,
+            matching_options=matching,
+            pairing_options=pairing,
+            verification_options=verification,
+            device=pycolmap.Device.cpu,
+        )
     elif matcher == "exhaustive":
-        pycolmap.match_exhaustive(database, matching_options=matching, device=pycolmap.Device.cpu)
+        pycolmap.match_exhaustive(
+            database, matching_options=matching, verification_options=verification, device=pycolmap.Device.cpu
+        )
     elif matcher == "sequential":
         pairing = pycolmap.SequentialPairingOptions()
         pairing.overlap = options.sequential_overlap
         pycolmap.match_sequential(
-            database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
+            database,
+            matching_options=matching,
+            pairing_options=pairing,
+            verification_options=verification,
+            device=pycolmap.Device.cpu,
         )
     elif matcher == "vocab_tree":
         if not options.vocab_tree_path or not Path(options.vocab_tree_path).is_file():
@@ -442,7 +480,11 @@ def match_features(database: Path, matcher: str, options: SfmOptions, num_thread
         pairing = pycolmap.VocabTreePairingOptions()
         pairing.vocab_tree_path = options.vocab_tree_path
         pycolmap.match_vocabtree(
-            database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
+            database,
+            matching_options=matching,
+            pairing_options=pairing,
+            verification_options=verification,
+            device=pycolmap.Device.cpu,
         )
     else:
         raise StageError(f"sfm.matcher: unknown matcher {matcher!r}")
@@ -531,6 +573,8 @@ def map_largest_model(
 
     def log_step(step: str) -> None:
         get_logger().info("%s%s", step, " with fixed intrinsics" if fix_intrinsics else "")
+
+    num_threads = options.resolved_mapping_threads(num_threads)
 
     if options.mapper == "global" and previous_model is None:
         log_step("global mapping")
