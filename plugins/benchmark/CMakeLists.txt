@@ -7,7 +7,7 @@ target_link_libraries(hybridmap_problem_generator INTERFACE hybridmap::estimator
 
 foreach(bench bench_solvers bench_ransac bench_descriptors bench_compression
               bench_localization_scale generate_synthetic_scene
-              rebuild_vocabulary_tree)
+              rebuild_vocabulary_tree bench_score_kernels)
   add_executable(${bench} ${bench}.cc)
   target_link_libraries(${bench} PRIVATE hybridmap::stages hybridmap::problem_generator
                         hybridmap_warnings)

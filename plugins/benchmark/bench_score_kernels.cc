@@ -20,7 +20,12 @@
 //   kernel=<name> peak_gproducts_s=<x> scan_gproducts_s=<x> descent_gproducts_s=<x>
 //   scan_share_of_peak=<x> floor_ms=<ms> kernels_ms=<ms>
 // (one line; kernels_ms: the query's comparisons at the scan and descent rates).
+#if defined(__x86_64__) || defined(__i386__)
+#define HYBRIDMAP_X86_KERNELS 1
 #include <immintrin.h>
+#else
+#define HYBRIDMAP_X86_KERNELS 0
+#endif
 
 #include <algorithm>
 #include <cstdio>
@@ -36,6 +41,8 @@
 namespace {
 
 constexpr int kChains = 8;
+
+#if HYBRIDMAP_X86_KERNELS
 
 // Multiplies a second of `iterations` x kChains instructions performs; the
 // accumulators feed the result so the loop cannot be folded away.
@@ -72,22 +79,25 @@ __attribute__((target("avx512f,avx512bw,avx512vnni"), noinline)) int64_t PeakAvx
 }
 
 #pragma GCC diagnostic pop
+#endif  // HYBRIDMAP_X86_KERNELS
 
 // Products per second of the kernel's multiply instruction (0: portable).
-double PeakProductsPerSecond(hybridmap::ScoreKernel kernel, int64_t* sink) {
+double PeakProductsPerSecond([[maybe_unused]] hybridmap::ScoreKernel kernel,
+                             [[maybe_unused]] int64_t* sink) {
   using hybridmap::ScoreKernel;
   const int64_t iterations = 20'000'000;
   hybridmap::Timer timer;
   double per_instruction = 0;
+#if HYBRIDMAP_X86_KERNELS
   if (kernel == ScoreKernel::kAvx2) {
     *sink += PeakAvx2(iterations);
     per_instruction = 16;
   } else if (kernel == ScoreKernel::kAvx512Vnni) {
     *sink += PeakAvx512Vnni(iterations);
     per_instruction = 64;
-  } else {
-    return 0;
   }
+#endif
+  if (per_instruction == 0) return 0;
   return per_instruction * kChains * static_cast<double>(iterations) / timer.Seconds();
 }
 
@@ -180,23 +190,25 @@ int main(int argc, char** argv) {
 
       timer.Restart();
       const std::vector<int32_t> assigned = assigner.Assign(queries.data(), num_queries);
-      descent_rate = std::max(descent_rate, static_cast<double>(num_queries) *
-                                                descent_comparisons * kDescriptorDim /
-                                                timer.Seconds());
+      descent_rate = std::max(descent_rate, static_cast<double>(num_queries) * descent_comparisons *
+                                                kDescriptorDim / timer.Seconds());
       sink += assigned[0];
     }
     const double scan_products = static_cast<double>(features) * points * kDescriptorDim;
-    const double descent_products = static_cast<double>(features) * descent_comparisons *
-                                    kDescriptorDim;
+    const double descent_products =
+        static_cast<double>(features) * descent_comparisons * kDescriptorDim;
     const double floor_ms = peak > 0 ? 1e3 * (scan_products + descent_products) / peak : 0;
-    const double kernels_ms =
-        1e3 * (scan_products / scan_rate + descent_products / descent_rate);
+    const double kernels_ms = 1e3 * (scan_products / scan_rate + descent_products / descent_rate);
     const auto share = [&](double rate) { return peak > 0 ? rate / peak : 0.0; };
-    std::printf("peak: %.2f G products/s (the %s multiply instruction alone)\n", peak * 1e-9,
-                ScoreKernelName(used).c_str());
-    std::printf(
-        "scan: %.2f G products/s (%.0f%% of peak); descent: %.2f G products/s (%.0f%%)\n",
-        scan_rate * 1e-9, 100 * share(scan_rate), descent_rate * 1e-9, 100 * share(descent_rate));
+    if (peak > 0) {
+      std::printf("peak: %.2f G products/s (the %s multiply instruction alone)\n", peak * 1e-9,
+                  ScoreKernelName(used).c_str());
+    } else {
+      std::printf("peak: not timed (the portable kernel has no SIMD multiply; floor_ms 0)\n");
+    }
+    std::printf("scan: %.2f G products/s (%.0f%% of peak); descent: %.2f G products/s (%.0f%%)\n",
+                scan_rate * 1e-9, 100 * share(scan_rate), descent_rate * 1e-9,
+                100 * share(descent_rate));
     std::printf(
         "query: %.0fM products; at peak %.1f ms, at the kernels' rates %.1f ms (checksum %lld)\n",
         (scan_products + descent_products) * 1e-6, floor_ms, kernels_ms,

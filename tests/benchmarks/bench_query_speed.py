@@ -12,15 +12,22 @@ shared, so per query it takes the least time of the repetitions for every
 stage and reports the median over queries of those (plus the plain median of
 each run, the thread CPU time and the load average). On every map of
 `--scenes` x `--budgets` it compares registrations and poses of the candidate
-with the baseline (and with the exact scan). The last line is machine-readable:
+with the baseline (and with the exact scan). It then runs
+`bin/benchmark/bench_score_kernels` (beside the candidate's `localize`) with
+the timed map's full points, the median query's features and the vocabulary's
+words and tree: `floor_ms` is the time the descriptor products of one such
+query (every feature against every full point, and the tree descent) take at
+this CPU's peak multiply rate, a bound no kernel beats. The last line is
+machine-readable:
 
-    median_ms=<ms> cpu_median_ms=<ms> baseline_median_ms=<ms> baseline_cpu_median_ms=<ms> ratio=<cpu candidate / baseline> registered=<n> exact_registered=<n> queries=<n> load=<1-min average> kernel=<descriptor kernel>
+    median_ms=<ms> cpu_median_ms=<ms> baseline_median_ms=<ms> baseline_cpu_median_ms=<ms> ratio=<cpu candidate / baseline> registered=<n> exact_registered=<n> queries=<n> load=<1-min average> kernel=<descriptor kernel> floor_ms=<ms>
 
 `kernel` is the SIMD kernel of the descriptor scans the candidate ran with
 (localize's summary line: avx512-vnni, avx2 or portable). It decides most of
 the time: DTU scan37 at 1.5% took 8.6 ms a query on a machine with AVX-512
 VNNI and 36 ms on one with AVX2 only (2026-12), so absolute times compare
-only across runs with the same kernel.
+only across runs with the same kernel; on that AVX2 machine floor_ms was
+about 23 ms.
 
 Usage: .venv/bin/python tests/benchmarks/bench_query_speed.py --results DIR \\
     [--localize plugins/build/bin/localize] [--baseline OTHER_BIN] [--reps 3] \\
@@ -41,6 +48,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import h5py
 
 ROOT = Path(__file__).resolve().parents[2]
 STAGES = ["ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total", "cpu_ms_total"]
@@ -75,6 +84,29 @@ def descriptor_kernel(stderr: str) -> str:
     """The descriptor kernel localize's summary line names ('?' for a binary that does not say)."""
     found = re.search(r"; (\S+) descriptor kernels\)", stderr)
     return found.group(1) if found else "?"
+
+
+def kernel_floor(localize_binary: Path, map_path: Path, results: Path, vocabulary, features: int) -> dict:
+    """bench_score_kernels' last line (as a dict) for the timed map's query, {} without the tool."""
+    tool = localize_binary.parent / "benchmark" / "bench_score_kernels"
+    if not tool.is_file():
+        print(f"(no {tool}: floor not measured)")
+        return {}
+    with h5py.File(map_path, "r") as f:
+        points = int(f.attrs["num_full_points"])
+        vocabulary = vocabulary or results.parent / f.attrs["vocabulary_path"]
+    with h5py.File(vocabulary, "r") as f:
+        words = f["words/centre"].shape[0]
+        levels = sum(1 for name in f["tree"] if name.startswith("level_")) if "tree" in f else 0
+    command = [str(tool), "--points", str(points), "--features", str(features), "--words", str(words)]
+    command += ["--levels", str(max(levels, 1))]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit(f"{tool} failed: {done.stderr.strip()}")
+    lines = done.stdout.strip().splitlines()
+    for line in lines[:-1]:
+        print("  " + line)
+    return dict(field.split("=", 1) for field in lines[-1].split())
 
 
 def registered(rows) -> int:
@@ -184,13 +216,22 @@ def main() -> None:
                 )
     c = stats["candidate"]
     b = stats.get("baseline")
+    print("\ndescriptor products of the median query at this CPU's peak (bench_score_kernels):")
+    floor = kernel_floor(
+        args.localize,
+        args.results / timed_scene / "sweep" / args.method / timed_budget / "map.h5",
+        args.results,
+        args.vocabulary,
+        round(statistics.median(int(r["features"]) for r in runs["candidate"][0])),
+    )
     print(
         f"median_ms={c['ms_total']:.2f} cpu_median_ms={c['cpu_ms_total']:.2f} "
         f"baseline_median_ms={b['ms_total'] if b else float('nan'):.2f} "
         f"baseline_cpu_median_ms={b['cpu_ms_total'] if b else float('nan'):.2f} "
         f"ratio={c['cpu_ms_total'] / b['cpu_ms_total'] if b else float('nan'):.3f} "
         f"registered={registered(runs['candidate'][0])} exact_registered={registered(runs['exact'][0])} "
-        f"queries={len(runs['candidate'][0])} load={statistics.median(loads):.2f} kernel={kernels['candidate']}"
+        f"queries={len(runs['candidate'][0])} load={statistics.median(loads):.2f} kernel={kernels['candidate']} "
+        f"floor_ms={floor.get('floor_ms', 'nan')}"
     )
 
 
