@@ -446,32 +446,21 @@ def match_features(database: Path, matcher: str, options: SfmOptions, num_thread
     """The pycolmap matchers that pick their own pairs (not retrieval)."""
     import pycolmap
 
-    matching = matching_options(num_threads)
-    verification = verification_options(options.seed)
+    common = {
+        "matching_options": matching_options(num_threads),
+        "verification_options": verification_options(options.seed),
+        "device": pycolmap.Device.cpu,
+    }
     if matcher == "spatial":
         pairing = pycolmap.SpatialPairingOptions()
         pairing.max_num_neighbors = options.spatial_neighbours
-        pycolmap.match_spatial(
-            database,
-            matching_options=matching,
-            pairing_options=pairing,
-            verification_options=verification,
-            device=pycolmap.Device.cpu,
-        )
+        pycolmap.match_spatial(database, pairing_options=pairing, **common)
     elif matcher == "exhaustive":
-        pycolmap.match_exhaustive(
-            database, matching_options=matching, verification_options=verification, device=pycolmap.Device.cpu
-        )
+        pycolmap.match_exhaustive(database, **common)
     elif matcher == "sequential":
         pairing = pycolmap.SequentialPairingOptions()
         pairing.overlap = options.sequential_overlap
-        pycolmap.match_sequential(
-            database,
-            matching_options=matching,
-            pairing_options=pairing,
-            verification_options=verification,
-            device=pycolmap.Device.cpu,
-        )
+        pycolmap.match_sequential(database, pairing_options=pairing, **common)
     elif matcher == "vocab_tree":
         if not options.vocab_tree_path or not Path(options.vocab_tree_path).is_file():
             raise StageError(
@@ -479,13 +468,7 @@ def match_features(database: Path, matcher: str, options: SfmOptions, num_thread
             )
         pairing = pycolmap.VocabTreePairingOptions()
         pairing.vocab_tree_path = options.vocab_tree_path
-        pycolmap.match_vocabtree(
-            database,
-            matching_options=matching,
-            pairing_options=pairing,
-            verification_options=verification,
-            device=pycolmap.Device.cpu,
-        )
+        pycolmap.match_vocabtree(database, pairing_options=pairing, **common)
     else:
         raise StageError(f"sfm.matcher: unknown matcher {matcher!r}")
 
