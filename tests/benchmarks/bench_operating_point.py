@@ -60,9 +60,10 @@ seeds from DIR/split<K>), so that every image is a query once; the tables
 are pooled per method and budget (queries, registrations and poses off
 summed, bytes averaged, medians the median of the splits') and the B90 is
 taken on the pooled counts. With 10-11 images (fountain, entry) one split
-holds 3-4 queries and its B90 is decided by one query; the SfM itself differs
-from run to run (COLMAP on 2 threads), which moves a one-split B90 by a grid
-step. Each split's own B90s are printed beside the pooled ones.
+holds 3-4 queries and its B90 is decided by one query. (Before
+`sfm.mapping_threads` and the seeded verification, the SfM itself differed
+from run to run, which moved a one-split B90 by a grid step; a split now
+repeats exactly.) Each split's own B90s are printed beside the pooled ones.
 
 The work dir keeps the SfM results: a second run only redoes what changed.
 `--seed-from DIR` copies the SfM results of an earlier run of the same
