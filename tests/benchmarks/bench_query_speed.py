@@ -27,7 +27,8 @@ machine-readable:
 the time: DTU scan37 at 1.5% took 8.6 ms a query on a machine with AVX-512
 VNNI and 36 ms on one with AVX2 only (2026-12), so absolute times compare
 only across runs with the same kernel; on that AVX2 machine floor_ms was
-about 23 ms.
+about 23 ms, and on a newer AVX2 machine (2.5 times the multiply rate) the
+query took 23.9 ms with floor_ms 8.8 (2026-12-17).
 
 Usage: .venv/bin/python tests/benchmarks/bench_query_speed.py --results DIR \\
     [--localize plugins/build/bin/localize] [--baseline OTHER_BIN] [--reps 3] \\
@@ -70,14 +71,22 @@ def localize(binary: Path, results: Path, scene: str, method: str, budget: str, 
         "1",
         *extra,
     ]
-    if vocabulary is not None:
-        command += ["--vocabulary", str(vocabulary)]
+    command += ["--vocabulary", str(vocabulary or maps_vocabulary(command[2], results))]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         sys.exit(f"{binary} failed on {scene} {method} {budget}: {done.stderr.strip()}")
     with open(out.with_suffix(".csv"), newline="") as f:
         rows = list(csv.DictReader(f))
     return rows, out.with_suffix(".txt").read_text(), descriptor_kernel(done.stderr)
+
+
+def maps_vocabulary(map_path, results: Path) -> Path:
+    """The vocabulary a sweep's map names (`vocabulary_path`, relative to the
+    sweep's work dir, the parent of `results`), wherever the benchmark runs."""
+    with h5py.File(map_path, "r") as f:
+        name = f.attrs["vocabulary_path"]
+    name = name.decode() if isinstance(name, bytes) else str(name)
+    return results.parent / name
 
 
 def descriptor_kernel(stderr: str) -> str:
@@ -94,7 +103,7 @@ def kernel_floor(localize_binary: Path, map_path: Path, results: Path, vocabular
         return {}
     with h5py.File(map_path, "r") as f:
         points = int(f.attrs["num_full_points"])
-        vocabulary = vocabulary or results.parent / f.attrs["vocabulary_path"]
+    vocabulary = vocabulary or maps_vocabulary(map_path, results)
     with h5py.File(vocabulary, "r") as f:
         words = f["words/centre"].shape[0]
         levels = sum(1 for name in f["tree"] if name.startswith("level_")) if "tree" in f else 0
