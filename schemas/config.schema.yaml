@@ -314,10 +314,11 @@ properties:
           gave fountain-P11 7,940 and 7,945 points, and the maps built on
           them differ; on one thread every run gave 7,940. On 2 cores one
           thread took as long: 15 s a run either way for fountain's 8 mapping
-          photos, 39.7 s against 42.2 s on 2 threads for DTU scan37's 33. Feature extraction and matching keep the rule's threads:
-          images get their database ids in name order before extraction (not
-          in the order the threads finish), and every pair's verification
-          RANSAC is seeded with `seed`.
+          photos, 39.7 s against 42.2 s on 2 threads for DTU scan37's 33.
+          Feature extraction and matching keep the rule's threads: images get
+          their database ids in name order before extraction (not in the
+          order the threads finish), and every pair's verification RANSAC is
+          seeded with `seed`.
       max_alignment_error:
         type: number
         exclusiveMinimum: 0

@@ -303,6 +303,18 @@ def _vocabulary_attribute(map_path: Path) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
 
+def find_vocabulary(map_path: Path, root: Path | None = None) -> Path:
+    """The first existing file of `vocabulary_candidates` for the map (a link
+    is resolved first) and its `vocabulary_path` attribute. Raises InputError
+    naming `map_path` as given when none is."""
+    resolved = Path(map_path).resolve()
+    attribute = _vocabulary_attribute(resolved)
+    found = [c for c in vocabulary_candidates(resolved, attribute, root) if c.is_file()]
+    if not found:
+        raise InputError(f"map '{map_path}': vocabulary '{attribute}' not found (give vocabulary=...)")
+    return found[0]
+
+
 class Map:
     """A localization map (map.h5) with its vocabulary, loaded once.
 
@@ -335,11 +347,7 @@ class Map:
             raise InputError(f"map '{requested}' does not exist")
         resolved = requested.resolve()
         if vocabulary is None:
-            attribute = _vocabulary_attribute(resolved)
-            found = [c for c in vocabulary_candidates(resolved, attribute, Path(root) if root else None) if c.is_file()]
-            if not found:
-                raise InputError(f"map '{requested}': vocabulary '{attribute}' not found (give vocabulary=...)")
-            vocabulary = found[0]
+            vocabulary = find_vocabulary(requested, Path(root) if root else None)
         native = _native.LoadedMap.open(str(resolved), str(vocabulary))
         return cls(native, resolved, requested)
 

@@ -53,14 +53,21 @@ from pathlib import Path
 import h5py
 
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "python"))
+
+from hybridmap.api import find_vocabulary  # noqa: E402
+
 STAGES = ["ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total", "cpu_ms_total"]
 
 
 def localize(binary: Path, results: Path, scene: str, method: str, budget: str, vocabulary, out: Path, extra):
+    map_path = results / scene / "sweep" / method / budget / "map.h5"
     command = [
         str(binary),
         "--map",
-        str(results / scene / "sweep" / method / budget / "map.h5"),
+        str(map_path),
+        "--vocabulary",
+        str(vocabulary or maps_vocabulary(map_path, results)),
         "--queries",
         str(results / scene / "queries.h5"),
         "--poses",
@@ -71,7 +78,6 @@ def localize(binary: Path, results: Path, scene: str, method: str, budget: str, 
         "1",
         *extra,
     ]
-    command += ["--vocabulary", str(vocabulary or maps_vocabulary(command[2], results))]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         sys.exit(f"{binary} failed on {scene} {method} {budget}: {done.stderr.strip()}")
@@ -80,19 +86,16 @@ def localize(binary: Path, results: Path, scene: str, method: str, budget: str, 
     return rows, out.with_suffix(".txt").read_text(), descriptor_kernel(done.stderr)
 
 
-def maps_vocabulary(map_path, results: Path) -> Path:
-    """The vocabulary a sweep's map names (`vocabulary_path`, relative to the
-    sweep's work dir, the parent of `results`), wherever the benchmark runs."""
-    with h5py.File(map_path, "r") as f:
-        name = f.attrs["vocabulary_path"]
-    name = name.decode() if isinstance(name, bytes) else str(name)
-    return results.parent / name
-
-
 def descriptor_kernel(stderr: str) -> str:
     """The descriptor kernel localize's summary line names ('?' for a binary that does not say)."""
     found = re.search(r"; (\S+) descriptor kernels\)", stderr)
     return found.group(1) if found else "?"
+
+
+def maps_vocabulary(map_path: Path, results: Path) -> Path:
+    """The vocabulary a sweep's map names: its `vocabulary_path` is relative to
+    the sweep's work dir (the parent of `results`), wherever the benchmark runs."""
+    return find_vocabulary(map_path, root=results.parent)
 
 
 def kernel_floor(localize_binary: Path, map_path: Path, results: Path, vocabulary, features: int) -> dict:
