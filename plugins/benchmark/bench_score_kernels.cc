@@ -7,8 +7,10 @@
 //   2. scan: ByteDescriptorScan::NearestTwo over `points` rows, 8 queries a
 //      call (VPS's global ratio test over a map's full points);
 //   3. descent: TreeWordAssigner::Assign (localize's default query word
-//      assignment) on a balanced vocabulary tree of `words` random centres,
-//      keeping `beam` nodes a level; its comparisons per descriptor are
+//      assignment) on a balanced vocabulary tree of `words` random integer
+//      centres, node centres rounded as vocabulary.h5 stores them (so the
+//      byte kernels run, as in localize), keeping `beam` nodes a level; its
+//      comparisons per descriptor are
 //      b + (L - 1) beam b + beam K / b^L (branching b, L levels, K words:
 //      every leaf of a balanced tree holds about K / b^L words).
 // Products are descriptor-dimension multiplies (128 per comparison). The floor
@@ -148,7 +150,11 @@ int main(int argc, char** argv) {
     for (uint8_t& v : queries) v = static_cast<uint8_t>(byte(rng));
 
     const ByteDescriptorScan scan(rows, descent.kernel);
-    const VocabularyTree tree = BuildVocabularyTree(centres, kBranching, levels, seed);
+    VocabularyTree tree = BuildVocabularyTree(centres, kBranching, levels, seed);
+    // Node centres as vocabulary.h5 stores them (uint8), as localize reads
+    // them: with the integer words, the descent runs on the byte kernels.
+    for (FloatDescriptorMatrix& level : tree.centres)
+      for (int64_t i = 0; i < level.size(); ++i) level.data()[i] = RoundCentre(level.data()[i]);
     const TreeWordAssigner assigner(centres, tree, descent);
     const ScoreKernel used = scan.kernel();
     // Comparisons of one descent (see above).

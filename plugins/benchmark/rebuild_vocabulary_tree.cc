@@ -75,21 +75,32 @@ int main(int argc, char** argv) {
     std::string input, output, queries_path;
     int64_t max_features = 30000;
     std::string beams_text = "1,2,3,4";
+    int branching = 0, levels = -1;
     ArgParser parser(program,
                      "Rebuilds the vocabulary tree of a vocabulary.h5 from its words (same "
-                     "branching, levels and seed) and writes the vocabulary with the new tree.");
+                     "branching, levels and seed unless given) and writes the vocabulary with "
+                     "the new tree.");
     parser.Add("input", &input, "vocabulary.h5 to read", /*required=*/true);
     parser.Add("output", &output, "vocabulary.h5 to write", /*required=*/true);
     parser.Add("queries", &queries_path,
                "queries.h5: print the exact-word rate of the tree descent with both trees");
     parser.Add("max-features", &max_features, "--queries: the first this many features");
     parser.Add("beams", &beams_text, "--queries: comma-separated beams");
+    parser.Add("branching", &branching, "tree branching of the new tree (0: the input's)");
+    parser.Add("levels", &levels,
+               "tree levels of the new tree (-1: the input's; 0: AutoTreeLevels)");
     if (!parser.Parse(argc, argv)) return;
     const Vocabulary old_vocabulary = ReadVocabulary(input);
     Vocabulary vocabulary = old_vocabulary;
     PrintLeaves("old", vocabulary.tree);
-    vocabulary.tree = BuildVocabularyTree(vocabulary.words, vocabulary.tree.branching,
-                                          vocabulary.tree.num_levels(), vocabulary.options.seed);
+    if (branching > 0) vocabulary.tree.branching = branching;
+    const int new_levels =
+        levels < 0 ? vocabulary.tree.num_levels()
+                   : (levels == 0 ? AutoTreeLevels(static_cast<int>(vocabulary.words.rows()),
+                                                   vocabulary.tree.branching)
+                                  : levels);
+    vocabulary.tree = BuildVocabularyTree(vocabulary.words, vocabulary.tree.branching, new_levels,
+                                          vocabulary.options.seed);
     PrintLeaves("new", vocabulary.tree);
     WriteVocabulary(output, vocabulary);
     if (queries_path.empty()) return;

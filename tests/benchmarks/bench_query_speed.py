@@ -25,10 +25,9 @@ machine-readable:
 `kernel` is the SIMD kernel of the descriptor scans the candidate ran with
 (localize's summary line: avx512-vnni, avx2 or portable). It decides most of
 the time: DTU scan37 at 1.5% took 8.6 ms a query on a machine with AVX-512
-VNNI and 36 ms on one with AVX2 only (2026-12), so absolute times compare
-only across runs with the same kernel; on that AVX2 machine floor_ms was
-about 23 ms, and on a newer AVX2 machine (2.5 times the multiply rate) the
-query took 23.9 ms with floor_ms 8.8 (2026-12-17).
+VNNI and 15.8-16.6 ms on an AVX2 machine (AMD EPYC, Zen 2; floor_ms 8.8-9.2,
+2026-12-17; 23.9 ms there before the batched AVX2 kernels), so absolute times
+compare only across runs with the same kernel.
 
 Usage: .venv/bin/python tests/benchmarks/bench_query_speed.py --results DIR \\
     [--localize plugins/build/bin/localize] [--baseline OTHER_BIN] [--reps 3] \\

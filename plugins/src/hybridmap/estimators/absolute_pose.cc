@@ -9,8 +9,13 @@
 #include <Eigen/Eigenvalues>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <stdexcept>
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 #include "hybridmap/ransac/sampler.h"
 #include "hybridmap/solvers/p3p.h"
@@ -20,22 +25,13 @@ namespace {
 
 constexpr double kBehindCamera = std::numeric_limits<double>::max();
 
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-// Compiled for AVX-512 and AVX2 besides the baseline, chosen at load time:
-// the binaries stay portable (no -march=native) and the loop gets 4-8 lanes.
-#define HYBRIDMAP_VECTORIZE_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
-#else
-#define HYBRIDMAP_VECTORIZE_CLONES
-#endif
-
 // residuals[i] = scale_sq * ||(P X_i)_xy / (P X_i)_z - x_i||^2, or kBehindCamera
-// if (P X_i)_z <= 0: the scoring of every RANSAC hypothesis against every
-// match, the hot loop of localization on large maps (9K matches a query on
-// the 1.9M-point synthetic map). P is 3x4 column-major; x and X are packed
-// Eigen vectors (2 and 3 doubles each). Branch-free so that it vectorizes.
-HYBRIDMAP_VECTORIZE_CLONES
-void ProjectedSquaredErrors(const double* P, double scale_sq, const double* x, const double* X,
-                            size_t n, double* residuals) {
+// if (P X_i)_z <= 0 (or NaN): the scoring of every RANSAC hypothesis against
+// every match, the hot loop of localization (25K multi-matches a query on DTU
+// scan37 at 1.5%, 9K on the 1.9M-point synthetic map). P is 3x4
+// column-major; x and X are packed Eigen vectors (2 and 3 doubles each).
+void ProjectedSquaredErrorsPortable(const double* P, double scale_sq, const double* x,
+                                    const double* X, size_t n, double* residuals) {
   const double p00 = P[0], p10 = P[1], p20 = P[2], p01 = P[3], p11 = P[4], p21 = P[5];
   const double p02 = P[6], p12 = P[7], p22 = P[8], p03 = P[9], p13 = P[10], p23 = P[11];
   for (size_t i = 0; i < n; ++i) {
@@ -47,6 +43,62 @@ void ProjectedSquaredErrors(const double* P, double scale_sq, const double* x, c
     const double e = scale_sq * (du * du + dv * dv);
     residuals[i] = z > 0.0 ? e : kBehindCamera;
   }
+}
+
+#if defined(__x86_64__)
+// The same operations in the same order on 4 points per step (no FMA, so
+// every residual is bit-identical to the portable loop's; GCC 12 does not
+// vectorize that loop's stride-3 loads itself). 25K points: 108 -> 44 us.
+__attribute__((target("avx2"))) void ProjectedSquaredErrorsAvx2(const double* P, double scale_sq,
+                                                                const double* x, const double* X,
+                                                                size_t n, double* residuals) {
+  __m256d p[12];
+  for (int k = 0; k < 12; ++k) p[k] = _mm256_set1_pd(P[k]);
+  const __m256d scale = _mm256_set1_pd(scale_sq), behind = _mm256_set1_pd(kBehindCamera);
+  const __m256d zero = _mm256_setzero_pd();
+  size_t i = 0;
+  for (; i + 4 <= n; i += 4) {
+    // a = [x0 y0 z0 x1], b = [y1 z1 x2 y2], c = [z2 x3 y3 z3]: each coordinate
+    // by two blends (one element per position) and a lane permutation.
+    const __m256d a = _mm256_loadu_pd(X + 3 * i), b = _mm256_loadu_pd(X + 3 * i + 4);
+    const __m256d c = _mm256_loadu_pd(X + 3 * i + 8);
+    const __m256d wx = _mm256_permute4x64_pd(
+        _mm256_blend_pd(_mm256_blend_pd(a, c, 0b0010), b, 0b0100), _MM_SHUFFLE(1, 2, 3, 0));
+    const __m256d wy = _mm256_permute4x64_pd(
+        _mm256_blend_pd(_mm256_blend_pd(b, a, 0b0010), c, 0b0100), _MM_SHUFFLE(2, 3, 0, 1));
+    const __m256d wz = _mm256_permute4x64_pd(
+        _mm256_blend_pd(_mm256_blend_pd(c, b, 0b0010), a, 0b0100), _MM_SHUFFLE(3, 0, 1, 2));
+    // Row r of P X: ((P[r] wx + P[3 + r] wy) + P[6 + r] wz) + P[9 + r].
+    __m256d projected[3];
+    for (int r = 0; r < 3; ++r) {
+      projected[r] = _mm256_add_pd(
+          _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(p[r], wx), _mm256_mul_pd(p[3 + r], wy)),
+                        _mm256_mul_pd(p[6 + r], wz)),
+          p[9 + r]);
+    }
+    const __m256d u = projected[0], v = projected[1], z = projected[2];
+    // [u0 v0 u1 v1], [u2 v2 u3 v3] -> [u0 u1 u2 u3], [v0 v1 v2 v3].
+    const __m256d x01 = _mm256_loadu_pd(x + 2 * i), x23 = _mm256_loadu_pd(x + 2 * i + 4);
+    const __m256d xu = _mm256_permute4x64_pd(_mm256_unpacklo_pd(x01, x23), _MM_SHUFFLE(3, 1, 2, 0));
+    const __m256d xv = _mm256_permute4x64_pd(_mm256_unpackhi_pd(x01, x23), _MM_SHUFFLE(3, 1, 2, 0));
+    const __m256d du = _mm256_sub_pd(_mm256_div_pd(u, z), xu);
+    const __m256d dv = _mm256_sub_pd(_mm256_div_pd(v, z), xv);
+    const __m256d e =
+        _mm256_mul_pd(scale, _mm256_add_pd(_mm256_mul_pd(du, du), _mm256_mul_pd(dv, dv)));
+    _mm256_storeu_pd(residuals + i,
+                     _mm256_blendv_pd(behind, e, _mm256_cmp_pd(z, zero, _CMP_GT_OQ)));
+  }
+  ProjectedSquaredErrorsPortable(P, scale_sq, x + 2 * i, X + 3 * i, n - i, residuals + i);
+}
+#endif
+
+void ProjectedSquaredErrors(const double* P, double scale_sq, const double* x, const double* X,
+                            size_t n, double* residuals) {
+#if defined(__x86_64__)
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  if (avx2) return ProjectedSquaredErrorsAvx2(P, scale_sq, x, X, n, residuals);
+#endif
+  ProjectedSquaredErrorsPortable(P, scale_sq, x, X, n, residuals);
 }
 
 void ProjectedSquaredErrors(const Eigen::Matrix<double, 3, 4>& P, double scale_sq,

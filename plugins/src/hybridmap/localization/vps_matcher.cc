@@ -2,6 +2,7 @@
 #include "hybridmap/localization/vps_matcher.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -59,27 +60,40 @@ class UniqueMatches {
   std::vector<std::pair<int32_t, int32_t>> slots_;  // (point, index into unique_), sorted
 };
 
-// Feature indices [0, n) in VPS's priority order: ascending cost(i), ties by
-// index; features of negative cost are left out. One sort of packed (cost,
-// index) keys: a stable sort comparing costs looked up per comparison took
-// ~0.3 ms for 3,000 query features.
-template <typename Cost>
-std::vector<int32_t> PriorityOrder(int64_t n, Cost cost) {
-  std::vector<uint64_t> keys;
-  keys.reserve(static_cast<size_t>(n));
-  for (int64_t i = 0; i < n; ++i) {
-    const int64_t c = cost(static_cast<int32_t>(i));
-    if (c < 0) continue;
-    const uint64_t capped = static_cast<uint64_t>(std::min<int64_t>(c, 0xffffffffLL));
-    keys.push_back(capped << 32 | static_cast<uint64_t>(i));
+}  // namespace
+
+std::vector<int32_t> PriorityOrder(const std::vector<int64_t>& costs) {
+  constexpr int64_t kLast = 0xffffffffLL;
+  std::vector<int32_t> order;
+  std::vector<int64_t> keys;
+  order.reserve(costs.size());
+  keys.reserve(costs.size());
+  int64_t largest = 0;
+  for (size_t i = 0; i < costs.size(); ++i) {
+    if (costs[i] < 0) continue;
+    order.push_back(static_cast<int32_t>(i));
+    keys.push_back(std::min(costs[i], kLast));
+    if (costs[i] < kLast) largest = std::max(largest, costs[i]);
   }
-  std::sort(keys.begin(), keys.end());
-  std::vector<int32_t> order(keys.size());
-  for (size_t k = 0; k < keys.size(); ++k) order[k] = static_cast<int32_t>(keys[k] & 0xffffffffu);
+  // The "search last" costs rank after every other, with one key.
+  for (int64_t& k : keys)
+    if (k == kLast) k = largest + 1;
+  std::vector<int32_t> next_order(order.size());
+  std::vector<int64_t> next_keys(keys.size());
+  for (int shift = 0; shift < 64 && ((largest + 1) >> shift) > 0; shift += 8) {
+    std::array<size_t, 257> start{};
+    for (const int64_t k : keys) ++start[((k >> shift) & 0xff) + 1];
+    for (int b = 0; b < 256; ++b) start[b + 1] += start[b];
+    for (size_t k = 0; k < order.size(); ++k) {
+      const size_t to = start[(keys[k] >> shift) & 0xff]++;
+      next_order[to] = order[k];
+      next_keys[to] = keys[k];
+    }
+    order.swap(next_order);
+    keys.swap(next_keys);
+  }
   return order;
 }
-
-}  // namespace
 
 void VPSOptions::Check() const {
   if (!(ratio_test > 0.0 && ratio_test <= 1.0))
@@ -224,10 +238,12 @@ VPSResult VPSMatcher::MatchInWords(const uint8_t* descriptors,
   const int64_t n = static_cast<int64_t>(query_words.size());
   // Prioritisation: ascending search cost, ties by feature index; features
   // of words without full points are not searched.
-  const std::vector<int32_t> order = PriorityOrder(n, [&](int32_t f) {
+  std::vector<int64_t> costs(static_cast<size_t>(n));
+  for (int64_t f = 0; f < n; ++f) {
     const int64_t k = NumFullPointsInWord(query_words[f]);
-    return k > 0 ? k : int64_t{-1};
-  });
+    costs[f] = k > 0 ? k : -1;
+  }
+  const std::vector<int32_t> order = PriorityOrder(costs);
 
   const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
                                                    : std::numeric_limits<size_t>::max();
@@ -256,11 +272,12 @@ VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors,
   const int64_t n = static_cast<int64_t>(query_words.size());
   // Prioritisation: ascending number of full points in the feature's word
   // (ties by feature index), features of empty words last.
-  const std::vector<int32_t> order = PriorityOrder(n, [&](int32_t f) {
+  std::vector<int64_t> costs(static_cast<size_t>(n));
+  for (int64_t f = 0; f < n; ++f) {
     const int64_t k = NumFullPointsInWord(query_words[f]);
-    if (k > 0) return k;
-    return options.search_empty_words ? std::numeric_limits<int64_t>::max() : int64_t{-1};
-  });
+    costs[f] = k > 0 ? k : (options.search_empty_words ? std::numeric_limits<int64_t>::max() : -1);
+  }
+  const std::vector<int32_t> order = PriorityOrder(costs);
 
   const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
                                                    : std::numeric_limits<size_t>::max();

@@ -133,6 +133,13 @@ struct VPSResult {
   int64_t num_distance_computations = 0;
 };
 
+// Feature indices in VPS's priority order: ascending cost, ties by index;
+// negative costs are left out, costs >= 2^32 - 1 tie after all others. A
+// stable radix sort, one pass per byte of the largest cost (costs count the
+// points of a word: one or two passes; 12.5K features of DTU scan37 took
+// ~0.4 ms as one std::sort of packed (cost, index) keys).
+std::vector<int32_t> PriorityOrder(const std::vector<int64_t>& costs);
+
 // Inverted files of a map: full and compressed points per word.
 class ByteDescriptorScan;
 

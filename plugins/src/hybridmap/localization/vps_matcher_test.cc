@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "hybridmap/retrieval/word_assigner.h"
@@ -91,6 +92,29 @@ TEST(VPSMatcher, RatioTestAndOrder) {
   options.ratio_test = 0.1;
   const VPSResult r3 = matcher.Match(q.data(), words, options);
   for (const auto& m : r3.unique) EXPECT_NE(m.feature, 2);  // 10 / 90 = 0.11 > 0.1
+}
+
+TEST(VPSMatcher, PriorityOrderIsAStableSortByCost) {
+  // Costs of one and two bytes, ties, left-out features and "search last".
+  constexpr int64_t kLast = std::numeric_limits<int64_t>::max();
+  std::mt19937_64 rng(5);
+  std::vector<int64_t> costs(3000);
+  for (int64_t& c : costs) {
+    const int kind = static_cast<int>(rng() % 10);
+    c = kind == 0   ? -1
+        : kind == 1 ? kLast
+        : kind == 2 ? 0xffffffffLL
+                    : static_cast<int64_t>(rng() % 700);
+  }
+  std::vector<int32_t> expected;
+  for (size_t i = 0; i < costs.size(); ++i)
+    if (costs[i] >= 0) expected.push_back(static_cast<int32_t>(i));
+  const auto key = [&](int32_t i) { return std::min<int64_t>(costs[i], 0xffffffffLL); };
+  std::stable_sort(expected.begin(), expected.end(),
+                   [&](int32_t a, int32_t b) { return key(a) < key(b); });
+  EXPECT_EQ(PriorityOrder(costs), expected);
+  EXPECT_TRUE(PriorityOrder({}).empty());
+  EXPECT_EQ(PriorityOrder({-1, 0, kLast, 0}), (std::vector<int32_t>{1, 3, 2}));
 }
 
 TEST(VPSMatcher, EarlyTerminationAtNt) {

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <numeric>
 #include <random>
 
@@ -24,6 +25,40 @@ using testing::MakePinhole;
 
 double CenterError(const CameraPose& a, const CameraPose& b) {
   return (a.Center() - b.Center()).norm();
+}
+
+TEST(Estimators, ResidualsAreTheScalarFormulasBitForBit) {
+  // 4k + 3 matches (the vector kernel's steps and its tail), some behind the
+  // camera; the reference is the formula in the same operation order.
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const size_t n = 4 * 50 + 3;
+  std::vector<Eigen::Vector2d> x(n);
+  std::vector<Eigen::Vector3d> X(n);
+  for (size_t i = 0; i < n; ++i) {
+    x[i] = Eigen::Vector2d(u(rng), u(rng));
+    X[i] = Eigen::Vector3d(u(rng), u(rng), i % 7 == 0 ? -2.0 - u(rng) : 3.0 + u(rng));
+  }
+  CameraPose pose;
+  pose.rotation = Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  pose.translation = Eigen::Vector3d(0.1, -0.2, 0.5);
+  const double focal = 800.0;
+  P3PEstimator estimator(x, X, focal);
+  std::vector<double> r;
+  estimator.Residuals(pose, &r);
+  ASSERT_EQ(r.size(), n);
+  const Eigen::Matrix3d& R = pose.rotation;
+  const Eigen::Vector3d& t = pose.translation;
+  for (size_t i = 0; i < n; ++i) {
+    const double* w = X[i].data();
+    const double pu = R(0, 0) * w[0] + R(0, 1) * w[1] + R(0, 2) * w[2] + t(0);
+    const double pv = R(1, 0) * w[0] + R(1, 1) * w[1] + R(1, 2) * w[2] + t(1);
+    const double pz = R(2, 0) * w[0] + R(2, 1) * w[1] + R(2, 2) * w[2] + t(2);
+    const double du = pu / pz - x[i].x(), dv = pv / pz - x[i].y();
+    const double expected =
+        pz > 0.0 ? focal * focal * (du * du + dv * dv) : std::numeric_limits<double>::max();
+    EXPECT_EQ(r[i], expected) << "match " << i;
+  }
 }
 
 TEST(RANSACNumTrials, MatchesFormula) {

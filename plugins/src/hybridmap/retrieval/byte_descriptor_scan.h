@@ -2,32 +2,39 @@
 // descriptors by full scans: the nearest two of the whole set (the full
 // points of a compressed map, VPS's global ratio test) or the distances to one
 // group of the set (the children of a vocabulary-tree node, the words of a
-// leaf: TreeWordAssigner's descent over integer centres).
+// leaf: TreeWordAssigner's descent over integer centres), for one descriptor
+// or a batch of descriptors sharing each loaded block.
 //
-// Distances are exact integers: |x - p|^2 = |x|^2 + |p|^2 - 2 x . p. The
-// AVX-512 VNNI kernel computes x . p with vpdpbusd (unsigned x byte times
-// signed byte, 64 products per instruction, twice vpdpwssd's 32) on the
-// points shifted to signed bytes, p - 128, and adds 128 |x|_1 back; points
-// are stored in interleaved blocks of 16 (one vector holds 4 dimensions of 16
-// points; each group starts a block), and 8 queries share each loaded block
-// in NearestTwo. The two least distances of each query are kept per lane and
-// reduced once per query. Without AVX-512 VNNI, NearestTwo uses
-// QuantizedWords' int16 scan (exact for uint8 points; faster there than a
-// byte loop) and ScoreGroup a portable loop; all give the same integers, so
-// results never depend on the machine. Ties go to the lower point index.
+// Distances are exact integers: |x - p|^2 = |x|^2 + |p|^2 - 2 x . p. Points
+// are stored in interleaved blocks (one vector holds a few dimensions of
+// `lanes()` points; each group starts a block):
+//   * AVX-512 VNNI: x . p with vpdpbusd (unsigned x byte times signed byte,
+//     64 products per instruction) on the points shifted to signed bytes,
+//     p - 128, with 128 |x|_1 added back; blocks of 16 points.
+//   * AVX2: vpmaddwd on int16 copies (16 products per instruction), blocks
+//     of 8 points (one 256-bit vector of int32 scores), tiles of 4
+//     descriptors x 2 blocks (8 accumulators) so that each loaded vector and
+//     each broadcast dimension pair serves several products.
+//   * portable: a byte loop over the rows.
+// NearestTwo keeps the two least distances of each descriptor per lane and
+// reduces them once per descriptor (no branch per point). All kernels give
+// the same integers, so results never depend on the machine. Ties go to the
+// lower point index.
 //
 // Measured on DTU scan37 at 1.5% (147 full points, 13K features a query,
 // VPS "global" ratio test, one thread, load average 8-11 on 2 cores):
 // VPS matching 10.9 -> 3.7 ms median per query (wall clock; median over
-// queries of the least of 4 runs: 18.7 -> 6.1 ms) against the int16
-// QuantizedWords scan with a scalar top-two pass it replaces.
+// queries of the least of 4 runs: 18.7 -> 6.1 ms) with AVX-512 VNNI against
+// the int16 QuantizedWords scan with a scalar top-two pass it replaces. With
+// AVX2 (AMD EPYC, Zen 2; 161 full points, 12.5K features), against the same
+// scan: 28 -> 38 G products/s (56 -> 78% of vpmaddwd's peak,
+// bench_score_kernels), matching 11.1 -> 7.2-7.7 ms a query.
 #pragma once
 
 #include <cstdint>
-#include <memory>
 #include <vector>
 
-#include "hybridmap/retrieval/quantized_words.h"
+#include "hybridmap/retrieval/quantized_words.h"  // ScoreKernel
 #include "hybridmap/util/types.h"
 
 namespace hybridmap {
@@ -36,8 +43,6 @@ class ByteDescriptorScan {
  public:
   // Queries searched together (the most NearestTwo accepts per call).
   static constexpr int kGroup = 8;
-  // Points per interleaved block.
-  static constexpr int kBlock = 16;
 
   // Copies `points` (any number of rows, also 0) as one group. kAuto picks
   // the fastest supported kernel; an unsupported explicit kernel throws
@@ -55,6 +60,8 @@ class ByteDescriptorScan {
   int64_t group_size(int64_t group) const {
     return group_offsets_[group + 1] - group_offsets_[group];
   }
+  // Points per interleaved block: 16 (AVX-512 VNNI) or 8 (other kernels).
+  int lanes() const { return lanes_; }
   // Entries ScoreGroup may write: the largest group rounded up to a block.
   int64_t max_padded_group_size() const { return max_padded_group_; }
   ScoreKernel kernel() const { return kernel_; }
@@ -62,17 +69,28 @@ class ByteDescriptorScan {
   // A descriptor prepared for ScoreGroup.
   struct Query {
     const uint8_t* x = nullptr;
-    int32_t l1 = 0;  // |x|_1
+    alignas(32) int16_t x16[kDescriptorDim];  // x as int16 (the AVX2 kernel's operand)
+    int32_t l1 = 0;                           // |x|_1
+    int32_t norm2 = 0;                        // |x|^2
     void Set(const uint8_t* descriptor);
   };
   // scores[i] = |p|^2 - 2 x . p (the squared distance less |x|^2, exact) of
   // the i-th point of `group`; writes up to max_padded_group_size() entries
-  // (those past group_size are garbage). Thread-safe (const).
+  // (those past group_size are larger than any real score). Thread-safe
+  // (const).
   void ScoreGroup(const Query& query, int64_t group, int32_t* scores) const;
-  // The k <= group_size(group) least scores of `group` and their positions in
-  // it, ascending by (score, position), as a stable sort would give them.
-  // `scores` is scratch of max_padded_group_size() entries (ScoreGroup's).
-  // The AVX-512 kernel selects in vector lanes (no branch per point).
+  // ScoreGroup of `count` descriptors against one group: rows[i] receives
+  // queries[i]'s scores. The AVX2 kernel scores 4 descriptors per pass over
+  // the group's blocks.
+  void ScoreGroupBatch(const Query* const* queries, int count, int64_t group,
+                       int32_t* const* rows) const;
+  // The k <= group_size(group) least of a row of ScoreGroup's scores and
+  // their positions in the group, ascending by (score, position), as a stable
+  // sort would give them. May overwrite `scores`. The AVX-512 kernel selects
+  // in vector lanes (no branch per point).
+  void SelectLeast(int64_t group, int k, int32_t* scores, int32_t* positions, int32_t* least) const;
+  // ScoreGroup and SelectLeast; `scores` is scratch of
+  // max_padded_group_size() entries.
   void LeastInGroup(const Query& query, int64_t group, int k, int32_t* positions, int32_t* least,
                     int32_t* scores) const;
 
@@ -87,15 +105,15 @@ class ByteDescriptorScan {
  private:
   int64_t num_points_ = 0;
   ScoreKernel kernel_ = ScoreKernel::kPortable;
+  int lanes_ = 8;
   std::vector<int64_t> group_offsets_;      // rows per group (CSR)
   std::vector<int64_t> group_first_block_;  // blocks per group (CSR)
   int64_t max_padded_group_ = 0;
-  std::vector<uint8_t> rows_;       // [N, 128] as given (portable / AVX2 kernels)
-  std::vector<int32_t> row_norms_;  // [N] |p|^2
-  std::vector<int8_t> blocks_;      // [blocks, 32 quads, 16 points, 4] p - 128 (AVX-512)
-  std::vector<int32_t> norms_;      // [blocks * 16] |p|^2, padding huge
-  // NearestTwo without AVX-512 VNNI: the int16 scan (null otherwise).
-  std::unique_ptr<QuantizedWords> int16_;
+  std::vector<uint8_t> rows_;         // [N, 128] as given (portable kernel)
+  std::vector<int32_t> row_norms_;    // [N] |p|^2
+  std::vector<int8_t> byte_blocks_;   // AVX-512: [blocks, 32 quads, 16 points, 4] p - 128
+  std::vector<int16_t> pair_blocks_;  // AVX2: [blocks, 64 pairs, 8 points, 2] p
+  std::vector<int32_t> norms_;        // [blocks * lanes] |p|^2, padding huge
 };
 
 }  // namespace hybridmap

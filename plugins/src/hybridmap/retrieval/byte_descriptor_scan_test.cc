@@ -124,14 +124,16 @@ TEST(ByteDescriptorScan, FewPointsLeaveNeighboursAbsent) {
 
 TEST(ByteDescriptorScan, GroupScoresAreExactDistancesLessTheQueryNorm) {
   // Groups of 0, 1, 10, 16, 17 and 40 points: empty, partial, full and
-  // multi-block groups, each starting its own block.
+  // multi-block groups (of either block size), each starting its own block.
   const std::vector<int64_t> offsets = {0, 0, 1, 11, 27, 44, 84};
   const DescriptorMatrix points = RandomDescriptors(84, 7);
   const DescriptorMatrix queries = RandomDescriptors(5, 8);
   for (ScoreKernel kernel : SupportedKernels()) {
     const ByteDescriptorScan scan(points, offsets, kernel);
     ASSERT_EQ(scan.num_groups(), 6);
-    ASSERT_EQ(scan.max_padded_group_size(), 48);
+    // The largest group (40 points) rounded up to whole blocks.
+    ASSERT_EQ(scan.lanes(), kernel == ScoreKernel::kAvx512Vnni ? 16 : 8);
+    ASSERT_EQ(scan.max_padded_group_size(), (40 + scan.lanes() - 1) / scan.lanes() * scan.lanes());
     std::vector<int32_t> scores(scan.max_padded_group_size());
     for (int64_t q = 0; q < queries.rows(); ++q) {
       ByteDescriptorScan::Query query;
@@ -145,6 +147,62 @@ TEST(ByteDescriptorScan, GroupScoresAreExactDistancesLessTheQueryNorm) {
           EXPECT_EQ(scores[i] + norm2, DescriptorDistanceSquared(queries.row(q).data(),
                                                                  points.row(offsets[g] + i).data()))
               << ScoreKernelName(kernel) << " group " << g << " point " << i;
+      }
+    }
+  }
+}
+
+TEST(ByteDescriptorScan, QueryHoldsTheDescriptorItsNormsAndInt16Copy) {
+  const DescriptorMatrix d = RandomDescriptors(20, 12);
+  DescriptorMatrix extremes(2, kDescriptorDim);
+  extremes.row(0).setConstant(255);
+  extremes.row(1).setConstant(0);
+  for (const DescriptorMatrix* m : std::vector<const DescriptorMatrix*>{&d, &extremes}) {
+    for (int64_t r = 0; r < m->rows(); ++r) {
+      ByteDescriptorScan::Query query;
+      query.Set(m->row(r).data());
+      int32_t l1 = 0, norm2 = 0;
+      for (int k = 0; k < kDescriptorDim; ++k) {
+        const int32_t v = (*m)(r, k);
+        l1 += v;
+        norm2 += v * v;
+        EXPECT_EQ(query.x16[k], v);
+      }
+      EXPECT_EQ(query.x, m->row(r).data());
+      EXPECT_EQ(query.l1, l1);
+      EXPECT_EQ(query.norm2, norm2);
+    }
+  }
+}
+
+TEST(ByteDescriptorScan, BatchScoresAreEachQuerysGroupScores) {
+  // Groups of 1-40 points (1-5 blocks of either size: the AVX2 kernel's
+  // single-block, paired and three-block tiles) and batches of 1-13
+  // descriptors (its tiles of 8, 4, 2 and 1).
+  const std::vector<int64_t> offsets = {0, 3, 11, 27, 44, 84};
+  const DescriptorMatrix points = RandomDescriptors(84, 13);
+  const DescriptorMatrix queries = RandomDescriptors(13, 14);
+  for (ScoreKernel kernel : SupportedKernels()) {
+    const ByteDescriptorScan scan(points, offsets, kernel);
+    std::vector<ByteDescriptorScan::Query> prepared(queries.rows());
+    for (int64_t q = 0; q < queries.rows(); ++q) prepared[q].Set(queries.row(q).data());
+    const int64_t stride = scan.max_padded_group_size();
+    std::vector<int32_t> single(stride), batch(queries.rows() * stride);
+    for (int count = 1; count <= queries.rows(); ++count) {
+      std::vector<const ByteDescriptorScan::Query*> batch_queries;
+      std::vector<int32_t*> rows;
+      for (int i = 0; i < count; ++i) {
+        batch_queries.push_back(&prepared[i]);
+        rows.push_back(batch.data() + i * stride);
+      }
+      for (int64_t g = 0; g < scan.num_groups(); ++g) {
+        scan.ScoreGroupBatch(batch_queries.data(), count, g, rows.data());
+        for (int i = 0; i < count; ++i) {
+          scan.ScoreGroup(prepared[i], g, single.data());
+          for (int64_t p = 0; p < scan.group_size(g); ++p)
+            ASSERT_EQ(rows[i][p], single[p]) << ScoreKernelName(kernel) << " batch of " << count
+                                             << " group " << g << " descriptor " << i;
+        }
       }
     }
   }

@@ -109,10 +109,10 @@ TreeWordAssigner::TreeWordAssigner(const FloatDescriptorMatrix& words, const Voc
       K, parents, [&](int64_t w) { return L > 0 ? tree.fine_to_coarse(w, L - 1) : 0; },
       &leaf_offsets_, &leaf_words_);
   // Integer centres: the exact uint8 kernels (all levels and the words, or
-  // none), with AVX-512 VNNI only: ByteDescriptorScan's portable group scores
-  // are slower than the int16 AVX2 kernels (6K words, beam 2: ~2.0 against
-  // ~0.8 us per descriptor).
-  if (!options.byte_kernels || words_->kernel() != ScoreKernel::kAvx512Vnni) return;
+  // none), with AVX-512 VNNI or AVX2: ByteDescriptorScan's portable group
+  // scores are slower than the int16 kernels (6K words, beam 2: ~2.0 against
+  // ~0.8 us per descriptor with AVX2).
+  if (!options.byte_kernels || words_->kernel() == ScoreKernel::kPortable) return;
   std::vector<std::unique_ptr<ByteDescriptorScan>> byte_levels;
   DescriptorMatrix rows;
   for (int l = 1; l <= L; ++l) {
@@ -126,56 +126,100 @@ TreeWordAssigner::TreeWordAssigner(const FloatDescriptorMatrix& words, const Voc
 }
 
 std::vector<int32_t> TreeWordAssigner::AssignBytes(const uint8_t* descriptors, int64_t n) const {
-  std::vector<int32_t> out(static_cast<size_t>(n));
+  // Descriptors are descended a chunk at a time, level by level: the
+  // (descriptor, kept node) pairs of a level are grouped by node, and each
+  // node's group (children or leaf words) is scored for all its descriptors
+  // in one batch (ByteDescriptorScan::ScoreGroupBatch: each loaded block
+  // serves several descriptors). Selection then runs per descriptor in its
+  // kept order, as a descent of one descriptor at a time would.
+  constexpr int64_t kChunk = 256;
   const int beam = options_.beam;
-  int64_t max_group = byte_leaves_->max_padded_group_size();
-  for (const auto& level : byte_levels_)
-    max_group = std::max(max_group, level->max_padded_group_size());
-  std::vector<int32_t> kept_buf(beam), next_buf(beam), next_scores(beam);
+  const int num_levels = static_cast<int>(byte_levels_.size());
+  int64_t stride = byte_leaves_->max_padded_group_size();
+  for (const auto& level : byte_levels_) stride = std::max(stride, level->max_padded_group_size());
+  std::vector<int32_t> out(static_cast<size_t>(n));
+  std::vector<ByteDescriptorScan::Query> queries(kChunk);
+  // Per descriptor i of the chunk: its kept nodes kept[i * beam + k], k < num_kept[i].
+  std::vector<int32_t> kept(kChunk * beam), next(kChunk * beam), next_scores(kChunk * beam);
+  std::vector<int> num_kept(kChunk), num_next(kChunk);
+  std::vector<int32_t> scores(static_cast<size_t>(kChunk * beam * stride));
   std::vector<int32_t> positions(beam), least(beam);
-  std::vector<int32_t> scores(static_cast<size_t>(std::max<int64_t>(max_group, 1)));
-  ByteDescriptorScan::Query query;
-  for (int64_t i = 0; i < n; ++i) {
-    query.Set(descriptors + i * kDescriptorDim);
-    int32_t* kept = kept_buf.data();
-    int32_t* next = next_buf.data();
-    int num_kept = 1;
-    kept[0] = 0;
-    for (size_t l = 0; l < byte_levels_.size(); ++l) {
-      const int64_t* offsets = child_offsets_[l].data();
-      const int32_t* children = children_[l].data();
-      int num_next = 0;
-      for (int k = 0; k < num_kept; ++k) {
-        const int64_t begin = offsets[kept[k]];
-        const int count = static_cast<int>(offsets[kept[k] + 1] - begin);
-        const int take = std::min(beam, count);
-        byte_levels_[l]->LeastInGroup(query, kept[k], take, positions.data(), least.data(),
-                                      scores.data());
+  // The pairs grouped by node: their descriptors and score rows.
+  std::vector<int64_t> node_offsets, fill;
+  std::vector<const ByteDescriptorScan::Query*> batch(kChunk * beam);
+  std::vector<int32_t*> rows(kChunk * beam);
+  for (int64_t chunk = 0; chunk < n; chunk += kChunk) {
+    const int m = static_cast<int>(std::min<int64_t>(kChunk, n - chunk));
+    for (int i = 0; i < m; ++i) {
+      queries[i].Set(descriptors + (chunk + i) * kDescriptorDim);
+      kept[i * beam] = 0;
+      num_kept[i] = 1;
+    }
+    for (int l = 0; l <= num_levels; ++l) {
+      const ByteDescriptorScan& scan = l < num_levels ? *byte_levels_[l] : *byte_leaves_;
+      // Pair (i, k) scores into row i * beam + k.
+      const int64_t num_nodes = scan.num_groups();
+      node_offsets.assign(num_nodes + 1, 0);
+      for (int i = 0; i < m; ++i)
+        for (int k = 0; k < num_kept[i]; ++k) ++node_offsets[kept[i * beam + k] + 1];
+      for (int64_t g = 0; g < num_nodes; ++g) node_offsets[g + 1] += node_offsets[g];
+      fill.assign(node_offsets.begin(), node_offsets.end() - 1);
+      for (int i = 0; i < m; ++i) {
+        for (int k = 0; k < num_kept[i]; ++k) {
+          const int64_t to = fill[kept[i * beam + k]]++;
+          batch[to] = &queries[i];
+          rows[to] = scores.data() + (i * beam + k) * stride;
+        }
+      }
+      for (int64_t g = 0; g < num_nodes; ++g) {
+        const int64_t begin = node_offsets[g], count = node_offsets[g + 1] - begin;
+        if (count > 0)
+          scan.ScoreGroupBatch(batch.data() + begin, static_cast<int>(count), g,
+                               rows.data() + begin);
+      }
+      if (l < num_levels) {
         // As Assign: the `beam` least (score, node) in the order the children
         // are met (kept order, then child order); a group's least come
         // ascending, so its first rejected one ends it.
-        for (int c = 0; c < take; ++c) {
-          if (!OfferToBeam(children[begin + positions[c]], least[c], beam, next, next_scores.data(),
-                           &num_next))
-            break;
+        const int64_t* offsets = child_offsets_[l].data();
+        const int32_t* children = children_[l].data();
+        for (int i = 0; i < m; ++i) {
+          int size = 0;
+          for (int k = 0; k < num_kept[i]; ++k) {
+            const int32_t node = kept[i * beam + k];
+            const int64_t begin = offsets[node];
+            const int take = static_cast<int>(std::min<int64_t>(beam, offsets[node + 1] - begin));
+            scan.SelectLeast(node, take, scores.data() + (i * beam + k) * stride, positions.data(),
+                             least.data());
+            for (int c = 0; c < take; ++c) {
+              if (!OfferToBeam(children[begin + positions[c]], least[c], beam, &next[i * beam],
+                               &next_scores[i * beam], &size))
+                break;
+            }
+          }
+          num_next[i] = size;
         }
+        std::swap(kept, next);
+        std::swap(num_kept, num_next);
+        continue;
       }
-      std::swap(kept, next);
-      num_kept = num_next;
-    }
-    // Exact distances: the least (score, word) wins; a leaf's words ascend,
-    // so its first least is its lowest word of least score.
-    int32_t best = -1, best_score = std::numeric_limits<int32_t>::max();
-    for (int k = 0; k < num_kept; ++k) {
-      const int64_t begin = leaf_offsets_[kept[k]];
-      byte_leaves_->LeastInGroup(query, kept[k], 1, positions.data(), least.data(), scores.data());
-      const int32_t w = leaf_words_[begin + positions[0]];
-      if (least[0] < best_score || (least[0] == best_score && w < best)) {
-        best_score = least[0];
-        best = w;
+      // Exact distances: the least (score, word) wins; a leaf's words ascend,
+      // so its first least is its lowest word of least score.
+      for (int i = 0; i < m; ++i) {
+        int32_t best = -1, best_score = std::numeric_limits<int32_t>::max();
+        for (int k = 0; k < num_kept[i]; ++k) {
+          const int32_t leaf = kept[i * beam + k];
+          scan.SelectLeast(leaf, 1, scores.data() + (i * beam + k) * stride, positions.data(),
+                           least.data());
+          const int32_t w = leaf_words_[leaf_offsets_[leaf] + positions[0]];
+          if (least[0] < best_score || (least[0] == best_score && w < best)) {
+            best_score = least[0];
+            best = w;
+          }
+        }
+        out[chunk + i] = best;
       }
     }
-    out[i] = best;
   }
   return out;
 }

@@ -8,16 +8,22 @@
 // distance, ties to the lower id). Node and word comparisons use the int16
 // score kernels of quantized_words.h; when every word and node centre is an
 // integer (vocabulary.h5 stores them as uint8, so always for vocabularies
-// read from file) and the CPU has AVX-512 VNNI, they use ByteDescriptorScan's
-// exact uint8 kernels instead,
-// each node's children and each leaf's words laid out as one group: the same
-// integer ordering, hence the same words, without the float tie-break (the
-// float distance of integer centres is exact), and each group's least are
-// selected in vector lanes (ByteDescriptorScan::LeastInGroup) instead of a
-// branch per node or word: 0.88 -> 0.43 us per descriptor at 6K words, beam 2
-// (tree_word_assigner_test); DTU scan37, 1,172 words, 13K features a query:
-// 13.1 -> 4.4 ms median per query (wall, least of 4 runs at load average 12
-// on 2 cores).
+// read from file) and the CPU has AVX2 or AVX-512 VNNI, they use
+// ByteDescriptorScan's exact uint8 kernels instead, each node's children and
+// each leaf's words laid out as one group: the same integer ordering, hence
+// the same words, without the float tie-break (the float distance of integer
+// centres is exact), and each group's least are selected in vector lanes
+// (ByteDescriptorScan::SelectLeast) instead of a branch per node or word.
+// That path descends a chunk of descriptors level by level, scoring each
+// node's group for all the chunk's descriptors that kept the node in one
+// batch (ByteDescriptorScan::ScoreGroupBatch), so that each loaded block
+// serves several descriptors. Measured: AVX-512 VNNI, 0.88 -> 0.43 us per
+// descriptor at 6K words, beam 2 (tree_word_assigner_test), DTU scan37,
+// 1,172 words: 13.1 -> 4.4 ms a query (one descriptor at a time); AVX2 (AMD
+// EPYC, Zen 2), the shared 352-word vocabulary on DTU scan37's query
+// features: 0.87 -> 0.51 us per descriptor at beam 3 (rebuild_vocabulary_tree
+// --queries), 10.1 -> 6.3-6.9 ms a query, 6K synthetic words at beam 3: 0.90
+// us against the int16 kernels' 1.12.
 //
 // Cost per descriptor with branching b, L levels and K words: about
 // beam x (b x L + K / b^L) comparisons, a bound since the tree is balanced

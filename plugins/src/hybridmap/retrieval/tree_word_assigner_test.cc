@@ -9,6 +9,8 @@
 #include <algorithm>
 #include <cstdio>
 #include <random>
+#include <utility>
+#include <vector>
 
 #include "hybridmap/retrieval/vocabulary.h"
 #include "hybridmap/retrieval/word_assigner.h"
@@ -155,30 +157,49 @@ TEST(TreeWordAssigner, BalancedTreeOnSkewedWordsBoundsTheScanAndFindsTheExactWor
 
 TEST(TreeWordAssigner, ByteKernelsGiveTheInt16KernelsWords) {
   const Problem p = MakeProblem(600, 2000, 7);
-  const VocabularyTree tree = RoundedTree(BuildVocabularyTree(p.words, 10, 2, 0));
   const int64_t n = p.queries.rows();
-  // The byte path runs with AVX-512 VNNI only (ByteDescriptorScan's own tests
-  // cover its portable kernel).
-  const bool avx512 = ScoreKernelSupported(ScoreKernel::kAvx512Vnni);
-  for (int beam : {1, 2, 3, 100}) {
-    TreeWordAssignerOptions bytes, int16;
-    bytes.beam = int16.beam = beam;
-    int16.byte_kernels = false;
-    const TreeWordAssigner a(p.words, tree, bytes), b(p.words, tree, int16);
-    EXPECT_EQ(a.uses_byte_kernels(), avx512);
-    EXPECT_FALSE(b.uses_byte_kernels());
-    EXPECT_EQ(a.Assign(p.queries.data(), n), b.Assign(p.queries.data(), n)) << "beam " << beam;
-    // The portable kernel keeps the int16 path (faster there).
-    bytes.kernel = ScoreKernel::kPortable;
-    EXPECT_FALSE(TreeWordAssigner(p.words, tree, bytes).uses_byte_kernels());
+  // The byte path runs with AVX2 or AVX-512 VNNI (ByteDescriptorScan's own
+  // tests cover its portable kernel). Trees whose groups span 1-2 blocks
+  // (10 x 10 nodes, 6 words a leaf), 11 blocks (7 leaves of ~86 words: an odd
+  // count, the AVX2 kernel's three-block tail) and 5 blocks (16 leaves).
+  const bool simd = ScoreKernelName(ScoreKernel::kAuto) != "portable";
+  std::vector<ScoreKernel> kernels = {ScoreKernel::kAuto};
+  for (ScoreKernel k : {ScoreKernel::kAvx2, ScoreKernel::kAvx512Vnni})
+    if (ScoreKernelSupported(k)) kernels.push_back(k);
+  for (const auto& [branching, levels] :
+       std::vector<std::pair<int, int>>{{10, 2}, {7, 1}, {16, 1}}) {
+    const VocabularyTree tree = RoundedTree(BuildVocabularyTree(p.words, branching, levels, 0));
+    for (int beam : {1, 2, 3, 100}) {
+      TreeWordAssignerOptions int16;
+      int16.beam = beam;
+      int16.byte_kernels = false;
+      const TreeWordAssigner b(p.words, tree, int16);
+      EXPECT_FALSE(b.uses_byte_kernels());
+      const std::vector<int32_t> expected = b.Assign(p.queries.data(), n);
+      for (ScoreKernel kernel : kernels) {
+        TreeWordAssignerOptions bytes;
+        bytes.beam = beam;
+        bytes.kernel = kernel;
+        const TreeWordAssigner a(p.words, tree, bytes);
+        EXPECT_EQ(a.uses_byte_kernels(), simd);
+        EXPECT_EQ(a.Assign(p.queries.data(), n), expected)
+            << ScoreKernelName(kernel) << " branching " << branching << " beam " << beam;
+      }
+      // The portable kernel keeps the int16 path (faster there).
+      TreeWordAssignerOptions portable;
+      portable.beam = beam;
+      portable.kernel = ScoreKernel::kPortable;
+      EXPECT_FALSE(TreeWordAssigner(p.words, tree, portable).uses_byte_kernels());
+    }
   }
+  const VocabularyTree tree = RoundedTree(BuildVocabularyTree(p.words, 10, 2, 0));
   // Covering beam and no levels: the exact scan's words.
   const std::vector<int32_t> exact = AssignWordsExact(p.words, p.queries.data(), n);
   TreeWordAssignerOptions all;
   all.beam = 100;
   EXPECT_EQ(TreeWordAssigner(p.words, tree, all).Assign(p.queries.data(), n), exact);
   const TreeWordAssigner flat(p.words, VocabularyTree(), all);
-  EXPECT_EQ(flat.uses_byte_kernels(), avx512);
+  EXPECT_EQ(flat.uses_byte_kernels(), simd);
   EXPECT_EQ(flat.Assign(p.queries.data(), n), exact);
   // A fractional centre anywhere: the int16 kernels.
   FloatDescriptorMatrix fractional = p.words;
