@@ -3,10 +3,10 @@
 #include "hybridmap/estimators/absolute_pose.h"
 
 #include <ceres/ceres.h>
-#include <ceres/rotation.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -124,24 +124,24 @@ double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::ti
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
-struct ReprojectionCost {
+// ReprojectionResidual as a Ceres cost (parameters q, t, focal).
+class ReprojectionCost : public ceres::SizedCostFunction<2, 4, 3, 1> {
+ public:
   ReprojectionCost(const Eigen::Vector2d& x, const Eigen::Vector3d& X, double scale)
-      : x(x), X(X), scale(scale) {}
-  template <typename T>
-  bool operator()(const T* q, const T* t, const T* f, T* r) const {
-    const T Xw[3] = {T(X.x()), T(X.y()), T(X.z())};
-    T p[3];
-    ceres::QuaternionRotatePoint(q, Xw, p);
-    p[0] += t[0];
-    p[1] += t[1];
-    p[2] += t[2];
-    r[0] = T(scale) * (f[0] * p[0] / p[2] - T(x.x()));
-    r[1] = T(scale) * (f[0] * p[1] / p[2] - T(x.y()));
+      : x_(x), X_(X), scale_(scale) {}
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    ReprojectionResidual(parameters[0], parameters[1], parameters[2][0], x_, X_, scale_, residuals,
+                         jacobians != nullptr ? jacobians[0] : nullptr,
+                         jacobians != nullptr ? jacobians[1] : nullptr,
+                         jacobians != nullptr ? jacobians[2] : nullptr);
     return true;
   }
-  Eigen::Vector2d x;
-  Eigen::Vector3d X;
-  double scale;
+
+ private:
+  Eigen::Vector2d x_;
+  Eigen::Vector3d X_;
+  double scale_;
 };
 
 }  // namespace
@@ -229,6 +229,49 @@ void PoseRefinementOptions::Check() const {
                                 std::to_string(max_num_rounds));
 }
 
+void ReprojectionResidual(const double* q, const double* t, double focal, const Eigen::Vector2d& x,
+                          const Eigen::Vector3d& X, double scale, double* residual, double* dr_dq,
+                          double* dr_dt, double* dr_dfocal) {
+  const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  const double w = q[0] / norm;
+  const Eigen::Vector3d v(q[1] / norm, q[2] / norm, q[3] / norm);
+  // R(q) X = (w^2 - |v|^2) X + 2 (v . X) v + 2 w (v x X) for unit (w, v).
+  const Eigen::Vector3d cross = v.cross(X);
+  const double vx = v.dot(X);
+  const Eigen::Vector3d p = (w * w - v.squaredNorm()) * X + 2.0 * vx * v + 2.0 * w * cross +
+                            Eigen::Vector3d(t[0], t[1], t[2]);
+  const double iz = 1.0 / p.z();
+  residual[0] = scale * (focal * p.x() * iz - x.x());
+  residual[1] = scale * (focal * p.y() * iz - x.y());
+  if (dr_dq == nullptr && dr_dt == nullptr && dr_dfocal == nullptr) return;
+  // dr / dp.
+  Eigen::Matrix<double, 2, 3> dr_dp;
+  dr_dp << scale * focal * iz, 0.0, -scale * focal * p.x() * iz * iz, 0.0, scale * focal * iz,
+      -scale * focal * p.y() * iz * iz;
+  if (dr_dq != nullptr) {
+    // d(R X) / d(w, v) at the unit quaternion, then through the
+    // normalisation: d(q / |q|) / dq = (I - u u^T) / |q|.
+    Eigen::Matrix<double, 3, 4> dp_du;
+    dp_du.col(0) = 2.0 * w * X + 2.0 * cross;
+    Eigen::Matrix3d skew_X;
+    skew_X << 0.0, -X.z(), X.y(), X.z(), 0.0, -X.x(), -X.y(), X.x(), 0.0;
+    dp_du.rightCols<3>() = -2.0 * X * v.transpose() + 2.0 * v * X.transpose() +
+                           2.0 * vx * Eigen::Matrix3d::Identity() - 2.0 * w * skew_X;
+    const Eigen::Vector4d u(w, v.x(), v.y(), v.z());
+    const Eigen::Matrix4d du_dq = (Eigen::Matrix4d::Identity() - u * u.transpose()) / norm;
+    Eigen::Map<Eigen::Matrix<double, 2, 4, Eigen::RowMajor>> jacobian_q(dr_dq);
+    jacobian_q = dr_dp * dp_du * du_dq;
+  }
+  if (dr_dt != nullptr) {
+    Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> jacobian_t(dr_dt);
+    jacobian_t = dr_dp;
+  }
+  if (dr_dfocal != nullptr) {
+    dr_dfocal[0] = scale * p.x() * iz;
+    dr_dfocal[1] = scale * p.y() * iz;
+  }
+}
+
 bool RefineAbsolutePose(const PoseRefinementOptions& options,
                         const std::vector<Eigen::Vector2d>& points2D,
                         const std::vector<Eigen::Vector3d>& points3D, double residual_scale,
@@ -250,9 +293,8 @@ bool RefineAbsolutePose(const PoseRefinementOptions& options,
     ceres::LossFunction* loss = nullptr;
     if (options.loss == "cauchy") loss = new ceres::CauchyLoss(options.loss_scale);
     if (options.loss == "huber") loss = new ceres::HuberLoss(options.loss_scale);
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 4, 3, 1>(
-                                 new ReprojectionCost(points2D[i], points3D[i], residual_scale)),
-                             loss, q, t, f);
+    problem.AddResidualBlock(new ReprojectionCost(points2D[i], points3D[i], residual_scale), loss,
+                             q, t, f);
   }
   problem.SetManifold(q, new ceres::QuaternionManifold());
   if (refine_focal) {
@@ -286,6 +328,9 @@ void HybridMatches::Check() const {
         "HybridMatches: points2D, points3D and feature_index must have equal sizes");
   if (num_unique > n)
     throw std::invalid_argument("HybridMatches: num_unique exceeds the number of matches");
+  for (const int32_t f : feature_index)
+    if (f < 0)
+      throw std::invalid_argument("HybridMatches: negative feature index " + std::to_string(f));
   if (!covis_offsets.empty() && covis_offsets.size() != num_unique + 1)
     throw std::invalid_argument(
         "HybridMatches: covis_offsets must have num_unique + 1 entries, has " +
@@ -623,20 +668,19 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
     // Once per query feature, not per datum: a feature has a datum per
     // multi-match (~9 a feature on the 1.9M-point synthetic map), the same
     // keypoint in each, and undistortion is iterative.
-    std::vector<Eigen::Vector2d> feature_point;
-    std::vector<char> done;
+    int32_t max_feature = -1;
+    for (size_t i = 0; i < n; ++i) max_feature = std::max(max_feature, matches.feature_index[i]);
+    std::vector<int32_t> slot(static_cast<size_t>(max_feature + 1), -1);
+    std::vector<Eigen::Vector2d> pixels;
     for (size_t i = 0; i < n; ++i) {
-      const size_t f = static_cast<size_t>(matches.feature_index[i]);
-      if (f >= done.size()) {
-        done.resize(f + 1, 0);
-        feature_point.resize(f + 1);
-      }
-      if (!done[f]) {
-        feature_point[f] = camera.ImageToNormalized(matches.points2D[i]);
-        done[f] = 1;
-      }
-      x[i] = feature_point[f];
+      int32_t& s = slot[matches.feature_index[i]];
+      if (s >= 0) continue;
+      s = static_cast<int32_t>(pixels.size());
+      pixels.push_back(matches.points2D[i]);
     }
+    std::vector<Eigen::Vector2d> feature_point(pixels.size());
+    camera.ImagesToNormalized(pixels.data(), pixels.size(), feature_point.data());
+    for (size_t i = 0; i < n; ++i) x[i] = feature_point[slot[matches.feature_index[i]]];
     split();
     P3PEstimator estimator(x, X, focal), unique(xu, Xu, focal), multi(xw, Xw, focal),
         probe(xp, Xp, focal);

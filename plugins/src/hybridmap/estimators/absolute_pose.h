@@ -87,6 +87,16 @@ struct PoseRefinementOptions {
   void Check() const;
 };
 
+// The refinement's residual of one correspondence, r = scale * (focal *
+// pi(R(q) X + t) - x) with R(q) the rotation of q / |q| (q = w, x, y, z, as
+// ceres::QuaternionRotatePoint), and its derivatives (row-major, any may be
+// null): dr_dq 2 x 4, dr_dt 2 x 3, dr_dfocal 2 x 1. Analytic: Ceres'
+// automatic derivatives of the same residual took about two thirds of a
+// refinement (DTU scan37, 115-250 inliers: 0.3-1.1 ms a solve).
+void ReprojectionResidual(const double* q, const double* t, double focal, const Eigen::Vector2d& x,
+                          const Eigen::Vector3d& X, double scale, double* residual, double* dr_dq,
+                          double* dr_dt, double* dr_dfocal);
+
 // Refines cam_from_world (and *focal if refine_focal) on the correspondences,
 // residual = residual_scale * (focal * pi(R X + t) - x), robust loss in pixels.
 // Returns false if Ceres fails or produces a non-finite pose (pose untouched).

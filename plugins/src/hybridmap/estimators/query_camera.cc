@@ -88,4 +88,14 @@ Eigen::Vector2d QueryCamera::ImageToNormalized(const Eigen::Vector2d& pixel) con
   return u;
 }
 
+void QueryCamera::ImagesToNormalized(const Eigen::Vector2d* pixels, size_t n,
+                                     Eigen::Vector2d* normalized) const {
+  if (model != "SIMPLE_PINHOLE" && model != "PINHOLE") {
+    for (size_t i = 0; i < n; ++i) normalized[i] = ImageToNormalized(pixels[i]);
+    return;
+  }
+  const Eigen::Vector2d pp = PrincipalPoint(), f = FocalXY(model, params);
+  for (size_t i = 0; i < n; ++i) normalized[i] = (pixels[i] - pp).cwiseQuotient(f);
+}
+
 }  // namespace hybridmap

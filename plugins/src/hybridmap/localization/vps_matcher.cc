@@ -301,8 +301,9 @@ VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors,
       slot_cell[i] = cell_of(order[begin + i]);
       by_cell[i] = static_cast<int32_t>(i);
     }
-    std::stable_sort(by_cell.begin(), by_cell.begin() + static_cast<std::ptrdiff_t>(count),
-                     [&](int32_t a, int32_t b) { return slot_cell[a] < slot_cell[b]; });
+    if (cells_.size() > 1)
+      std::stable_sort(by_cell.begin(), by_cell.begin() + static_cast<std::ptrdiff_t>(count),
+                       [&](int32_t a, int32_t b) { return slot_cell[a] < slot_cell[b]; });
     for (size_t run = 0; run < count;) {
       const int32_t cell = slot_cell[by_cell[run]];
       size_t run_end = run;
@@ -335,12 +336,19 @@ void VPSMatcher::AddMultiMatches(const std::vector<int32_t>& query_words, const 
                                  VPSResult* result) const {
   if (!options.multi_matches) return;
   const int64_t n = static_cast<int64_t>(query_words.size());
+  const auto searched = [&](int64_t count) {
+    return count > 0 && (options.max_multi_matches_per_feature <= 0 ||
+                         count <= options.max_multi_matches_per_feature);
+  };
+  size_t total = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const int64_t count = NumCompressedPointsInWord(query_words[i]);
+    if (searched(count)) total += static_cast<size_t>(count);
+  }
+  result->multi.reserve(total);
   for (int64_t i = 0; i < n; ++i) {
     const int32_t w = query_words[i];
-    const int64_t count = NumCompressedPointsInWord(w);
-    if (count == 0) continue;
-    if (options.max_multi_matches_per_feature > 0 && count > options.max_multi_matches_per_feature)
-      continue;
+    if (!searched(NumCompressedPointsInWord(w))) continue;
     for (int64_t k = compressed_offsets_[w]; k < compressed_offsets_[w + 1]; ++k) {
       result->multi.push_back(
           {static_cast<int32_t>(i), compressed_points_[k], static_cast<int32_t>(k)});

@@ -280,28 +280,28 @@ HYBRIDMAP_AVX2 void LeastOfBlocksAvx2(int32_t* scores, int64_t num_blocks, int k
         _mm256_blendv_epi8(kMax, at, _mm256_cmpeq_epi32(m, _mm256_set1_epi32(least[0]))));
     return;
   }
-  if (num_blocks <= 2) {  // a node's children (branching <= 16): kept in registers
-    const __m256i index0 = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    const __m256i index1 = _mm256_setr_epi32(8, 9, 10, 11, 12, 13, 14, 15);
-    __m256i v0 = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(scores));
-    __m256i v1 = num_blocks == 2
-                     ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(scores + kLanes))
-                     : kMax;
+  if (num_blocks <= 2) {
+    // A node's children (branching <= 16), in registers: each score packed
+    // with its position, (score << 4) + position (real scores lie in
+    // (-2^25, 2^25), |2 x . p| <= 2 * 128 * 255^2; the padding's 2^30 is
+    // clamped to 2^25 - 1, above them), so that one minimum gives both and
+    // ties go to the lower position; the minimum found is taken out by
+    // equality (keys are distinct).
+    const __m256i clamp = _mm256_set1_epi32((1 << 25) - 1);
+    const auto keys = [&](int64_t b, __m256i index) HYBRIDMAP_AVX2 {
+      if (b >= num_blocks) return kMax;
+      const __m256i s = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(scores + b * kLanes));
+      return _mm256_add_epi32(_mm256_slli_epi32(_mm256_min_epi32(s, clamp), 4), index);
+    };
+    __m256i k0 = keys(0, _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+    __m256i k1 = keys(1, _mm256_setr_epi32(8, 9, 10, 11, 12, 13, 14, 15));
     for (int t = 0; t < k; ++t) {
-      const int32_t m = MinLane256(_mm256_min_epi32(v0, v1));
-      const __m256i target = _mm256_set1_epi32(m);
-      const unsigned hits =
-          static_cast<unsigned>(
-              _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(v0, target)))) |
-          static_cast<unsigned>(
-              _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(v1, target))))
-              << 8;
-      const int lane = __builtin_ctz(hits);
-      positions[t] = lane;
-      least[t] = m;
-      const __m256i taken = _mm256_set1_epi32(lane);
-      v0 = _mm256_blendv_epi8(v0, kMax, _mm256_cmpeq_epi32(index0, taken));
-      v1 = _mm256_blendv_epi8(v1, kMax, _mm256_cmpeq_epi32(index1, taken));
+      const int32_t m = MinLane256(_mm256_min_epi32(k0, k1));
+      positions[t] = m & 15;
+      least[t] = m >> 4;  // arithmetic shift: the score's sign kept
+      const __m256i taken = _mm256_set1_epi32(m);
+      k0 = _mm256_blendv_epi8(k0, kMax, _mm256_cmpeq_epi32(k0, taken));
+      k1 = _mm256_blendv_epi8(k1, kMax, _mm256_cmpeq_epi32(k1, taken));
     }
     return;
   }
