@@ -71,7 +71,7 @@ struct LocalizationOptions {
   // wrong word costs a match, not the query. Measured on the real scenes
   // (tests/benchmarks/bench_matching.py, 10 hybrid maps at 1-5%): the tree
   // (beam 2) registers 82 of 106 as the exact scan, at a fraction of its time
-  // (DTU scan37, 1.5%, AVX2: 16 ms per query in total against 26 ms;
+  // (DTU scan37, 1.5%, AVX2: 14-16 ms per query in total against 26-29 ms;
   // tests/benchmarks/bench_query_speed.py).
   std::string query_assignment = "tree";
   TreeWordAssignerOptions tree_words;

@@ -28,7 +28,7 @@
 // the int16 QuantizedWords scan with a scalar top-two pass it replaces. With
 // AVX2 (AMD EPYC, Zen 2; 161 full points, 12.5K features), against the same
 // scan: 28 -> 38 G products/s (56 -> 78% of vpmaddwd's peak,
-// bench_score_kernels), matching 11.1 -> 7.2-7.7 ms a query.
+// bench_score_kernels), matching 11.1 -> 6.8-7.6 ms a query.
 #pragma once
 
 #include <cstdint>

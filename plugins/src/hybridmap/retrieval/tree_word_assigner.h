@@ -21,8 +21,8 @@
 // descriptor at 6K words, beam 2 (tree_word_assigner_test), DTU scan37,
 // 1,172 words: 13.1 -> 4.4 ms a query (one descriptor at a time); AVX2 (AMD
 // EPYC, Zen 2), the shared 352-word vocabulary on DTU scan37's query
-// features: 0.87 -> 0.51 us per descriptor at beam 3 (rebuild_vocabulary_tree
-// --queries), 10.1 -> 6.3-6.9 ms a query, 6K synthetic words at beam 3: 0.90
+// features: 0.87 -> 0.48 us per descriptor at beam 3 (rebuild_vocabulary_tree
+// --queries), 10.1 -> 5.9-6.6 ms a query, 6K synthetic words at beam 3: 0.90
 // us against the int16 kernels' 1.12.
 //
 // Cost per descriptor with branching b, L levels and K words: about
