@@ -25,10 +25,11 @@ machine-readable:
 `kernel` is the SIMD kernel of the descriptor scans the candidate ran with
 (localize's summary line: avx512-vnni, avx2 or portable). It decides most of
 the time: DTU scan37 at 1.5% took 8.6 ms a query on a machine with AVX-512
-VNNI and 14.4-16.2 ms on a shared AVX2 machine (AMD EPYC, Zen 2; floor_ms
-8.7-9.3, the range being the hour's; 23.0-25.5 ms there before the batched
-AVX2 kernels, 2026-12-17), so absolute times compare only across runs with
-the same kernel, and on a shared machine best within one run (--baseline).
+VNNI and 14.4 ms on a quiet, shared AVX2 machine (AMD EPYC, Zen 2;
+floor_ms 8.7; 23.0 ms in the same run before the batched AVX2 kernels,
+2026-12-17; an hour later, with the host busy, 25 and 39 ms at floor_ms
+10.6), so absolute times compare only across runs with the same kernel, and
+on a shared machine only within one run (--baseline).
 
 Usage: .venv/bin/python tests/benchmarks/bench_query_speed.py --results DIR \\
     [--localize plugins/build/bin/localize] [--baseline OTHER_BIN] [--reps 3] \\
