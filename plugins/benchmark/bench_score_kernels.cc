@@ -150,11 +150,9 @@ int main(int argc, char** argv) {
     for (uint8_t& v : queries) v = static_cast<uint8_t>(byte(rng));
 
     const ByteDescriptorScan scan(rows, descent.kernel);
-    VocabularyTree tree = BuildVocabularyTree(centres, kBranching, levels, seed);
-    // Node centres as vocabulary.h5 stores them (uint8), as localize reads
-    // them: with the integer words, the descent runs on the byte kernels.
-    for (FloatDescriptorMatrix& level : tree.centres)
-      for (int64_t i = 0; i < level.size(); ++i) level.data()[i] = RoundCentre(level.data()[i]);
+    // Node centres as vocabulary.h5 stores them, as localize reads them:
+    // with the integer words, the descent runs on the byte kernels.
+    const VocabularyTree tree = RoundedTree(BuildVocabularyTree(centres, kBranching, levels, seed));
     const TreeWordAssigner assigner(centres, tree, descent);
     const ScoreKernel used = scan.kernel();
     // Comparisons of one descent (see above).

@@ -328,9 +328,6 @@ void HybridMatches::Check() const {
         "HybridMatches: points2D, points3D and feature_index must have equal sizes");
   if (num_unique > n)
     throw std::invalid_argument("HybridMatches: num_unique exceeds the number of matches");
-  for (const int32_t f : feature_index)
-    if (f < 0)
-      throw std::invalid_argument("HybridMatches: negative feature index " + std::to_string(f));
   if (!covis_offsets.empty() && covis_offsets.size() != num_unique + 1)
     throw std::invalid_argument(
         "HybridMatches: covis_offsets must have num_unique + 1 entries, has " +
@@ -667,7 +664,8 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
   if (focal_known) {
     // Once per query feature, not per datum: a feature has a datum per
     // multi-match (~9 a feature on the 1.9M-point synthetic map), the same
-    // keypoint in each, and undistortion is iterative.
+    // keypoint in each, and undistortion is iterative. (The measurer above
+    // has rejected negative feature indices.)
     int32_t max_feature = -1;
     for (size_t i = 0; i < n; ++i) max_feature = std::max(max_feature, matches.feature_index[i]);
     std::vector<int32_t> slot(static_cast<size_t>(max_feature + 1), -1);

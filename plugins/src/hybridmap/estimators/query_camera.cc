@@ -27,6 +27,27 @@ Eigen::Vector2d FocalXY(const std::string& m, const std::vector<double>& p) {
   return Eigen::Vector2d(p[0], p[0]);
 }
 
+// The u with Distort(u) = d: Newton with a numerical Jacobian.
+Eigen::Vector2d Undistort(const std::string& m, const std::vector<double>& p,
+                          const Eigen::Vector2d& d) {
+  Eigen::Vector2d u = d;
+  for (int it = 0; it < 20; ++it) {
+    const Eigen::Vector2d r = Distort(m, p, u) - d;
+    if (r.norm() < 1e-14) break;
+    Eigen::Matrix2d J;
+    const double h = 1e-7;
+    for (int k = 0; k < 2; ++k) {
+      Eigen::Vector2d du = u;
+      du[k] += h;
+      J.col(k) = (Distort(m, p, du) - Distort(m, p, u)) / h;
+    }
+    const Eigen::Vector2d step = J.partialPivLu().solve(r);
+    if (!step.allFinite()) break;
+    u -= step;
+  }
+  return u;
+}
+
 }  // namespace
 
 int QueryCamera::NumParams(const std::string& m) {
@@ -67,35 +88,19 @@ Eigen::Vector2d QueryCamera::NormalizedToImage(const Eigen::Vector2d& u) const {
 }
 
 Eigen::Vector2d QueryCamera::ImageToNormalized(const Eigen::Vector2d& pixel) const {
-  const Eigen::Vector2d d = (pixel - PrincipalPoint()).cwiseQuotient(FocalXY(model, params));
-  if (model == "SIMPLE_PINHOLE" || model == "PINHOLE") return d;
-  // Newton on Distort(u) = d with a numerical Jacobian.
-  Eigen::Vector2d u = d;
-  for (int it = 0; it < 20; ++it) {
-    const Eigen::Vector2d r = Distort(model, params, u) - d;
-    if (r.norm() < 1e-14) break;
-    Eigen::Matrix2d J;
-    const double h = 1e-7;
-    for (int k = 0; k < 2; ++k) {
-      Eigen::Vector2d du = u;
-      du[k] += h;
-      J.col(k) = (Distort(model, params, du) - Distort(model, params, u)) / h;
-    }
-    const Eigen::Vector2d step = J.partialPivLu().solve(r);
-    if (!step.allFinite()) break;
-    u -= step;
-  }
-  return u;
+  Eigen::Vector2d normalized;
+  ImagesToNormalized(&pixel, 1, &normalized);
+  return normalized;
 }
 
 void QueryCamera::ImagesToNormalized(const Eigen::Vector2d* pixels, size_t n,
                                      Eigen::Vector2d* normalized) const {
-  if (model != "SIMPLE_PINHOLE" && model != "PINHOLE") {
-    for (size_t i = 0; i < n; ++i) normalized[i] = ImageToNormalized(pixels[i]);
-    return;
-  }
   const Eigen::Vector2d pp = PrincipalPoint(), f = FocalXY(model, params);
-  for (size_t i = 0; i < n; ++i) normalized[i] = (pixels[i] - pp).cwiseQuotient(f);
+  const bool distorted = model != "SIMPLE_PINHOLE" && model != "PINHOLE";
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d d = (pixels[i] - pp).cwiseQuotient(f);
+    normalized[i] = distorted ? Undistort(model, params, d) : d;
+  }
 }
 
 }  // namespace hybridmap

@@ -261,7 +261,10 @@ HYBRIDMAP_AVX2 int32_t MinLane256(__m256i v) {
   return _mm_cvtsi128_si32(m);
 }
 
-// As LeastOfBlocksAvx512 on rows of 8-lane blocks.
+// LeastOfBlocksAvx512's selection on rows of 8-lane blocks, for the two
+// cases of the descent: the least of a leaf (k = 1, any number of blocks) and
+// the k least of a node's children (at most 2 blocks); SelectLeast's stable
+// insertion serves the others (branching above 16).
 HYBRIDMAP_AVX2 void LeastOfBlocksAvx2(int32_t* scores, int64_t num_blocks, int k,
                                       int32_t* positions, int32_t* least) {
   const __m256i kMax = _mm256_set1_epi32(std::numeric_limits<int32_t>::max());
@@ -280,49 +283,27 @@ HYBRIDMAP_AVX2 void LeastOfBlocksAvx2(int32_t* scores, int64_t num_blocks, int k
         _mm256_blendv_epi8(kMax, at, _mm256_cmpeq_epi32(m, _mm256_set1_epi32(least[0]))));
     return;
   }
-  if (num_blocks <= 2) {
-    // A node's children (branching <= 16), in registers: each score packed
-    // with its position, (score << 4) + position (real scores lie in
-    // (-2^25, 2^25), |2 x . p| <= 2 * 128 * 255^2; the padding's 2^30 is
-    // clamped to 2^25 - 1, above them), so that one minimum gives both and
-    // ties go to the lower position; the minimum found is taken out by
-    // equality (keys are distinct).
-    const __m256i clamp = _mm256_set1_epi32((1 << 25) - 1);
-    const auto keys = [&](int64_t b, __m256i index) HYBRIDMAP_AVX2 {
-      if (b >= num_blocks) return kMax;
-      const __m256i s = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(scores + b * kLanes));
-      return _mm256_add_epi32(_mm256_slli_epi32(_mm256_min_epi32(s, clamp), 4), index);
-    };
-    __m256i k0 = keys(0, _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-    __m256i k1 = keys(1, _mm256_setr_epi32(8, 9, 10, 11, 12, 13, 14, 15));
-    for (int t = 0; t < k; ++t) {
-      const int32_t m = MinLane256(_mm256_min_epi32(k0, k1));
-      positions[t] = m & 15;
-      least[t] = m >> 4;  // arithmetic shift: the score's sign kept
-      const __m256i taken = _mm256_set1_epi32(m);
-      k0 = _mm256_blendv_epi8(k0, kMax, _mm256_cmpeq_epi32(k0, taken));
-      k1 = _mm256_blendv_epi8(k1, kMax, _mm256_cmpeq_epi32(k1, taken));
-    }
-    return;
-  }
+  // A node's children (branching <= 16), in registers: each score packed
+  // with its position, (score << 4) + position (real scores lie in
+  // (-2^25, 2^25), |2 x . p| <= 2 * 128 * 255^2; the padding's 2^30 is
+  // clamped to 2^25 - 1, above them), so that one minimum gives both and
+  // ties go to the lower position; the minimum found is taken out by
+  // equality (keys are distinct).
+  const __m256i clamp = _mm256_set1_epi32((1 << 25) - 1);
+  const auto keys = [&](int64_t b, __m256i index) HYBRIDMAP_AVX2 {
+    if (b >= num_blocks) return kMax;
+    const __m256i s = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(scores + b * kLanes));
+    return _mm256_add_epi32(_mm256_slli_epi32(_mm256_min_epi32(s, clamp), 4), index);
+  };
+  __m256i k0 = keys(0, _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+  __m256i k1 = keys(1, _mm256_setr_epi32(8, 9, 10, 11, 12, 13, 14, 15));
   for (int t = 0; t < k; ++t) {
-    __m256i v = kMax;
-    for (int64_t b = 0; b < num_blocks; ++b)
-      v = _mm256_min_epi32(
-          v, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(scores + b * kLanes)));
-    const int32_t m = MinLane256(v);
-    const __m256i target = _mm256_set1_epi32(m);
-    for (int64_t b = 0; b < num_blocks; ++b) {
-      const int hit = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(
-          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(scores + b * kLanes)), target)));
-      if (hit != 0) {
-        const int64_t position = b * kLanes + __builtin_ctz(static_cast<unsigned>(hit));
-        positions[t] = static_cast<int32_t>(position);
-        least[t] = m;
-        scores[position] = std::numeric_limits<int32_t>::max();
-        break;
-      }
-    }
+    const int32_t m = MinLane256(_mm256_min_epi32(k0, k1));
+    positions[t] = m & 15;
+    least[t] = m >> 4;  // arithmetic shift: the score's sign kept
+    const __m256i taken = _mm256_set1_epi32(m);
+    k0 = _mm256_blendv_epi8(k0, kMax, _mm256_cmpeq_epi32(k0, taken));
+    k1 = _mm256_blendv_epi8(k1, kMax, _mm256_cmpeq_epi32(k1, taken));
   }
 }
 
@@ -381,8 +362,8 @@ ByteDescriptorScan::ByteDescriptorScan(const DescriptorMatrix& points,
         "ByteDescriptorScan: group offsets must ascend from 0 to the number of points (" +
         std::to_string(n) + ")");
   lanes_ = kernel_ == ScoreKernel::kAvx512Vnni ? kVnniLanes : kLanes;
-  rows_.assign(points.data(), points.data() + n * kDescriptorDim);
-  row_norms_.assign(n, 0);
+  if (kernel_ == ScoreKernel::kPortable)
+    rows_.assign(points.data(), points.data() + n * kDescriptorDim);
   group_first_block_.assign(1, 0);
   for (size_t g = 0; g + 1 < group_offsets_.size(); ++g) {
     const int64_t count = group_offsets_[g + 1] - group_offsets_[g];
@@ -410,7 +391,6 @@ ByteDescriptorScan::ByteDescriptorScan(const DescriptorMatrix& points,
           pair_blocks_[((b * kPairs + k / 2) * lanes_ + lane) * 2 + k % 2] =
               static_cast<int16_t>(v);
       }
-      row_norms_[p] = norm2;
       norms_[slot] = norm2;
     }
   }
@@ -488,7 +468,7 @@ void ByteDescriptorScan::ScoreGroupBatch(const Query* const* queries, int count,
       int32_t dot = 0;
       for (int k = 0; k < kDescriptorDim; ++k)
         dot += static_cast<int32_t>(x[k]) * static_cast<int32_t>(r[k]);
-      rows[i][p - begin] = row_norms_[p] - 2 * dot;
+      rows[i][p - begin] = norms_[first * lanes_ + (p - begin)] - 2 * dot;
     }
     for (int64_t p = end - begin; p < (last - first) * lanes_; ++p) rows[i][p] = kPaddingNorm;
   }
@@ -505,10 +485,9 @@ void ByteDescriptorScan::SelectLeast(int64_t group, int k, int32_t* scores, int3
     return LeastOfBlocksAvx512(scores, group_first_block_[group + 1] - group_first_block_[group], k,
                                positions, least);
   }
-  if (kernel_ == ScoreKernel::kAvx2) {
-    return LeastOfBlocksAvx2(scores, group_first_block_[group + 1] - group_first_block_[group], k,
-                             positions, least);
-  }
+  const int64_t num_blocks = group_first_block_[group + 1] - group_first_block_[group];
+  if (kernel_ == ScoreKernel::kAvx2 && (k == 1 || num_blocks <= 2))
+    return LeastOfBlocksAvx2(scores, num_blocks, k, positions, least);
 #endif
   // Stable insertion of the k least.
   int num = 0;
@@ -524,16 +503,6 @@ void ByteDescriptorScan::SelectLeast(int64_t group, int k, int32_t* scores, int3
     least[pos] = score;
     positions[pos] = static_cast<int32_t>(i);
   }
-}
-
-void ByteDescriptorScan::LeastInGroup(const Query& query, int64_t group, int k, int32_t* positions,
-                                      int32_t* least, int32_t* scores) const {
-  const int64_t count = group_size(group);
-  if (k < 0 || k > count)
-    throw std::invalid_argument("ByteDescriptorScan::LeastInGroup: k must be in [0, " +
-                                std::to_string(count) + "], got " + std::to_string(k));
-  ScoreGroup(query, group, scores);
-  SelectLeast(group, k, scores, positions, least);
 }
 
 void ByteDescriptorScan::NearestTwo(const uint8_t* const* descriptors, int count, int32_t* best,

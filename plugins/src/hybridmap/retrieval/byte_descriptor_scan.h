@@ -86,13 +86,9 @@ class ByteDescriptorScan {
                        int32_t* const* rows) const;
   // The k <= group_size(group) least of a row of ScoreGroup's scores and
   // their positions in the group, ascending by (score, position), as a stable
-  // sort would give them. May overwrite `scores`. The AVX-512 kernel selects
-  // in vector lanes (no branch per point).
+  // sort would give them. May overwrite `scores`. The SIMD kernels select in
+  // vector lanes (no branch per point).
   void SelectLeast(int64_t group, int k, int32_t* scores, int32_t* positions, int32_t* least) const;
-  // ScoreGroup and SelectLeast; `scores` is scratch of
-  // max_padded_group_size() entries.
-  void LeastInGroup(const Query& query, int64_t group, int k, int32_t* positions, int32_t* least,
-                    int32_t* scores) const;
 
   // The two nearest points of each of `count` <= kGroup descriptors (128
   // uint8 each): best[i] (-1 without points), d1[i] / d2[i] squared
@@ -109,8 +105,7 @@ class ByteDescriptorScan {
   std::vector<int64_t> group_offsets_;      // rows per group (CSR)
   std::vector<int64_t> group_first_block_;  // blocks per group (CSR)
   int64_t max_padded_group_ = 0;
-  std::vector<uint8_t> rows_;         // [N, 128] as given (portable kernel)
-  std::vector<int32_t> row_norms_;    // [N] |p|^2
+  std::vector<uint8_t> rows_;         // portable kernel: [N, 128] as given
   std::vector<int8_t> byte_blocks_;   // AVX-512: [blocks, 32 quads, 16 points, 4] p - 128
   std::vector<int16_t> pair_blocks_;  // AVX2: [blocks, 64 pairs, 8 points, 2] p
   std::vector<int32_t> norms_;        // [blocks * lanes] |p|^2, padding huge

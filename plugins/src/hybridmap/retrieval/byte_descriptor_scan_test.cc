@@ -208,7 +208,7 @@ TEST(ByteDescriptorScan, BatchScoresAreEachQuerysGroupScores) {
   }
 }
 
-TEST(ByteDescriptorScan, LeastInGroupIsAStableSelection) {
+TEST(ByteDescriptorScan, SelectLeastIsAStableSelection) {
   // Groups of 1, 10, 16 and 40 points with duplicated rows (tied scores):
   // the k least must come as a stable sort of (score, position) gives them.
   const std::vector<int64_t> offsets = {0, 1, 11, 27, 67};
@@ -237,7 +237,8 @@ TEST(ByteDescriptorScan, LeastInGroupIsAStableSelection) {
         for (int k : {1, 2, 3, count}) {
           if (k > count) continue;
           std::vector<int32_t> positions(k), least(k);
-          scan.LeastInGroup(query, g, k, positions.data(), least.data(), scratch.data());
+          scan.ScoreGroup(query, g, scratch.data());
+          scan.SelectLeast(g, k, scratch.data(), positions.data(), least.data());
           for (int t = 0; t < k; ++t) {
             EXPECT_EQ(positions[t], order[t])
                 << ScoreKernelName(kernel) << " group " << g << " k " << k << " rank " << t;

@@ -144,8 +144,11 @@ std::vector<int32_t> TreeWordAssigner::AssignBytes(const uint8_t* descriptors, i
   std::vector<int> num_kept(kChunk), num_next(kChunk);
   std::vector<int32_t> scores(static_cast<size_t>(kChunk * beam * stride));
   std::vector<int32_t> positions(beam), least(beam);
-  // The pairs grouped by node: their descriptors and score rows.
-  std::vector<int64_t> node_offsets, fill;
+  // The (descriptor, kept node) pairs of a level: descriptor and score row of
+  // each, the pairs grouped by node, and their descriptors and rows in that
+  // order.
+  std::vector<int32_t> pair_query(kChunk * beam), pair_row(kChunk * beam), by_node;
+  std::vector<int64_t> node_offsets;
   std::vector<const ByteDescriptorScan::Query*> batch(kChunk * beam);
   std::vector<int32_t*> rows(kChunk * beam);
   for (int64_t chunk = 0; chunk < n; chunk += kChunk) {
@@ -158,18 +161,20 @@ std::vector<int32_t> TreeWordAssigner::AssignBytes(const uint8_t* descriptors, i
     for (int l = 0; l <= num_levels; ++l) {
       const ByteDescriptorScan& scan = l < num_levels ? *byte_levels_[l] : *byte_leaves_;
       // Pair (i, k) scores into row i * beam + k.
-      const int64_t num_nodes = scan.num_groups();
-      node_offsets.assign(num_nodes + 1, 0);
-      for (int i = 0; i < m; ++i)
-        for (int k = 0; k < num_kept[i]; ++k) ++node_offsets[kept[i * beam + k] + 1];
-      for (int64_t g = 0; g < num_nodes; ++g) node_offsets[g + 1] += node_offsets[g];
-      fill.assign(node_offsets.begin(), node_offsets.end() - 1);
+      int64_t num_pairs = 0;
       for (int i = 0; i < m; ++i) {
         for (int k = 0; k < num_kept[i]; ++k) {
-          const int64_t to = fill[kept[i * beam + k]]++;
-          batch[to] = &queries[i];
-          rows[to] = scores.data() + (i * beam + k) * stride;
+          pair_query[num_pairs] = i;
+          pair_row[num_pairs++] = i * beam + k;
         }
+      }
+      const int64_t num_nodes = scan.num_groups();
+      Group(
+          num_pairs, num_nodes, [&](int64_t j) { return kept[pair_row[j]]; }, &node_offsets,
+          &by_node);
+      for (int64_t t = 0; t < num_pairs; ++t) {
+        batch[t] = &queries[pair_query[by_node[t]]];
+        rows[t] = scores.data() + pair_row[by_node[t]] * stride;
       }
       for (int64_t g = 0; g < num_nodes; ++g) {
         const int64_t begin = node_offsets[g], count = node_offsets[g + 1] - begin;

@@ -56,13 +56,6 @@ double Agreement(const std::vector<int32_t>& a, const std::vector<int32_t>& b) {
   return static_cast<double>(same) / static_cast<double>(a.size());
 }
 
-// The tree as vocabulary.h5 stores it: node centres rounded to uint8.
-VocabularyTree RoundedTree(VocabularyTree tree) {
-  for (FloatDescriptorMatrix& c : tree.centres)
-    c = c.unaryExpr([](float v) { return static_cast<float>(RoundCentre(v)); }).eval();
-  return tree;
-}
-
 TEST(TreeWordAssigner, BeamCoveringTheTreeIsExact) {
   const Problem p = MakeProblem(300, 500, 3);
   const VocabularyTree tree = BuildVocabularyTree(p.words, 10, 2, 0);

@@ -397,6 +397,12 @@ KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& 
   return result;
 }
 
+VocabularyTree RoundedTree(VocabularyTree tree) {
+  for (FloatDescriptorMatrix& c : tree.centres)
+    c = c.unaryExpr([](float v) { return static_cast<float>(RoundCentre(v)); }).eval();
+  return tree;
+}
+
 VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branching, int levels,
                                    uint64_t seed) {
   if (branching < 2) throw std::invalid_argument("vocabulary.tree_branching must be >= 2");

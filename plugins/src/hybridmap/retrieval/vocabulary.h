@@ -181,6 +181,11 @@ KMeansResult KMeans(const DescriptorMatrix& data, const TrainVocabularyOptions& 
 VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branching, int levels,
                                    uint64_t seed);
 
+// The tree as vocabulary.h5 stores it, and ReadVocabulary returns it: node
+// centres rounded by RoundCentre (integer centres: TreeWordAssigner's byte
+// kernels serve it).
+VocabularyTree RoundedTree(VocabularyTree tree);
+
 // k-means + tree; `training` are the sampled descriptors.
 Vocabulary TrainVocabulary(const DescriptorMatrix& training, const TrainVocabularyOptions& options,
                            const Progress& progress = {});
