@@ -48,7 +48,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "workflow" / "lib"))
 from config_defaults import block_defaults  # noqa: E402
-from h5layout import MAP_FORMAT_VERSIONS  # noqa: E402
+from h5layout import MAP_FORMAT_VERSIONS, LayoutError, position_grid  # noqa: E402
 from stage_io import StageError, atomic_output, get_logger, run_stage, setup_logging  # noqa: E402
 
 SIDECAR_FORMAT_VERSION = 1
@@ -180,11 +180,15 @@ MAP_POINT_DATASETS = {  # name: (dtype kinds, itemsize or None for any, trailing
     "full/num_images": ("u", None, ()), "full/image_index": ("u", None, ()), "full/point_id": ("u", None, ()),
     "compressed/xyz": ("f", 4, (3,)), "compressed/word": ("u", None, ()), "compressed/point_id": ("u", None, ()),
 }  # fmt: skip
+# Format 4 maps with attribute position_grid store positions as uint16.
+MAP_GRID_POSITIONS = {"full/xyz": ("u", 2, (3,)), "compressed/xyz": ("u", 2, (3,))}
+MAP_IMAGE_DATASETS_V3 = {
+    "images/name": ("S", None, ()), "images/qvec": ("f", 4, (4,)), "images/tvec": ("f", 4, (3,)),
+    "images/image_id": ("u", None, ()),
+}  # fmt: skip
 MAP_IMAGE_DATASETS = {
-    3: {
-        "images/name": ("S", None, ()), "images/qvec": ("f", 4, (4,)), "images/tvec": ("f", 4, (3,)),
-        "images/image_id": ("u", None, ()),
-    },
+    4: MAP_IMAGE_DATASETS_V3,
+    3: MAP_IMAGE_DATASETS_V3,
     2: {
         "images/name": ("S", None, ()), "images/qvec": ("f", 8, (4,)), "images/tvec": ("f", 8, (3,)),
         "images/ids": ("u", None, (2,)), "images/camera_model": ("S", None, ()),
@@ -274,7 +278,17 @@ def map_problem(path: str | os.PathLike) -> str | None:
             if words is None or int(words) <= 0:
                 return f"{path}: attribute vocabulary_num_words is missing or not positive"
             rows = {}
-            datasets = {**MAP_POINT_DATASETS, **MAP_IMAGE_DATASETS[int(version)]}
+            grid = int(version) >= 4 and "position_grid" in f.attrs
+            if grid:
+                try:
+                    position_grid(f)
+                except LayoutError as err:
+                    return str(err)
+            datasets = {
+                **MAP_POINT_DATASETS,
+                **(MAP_GRID_POSITIONS if grid else {}),
+                **MAP_IMAGE_DATASETS[int(version)],
+            }
             for name, (kind, size, trailing) in datasets.items():
                 dataset = f.get(name)
                 if not isinstance(dataset, h5py.Dataset):

@@ -690,6 +690,23 @@ properties:
           kcd only: L2 distance between uint8 SIFT descriptors (norm ~512) at
           and above which a candidate is not penalised; the weight is
           min(1, distance to the nearest selected descriptor / kcd_distance).
+      position_tolerance:
+        type: number
+        minimum: 0
+        default: 1.0e-4
+        description: >
+          Largest rounding of the stored point positions, as an angle
+          (radians) at the scene's median observation depth. Positions are
+          stored on a 16-bit grid over the scene points' bounding box (6
+          bytes a point instead of 12 as float32: a compressed point costs 10
+          bytes instead of 16, a full point 139 + 1 per image instead of 145)
+          when the grid's worst rounding, half its step's diagonal, stays
+          within this angle, and as float32 otherwise (a scene whose bounding
+          box is very large for its viewing distances: a long street, far
+          outlier points); the compress log says which ("positions: ...").
+          1e-4 rad is 0.15 px at a 1,500 px focal length, against RANSAC's
+          3.2 px inlier threshold. 0: always float32. All methods, the
+          uncompressed reference included.
       seed:
         type: integer
         minimum: 0

@@ -45,6 +45,9 @@ void Run(int argc, const char* const* argv) {
                  "occupancy (rarest word first); hybrid");
   args.AddConfig("compression.kcd_distance", &options.kcd_distance,
                  "kcd: descriptor distance at which the penalty vanishes");
+  args.AddConfig("compression.position_tolerance", &options.position_tolerance,
+                 "positions on a 16-bit grid when its rounding is at most this angle (rad) at "
+                 "the median observation depth, float32 otherwise (0: always float32)");
   args.AddConfig("compression.seed", &options.seed, "tie-breaking / random seed");
   if (!args.Parse(argc, argv)) return;
   options.method = CompressionMethodFromName(method);

@@ -14,7 +14,7 @@ import numpy as np
 USERBLOCK = 512
 
 
-def write_stub_map(path: Path, content: bytes, format_version: int = 3) -> Path:
+def write_stub_map(path: Path, content: bytes, format_version: int = 4) -> Path:
     if len(content) > USERBLOCK:
         raise ValueError("stub map content is limited to 512 bytes")
     path = Path(path)

@@ -338,17 +338,31 @@ def test_publish_refuses_what_is_not_a_map(tmp_path, kind):
 
 
 def test_map_problem_accepts_the_formats_localization_reads(tmp_path):
-    """format_version 3, and 2 (float64 poses and a camera table), which
-    localization still reads; a version-3 file with version 2's image table
-    is refused, naming the dataset."""
+    """format_version 4 (positions on a uint16 grid or float32), 3 and 2
+    (float64 poses and a camera table), which localization still reads; a
+    version-3 file with version 2's image table is refused, naming the
+    dataset, and so are grid positions without a valid position_grid."""
     import h5py
+    import numpy as np
 
-    for version in (2, 3):
+    for version in (2, 3, 4):
         assert publish_map.map_problem(write_stub_map(tmp_path / f"v{version}.h5", b"x", version)) is None
     mixed = write_stub_map(tmp_path / "mixed.h5", b"x", 2)
     with h5py.File(mixed, "r+") as f:
         f.attrs["format_version"] = 3
     assert "dataset images/qvec has dtype float64" in publish_map.map_problem(mixed)
+
+    grid = write_stub_map(tmp_path / "grid.h5", b"x", 4)
+    with h5py.File(grid, "r+") as f:
+        for name in ("full/xyz", "compressed/xyz"):
+            del f[name]
+            f.create_dataset(name, data=np.zeros((0, 3), np.uint16))
+    assert "dataset full/xyz has dtype uint16" in publish_map.map_problem(grid)  # no position_grid
+    for text, problem in [("origin=0,0,0 step=0.5,0.5,0.5", None), ("origin=0,0 step=1,1,1", "position_grid")]:
+        with h5py.File(grid, "r+") as f:
+            f.attrs["position_grid"] = text
+        found = publish_map.map_problem(grid)
+        assert found is None if problem is None else problem in found, found
 
 
 @pytest.mark.parametrize("damage", ["{not json", "[]", ""])

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_workflow
+from h5layout import read_map_positions
 from plot_map import plot_map
 from plot_sweep import main as plot_sweep_main
 from sweep_table import labels_from_path, main as table_main
@@ -220,6 +221,16 @@ def test_map_picture_is_written(tmp_path):
     stats = plot_map(tmp_path / "scene.h5", tmp_path / "map.h5", tmp_path / "map.png")
     assert stats == {"scene_points": 500, "full": 20, "compressed": 60, "cameras": 4}
     assert (tmp_path / "map.png").read_bytes()[:8] == PNG_MAGIC
+    # positions on a 16-bit grid (map format 4): origin + step * q
+    with h5py.File(tmp_path / "grid.h5", "w") as f:
+        f["full/xyz"] = np.array([[0, 0, 0], [65535, 2, 4]], np.uint16)
+        f["compressed/xyz"] = np.zeros((3, 3), np.uint16)
+        f.attrs["position_grid"] = "origin=-1,0,5 step=0.5,0.25,1"
+        f.attrs.update({"method": "hybrid", "budget": 0.01, "bytes_used": 9000, "uncompressed_bytes": 900_000})
+    with h5py.File(tmp_path / "grid.h5", "r") as f:
+        np.testing.assert_array_equal(read_map_positions(f, "full/xyz"), [[-1, 0, 5], [32766.5, 0.5, 9]])
+    stats = plot_map(tmp_path / "scene.h5", tmp_path / "grid.h5", tmp_path / "grid.png")
+    assert stats == {"scene_points": 500, "full": 2, "compressed": 3, "cameras": 4}
     # a failed variant: 0-byte placeholder map, the scene alone
     (tmp_path / "empty.h5").write_bytes(b"")
     (tmp_path / "compress.json").write_text(

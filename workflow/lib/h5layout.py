@@ -8,9 +8,11 @@ import numpy as np
 CAMERA_PARAM_COLUMNS = 12
 SCENE_FORMAT_VERSION = 1
 QUERIES_FORMAT_VERSION = 1
-# map.h5 formats localization reads (schemas/map_h5.md): 3, and 2, whose image
-# table has float64 poses and the database cameras.
-MAP_FORMAT_VERSIONS = (2, 3)
+# map.h5 formats localization reads (schemas/map_h5.md): 4 (positions on a
+# 16-bit grid, or float32), 3 (float32 positions), and 2, whose image table
+# has float64 poses and the database cameras.
+MAP_FORMAT_VERSIONS = (2, 3, 4)
+POSITION_GRID_LEVELS = 65536
 
 
 class LayoutError(ValueError):
@@ -34,6 +36,40 @@ def read_strings(group: h5py.Group, name: str) -> list[str]:
                 ) from None
         values.append(str(value))
     return values
+
+
+def position_grid(f: h5py.File) -> tuple[np.ndarray, np.ndarray] | None:
+    """A map's position grid (origin, step), from its attribute position_grid
+    "origin=x,y,z step=x,y,z"; None when the map stores float32 positions."""
+    text = f.attrs.get("position_grid")
+    if text is None:
+        return None
+    text = text.decode() if isinstance(text, bytes) else str(text)
+    try:
+        pairs = dict(item.split("=", 1) for item in text.split())
+        origin, step = (np.array([float(v) for v in pairs[key].split(",")]) for key in ("origin", "step"))
+    except (KeyError, ValueError) as err:
+        raise LayoutError(
+            f"{f.filename}: attribute position_grid is {text!r}, expected origin=x,y,z step=x,y,z"
+        ) from err
+    if origin.shape != (3,) or step.shape != (3,) or not np.all(np.isfinite(origin)) or not np.all(step > 0):
+        raise LayoutError(f"{f.filename}: attribute position_grid is {text!r}, expected finite values and steps > 0")
+    return origin, step
+
+
+def read_map_positions(f: h5py.File, name: str) -> np.ndarray:
+    """[N, 3] float64 positions of map dataset `name` (full/xyz, compressed/xyz):
+    uint16 grid coordinates on the map's position_grid, or float32."""
+    dataset = f[name]
+    grid = position_grid(f)
+    if grid is None:
+        if dataset.dtype.kind != "f":
+            raise LayoutError(f"{f.filename}: {name} has dtype {dataset.dtype}, expected float32 (no position_grid)")
+        return dataset[()].astype(np.float64)
+    if dataset.dtype != np.uint16:
+        raise LayoutError(f"{f.filename}: {name} has dtype {dataset.dtype}, expected uint16 on the position_grid")
+    origin, step = grid
+    return origin + step * dataset[()].astype(np.float64)
 
 
 def padded_params(params_list) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from h5layout import MAP_FORMAT_VERSIONS, LayoutError, open_checked, read_strings
+from h5layout import MAP_FORMAT_VERSIONS, LayoutError, open_checked, read_map_positions, read_strings
 from stage_io import StageError, get_logger, run_stage, setup_logging
 from text_formats import Pose, atomic_write_text, format_poses, rotation_to_quaternion
 
@@ -54,9 +54,9 @@ class ExhaustiveOptions:
 
 def load_map_points(path: Path) -> tuple[np.ndarray, np.ndarray]:
     try:
-        # The formats differ only in the image table (schemas/map_h5.md).
+        # The formats differ in the image table and positions (schemas/map_h5.md).
         with open_checked(path, MAP_FORMAT_VERSIONS, ["full/xyz", "full/descriptor"]) as f:
-            xyz = f["full/xyz"][()].astype(np.float64)  # stored as float32
+            xyz = read_map_positions(f, "full/xyz")
             descriptors = f["full/descriptor"][()]
     except LayoutError as err:
         raise StageError(str(err)) from err

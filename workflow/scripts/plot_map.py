@@ -21,6 +21,7 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from h5layout import read_map_positions  # noqa: E402
 from stage_io import atomic_output, get_logger, run_stage, setup_logging  # noqa: E402
 from text_formats import quaternion_to_rotation  # noqa: E402
 from top_down import top_down_basis  # noqa: E402
@@ -43,7 +44,7 @@ def read_map_points(map_path: Path, status_path: Path | None) -> tuple[np.ndarra
         return np.empty((0, 3)), np.empty((0, 3)), {}, "no map (0-byte placeholder)"
     with h5py.File(map_path, "r") as f:
         attrs = {k: f.attrs[k] for k in f.attrs}
-        return f["full/xyz"][()], f["compressed/xyz"][()], attrs, ""
+        return read_map_positions(f, "full/xyz"), read_map_positions(f, "compressed/xyz"), attrs, ""
 
 
 def plot_map(scene_path: Path, map_path: Path, picture: Path, status_path: Path | None = None, title: str = "") -> dict:

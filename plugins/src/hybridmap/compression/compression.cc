@@ -395,6 +395,9 @@ void CompressionOptions::Check() const {
   if (!(kcd_distance > 0)) {
     ThrowField("kcd_distance", kcd_distance, "must be positive");
   }
+  if (!(position_tolerance >= 0 && std::isfinite(position_tolerance))) {
+    ThrowField("position_tolerance", position_tolerance, "must be finite and >= 0");
+  }
 }
 
 BudgetSpec ParseBudget(const std::string& text) {

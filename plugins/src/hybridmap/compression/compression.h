@@ -158,6 +158,15 @@ struct CompressionOptions {
   double kcd_distance = 200.0;
   // Seed of tie-breaking ranks (all methods) and of kRandom.
   uint64_t seed = 0;
+  // Largest rounding of the stored positions, as an angle (radians) at the
+  // scene's median observation depth. Positions are stored on a 16-bit grid
+  // over the scene points' bounding box (6 bytes a point instead of 12 as
+  // float32: a compressed point costs 10 bytes instead of 16) when the grid's
+  // worst rounding, half its step's diagonal, stays within this angle, and as
+  // float32 otherwise (map_builder.h ChoosePositionGrid). 1e-4 rad is 0.15 px
+  // at a 1,500 px focal length, against RANSAC's 3.2 px inlier threshold; the
+  // shared scenes' grids round by 1.1e-5 to 2.4e-5 rad. 0: always float32.
+  double position_tolerance = 1e-4;
 
   // Throws std::invalid_argument naming the field and its value.
   void Check() const;

@@ -798,15 +798,24 @@ TEST(MapFileRoundTrip, ReadBackWhatWasWritten) {
   EXPECT_EQ(back.attributes.scene_checksum, provenance.scene_checksum);
   // Full point k is scene point selection.full_points[k], with its images.
   const int64_t p = selection.full_points[0];
-  EXPECT_EQ(back.full_xyz.row(0), t.xyz.row(p).cast<float>().cast<double>());
-  EXPECT_LE((back.full_xyz.row(0) - t.xyz.row(p)).cwiseAbs().maxCoeff(), 1e-7);
+  // Positions on the 16-bit grid of the scene's bounding box (rounding
+  // ~2.6e-5 here, ~4e-5 rad at the tables' median depth, within the default
+  // tolerance), read back exactly.
+  ASSERT_TRUE(map.position_grid.has_value());
+  ASSERT_TRUE(back.position_grid.has_value());
+  EXPECT_EQ(back.position_grid->origin, map.position_grid->origin);
+  EXPECT_EQ(back.position_grid->step, map.position_grid->step);
+  EXPECT_EQ(back.full_xyz.row(0), map.position_grid->Round(t.xyz.row(p).transpose()).transpose());
+  EXPECT_LE((back.full_xyz.row(0) - t.xyz.row(p)).norm(), map.position_grid->MaxRounding());
+  EXPECT_LT(map.position_grid->MaxRounding(), 3e-5);
   // Point ids link every map point back to its scene row.
   EXPECT_EQ(back.attributes.scene_num_points, problem.NumPoints());
   EXPECT_EQ(back.full_point_id, selection.full_points);
   EXPECT_EQ(back.compressed_point_id, selection.compressed_points);
   for (int64_t k = 0; k < back.NumCompressedPoints(); ++k) {
     const int64_t q = back.compressed_point_id[k];
-    ASSERT_EQ(back.compressed_xyz.row(k), t.xyz.row(q).cast<float>().cast<double>());
+    ASSERT_EQ(back.compressed_xyz.row(k),
+              map.position_grid->Round(t.xyz.row(q).transpose()).transpose());
     ASSERT_EQ(back.compressed_word[k], problem.point_word[q]);
   }
   const std::vector<int32_t> images(
@@ -823,11 +832,13 @@ struct WrittenMap {
   CompressionProblem problem = RandomProblem(5000, 40, 300, 4);
   HybridMap map;
 };
-WrittenMap WriteTestMap(const std::string& path) {
+WrittenMap WriteTestMap(const std::string& path,
+                        double position_tolerance = CompressionOptions().position_tolerance) {
   WrittenMap w;
   const SceneTables t = MakeTables(w.problem);
   CompressionOptions options;
   options.budget = 0.2;
+  options.position_tolerance = position_tolerance;
   w.map = BuildMap(w.problem, t.xyz, t.images, options, {}, ::testing::TempDir());
   WriteMap(w.map, path);
   return w;
@@ -835,7 +846,7 @@ WrittenMap WriteTestMap(const std::string& path) {
 
 // Integer widths follow the counts: 300 words -> uint16 word ids, 40 images
 // -> uint8 image references, 5000 points -> uint16 point ids; positions are
-// float32. An old file names the file and both versions.
+// uint16 grid coordinates. An old file names the file and both versions.
 TEST(MapFileRoundTrip, SmallestTypesAndOldFormatError) {
   const std::string path = testing::ProcessTempFile("map_types.h5");
   const WrittenMap written = WriteTestMap(path);
@@ -856,16 +867,24 @@ TEST(MapFileRoundTrip, SmallestTypesAndOldFormatError) {
     EXPECT_EQ(width("full/point_id", f), 2);
     EXPECT_EQ(width("compressed/point_id", c), 2);
     EXPECT_EQ(width("images/image_id", map.images.size()), 1);
-    file.RequireShape<float>("full/xyz", {f, 3});
-    file.RequireShape<float>("compressed/xyz", {c, 3});
+    const auto positions_width = [&](const std::string& name, int64_t rows) {
+      int bytes = 0;
+      h5::ReadUnsigned<int64_t>(file, name, {rows, 3}, {1, 2, 4, 8}, nullptr, &bytes);
+      return bytes;
+    };
+    EXPECT_EQ(positions_width("full/xyz", f), 2);
+    EXPECT_EQ(positions_width("compressed/xyz", c), 2);
     file.RequireShape<float>("images/qvec", {map.images.size(), 4});
     file.RequireShape<float>("images/tvec", {map.images.size(), 3});
     // Localization reads no database camera (format 3 keeps none).
     EXPECT_FALSE(file.Exists("images/camera_params"));
-    const PointCosts costs = MapPointCosts(problem);
-    EXPECT_EQ(costs.full_point_bytes, 12 + 128 + 2 + 1 + 2);
+    const PointCosts costs = MapPointCosts(problem, /*position_grid=*/true);
+    EXPECT_EQ(costs.full_point_bytes, 6 + 128 + 2 + 1 + 2);
     EXPECT_EQ(costs.image_ref_bytes, 1);
-    EXPECT_EQ(costs.compressed_point_bytes, 12 + 2 + 2);
+    EXPECT_EQ(costs.compressed_point_bytes, 6 + 2 + 2);
+    const PointCosts float_costs = MapPointCosts(problem, /*position_grid=*/false);
+    EXPECT_EQ(float_costs.full_point_bytes, 12 + 128 + 2 + 1 + 2);
+    EXPECT_EQ(float_costs.compressed_point_bytes, 12 + 2 + 2);
   }
   {
     h5::File f = h5::File::OpenReadWrite(path);
@@ -879,7 +898,93 @@ TEST(MapFileRoundTrip, SmallestTypesAndOldFormatError) {
     const std::string message = e.what();
     EXPECT_NE(message.find(path), std::string::npos) << message;
     EXPECT_NE(message.find("format_version 1"), std::string::npos) << message;
-    EXPECT_NE(message.find("format_version 3"), std::string::npos) << message;
+    EXPECT_NE(message.find("format_version 4"), std::string::npos) << message;
+  }
+}
+
+// Tolerance 0 keeps float32 positions (format 3's), 16 bytes a compressed
+// point instead of 10, and no position_grid attribute; format 3 files read.
+TEST(MapFileRoundTrip, FloatPositionsWithToleranceZeroAndFormat3) {
+  const std::string path = testing::ProcessTempFile("map_float_positions.h5");
+  const WrittenMap written = WriteTestMap(path, /*position_tolerance=*/0);
+  const HybridMap& map = written.map;
+  EXPECT_FALSE(map.position_grid.has_value());
+  {
+    const h5::File file = h5::File::Open(path);
+    EXPECT_FALSE(file.HasAttribute("position_grid"));
+    file.RequireShape<float>("full/xyz", {map.NumFullPoints(), 3});
+    file.RequireShape<float>("compressed/xyz", {map.NumCompressedPoints(), 3});
+  }
+  const PointCosts costs = MapPointCosts(written.problem, /*position_grid=*/false);
+  EXPECT_EQ(map.attributes.compressed_bytes,
+            costs.compressed_point_bytes * map.NumCompressedPoints());
+  HybridMap back = ReadMap(path);
+  EXPECT_FALSE(back.position_grid.has_value());
+  EXPECT_EQ(back.full_xyz, map.full_xyz);
+  EXPECT_EQ(back.compressed_xyz, map.compressed_xyz);
+  EXPECT_EQ(map.compressed_xyz.cast<float>().cast<double>(), map.compressed_xyz);
+  EXPECT_EQ(back.attributes.options.position_tolerance, 0);
+  {
+    h5::File f = h5::File::OpenReadWrite(path);
+    f.WriteAttribute("format_version", int64_t{3});
+    f.Close();
+  }
+  back = ReadMap(path);
+  EXPECT_EQ(back.full_xyz, map.full_xyz);
+  EXPECT_EQ(back.compressed_xyz, map.compressed_xyz);
+}
+
+// A grid whose rounding exceeds the tolerance is not used: one far point
+// stretches the bounding box 10^4 times, and the positions stay float32.
+TEST(ChoosePositionGrid, RoundingAngleAndFallbackToFloat) {
+  const CompressionProblem problem = RandomProblem(500, 10, 50, 4);
+  SceneTables t = MakeTables(problem);
+  double angle = 0;
+  const std::optional<PositionGrid> grid =
+      ChoosePositionGrid(t.xyz, t.images, problem.tracks, 1e-4, &angle);
+  ASSERT_TRUE(grid.has_value());
+  EXPECT_GT(angle, 0);
+  EXPECT_LE(angle, 1e-4);
+  // Median depth: z of the point in each observing camera (identity rotations).
+  std::vector<double> depths;
+  for (int64_t p = 0; p < problem.NumPoints(); ++p) {
+    for (int64_t o = problem.tracks.offsets[p]; o < problem.tracks.offsets[p + 1]; ++o) {
+      const double z = t.xyz(p, 2) + t.images.tvec(problem.tracks.image_index[o], 2);
+      if (z > 0) depths.push_back(z);
+    }
+  }
+  std::nth_element(depths.begin(), depths.begin() + depths.size() / 2, depths.end());
+  EXPECT_DOUBLE_EQ(angle, grid->MaxRounding() / depths[depths.size() / 2]);
+  for (int64_t p = 0; p < problem.NumPoints(); ++p) {
+    const Eigen::Vector3d x = t.xyz.row(p).transpose();
+    ASSERT_LE((grid->Round(x) - x).norm(), grid->MaxRounding() * (1 + 1e-9));
+  }
+  EXPECT_FALSE(ChoosePositionGrid(t.xyz, t.images, problem.tracks, 0).has_value());
+  t.xyz.row(0) *= 1e4;
+  EXPECT_FALSE(ChoosePositionGrid(t.xyz, t.images, problem.tracks, 1e-4, &angle).has_value());
+  EXPECT_GT(angle, 1e-4);
+  EXPECT_TRUE(ChoosePositionGrid(t.xyz, t.images, problem.tracks, 1.0).has_value());
+}
+
+// A broken position_grid attribute names the file and the attribute.
+TEST(MapFileRoundTrip, BadPositionGridIsAnInputError) {
+  const std::string path = testing::ProcessTempFile("map_bad_grid.h5");
+  WriteTestMap(path);
+  for (const char* text : {"origin=0,0 step=1,1,1", "origin=0,0,0 step=1,0,1",
+                           "origin=0,0,nan step=1,1,1", "step=1,1,1"}) {
+    {
+      h5::File f = h5::File::OpenReadWrite(path);
+      f.WriteAttribute("position_grid", std::string(text));
+      f.Close();
+    }
+    try {
+      ReadMap(path);
+      ADD_FAILURE() << "position_grid '" << text << "' accepted";
+    } catch (const InputError& e) {
+      const std::string message = e.what();
+      EXPECT_NE(message.find(path), std::string::npos) << message;
+      EXPECT_NE(message.find("position_grid"), std::string::npos) << message;
+    }
   }
 }
 
@@ -887,7 +992,7 @@ TEST(MapFileRoundTrip, SmallestTypesAndOldFormatError) {
 // camera table) still read: the same map, its image table rewritten so.
 TEST(MapFileRoundTrip, ReadsFormatVersion2) {
   const std::string path = testing::ProcessTempFile("map_format2.h5");
-  const HybridMap map = WriteTestMap(path).map;
+  const HybridMap map = WriteTestMap(path, /*position_tolerance=*/0).map;  // float32, as format 2
   {
     h5::File f = h5::File::OpenReadWrite(path);
     for (const char* name : {"images/qvec", "images/tvec", "images/image_id"}) f.Delete(name);

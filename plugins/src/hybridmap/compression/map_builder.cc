@@ -1,6 +1,10 @@
 #include "hybridmap/compression/map_builder.h"
 
+#include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <stdexcept>
 
 #include "hybridmap/util/errors.h"
@@ -16,9 +20,49 @@ std::vector<Eigen::Vector2i> ImageSizes(const SceneCameras& cameras, const Scene
   return sizes;
 }
 
+std::optional<PositionGrid> ChoosePositionGrid(const RowMatrix<double, 3>& xyz,
+                                               const SceneImages& images, const SceneTracks& tracks,
+                                               double tolerance, double* rounding_angle) {
+  if (rounding_angle != nullptr) *rounding_angle = std::numeric_limits<double>::quiet_NaN();
+  if (xyz.rows() == 0 || !(tolerance > 0)) return std::nullopt;
+  PositionGrid grid;
+  grid.origin = xyz.colwise().minCoeff().transpose();
+  const Eigen::Vector3d extent = xyz.colwise().maxCoeff().transpose() - grid.origin;
+  for (int axis = 0; axis < 3; ++axis) {
+    // A flat axis keeps step 1: every position lies on its origin.
+    grid.step[axis] = extent[axis] > 0 ? extent[axis] / (PositionGrid::kLevels - 1) : 1.0;
+  }
+  // The depth of evenly spaced observations; point p's observations are
+  // offsets[p] .. offsets[p + 1].
+  const int64_t num_observations = tracks.num_observations();
+  const int64_t stride = std::max<int64_t>(1, num_observations >> 20);
+  std::vector<Eigen::RowVector4d> depth_row(images.size());  // z row of [R | t]
+  for (int64_t i = 0; i < images.size(); ++i) {
+    const Eigen::Quaterniond q(images.qvec(i, 0), images.qvec(i, 1), images.qvec(i, 2),
+                               images.qvec(i, 3));
+    depth_row[i] << q.normalized().toRotationMatrix().row(2), images.tvec(i, 2);
+  }
+  std::vector<double> depths;
+  depths.reserve(static_cast<size_t>(num_observations / stride + 1));
+  int64_t point = 0;
+  for (int64_t o = 0; o < num_observations; o += stride) {
+    while (tracks.offsets[point + 1] <= o) ++point;
+    const double z = depth_row[tracks.image_index[o]].head<3>().dot(xyz.row(point)) +
+                     depth_row[tracks.image_index[o]][3];
+    if (z > 0 && std::isfinite(z)) depths.push_back(z);
+  }
+  if (depths.empty()) return std::nullopt;
+  const auto median = depths.begin() + static_cast<int64_t>(depths.size() / 2);
+  std::nth_element(depths.begin(), median, depths.end());
+  const double angle = grid.MaxRounding() / *median;
+  if (rounding_angle != nullptr) *rounding_angle = angle;
+  if (!(angle <= tolerance)) return std::nullopt;
+  return grid;
+}
+
 ByteBudget ComputeByteBudget(const CompressionProblem& problem, const CompressionOptions& options,
-                             int64_t fixed_bytes) {
-  const PointCosts costs = MapPointCosts(problem);
+                             int64_t fixed_bytes, bool position_grid) {
+  const PointCosts costs = MapPointCosts(problem, position_grid);
   ByteBudget b;
   b.fixed_bytes = fixed_bytes;
   b.uncompressed_bytes = fixed_bytes;
@@ -56,6 +100,18 @@ HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>
     throw std::invalid_argument("BuildMap: point_descriptor is required");
   }
   HybridMap map;
+  double rounding_angle = 0;
+  map.position_grid =
+      ChoosePositionGrid(xyz, images, problem.tracks, options.position_tolerance, &rounding_angle);
+  {
+    char angle[32];
+    std::snprintf(angle, sizeof(angle), "%.2g", rounding_angle);
+    char tolerance[32];
+    std::snprintf(tolerance, sizeof(tolerance), "%.2g", options.position_tolerance);
+    Report(progress, std::string("positions: ") + (map.position_grid ? "16-bit grid" : "float32") +
+                         " (grid rounding " + angle + " rad at the median depth, tolerance " +
+                         tolerance + ")");
+  }
   map.images = MapImagesOf(images);
   map.attributes = provenance;
   map.attributes.options = options;
@@ -63,12 +119,13 @@ HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>
   map.attributes.scene_num_points = problem.NumPoints();
 
   const int64_t fixed = MeasureFixedMapBytes(map, scratch_dir);
-  const ByteBudget budget = ComputeByteBudget(problem, options, fixed);
+  const bool grid = map.position_grid.has_value();
+  const ByteBudget budget = ComputeByteBudget(problem, options, fixed, grid);
   Report(progress, "budget " + std::to_string(budget.budget_bytes) + " bytes of " +
                        std::to_string(budget.uncompressed_bytes) + " uncompressed (fixed " +
                        std::to_string(fixed) + ")");
 
-  const PointCosts costs = MapPointCosts(problem);
+  const PointCosts costs = MapPointCosts(problem, grid);
   CompressionResult result = SelectPoints(problem, options, costs, budget.point_budget_bytes);
   if (result.full_points.empty() && problem.NumPoints() > 0) {
     // Unique matches come only from full points: such a map could not
@@ -98,7 +155,7 @@ HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>
   const auto& image = problem.tracks.image_index;
   for (int64_t k = 0; k < num_full; ++k) {
     const int64_t p = result.full_points[k];
-    map.full_xyz.row(k) = xyz.row(p).cast<float>().cast<double>();  // stored as float32
+    map.full_xyz.row(k) = xyz.row(p);
     map.full_point_id.push_back(p);
     map.full_descriptor.row(k) = problem.point_descriptor.row(p);
     map.full_word[k] = problem.point_word[p];
@@ -114,9 +171,22 @@ HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>
   map.compressed_word.resize(num_compressed);
   for (int64_t k = 0; k < num_compressed; ++k) {
     const int64_t p = result.compressed_points[k];
-    map.compressed_xyz.row(k) = xyz.row(p).cast<float>().cast<double>();
+    map.compressed_xyz.row(k) = xyz.row(p);
     map.compressed_point_id.push_back(p);
     map.compressed_word[k] = problem.point_word[p];
+  }
+
+  // Positions rounded as the file stores them, so that a map in memory
+  // equals its file. (Whole matrices: GCC 12 at -O3 dropped the float
+  // round trip of a row returned from a lambda.)
+  for (RowMatrix<double, 3>* positions : {&map.full_xyz, &map.compressed_xyz}) {
+    if (grid) {
+      for (int64_t k = 0; k < positions->rows(); ++k) {
+        positions->row(k) = map.position_grid->Round(positions->row(k).transpose()).transpose();
+      }
+    } else {
+      *positions = positions->cast<float>().cast<double>().eval();
+    }
   }
 
   MapAttributes& a = map.attributes;

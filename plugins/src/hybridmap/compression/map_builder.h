@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -25,12 +26,26 @@ struct ByteBudget {
 };
 
 // Throws InputError if the budget does not even cover the fixed bytes.
+// `position_grid`: positions on a grid (2 bytes an axis) or float32.
 ByteBudget ComputeByteBudget(const CompressionProblem& problem, const CompressionOptions& options,
-                             int64_t fixed_bytes);
+                             int64_t fixed_bytes, bool position_grid);
+
+// The grid a map of this scene stores its positions on (map_file.h
+// PositionGrid): the bounding box of all scene points `xyz` in
+// PositionGrid::kLevels steps per axis, when its worst rounding (half the
+// step's diagonal) is at most `tolerance` times the median depth of the
+// scene's observations (their z in the observing camera, `images` poses,
+// `tracks` observations; at most 2^20 of them, evenly spaced); none (float32
+// positions) otherwise or with tolerance 0. Chosen before the selection, as the
+// point costs depend on it. `rounding_angle` (optional) receives the
+// worst rounding over the median depth.
+std::optional<PositionGrid> ChoosePositionGrid(const RowMatrix<double, 3>& xyz,
+                                               const SceneImages& images, const SceneTracks& tracks,
+                                               double tolerance, double* rounding_angle = nullptr);
 
 // Selects points for `options` and assembles the map: positions from `xyz`
 // ([P, 3]), descriptors and words from `problem`, the image table from
-// `images` (MapImagesOf).
+// `images` (MapImagesOf), positions on ChoosePositionGrid's grid when there is one.
 // `provenance` supplies the checksum / vocabulary attributes; the options and
 // byte attributes are filled in here. The fixed bytes are measured with a
 // scratch file in `scratch_dir`. `selection` (optional) receives the

@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -55,6 +56,61 @@ std::map<std::string, std::string> UnpackPairs(const std::string& text) {
 // Largest value an unsigned dataset must hold: n - 1 for indices into n rows.
 uint64_t MaxIndex(int64_t n) { return n > 0 ? static_cast<uint64_t>(n - 1) : 0; }
 
+// Attribute position_grid: "origin=x,y,z step=x,y,z" (shortest exact decimals).
+std::string PositionGridText(const PositionGrid& grid) {
+  const auto vector = [](const Eigen::Vector3d& v) {
+    return ExactDouble(v.x()) + "," + ExactDouble(v.y()) + "," + ExactDouble(v.z());
+  };
+  return PackPairs({{"origin", vector(grid.origin)}, {"step", vector(grid.step)}});
+}
+
+PositionGrid ParsePositionGrid(const std::string& text, const std::string& path) {
+  const auto fail = [&]() -> PositionGrid {
+    throw InputError("map file '" + path + "': attribute position_grid is '" + text +
+                     "', expected origin=x,y,z step=x,y,z with finite values and steps > 0");
+  };
+  const std::map<std::string, std::string> pairs = UnpackPairs(text);
+  const auto vector = [&](const char* key, Eigen::Vector3d* out) {
+    const auto it = pairs.find(key);
+    if (it == pairs.end()) return false;
+    std::istringstream in(it->second);
+    std::string item;
+    for (int axis = 0; axis < 3; ++axis) {
+      if (!std::getline(in, item, ',')) return false;
+      size_t used = 0;
+      try {
+        (*out)[axis] = std::stod(item, &used);
+      } catch (const std::exception&) {
+        return false;
+      }
+      if (used != item.size() || !std::isfinite((*out)[axis])) return false;
+    }
+    return !std::getline(in, item, ',');
+  };
+  PositionGrid grid;
+  if (!vector("origin", &grid.origin) || !vector("step", &grid.step) ||
+      !(grid.step.array() > 0).all()) {
+    return fail();
+  }
+  return grid;
+}
+
+// [N, 3] positions: uint16 grid coordinates with a grid, float32 without.
+void WritePositions(hid_t file, const std::string& path, const std::string& name,
+                    const RowMatrix<double, 3>& xyz, const std::optional<PositionGrid>& grid) {
+  const int64_t n = xyz.rows();
+  if (!grid) {
+    h5::WriteSmallDataset<double>(file, path, name, {n, 3}, H5T_IEEE_F32LE, xyz.data());
+    return;
+  }
+  std::vector<int32_t> q(static_cast<size_t>(3 * n));
+  for (int64_t k = 0; k < n; ++k) {
+    Eigen::Map<Eigen::Vector3i>(q.data() + 3 * k) = grid->Quantize(xyz.row(k).transpose());
+  }
+  h5::WriteSmallDataset<int32_t>(file, path, name, {n, 3},
+                                 h5::SmallestUnsigned(PositionGrid::kLevels - 1), q.data());
+}
+
 void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path) {
   using h5::WriteSmallAttribute;
   using h5::WriteSmallDataset;
@@ -80,6 +136,7 @@ void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path)
                                  {"full_share", ExactDouble(o.full_share)},
                                  {"compressed_order", CompressedOrderName(o.compressed_order)},
                                  {"kcd_distance", ExactDouble(o.kcd_distance)},
+                                 {"position_tolerance", ExactDouble(o.position_tolerance)},
                                  {"seed", std::to_string(o.seed)}}));
   attr("budget_bytes", a.budget_bytes);
   attr("uncompressed_bytes", a.uncompressed_bytes);
@@ -100,13 +157,14 @@ void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path)
   attr("vocabulary_id", a.vocabulary_id);
   attr("vocabulary_num_words", a.vocabulary_num_words);
   attr("vocabulary_bytes", a.vocabulary_bytes);
+  if (map.position_grid) attr("position_grid", PositionGridText(*map.position_grid));
 
   // Groups sized for their links (no continuation chunks).
   h5::CreateSmallGroup(file, path, "full", 6, 11);
   h5::CreateSmallGroup(file, path, "compressed", 3, 8);
   h5::CreateSmallGroup(file, path, "images", 4, 8);
-  const MapLayout layout =
-      ChooseMapLayout(a.vocabulary_num_words, map.images.size(), a.scene_num_points);
+  const MapLayout layout = ChooseMapLayout(a.vocabulary_num_words, map.images.size(),
+                                           a.scene_num_points, map.position_grid.has_value());
   const hid_t word_type = h5::SmallestUnsigned(MaxIndex(a.vocabulary_num_words));
   const hid_t image_type = h5::SmallestUnsigned(MaxIndex(map.images.size()));
   const hid_t count_type =
@@ -114,8 +172,7 @@ void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path)
   const hid_t point_type = h5::SmallestUnsigned(MaxIndex(a.scene_num_points));
   const int64_t num_full = map.NumFullPoints();
   const int64_t num_ids = layout.point_id_bytes > 0 ? num_full : 0;
-  WriteSmallDataset<double>(file, path, "full/xyz", {num_full, 3}, H5T_IEEE_F32LE,
-                            map.full_xyz.data());
+  WritePositions(file, path, "full/xyz", map.full_xyz, map.position_grid);
   WriteSmallDataset<uint8_t>(file, path, "full/descriptor", {num_full, kDescriptorDim},
                              H5T_NATIVE_UINT8, map.full_descriptor.data());
   WriteSmallDataset<int32_t>(file, path, "full/word", {num_full}, word_type, map.full_word.data());
@@ -129,8 +186,7 @@ void WriteMapContents(const HybridMap& map, hid_t file, const std::string& path)
   WriteSmallDataset<int64_t>(file, path, "full/point_id", {num_ids}, point_type,
                              map.full_point_id.data());
   const int64_t num_compressed = map.NumCompressedPoints();
-  WriteSmallDataset<double>(file, path, "compressed/xyz", {num_compressed, 3}, H5T_IEEE_F32LE,
-                            map.compressed_xyz.data());
+  WritePositions(file, path, "compressed/xyz", map.compressed_xyz, map.position_grid);
   WriteSmallDataset<int32_t>(file, path, "compressed/word", {num_compressed}, word_type,
                              map.compressed_word.data());
   WriteSmallDataset<int64_t>(file, path, "compressed/point_id",
@@ -171,6 +227,16 @@ void CheckMapShapes(const HybridMap& map) {
   }
   if (Size(map.compressed_word.size()) != map.NumCompressedPoints()) {
     fail("compressed_word size != compressed points");
+  }
+  if (map.position_grid) {
+    if (!(map.position_grid->step.array() > 0).all() || !map.position_grid->origin.allFinite() ||
+        !map.position_grid->step.allFinite()) {
+      fail("position_grid needs a finite origin and steps > 0");
+    }
+    for (const RowMatrix<double, 3>* xyz : {&map.full_xyz, &map.compressed_xyz}) {
+      for (int64_t k = 0; k < xyz->rows(); ++k)
+        map.position_grid->Quantize(xyz->row(k).transpose());
+    }
   }
   const MapImages& i = map.images;
   if (i.qvec.rows() != i.size() || i.tvec.rows() != i.size() ||
@@ -224,8 +290,24 @@ RowMatrix<T, C> ToMatrix(std::vector<T> flat) {
 
 }  // namespace
 
-MapLayout ChooseMapLayout(int64_t num_words, int64_t num_images, int64_t scene_num_points) {
+Eigen::Vector3i PositionGrid::Quantize(const Eigen::Vector3d& xyz) const {
+  Eigen::Vector3i q;
+  for (int axis = 0; axis < 3; ++axis) {
+    const double level = std::round((xyz[axis] - origin[axis]) / step[axis]);
+    if (!(level >= 0 && level < kLevels)) {
+      throw std::invalid_argument("PositionGrid: position (" + std::to_string(xyz.x()) + ", " +
+                                  std::to_string(xyz.y()) + ", " + std::to_string(xyz.z()) +
+                                  ") is outside the grid");
+    }
+    q[axis] = static_cast<int>(level);
+  }
+  return q;
+}
+
+MapLayout ChooseMapLayout(int64_t num_words, int64_t num_images, int64_t scene_num_points,
+                          bool position_grid) {
   MapLayout layout;
+  layout.position_bytes = position_grid ? 2 : 4;
   layout.word_bytes = h5::SmallestUnsignedBytes(MaxIndex(num_words));
   layout.image_bytes = h5::SmallestUnsignedBytes(MaxIndex(num_images));
   layout.image_count_bytes =
@@ -237,16 +319,17 @@ MapLayout ChooseMapLayout(int64_t num_words, int64_t num_images, int64_t scene_n
 
 PointCosts MapPointCosts(const MapLayout& layout) {
   PointCosts costs;
-  costs.full_point_bytes = 3 * sizeof(float) + kDescriptorDim + layout.word_bytes +
+  costs.full_point_bytes = 3 * layout.position_bytes + kDescriptorDim + layout.word_bytes +
                            layout.image_count_bytes + layout.point_id_bytes;
   costs.image_ref_bytes = layout.image_bytes;
-  costs.compressed_point_bytes = 3 * sizeof(float) + layout.word_bytes + layout.point_id_bytes;
+  costs.compressed_point_bytes =
+      3 * layout.position_bytes + layout.word_bytes + layout.point_id_bytes;
   return costs;
 }
 
-PointCosts MapPointCosts(const CompressionProblem& problem) {
+PointCosts MapPointCosts(const CompressionProblem& problem, bool position_grid) {
   return MapPointCosts(
-      ChooseMapLayout(problem.num_words, problem.NumImages(), problem.NumPoints()));
+      ChooseMapLayout(problem.num_words, problem.NumImages(), problem.NumPoints(), position_grid));
 }
 
 MapImages MapImagesOf(const SceneImages& images) {
@@ -271,6 +354,7 @@ int64_t MeasureFixedMapBytes(const HybridMap& map, const std::string& scratch_di
   empty.full_descriptor.resize(0, kDescriptorDim);
   empty.compressed_xyz.resize(0, 3);
   empty.images = map.images;
+  empty.position_grid = map.position_grid;
   empty.attributes = map.attributes;
   CheckMapShapes(empty);
   namespace fs = std::filesystem;
@@ -323,6 +407,9 @@ HybridMap ReadMap(const std::string& path) {
                              ? CompressedOrderFromName(c.at("compressed_order"))
                              : CompressedOrder::kOccupancy;
     o.kcd_distance = std::stod(get("kcd_distance"));
+    // Maps written before the option (format 2 and 3) stored float32 positions.
+    o.position_tolerance =
+        c.count("position_tolerance") ? std::stod(c.at("position_tolerance")) : 0.0;
     o.seed = std::stoull(get("seed"));
   } catch (const std::invalid_argument& e) {
     fail(std::string("attribute method or compression: ") + e.what());
@@ -356,7 +443,21 @@ HybridMap ReadMap(const std::string& path) {
     const std::vector<float> flat = file.Read<float>(name, {rows, columns});
     return std::vector<double>(flat.begin(), flat.end());
   };
-  map.full_xyz = ToMatrix<3>(read_float("full/xyz", h5::kAny, 3));
+  // Positions: uint16 on the grid of attribute position_grid (version 4),
+  // float32 otherwise.
+  if (version >= 4 && file.HasAttribute("position_grid")) {
+    map.position_grid = ParsePositionGrid(file.ReadStringAttribute("position_grid"), path);
+  }
+  const auto read_positions = [&](const char* name) {
+    if (!map.position_grid) return ToMatrix<3>(read_float(name, h5::kAny, 3));
+    const std::vector<int32_t> q = h5::ReadUnsigned<int32_t>(file, name, {h5::kAny, 3}, {2});
+    RowMatrix<double, 3> xyz(Size(q.size()) / 3, 3);
+    for (int64_t k = 0; k < xyz.rows(); ++k) {
+      xyz.row(k) = map.position_grid->Position(Eigen::Map<const Eigen::Vector3i>(q.data() + 3 * k));
+    }
+    return xyz;
+  };
+  map.full_xyz = read_positions("full/xyz");
   const int64_t f = map.NumFullPoints();
   map.full_descriptor =
       ToMatrix<kDescriptorDim>(file.Read<uint8_t>("full/descriptor", {f, kDescriptorDim}));
@@ -371,7 +472,7 @@ HybridMap ReadMap(const std::string& path) {
       h5::ReadUnsigned<int32_t>(file, "full/image_index", {map.full_image_offsets.back()}, k32);
   const int64_t ids = a.scene_num_points > 0 ? f : 0;
   map.full_point_id = h5::ReadUnsigned<int64_t>(file, "full/point_id", {ids}, {1, 2, 4, 8});
-  map.compressed_xyz = ToMatrix<3>(read_float("compressed/xyz", h5::kAny, 3));
+  map.compressed_xyz = read_positions("compressed/xyz");
   const int64_t c_points = map.NumCompressedPoints();
   map.compressed_word = h5::ReadUnsigned<int32_t>(file, "compressed/word", {c_points}, k32);
   map.compressed_point_id = h5::ReadUnsigned<int64_t>(

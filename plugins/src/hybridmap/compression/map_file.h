@@ -17,6 +17,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,9 +27,11 @@
 
 namespace hybridmap {
 
+// 4: positions on a 16-bit grid (attribute position_grid) or float32.
 // 3: the image table without the database cameras, poses as float32.
-// ReadMap also reads version 2 (float64 poses, a camera table it ignores).
-constexpr int64_t kMapFormatVersion = 3;
+// ReadMap also reads versions 3 (float32 positions) and 2 (float64 poses, a
+// camera table it ignores).
+constexpr int64_t kMapFormatVersion = 4;
 constexpr int64_t kOldestReadableMapFormatVersion = 2;
 
 // Reserve on top of the measured fixed bytes: 0, because with the writer's
@@ -37,29 +40,51 @@ constexpr int64_t kOldestReadableMapFormatVersion = 2;
 // places objects differently (compression_test checks size == bytes_used).
 constexpr int64_t kHdf5AllocationSlack = 0;
 
-// Integer widths (bytes) of map.h5 (format_version 2 and 3), the smallest unsigned
+// Stored positions of a grid map: origin + step * q per axis, q the uint16
+// of full/xyz and compressed/xyz (root attribute position_grid).
+struct PositionGrid {
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  Eigen::Vector3d step = Eigen::Vector3d::Ones();  // > 0 per axis
+  static constexpr int kLevels = 65536;            // uint16
+
+  // The grid point nearest `xyz`, in [0, kLevels) per axis; throws
+  // std::invalid_argument outside the grid.
+  Eigen::Vector3i Quantize(const Eigen::Vector3d& xyz) const;
+  Eigen::Vector3d Position(const Eigen::Vector3i& q) const {
+    return origin + step.cwiseProduct(q.cast<double>());
+  }
+  // The grid position nearest `xyz` (what a map stores).
+  Eigen::Vector3d Round(const Eigen::Vector3d& xyz) const { return Position(Quantize(xyz)); }
+  // Worst rounding of a position: half the step's diagonal.
+  double MaxRounding() const { return 0.5 * step.norm(); }
+};
+
+// Integer widths (bytes) of map.h5 (format_version 2-4), the smallest unsigned
 // type holding the largest possible value, chosen per file from counts known
 // before the selection: word ids from vocabulary_num_words, image references
 // from num_images, point ids from scene_num_points (0 when the map is not
-// linked to a scene).
+// linked to a scene); positions 2 bytes an axis on a grid, 4 as float32.
 struct MapLayout {
   int word_bytes = 4;         // full/word, compressed/word: max num_words - 1
   int image_bytes = 4;        // full/image_index: max num_images - 1
   int image_count_bytes = 4;  // full/num_images: max num_images
   int point_id_bytes = 4;     // */point_id: max scene_num_points - 1; 0 = none
+  int position_bytes = 4;     // per axis of */xyz: 2 (uint16 grid) or 4 (float32)
 };
-MapLayout ChooseMapLayout(int64_t num_words, int64_t num_images, int64_t scene_num_points);
+MapLayout ChooseMapLayout(int64_t num_words, int64_t num_images, int64_t scene_num_points,
+                          bool position_grid);
 
-// Per-point bytes of map.h5 (format_version 2 and 3) for a layout: a full point
-// stores full/xyz (3 x float32) + full/descriptor (128 x uint8) + full/word
-// + full/num_images + full/point_id, i.e. 140 + word + count + point id bytes,
-// plus one full/image_index entry per observing image; a compressed point
-// stores compressed/xyz (3 x float32) + compressed/word + compressed/point_id.
-// With 6K words, <= 255 images and <= 65,536 scene points: 145 + 1 per image,
-// and 16.
+// Per-point bytes of map.h5 for a layout: a full point stores full/xyz (3
+// positions) + full/descriptor (128 x uint8) + full/word + full/num_images +
+// full/point_id, plus one full/image_index entry per observing image; a
+// compressed point stores compressed/xyz + compressed/word +
+// compressed/point_id. With 6K words, <= 255 images, <= 65,536 scene points
+// and grid positions: 139 + 1 per image, and 10 (float32 positions: 145 and
+// 16).
 PointCosts MapPointCosts(const MapLayout& layout);
-// The costs for a compression problem (its words, images and points).
-PointCosts MapPointCosts(const CompressionProblem& problem);
+// The costs for a compression problem (its words, images and points) with
+// grid or float32 positions.
+PointCosts MapPointCosts(const CompressionProblem& problem, bool position_grid);
 
 // Provenance and accounting, stored as root attributes.
 struct MapAttributes {
@@ -101,8 +126,9 @@ MapImages MapImagesOf(const SceneImages& images);
 
 struct HybridMap {
   // Full points: position, mean descriptor, word, observing images (CSR).
-  // Positions are stored as float32: values written are read back rounded
-  // to float (BuildMap rounds them before writing, so a map equals its file).
+  // Positions are stored on `position_grid` when it is set, as float32
+  // otherwise: BuildMap rounds them the same way before writing, so that a
+  // map in memory equals its file.
   RowMatrix<double, 3> full_xyz;
   DescriptorMatrix full_descriptor;
   std::vector<int32_t> full_word;
@@ -117,6 +143,9 @@ struct HybridMap {
   std::vector<int64_t> compressed_point_id;
 
   MapImages images;
+
+  // Set: positions stored as uint16 on this grid; empty: as float32.
+  std::optional<PositionGrid> position_grid;
 
   MapAttributes attributes;
 
