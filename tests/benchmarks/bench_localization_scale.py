@@ -121,6 +121,12 @@ default since), on an AVX2-only machine at load 4-5 (`--sizes 100000,0`, each or
 a query gets 10.4K multi-matches at 100K and 29.2K at 1.9M instead of 3.9K and 12.0K; 100K
 13.60 against 14.35 ms, 1.9M 16.33 against 12.52 ms (RANSAC 6.51 against 3.32 ms), 99 and 98%
 registered either way, all correct; compressing the 1.9M map 32.8 against 37.6 s.
+With positions on a 16-bit grid (map format 4; `--sizes 100000,0`, the float32 build of
+62f884f and the grid build alternated twice, AVX2, 2 cores): the 1.9M map at 1.5% holds
+7,285 full and 82,941 compressed points instead of 7,584 and 57,651, a query gets 33.3K
+multi-matches instead of 29.2K, 99% registered (all correct) instead of 98%; 1.9M 9.68 / 12.22
+against 8.99 / 11.57 ms, 100K 9.13 / 7.69 against 7.02 / 7.06 ms. The ratio went from 1.06 to
+1.64 over the four runs, either binary, within 15 minutes: on a shared host it measures the host.
 
 Last line:
     points=<n> registered_pct=<%> median_ms=<ms> p90_ms=<ms> ms_ratio_1.9M_vs_100K=<ratio>
