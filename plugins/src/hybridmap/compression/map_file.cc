@@ -228,15 +228,11 @@ void CheckMapShapes(const HybridMap& map) {
   if (Size(map.compressed_word.size()) != map.NumCompressedPoints()) {
     fail("compressed_word size != compressed points");
   }
-  if (map.position_grid) {
-    if (!(map.position_grid->step.array() > 0).all() || !map.position_grid->origin.allFinite() ||
-        !map.position_grid->step.allFinite()) {
-      fail("position_grid needs a finite origin and steps > 0");
-    }
-    for (const RowMatrix<double, 3>* xyz : {&map.full_xyz, &map.compressed_xyz}) {
-      for (int64_t k = 0; k < xyz->rows(); ++k)
-        map.position_grid->Quantize(xyz->row(k).transpose());
-    }
+  // Positions outside the grid are refused by WritePositions (Quantize).
+  if (map.position_grid &&
+      (!(map.position_grid->step.array() > 0).all() || !map.position_grid->origin.allFinite() ||
+       !map.position_grid->step.allFinite())) {
+    fail("position_grid needs a finite origin and steps > 0");
   }
   const MapImages& i = map.images;
   if (i.qvec.rows() != i.size() || i.tvec.rows() != i.size() ||
