@@ -520,9 +520,18 @@ properties:
         description: Word centres compared per descriptor in the k-means assignment step.
       tree_branching:
         type: integer
-        minimum: 2
-        default: 10
-        description: Branching factor of the vocabulary tree over the words.
+        minimum: 0
+        default: 0
+        description: >
+          Branching factor of the vocabulary tree over the words (>= 2). 0
+          (default): 10 or 16, whichever the query descent (beam 3) scores in
+          fewer 8-lane blocks, ties to 10: a node's children and a leaf's
+          words take whole blocks, so 16 children fill two where 10 leave 6
+          lanes idle, but 16 adds levels later. Over the size rule's 250-6,000
+          words: 16 for 250-399 and 1,024-4,096, 10 otherwise. On the shared
+          scenes' 352 words, DTU scan37 at 1.5% took 5.0 instead of 6.6 ms of
+          word assignment a query, registrations within a query at every
+          budget (plugins/src/hybridmap/retrieval/vocabulary.h).
       tree_levels:
         type: integer
         minimum: 0
@@ -533,7 +542,8 @@ properties:
           l: 10, 100, 1000), used by the query word descent and Active Search's
           3D-to-2D matching. 0 (default): the deepest level l >= 1 with
           tree_branching^l <= words / 4 (leaves hold >= 4 words on average;
-          3 for 6,000 words, 2 for 400-3,999 with branching 10), so that the
+          3 for 6,000 words, 2 for 400-3,999 with branching 10; with 16, 2
+          for 1,024-16,383, 1 below), so that the
           node centres (128 B each) stay a small part of the file.
       retrain_growth:
         type: number
@@ -879,8 +889,8 @@ properties:
           are searched among those whose word lies under the query word's
           node on a coarse vocabulary-tree level, the deepest level whose
           nodes hold on average at least this many full points; the whole
-          map when no level does (fewer than 2,500 full points with the
-          default 10-branch tree), so smaller maps keep the exact global
+          map when no level does (fewer than 2,500 full points with a
+          10-branch tree, 4,000 with a 16-branch one), so smaller maps keep the exact global
           test. 0: always the whole map. Keeps the matching cost per query
           feature near this number instead of growing with the map. Matching
           median per query: 1.92 -> 0.66 ms on the 1.9M-point synthetic map

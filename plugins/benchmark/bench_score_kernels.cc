@@ -125,19 +125,24 @@ int main(int argc, char** argv) {
     parser.Add("points", &points, "rows of the full scan (a map's full points)");
     parser.Add("features", &features, "query features of the floor and kernels_ms");
     parser.Add("words", &words, "vocabulary words");
+    int branching = 0;
+    parser.Add("branching", &branching,
+               "vocabulary tree branching (0: AutoTreeBranching, as training)");
     parser.Add("levels", &levels, "vocabulary tree levels (0: AutoTreeLevels, as training)");
     parser.Add("beam", &descent.beam, "nodes the descent keeps per level");
     parser.Add("reps", &reps, "repetitions (the fastest counts)");
     parser.Add("seed", &seed, "seed of the random descriptors and the tree");
     parser.Add("kernel", &kernel_name, "score kernel: auto, portable, avx2 or avx512-vnni");
     if (!parser.Parse(argc, argv)) return;
-    if (points < 2 || features < 1 || words < 2 || levels < 0 || reps < 1)
+    if (points < 2 || features < 1 || words < 2 || branching == 1 || branching < 0 || levels < 0 ||
+        reps < 1)
       throw std::invalid_argument(
-          "need --points >= 2, --features >= 1, --words >= 2, --levels >= 0, --reps >= 1");
+          "need --points >= 2, --features >= 1, --words >= 2, --branching 0 or >= 2, --levels >= "
+          "0, --reps >= 1");
     descent.kernel = ParseScoreKernel(kernel_name);
     descent.Check();
-    constexpr int kBranching = 10;
-    if (levels == 0) levels = AutoTreeLevels(words, kBranching);
+    if (branching == 0) branching = AutoTreeBranching(words, levels);
+    if (levels == 0) levels = AutoTreeLevels(words, branching);
 
     std::mt19937_64 rng(seed);
     std::uniform_int_distribution<int> byte(0, 160);  // SIFT's range, a few values above 127
@@ -152,22 +157,22 @@ int main(int argc, char** argv) {
     const ByteDescriptorScan scan(rows, descent.kernel);
     // Node centres as vocabulary.h5 stores them, as localize reads them:
     // with the integer words, the descent runs on the byte kernels.
-    const VocabularyTree tree = RoundedTree(BuildVocabularyTree(centres, kBranching, levels, seed));
+    const VocabularyTree tree = RoundedTree(BuildVocabularyTree(centres, branching, levels, seed));
     const TreeWordAssigner assigner(centres, tree, descent);
     const ScoreKernel used = scan.kernel();
     // Comparisons of one descent (see above).
     double per_level = 1;
-    for (int l = 1; l < levels; ++l) per_level *= kBranching;
+    for (int l = 1; l < levels; ++l) per_level *= branching;
     const double descent_comparisons =
-        kBranching + (levels - 1) * descent.beam * kBranching +
-        descent.beam * static_cast<double>(words) / (per_level * kBranching);
+        branching + (levels - 1) * descent.beam * branching +
+        descent.beam * static_cast<double>(words) / (per_level * branching);
     std::printf("data: random uint8 descriptors (0-160), %lld rows, %d words, %lld queries\n",
                 static_cast<long long>(points), words, static_cast<long long>(num_queries));
     std::printf(
         "settings: kernel %s (descent: %s kernels), tree %d levels of branching %d, beam %d, "
         "%.1f comparisons a descent, reps %d, seed %llu; floor for %lld features\n",
         ScoreKernelName(used).c_str(), assigner.uses_byte_kernels() ? "byte" : "int16", levels,
-        kBranching, descent.beam, descent_comparisons, reps, static_cast<unsigned long long>(seed),
+        branching, descent.beam, descent_comparisons, reps, static_cast<unsigned long long>(seed),
         static_cast<long long>(features));
 
     int64_t sink = 0;

@@ -50,7 +50,7 @@ TEST(Tools, PrintDefaults) {
             "vocabulary:\n  size: 0\n  points_per_word: 100\n  min_size: 250\n  max_size: 6000\n"
             "  max_training_descriptors: 500000\n  iterations: 20\n"
             "  init: random\n  seed: 0\n  trees: 16\n  training_checks: 64\n"
-            "  tree_branching: 10\n  tree_levels: 0\n  retrain_growth: 0.1\n");
+            "  tree_branching: 0\n  tree_levels: 0\n  retrain_growth: 0.1\n");
   const Result w = RunBinary("assign_words", "--print-defaults", dir);
   EXPECT_EQ(w.code, 0);
   EXPECT_EQ(w.out, "vocabulary:\n  trees: 16\n  checks: 1024\n  seed: 0\n");

@@ -35,7 +35,8 @@ int main(int argc, char** argv) {
     parser.AddConfig("vocabulary.training_checks", &options.training_checks,
                      "word centres compared per descriptor in the assignment step");
     parser.AddConfig("vocabulary.tree_branching", &options.tree_branching,
-                     "vocabulary tree branching factor");
+                     "vocabulary tree branching factor (0: 10 or 16, whichever the query "
+                     "descent scores in fewer 8-lane blocks)");
     parser.AddConfig("vocabulary.tree_levels", &options.tree_levels,
                      "vocabulary tree coarse levels (0: deepest with branching^levels <= "
                      "words / 4)");

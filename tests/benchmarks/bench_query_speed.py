@@ -29,7 +29,10 @@ VNNI and 14.4 ms on a quiet, shared AVX2 machine (AMD EPYC, Zen 2;
 floor_ms 8.7; 23.0 ms in the same run before the batched AVX2 kernels,
 2026-12-17; an hour later, with the host busy, 25 and 39 ms at floor_ms
 10.6), so absolute times compare only across runs with the same kernel, and
-on a shared machine only within one run (--baseline).
+on a shared machine only within one run (--baseline). With the 16-branch tree
+of vocabulary.tree_branching 0 (the shared 352 words): 15.21 against 16.53 ms
+for the 10-branch build and maps (--baseline-results), load 1.4, floor_ms 8.25
+(2026-12-17).
 
 Usage: .venv/bin/python tests/benchmarks/bench_query_speed.py --results DIR \\
     [--localize plugins/build/bin/localize] [--baseline OTHER_BIN] [--reps 3] \\
@@ -111,8 +114,9 @@ def kernel_floor(localize_binary: Path, map_path: Path, results: Path, vocabular
     with h5py.File(vocabulary, "r") as f:
         words = f["words/centre"].shape[0]
         levels = sum(1 for name in f["tree"] if name.startswith("level_")) if "tree" in f else 0
+        branching = int(f.attrs["tree_branching"])
     command = [str(tool), "--points", str(points), "--features", str(features), "--words", str(words)]
-    command += ["--levels", str(max(levels, 1))]
+    command += ["--branching", str(branching), "--levels", str(max(levels, 1))]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         sys.exit(f"{tool} failed: {done.stderr.strip()}")

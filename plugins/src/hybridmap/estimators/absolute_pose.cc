@@ -102,13 +102,19 @@ void ProjectedSquaredErrors(const double* P, double scale_sq, const double* x, c
 }
 
 void ProjectedSquaredErrors(const Eigen::Matrix<double, 3, 4>& P, double scale_sq,
-                            const std::vector<Eigen::Vector2d>& x,
-                            const std::vector<Eigen::Vector3d>& X, std::vector<double>* residuals) {
+                            const Eigen::Vector2d* x, const Eigen::Vector3d* X, size_t n,
+                            std::vector<double>* residuals) {
   static_assert(sizeof(Eigen::Vector3d) == 3 * sizeof(double), "packed Eigen::Vector3d");
   static_assert(sizeof(Eigen::Vector2d) == 2 * sizeof(double), "packed Eigen::Vector2d");
-  residuals->resize(X.size());
-  if (X.empty()) return;
-  ProjectedSquaredErrors(P.data(), scale_sq, x[0].data(), X[0].data(), X.size(), residuals->data());
+  residuals->resize(n);
+  if (n == 0) return;
+  ProjectedSquaredErrors(P.data(), scale_sq, x[0].data(), X[0].data(), n, residuals->data());
+}
+
+void ProjectedSquaredErrors(const Eigen::Matrix<double, 3, 4>& P, double scale_sq,
+                            const std::vector<Eigen::Vector2d>& x,
+                            const std::vector<Eigen::Vector3d>& X, std::vector<double>* residuals) {
+  ProjectedSquaredErrors(P, scale_sq, x.data(), X.data(), X.size(), residuals);
 }
 
 // [R | t] with the rows of the image plane scaled by `focal`.
@@ -148,9 +154,13 @@ class ReprojectionCost : public ceres::SizedCostFunction<2, 4, 3, 1> {
 
 P3PEstimator::P3PEstimator(const std::vector<Eigen::Vector2d>& x,
                            const std::vector<Eigen::Vector3d>& X, double focal_px)
-    : x_(x), points3D_(X), scale_sq_(focal_px * focal_px) {
+    : P3PEstimator(x.data(), X.data(), X.size(), focal_px) {
   if (x.size() != X.size()) throw std::invalid_argument("P3PEstimator: 2D and 3D sizes differ");
 }
+
+P3PEstimator::P3PEstimator(const Eigen::Vector2d* x, const Eigen::Vector3d* X, size_t n,
+                           double focal_px)
+    : x_(x), points3D_(X), n_(n), scale_sq_(focal_px * focal_px) {}
 
 void P3PEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>* models) const {
   std::vector<Eigen::Vector3d> bearings(3), points(3);
@@ -162,14 +172,19 @@ void P3PEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>*
 }
 
 void P3PEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
-  ProjectedSquaredErrors(ProjectionOf(model, 1.0), scale_sq_, x_, points3D_, r);
+  ProjectedSquaredErrors(ProjectionOf(model, 1.0), scale_sq_, x_, points3D_, n_, r);
 }
 
 P4PfEstimator::P4PfEstimator(const std::vector<Eigen::Vector2d>& x,
                              const std::vector<Eigen::Vector3d>& X, double prior_focal_px,
                              const P4PfOptions& options)
-    : x_(x), points3D_(X), scale_sq_(prior_focal_px * prior_focal_px), options_(options) {
+    : P4PfEstimator(x.data(), X.data(), X.size(), prior_focal_px, options) {
   if (x.size() != X.size()) throw std::invalid_argument("P4PfEstimator: 2D and 3D sizes differ");
+}
+
+P4PfEstimator::P4PfEstimator(const Eigen::Vector2d* x, const Eigen::Vector3d* X, size_t n,
+                             double prior_focal_px, const P4PfOptions& options)
+    : x_(x), points3D_(X), n_(n), scale_sq_(prior_focal_px * prior_focal_px), options_(options) {
   options_.Check();
 }
 
@@ -191,7 +206,7 @@ void P4PfEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>
 
 void P4PfEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
   ProjectedSquaredErrors(ProjectionOf(model.cam_from_world, model.focal), scale_sq_, x_, points3D_,
-                         r);
+                         n_, r);
 }
 
 P6PDLTEstimator::P6PDLTEstimator(const std::vector<Eigen::Vector2d>& x,
@@ -639,7 +654,13 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
   AbsolutePoseResult result;
   // Data: all matches (hybrid) or the unique matches only.
   const size_t n = options.use_multi_matches ? matches.points2D.size() : matches.num_unique;
-  std::vector<Eigen::Vector3d> X(matches.points3D.begin(), matches.points3D.begin() + n);
+  // Hybrid scoring takes every datum: X is then matches.points3D itself (a
+  // copy would be ~1 MB a query on DTU scan37 at 1.5%).
+  std::vector<Eigen::Vector3d> unique_points3D;
+  if (n < matches.points3D.size())
+    unique_points3D.assign(matches.points3D.begin(), matches.points3D.begin() + n);
+  const std::vector<Eigen::Vector3d>& X =
+      n < matches.points3D.size() ? unique_points3D : matches.points3D;
   std::vector<int32_t> features(matches.feature_index.begin(), matches.feature_index.begin() + n);
   std::vector<char> is_unique(n, 0);
   for (size_t i = 0; i < std::min(n, matches.num_unique); ++i) is_unique[i] = 1;
@@ -647,18 +668,16 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
   std::vector<Eigen::Vector2d> x(n);
   const double focal = camera.MeanFocal();
   const double max_sq = options.ransac.max_error * options.ransac.max_error;
-  // U and W apart for the pre-test (UniquePretestEstimator); RANSAC without
-  // multi-matches (n = |U|) scores U only anyway.
-  const size_t nu = std::min(n, matches.num_unique);
-  const std::vector<Eigen::Vector3d> Xu(X.begin(), X.begin() + nu), Xw(X.begin() + nu, X.end());
-  std::vector<Eigen::Vector2d> xu, xw, xp;
+  // U and W apart for the pre-test (UniquePretestEstimator), as ranges of x
+  // and X; RANSAC without multi-matches (n = |U|) scores U only anyway. The
+  // probe is every kProbeStride-th datum of W.
+  const size_t nu = std::min(n, matches.num_unique), nw = n - nu;
+  std::vector<Eigen::Vector2d> xp;
   std::vector<Eigen::Vector3d> Xp;
-  auto split = [&] {
-    xu.assign(x.begin(), x.begin() + nu);
-    xw.assign(x.begin() + nu, x.end());
-    for (size_t i = 0; i < xw.size(); i += UniquePretestEstimator<P3PEstimator>::kProbeStride) {
-      xp.push_back(xw[i]);
-      Xp.push_back(Xw[i]);
+  auto probe_data = [&] {
+    for (size_t i = nu; i < n; i += UniquePretestEstimator<P3PEstimator>::kProbeStride) {
+      xp.push_back(x[i]);
+      Xp.push_back(X[i]);
     }
   };
   if (focal_known) {
@@ -679,9 +698,9 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
     std::vector<Eigen::Vector2d> feature_point(pixels.size());
     camera.ImagesToNormalized(pixels.data(), pixels.size(), feature_point.data());
     for (size_t i = 0; i < n; ++i) x[i] = feature_point[slot[matches.feature_index[i]]];
-    split();
-    P3PEstimator estimator(x, X, focal), unique(xu, Xu, focal), multi(xw, Xw, focal),
-        probe(xp, Xp, focal);
+    probe_data();
+    P3PEstimator estimator(x, X, focal), unique(x.data(), X.data(), nu, focal),
+        multi(x.data() + nu, X.data() + nu, nw, focal), probe(xp, Xp, focal);
     const UniquePretestEstimator<P3PEstimator> pretest(unique, multi, probe, max_sq);
     EstimateWith(options, matches, x, X, estimator, pretest, measurer, focal, false, focal, camera,
                  &result);
@@ -689,9 +708,11 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
     // Unknown focal: the camera's focal is only a prior; distortion ignored.
     const Eigen::Vector2d pp = camera.PrincipalPoint();
     for (size_t i = 0; i < n; ++i) x[i] = (matches.points2D[i] - pp) / focal;
-    split();
-    P4PfEstimator estimator(x, X, focal, options.p4pf), unique(xu, Xu, focal, options.p4pf),
-        multi(xw, Xw, focal, options.p4pf), probe(xp, Xp, focal, options.p4pf);
+    probe_data();
+    P4PfEstimator estimator(x, X, focal, options.p4pf),
+        unique(x.data(), X.data(), nu, focal, options.p4pf),
+        multi(x.data() + nu, X.data() + nu, nw, focal, options.p4pf),
+        probe(xp, Xp, focal, options.p4pf);
     const UniquePretestEstimator<P4PfEstimator> pretest(unique, multi, probe, max_sq);
     EstimateWith(options, matches, x, X, estimator, pretest, measurer, focal, true, focal, camera,
                  &result);

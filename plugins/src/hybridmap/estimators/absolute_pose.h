@@ -26,16 +26,22 @@ class P3PEstimator {
  public:
   using M_t = CameraPose;
   static constexpr int kMinNumSamples = 3;
-  // `focal_px` converts normalised residuals to pixels.
+  // `focal_px` converts normalised residuals to pixels. The estimator keeps
+  // pointers to the data (which must outlive it): the vectors', or `n`
+  // points from `points_normalized` and `points3D` (a range of larger
+  // arrays, such as the multi-matches of all matches, without a copy).
   P3PEstimator(const std::vector<Eigen::Vector2d>& points_normalized,
                const std::vector<Eigen::Vector3d>& points3D, double focal_px);
-  size_t NumData() const { return points3D_.size(); }
+  P3PEstimator(const Eigen::Vector2d* points_normalized, const Eigen::Vector3d* points3D, size_t n,
+               double focal_px);
+  size_t NumData() const { return n_; }
   void Estimate(const std::vector<size_t>& sample, std::vector<M_t>* models) const;
   void Residuals(const M_t& model, std::vector<double>* squared_residuals) const;
 
  private:
-  const std::vector<Eigen::Vector2d>& x_;
-  const std::vector<Eigen::Vector3d>& points3D_;
+  const Eigen::Vector2d* x_;
+  const Eigen::Vector3d* points3D_;
+  size_t n_;
   double scale_sq_;
 };
 
@@ -44,16 +50,20 @@ class P4PfEstimator {
  public:
   using M_t = CameraPoseFocal;  // focal relative to prior_focal_px
   static constexpr int kMinNumSamples = 4;
+  // Keeps pointers to the data, as P3PEstimator.
   P4PfEstimator(const std::vector<Eigen::Vector2d>& points_scaled,
                 const std::vector<Eigen::Vector3d>& points3D, double prior_focal_px,
                 const P4PfOptions& options);
-  size_t NumData() const { return points3D_.size(); }
+  P4PfEstimator(const Eigen::Vector2d* points_scaled, const Eigen::Vector3d* points3D, size_t n,
+                double prior_focal_px, const P4PfOptions& options);
+  size_t NumData() const { return n_; }
   void Estimate(const std::vector<size_t>& sample, std::vector<M_t>* models) const;
   void Residuals(const M_t& model, std::vector<double>* squared_residuals) const;
 
  private:
-  const std::vector<Eigen::Vector2d>& x_;
-  const std::vector<Eigen::Vector3d>& points3D_;
+  const Eigen::Vector2d* x_;
+  const Eigen::Vector3d* points3D_;
+  size_t n_;
   double scale_sq_;
   P4PfOptions options_;
 };

@@ -26,7 +26,8 @@
 //     full points whose word lies under the query word's node on a coarse
 //     vocabulary-tree level, the deepest level whose nodes hold on average
 //     at least `ratio_test_cell_points` full points (RatioTestCellLevel; 250
-//     by default: level 1 of a 10-branch tree from 2,500 full points on, the
+//     by default: level 1 of a 10-branch tree from 2,500 full points on, of
+//     a 16-branch one from 4,000, the
 //     whole map below, so every compressed map of the shared scenes keeps
 //     the exact global test). The cost per searched feature then stays near
 //     that number instead of growing with the map. A nearest neighbour in

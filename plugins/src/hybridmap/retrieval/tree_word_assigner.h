@@ -26,7 +26,8 @@
 // us against the int16 kernels' 1.12.
 //
 // Cost per descriptor with branching b, L levels and K words: about
-// beam x (b x L + K / b^L) comparisons, a bound since the tree is balanced
+// beam x (b x L + K / b^L) comparisons (a node's group scored in whole
+// 8-lane blocks: 10 children take 16 lanes, as 16 do), a bound since the tree is balanced
 // (vocabulary.h: a leaf holds at most 6 words at b = 10, L = 3, K = 6,000;
 // beam 3: ~108 of the exact scan's 6,000). The plain k-means tree before it
 // kept dense regions of words in large leaves (~1,000 words per query
@@ -50,7 +51,13 @@
 // shared scenes at 1.5% and 3% (tests/benchmarks/bench_query_speed.py, hybrid):
 // 63 of 74 queries registered as with main's plain tree and beam 2 (dtu 3%:
 // 15 against 16, temple 1.5%: 6 against 5), 6.8 against 6.5 ms CPU per query
-// on DTU at 1.5% (load 6.7 on 2 cores).
+// on DTU at 1.5% (load 6.7 on 2 cores). For that block layout the default
+// tree_branching 0 picks 16 where it descends in fewer blocks
+// (vocabulary.h, AutoTreeBranching): the shared 352-word vocabulary (one
+// level) then costs 88 lanes a descent instead of 136 at beam 3, with 92.0% instead of 95.0% exact
+// words on DTU scan37's 198K query features (beam 4: 95.9% at 112 lanes). With the global ratio
+// test a feature's word only orders the search for unique matches (and picks the cell on large
+// maps), so a wrong word mostly moves its multi-matches.
 #pragma once
 
 #include <cstdint>

@@ -10,6 +10,7 @@
 #include <stdexcept>
 
 #include "hybridmap/retrieval/kd_forest.h"
+#include "hybridmap/retrieval/tree_word_assigner.h"
 #include "hybridmap/retrieval/word_assigner.h"
 #include "hybridmap/util/errors.h"
 #include "hybridmap/util/random.h"
@@ -152,6 +153,31 @@ int AutoTreeLevels(int words, int branching) {
   return levels;
 }
 
+int64_t TreeDescentBlocks(int words, int branching, int levels, int beam) {
+  if (words < 1 || branching < 2 || levels < 1 || beam < 1)
+    throw std::invalid_argument("TreeDescentBlocks: words, levels, beam >= 1 and branching >= 2");
+  const auto blocks = [](int64_t lanes) { return (lanes + 7) / 8; };
+  int64_t leaf = words;
+  for (int l = 0; l < levels; ++l) leaf = (leaf + branching - 1) / branching;
+  return blocks(branching) + int64_t{levels - 1} * beam * blocks(branching) + beam * blocks(leaf);
+}
+
+int AutoTreeBranching(int words, int levels) {
+  const int beam = TreeWordAssignerOptions{}.beam;
+  int best = 0;
+  int64_t best_blocks = 0;
+  for (const int branching : {10, 16}) {
+    if (levels > 0 && Power(branching, levels) > 1000000) continue;
+    const int depth = levels > 0 ? levels : AutoTreeLevels(words, branching);
+    const int64_t b = TreeDescentBlocks(words, branching, depth, beam);
+    if (best == 0 || b < best_blocks) {
+      best = branching;
+      best_blocks = b;
+    }
+  }
+  return best;
+}
+
 void TrainVocabularyOptions::Check() const {
   auto fail = [](const std::string& field, const std::string& what) {
     throw std::invalid_argument("vocabulary." + field + " " + what);
@@ -177,12 +203,12 @@ void TrainVocabularyOptions::Check() const {
   if (training_checks < 1) {
     fail("training_checks", "must be >= 1, got " + std::to_string(training_checks));
   }
-  if (tree_branching < 2)
-    fail("tree_branching", "must be >= 2, got " + std::to_string(tree_branching));
+  if (tree_branching != 0 && tree_branching < 2)
+    fail("tree_branching", "must be 0 (automatic) or >= 2, got " + std::to_string(tree_branching));
   if (tree_levels < 0) {
     fail("tree_levels", "must be >= 0 (0: automatic), got " + std::to_string(tree_levels));
   }
-  if (tree_levels > 0 && Power(tree_branching, tree_levels) > 1000000) {
+  if (tree_levels > 0 && Power(tree_branching > 0 ? tree_branching : 10, tree_levels) > 1000000) {
     fail("tree_levels", "gives tree_branching^tree_levels > 1e6 nodes on the last level");
   }
 }
@@ -460,15 +486,17 @@ Vocabulary TrainVocabulary(const DescriptorMatrix& training, const TrainVocabula
   vocabulary.iterations_run = kmeans.iterations_run;
   vocabulary.mean_squared_error = kmeans.mean_squared_error;
   vocabulary.options = options;
-  const int tree_levels = options.tree_levels > 0
-                              ? options.tree_levels
-                              : AutoTreeLevels(options.size, options.tree_branching);
+  const int branching = options.tree_branching > 0
+                            ? options.tree_branching
+                            : AutoTreeBranching(options.size, options.tree_levels);
+  const int tree_levels =
+      options.tree_levels > 0 ? options.tree_levels : AutoTreeLevels(options.size, branching);
+  vocabulary.options.tree_branching = branching;
   vocabulary.options.tree_levels = tree_levels;
-  vocabulary.tree =
-      BuildVocabularyTree(vocabulary.words, options.tree_branching, tree_levels, options.seed);
+  vocabulary.tree = BuildVocabularyTree(vocabulary.words, branching, tree_levels, options.seed);
   vocabulary.id = VocabularyId(vocabulary.words);
   Report(progress, "vocabulary tree: " + std::to_string(tree_levels) + " levels, branching " +
-                       std::to_string(options.tree_branching));
+                       std::to_string(branching));
   return vocabulary;
 }
 

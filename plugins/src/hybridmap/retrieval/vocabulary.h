@@ -27,7 +27,8 @@
 // only a few points per word the word-based matching and compression lose
 // their meaning (use ~1 word per 10-50 points).
 //
-// Vocabulary tree (branching b = 10, L = 3 levels: 10, 100, 1000 nodes): the
+// Vocabulary tree (branching b = 10 or 16 by AutoTreeBranching, L levels by
+// AutoTreeLevels: 10, 100, 1000 nodes at 6,000 words; 16 below 400): the
 // word centres are clustered hierarchically into b children per node by
 // balanced k-means: exact k-means (k-means++ seeded, Lloyd until stable), then
 // Lloyd steps whose assignment is capacity-constrained, each child taking at
@@ -96,8 +97,9 @@ struct TrainVocabularyOptions {
   int trees = 16;
   int training_checks = 64;
   // Vocabulary tree (config vocabulary.tree_branching / tree_levels);
-  // tree_levels 0: AutoTreeLevels(size, tree_branching).
-  int tree_branching = 10;
+  // tree_branching 0: AutoTreeBranching(size, tree_levels); tree_levels 0:
+  // AutoTreeLevels(size, branching).
+  int tree_branching = 0;
   int tree_levels = 0;
   // Worker threads; <= 0 means all hardware threads.
   int threads = 1;
@@ -106,11 +108,32 @@ struct TrainVocabularyOptions {
   void Check() const;
 };
 
+// 8-lane blocks one query descent scores (TreeWordAssigner's byte kernels:
+// a node's children and a leaf's words each take whole blocks of 8): the
+// root's children, `beam` nodes' children on each further level, and `beam`
+// leaves of the balanced bound ceil(ceil(K / b) ... / b) words.
+int64_t TreeDescentBlocks(int words, int branching, int levels, int beam);
+
+// The branching of tree_branching 0: 10 (Nister & Stewenius' and Active
+// Search's) or 16, whichever the query descent at the default beam scores in
+// fewer blocks (TreeDescentBlocks, each with `levels`, or AutoTreeLevels of
+// it when 0), ties to 10. 10 children leave 6 of two blocks' 16 lanes idle
+// and 16 fill them, but 16 adds a level later (from 4 x 16^l words): over the
+// size rule's 250-6,000 words, 16 for 250-399 (the shared scenes' 352: 11
+// blocks instead of 17) and 1,024-4,096, 10 for 400-1,023 (1,002: 14 blocks
+// against 26) and 4,097-6,000 (17 each at 6,000). Measured on the shared
+// 352-word vocabulary (DTU scan37's 198K query features, beam 3): 92.0%
+// instead of 95.0% exact words, and DTU scan37 at 1.5% took 5.0 instead of
+// 6.6 ms of word assignment a query, with registrations within a query at
+// every budget of the shared scenes' hybrid maps
+// (tests/benchmarks/bench_operating_point.py; tree_word_assigner.h).
+int AutoTreeBranching(int words, int levels);
+
 // The tree depth of tree_levels 0: the deepest level l >= 1 with
 // branching^l <= words / 4, so that leaves hold at least 4 words on average
 // and the node centres (128 B each, stored with the vocabulary) stay a small
-// share of the file: 3 levels for 6,000 words with branching 10, 2 for
-// 400-3,999, 1 below.
+// share of the file: with branching 16, 2 levels for 1,024-16,383 words, 1
+// below (branching 10: 3 levels for 6,000 words, 2 for 400-3,999).
 int AutoTreeLevels(int words, int branching);
 
 struct VocabularyTree {

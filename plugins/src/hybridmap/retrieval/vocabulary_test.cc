@@ -125,6 +125,47 @@ TEST(KMeans, SizeLargerThanDataIsAnError) {
                               {"vocabulary.size = 7", "6"});
 }
 
+// The descent's blocks (8 lanes each) and the branching they choose, as
+// documented in vocabulary.h: 16 where its full blocks save more than its
+// later levels cost.
+TEST(AutoTreeBranching, FewerDescentBlocksTiesToTen) {
+  // 352 words, one level: 2 + 3 x ceil(36 / 8) = 17 blocks at 10, 2 + 3 x 3 at 16.
+  EXPECT_EQ(TreeDescentBlocks(352, 10, 1, 3), 17);
+  EXPECT_EQ(TreeDescentBlocks(352, 16, 1, 3), 11);
+  // 6,000 words: 10 with 3 levels and 16 with 2 both take 17; ties to 10.
+  EXPECT_EQ(TreeDescentBlocks(6000, 10, 3, 3), 17);
+  EXPECT_EQ(TreeDescentBlocks(6000, 16, 2, 3), 17);
+  EXPECT_EQ(AutoTreeBranching(352, 0), 16);
+  EXPECT_EQ(AutoTreeBranching(250, 0), 16);
+  EXPECT_EQ(AutoTreeBranching(399, 0), 16);
+  EXPECT_EQ(AutoTreeBranching(400, 0), 10);   // 10 gets its second level
+  EXPECT_EQ(AutoTreeBranching(1002, 0), 10);  // 14 blocks against 26
+  EXPECT_EQ(AutoTreeBranching(1024, 0), 16);
+  EXPECT_EQ(AutoTreeBranching(4096, 0), 16);
+  EXPECT_EQ(AutoTreeBranching(4097, 0), 10);
+  EXPECT_EQ(AutoTreeBranching(6000, 0), 10);
+  EXPECT_EQ(AutoTreeBranching(30, 0), 10);  // 5 blocks either way
+  // Given levels count for both; 16^5 nodes exceed the 1e6 limit.
+  EXPECT_EQ(AutoTreeBranching(300, 3), 10);
+  EXPECT_EQ(AutoTreeBranching(6000, 5), 10);
+  EXPECT_THROW(TreeDescentBlocks(0, 10, 1, 3), std::invalid_argument);
+}
+
+TEST(TrainVocabulary, AutomaticBranchingIsStoredInTheOptions) {
+  const Scene scene = GenerateSyntheticScene(testing::TinySceneOptions(3000, 20));
+  TrainVocabularyOptions o;
+  o.size = 260;
+  o.iterations = 2;
+  const Vocabulary v = TrainVocabulary(scene.tracks.descriptor, o);
+  EXPECT_EQ(v.tree.branching, 16);
+  EXPECT_EQ(v.options.tree_branching, 16);
+  EXPECT_EQ(v.tree.num_levels(), 1);
+  o.tree_branching = 10;
+  EXPECT_EQ(TrainVocabulary(scene.tracks.descriptor, o).tree.branching, 10);
+  o.tree_branching = 1;
+  EXPECT_THROW(o.Check(), std::invalid_argument);
+}
+
 TEST(VocabularyTree, LookupIsAPathAndCountsAddUp) {
   const Scene scene = GenerateSyntheticScene(testing::TinySceneOptions(3000, 20));
   TrainVocabularyOptions o;
