@@ -30,9 +30,9 @@ floor_ms 8.7; 23.0 ms in the same run before the batched AVX2 kernels,
 2026-12-17; an hour later, with the host busy, 25 and 39 ms at floor_ms
 10.6), so absolute times compare only across runs with the same kernel, and
 on a shared machine only within one run (--baseline). With the 16-branch tree
-of vocabulary.tree_branching 0 (the shared 352 words): 15.04-15.21 against
-16.53-17.06 ms for the 10-branch build and maps (--baseline-results), load
-1.0-1.4, floor_ms 8.1-8.3 (2026-12-17).
+of vocabulary.tree_branching 0 (the shared 352 words): 14.56-15.21 against
+16.05-17.06 ms for the 10-branch build and maps (--baseline-results), load
+1.0-1.4, floor_ms 7.9-8.3 (2026-12-17).
 
 Usage: .venv/bin/python tests/benchmarks/bench_query_speed.py --results DIR \\
     [--localize plugins/build/bin/localize] [--baseline OTHER_BIN] [--reps 3] \\
