@@ -134,8 +134,8 @@ int main(int argc, char** argv) {
     parser.Add("seed", &seed, "seed of the random descriptors and the tree");
     parser.Add("kernel", &kernel_name, "score kernel: auto, portable, avx2 or avx512-vnni");
     if (!parser.Parse(argc, argv)) return;
-    if (points < 2 || features < 1 || words < 2 || branching == 1 || branching < 0 || levels < 0 ||
-        reps < 1)
+    if (points < 2 || features < 1 || words < 2 || (branching != 0 && branching < 2) ||
+        levels < 0 || reps < 1)
       throw std::invalid_argument(
           "need --points >= 2, --features >= 1, --words >= 2, --branching 0 or >= 2, --levels >= "
           "0, --reps >= 1");

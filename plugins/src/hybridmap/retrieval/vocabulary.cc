@@ -167,7 +167,7 @@ int AutoTreeBranching(int words, int levels) {
   int best = 0;
   int64_t best_blocks = 0;
   for (const int branching : {10, 16}) {
-    if (levels > 0 && Power(branching, levels) > 1000000) continue;
+    if (levels > 0 && Power(branching, levels) > kMaxTreeLeaves) continue;
     const int depth = levels > 0 ? levels : AutoTreeLevels(words, branching);
     const int64_t b = TreeDescentBlocks(words, branching, depth, beam);
     if (best == 0 || b < best_blocks) {
@@ -208,7 +208,10 @@ void TrainVocabularyOptions::Check() const {
   if (tree_levels < 0) {
     fail("tree_levels", "must be >= 0 (0: automatic), got " + std::to_string(tree_levels));
   }
-  if (tree_levels > 0 && Power(tree_branching > 0 ? tree_branching : 10, tree_levels) > 1000000) {
+  // With tree_branching 0, AutoTreeBranching leaves out a branching over the
+  // limit, and 10 (its smaller choice) must fit.
+  if (tree_levels > 0 &&
+      Power(tree_branching > 0 ? tree_branching : 10, tree_levels) > kMaxTreeLeaves) {
     fail("tree_levels", "gives tree_branching^tree_levels > 1e6 nodes on the last level");
   }
 }

@@ -108,6 +108,10 @@ struct TrainVocabularyOptions {
   void Check() const;
 };
 
+// Nodes a tree's last level may have (tree_branching^tree_levels), for
+// training and for reading vocabulary.h5.
+constexpr int64_t kMaxTreeLeaves = 1000000;
+
 // 8-lane blocks one query descent scores (TreeWordAssigner's byte kernels:
 // a node's children and a leaf's words each take whole blocks of 8): the
 // root's children, `beam` nodes' children on each further level, and `beam`

@@ -115,7 +115,7 @@ Vocabulary ReadVocabulary(const std::string& path) {
   }
   const int64_t b = file.ReadIntAttribute("tree_branching");
   const int64_t L = file.ReadIntAttribute("tree_levels");
-  if (b < 2 || L < 1 || Power(static_cast<int>(b), static_cast<int>(L)) > 1000000) {
+  if (b < 2 || L < 1 || Power(static_cast<int>(b), static_cast<int>(L)) > kMaxTreeLeaves) {
     throw InputError("'" + path + "': invalid tree_branching / tree_levels");
   }
   v.id = file.ReadStringAttribute("vocabulary_id");
