@@ -48,8 +48,6 @@ endif()
 # ---------------------------------------------------------------- dependencies
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-# Ceres: non-linear pose refinement in the localizer (estimators/absolute_pose.cc).
-find_package(Ceres REQUIRED)
 
 # Serial HDF5 (Debian also ships an OpenMPI build; never pick that one).
 set(HDF5_PREFER_PARALLEL OFF)

@@ -731,7 +731,7 @@ properties:
       al., TPAMI 2017, Sec. 3) against the map's full points, multi-matches
       against its compressed points, and multi-match RANSAC with co-visibility
       sampling (Camposeco et al., CVPR 2019, Sec. 4): P3P for known / EXIF
-      cameras, P4Pf for guessed ones, then Ceres refinement. Query word
+      cameras, P4Pf for guessed ones, then Levenberg-Marquardt refinement. Query word
       assignment descends the vocabulary tree by default (query_assignment).
     properties:
       query_assignment:
@@ -1031,7 +1031,7 @@ properties:
       refine:
         type: boolean
         default: true
-        description: Ceres refinement of the best pose on its inliers, then recount.
+        description: Levenberg-Marquardt refinement of the best pose on its inliers, then recount.
       refine_loss:
         type: string
         enum: [cauchy, huber, trivial]
@@ -1046,7 +1046,7 @@ properties:
         type: integer
         minimum: 1
         default: 100
-        description: Ceres iterations per refinement.
+        description: Levenberg-Marquardt iterations per refinement.
       refine_rounds:
         type: integer
         minimum: 1

@@ -16,7 +16,7 @@
 // the ratios to macaulay, the solver this one replaces). Success: at 0 px a solution within 1e-6
 // (rotation, rad; focal, relative) and 1e-5 (camera centre; depths 2-10) of the truth, with noise a
 // solution within 5% focal and 1 degree rotation. Then the localizer's path for a guessed camera:
-// EstimateAbsolutePoseHybrid at the default options (RANSAC with P4Pf, Ceres refinement,
+// EstimateAbsolutePoseHybrid at the default options (RANSAC with P4Pf, refinement,
 // acceptance) on MakeRealisticProblem (200 matches, 30% inliers, realistic co-visibility, PINHOLE
 // 640x480 focal 800) with the prior focal = true / factor, factor log-uniform in [0.1, 10];
 // correct: rotation <= 1 deg, centre <= 0.1, focal within 2%. With --p4pf_out DIR the P4Pf problems

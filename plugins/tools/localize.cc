@@ -23,8 +23,8 @@ void RunLocalizeTool(int argc, char** argv) {
   ArgParser args(
       "localize",
       "Localizes every query of queries.h5 against a hybrid map (VPS matching, multi-match RANSAC "
-      "with P3P / P4Pf, Ceres refinement; or Active Search with P3P / P6P-DLT); writes poses.txt "
-      "and localization.csv.");
+      "with P3P / P4Pf, Levenberg-Marquardt refinement; or Active Search with P3P / P6P-DLT); "
+      "writes poses.txt and localization.csv.");
   args.Add("map", &inputs.map, "map.h5 (schemas/map_h5.md)", true);
   args.Add("queries", &inputs.queries, "queries.h5 (schemas/queries_h5.md)", true);
   args.Add("vocabulary", &inputs.vocabulary,

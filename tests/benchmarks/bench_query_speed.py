@@ -32,7 +32,9 @@ floor_ms 8.7; 23.0 ms in the same run before the batched AVX2 kernels,
 on a shared machine only within one run (--baseline). With the 16-branch tree
 of vocabulary.tree_branching 0 (the shared 352 words): 14.56-15.21 against
 16.05-17.06 ms for the 10-branch build and maps (--baseline-results), load
-1.0-1.4, floor_ms 7.9-8.3 (2026-12-17).
+1.0-1.4, floor_ms 7.9-8.3 (2026-12-17). With the Levenberg-Marquardt
+refinement instead of Ceres: 12.03-12.46 against 13.00-13.52 ms (refinement
+0.38 against 1.16-1.24), load 0.2-0.6, floor_ms 7.2-7.4 (2026-12-18).
 
 Usage: .venv/bin/python tests/benchmarks/bench_query_speed.py --results DIR \\
     [--localize plugins/build/bin/localize] [--baseline OTHER_BIN] [--reps 3] \\
@@ -60,6 +62,8 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "python"))
 
 from hybridmap.api import find_vocabulary  # noqa: E402
+
+from bench_matching import errors, read_poses  # noqa: E402
 
 STAGES = ["ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total", "cpu_ms_total"]
 
@@ -124,6 +128,23 @@ def kernel_floor(localize_binary: Path, map_path: Path, results: Path, vocabular
     for line in lines[:-1]:
         print("  " + line)
     return dict(field.split("=", 1) for field in lines[-1].split())
+
+
+def pose_differences(baseline_poses: Path, candidate_poses: Path) -> str:
+    """'identical to baseline', or the largest centre and rotation differences
+    over the queries both register and how many only one registers."""
+    if baseline_poses.read_bytes() == candidate_poses.read_bytes():
+        return "identical to baseline"
+    base, cand = read_poses(baseline_poses), read_poses(candidate_poses)
+    both = sorted(base.keys() & cand.keys())
+    diffs = [errors(cand[name], base[name]) for name in both]
+    centre = max((d[0] for d in diffs), default=0.0)
+    angle = max((d[1] for d in diffs), default=0.0)
+    return (
+        f"differ from baseline: {len(both)} in both, largest difference {centre:.3g} (centre, scene units) "
+        f"and {angle:.3g} deg; {len(base.keys() - cand.keys())} baseline only, "
+        f"{len(cand.keys() - base.keys())} candidate only"
+    )
 
 
 def registered(rows) -> int:
@@ -225,7 +246,7 @@ def main() -> None:
                 same = (
                     ""
                     if base is None
-                    else ("identical to baseline" if base[1] == got["candidate"][1] else "differ from baseline")
+                    else pose_differences(Path(tmp) / "all-baseline.txt", Path(tmp) / "all-candidate.txt")
                 )
                 print(
                     f"{scene:<10} {budget:>7} {len(got['candidate'][0]):>7} {registered(got['candidate'][0]):>9} "

@@ -8,7 +8,7 @@ focal 800, 1 px keypoint noise, inlier ratios 10/15/20/30 %, realistic
 co-visibility (half of the wrong matches are points of the same region, seen by
 the same database images as the inliers, so co-visibility sampling is no
 oracle). It solves them with the project's RANSAC at its defaults (P3P,
-co-visibility sampling, Ceres refinement, pose acceptance) and writes the
+co-visibility sampling, refinement, pose acceptance) and writes the
 problems and its results; this script runs PoseLib's
 `estimate_absolute_pose` (LO-RANSAC + bundle adjustment, its defaults: success
 probability 0.9999, 1,000-100,000 iterations; threshold sqrt(10) px as ours) on

@@ -1,8 +1,6 @@
-// Estimators, Ceres refinement and the hybrid pose estimation entry point;
+// Estimators and the hybrid pose estimation entry point;
 // see hybridmap/estimators/absolute_pose.h.
 #include "hybridmap/estimators/absolute_pose.h"
-
-#include <ceres/ceres.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -10,8 +8,8 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
-#include <memory>
 #include <stdexcept>
+#include <utility>
 
 #if defined(__x86_64__)
 #include <immintrin.h>
@@ -130,26 +128,6 @@ double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::ti
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
-// ReprojectionResidual as a Ceres cost (parameters q, t, focal).
-class ReprojectionCost : public ceres::SizedCostFunction<2, 4, 3, 1> {
- public:
-  ReprojectionCost(const Eigen::Vector2d& x, const Eigen::Vector3d& X, double scale)
-      : x_(x), X_(X), scale_(scale) {}
-  bool Evaluate(double const* const* parameters, double* residuals,
-                double** jacobians) const override {
-    ReprojectionResidual(parameters[0], parameters[1], parameters[2][0], x_, X_, scale_, residuals,
-                         jacobians != nullptr ? jacobians[0] : nullptr,
-                         jacobians != nullptr ? jacobians[1] : nullptr,
-                         jacobians != nullptr ? jacobians[2] : nullptr);
-    return true;
-  }
-
- private:
-  Eigen::Vector2d x_;
-  Eigen::Vector3d X_;
-  double scale_;
-};
-
 }  // namespace
 
 P3PEstimator::P3PEstimator(const std::vector<Eigen::Vector2d>& x,
@@ -227,113 +205,6 @@ void P6PDLTEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_
 
 void P6PDLTEstimator::Residuals(const M_t& P, std::vector<double>* r) const {
   ProjectedSquaredErrors(P, 1.0, x_, points3D_, r);
-}
-
-void PoseRefinementOptions::Check() const {
-  if (loss != "cauchy" && loss != "huber" && loss != "trivial")
-    throw std::invalid_argument(
-        "PoseRefinementOptions: loss must be cauchy, huber or trivial, got '" + loss + "'");
-  if (!(loss_scale > 0.0))
-    throw std::invalid_argument("PoseRefinementOptions: loss_scale must be > 0, got " +
-                                std::to_string(loss_scale));
-  if (max_num_iterations < 1)
-    throw std::invalid_argument("PoseRefinementOptions: max_num_iterations must be >= 1, got " +
-                                std::to_string(max_num_iterations));
-  if (max_num_rounds < 1)
-    throw std::invalid_argument("PoseRefinementOptions: max_num_rounds must be >= 1, got " +
-                                std::to_string(max_num_rounds));
-}
-
-void ReprojectionResidual(const double* q, const double* t, double focal, const Eigen::Vector2d& x,
-                          const Eigen::Vector3d& X, double scale, double* residual, double* dr_dq,
-                          double* dr_dt, double* dr_dfocal) {
-  const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-  const double w = q[0] / norm;
-  const Eigen::Vector3d v(q[1] / norm, q[2] / norm, q[3] / norm);
-  // R(q) X = (w^2 - |v|^2) X + 2 (v . X) v + 2 w (v x X) for unit (w, v).
-  const Eigen::Vector3d cross = v.cross(X);
-  const double vx = v.dot(X);
-  const Eigen::Vector3d p = (w * w - v.squaredNorm()) * X + 2.0 * vx * v + 2.0 * w * cross +
-                            Eigen::Vector3d(t[0], t[1], t[2]);
-  const double iz = 1.0 / p.z();
-  residual[0] = scale * (focal * p.x() * iz - x.x());
-  residual[1] = scale * (focal * p.y() * iz - x.y());
-  if (dr_dq == nullptr && dr_dt == nullptr && dr_dfocal == nullptr) return;
-  // dr / dp.
-  Eigen::Matrix<double, 2, 3> dr_dp;
-  dr_dp << scale * focal * iz, 0.0, -scale * focal * p.x() * iz * iz, 0.0, scale * focal * iz,
-      -scale * focal * p.y() * iz * iz;
-  if (dr_dq != nullptr) {
-    // d(R X) / d(w, v) at the unit quaternion, then through the
-    // normalisation: d(q / |q|) / dq = (I - u u^T) / |q|.
-    Eigen::Matrix<double, 3, 4> dp_du;
-    dp_du.col(0) = 2.0 * w * X + 2.0 * cross;
-    Eigen::Matrix3d skew_X;
-    skew_X << 0.0, -X.z(), X.y(), X.z(), 0.0, -X.x(), -X.y(), X.x(), 0.0;
-    dp_du.rightCols<3>() = -2.0 * X * v.transpose() + 2.0 * v * X.transpose() +
-                           2.0 * vx * Eigen::Matrix3d::Identity() - 2.0 * w * skew_X;
-    const Eigen::Vector4d u(w, v.x(), v.y(), v.z());
-    const Eigen::Matrix4d du_dq = (Eigen::Matrix4d::Identity() - u * u.transpose()) / norm;
-    Eigen::Map<Eigen::Matrix<double, 2, 4, Eigen::RowMajor>> jacobian_q(dr_dq);
-    jacobian_q = dr_dp * dp_du * du_dq;
-  }
-  if (dr_dt != nullptr) {
-    Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> jacobian_t(dr_dt);
-    jacobian_t = dr_dp;
-  }
-  if (dr_dfocal != nullptr) {
-    dr_dfocal[0] = scale * p.x() * iz;
-    dr_dfocal[1] = scale * p.y() * iz;
-  }
-}
-
-bool RefineAbsolutePose(const PoseRefinementOptions& options,
-                        const std::vector<Eigen::Vector2d>& points2D,
-                        const std::vector<Eigen::Vector3d>& points3D, double residual_scale,
-                        bool refine_focal, CameraPose* cam_from_world, double* focal) {
-  options.Check();
-  if (points2D.size() != points3D.size())
-    throw std::invalid_argument("RefineAbsolutePose: sizes differ");
-  const size_t min_points = refine_focal ? 4 : 3;
-  if (points2D.size() < min_points) return false;
-  const Eigen::Quaterniond q0 = cam_from_world->Quaternion();
-  double q[4] = {q0.w(), q0.x(), q0.y(), q0.z()};
-  double t[3] = {cam_from_world->translation.x(), cam_from_world->translation.y(),
-                 cam_from_world->translation.z()};
-  double f[1] = {*focal};
-  ceres::Problem::Options problem_options;
-  problem_options.loss_function_ownership = ceres::TAKE_OWNERSHIP;
-  ceres::Problem problem(problem_options);
-  for (size_t i = 0; i < points2D.size(); ++i) {
-    ceres::LossFunction* loss = nullptr;
-    if (options.loss == "cauchy") loss = new ceres::CauchyLoss(options.loss_scale);
-    if (options.loss == "huber") loss = new ceres::HuberLoss(options.loss_scale);
-    problem.AddResidualBlock(new ReprojectionCost(points2D[i], points3D[i], residual_scale), loss,
-                             q, t, f);
-  }
-  problem.SetManifold(q, new ceres::QuaternionManifold());
-  if (refine_focal) {
-    problem.SetParameterLowerBound(f, 0, 1e-6 * std::abs(*focal));
-  } else {
-    problem.SetParameterBlockConstant(f);
-  }
-  ceres::Solver::Options solver_options;
-  solver_options.linear_solver_type = ceres::DENSE_QR;
-  solver_options.max_num_iterations = options.max_num_iterations;
-  solver_options.num_threads = 1;
-  solver_options.logging_type = ceres::SILENT;
-  solver_options.minimizer_progress_to_stdout = false;
-  ceres::Solver::Summary summary;
-  ceres::Solve(solver_options, &problem, &summary);
-  if (!summary.IsSolutionUsable()) return false;
-  Eigen::Quaterniond qr(q[0], q[1], q[2], q[3]);
-  const Eigen::Vector3d tr(t[0], t[1], t[2]);
-  if (!qr.coeffs().allFinite() || !tr.allFinite() || !std::isfinite(f[0]) || !(f[0] > 0.0))
-    return false;
-  cam_from_world->rotation = qr.normalized().toRotationMatrix();
-  cam_from_world->translation = tr;
-  *focal = f[0];
-  return true;
 }
 
 void HybridMatches::Check() const {

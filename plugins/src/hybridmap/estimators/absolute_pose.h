@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "hybridmap/estimators/pose_refinement.h"
 #include "hybridmap/estimators/query_camera.h"
 #include "hybridmap/ransac/ransac.h"
 #include "hybridmap/ransac/support_measurer.h"
@@ -84,37 +85,6 @@ class P6PDLTEstimator {
   const std::vector<Eigen::Vector3d>& points3D_;
 };
 
-struct PoseRefinementOptions {
-  // Robust loss on the pixel reprojection error: "cauchy", "huber" or "trivial".
-  std::string loss = "cauchy";
-  // Scale of the robust loss, pixels.
-  double loss_scale = 1.0;
-  // Ceres iterations.
-  int max_num_iterations = 100;
-  // Refinement/recount rounds: refine on the inliers, recount on all matches,
-  // repeat while the support grows.
-  int max_num_rounds = 2;
-  void Check() const;
-};
-
-// The refinement's residual of one correspondence, r = scale * (focal *
-// pi(R(q) X + t) - x) with R(q) the rotation of q / |q| (q = w, x, y, z, as
-// ceres::QuaternionRotatePoint), and its derivatives (row-major, any may be
-// null): dr_dq 2 x 4, dr_dt 2 x 3, dr_dfocal 2 x 1. Analytic: Ceres'
-// automatic derivatives of the same residual took about two thirds of a
-// refinement (DTU scan37, 115-250 inliers: 0.3-1.1 ms a solve).
-void ReprojectionResidual(const double* q, const double* t, double focal, const Eigen::Vector2d& x,
-                          const Eigen::Vector3d& X, double scale, double* residual, double* dr_dq,
-                          double* dr_dt, double* dr_dfocal);
-
-// Refines cam_from_world (and *focal if refine_focal) on the correspondences,
-// residual = residual_scale * (focal * pi(R X + t) - x), robust loss in pixels.
-// Returns false if Ceres fails or produces a non-finite pose (pose untouched).
-bool RefineAbsolutePose(const PoseRefinementOptions& options,
-                        const std::vector<Eigen::Vector2d>& points2D,
-                        const std::vector<Eigen::Vector3d>& points3D, double residual_scale,
-                        bool refine_focal, CameraPose* cam_from_world, double* focal);
-
 // Pose and focal of a model, for the refinement loop: CameraPose (known focal,
 // `unit` stands for the focal) or CameraPoseFocal.
 inline CameraPose& PoseOfModel(CameraPose& m) { return m; }
@@ -127,7 +97,7 @@ inline double* FocalOfModel(CameraPoseFocal& m, double*) { return &m.focal; }
 // data of *mask (RefineAbsolutePose on x, X with `residual_scale`, focal too
 // if refine_focal), recount with estimator.Residuals and measurer.Evaluate at
 // max_squared_error; keep the refined model unless its support is smaller,
-// stop when the support does not grow or Ceres fails.
+// stop when the support does not grow or the refinement fails.
 // `support_is_current`: *support and *mask are the support of *model under
 // (estimator, measurer), as RANSAC reports it. If false (Active Search's
 // DLT pose, counted by another model), the first successful refinement is
@@ -211,7 +181,7 @@ struct AbsolutePoseOptions {
   double sampling_weight_floor = 0.02;
   // Score hypotheses on U and W (hybrid); false: on U only.
   bool use_multi_matches = true;
-  // Non-linear refinement of the best pose (Ceres) followed by a recount.
+  // Non-linear refinement of the best pose (RefineAbsolutePose) followed by a recount.
   bool refine = true;
   PoseRefinementOptions refinement;
   P4PfOptions p4pf;

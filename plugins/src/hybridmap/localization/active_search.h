@@ -193,7 +193,7 @@ class ActiveSearchMatcher {
 
 // Pose from Active Search matches: P3P (known focal) or the 6-point DLT
 // (guessed focal; focal and pose from the RQ decomposition), uniform RANSAC
-// sampling, Ceres refinement (pose, plus focal for DLT) and a recount.
+// sampling, refinement (pose, plus focal for DLT) and a recount.
 AbsolutePoseResult EstimateAbsolutePoseActiveSearch(const AbsolutePoseOptions& options,
                                                     const std::vector<Eigen::Vector2d>& points2D,
                                                     const std::vector<Eigen::Vector3d>& points3D,

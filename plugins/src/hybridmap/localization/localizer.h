@@ -14,12 +14,12 @@
 //      weighted by the ratio-test margin: localization.sampling_weights) scored on
 //      U and W (MultiMatchSupportMeasurer): P3P when the camera is known
 //      (camera_source known / exif), P4Pf when it is guessed;
-//   4. Ceres refinement of the best pose on its inliers and a recount;
+//   4. refinement of the best pose on its inliers (pose_refinement.h) and a recount;
 //   5. registered if the number of inlier query features >= min_num_inliers.
 // Mode "active_search" (Sattler et al. TPAMI 2017, active_search.h): VPS plus
 // 3D-to-2D matching of the 3D neighbours of every 2D-to-3D match against the
 // full points, visibility filtering, then RANSAC with P3P (known / EXIF
-// cameras) or the 6-point DLT (guessed), Ceres refinement, 12 inliers. It needs
+// cameras) or the 6-point DLT (guessed), refinement, 12 inliers. It needs
 // the vocabulary tree (Localizer's `tree` argument). In localization.csv,
 // `unique_matches` are then the matches given to RANSAC (both directions) and
 // `multi_matches` those of them found by 3D-to-2D search.

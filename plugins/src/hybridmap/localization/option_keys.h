@@ -112,15 +112,16 @@ void ForEachLocalizationOption(Visitor&& visit) {
       "localization.max_rotation_uncertainty_deg", pose.max_rotation_uncertainty_deg,
       "pose acceptance: largest rotation deviation (degrees at 1 px) with the most influential "
       "inlier left out; 0: not checked");
-  HYBRIDMAP_LOCALIZATION_OPTION("localization.refine", pose.refine,
-                                "Ceres refinement of the best pose on its inliers, then recount");
+  HYBRIDMAP_LOCALIZATION_OPTION(
+      "localization.refine", pose.refine,
+      "Levenberg-Marquardt refinement of the best pose on its inliers, then recount");
   HYBRIDMAP_LOCALIZATION_OPTION("localization.refine_loss", pose.refinement.loss,
                                 "robust loss of the refinement: cauchy, huber or trivial");
   HYBRIDMAP_LOCALIZATION_OPTION("localization.refine_loss_scale", pose.refinement.loss_scale,
                                 "scale of the robust loss, pixels");
   HYBRIDMAP_LOCALIZATION_OPTION("localization.refine_max_iterations",
                                 pose.refinement.max_num_iterations,
-                                "Ceres iterations per refinement");
+                                "Levenberg-Marquardt iterations per refinement");
   HYBRIDMAP_LOCALIZATION_OPTION("localization.refine_rounds", pose.refinement.max_num_rounds,
                                 "refine / recount rounds (repeated while the inliers grow)");
   HYBRIDMAP_LOCALIZATION_OPTION(

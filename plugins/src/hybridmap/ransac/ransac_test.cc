@@ -2,8 +2,6 @@
 // estimation on synthetic matches.
 #include "hybridmap/ransac/ransac.h"
 
-#include <ceres/autodiff_cost_function.h>
-#include <ceres/rotation.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -60,55 +58,6 @@ TEST(Estimators, ResidualsAreTheScalarFormulasBitForBit) {
     const double expected =
         pz > 0.0 ? focal * focal * (du * du + dv * dv) : std::numeric_limits<double>::max();
     EXPECT_EQ(r[i], expected) << "match " << i;
-  }
-}
-
-// The refinement's residual by Ceres' automatic differentiation, the
-// reference of ReprojectionResidual's analytic derivatives.
-struct AutoDiffReprojection {
-  template <typename T>
-  bool operator()(const T* q, const T* t, const T* f, T* r) const {
-    const T Xw[3] = {T(X.x()), T(X.y()), T(X.z())};
-    T p[3];
-    ceres::QuaternionRotatePoint(q, Xw, p);
-    for (int k = 0; k < 3; ++k) p[k] += t[k];
-    r[0] = T(scale) * (f[0] * p[0] / p[2] - T(x.x()));
-    r[1] = T(scale) * (f[0] * p[1] / p[2] - T(x.y()));
-    return true;
-  }
-  Eigen::Vector2d x;
-  Eigen::Vector3d X;
-  double scale;
-};
-
-TEST(Estimators, ReprojectionResidualDerivativesAreCeresAutomaticOnes) {
-  std::mt19937_64 rng(4);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  for (int trial = 0; trial < 200; ++trial) {
-    // Quaternions off the unit sphere too (Ceres normalises them).
-    double q[4] = {u(rng), u(rng), u(rng), u(rng)};
-    for (double& c : q) c *= 1.0 + 0.5 * (trial % 3);
-    const double t[3] = {u(rng), u(rng), 4.0 + u(rng)};
-    const double f[1] = {700.0 + 100.0 * u(rng)};
-    const AutoDiffReprojection ref{Eigen::Vector2d(u(rng), u(rng)),
-                                   Eigen::Vector3d(u(rng), u(rng), u(rng)), 1.0 / 700.0};
-    ceres::AutoDiffCostFunction<AutoDiffReprojection, 2, 4, 3, 1> autodiff(
-        new AutoDiffReprojection(ref));
-    const double* parameters[3] = {q, t, f};
-    double r_ref[2], dq_ref[8], dt_ref[6], df_ref[2];
-    double* jacobians_ref[3] = {dq_ref, dt_ref, df_ref};
-    ASSERT_TRUE(autodiff.Evaluate(parameters, r_ref, jacobians_ref));
-    double r[2], dq[8], dt[6], df[2];
-    ReprojectionResidual(q, t, f[0], ref.x, ref.X, ref.scale, r, dq, dt, df);
-    for (int k = 0; k < 2; ++k) EXPECT_NEAR(r[k], r_ref[k], 1e-12) << "trial " << trial;
-    for (int k = 0; k < 8; ++k) EXPECT_NEAR(dq[k], dq_ref[k], 1e-10) << "trial " << trial;
-    for (int k = 0; k < 6; ++k) EXPECT_NEAR(dt[k], dt_ref[k], 1e-12) << "trial " << trial;
-    for (int k = 0; k < 2; ++k) EXPECT_NEAR(df[k], df_ref[k], 1e-12) << "trial " << trial;
-    // Without derivatives: the residual alone.
-    double r_only[2];
-    ReprojectionResidual(q, t, f[0], ref.x, ref.X, ref.scale, r_only, nullptr, nullptr, nullptr);
-    EXPECT_EQ(r_only[0], r[0]);
-    EXPECT_EQ(r_only[1], r[1]);
   }
 }
 
