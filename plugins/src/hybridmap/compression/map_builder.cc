@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <limits>
 #include <stdexcept>
+#include <string>
 
 #include "hybridmap/util/errors.h"
 
@@ -104,13 +105,20 @@ HybridMap BuildMap(const CompressionProblem& problem, const RowMatrix<double, 3>
   map.position_grid =
       ChoosePositionGrid(xyz, images, problem.tracks, options.position_tolerance, &rounding_angle);
   {
-    char angle[32];
-    std::snprintf(angle, sizeof(angle), "%.2g", rounding_angle);
-    char tolerance[32];
-    std::snprintf(tolerance, sizeof(tolerance), "%.2g", options.position_tolerance);
+    std::string why;
+    if (!(options.position_tolerance > 0)) {
+      why = "position_tolerance 0: the grid is off";
+    } else if (std::isnan(rounding_angle)) {
+      why = "no point observed in front of a camera to measure the grid's rounding at";
+    } else {
+      char text[96];
+      std::snprintf(text, sizeof(text),
+                    "grid rounding %.2g rad at the median depth, tolerance %.2g", rounding_angle,
+                    options.position_tolerance);
+      why = text;
+    }
     Report(progress, std::string("positions: ") + (map.position_grid ? "16-bit grid" : "float32") +
-                         " (grid rounding " + angle + " rad at the median depth, tolerance " +
-                         tolerance + ")");
+                         " (" + why + ")");
   }
   map.images = MapImagesOf(images);
   map.attributes = provenance;

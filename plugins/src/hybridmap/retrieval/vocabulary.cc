@@ -29,12 +29,6 @@ float DistanceToFloat(const uint8_t* d, const float* c) {
   return SquaredDistance(q, c, kDescriptorDim);
 }
 
-int64_t Power(int base, int exp) {
-  int64_t r = 1;
-  for (int i = 0; i < exp; ++i) r *= base;
-  return r;
-}
-
 // k-means++ D^2 sampling: index i with probability d2[i] / total.
 int64_t SampleByWeight(const std::vector<float>& d2, double total, std::mt19937_64* rng) {
   const int64_t n = static_cast<int64_t>(d2.size());
@@ -167,7 +161,7 @@ int AutoTreeBranching(int words, int levels) {
   int best = 0;
   int64_t best_blocks = 0;
   for (const int branching : {10, 16}) {
-    if (levels > 0 && Power(branching, levels) > kMaxTreeLeaves) continue;
+    if (levels > 0 && TreeLevelNodes(branching, levels) > kMaxTreeLeaves) continue;
     const int depth = levels > 0 ? levels : AutoTreeLevels(words, branching);
     const int64_t b = TreeDescentBlocks(words, branching, depth, beam);
     if (best == 0 || b < best_blocks) {
@@ -211,7 +205,7 @@ void TrainVocabularyOptions::Check() const {
   // With tree_branching 0, AutoTreeBranching leaves out a branching over the
   // limit, and 10 (its smaller choice) must fit.
   if (tree_levels > 0 &&
-      Power(tree_branching > 0 ? tree_branching : 10, tree_levels) > kMaxTreeLeaves) {
+      TreeLevelNodes(tree_branching > 0 ? tree_branching : 10, tree_levels) > kMaxTreeLeaves) {
     fail("tree_levels", "gives tree_branching^tree_levels > 1e6 nodes on the last level");
   }
 }
@@ -253,7 +247,7 @@ void Vocabulary::Validate(const std::string& source) const {
     fail("tree/fine_to_coarse must have shape [num_words, tree_levels]");
   }
   for (int l = 1; l <= L; ++l) {
-    const int64_t nodes = Power(tree.branching, l);
+    const int64_t nodes = TreeLevelNodes(tree.branching, l);
     if (tree.centres[l - 1].rows() != nodes ||
         static_cast<int64_t>(tree.num_words[l - 1].size()) != nodes) {
       fail("tree level " + std::to_string(l) + " must have " + std::to_string(nodes) + " nodes");
@@ -450,7 +444,7 @@ VocabularyTree BuildVocabularyTree(const FloatDescriptorMatrix& words, int branc
   groups[0].members.resize(K);
   std::iota(groups[0].members.begin(), groups[0].members.end(), 0);
   for (int level = 1; level <= levels; ++level) {
-    const int64_t nodes = Power(branching, level);
+    const int64_t nodes = TreeLevelNodes(branching, level);
     FloatDescriptorMatrix centres = FloatDescriptorMatrix::Zero(nodes, kDescriptorDim);
     std::vector<int32_t> num_words(nodes, 0);
     std::vector<Group> next;

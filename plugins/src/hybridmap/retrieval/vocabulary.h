@@ -112,6 +112,18 @@ struct TrainVocabularyOptions {
 // training and for reading vocabulary.h5.
 constexpr int64_t kMaxTreeLeaves = 1000000;
 
+// Nodes of level `level` of a full tree of `branching` >= 1: branching^level
+// (level 0 is the root), or kMaxTreeLeaves + 1 once it exceeds kMaxTreeLeaves,
+// so that sizes read from a file cannot overflow.
+inline int64_t TreeLevelNodes(int branching, int level) {
+  int64_t nodes = 1;
+  for (int i = 0; i < level; ++i) {
+    nodes *= branching;
+    if (nodes > kMaxTreeLeaves) return kMaxTreeLeaves + 1;
+  }
+  return nodes;
+}
+
 // 8-lane blocks one query descent scores (TreeWordAssigner's byte kernels:
 // a node's children and a leaf's words each take whole blocks of 8): the
 // root's children, `beam` nodes' children on each further level, and `beam`

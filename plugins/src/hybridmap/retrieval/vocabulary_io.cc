@@ -13,12 +13,6 @@ namespace {
 
 std::string LevelGroup(int level) { return "tree/level_" + std::to_string(level); }
 
-int64_t Power(int base, int exp) {
-  int64_t r = 1;
-  for (int i = 0; i < exp; ++i) r *= base;
-  return r;
-}
-
 }  // namespace
 
 void WriteVocabulary(const std::string& path, const Vocabulary& v) {
@@ -71,12 +65,12 @@ void WriteVocabulary(const std::string& path, const Vocabulary& v) {
                                    v.training_count.data());
     h5::WriteSmallDataset<int32_t>(
         file, where, "tree/fine_to_coarse", {K, L},
-        h5::SmallestUnsigned(static_cast<uint64_t>(Power(v.tree.branching, L) - 1)),
+        h5::SmallestUnsigned(static_cast<uint64_t>(TreeLevelNodes(v.tree.branching, L) - 1)),
         v.tree.fine_to_coarse.data());
     for (int l = 1; l <= L; ++l) {
       write_centres(LevelGroup(l) + "/centre", v.tree.centres[l - 1]);
       h5::WriteSmallDataset<int32_t>(
-          file, where, LevelGroup(l) + "/num_words", {Power(v.tree.branching, l)},
+          file, where, LevelGroup(l) + "/num_words", {TreeLevelNodes(v.tree.branching, l)},
           h5::SmallestUnsigned(static_cast<uint64_t>(K)), v.tree.num_words[l - 1].data());
     }
     h5::WriteFixedStrings(file, where, "training/scene", v.source_scenes);
@@ -115,7 +109,9 @@ Vocabulary ReadVocabulary(const std::string& path) {
   }
   const int64_t b = file.ReadIntAttribute("tree_branching");
   const int64_t L = file.ReadIntAttribute("tree_levels");
-  if (b < 2 || L < 1 || Power(static_cast<int>(b), static_cast<int>(L)) > kMaxTreeLeaves) {
+  // Bounds first, so that the casts below cannot wrap.
+  if (b < 2 || b > kMaxTreeLeaves || L < 1 || L > 64 ||
+      TreeLevelNodes(static_cast<int>(b), static_cast<int>(L)) > kMaxTreeLeaves) {
     throw InputError("'" + path + "': invalid tree_branching / tree_levels");
   }
   v.id = file.ReadStringAttribute("vocabulary_id");
@@ -148,7 +144,7 @@ Vocabulary ReadVocabulary(const std::string& path) {
       Eigen::Map<const Eigen::Matrix<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
           f2c.data(), K, L);
   for (int l = 1; l <= L; ++l) {
-    const int64_t nodes = Power(static_cast<int>(b), l);
+    const int64_t nodes = TreeLevelNodes(static_cast<int>(b), l);
     v.tree.centres.push_back(read_centres(LevelGroup(l) + "/centre", nodes));
     v.tree.num_words.push_back(
         h5::ReadUnsigned<int32_t>(file, LevelGroup(l) + "/num_words", {nodes}, {1, 2, 4}));

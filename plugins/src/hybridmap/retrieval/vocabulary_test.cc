@@ -128,6 +128,14 @@ TEST(KMeans, SizeLargerThanDataIsAnError) {
 // The descent's blocks (8 lanes each) and the branching they choose, as
 // documented in vocabulary.h: 16 where its full blocks save more than its
 // later levels cost.
+TEST(TreeLevelNodes, PowersSaturateAboveTheLeafLimit) {
+  EXPECT_EQ(TreeLevelNodes(10, 0), 1);
+  EXPECT_EQ(TreeLevelNodes(16, 2), 256);
+  EXPECT_EQ(TreeLevelNodes(10, 6), kMaxTreeLeaves);
+  EXPECT_EQ(TreeLevelNodes(10, 7), kMaxTreeLeaves + 1);
+  EXPECT_EQ(TreeLevelNodes(1000000, 1000), kMaxTreeLeaves + 1);  // no overflow
+}
+
 TEST(AutoTreeBranching, FewerDescentBlocksTiesToTen) {
   // 352 words, one level: 2 + 3 x ceil(36 / 8) = 17 blocks at 10, 2 + 3 x 3 at 16.
   EXPECT_EQ(TreeDescentBlocks(352, 10, 1, 3), 17);

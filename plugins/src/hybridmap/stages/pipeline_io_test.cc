@@ -4,6 +4,9 @@
 
 #include <filesystem>
 #include <limits>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "hybridmap/io/hdf5.h"
 #include "hybridmap/io/hdf5_small.h"
@@ -234,6 +237,26 @@ TEST_F(PipelineIoTest, OldVocabularyFormatIsNamed) {
   }
   ExpectThrowWith<InputError>([&] { ReadVocabulary(vocabulary_); },
                               {vocabulary_, "format_version 1", "format_version 2"});
+}
+
+// Tree sizes that would wrap an int, or overflow branching^levels, are named
+// as invalid rather than read.
+TEST_F(PipelineIoTest, OutOfRangeTreeSizesAreNamed) {
+  for (const auto& [name, value] :
+       std::vector<std::pair<const char*, int64_t>>{{"tree_levels", (int64_t{1} << 32) + 1},
+                                                    {"tree_branching", (int64_t{1} << 32) + 10},
+                                                    {"tree_levels", 40}}) {
+    const std::string copy = dir_.File("out_of_range.h5");
+    std::filesystem::copy_file(vocabulary_, copy,
+                               std::filesystem::copy_options::overwrite_existing);
+    {
+      h5::File f = h5::File::OpenReadWrite(copy);
+      f.WriteAttribute(name, value);
+      f.Close();
+    }
+    ExpectThrowWith<InputError>([&] { ReadVocabulary(copy); },
+                                {copy, "invalid tree_branching / tree_levels"});
+  }
 }
 
 }  // namespace
