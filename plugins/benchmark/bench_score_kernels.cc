@@ -64,7 +64,9 @@ __attribute__((target("avx2"), noinline)) int64_t PeakAvx2(int64_t iterations) {
 // GCC 12 reports its own _mm512_undefined_*() placeholders inside the AVX-512
 // intrinsics as uninitialized (a false positive; as in quantized_words.cc).
 #pragma GCC diagnostic push
+#if !defined(__clang__)  // GCC only: clang has no -Wmaybe-uninitialized
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #pragma GCC diagnostic ignored "-Wuninitialized"
 __attribute__((target("avx512f,avx512bw,avx512vnni"), noinline)) int64_t PeakAvx512Vnni(
     int64_t iterations) {

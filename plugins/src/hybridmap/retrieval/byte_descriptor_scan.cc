@@ -47,7 +47,9 @@ struct TopTwo {
 
 #if HYBRIDMAP_X86_KERNELS
 #pragma GCC diagnostic push
+#if !defined(__clang__)  // GCC only: clang has no -Wmaybe-uninitialized
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #pragma GCC diagnostic ignored "-Wuninitialized"
 
 #define HYBRIDMAP_AVX512_VNNI __attribute__((target("avx512f,avx512bw,avx512vnni")))

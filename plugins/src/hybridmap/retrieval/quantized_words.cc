@@ -153,7 +153,9 @@ void ScoreAllAvx2(const int16_t* blocks, const int32_t* norms, int64_t num_block
 // GCC 12 reports its own _mm*_undefined_*() placeholders inside the AVX-512
 // intrinsics as (maybe-)uninitialized (a false positive).
 #pragma GCC diagnostic push
+#if !defined(__clang__)  // GCC only: clang has no -Wmaybe-uninitialized
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #pragma GCC diagnostic ignored "-Wuninitialized"
 
 #define HYBRIDMAP_AVX512_VNNI __attribute__((target("avx512f,avx512bw,avx512vnni")))
