@@ -12,7 +12,9 @@ shared, so per query it takes the least time of the repetitions for every
 stage and reports the median over queries of those (plus the plain median of
 each run, the thread CPU time and the load average). On every map of
 `--scenes` x `--budgets` it compares registrations and poses of the candidate
-with the baseline (and with the exact scan). It then runs
+with the baseline (and with the exact scan): poses.txt identical, or the
+largest centre and rotation difference over the queries both register and
+the queries only one of them registers. It then runs
 `bin/benchmark/bench_score_kernels` (beside the candidate's `localize`) with
 the timed map's full points, the median query's features and the vocabulary's
 words and tree: `floor_ms` is the time the descriptor products of one such
