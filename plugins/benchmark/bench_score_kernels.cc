@@ -163,8 +163,7 @@ int main(int argc, char** argv) {
     const TreeWordAssigner assigner(centres, tree, descent);
     const ScoreKernel used = scan.kernel();
     // Comparisons of one descent (see above).
-    double per_level = 1;
-    for (int l = 1; l < levels; ++l) per_level *= branching;
+    const double per_level = static_cast<double>(TreeLevelNodes(branching, levels - 1));
     const double descent_comparisons =
         branching + (levels - 1) * descent.beam * branching +
         descent.beam * static_cast<double>(words) / (per_level * branching);

@@ -93,7 +93,7 @@ def localize(binary: Path, results: Path, scene: str, method: str, budget: str, 
         sys.exit(f"{binary} failed on {scene} {method} {budget}: {done.stderr.strip()}")
     with open(out.with_suffix(".csv"), newline="") as f:
         rows = list(csv.DictReader(f))
-    return rows, out.with_suffix(".txt").read_text(), descriptor_kernel(done.stderr)
+    return rows, out.with_suffix(".txt"), descriptor_kernel(done.stderr)
 
 
 def descriptor_kernel(stderr: str) -> str:
@@ -245,11 +245,7 @@ def main() -> None:
                         extra,
                     )
                 base = got.get("baseline")
-                same = (
-                    ""
-                    if base is None
-                    else pose_differences(Path(tmp) / "all-baseline.txt", Path(tmp) / "all-candidate.txt")
-                )
+                same = "" if base is None else pose_differences(base[1], got["candidate"][1])
                 print(
                     f"{scene:<10} {budget:>7} {len(got['candidate'][0]):>7} {registered(got['candidate'][0]):>9} "
                     f"{registered(got['exact'][0]):>6} {registered(base[0]) if base else '-':>8}  {same}"

@@ -125,9 +125,6 @@ TEST(KMeans, SizeLargerThanDataIsAnError) {
                               {"vocabulary.size = 7", "6"});
 }
 
-// The descent's blocks (8 lanes each) and the branching they choose, as
-// documented in vocabulary.h: 16 where its full blocks save more than its
-// later levels cost.
 TEST(TreeLevelNodes, PowersSaturateAboveTheLeafLimit) {
   EXPECT_EQ(TreeLevelNodes(10, 0), 1);
   EXPECT_EQ(TreeLevelNodes(16, 2), 256);
@@ -136,6 +133,9 @@ TEST(TreeLevelNodes, PowersSaturateAboveTheLeafLimit) {
   EXPECT_EQ(TreeLevelNodes(1000000, 1000), kMaxTreeLeaves + 1);  // no overflow
 }
 
+// The descent's blocks (8 lanes each) and the branching they choose, as
+// documented in vocabulary.h: 16 where its full blocks save more than its
+// later levels cost.
 TEST(AutoTreeBranching, FewerDescentBlocksTiesToTen) {
   // 352 words, one level: 2 + 3 x ceil(36 / 8) = 17 blocks at 10, 2 + 3 x 3 at 16.
   EXPECT_EQ(TreeDescentBlocks(352, 10, 1, 3), 17);
