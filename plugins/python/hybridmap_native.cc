@@ -200,6 +200,7 @@ NB_MODULE(_native, m) {
       .def_ro("num_unique_matches", &QueryResult::num_unique_matches)
       .def_ro("num_multi_matches", &QueryResult::num_multi_matches)
       .def_ro("num_inliers", &QueryResult::num_inliers)
+      .def_ro("num_unique_inliers", &QueryResult::num_unique_inliers)
       .def_ro("num_ransac_iterations", &QueryResult::num_ransac_iterations)
       .def_ro("ms_words", &QueryResult::ms_words)
       .def_ro("ms_matching", &QueryResult::ms_matching)

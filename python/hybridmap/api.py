@@ -178,6 +178,7 @@ class LocalizationResult:
     num_unique_matches: int
     num_multi_matches: int
     num_inliers: int
+    num_unique_inliers: int  # inliers via a unique match (a full point)
     num_ransac_iterations: int
     inliers: Inliers
     timings: dict[str, float]  # milliseconds: words, matching, ransac, refinement, total
@@ -198,6 +199,7 @@ class LocalizationResult:
             "num_unique_matches": self.num_unique_matches,
             "num_multi_matches": self.num_multi_matches,
             "num_inliers": self.num_inliers,
+            "num_unique_inliers": self.num_unique_inliers,
             "num_ransac_iterations": self.num_ransac_iterations,
             "timings_ms": {k: round(v, 3) for k, v in self.timings.items()},
             "error": self.error or None,
@@ -455,6 +457,7 @@ class Map:
             num_unique_matches=raw.num_unique_matches,
             num_multi_matches=raw.num_multi_matches,
             num_inliers=raw.num_inliers,
+            num_unique_inliers=raw.num_unique_inliers,
             num_ransac_iterations=raw.num_ransac_iterations,
             inliers=Inliers(feature, kp[feature] if len(feature) else np.zeros((0, 2), np.float32), raw.inlier_xyz),
             timings={

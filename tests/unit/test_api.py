@@ -60,6 +60,7 @@ def test_results_equal_the_localize_binary(tiny, tiny_map):
         assert result.num_unique_matches == int(row["unique_matches"])
         assert result.num_multi_matches == int(row["multi_matches"])
         assert result.num_inliers == int(row["inliers"])
+        assert result.num_unique_inliers == int(row["unique_inliers"]) <= result.num_inliers
         assert result.num_ransac_iterations == int(row["ransac_iterations"])
         assert result.rejection == row["rejection"], name
         assert bool(result.rejection) == (not result.registered and not result.error), name

@@ -32,6 +32,8 @@ def test_outputs_follow_their_formats(tiny):
     assert {row["name"] for row in rows if row["registered"] == "1"} == set(poses)
     for row in rows:
         assert int(row["features"]) > 100 and float(row["ms_total"]) > 0
+        # Inliers via full points (unique matches) are among the inlier features.
+        assert 0 <= int(row["unique_inliers"]) <= min(int(row["inliers"]), int(row["unique_matches"]))
 
 
 def test_map_within_budget(tiny):

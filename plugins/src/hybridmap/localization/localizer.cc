@@ -21,6 +21,7 @@ void RecordPose(const AbsolutePoseResult& pose, int64_t min_num_inliers, QueryRe
   r->ms_refinement = pose.refinement_ms;
   r->num_ransac_iterations = static_cast<int64_t>(pose.num_trials);
   r->num_inliers = static_cast<int64_t>(pose.num_inliers);
+  r->num_unique_inliers = static_cast<int64_t>(pose.num_unique_inliers);
   r->cam_from_world = pose.cam_from_world;
   r->focal_px = pose.focal_px;
   r->registered = pose.success && r->num_inliers >= min_num_inliers;

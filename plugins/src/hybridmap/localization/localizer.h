@@ -93,6 +93,7 @@ struct QueryResult {
   int64_t num_2d3d_matches = 0, num_3d2d_matches = 0;  // active_search, before the pre-filter
   int64_t num_prefiltered = 0;                         // active_search: removed by the pre-filter
   int64_t num_inliers = 0;
+  int64_t num_unique_inliers = 0;  // of which via their unique match (a full point)
   int64_t num_ransac_iterations = 0;
   double ms_words = 0, ms_matching = 0, ms_ransac = 0, ms_refinement = 0, ms_total = 0;
   double cpu_ms_total = 0;  // CPU time of the thread for the whole query (shared machines)

@@ -184,12 +184,12 @@ TEST(Localizer, RegistersGoodQueriesAndReportsBadOnes) {
   ASSERT_EQ(results.size(), 5u);
   for (const auto& r : results) {
     std::printf(
-        "[Localizer] %-20s reg=%d feat=%ld unique=%ld multi=%ld inl=%ld it=%ld focal=%.1f ms=%.2f "
-        "%s\n",
+        "[Localizer] %-20s reg=%d feat=%ld unique=%ld multi=%ld inl=%ld (unique %ld) it=%ld "
+        "focal=%.1f ms=%.2f %s\n",
         r.name.c_str(), r.registered, static_cast<long>(r.num_features),
         static_cast<long>(r.num_unique_matches), static_cast<long>(r.num_multi_matches),
-        static_cast<long>(r.num_inliers), static_cast<long>(r.num_ransac_iterations), r.focal_px,
-        r.ms_total, r.error.c_str());
+        static_cast<long>(r.num_inliers), static_cast<long>(r.num_unique_inliers),
+        static_cast<long>(r.num_ransac_iterations), r.focal_px, r.ms_total, r.error.c_str());
   }
   for (int q = 0; q < 2; ++q) {
     const QueryResult& r = results[q];
@@ -198,6 +198,10 @@ TEST(Localizer, RegistersGoodQueriesAndReportsBadOnes) {
     EXPECT_GE(r.num_unique_matches, 100);  // N_t = 100 stops VPS
     EXPECT_GT(r.num_multi_matches, 100);
     EXPECT_GE(r.num_inliers, 200);  // unique + multi-match inliers
+    // Both kinds support the pose; a unique inlier is a unique match.
+    EXPECT_GT(r.num_unique_inliers, 0);
+    EXPECT_LT(r.num_unique_inliers, r.num_inliers);
+    EXPECT_LE(r.num_unique_inliers, r.num_unique_matches);
     EXPECT_LT(RotationErrorRad(r.cam_from_world.rotation, w.gt[q].rotation) * 180.0 / M_PI, 0.1);
     EXPECT_LT((r.cam_from_world.Center() - w.gt[q].Center()).norm(), 0.05);
   }
@@ -584,6 +588,7 @@ TEST(LocalizeQuery, EqualsTheStageAndRecordsInliers) {
     EXPECT_EQ(r.registered, e.registered) << q;
     EXPECT_EQ(r.error, e.error);
     EXPECT_EQ(r.num_inliers, e.num_inliers);
+    EXPECT_EQ(r.num_unique_inliers, e.num_unique_inliers);
     EXPECT_EQ(r.num_ransac_iterations, e.num_ransac_iterations);
     EXPECT_EQ(r.cam_from_world.translation, e.cam_from_world.translation);
     EXPECT_EQ(r.inlier_feature, e.inlier_feature);

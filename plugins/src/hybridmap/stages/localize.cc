@@ -90,17 +90,18 @@ void WriteLocalizationCsv(const std::string& path, const std::vector<QueryResult
   {
     std::ofstream f(out.temp_path());
     if (!f) throw OutputError("cannot write '" + out.temp_path() + "'");
-    f << "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations,"
+    f << "name,registered,features,unique_matches,multi_matches,inliers,unique_inliers,"
+         "ransac_iterations,"
          "ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,cpu_ms_total,focal_px,error,"
          "rejection\n";
     for (const QueryResult& r : results) {
       f << CsvField(r.name) << ',' << (r.registered ? 1 : 0) << ',' << r.num_features << ','
         << r.num_unique_matches << ',' << r.num_multi_matches << ',' << r.num_inliers << ','
-        << r.num_ransac_iterations << ',' << Fixed(r.ms_words, 3) << ',' << Fixed(r.ms_matching, 3)
-        << ',' << Fixed(r.ms_ransac, 3) << ',' << Fixed(r.ms_refinement, 3) << ','
-        << Fixed(r.ms_total, 3) << ',' << Fixed(r.cpu_ms_total, 3) << ','
-        << (r.registered ? Fixed(r.focal_px, 2) : std::string()) << ',' << CsvField(r.error) << ','
-        << CsvField(r.rejection) << '\n';
+        << r.num_unique_inliers << ',' << r.num_ransac_iterations << ',' << Fixed(r.ms_words, 3)
+        << ',' << Fixed(r.ms_matching, 3) << ',' << Fixed(r.ms_ransac, 3) << ','
+        << Fixed(r.ms_refinement, 3) << ',' << Fixed(r.ms_total, 3) << ','
+        << Fixed(r.cpu_ms_total, 3) << ',' << (r.registered ? Fixed(r.focal_px, 2) : std::string())
+        << ',' << CsvField(r.error) << ',' << CsvField(r.rejection) << '\n';
     }
     f.flush();
     if (!f) throw OutputError("failed writing '" + out.temp_path() + "'");

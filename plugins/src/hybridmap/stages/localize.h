@@ -16,7 +16,7 @@ namespace hybridmap {
 void WritePoses(const std::string& path, const std::vector<QueryResult>& results);
 // One row per query, atomic; columns:
 // name,registered,features,unique_matches,multi_matches,inliers,
-// ransac_iterations,ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,
+// unique_inliers,ransac_iterations,ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,
 // cpu_ms_total,focal_px (registered queries: the given focal, or P4Pf's estimate for
 // guessed cameras; empty otherwise),error,rejection (QueryResult::rejection)
 void WriteLocalizationCsv(const std::string& path, const std::vector<QueryResult>& results);
