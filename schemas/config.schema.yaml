@@ -1016,18 +1016,20 @@ properties:
       max_rotation_uncertainty_deg:
         type: number
         minimum: 0
-        default: 3.0
+        default: 1.5
         description: >
           Pose acceptance: with the inlier whose removal matters most left
           out, the rotation's standard deviation about its least determined
-          axis at 1 px reprojection noise (Gauss-Newton covariance of the
-          inliers) must be at most this many degrees; 0 disables the check.
-          Near the 12-inlier threshold the inliers can lie on one small,
-          nearly planar patch that leaves the rotation free but for one
-          wrong match, which then pins a wrong pose. On the shared scenes'
-          maps of every method at 0.05-10% it rejected the one pose more than
-          5 degrees off and 3 of 2,361 correct ones
-          (LeaveOneOutRotationStdDeg in estimators/absolute_pose.h).
+          axis (Gauss-Newton covariance of the inliers) at the reprojection
+          noise the inliers show, but at least 0.5 px, must be at most this
+          many degrees; 0 disables the check. Near the 12-inlier threshold
+          the inliers can lie on one small, nearly planar patch that leaves
+          the rotation free but for one wrong match, which then pins a wrong
+          pose; such poses fit their inliers loosely. On the shared scenes'
+          maps of all four methods (both grids of bench_operating_point.py)
+          it refuses 7 of the 14 poses more than 0.5 m / 5 degrees off and 22
+          of about 7,400 correct ones (LeaveOneOutRotationStdDeg and
+          InlierReprojectionNoisePx in estimators/absolute_pose.h).
       refine:
         type: boolean
         default: true

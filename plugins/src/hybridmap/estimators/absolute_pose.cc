@@ -305,6 +305,28 @@ double LeaveOneOutRotationStdDeg(const CameraPose& cam_from_world, double focal_
   return std::sqrt(worst) * 180.0 / EIGEN_PI;
 }
 
+double InlierReprojectionNoisePx(const QueryCamera& camera,
+                                 const std::vector<Eigen::Vector2d>& points2D_px,
+                                 const std::vector<Eigen::Vector3d>& points3D,
+                                 const std::vector<char>& inlier_mask,
+                                 const CameraPose& cam_from_world, double focal_ratio) {
+  const size_t n = std::min({inlier_mask.size(), points2D_px.size(), points3D.size()});
+  const double focal = camera.MeanFocal();
+  double sum = 0.0;
+  size_t count = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (!inlier_mask[i]) continue;
+    const Eigen::Vector3d p = cam_from_world.Transform(points3D[i]);
+    if (!(p.z() > 0.0)) continue;
+    const Eigen::Vector2d r =
+        focal * (focal_ratio * p.hnormalized() - camera.ImageToNormalized(points2D_px[i]));
+    sum += r.squaredNorm();
+    ++count;
+  }
+  if (count <= 3) return 0.0;
+  return std::sqrt(sum / static_cast<double>(2 * count - 6));
+}
+
 std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,
                                 const std::vector<Eigen::Vector2d>& points2D_px,
                                 const std::vector<Eigen::Vector3d>& points3D,
@@ -344,18 +366,23 @@ std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryC
   if (spread < min_spread)
     return "spread: inlier keypoints spread " + std::to_string(spread) + " px < " +
            std::to_string(min_spread) + " px";
-  if (options.max_rotation_uncertainty_deg > 0.0) {
-    const double uncertainty = LeaveOneOutRotationStdDeg(
-        cam_from_world, camera.MeanFocal() * focal_ratio, points3D, inlier_mask);
-    if (!(uncertainty <= options.max_rotation_uncertainty_deg))
-      return "determinacy: the rotation's deviation without the most influential inlier is " +
-             std::to_string(uncertainty) + " deg at 1 px > " +
-             std::to_string(options.max_rotation_uncertainty_deg) + " deg";
-  }
   if (!(focal_ratio >= options.p4pf.min_focal && focal_ratio <= options.p4pf.max_focal))
     return "focal: " + std::to_string(focal_ratio) + " x the prior, outside [" +
            std::to_string(options.p4pf.min_focal) + ", " + std::to_string(options.p4pf.max_focal) +
            "]";
+  if (options.max_rotation_uncertainty_deg > 0.0) {
+    const double noise = InlierReprojectionNoisePx(camera, points2D_px, points3D, inlier_mask,
+                                                   cam_from_world, focal_ratio);
+    const double scale = std::max(noise, kMinReprojectionNoisePx);
+    const double uncertainty =
+        scale * LeaveOneOutRotationStdDeg(cam_from_world, camera.MeanFocal() * focal_ratio,
+                                          points3D, inlier_mask);
+    if (!(uncertainty <= options.max_rotation_uncertainty_deg))
+      return "determinacy: the rotation's deviation without the most influential inlier is " +
+             std::to_string(uncertainty) + " deg at " + std::to_string(scale) +
+             " px reprojection noise > " + std::to_string(options.max_rotation_uncertainty_deg) +
+             " deg";
+  }
   return "";
 }
 

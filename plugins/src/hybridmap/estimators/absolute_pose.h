@@ -189,13 +189,20 @@ struct AbsolutePoseOptions {
   // inlier keypoints, as a fraction of the image's shorter side (standard
   // deviation along their narrowest direction).
   double min_inlier_spread = 0.02;
-  // Acceptance: largest LeaveOneOutRotationStdDeg of the final pose, degrees
-  // at 1 px reprojection noise; 0 disables the check. 3: on the shared
-  // scenes' maps of every method at 0.05-10% (tests/benchmarks/
-  // bench_operating_point.py, both grids) it rejected the one pose more than
-  // 5 degrees off and 3 of 2,361 correct ones; on hybrid maps with compressed
-  // points chosen to cover the images, 4 of 8 poses off and 1 of 436 correct.
-  double max_rotation_uncertainty_deg = 3.0;
+  // Acceptance: largest rotation deviation of the final pose, degrees:
+  // LeaveOneOutRotationStdDeg (at 1 px) times the reprojection noise its
+  // inliers show, InlierReprojectionNoisePx, but at least
+  // kMinReprojectionNoisePx; 0 disables the check. 1.5: a pose that fits
+  // its inliers within 0.5 px keeps the 3 degrees at 1 px of the check
+  // before it took the noise into account. On the shared scenes' maps of all
+  // four methods (both grids of tests/benchmarks/bench_operating_point.py)
+  // it refuses 7 of the 14 hybrid poses more than 0.5 m / 5 degrees off and
+  // 22 of about 7,400 correct poses of all methods; 3 degrees at 1 px
+  // refused none of the 14, 1.5 degrees at 1 px 7 of them and 90 correct
+  // poses. The wrong poses fit their inliers loosely (0.9-1.4 px against a
+  // median of 0.54 px for the correct hybrid poses), as an ill-determined
+  // pose pulled onto a few wrong matches does.
+  double max_rotation_uncertainty_deg = 1.5;
   void Check() const;
 };
 
@@ -226,16 +233,19 @@ struct AbsolutePoseResult {
 //      one patch is ill-conditioned, and wrong matches that agree with a
 //      wrong pose by chance concentrate where a wrong hypothesis projects
 //      many points (e.g. a far-away camera);
-//   4. determinacy: LeaveOneOutRotationStdDeg of the inliers is at most
+//   4. focal (unknown focal only; focal_ratio = estimated / prior, 1 when
+//      known): within [p4pf.min_focal, p4pf.max_focal];
+//   5. determinacy: LeaveOneOutRotationStdDeg of the inliers, scaled by
+//      max(InlierReprojectionNoisePx, kMinReprojectionNoisePx), is at most
 //      max_rotation_uncertainty_deg (0: not checked). Near the 12-inlier
 //      threshold the inliers can lie on one small, nearly planar patch that
 //      leaves the rotation free but for one further inlier, a wrong match
 //      that pins a wrong pose: templeRing query R0018 at 1.5% registered
 //      11.7 degrees off with 12 inliers, 11 of them on a patch that the
-//      true pose fits as well; the rotation's deviation is 0.7 degrees with
-//      all 12 and 3.4 without the thirteenth point;
-//   5. focal (unknown focal only; focal_ratio = estimated / prior, 1 when
-//      known): within [p4pf.min_focal, p4pf.max_focal].
+//      true pose fits as well; the rotation's deviation (at 1 px) is 0.7
+//      degrees with all 12 and 3.4 without the thirteenth point. Scaled by
+//      the noise, because a pose that fits its inliers loosely is less
+//      determined than 1 px assumes.
 // Otherwise the reason is returned. points2D_px are pixels, one per datum.
 std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,
                                 const std::vector<Eigen::Vector2d>& points2D_px,
@@ -255,6 +265,22 @@ std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryC
 double LeaveOneOutRotationStdDeg(const CameraPose& cam_from_world, double focal_px,
                                  const std::vector<Eigen::Vector3d>& points3D,
                                  const std::vector<char>& inlier_mask);
+
+// The reprojection noise a pose's inliers show, pixels: the a-posteriori
+// standard deviation sqrt(sum |r_i|^2 / (2 n - 6)) of the n inliers in front
+// of the camera (6 pose parameters), r_i = MeanFocal * (focal_ratio *
+// pi(R X_i + t) - x_i) for the undistorted normalised keypoint x_i (the
+// refinement's residual). 0 with n <= 3.
+double InlierReprojectionNoisePx(const QueryCamera& camera,
+                                 const std::vector<Eigen::Vector2d>& points2D_px,
+                                 const std::vector<Eigen::Vector3d>& points3D,
+                                 const std::vector<char>& inlier_mask,
+                                 const CameraPose& cam_from_world, double focal_ratio);
+
+// Floor of the noise that scales the determinacy check: a pose that fits its
+// inliers more tightly than SIFT keypoints are located is not determined
+// better than they are.
+inline constexpr double kMinReprojectionNoisePx = 0.5;
 
 // Sampling weights of matches with Lowe ratios `ratios` (d1 / d2 of
 // descriptor distances, below `ratio_test`): max(floor, (1 - ratio /

@@ -458,10 +458,10 @@ TEST(LocalizeTool, WritesPosesAndCsv) {
   std::vector<std::string> rows;
   while (std::getline(c, line)) rows.push_back(line);
   ASSERT_EQ(rows.size(), 6u);
-  EXPECT_EQ(
-      rows[0],
-      "name,registered,features,unique_matches,multi_matches,inliers,ransac_iterations,ms_words,"
-      "ms_matching,ms_ransac,ms_refinement,ms_total,cpu_ms_total,focal_px,error,rejection");
+  EXPECT_EQ(rows[0],
+            "name,registered,features,unique_matches,multi_matches,inliers,unique_inliers,"
+            "ransac_iterations,ms_words,ms_matching,ms_ransac,ms_refinement,ms_total,cpu_ms_total,"
+            "focal_px,error,rejection");
   EXPECT_EQ(rows[1].rfind("query_known.jpg,1,", 0), 0u);
   EXPECT_EQ(rows[3].rfind("query_empty.jpg,0,0,", 0), 0u);
   EXPECT_NE(rows[3].find("no features"), std::string::npos);

@@ -110,8 +110,8 @@ void ForEachLocalizationOption(Visitor&& visit) {
       "image side");
   HYBRIDMAP_LOCALIZATION_OPTION(
       "localization.max_rotation_uncertainty_deg", pose.max_rotation_uncertainty_deg,
-      "pose acceptance: largest rotation deviation (degrees at 1 px) with the most influential "
-      "inlier left out; 0: not checked");
+      "pose acceptance: largest rotation deviation (degrees, at the inliers' reprojection noise, "
+      "at least 0.5 px) with the most influential inlier left out; 0: not checked");
   HYBRIDMAP_LOCALIZATION_OPTION(
       "localization.refine", pose.refine,
       "Levenberg-Marquardt refinement of the best pose on its inliers, then recount");

@@ -610,9 +610,11 @@ TEST(PoseAcceptance, SpreadCheiralityAndFocal) {
                 .find("spread"),
             std::string::npos);
   options.min_inlier_spread = 0.0;
+  options.max_rotation_uncertainty_deg = 0.0;  // the patch is not where the points project
   EXPECT_EQ(CheckPoseAcceptance(options, camera, patch, problem.points3D, mask, 40, 3,
                                 problem.cam_from_world, 1.0),
             "");
+  options.max_rotation_uncertainty_deg = AbsolutePoseOptions().max_rotation_uncertainty_deg;
   // An inlier behind the camera.
   std::vector<Eigen::Vector3d> behind = problem.points3D;
   behind[3] = problem.cam_from_world.rotation.transpose() *
@@ -654,9 +656,11 @@ TEST(PoseAcceptance, DeterminacyRejectsAPosePinnedByOneInlier) {
   std::printf("[Determinacy] patch %.2f, patch + 1 point %.2f, patch + 3 points %.2f deg\n",
               patch_only, one_pin, three_pins);
   AbsolutePoseOptions options;
-  EXPECT_GT(patch_only, options.max_rotation_uncertainty_deg);
-  EXPECT_GT(one_pin, options.max_rotation_uncertainty_deg);
-  EXPECT_LT(three_pins, options.max_rotation_uncertainty_deg);
+  // The largest deviation at 1 px that a pose fitting its inliers exactly may have.
+  const double tight = options.max_rotation_uncertainty_deg / kMinReprojectionNoisePx;
+  EXPECT_GT(patch_only, tight);
+  EXPECT_GT(one_pin, tight);
+  EXPECT_LT(three_pins, tight);
   // Outliers of the mask and points behind the camera do not count.
   std::vector<char> mask = all(braced);
   mask[12] = mask[13] = 0;
@@ -678,6 +682,47 @@ TEST(PoseAcceptance, DeterminacyRejectsAPosePinnedByOneInlier) {
   EXPECT_EQ(CheckPoseAcceptance(options, camera, px, pinned, all(pinned), 12, 3, pose, 1.0), "");
   options.max_rotation_uncertainty_deg = -1.0;
   EXPECT_THROW(options.Check(), std::invalid_argument);
+}
+
+// The determinacy check scales the deviation by the noise the inliers show:
+// the braced patch passes when the pose fits it exactly and is refused when
+// its keypoints sit 2 px off the pose's projections.
+TEST(PoseAcceptance, DeterminacyScalesWithTheInliersReprojectionNoise) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> on_patch(-0.008, 0.008);
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 11; ++i) points.emplace_back(on_patch(rng), on_patch(rng), 0.6);
+  points.emplace_back(0.03, -0.04, 0.66);
+  points.emplace_back(-0.04, 0.03, 0.55);
+  points.emplace_back(0.04, 0.04, 0.7);
+  const double focal = 1500.0;
+  const QueryCamera camera = MakePinhole(focal);
+  const CameraPose pose;
+  const std::vector<char> mask(points.size(), 1);
+  std::vector<Eigen::Vector2d> exact, off;
+  for (size_t i = 0; i < points.size(); ++i) {
+    exact.push_back(focal * points[i].hnormalized() + Eigen::Vector2d(320.0, 240.0));
+    off.push_back(exact.back() + Eigen::Vector2d(i % 2 ? 2.0 : -2.0, 0.0));
+  }
+  const double n = static_cast<double>(points.size());
+  EXPECT_NEAR(InlierReprojectionNoisePx(camera, exact, points, mask, pose, 1.0), 0.0, 1e-9);
+  EXPECT_NEAR(InlierReprojectionNoisePx(camera, off, points, mask, pose, 1.0),
+              2.0 * std::sqrt(n / (2.0 * n - 6.0)), 1e-9);
+  // Outliers of the mask do not count, nor do 3 inliers or fewer (no redundancy).
+  std::vector<char> first_four(points.size(), 0);
+  std::fill(first_four.begin(), first_four.begin() + 4, 1);
+  EXPECT_NEAR(InlierReprojectionNoisePx(camera, off, points, first_four, pose, 1.0),
+              2.0 * std::sqrt(4.0 / 2.0), 1e-9);
+  EXPECT_EQ(InlierReprojectionNoisePx(camera, off, points, {1, 1, 1}, pose, 1.0), 0.0);
+
+  AbsolutePoseOptions options;
+  options.ransac.min_num_inliers = 12;
+  options.min_inlier_spread = 0.0;
+  EXPECT_EQ(CheckPoseAcceptance(options, camera, exact, points, mask, 14, 3, pose, 1.0), "");
+  const std::string loose =
+      CheckPoseAcceptance(options, camera, off, points, mask, 14, 3, pose, 1.0);
+  EXPECT_NE(loose.find("determinacy"), std::string::npos) << loose;
+  EXPECT_NE(loose.find("px reprojection noise"), std::string::npos) << loose;
 }
 
 TEST(RefineAndRecount, KeepsTheBetterModelAndRecountsForeignSupport) {
