@@ -88,6 +88,7 @@ def test_features_equal_the_binary(server, query):
         np.testing.assert_allclose(got, query["pose"], atol=1e-9)
         assert len(result["inliers"]["keypoints"]) == result["num_inliers"] > 0
         assert len(result["inliers"]["points3D"]) == result["num_inliers"]
+        assert 0 < result["num_unique_inliers"] <= min(result["num_inliers"], result["num_unique_matches"])
         assert {"words", "matching", "ransac", "localize", "request"} <= set(result["timings_ms"])
     # Multipart with raw binary parts, no camera: guessed from the given size.
     files = {
