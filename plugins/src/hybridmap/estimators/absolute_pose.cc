@@ -270,14 +270,8 @@ double LeaveOneOutRotationStdDeg(const CameraPose& cam_from_world, double focal_
     const Eigen::Vector3d rotated = cam_from_world.rotation * points3D[i];
     const Eigen::Vector3d p = rotated + cam_from_world.translation;
     if (!(p.z() > 0.0)) continue;
-    Eigen::Matrix<double, 2, 3> projection;
-    projection << focal_px / p.z(), 0.0, -focal_px * p.x() / (p.z() * p.z()), 0.0, focal_px / p.z(),
-        -focal_px * p.y() / (p.z() * p.z());
-    Eigen::Matrix<double, 3, 6> motion;
-    motion.leftCols<3>() << 0.0, rotated.z(), -rotated.y(), -rotated.z(), 0.0, rotated.x(),
-        rotated.y(), -rotated.x(), 0.0;  // -[R X]_x
-    motion.rightCols<3>().setIdentity();
-    jacobians.push_back(projection * motion);
+    jacobians.push_back(
+        ReprojectionJacobian(rotated, p.x() / p.z(), p.y() / p.z(), focal_px / p.z()));
     normal.noalias() += jacobians.back().transpose() * jacobians.back();
   }
   if (jacobians.size() < 4) return kInfinite;
@@ -311,20 +305,20 @@ double InlierReprojectionNoisePx(const QueryCamera& camera,
                                  const std::vector<char>& inlier_mask,
                                  const CameraPose& cam_from_world, double focal_ratio) {
   const size_t n = std::min({inlier_mask.size(), points2D_px.size(), points3D.size()});
-  const double focal = camera.MeanFocal();
-  double sum = 0.0;
-  size_t count = 0;
+  std::vector<Eigen::Vector2d> x;
+  std::vector<Eigen::Vector3d> X;
   for (size_t i = 0; i < n; ++i) {
-    if (!inlier_mask[i]) continue;
-    const Eigen::Vector3d p = cam_from_world.Transform(points3D[i]);
-    if (!(p.z() > 0.0)) continue;
-    const Eigen::Vector2d r =
-        focal * (focal_ratio * p.hnormalized() - camera.ImageToNormalized(points2D_px[i]));
-    sum += r.squaredNorm();
-    ++count;
+    if (!inlier_mask[i] || !(cam_from_world.Transform(points3D[i]).z() > 0.0)) continue;
+    x.push_back(camera.ImageToNormalized(points2D_px[i]));
+    X.push_back(points3D[i]);
   }
-  if (count <= 3) return 0.0;
-  return std::sqrt(sum / static_cast<double>(2 * count - 6));
+  if (x.size() <= 3) return 0.0;
+  // The refinement's residuals, squared and summed (its cost without a robust loss).
+  PoseRefinementOptions squared;
+  squared.loss = "trivial";
+  const double sum = PoseRefinementCost(squared, x.data(), X.data(), x.size(), camera.MeanFocal(),
+                                        cam_from_world, focal_ratio);
+  return std::sqrt(sum / static_cast<double>(2 * x.size() - 6));
 }
 
 std::string CheckPoseAcceptance(const AbsolutePoseOptions& options, const QueryCamera& camera,

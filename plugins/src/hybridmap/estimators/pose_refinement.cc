@@ -78,14 +78,10 @@ double Linearize(const RobustLoss& loss, const Eigen::Vector2d* x, const Eigen::
     const double s = r0 * r0 + r1 * r1;
     cost += loss.Rho(s);
     if (H == nullptr) continue;
-    // dr/dp = a [1 0 -u; 0 1 -v] with a = scale * focal / p_z; dp/dw = -[R X]x
-    // (exp([w]x) R X + t moves by w x R X), dp/dt = I.
-    const double a = scale * focal * iz;
+    const Eigen::Matrix<double, 2, 6> J = ReprojectionJacobian(RX, u, v, scale * focal * iz);
     Vector<kDim> J0, J1;
-    J0.template head<6>() << a * (-u * RX.y()), a * (RX.z() + u * RX.x()), a * (-RX.y()), a, 0.0,
-        -a * u;
-    J1.template head<6>() << a * (-RX.z() - v * RX.y()), a * (v * RX.x()), a * RX.x(), 0.0, a,
-        -a * v;
+    J0.template head<6>() = J.row(0).transpose();
+    J1.template head<6>() = J.row(1).transpose();
     if constexpr (kDim == 7) {
       J0(6) = scale * u;
       J1(6) = scale * v;

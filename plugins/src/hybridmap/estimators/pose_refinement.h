@@ -50,6 +50,19 @@ double PoseRefinementCost(const PoseRefinementOptions& options, const Eigen::Vec
                           const Eigen::Vector3d* points3D, size_t n, double residual_scale,
                           const CameraPose& cam_from_world, double focal);
 
+// Derivative of a reprojection residual a * p_z * (pi(p) - x) by the pose,
+// at p = RX + t with RX = R X: rows of dr / d(w, t) for cam_from_world
+// (exp([w]x) R, t + dt) at w = 0, i.e. a [1 0 -u; 0 1 -v] [-[RX]x | I] with
+// (u, v) = pi(p) and a = (pixels per normalised unit) / p_z. The refinement's
+// Jacobian and the determinacy check's (LeaveOneOutRotationStdDeg).
+inline Eigen::Matrix<double, 2, 6> ReprojectionJacobian(const Eigen::Vector3d& RX, double u,
+                                                        double v, double a) {
+  Eigen::Matrix<double, 2, 6> J;
+  J << a * (-u * RX.y()), a * (RX.z() + u * RX.x()), a * (-RX.y()), a, 0.0, -a * u,
+      a * (-RX.z() - v * RX.y()), a * (v * RX.x()), a * RX.x(), 0.0, a, -a * v;
+  return J;
+}
+
 // Refines cam_from_world (and *focal if refine_focal) by minimising
 // PoseRefinementCost: rotation updates on the left (R <- exp([w]x) R),
 // translation and focal additive, focal kept above 1e-6 of its start.
