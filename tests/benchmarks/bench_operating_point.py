@@ -25,7 +25,8 @@ best_baseline_b90_min_pct the smallest B90 of the best baseline (kcover, kcd
 or random) over the scenes, hybrid_device_kb_at_b90 the largest device bytes
 (map plus its share of the vocabulary, eval.json `device_bytes`) of a hybrid
 map at its B90, median_ms the median ms per query of the hybrid maps at 1.5%
-over all scenes, registered_at_1.5pct the hybrid queries registered at 1.5%
+(the upper middle of the scenes' medians; timed again after the sweep, see
+below), registered_at_1.5pct the hybrid queries registered at 1.5%
 over all scenes ("n/N"), hybrid_poses_off the registered hybrid poses of the
 sweep farther than 0.5 m or 5 degrees from the ground truth over all its
 registered poses ("n/N"). The B90 counts registered queries, as the issue
@@ -41,6 +42,14 @@ ratio target cannot be met on this grid whatever hybrid does); and whether
 hybrid meets the issue-#13 targets (B90 <= 3% and <= 0.6 x the best
 baseline's B90).
 
+The sweep localizes while Snakemake runs other jobs (`--cores`), so its
+times measure the machine's load as much as the localizer. After the sweep
+the hybrid maps at 1.5% are therefore localized again, one at a time, on one
+thread, `--timing-reps` times (default 3; 0 keeps the sweep's times): per
+query the least total time of the runs (features excluded: localize's
+`ms_total`), the median over the scene's queries of all splits. Printed per
+scene beside the sweep's own median, and used for median_ms.
+
 `--budget-basis points` counts the budgets on the point bytes instead
 (sweep.budget_basis: the paper's budget, fixed bytes apart; every map still
 holds the fixed bytes), e.g. with a finer grid:
@@ -52,7 +61,7 @@ Usage:
     .venv/bin/python tests/benchmarks/bench_operating_point.py [--workdir DIR]
         [--scenes fountain entry dtu temple] [--cores 2] [--seed-from DIR]
         [--rerun-triggers ...] [--budget-basis map|points] [--budgets B ...]
-        [--query-split 0|1|2|all]
+        [--query-split 0|1|2|all] [--timing-reps 3] [--report-only]
 
 `--query-split all` runs the three splits, names[0::3], names[1::3] and
 names[2::3], each in WORKDIR/split<K> with its own SfM (`--seed-from DIR`
@@ -86,10 +95,14 @@ import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling benchmarks, also when loaded by path
+from bench_query_speed import localize  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data"
@@ -235,6 +248,24 @@ def mean_device_bytes(workdirs: list[Path], scene: str, method: str, budget: str
     return statistics.mean(found) if found else None
 
 
+def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> list[float]:
+    """Per query of the hybrid maps at `budget` (every split's), the least localize `ms_total` of
+    `reps` runs of the workflow's localize binary, one at a time on one thread; [] without a map."""
+    times = []
+    binary = ROOT / "plugins" / "build" / "bin" / "localize"
+    with tempfile.TemporaryDirectory(prefix="bench-operating-point-") as tmp:
+        for workdir in workdirs:
+            results = workdir / "results"
+            if not (results / scene / "sweep" / "hybrid" / budget / "map.h5").is_file():
+                continue
+            runs = [
+                localize(binary, results, scene, "hybrid", budget, None, Path(tmp) / f"{workdir.name}-{rep}", [])[0]
+                for rep in range(reps)
+            ]
+            times += [min(float(run[q]["ms_total"]) for run in runs) for q in range(len(runs[0]))]
+    return times
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--workdir", type=Path, default=Path("/tmp/hybridmap-bench-operating-point"))
@@ -265,6 +296,18 @@ def main() -> None:
     parser.add_argument(
         "--budgets", type=float, nargs="+", default=BUDGETS, help="fractions (default: the issue's grid, 0.005 ... 0.1)"
     )
+    parser.add_argument(
+        "--timing-reps",
+        type=int,
+        default=3,
+        help="localize the hybrid maps at 1.5%% again this many times after the sweep, one at a time, and take "
+        "each query's least time for median_ms (0: the sweep's times)",
+    )
+    parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="do not run the workflow: report the tables an earlier run left in the work dir(s) (and time its maps)",
+    )
     args = parser.parse_args()
 
     scenes = [s for s in args.scenes if (DATA / SCENES[s] / "images").is_dir()]
@@ -277,7 +320,7 @@ def main() -> None:
         ]
     else:
         splits = [(int(args.query_split), workdir, args.seed_from)]
-    for split, split_workdir, seed_from in splits:
+    for split, split_workdir, seed_from in [] if args.report_only else splits:
         run_split(args, scenes, split, split_workdir, seed_from)
     report(args, scenes, [w for _, w, _ in splits])
 
@@ -368,6 +411,7 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
             f"   (off: registered but beyond {OFF_THRESHOLD.replace('_', ' / ')})"
         )
         sweep = [r for r in rows if r["kind"] == "sweep"]
+        sweep_ms_at_15 = None
         for row in sorted(sweep, key=lambda r: (METHODS.index(r["method"]), float(r["budget"]))):
             if row["status"] != "ok":
                 print(f"  {row['method']:8s} {pct(float(row['budget'])):>7s}   failed: {row['reason']}")
@@ -385,9 +429,21 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
                 f"{float(row['median_rotation_error_deg'] or 'nan'):8.3f} {float(row['median_time_ms']):7.2f}"
             )
             if row["method"] == "hybrid" and float(row["budget"]) == 0.015:
-                ms_at_15.append(float(row["median_time_ms"]))
+                sweep_ms_at_15 = float(row["median_time_ms"])
                 registered_15 += int(row["registered"])
                 queries_15 += int(row["queries"])
+        if sweep_ms_at_15 is not None:
+            quiet = quiet_query_ms(workdirs, scene, "0.015", args.timing_reps) if args.timing_reps > 0 else []
+            ms_at_15.append(statistics.median(quiet) if quiet else sweep_ms_at_15)
+            print(
+                f"  hybrid at 1.5%: median {ms_at_15[-1]:.2f} ms a query"
+                + (
+                    f" (least of {args.timing_reps} runs after the sweep, one at a time, one thread, "
+                    f"{len(quiet)} queries; during the sweep {sweep_ms_at_15:.2f})"
+                    if quiet
+                    else " (during the sweep)"
+                )
+            )
         scene_b90, best = method_b90s(rows, ref_registered)
         print("  B90: " + ", ".join(f"{m} {pct(b)}%" for m, b in scene_b90.items()) + f"; best baseline {pct(best)}%")
         if len(tables) > 1:
