@@ -48,7 +48,8 @@ the hybrid maps at 1.5% are therefore localized again, one at a time, on one
 thread, `--timing-reps` times (default 3; 0 keeps the sweep's times): per
 query the least total time of the runs (features excluded: localize's
 `ms_total`), the median over the scene's queries of all splits. Printed per
-scene beside the sweep's own median, and used for median_ms.
+scene beside the sweep's own median (and whether the runs wrote the sweep's
+poses, as they should), and used for median_ms.
 
 `--budget-basis points` counts the budgets on the point bytes instead
 (sweep.budget_basis: the paper's budget, fixed bytes apart; every map still
@@ -248,22 +249,26 @@ def mean_device_bytes(workdirs: list[Path], scene: str, method: str, budget: str
     return statistics.mean(found) if found else None
 
 
-def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> list[float]:
+def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> tuple[list[float], int]:
     """Per query of the hybrid maps at `budget` (every split's), the least localize `ms_total` of
-    `reps` runs of the workflow's localize binary, one at a time on one thread; [] without a map."""
-    times = []
+    `reps` runs of the workflow's localize binary, one at a time on one thread ([] without a map),
+    and how many of the maps' runs wrote poses other than the sweep's poses.txt (0: the same
+    localization, only timed again)."""
+    times, differing = [], 0
     binary = ROOT / "plugins" / "build" / "bin" / "localize"
     with tempfile.TemporaryDirectory(prefix="bench-operating-point-") as tmp:
         for workdir in workdirs:
             results = workdir / "results"
-            if not (results / scene / "sweep" / "hybrid" / budget / "map.h5").is_file():
+            variant = results / scene / "sweep" / "hybrid" / budget
+            if not (variant / "map.h5").is_file():
                 continue
-            runs = [
-                localize(binary, results, scene, "hybrid", budget, None, Path(tmp) / f"{workdir.name}-{rep}", [])[0]
-                for rep in range(reps)
-            ]
+            runs = []
+            for rep in range(reps):
+                rows, poses, _ = localize(binary, results, scene, "hybrid", budget, None, Path(tmp) / f"run-{rep}", [])
+                runs.append(rows)
+                differing += poses.read_bytes() != (variant / "poses.txt").read_bytes()
             times += [min(float(run[q]["ms_total"]) for run in runs) for q in range(len(runs[0]))]
-    return times
+    return times, differing
 
 
 def main() -> None:
@@ -433,13 +438,16 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
                 registered_15 += int(row["registered"])
                 queries_15 += int(row["queries"])
         if sweep_ms_at_15 is not None:
-            quiet = quiet_query_ms(workdirs, scene, "0.015", args.timing_reps) if args.timing_reps > 0 else []
+            quiet, differing = (
+                quiet_query_ms(workdirs, scene, "0.015", args.timing_reps) if args.timing_reps > 0 else ([], 0)
+            )
             ms_at_15.append(statistics.median(quiet) if quiet else sweep_ms_at_15)
             print(
                 f"  hybrid at 1.5%: median {ms_at_15[-1]:.2f} ms a query"
                 + (
                     f" (least of {args.timing_reps} runs after the sweep, one at a time, one thread, "
-                    f"{len(quiet)} queries; during the sweep {sweep_ms_at_15:.2f})"
+                    f"{len(quiet)} queries; during the sweep {sweep_ms_at_15:.2f}; poses "
+                    + (f"DIFFER from the sweep's in {differing} runs)" if differing else "as in the sweep)")
                     if quiet
                     else " (during the sweep)"
                 )
