@@ -94,49 +94,53 @@ def fixed_sizes(map_path: Path, writer: SmallWriter, tmp: Path) -> tuple[dict, d
     with h5py.File(map_path, "r") as f:
         attrs = dict(f.attrs)
         images = {k: f["images"][k][()] for k in f["images"]}
-        full = {k: f["full"][k] for k in f["full"]}
-        compressed = {k: f["compressed"][k] for k in f["compressed"]}
-        columns = {
-            g: {k: (v.dtype, v.shape[1:]) for k, v in d.items()}
-            for g, d in (("full", full), ("compressed", compressed))
-        }
+        # (dtype, trailing shape) of each point dataset, per group
+        columns = {g: {k: (v.dtype, v.shape[1:]) for k, v in f[g].items()} for g in ("full", "compressed")}
     image_table = np.zeros(len(images["name"]), dtype=table_type(images))
     for name, column in images.items():
         image_table[name] = column
-    full_columns = {k: v for k, v in columns["full"].items() if k != "image_index"}
+    full_columns = [(k, t, s) for k, (t, s) in columns["full"].items() if k != "image_index"]
+    compressed_columns = [(k, t, s) for k, (t, s) in columns["compressed"].items()]
     counts = [k for k, v in attrs.items() if isinstance(v, (int, np.integer)) and k != "format_version"]
 
-    def put_attributes(h, packed: bool) -> None:
+    def attributes(h, packed: bool = False) -> None:
         for name, value in attrs.items():
             if not (packed and name in counts):
                 h.attrs[name] = value
         if packed:
             h.attrs["counts"] = np.array(tuple(attrs[k] for k in counts), dtype=[(k, "<i8") for k in counts])
 
+    def format_4(h) -> None:
+        attributes(h)
+        for name, column in images.items():
+            writer.dataset(h.require_group("images"), name, column.dtype, column.shape, column)
+        for group, group_columns in columns.items():
+            for name, (dtype, tail) in group_columns.items():
+                writer.dataset(h.require_group(group), name, dtype, (0, *tail))
+
     def compound_tables(h) -> None:
         writer.dataset(h, "images", image_table.dtype, image_table.shape, image_table)
-        writer.dataset(h, "full", [(k, t, s) for k, (t, s) in full_columns.items()], (0,))
+        writer.dataset(h, "full", full_columns, (0,))
         writer.dataset(h, "full_image_index", columns["full"]["image_index"][0], (0,))
-        writer.dataset(h, "compressed", [(k, t, s) for k, (t, s) in columns["compressed"].items()], (0,))
+        writer.dataset(h, "compressed", compressed_columns, (0,))
 
+    def image_table_only(h) -> None:
+        blob = np.frombuffer(image_table.tobytes(), dtype=np.uint8)
+        writer.dataset(h, "map", blob.dtype, blob.shape, blob)
+
+    layouts = {
+        "format_4": format_4,
+        "compound_tables": lambda h: (attributes(h), compound_tables(h)),
+        "packed_counts": lambda h: (attributes(h, packed=True), compound_tables(h)),
+        "no_attributes": compound_tables,
+        "image_table_only": image_table_only,
+        "empty_file": lambda h: None,
+    }
     sizes = {}
     for layout in LAYOUTS:
         path = tmp / f"{layout}.h5"
         with writer.create_file(path) as h:
-            if layout == "format_4":
-                put_attributes(h, packed=False)
-                for name, column in images.items():
-                    writer.dataset(h.require_group("images"), name, column.dtype, column.shape, column)
-                for group, group_columns in columns.items():
-                    for name, (dtype, tail) in group_columns.items():
-                        writer.dataset(h.require_group(group), name, dtype, (0, *tail))
-            elif layout in ("compound_tables", "packed_counts", "no_attributes"):
-                if layout != "no_attributes":
-                    put_attributes(h, packed=layout == "packed_counts")
-                compound_tables(h)
-            elif layout == "image_table_only":
-                blob = np.frombuffer(image_table.tobytes(), dtype=np.uint8)
-                writer.dataset(h, "map", blob.dtype, blob.shape, blob)
+            layouts[layout](h)
         sizes[layout] = path.stat().st_size
     facts = {
         "scene": attrs["scene"].decode() if isinstance(attrs["scene"], bytes) else attrs["scene"],

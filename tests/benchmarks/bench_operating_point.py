@@ -103,7 +103,7 @@ from pathlib import Path
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling benchmarks, also when loaded by path
-from bench_query_speed import localize  # noqa: E402
+from bench_query_speed import LOCALIZE, localize  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data"
@@ -251,11 +251,12 @@ def mean_device_bytes(workdirs: list[Path], scene: str, method: str, budget: str
 
 def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> tuple[list[float], int]:
     """Per query of the hybrid maps at `budget` (every split's), the least localize `ms_total` of
-    `reps` runs of the workflow's localize binary, one at a time on one thread ([] without a map),
-    and how many of the maps' runs wrote poses other than the sweep's poses.txt (0: the same
-    localization, only timed again)."""
+    `reps` runs of the workflow's localize binary, one at a time on one thread ([] without a map or
+    with reps 0), and how many of the maps' runs wrote poses other than the sweep's poses.txt (0: the
+    same localization, only timed again)."""
     times, differing = [], 0
-    binary = ROOT / "plugins" / "build" / "bin" / "localize"
+    if reps <= 0:
+        return times, differing
     with tempfile.TemporaryDirectory(prefix="bench-operating-point-") as tmp:
         for workdir in workdirs:
             results = workdir / "results"
@@ -264,7 +265,9 @@ def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> 
                 continue
             runs = []
             for rep in range(reps):
-                rows, poses, _ = localize(binary, results, scene, "hybrid", budget, None, Path(tmp) / f"run-{rep}", [])
+                rows, poses, _ = localize(
+                    LOCALIZE, results, scene, "hybrid", budget, None, Path(tmp) / f"run-{rep}", []
+                )
                 runs.append(rows)
                 differing += poses.read_bytes() != (variant / "poses.txt").read_bytes()
             times += [min(float(run[q]["ms_total"]) for run in runs) for q in range(len(runs[0]))]
@@ -438,20 +441,18 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
                 registered_15 += int(row["registered"])
                 queries_15 += int(row["queries"])
         if sweep_ms_at_15 is not None:
-            quiet, differing = (
-                quiet_query_ms(workdirs, scene, "0.015", args.timing_reps) if args.timing_reps > 0 else ([], 0)
-            )
-            ms_at_15.append(statistics.median(quiet) if quiet else sweep_ms_at_15)
-            print(
-                f"  hybrid at 1.5%: median {ms_at_15[-1]:.2f} ms a query"
-                + (
-                    f" (least of {args.timing_reps} runs after the sweep, one at a time, one thread, "
-                    f"{len(quiet)} queries; during the sweep {sweep_ms_at_15:.2f}; poses "
-                    + (f"DIFFER from the sweep's in {differing} runs)" if differing else "as in the sweep)")
-                    if quiet
-                    else " (during the sweep)"
+            quiet, differing = quiet_query_ms(workdirs, scene, "0.015", args.timing_reps)
+            if quiet:
+                ms_at_15.append(statistics.median(quiet))
+                poses = f"DIFFER from the sweep's in {differing} runs" if differing else "as in the sweep"
+                how = (
+                    f"least of {args.timing_reps} runs after the sweep, one at a time, one thread, {len(quiet)} "
+                    f"queries; during the sweep {sweep_ms_at_15:.2f}; poses {poses}"
                 )
-            )
+            else:
+                ms_at_15.append(sweep_ms_at_15)
+                how = "during the sweep"
+            print(f"  hybrid at 1.5%: median {ms_at_15[-1]:.2f} ms a query ({how})")
         scene_b90, best = method_b90s(rows, ref_registered)
         print("  B90: " + ", ".join(f"{m} {pct(b)}%" for m, b in scene_b90.items()) + f"; best baseline {pct(best)}%")
         if len(tables) > 1:

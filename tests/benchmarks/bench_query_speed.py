@@ -67,6 +67,8 @@ from hybridmap.api import find_vocabulary  # noqa: E402
 
 from bench_matching import errors, read_poses  # noqa: E402
 
+# The binary the workflow runs (workflow/rules/common.smk PLUGIN_BIN).
+LOCALIZE = ROOT / "plugins" / "build" / "bin" / "localize"
 STAGES = ["ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total", "cpu_ms_total"]
 
 
@@ -162,7 +164,7 @@ def summary(runs) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--results", type=Path, required=True, help="results/ folder of a sweep")
-    parser.add_argument("--localize", type=Path, default=ROOT / "plugins" / "build" / "bin" / "localize")
+    parser.add_argument("--localize", type=Path, default=LOCALIZE)
     parser.add_argument("--baseline", type=Path, help="localize binary to compare with (e.g. a build of main)")
     parser.add_argument("--vocabulary", type=Path, help="vocabulary.h5 (default: the maps' vocabulary_path)")
     parser.add_argument(
