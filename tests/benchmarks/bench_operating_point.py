@@ -49,7 +49,12 @@ thread, `--timing-reps` times (default 3; 0 keeps the sweep's times): per
 query the least total time of the runs (features excluded: localize's
 `ms_total`), the median over the scene's queries of all splits. Printed per
 scene beside the sweep's own median (and whether the runs wrote the sweep's
-poses, as they should), and used for median_ms.
+poses, as they should), and used for median_ms. Then the floor of that
+scene's queries (bench_query_speed's `floor_ms`: the descriptor products of
+its median query at this CPU's peak multiply rate, bench_score_kernels) and
+the median over it: the shared host's speed moves by ~10% from hour to hour,
+the floor with it, and the ratio stays (DTU scan37 at 1.5%, issue grid:
+13.04 ms at a floor of 7.13 ms, 1.83x, 2026-12-18).
 
 `--budget-basis points` counts the budgets on the point bytes instead
 (sweep.budget_basis: the paper's budget, fixed bytes apart; every map still
@@ -103,7 +108,7 @@ from pathlib import Path
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling benchmarks, also when loaded by path
-from bench_query_speed import LOCALIZE, localize  # noqa: E402
+from bench_query_speed import LOCALIZE, kernel_floor, localize  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data"
@@ -249,14 +254,14 @@ def mean_device_bytes(workdirs: list[Path], scene: str, method: str, budget: str
     return statistics.mean(found) if found else None
 
 
-def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> tuple[list[float], int]:
+def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> tuple[list[float], list[int], int]:
     """Per query of the hybrid maps at `budget` (every split's), the least localize `ms_total` of
     `reps` runs of the workflow's localize binary, one at a time on one thread ([] without a map or
-    with reps 0), and how many of the maps' runs wrote poses other than the sweep's poses.txt (0: the
-    same localization, only timed again)."""
-    times, differing = [], 0
+    with reps 0), the query's features, and how many of the maps' runs wrote poses other than the
+    sweep's poses.txt (0: the same localization, only timed again)."""
+    times, features, differing = [], [], 0
     if reps <= 0:
-        return times, differing
+        return times, features, differing
     with tempfile.TemporaryDirectory(prefix="bench-operating-point-") as tmp:
         for workdir in workdirs:
             results = workdir / "results"
@@ -271,7 +276,21 @@ def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> 
                 runs.append(rows)
                 differing += poses.read_bytes() != (variant / "poses.txt").read_bytes()
             times += [min(float(run[q]["ms_total"]) for run in runs) for q in range(len(runs[0]))]
-    return times, differing
+            features += [int(row["features"]) for row in runs[0]]
+    return times, features, differing
+
+
+def print_floor(workdirs: list[Path], scene: str, features: float, median_ms: float) -> None:
+    """The timed maps' descriptor products at this CPU's peak multiply rate (bench_query_speed's
+    `floor_ms`, on the first split's map and the median query's features) and the median time over it:
+    the host's speed moves by ~10% from hour to hour, the time over the floor stays."""
+    results = next(w / "results" for w in workdirs if (w / "results" / scene / "sweep" / "hybrid" / "0.015").is_dir())
+    floor = kernel_floor(
+        LOCALIZE, results / scene / "sweep" / "hybrid" / "0.015" / "map.h5", results, None, round(features)
+    )
+    if "floor_ms" in floor:
+        floor_ms = float(floor["floor_ms"])
+        print(f"  floor {floor_ms:.2f} ms a query at this CPU's peak; median over floor {median_ms / floor_ms:.2f}")
 
 
 def main() -> None:
@@ -441,7 +460,7 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
                 registered_15 += int(row["registered"])
                 queries_15 += int(row["queries"])
         if sweep_ms_at_15 is not None:
-            quiet, differing = quiet_query_ms(workdirs, scene, "0.015", args.timing_reps)
+            quiet, features, differing = quiet_query_ms(workdirs, scene, "0.015", args.timing_reps)
             if quiet:
                 ms_at_15.append(statistics.median(quiet))
                 poses = f"DIFFER from the sweep's in {differing} runs" if differing else "as in the sweep"
@@ -453,6 +472,8 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
                 ms_at_15.append(sweep_ms_at_15)
                 how = "during the sweep"
             print(f"  hybrid at 1.5%: median {ms_at_15[-1]:.2f} ms a query ({how})")
+            if quiet:
+                print_floor(workdirs, scene, statistics.median(features), ms_at_15[-1])
         scene_b90, best = method_b90s(rows, ref_registered)
         print("  B90: " + ", ".join(f"{m} {pct(b)}%" for m, b in scene_b90.items()) + f"; best baseline {pct(best)}%")
         if len(tables) > 1:
