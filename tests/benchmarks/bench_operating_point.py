@@ -284,10 +284,10 @@ def print_floor(workdirs: list[Path], scene: str, features: float, median_ms: fl
     """The timed maps' descriptor products at this CPU's peak multiply rate (bench_query_speed's
     `floor_ms`, on the first split's map and the median query's features) and the median time over it:
     the host's speed moves by ~10% from hour to hour, the time over the floor stays."""
-    results = next(w / "results" for w in workdirs if (w / "results" / scene / "sweep" / "hybrid" / "0.015").is_dir())
-    floor = kernel_floor(
-        LOCALIZE, results / scene / "sweep" / "hybrid" / "0.015" / "map.h5", results, None, round(features)
-    )
+    maps = [w / "results" / scene / "sweep" / "hybrid" / "0.015" / "map.h5" for w in workdirs]
+    timed = next(m for m in maps if m.is_file())  # quiet_query_ms timed at least one
+    # A failing tool is reported: it does not end the report of a sweep.
+    floor = kernel_floor(LOCALIZE, timed, timed.parents[4], None, round(features), required=False)
     if "floor_ms" in floor:
         floor_ms = float(floor["floor_ms"])
         print(f"  floor {floor_ms:.2f} ms a query at this CPU's peak; median over floor {median_ms / floor_ms:.2f}")

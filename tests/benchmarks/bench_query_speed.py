@@ -110,8 +110,11 @@ def maps_vocabulary(map_path: Path, results: Path) -> Path:
     return find_vocabulary(map_path, root=results.parent)
 
 
-def kernel_floor(localize_binary: Path, map_path: Path, results: Path, vocabulary, features: int) -> dict:
-    """bench_score_kernels' last line (as a dict) for the timed map's query, {} without the tool."""
+def kernel_floor(
+    localize_binary: Path, map_path: Path, results: Path, vocabulary, features: int, required: bool = True
+) -> dict:
+    """bench_score_kernels' last line (as a dict) for the timed map's query, {} without the tool. A
+    failing tool ends the benchmark, or with `required` False is reported and gives {}."""
     tool = localize_binary.parent / "benchmark" / "bench_score_kernels"
     if not tool.is_file():
         print(f"(no {tool}: floor not measured)")
@@ -127,7 +130,10 @@ def kernel_floor(localize_binary: Path, map_path: Path, results: Path, vocabular
     command += ["--branching", str(branching), "--levels", str(max(levels, 1))]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
-        sys.exit(f"{tool} failed: {done.stderr.strip()}")
+        if required:
+            sys.exit(f"{tool} failed: {done.stderr.strip()}")
+        print(f"({tool} failed, floor not measured: {done.stderr.strip()})")
+        return {}
     lines = done.stdout.strip().splitlines()
     for line in lines[:-1]:
         print("  " + line)
