@@ -104,11 +104,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling benchmarks, also when loaded by path
-from bench_query_speed import LOCALIZE, kernel_floor, localize  # noqa: E402
+from bench_query_speed import LOCALIZE, kernel_floor, localize, variant_dir  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data"
@@ -121,6 +122,7 @@ SCENES = {
 METHODS = ["hybrid", "kcover", "kcd", "random"]
 BUDGETS = [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1]
 BASELINES = ["kcover", "kcd", "random"]
+TIMED_BUDGET = 0.015  # the default compression.budget: the hybrid maps the timing pass localizes again
 
 
 def query_list(key: str, query_split: int) -> str:
@@ -176,7 +178,7 @@ def pct(value: float | None) -> str:
 
 
 def device_bytes(workdir: Path, scene: str, method: str, budget: str) -> int | None:
-    path = workdir / "results" / scene / "sweep" / method / budget / "eval.json"
+    path = variant_dir(workdir / "results", scene, method, budget) / "eval.json"
     if not path.is_file():
         return None
     result = json.loads(path.read_text())
@@ -254,18 +256,28 @@ def mean_device_bytes(workdirs: list[Path], scene: str, method: str, budget: str
     return statistics.mean(found) if found else None
 
 
-def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> tuple[list[float], list[int], int]:
+class TimingPass(NamedTuple):
+    """quiet_query_ms' runs: per query the least time and its features, how many runs wrote poses other
+    than the sweep's, and the maps timed."""
+
+    times: list[float]
+    features: list[int]
+    differing: int
+    maps: list[Path]
+
+
+def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> TimingPass:
     """Per query of the hybrid maps at `budget` (every split's), the least localize `ms_total` of
     `reps` runs of the workflow's localize binary, one at a time on one thread ([] without a map or
-    with reps 0), the query's features, and how many of the maps' runs wrote poses other than the
-    sweep's poses.txt (0: the same localization, only timed again)."""
-    times, features, differing = [], [], 0
+    with reps 0), the query's features, how many of the maps' runs wrote poses other than the sweep's
+    poses.txt (0: the same localization, only timed again), and the maps."""
+    times, features, differing, maps = [], [], 0, []
     if reps <= 0:
-        return times, features, differing
+        return TimingPass(times, features, differing, maps)
     with tempfile.TemporaryDirectory(prefix="bench-operating-point-") as tmp:
         for workdir in workdirs:
             results = workdir / "results"
-            variant = results / scene / "sweep" / "hybrid" / budget
+            variant = variant_dir(results, scene, "hybrid", budget)
             if not (variant / "map.h5").is_file():
                 continue
             runs = []
@@ -277,17 +289,18 @@ def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> 
                 differing += poses.read_bytes() != (variant / "poses.txt").read_bytes()
             times += [min(float(run[q]["ms_total"]) for run in runs) for q in range(len(runs[0]))]
             features += [int(row["features"]) for row in runs[0]]
-    return times, features, differing
+            maps.append(variant / "map.h5")
+    return TimingPass(times, features, differing, maps)
 
 
-def print_floor(workdirs: list[Path], scene: str, features: float, median_ms: float) -> None:
+def print_floor(timing: TimingPass, median_ms: float) -> None:
     """The timed maps' descriptor products at this CPU's peak multiply rate (bench_query_speed's
-    `floor_ms`, on the first split's map and the median query's features) and the median time over it:
+    `floor_ms`, on the first timed map and the median query's features) and the median time over it:
     the host's speed moves by ~10% from hour to hour, the time over the floor stays."""
-    maps = [w / "results" / scene / "sweep" / "hybrid" / "0.015" / "map.h5" for w in workdirs]
-    timed = next(m for m in maps if m.is_file())  # quiet_query_ms timed at least one
+    timed = timing.maps[0]
+    results = timed.parents[4]  # <results>/<scene>/sweep/<method>/<budget>/map.h5 (variant_dir)
     # A failing tool is reported: it does not end the report of a sweep.
-    floor = kernel_floor(LOCALIZE, timed, timed.parents[4], None, round(features), required=False)
+    floor = kernel_floor(LOCALIZE, timed, results, None, round(statistics.median(timing.features)), required=False)
     if "floor_ms" in floor:
         floor_ms = float(floor["floor_ms"])
         print(f"  floor {floor_ms:.2f} ms a query at this CPU's peak; median over floor {median_ms / floor_ms:.2f}")
@@ -455,25 +468,25 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
                 f"{row['registered']:>5s} {'-' if off is None else off:>4} {float(row['median_position_error'] or 'nan'):9.4f} "
                 f"{float(row['median_rotation_error_deg'] or 'nan'):8.3f} {float(row['median_time_ms']):7.2f}"
             )
-            if row["method"] == "hybrid" and float(row["budget"]) == 0.015:
+            if row["method"] == "hybrid" and float(row["budget"]) == TIMED_BUDGET:
                 sweep_ms_at_15 = float(row["median_time_ms"])
                 registered_15 += int(row["registered"])
                 queries_15 += int(row["queries"])
         if sweep_ms_at_15 is not None:
-            quiet, features, differing = quiet_query_ms(workdirs, scene, "0.015", args.timing_reps)
-            if quiet:
-                ms_at_15.append(statistics.median(quiet))
-                poses = f"DIFFER from the sweep's in {differing} runs" if differing else "as in the sweep"
+            timing = quiet_query_ms(workdirs, scene, f"{TIMED_BUDGET:g}", args.timing_reps)
+            if timing.times:
+                ms_at_15.append(statistics.median(timing.times))
+                poses = f"DIFFER from the sweep's in {timing.differing} runs" if timing.differing else "as in the sweep"
                 how = (
-                    f"least of {args.timing_reps} runs after the sweep, one at a time, one thread, {len(quiet)} "
-                    f"queries; during the sweep {sweep_ms_at_15:.2f}; poses {poses}"
+                    f"least of {args.timing_reps} runs after the sweep, one at a time, one thread, "
+                    f"{len(timing.times)} queries; during the sweep {sweep_ms_at_15:.2f}; poses {poses}"
                 )
             else:
                 ms_at_15.append(sweep_ms_at_15)
                 how = "during the sweep"
             print(f"  hybrid at 1.5%: median {ms_at_15[-1]:.2f} ms a query ({how})")
-            if quiet:
-                print_floor(workdirs, scene, statistics.median(features), ms_at_15[-1])
+            if timing.times:
+                print_floor(timing, ms_at_15[-1])
         scene_b90, best = method_b90s(rows, ref_registered)
         print("  B90: " + ", ".join(f"{m} {pct(b)}%" for m, b in scene_b90.items()) + f"; best baseline {pct(best)}%")
         if len(tables) > 1:

@@ -72,8 +72,13 @@ LOCALIZE = ROOT / "plugins" / "build" / "bin" / "localize"
 STAGES = ["ms_words", "ms_matching", "ms_ransac", "ms_refinement", "ms_total", "cpu_ms_total"]
 
 
+def variant_dir(results: Path, scene: str, method: str, budget: str) -> Path:
+    """A sweep variant's folder (workflow/rules/sweep.smk): map.h5, poses.txt, eval.json."""
+    return results / scene / "sweep" / method / budget
+
+
 def localize(binary: Path, results: Path, scene: str, method: str, budget: str, vocabulary, out: Path, extra):
-    map_path = results / scene / "sweep" / method / budget / "map.h5"
+    map_path = variant_dir(results, scene, method, budget) / "map.h5"
     command = [
         str(binary),
         "--map",
@@ -237,7 +242,7 @@ def main() -> None:
         print(f"\n{'scene':<10} {'budget':>7} {'queries':>7} {'candidate':>9} {'exact':>6} {'baseline':>8}  poses")
         for scene in args.scenes:
             for budget in args.budgets:
-                if not (args.results / scene / "sweep" / args.method / budget / "map.h5").is_file():
+                if not (variant_dir(args.results, scene, args.method, budget) / "map.h5").is_file():
                     print(f"{scene:<10} {budget:>7}  (no map)")
                     continue
                 got = {}
@@ -263,7 +268,7 @@ def main() -> None:
     print("\ndescriptor products of the median query at this CPU's peak (bench_score_kernels):")
     floor = kernel_floor(
         args.localize,
-        args.results / timed_scene / "sweep" / args.method / timed_budget / "map.h5",
+        variant_dir(args.results, timed_scene, args.method, timed_budget) / "map.h5",
         args.results,
         args.vocabulary,
         round(statistics.median(int(r["features"]) for r in runs["candidate"][0])),
