@@ -258,19 +258,19 @@ def mean_device_bytes(workdirs: list[Path], scene: str, method: str, budget: str
 
 class TimingPass(NamedTuple):
     """quiet_query_ms' runs: per query the least time and its features, how many runs wrote poses other
-    than the sweep's, and the maps timed."""
+    than the sweep's, and the (results folder, map.h5) of each map timed."""
 
     times: list[float]
     features: list[int]
     differing: int
-    maps: list[Path]
+    maps: list[tuple[Path, Path]]
 
 
 def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> TimingPass:
     """Per query of the hybrid maps at `budget` (every split's), the least localize `ms_total` of
     `reps` runs of the workflow's localize binary, one at a time on one thread ([] without a map or
     with reps 0), the query's features, how many of the maps' runs wrote poses other than the sweep's
-    poses.txt (0: the same localization, only timed again), and the maps."""
+    poses.txt (0: the same localization, only timed again), and the maps with their results folders."""
     times, features, differing, maps = [], [], 0, []
     if reps <= 0:
         return TimingPass(times, features, differing, maps)
@@ -280,16 +280,17 @@ def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> 
             variant = variant_dir(results, scene, "hybrid", budget)
             if not (variant / "map.h5").is_file():
                 continue
+            sweep_poses = (variant / "poses.txt").read_bytes()
             runs = []
             for rep in range(reps):
                 rows, poses, _ = localize(
                     LOCALIZE, results, scene, "hybrid", budget, None, Path(tmp) / f"run-{rep}", []
                 )
                 runs.append(rows)
-                differing += poses.read_bytes() != (variant / "poses.txt").read_bytes()
+                differing += poses.read_bytes() != sweep_poses
             times += [min(float(run[q]["ms_total"]) for run in runs) for q in range(len(runs[0]))]
             features += [int(row["features"]) for row in runs[0]]
-            maps.append(variant / "map.h5")
+            maps.append((results, variant / "map.h5"))
     return TimingPass(times, features, differing, maps)
 
 
@@ -297,8 +298,7 @@ def print_floor(timing: TimingPass, median_ms: float) -> None:
     """The timed maps' descriptor products at this CPU's peak multiply rate (bench_query_speed's
     `floor_ms`, on the first timed map and the median query's features) and the median time over it:
     the host's speed moves by ~10% from hour to hour, the time over the floor stays."""
-    timed = timing.maps[0]
-    results = timed.parents[4]  # <results>/<scene>/sweep/<method>/<budget>/map.h5 (variant_dir)
+    results, timed = timing.maps[0]
     # A failing tool is reported: it does not end the report of a sweep.
     floor = kernel_floor(LOCALIZE, timed, results, None, round(statistics.median(timing.features)), required=False)
     if "floor_ms" in floor:
