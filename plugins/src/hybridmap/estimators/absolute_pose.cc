@@ -25,35 +25,72 @@ constexpr double kBehindCamera = std::numeric_limits<double>::max();
 
 // residuals[i] = scale_sq * ||(P X_i)_xy / (P X_i)_z - x_i||^2, or kBehindCamera
 // if (P X_i)_z <= 0 (or NaN): the scoring of every RANSAC hypothesis against
-// every match, the hot loop of localization (25K multi-matches a query on DTU
-// scan37 at 1.5%, 9K on the 1.9M-point synthetic map). P is 3x4
-// column-major; x and X are packed Eigen vectors (2 and 3 doubles each).
+// every match, the hot loop of localization (34K multi-matches a query on DTU
+// scan37 at 1.5%, 33K on the 1.9M-point synthetic map). P is 3x4
+// column-major. The data come packed (x and X as Eigen vectors, 2 and 3
+// doubles each) or as CorrespondenceColumns; every path gives the same
+// residuals bit for bit (ProjectedSquaredError's operations in its order).
+inline double ProjectedSquaredError(const double* P, double scale_sq, double xu, double xv,
+                                    double wx, double wy, double wz) {
+  const double u = P[0] * wx + P[3] * wy + P[6] * wz + P[9];
+  const double v = P[1] * wx + P[4] * wy + P[7] * wz + P[10];
+  const double z = P[2] * wx + P[5] * wy + P[8] * wz + P[11];
+  const double du = u / z - xu, dv = v / z - xv;
+  const double e = scale_sq * (du * du + dv * dv);
+  return z > 0.0 ? e : kBehindCamera;
+}
+
 void ProjectedSquaredErrorsPortable(const double* P, double scale_sq, const double* x,
                                     const double* X, size_t n, double* residuals) {
-  const double p00 = P[0], p10 = P[1], p20 = P[2], p01 = P[3], p11 = P[4], p21 = P[5];
-  const double p02 = P[6], p12 = P[7], p22 = P[8], p03 = P[9], p13 = P[10], p23 = P[11];
   for (size_t i = 0; i < n; ++i) {
-    const double wx = X[3 * i], wy = X[3 * i + 1], wz = X[3 * i + 2];
-    const double u = p00 * wx + p01 * wy + p02 * wz + p03;
-    const double v = p10 * wx + p11 * wy + p12 * wz + p13;
-    const double z = p20 * wx + p21 * wy + p22 * wz + p23;
-    const double du = u / z - x[2 * i], dv = v / z - x[2 * i + 1];
-    const double e = scale_sq * (du * du + dv * dv);
-    residuals[i] = z > 0.0 ? e : kBehindCamera;
+    residuals[i] = ProjectedSquaredError(P, scale_sq, x[2 * i], x[2 * i + 1], X[3 * i],
+                                         X[3 * i + 1], X[3 * i + 2]);
   }
 }
 
+// Columns [begin, n) of `c` (x, y, X, Y, Z).
+void ProjectedSquaredErrorsPortable(const double* P, double scale_sq, const double* const* c,
+                                    size_t begin, size_t n, double* residuals) {
+  for (size_t i = begin; i < n; ++i)
+    residuals[i] = ProjectedSquaredError(P, scale_sq, c[0][i], c[1][i], c[2][i], c[3][i], c[4][i]);
+}
+
 #if defined(__x86_64__)
-// The same operations in the same order on 4 points per step (no FMA, so
-// every residual is bit-identical to the portable loop's; GCC 12 does not
-// vectorize that loop's stride-3 loads itself). 25K points: 108 -> 44 us.
+// ProjectedSquaredError on 4 data per step: the same operations in the same
+// order (no FMA, so every residual is bit-identical to the portable loop's).
+struct ProjectionAvx2 {
+  __m256d p[12], scale, behind, zero;
+  __attribute__((target("avx2"))) ProjectionAvx2(const double* P, double scale_sq) {
+    for (int k = 0; k < 12; ++k) p[k] = _mm256_set1_pd(P[k]);
+    scale = _mm256_set1_pd(scale_sq);
+    behind = _mm256_set1_pd(kBehindCamera);
+    zero = _mm256_setzero_pd();
+  }
+  __attribute__((target("avx2"))) __m256d SquaredErrors(__m256d xu, __m256d xv, __m256d wx,
+                                                        __m256d wy, __m256d wz) const {
+    // Row r of P X: ((P[r] wx + P[3 + r] wy) + P[6 + r] wz) + P[9 + r].
+    __m256d projected[3];
+    for (int r = 0; r < 3; ++r) {
+      projected[r] = _mm256_add_pd(
+          _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(p[r], wx), _mm256_mul_pd(p[3 + r], wy)),
+                        _mm256_mul_pd(p[6 + r], wz)),
+          p[9 + r]);
+    }
+    const __m256d u = projected[0], v = projected[1], z = projected[2];
+    const __m256d du = _mm256_sub_pd(_mm256_div_pd(u, z), xu);
+    const __m256d dv = _mm256_sub_pd(_mm256_div_pd(v, z), xv);
+    const __m256d e =
+        _mm256_mul_pd(scale, _mm256_add_pd(_mm256_mul_pd(du, du), _mm256_mul_pd(dv, dv)));
+    return _mm256_blendv_pd(behind, e, _mm256_cmp_pd(z, zero, _CMP_GT_OQ));
+  }
+};
+
+// Packed data: GCC 12 does not vectorize the portable loop's stride-3 loads
+// itself; 25K points: 108 -> 44 us.
 __attribute__((target("avx2"))) void ProjectedSquaredErrorsAvx2(const double* P, double scale_sq,
                                                                 const double* x, const double* X,
                                                                 size_t n, double* residuals) {
-  __m256d p[12];
-  for (int k = 0; k < 12; ++k) p[k] = _mm256_set1_pd(P[k]);
-  const __m256d scale = _mm256_set1_pd(scale_sq), behind = _mm256_set1_pd(kBehindCamera);
-  const __m256d zero = _mm256_setzero_pd();
+  const ProjectionAvx2 projection(P, scale_sq);
   size_t i = 0;
   for (; i + 4 <= n; i += 4) {
     // a = [x0 y0 z0 x1], b = [y1 z1 x2 y2], c = [z2 x3 y3 z3]: each coordinate
@@ -66,37 +103,56 @@ __attribute__((target("avx2"))) void ProjectedSquaredErrorsAvx2(const double* P,
         _mm256_blend_pd(_mm256_blend_pd(b, a, 0b0010), c, 0b0100), _MM_SHUFFLE(2, 3, 0, 1));
     const __m256d wz = _mm256_permute4x64_pd(
         _mm256_blend_pd(_mm256_blend_pd(c, b, 0b0010), a, 0b0100), _MM_SHUFFLE(3, 0, 1, 2));
-    // Row r of P X: ((P[r] wx + P[3 + r] wy) + P[6 + r] wz) + P[9 + r].
-    __m256d projected[3];
-    for (int r = 0; r < 3; ++r) {
-      projected[r] = _mm256_add_pd(
-          _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(p[r], wx), _mm256_mul_pd(p[3 + r], wy)),
-                        _mm256_mul_pd(p[6 + r], wz)),
-          p[9 + r]);
-    }
-    const __m256d u = projected[0], v = projected[1], z = projected[2];
     // [u0 v0 u1 v1], [u2 v2 u3 v3] -> [u0 u1 u2 u3], [v0 v1 v2 v3].
     const __m256d x01 = _mm256_loadu_pd(x + 2 * i), x23 = _mm256_loadu_pd(x + 2 * i + 4);
     const __m256d xu = _mm256_permute4x64_pd(_mm256_unpacklo_pd(x01, x23), _MM_SHUFFLE(3, 1, 2, 0));
     const __m256d xv = _mm256_permute4x64_pd(_mm256_unpackhi_pd(x01, x23), _MM_SHUFFLE(3, 1, 2, 0));
-    const __m256d du = _mm256_sub_pd(_mm256_div_pd(u, z), xu);
-    const __m256d dv = _mm256_sub_pd(_mm256_div_pd(v, z), xv);
-    const __m256d e =
-        _mm256_mul_pd(scale, _mm256_add_pd(_mm256_mul_pd(du, du), _mm256_mul_pd(dv, dv)));
-    _mm256_storeu_pd(residuals + i,
-                     _mm256_blendv_pd(behind, e, _mm256_cmp_pd(z, zero, _CMP_GT_OQ)));
+    _mm256_storeu_pd(residuals + i, projection.SquaredErrors(xu, xv, wx, wy, wz));
   }
   ProjectedSquaredErrorsPortable(P, scale_sq, x + 2 * i, X + 3 * i, n - i, residuals + i);
+}
+
+// Columns: one load per coordinate, no shuffles (33K data, Zen 2: 0.93
+// against the packed loop's 1.63 ns a datum).
+__attribute__((target("avx2"))) void ProjectedSquaredErrorsAvx2(const double* P, double scale_sq,
+                                                                const double* const* c, size_t n,
+                                                                double* residuals) {
+  const ProjectionAvx2 projection(P, scale_sq);
+  size_t i = 0;
+  for (; i + 4 <= n; i += 4) {
+    _mm256_storeu_pd(residuals + i,
+                     projection.SquaredErrors(_mm256_loadu_pd(c[0] + i), _mm256_loadu_pd(c[1] + i),
+                                              _mm256_loadu_pd(c[2] + i), _mm256_loadu_pd(c[3] + i),
+                                              _mm256_loadu_pd(c[4] + i)));
+  }
+  ProjectedSquaredErrorsPortable(P, scale_sq, c, i, n, residuals);
+}
+
+bool HasAvx2() {
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  return avx2;
 }
 #endif
 
 void ProjectedSquaredErrors(const double* P, double scale_sq, const double* x, const double* X,
                             size_t n, double* residuals) {
 #if defined(__x86_64__)
-  static const bool avx2 = __builtin_cpu_supports("avx2");
-  if (avx2) return ProjectedSquaredErrorsAvx2(P, scale_sq, x, X, n, residuals);
+  if (HasAvx2()) return ProjectedSquaredErrorsAvx2(P, scale_sq, x, X, n, residuals);
 #endif
   ProjectedSquaredErrorsPortable(P, scale_sq, x, X, n, residuals);
+}
+
+void ProjectedSquaredErrors(const Eigen::Matrix<double, 3, 4>& P, double scale_sq,
+                            const CorrespondenceColumns& data, std::vector<double>* residuals) {
+  const size_t n = data.size();
+  residuals->resize(n);
+  if (n == 0) return;
+  const double* c[5];
+  for (int k = 0; k < 5; ++k) c[k] = data.column(k);
+#if defined(__x86_64__)
+  if (HasAvx2()) return ProjectedSquaredErrorsAvx2(P.data(), scale_sq, c, n, residuals->data());
+#endif
+  ProjectedSquaredErrorsPortable(P.data(), scale_sq, c, 0, n, residuals->data());
 }
 
 void ProjectedSquaredErrors(const Eigen::Matrix<double, 3, 4>& P, double scale_sq,
@@ -130,6 +186,26 @@ double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::ti
 
 }  // namespace
 
+CorrespondenceColumns::CorrespondenceColumns(const Eigen::Vector2d* x, const Eigen::Vector3d* X,
+                                             size_t n)
+    : n_(n), values_(5 * n) {
+  for (size_t i = 0; i < n; ++i) {
+    values_[i] = x[i].x();
+    values_[n + i] = x[i].y();
+    for (int k = 0; k < 3; ++k) values_[(2 + k) * n + i] = X[i](k);
+  }
+}
+
+namespace {
+
+void CheckColumns(const CorrespondenceColumns* columns, size_t n, const char* estimator) {
+  if (columns != nullptr && columns->size() != n)
+    throw std::invalid_argument(std::string(estimator) + ": " + std::to_string(columns->size()) +
+                                " columns for " + std::to_string(n) + " correspondences");
+}
+
+}  // namespace
+
 P3PEstimator::P3PEstimator(const std::vector<Eigen::Vector2d>& x,
                            const std::vector<Eigen::Vector3d>& X, double focal_px)
     : P3PEstimator(x.data(), X.data(), X.size(), focal_px) {
@@ -137,8 +213,10 @@ P3PEstimator::P3PEstimator(const std::vector<Eigen::Vector2d>& x,
 }
 
 P3PEstimator::P3PEstimator(const Eigen::Vector2d* x, const Eigen::Vector3d* X, size_t n,
-                           double focal_px)
-    : x_(x), points3D_(X), n_(n), scale_sq_(focal_px * focal_px) {}
+                           double focal_px, const CorrespondenceColumns* columns)
+    : x_(x), points3D_(X), n_(n), scale_sq_(focal_px * focal_px), columns_(columns) {
+  CheckColumns(columns, n, "P3PEstimator");
+}
 
 void P3PEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>* models) const {
   std::vector<Eigen::Vector3d> bearings(3), points(3);
@@ -150,6 +228,8 @@ void P3PEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>*
 }
 
 void P3PEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
+  if (columns_ != nullptr)
+    return ProjectedSquaredErrors(ProjectionOf(model, 1.0), scale_sq_, *columns_, r);
   ProjectedSquaredErrors(ProjectionOf(model, 1.0), scale_sq_, x_, points3D_, n_, r);
 }
 
@@ -161,9 +241,16 @@ P4PfEstimator::P4PfEstimator(const std::vector<Eigen::Vector2d>& x,
 }
 
 P4PfEstimator::P4PfEstimator(const Eigen::Vector2d* x, const Eigen::Vector3d* X, size_t n,
-                             double prior_focal_px, const P4PfOptions& options)
-    : x_(x), points3D_(X), n_(n), scale_sq_(prior_focal_px * prior_focal_px), options_(options) {
+                             double prior_focal_px, const P4PfOptions& options,
+                             const CorrespondenceColumns* columns)
+    : x_(x),
+      points3D_(X),
+      n_(n),
+      scale_sq_(prior_focal_px * prior_focal_px),
+      options_(options),
+      columns_(columns) {
   options_.Check();
+  CheckColumns(columns, n, "P4PfEstimator");
 }
 
 void P4PfEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>* models) const {
@@ -183,8 +270,9 @@ void P4PfEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>
 }
 
 void P4PfEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
-  ProjectedSquaredErrors(ProjectionOf(model.cam_from_world, model.focal), scale_sq_, x_, points3D_,
-                         n_, r);
+  const Eigen::Matrix<double, 3, 4> P = ProjectionOf(model.cam_from_world, model.focal);
+  if (columns_ != nullptr) return ProjectedSquaredErrors(P, scale_sq_, *columns_, r);
+  ProjectedSquaredErrors(P, scale_sq_, x_, points3D_, n_, r);
 }
 
 P6PDLTEstimator::P6PDLTEstimator(const std::vector<Eigen::Vector2d>& x,
@@ -591,8 +679,9 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
     camera.ImagesToNormalized(pixels.data(), pixels.size(), feature_point.data());
     for (size_t i = 0; i < n; ++i) x[i] = feature_point[slot[matches.feature_index[i]]];
     probe_data();
+    const CorrespondenceColumns multi_columns(x.data() + nu, X.data() + nu, nw);
     P3PEstimator estimator(x, X, focal), unique(x.data(), X.data(), nu, focal),
-        multi(x.data() + nu, X.data() + nu, nw, focal), probe(xp, Xp, focal);
+        multi(x.data() + nu, X.data() + nu, nw, focal, &multi_columns), probe(xp, Xp, focal);
     const UniquePretestEstimator<P3PEstimator> pretest(unique, multi, probe, max_sq);
     EstimateWith(options, matches, x, X, estimator, pretest, measurer, focal, false, focal, camera,
                  &result);
@@ -601,9 +690,10 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
     const Eigen::Vector2d pp = camera.PrincipalPoint();
     for (size_t i = 0; i < n; ++i) x[i] = (matches.points2D[i] - pp) / focal;
     probe_data();
+    const CorrespondenceColumns multi_columns(x.data() + nu, X.data() + nu, nw);
     P4PfEstimator estimator(x, X, focal, options.p4pf),
         unique(x.data(), X.data(), nu, focal, options.p4pf),
-        multi(x.data() + nu, X.data() + nu, nw, focal, options.p4pf),
+        multi(x.data() + nu, X.data() + nu, nw, focal, options.p4pf, &multi_columns),
         probe(xp, Xp, focal, options.p4pf);
     const UniquePretestEstimator<P4PfEstimator> pretest(unique, multi, probe, max_sq);
     EstimateWith(options, matches, x, X, estimator, pretest, measurer, focal, true, focal, camera,

@@ -59,6 +59,22 @@ TEST(Estimators, ResidualsAreTheScalarFormulasBitForBit) {
         pz > 0.0 ? focal * focal * (du * du + dv * dv) : std::numeric_limits<double>::max();
     EXPECT_EQ(r[i], expected) << "match " << i;
   }
+  // The same residuals from the data as columns, for P3P and (focal ratio
+  // 1: the same projection) P4Pf.
+  const CorrespondenceColumns columns(x.data(), X.data(), n);
+  std::vector<double> from_columns;
+  P3PEstimator(x.data(), X.data(), n, focal, &columns).Residuals(pose, &from_columns);
+  EXPECT_EQ(from_columns, r);
+  CameraPoseFocal with_focal;
+  with_focal.cam_from_world = pose;
+  with_focal.focal = 1.0;
+  P4PfEstimator(x.data(), X.data(), n, focal, P4PfOptions{}, &columns)
+      .Residuals(with_focal, &from_columns);
+  EXPECT_EQ(from_columns, r);
+  std::vector<double> packed;
+  P4PfEstimator(x, X, focal, P4PfOptions{}).Residuals(with_focal, &packed);
+  EXPECT_EQ(packed, r);
+  EXPECT_THROW(P3PEstimator(x.data(), X.data(), n - 1, focal, &columns), std::invalid_argument);
 }
 
 TEST(RANSACNumTrials, MatchesFormula) {
