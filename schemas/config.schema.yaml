@@ -525,10 +525,11 @@ properties:
         description: >
           Branching factor of the vocabulary tree over the words (>= 2). 0
           (default): 10 or 16, whichever the query descent (beam 3) scores in
-          fewer 8-lane blocks, ties to 10: a node's children and a leaf's
-          words take whole blocks, so 16 children fill two where 10 leave 6
-          lanes idle, but 16 adds levels later. Over the size rule's 250-6,000
-          words: 16 for 250-399 and 1,024-4,096, 10 otherwise. On the shared
+          fewer 8-lane blocks, of equal blocks the one with fewer levels: a
+          node's children and a leaf's words take whole blocks, so 16
+          children fill two where 10 leave 6 lanes idle, but 16 adds levels
+          later. Over the size rule's 250-6,000 words: 16 for 250-399 and
+          from 1,024 on, 10 for 400-1,023. On the shared
           scenes' 352 words, DTU scan37 at 1.5% took 5.0 instead of 6.6 ms of
           word assignment a query, registrations within a query at every
           budget (plugins/src/hybridmap/retrieval/vocabulary.h).

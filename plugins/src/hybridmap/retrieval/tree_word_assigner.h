@@ -52,7 +52,7 @@
 // 63 of 74 queries registered as with main's plain tree and beam 2 (dtu 3%:
 // 15 against 16, temple 1.5%: 6 against 5), 6.8 against 6.5 ms CPU per query
 // on DTU at 1.5% (load 6.7 on 2 cores). For that block layout the default
-// tree_branching 0 picks 16 where it descends in fewer blocks
+// tree_branching 0 picks 16 where it descends in fewer blocks (or as few, with fewer levels)
 // (vocabulary.h, AutoTreeBranching): the shared 352-word vocabulary (one
 // level) then costs 88 lanes a descent instead of 136 at beam 3, with 92.0% instead of 95.0% exact
 // words on DTU scan37's 198K query features (beam 4: 95.9% at 112 lanes). With the global ratio

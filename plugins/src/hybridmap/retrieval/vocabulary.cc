@@ -158,15 +158,16 @@ int64_t TreeDescentBlocks(int words, int branching, int levels, int beam) {
 
 int AutoTreeBranching(int words, int levels) {
   const int beam = TreeWordAssignerOptions{}.beam;
-  int best = 0;
+  int best = 0, best_depth = 0;
   int64_t best_blocks = 0;
   for (const int branching : {10, 16}) {
     if (levels > 0 && TreeLevelNodes(branching, levels) > kMaxTreeLeaves) continue;
     const int depth = levels > 0 ? levels : AutoTreeLevels(words, branching);
     const int64_t b = TreeDescentBlocks(words, branching, depth, beam);
-    if (best == 0 || b < best_blocks) {
+    if (best == 0 || b < best_blocks || (b == best_blocks && depth < best_depth)) {
       best = branching;
       best_blocks = b;
+      best_depth = depth;
     }
   }
   return best;

@@ -133,11 +133,18 @@ int64_t TreeDescentBlocks(int words, int branching, int levels, int beam);
 // The branching of tree_branching 0: 10 (Nister & Stewenius' and Active
 // Search's) or 16, whichever the query descent at the default beam scores in
 // fewer blocks (TreeDescentBlocks, each with `levels`, or AutoTreeLevels of
-// it when 0), ties to 10. 10 children leave 6 of two blocks' 16 lanes idle
-// and 16 fill them, but 16 adds a level later (from 4 x 16^l words): over the
-// size rule's 250-6,000 words, 16 for 250-399 (the shared scenes' 352: 11
-// blocks instead of 17) and 1,024-4,096, 10 for 400-1,023 (1,002: 14 blocks
-// against 26) and 4,097-6,000 (17 each at 6,000). Measured on the shared
+// it when 0); of equal blocks, the tree with fewer levels (fewer node groups
+// a descent scores and selects in), then 10. 10 children leave 6 of two
+// blocks' 16 lanes idle and 16 fill them, but 16 adds a level later (from 4 x
+// 16^l words): over the size rule's 250-6,000 words, 16 for 250-399 (the
+// shared scenes' 352: 11 blocks instead of 17) and from 1,024 on, 10 for
+// 400-1,023 (1,002: 14 blocks against 26). From 4,097 words the two take as
+// many blocks (17 at 6,000), 16 with 2 levels and 10 with 3; on the 6,000
+// words of the 1.9M-point synthetic map (its 30,000 first query features,
+// beam 3, plugins/benchmark/rebuild_vocabulary_tree --queries) 16 found
+// 43.6% of the exact words at 0.60 us a descriptor, 10 41.2% at 0.75 us, and
+// that map's word assignment took 1.86-2.04 instead of 2.43-2.53 ms a query
+// (tests/benchmarks/bench_localization_scale.py). Measured on the shared
 // 352-word vocabulary (DTU scan37's 198K query features, beam 3): 92.0%
 // instead of 95.0% exact words, and DTU scan37 at 1.5% took 5.0 instead of
 // 6.6 ms of word assignment a query, with registrations within a query at

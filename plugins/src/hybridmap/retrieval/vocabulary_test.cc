@@ -135,12 +135,12 @@ TEST(TreeLevelNodes, PowersSaturateAboveTheLeafLimit) {
 
 // The descent's blocks (8 lanes each) and the branching they choose, as
 // documented in vocabulary.h: 16 where its full blocks save more than its
-// later levels cost.
-TEST(AutoTreeBranching, FewerDescentBlocksTiesToTen) {
+// later levels cost; of equal blocks the shallower tree, then 10.
+TEST(AutoTreeBranching, FewerDescentBlocksThenFewerLevels) {
   // 352 words, one level: 2 + 3 x ceil(36 / 8) = 17 blocks at 10, 2 + 3 x 3 at 16.
   EXPECT_EQ(TreeDescentBlocks(352, 10, 1, 3), 17);
   EXPECT_EQ(TreeDescentBlocks(352, 16, 1, 3), 11);
-  // 6,000 words: 10 with 3 levels and 16 with 2 both take 17; ties to 10.
+  // 6,000 words: 10 with 3 levels and 16 with 2 both take 17; 16 has fewer levels.
   EXPECT_EQ(TreeDescentBlocks(6000, 10, 3, 3), 17);
   EXPECT_EQ(TreeDescentBlocks(6000, 16, 2, 3), 17);
   EXPECT_EQ(AutoTreeBranching(352, 0), 16);
@@ -150,9 +150,9 @@ TEST(AutoTreeBranching, FewerDescentBlocksTiesToTen) {
   EXPECT_EQ(AutoTreeBranching(1002, 0), 10);  // 14 blocks against 26
   EXPECT_EQ(AutoTreeBranching(1024, 0), 16);
   EXPECT_EQ(AutoTreeBranching(4096, 0), 16);
-  EXPECT_EQ(AutoTreeBranching(4097, 0), 10);
-  EXPECT_EQ(AutoTreeBranching(6000, 0), 10);
-  EXPECT_EQ(AutoTreeBranching(30, 0), 10);  // 5 blocks either way
+  EXPECT_EQ(AutoTreeBranching(4097, 0), 16);  // 17 blocks either way, 2 levels against 3
+  EXPECT_EQ(AutoTreeBranching(6000, 0), 16);
+  EXPECT_EQ(AutoTreeBranching(30, 0), 10);  // 5 blocks and one level either way
   // Given levels count for both; 16^5 nodes exceed the 1e6 limit.
   EXPECT_EQ(AutoTreeBranching(300, 3), 10);
   EXPECT_EQ(AutoTreeBranching(6000, 5), 10);
