@@ -184,6 +184,12 @@ double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::ti
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
+void CheckColumns(const CorrespondenceColumns* columns, size_t n, const char* estimator) {
+  if (columns != nullptr && columns->size() != n)
+    throw std::invalid_argument(std::string(estimator) + ": " + std::to_string(columns->size()) +
+                                " columns for " + std::to_string(n) + " correspondences");
+}
+
 }  // namespace
 
 CorrespondenceColumns::CorrespondenceColumns(const Eigen::Vector2d* x, const Eigen::Vector3d* X,
@@ -195,16 +201,6 @@ CorrespondenceColumns::CorrespondenceColumns(const Eigen::Vector2d* x, const Eig
     for (int k = 0; k < 3; ++k) values_[(2 + k) * n + i] = X[i](k);
   }
 }
-
-namespace {
-
-void CheckColumns(const CorrespondenceColumns* columns, size_t n, const char* estimator) {
-  if (columns != nullptr && columns->size() != n)
-    throw std::invalid_argument(std::string(estimator) + ": " + std::to_string(columns->size()) +
-                                " columns for " + std::to_string(n) + " correspondences");
-}
-
-}  // namespace
 
 P3PEstimator::P3PEstimator(const std::vector<Eigen::Vector2d>& x,
                            const std::vector<Eigen::Vector3d>& X, double focal_px)
@@ -228,9 +224,9 @@ void P3PEstimator::Estimate(const std::vector<size_t>& sample, std::vector<M_t>*
 }
 
 void P3PEstimator::Residuals(const M_t& model, std::vector<double>* r) const {
-  if (columns_ != nullptr)
-    return ProjectedSquaredErrors(ProjectionOf(model, 1.0), scale_sq_, *columns_, r);
-  ProjectedSquaredErrors(ProjectionOf(model, 1.0), scale_sq_, x_, points3D_, n_, r);
+  const Eigen::Matrix<double, 3, 4> P = ProjectionOf(model, 1.0);
+  if (columns_ != nullptr) return ProjectedSquaredErrors(P, scale_sq_, *columns_, r);
+  ProjectedSquaredErrors(P, scale_sq_, x_, points3D_, n_, r);
 }
 
 P4PfEstimator::P4PfEstimator(const std::vector<Eigen::Vector2d>& x,
@@ -650,15 +646,17 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
   const double max_sq = options.ransac.max_error * options.ransac.max_error;
   // U and W apart for the pre-test (UniquePretestEstimator), as ranges of x
   // and X; RANSAC without multi-matches (n = |U|) scores U only anyway. The
-  // probe is every kProbeStride-th datum of W.
+  // probe is every kProbeStride-th datum of W; W is scored from its columns.
   const size_t nu = std::min(n, matches.num_unique), nw = n - nu;
   std::vector<Eigen::Vector2d> xp;
   std::vector<Eigen::Vector3d> Xp;
-  auto probe_data = [&] {
+  // Once x is set: the probe, and W as columns.
+  auto multi_data = [&] {
     for (size_t i = nu; i < n; i += UniquePretestEstimator<P3PEstimator>::kProbeStride) {
       xp.push_back(x[i]);
       Xp.push_back(X[i]);
     }
+    return CorrespondenceColumns(x.data() + nu, X.data() + nu, nw);
   };
   if (focal_known) {
     // Once per query feature, not per datum: a feature has a datum per
@@ -678,8 +676,7 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
     std::vector<Eigen::Vector2d> feature_point(pixels.size());
     camera.ImagesToNormalized(pixels.data(), pixels.size(), feature_point.data());
     for (size_t i = 0; i < n; ++i) x[i] = feature_point[slot[matches.feature_index[i]]];
-    probe_data();
-    const CorrespondenceColumns multi_columns(x.data() + nu, X.data() + nu, nw);
+    const CorrespondenceColumns multi_columns = multi_data();
     P3PEstimator estimator(x, X, focal), unique(x.data(), X.data(), nu, focal),
         multi(x.data() + nu, X.data() + nu, nw, focal, &multi_columns), probe(xp, Xp, focal);
     const UniquePretestEstimator<P3PEstimator> pretest(unique, multi, probe, max_sq);
@@ -689,8 +686,7 @@ AbsolutePoseResult EstimateAbsolutePoseHybrid(const AbsolutePoseOptions& options
     // Unknown focal: the camera's focal is only a prior; distortion ignored.
     const Eigen::Vector2d pp = camera.PrincipalPoint();
     for (size_t i = 0; i < n; ++i) x[i] = (matches.points2D[i] - pp) / focal;
-    probe_data();
-    const CorrespondenceColumns multi_columns(x.data() + nu, X.data() + nu, nw);
+    const CorrespondenceColumns multi_columns = multi_data();
     P4PfEstimator estimator(x, X, focal, options.p4pf),
         unique(x.data(), X.data(), nu, focal, options.p4pf),
         multi(x.data() + nu, X.data() + nu, nw, focal, options.p4pf, &multi_columns),
