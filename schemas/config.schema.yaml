@@ -905,7 +905,17 @@ properties:
           ratio_test_scope global: also search the query features whose word
           holds no full point (after the others, while fewer than
           max_num_matches points are matched); false: only features of words
-          holding full points (VPS's candidates).
+          holding full points (VPS's candidates). At small budgets those
+          features are about half of a query's and the N_t stop is not
+          reached, so false halves matching (DTU scan37 at 1.5%, 16 queries:
+          3.9 instead of 7.3 ms, a query 10.5 instead of 14.1 ms, 16 of 16
+          registered either way; bench_matching.py --variants default
+          no_empty) but needs larger maps: hybrid B90
+          0.2 / 0.25 / 0.25 / 1% of the point bytes instead of 0.15 / 0.2 /
+          0.15 / 0.6% on fountain / entry / DTU / templeRing, and 13 of its
+          1,420 poses off by more than 0.5 m or 5 degrees instead of 6 of
+          1,564 (bench_operating_point.py, fine grid, three splits pooled,
+          --set localization.search_empty_words=false; 2026-12-18).
       max_num_matches:
         type: integer
         default: 100

@@ -2,7 +2,8 @@
 """Matching and query word assignment of the localizer on compressed maps of real scenes.
 
 Takes the workflow's outputs of real scenes (scene.h5, descriptors.h5,
-words.h5, vocabulary.h5, queries.h5 under --results/<scene>/, e.g. a run of
+words.h5, queries.h5 under --results/<scene>/ and the vocabulary (the scene's
+own vocabulary.h5 there, or --results/_shared/vocabulary.h5), e.g. a run of
 the four scenes of ../shared/data with every third image a query), builds
 hybrid maps with the native `compress` at each budget (fractions of the
 uncompressed map's bytes; a budget below a map's fixed bytes is refused and
@@ -109,6 +110,15 @@ def ground_truth_of(results: Path) -> Path | None:
     return Path(gt) if gt else None
 
 
+def scene_vocabulary(results: Path, scene: str) -> Path | None:
+    """The vocabulary the workflow gave `scene` (workflow/rules/common.smk vocabulary_file): its own
+    (vocabulary.policy per_scene) or the shared one (the default policy); None when neither exists."""
+    for candidate in (results / scene / "vocabulary.h5", results / "_shared" / "vocabulary.h5"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
 def run(command: list[str]) -> subprocess.CompletedProcess:
     return subprocess.run(command, capture_output=True, text=True)
 
@@ -137,11 +147,11 @@ def main(argv: list[str]) -> int:
     table = []  # (scene, budget, variant, figures)
     for scene in args.scenes:
         results = args.results / scene
-        needed = ["scene.h5", "descriptors.h5", "words.h5", "vocabulary.h5", "queries.h5"]
-        if not all((results / n).is_file() for n in needed):
-            print(
-                f"\n{scene}: missing inputs in {results} ({', '.join(n for n in needed if not (results / n).is_file())})"
-            )
+        needed = ["scene.h5", "descriptors.h5", "words.h5", "queries.h5"]
+        vocabulary = scene_vocabulary(args.results, scene)
+        missing = [n for n in needed if not (results / n).is_file()] + ([] if vocabulary else ["vocabulary.h5"])
+        if missing:
+            print(f"\n{scene}: missing inputs in {results} ({', '.join(missing)})")
             continue
         gt_path = ground_truth_of(results)
         truth = read_poses(gt_path) if gt_path and gt_path.is_file() else {}
@@ -160,7 +170,7 @@ def main(argv: list[str]) -> int:
                         "--words",
                         str(results / "words.h5"),
                         "--vocabulary",
-                        str(results / "vocabulary.h5"),
+                        str(vocabulary),
                         "--output",
                         str(map_path),
                         "--compression.method=hybrid",
@@ -196,7 +206,7 @@ def main(argv: list[str]) -> int:
                             "--queries",
                             str(results / "queries.h5"),
                             "--vocabulary",
-                            str(results / "vocabulary.h5"),
+                            str(vocabulary),
                             "--poses",
                             str(poses),
                             "--csv",

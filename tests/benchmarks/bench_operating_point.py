@@ -68,6 +68,15 @@ Usage:
         [--scenes fountain entry dtu temple] [--cores 2] [--seed-from DIR]
         [--rerun-triggers ...] [--budget-basis map|points] [--budgets B ...]
         [--query-split 0|1|2|all] [--timing-reps 3] [--report-only]
+        [--set BLOCK.KEY=VALUE ...]
+
+`--set` runs the sweep with another value of a config key (every stage; the
+timing pass localizes with the work dir's `localization` keys as well), to
+measure a default against an alternative on the same photos. Give it a fresh
+work dir, seeded from a run at the defaults, so that only the stages after SfM
+run again. E.g. searching only the features whose word holds full points
+(`localization.search_empty_words`, default true):
+    --query-split all --seed-from DEFAULTS_RUN --workdir DIR --set localization.search_empty_words=false
 
 `--query-split all` runs the three splits, names[0::3], names[1::3] and
 names[2::3], each in WORKDIR/split<K> with its own SfM (`--seed-from DIR`
@@ -123,6 +132,26 @@ METHODS = ["hybrid", "kcover", "kcd", "random"]
 BUDGETS = [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1]
 BASELINES = ["kcover", "kcd", "random"]
 TIMED_BUDGET = 0.015  # the default compression.budget: the hybrid maps the timing pass localizes again
+
+
+def config_override(text: str) -> tuple[str, str, object]:
+    """`block.key=value` of --set as (block, key, YAML value); the workflow's schema checks the key."""
+    name, sep, value = text.partition("=")
+    block, dot, key = name.partition(".")
+    if not sep or not dot or not block or not key or "." in key:
+        raise argparse.ArgumentTypeError(f"expected BLOCK.KEY=VALUE (e.g. localization.ratio_test=0.8), got {text!r}")
+    if block in ("scenes", "sweep"):
+        raise argparse.ArgumentTypeError(f"{block} is the benchmark's own block (--scenes, --budgets, ...)")
+    return block, key, yaml.safe_load(value)
+
+
+def localization_flags(workdir: Path) -> list[str]:
+    """localize's flags for the `localization` keys of the work dir's config (--set), as the
+    workflow passes them (workflow/rules/common.smk plugin_flags)."""
+    config_path = workdir / "bench-config.yaml"
+    config = yaml.safe_load(config_path.read_text()) if config_path.is_file() else {}
+    keys = (config or {}).get("localization") or {}
+    return [f"--localization.{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in sorted(keys.items())]
 
 
 def query_list(key: str, query_split: int) -> str:
@@ -281,10 +310,11 @@ def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> 
             if not (variant / "map.h5").is_file():
                 continue
             sweep_poses = (variant / "poses.txt").read_bytes()
+            flags = localization_flags(workdir)
             runs = []
             for rep in range(reps):
                 rows, poses, _ = localize(
-                    LOCALIZE, results, scene, "hybrid", budget, None, Path(tmp) / f"run-{rep}", []
+                    LOCALIZE, results, scene, "hybrid", budget, None, Path(tmp) / f"run-{rep}", flags
                 )
                 runs.append(rows)
                 differing += poses.read_bytes() != sweep_poses
@@ -342,6 +372,17 @@ def main() -> None:
         default=3,
         help="localize the hybrid maps at 1.5%% again this many times after the sweep, one at a time, and take "
         "each query's least time for median_ms (0: the sweep's times)",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        metavar="BLOCK.KEY=VALUE",
+        action="append",
+        default=[],
+        type=config_override,
+        help="a config key other than the defaults for every stage (YAML value, e.g. "
+        "localization.search_empty_words=false); repeatable; the timing pass localizes with the "
+        "work dir's localization keys too",
     )
     parser.add_argument(
         "--report-only",
@@ -403,11 +444,14 @@ def run_split(args, scenes: list[str], query_split: int, workdir: Path, seed_fro
             "picture_budget": None,
         },
     }
+    for block, key, value in args.overrides:
+        config.setdefault(block, {})[key] = value
     config_path = workdir / "bench-config.yaml"
     config_path.write_text(yaml.safe_dump(config))
     print(
         f"data: {', '.join(SCENES[s] for s in scenes)} from {DATA}; queries = names[{query_split}::3] (every third image); "
-        f"default settings (schemas/config.schema.yaml) but for the sweep; methods {', '.join(METHODS)}; "
+        f"default settings (schemas/config.schema.yaml) but for the sweep"
+        f"{''.join(f' and {b}.{k}={v}' for b, k, v in args.overrides)}; methods {', '.join(METHODS)}; "
         f"budgets {', '.join(pct(b) for b in args.budgets)} % of the uncompressed map's "
         f"{'bytes' if args.budget_basis == 'map' else 'point bytes'}; localize on 1 thread"
     )

@@ -4,9 +4,13 @@ The benchmark itself runs on ../shared/data; its B90 over the pooled splits is
 computed from sweep tables, which these tests write by hand.
 """
 
+import argparse
 import csv
 import importlib.util
 from pathlib import Path
+
+import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEC = importlib.util.spec_from_file_location(
@@ -81,3 +85,30 @@ def test_pooled_b90_counts_every_split_and_differs_from_one_split(tmp_path):
     one = [r for r in bench.pooled_rows(per_split[:1]) if r["kind"] == "sweep"]
     assert bench.b90(one, "hybrid", 3) == 0.005
     assert bench.split_b90s(["split0", "split1"], per_split) == ["split0 0.5% / 1%", "split1 1% / 1%"]
+
+
+def test_set_parses_a_yaml_value_and_refuses_malformed_or_owned_keys():
+    assert bench.config_override("localization.search_empty_words=false") == (
+        "localization", "search_empty_words", False
+    )  # fmt: skip
+    assert bench.config_override("compression.budget=50KB") == ("compression", "budget", "50KB")
+    assert bench.config_override("localization.ratio_test=0.8") == ("localization", "ratio_test", 0.8)
+    for text in ["localization.ratio_test", "ratio_test=0.8", "=1", "a.b.c=1", "sweep.budgets=[0.1]"]:
+        with pytest.raises(argparse.ArgumentTypeError):
+            bench.config_override(text)
+
+
+def test_timing_pass_flags_are_the_work_dirs_localization_keys(tmp_path):
+    # The timing pass localizes again after the sweep: with --set it must run
+    # what the sweep ran, so it reads the keys back from the work dir's config.
+    assert bench.localization_flags(tmp_path) == []
+    config = {
+        "scenes": {},
+        "localization": {"search_empty_words": False, "ratio_test": 0.8},
+        "compression": {"budget": 0.01},
+    }
+    (tmp_path / "bench-config.yaml").write_text(yaml.safe_dump(config))
+    assert bench.localization_flags(tmp_path) == [
+        "--localization.ratio_test=0.8",
+        "--localization.search_empty_words=false",
+    ]

@@ -85,7 +85,9 @@ struct VPSOptions {
   std::string ratio_test_scope = "global";
   // Scope "global": also search the features whose word holds no full point
   // (after all others, while fewer than N_t points are matched); false:
-  // only the features VPS searches (words holding full points).
+  // only the features VPS searches (words holding full points). At small
+  // budgets false halves matching but needs larger maps for the same
+  // registrations (schemas/config.schema.yaml gives the measurement).
   bool search_empty_words = true;
   // Scope "global": least average full points of a ratio-test cell (see
   // above; config localization.ratio_test_cell_points); 0: always the whole
