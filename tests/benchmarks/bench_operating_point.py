@@ -145,13 +145,22 @@ def config_override(text: str) -> tuple[str, str, object]:
     return block, key, yaml.safe_load(value)
 
 
-def localization_flags(workdir: Path) -> list[str]:
-    """localize's flags for the `localization` keys of the work dir's config (--set), as the
-    workflow passes them (workflow/rules/common.smk plugin_flags)."""
+def workdir_overrides(workdir: Path) -> list[str]:
+    """The keys --set gave the work dir's config, as `block.key=value` (a value as the workflow
+    passes it to a plugin, workflow/rules/common.smk plugin_flags); [] at the defaults."""
     config_path = workdir / "bench-config.yaml"
-    config = yaml.safe_load(config_path.read_text()) if config_path.is_file() else {}
-    keys = (config or {}).get("localization") or {}
-    return [f"--localization.{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in sorted(keys.items())]
+    config = (yaml.safe_load(config_path.read_text()) if config_path.is_file() else None) or {}
+    return [
+        f"{block}.{key}={str(value).lower() if isinstance(value, bool) else value}"
+        for block, keys in sorted(config.items())
+        if block not in ("scenes", "sweep")
+        for key, value in sorted((keys or {}).items())
+    ]
+
+
+def localization_flags(workdir: Path) -> list[str]:
+    """localize's flags for the `localization` keys of the work dir's config (--set)."""
+    return [f"--{o}" for o in workdir_overrides(workdir) if o.startswith("localization.")]
 
 
 def query_list(key: str, query_split: int) -> str:
@@ -470,6 +479,8 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
     """Per scene the sweep table (pooled over `workdirs`, one per query split), the B90s and the last line."""
     hybrid_b90s, baseline_b90s, device_at_b90, ms_at_15, registered_15, queries_15 = [], [], [], [], 0, 0
     hybrid_off, hybrid_registered = 0, 0
+    overrides = sorted({o for w in workdirs for o in workdir_overrides(w)})
+    print(f"\nsettings: the defaults{''.join(f', but {o}' for o in overrides)} (the work dirs' bench-config.yaml)")
     for scene in scenes:
         tables = [w / "results" / "sweep" / scene / "table.csv" for w in workdirs]
         missing = [t for t in tables if not t.is_file()]

@@ -98,7 +98,7 @@ def test_set_parses_a_yaml_value_and_refuses_malformed_or_owned_keys():
             bench.config_override(text)
 
 
-def test_timing_pass_flags_are_the_work_dirs_localization_keys(tmp_path):
+def test_timing_pass_flags_and_report_are_the_work_dirs_overrides(tmp_path):
     # The timing pass localizes again after the sweep: with --set it must run
     # what the sweep ran, so it reads the keys back from the work dir's config.
     assert bench.localization_flags(tmp_path) == []
@@ -111,4 +111,10 @@ def test_timing_pass_flags_are_the_work_dirs_localization_keys(tmp_path):
     assert bench.localization_flags(tmp_path) == [
         "--localization.ratio_test=0.8",
         "--localization.search_empty_words=false",
+    ]
+    # The report names every key that is not the default, the benchmark's own blocks apart.
+    assert bench.workdir_overrides(tmp_path) == [
+        "compression.budget=0.01",
+        "localization.ratio_test=0.8",
+        "localization.search_empty_words=false",
     ]
