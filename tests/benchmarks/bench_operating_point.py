@@ -304,11 +304,14 @@ class TimingPass(NamedTuple):
     maps: list[tuple[Path, Path]]
 
 
-def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> TimingPass:
+def quiet_query_ms(
+    workdirs: list[Path], scene: str, budget: str, reps: int, flags: dict[Path, list[str]]
+) -> TimingPass:
     """Per query of the hybrid maps at `budget` (every split's), the least localize `ms_total` of
-    `reps` runs of the workflow's localize binary, one at a time on one thread ([] without a map or
-    with reps 0), the query's features, how many of the maps' runs wrote poses other than the sweep's
-    poses.txt (0: the same localization, only timed again), and the maps with their results folders."""
+    `reps` runs of the workflow's localize binary with each work dir's `flags` (localization_flags),
+    one at a time on one thread ([] without a map or with reps 0), the query's features, how many of
+    the maps' runs wrote poses other than the sweep's poses.txt (0: the same localization, only timed
+    again), and the maps with their results folders."""
     times, features, differing, maps = [], [], 0, []
     if reps <= 0:
         return TimingPass(times, features, differing, maps)
@@ -319,11 +322,10 @@ def quiet_query_ms(workdirs: list[Path], scene: str, budget: str, reps: int) -> 
             if not (variant / "map.h5").is_file():
                 continue
             sweep_poses = (variant / "poses.txt").read_bytes()
-            flags = localization_flags(workdir)
             runs = []
             for rep in range(reps):
                 rows, poses, _ = localize(
-                    LOCALIZE, results, scene, "hybrid", budget, None, Path(tmp) / f"run-{rep}", flags
+                    LOCALIZE, results, scene, "hybrid", budget, None, Path(tmp) / f"run-{rep}", flags[workdir]
                 )
                 runs.append(rows)
                 differing += poses.read_bytes() != sweep_poses
@@ -460,7 +462,7 @@ def run_split(args, scenes: list[str], query_split: int, workdir: Path, seed_fro
     print(
         f"data: {', '.join(SCENES[s] for s in scenes)} from {DATA}; queries = names[{query_split}::3] (every third image); "
         f"default settings (schemas/config.schema.yaml) but for the sweep"
-        f"{''.join(f' and {b}.{k}={v}' for b, k, v in args.overrides)}; methods {', '.join(METHODS)}; "
+        f"{''.join(f' and {o}' for o in workdir_overrides(workdir))}; methods {', '.join(METHODS)}; "
         f"budgets {', '.join(pct(b) for b in args.budgets)} % of the uncompressed map's "
         f"{'bytes' if args.budget_basis == 'map' else 'point bytes'}; localize on 1 thread"
     )
@@ -480,6 +482,7 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
     hybrid_b90s, baseline_b90s, device_at_b90, ms_at_15, registered_15, queries_15 = [], [], [], [], 0, 0
     hybrid_off, hybrid_registered = 0, 0
     overrides = sorted({o for w in workdirs for o in workdir_overrides(w)})
+    flags = {w: localization_flags(w) for w in workdirs}  # the timing pass's, as the sweep's localize
     print(f"\nsettings: the defaults{''.join(f', but {o}' for o in overrides)} (the work dirs' bench-config.yaml)")
     for scene in scenes:
         tables = [w / "results" / "sweep" / scene / "table.csv" for w in workdirs]
@@ -528,7 +531,7 @@ def report(args, scenes: list[str], workdirs: list[Path]) -> None:
                 registered_15 += int(row["registered"])
                 queries_15 += int(row["queries"])
         if sweep_ms_at_15 is not None:
-            timing = quiet_query_ms(workdirs, scene, f"{TIMED_BUDGET:g}", args.timing_reps)
+            timing = quiet_query_ms(workdirs, scene, f"{TIMED_BUDGET:g}", args.timing_reps, flags)
             if timing.times:
                 ms_at_15.append(statistics.median(timing.times))
                 poses = f"DIFFER from the sweep's in {timing.differing} runs" if timing.differing else "as in the sweep"

@@ -8,6 +8,7 @@
 #include <random>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 
 #include "hybridmap/retrieval/kd_forest.h"
 #include "hybridmap/retrieval/tree_word_assigner.h"
@@ -158,16 +159,16 @@ int64_t TreeDescentBlocks(int words, int branching, int levels, int beam) {
 
 int AutoTreeBranching(int words, int levels) {
   const int beam = TreeWordAssignerOptions{}.beam;
-  int best = 0, best_depth = 0;
-  int64_t best_blocks = 0;
+  // (blocks, levels), least first; a full tie keeps the first branching, 10.
+  int best = 0;
+  std::pair<int64_t, int> best_cost;
   for (const int branching : {10, 16}) {
     if (levels > 0 && TreeLevelNodes(branching, levels) > kMaxTreeLeaves) continue;
     const int depth = levels > 0 ? levels : AutoTreeLevels(words, branching);
-    const int64_t b = TreeDescentBlocks(words, branching, depth, beam);
-    if (best == 0 || b < best_blocks || (b == best_blocks && depth < best_depth)) {
+    const std::pair<int64_t, int> cost{TreeDescentBlocks(words, branching, depth, beam), depth};
+    if (best == 0 || cost < best_cost) {
       best = branching;
-      best_blocks = b;
-      best_depth = depth;
+      best_cost = cost;
     }
   }
   return best;
