@@ -38,20 +38,25 @@ the reference registers (as bench_operating_point.py on the real scenes).
 Last line:
     points=<n> hybrid_b90_pct=<%> best_baseline=<method> best_baseline_b90_pct=<%> ratio=<r>
 (ratio: hybrid B90 / best baseline B90; '-' where no budget reaches 90%).
-The fixed bytes (image table, attributes: 0.27% of the uncompressed map at 100K
-points, 0.26% at 1M) are a floor under every method's B90, so the tool also
-prints the point bytes (map minus fixed bytes) at each B90 and their ratio,
-hybrid / best baseline: the paper's budgets count points only.
+The fixed bytes (image table, attributes: 0.13% of the uncompressed map at 100K
+points, 0.12% at 1M, almost all of it the image table at about 54 B an image)
+are a floor under every method's B90, so the tool also prints the point bytes
+(map minus fixed bytes) at each B90 and their ratio, hybrid / best baseline:
+the paper's budgets count points only.
 With --check: exit 1 if the ratio is above 0.6 (the issue-#13 target).
 
-Measured (2 cores, load 3.0-5.0; reference registers 100/100 at both sizes):
-  100K points (fixed 42.8 KB of 15.8 MB), budgets 0.26-1%, 3 min: B90 hybrid 0.325%,
-  kcover / kcd 0.45%, random none <= 1%; ratio 0.722; point bytes 8,602 vs 28,260 (0.304).
-  With the default grid (0.25-5%) every K-cover method reaches 90% at its floor, 0.5%:
-  ratio 1.000 (0.25% is below the fixed bytes).
-  1M points (fixed 414 KB of 158 MB), budgets 0.31-0.5%, 6.5 min (the uncompressed
-  reference alone: 111 s, 867 ms per query): B90 hybrid, kcover and kcd all 0.39%,
-  random none; ratio 1.000, point-bytes ratio 1.000.
+Measured (map format 4, 2 cores, load 0.1-3; the uncompressed reference
+registers 99 of 100 at both sizes):
+  100K points (303 images, fixed 19.8 KB of 15.2 MB), the default grid, 1 min:
+  B90 hybrid 0.25%, kcover / kcd 0.5%, random none; ratio 0.500, point bytes
+  0.323. On a 0.05% grid (-- --budgets 0.001,0.0015,...,0.03): hybrid 0.2%
+  (24 registered at 0.15%, 93 at 0.2%), kcover / kcd 0.3% (71 at 0.25%);
+  ratio 0.667, point bytes 10,536 against 25,724 (0.410).
+  1M points (3,181 images, fixed 175 KB of 152 MB), budgets 0.05-3% (-- --sizes
+  1000000 --budgets 0.0005,...,0.03), 10.5 min: B90 hybrid 0.175%, kcover /
+  kcd 0.25%, random none; ratio 0.700, point bytes 91,092 against 205,244
+  (0.444). Above 0.5% kcover and kcd register fewer queries as the budget
+  grows (98 at 0.5%, 77 / 72 at 3%); hybrid stays at 98-99.
 Forwarded tool arguments override the defaults (e.g. `-- --sizes 1000000`).
 
 Usage:
