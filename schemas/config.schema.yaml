@@ -922,6 +922,12 @@ properties:
         description: >
           N_t, VPS stops after this many matched full points (features are
           searched in ascending order of search cost); 0 or negative: no limit.
+          Hybrid maps verify with their multi-matches and are not held back
+          by the stop (1M-point synthetic map, 100 queries, 1.5-10% of the
+          map bytes: 98-100 registered). Maps of full points only with many
+          of them are: kcover at 1.5 / 3 / 5% (6K-33K full points) registers
+          94 / 77 / 55 queries with 100, and 99 each with 0, at 3-9x the time
+          a query (tests/benchmarks/bench_localization_scale.py --b90).
       accept_single_candidate:
         type: boolean
         default: false

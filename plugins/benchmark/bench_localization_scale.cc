@@ -243,6 +243,10 @@ int Run(int argc, const char* const* argv) {
            "compression.budget_cover of every map (the workflow's default)");
   args.Add("full_share", &po.compression.full_share,
            "compression.full_share of the hybrid maps (the workflow's default)");
+  args.Add("ratio_test_cell_points", &po.localization.matching.ratio_test_cell_points,
+           "localization.ratio_test_cell_points of every localization (the workflow's default)");
+  args.Add("max_num_matches", &po.localization.matching.max_num_matches,
+           "localization.max_num_matches (N_t) of every localization (the workflow's default)");
   std::string compressed_order = CompressedOrderName(po.compression.compressed_order);
   args.Add("compressed_order", &compressed_order,
            "compression.compressed_order of the hybrid maps (the workflow's default)");

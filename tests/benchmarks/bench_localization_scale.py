@@ -56,7 +56,14 @@ registers 99 of 100 at both sizes):
   1000000 --budgets 0.0005,...,0.03), 10.5 min: B90 hybrid 0.175%, kcover /
   kcd 0.25%, random none; ratio 0.700, point bytes 91,092 against 205,244
   (0.444). Above 0.5% kcover and kcd register fewer queries as the budget
-  grows (98 at 0.5%, 77 / 72 at 3%); hybrid stays at 98-99.
+  grows (kcover 98 at 0.5%, 94 / 77 / 55 at 1.5 / 3 / 5%, 99 again at 10%;
+  kcd 72 at 3%); hybrid stays at 98-100. The cause is VPS's stop after N_t
+  = 100 matched points (localization.max_num_matches): with
+  `-- --max_num_matches 0` kcover registers 99 at 1.5, 3 and 5% (at 3-9x
+  the time a query), while the exact test over the whole map instead of
+  cells (`-- --ratio_test_cell_points 0`) leaves it at 92 / 77 / 61. A map
+  of full points only has no multi-matches to add inliers to the first
+  100 matches; hybrid's default maps are not affected.
 Forwarded tool arguments override the defaults (e.g. `-- --sizes 1000000`).
 
 Usage:
