@@ -118,7 +118,9 @@ from typing import NamedTuple
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling benchmarks, also when loaded by path
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "workflow" / "lib"))
 from bench_query_speed import LOCALIZE, kernel_floor, localize, variant_dir  # noqa: E402
+from config_defaults import flag_text  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data"
@@ -132,6 +134,7 @@ METHODS = ["hybrid", "kcover", "kcd", "random"]
 BUDGETS = [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1]
 BASELINES = ["kcover", "kcd", "random"]
 TIMED_BUDGET = 0.015  # the default compression.budget: the hybrid maps the timing pass localizes again
+BENCH_BLOCKS = ("scenes", "sweep")  # config blocks the benchmark writes itself (--scenes, --budgets, ...)
 
 
 def config_override(text: str) -> tuple[str, str, object]:
@@ -140,7 +143,7 @@ def config_override(text: str) -> tuple[str, str, object]:
     block, dot, key = name.partition(".")
     if not sep or not dot or not block or not key or "." in key:
         raise argparse.ArgumentTypeError(f"expected BLOCK.KEY=VALUE (e.g. localization.ratio_test=0.8), got {text!r}")
-    if block in ("scenes", "sweep"):
+    if block in BENCH_BLOCKS:
         raise argparse.ArgumentTypeError(f"{block} is the benchmark's own block (--scenes, --budgets, ...)")
     return block, key, yaml.safe_load(value)
 
@@ -151,9 +154,9 @@ def workdir_overrides(workdir: Path) -> list[str]:
     config_path = workdir / "bench-config.yaml"
     config = (yaml.safe_load(config_path.read_text()) if config_path.is_file() else None) or {}
     return [
-        f"{block}.{key}={str(value).lower() if isinstance(value, bool) else value}"
+        f"{block}.{key}={flag_text(value)}"
         for block, keys in sorted(config.items())
-        if block not in ("scenes", "sweep")
+        if block not in BENCH_BLOCKS
         for key, value in sorted((keys or {}).items())
     ]
 

@@ -34,3 +34,9 @@ def block_defaults(block: str) -> dict[str, Any]:
 def definition_defaults(name: str) -> dict[str, Any]:
     """Defaults of a schema definition (e.g. `synthetic`)."""
     return _defaults_of(load_schema()["definitions"][name])
+
+
+def flag_text(value: Any) -> str:
+    """A config value as a plugin's command line takes it (`--block.key=<text>`): YAML's
+    booleans lower-case, as the plugins parse them; anything else as str() gives it."""
+    return str(value).lower() if isinstance(value, bool) else str(value)

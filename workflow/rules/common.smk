@@ -18,7 +18,7 @@ sys.path.insert(0, WORKFLOW_LIB)
 os.environ.update(PYTHONPATH=os.pathsep.join(p for p in (WORKFLOW_LIB, os.environ.get("PYTHONPATH")) if p))
 import scene_sources as scenes
 from config_check import config_errors, duplicate_key_errors
-from config_defaults import definition_defaults
+from config_defaults import definition_defaults, flag_text
 
 SCHEMA = os.path.join(workflow.basedir, "schemas", "config.schema.yaml")
 PLUGIN_BIN = os.path.join(workflow.basedir, "plugins", "build", "bin")
@@ -156,8 +156,7 @@ def plugin_flags(tool, overrides=None):
         value = overrides.get((block, key), config[block].get(key))
         if value is None:
             continue
-        text = str(value).lower() if isinstance(value, bool) else str(value)
-        args.append(f"{flag}={shlex.quote(text)}")
+        args.append(f"{flag}={shlex.quote(flag_text(value))}")
     return " ".join(args)
 
 
