@@ -922,12 +922,33 @@ properties:
         description: >
           N_t, VPS stops after this many matched full points (features are
           searched in ascending order of search cost); 0 or negative: no limit.
-          Hybrid maps verify with their multi-matches and are not held back
-          by the stop (1M-point synthetic map, 100 queries, 1.5-10% of the
-          map bytes: 98-100 registered). Maps of full points only with many
-          of them are: kcover at 1.5 / 3 / 5% (6K-33K full points) registers
-          94 / 77 / 55 queries with 100, and 99 each with 0, at 3-9x the time
-          a query (tests/benchmarks/bench_localization_scale.py --b90).
+          The stop alone holds back maps of many full points: on the 1M-point
+          synthetic map (100 queries) kcover at 1.5 / 3 / 5% of the map bytes
+          (6K-33K full points) registers 94 / 77 / 55 queries with it, and 99
+          each with 0, at 3-9x the time a query. retry_without_limit (below)
+          gets the 99 at the stop's time for the queries that register at N_t.
+      retry_without_limit:
+        type: boolean
+        default: true
+        description: >
+          When N_t (max_num_matches) stopped the matching and the pose from
+          those matches is not accepted, match again with every feature
+          searched and estimate once more (both modes). Queries that register
+          at N_t, and queries with fewer than N_t matches, are unaffected; a
+          query that fails at N_t pays a whole matching pass. 1M-point
+          synthetic map, 100 queries (bench_localization_scale.py --b90 --
+          --sizes 1000000 --methods hybrid,kcover,kcd,random, with and without
+          --retry_without_limit=false; 2026-12-18), registered without / with:
+          kcover 94 / 99, 77 / 99, 55 / 99 at 1.5 / 3 / 5% of the map bytes,
+          kcd 94 / 99, 72 / 99, 50 / 99, random 0 / 33, 0 / 90, 2 / 98 (its
+          B90 from none to 3%), hybrid 98 / 99 at 3% and the same 99 at
+          0.25-5% (all correct). Median CPU time a query (a separate pair of
+          runs, one after the other): hybrid 4.46 / 4.39 ms at 1.5% and
+          8.34 / 8.70 at 5%, kcover 2.88 / 2.74 at 1.5%; the mean rises by
+          the second passes: hybrid at 1.5% 5.69 / 6.92 ms (the one query no
+          map registers), kcover at 5% 3.41 / 21.04 ms. On random maps, where
+          most queries fail at N_t, the median rises from 3-6 to 15-90 ms.
+          false: the paper's VPS, which stops at N_t.
       accept_single_candidate:
         type: boolean
         default: false

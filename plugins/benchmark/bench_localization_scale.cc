@@ -35,6 +35,7 @@
 // ratio=<hybrid / best baseline B90> ('-' where no budget reaches 90%).
 #include <cstdio>
 #include <map>
+#include <numeric>
 
 #include "benchmark/localization_scale.h"
 #include "hybridmap/util/cli.h"
@@ -62,7 +63,7 @@ struct SweepRow {
   double budget = 0;   // fraction; 1 for the reference
   bool built = false;  // false: the budget does not cover the fixed bytes
   int64_t registered = 0, correct = 0;
-  double median_ms = 0, compress_s = 0;
+  double median_ms = 0, p90_ms = 0, mean_ms = 0, compress_s = 0;
   int64_t point_bytes = 0;  // map bytes minus fixed bytes
 };
 
@@ -76,11 +77,11 @@ void PrintSweepRow(int64_t points, const SweepRow& row, const ScaleRun& run) {
   }
   std::printf(
       "sweep points=%lld method=%s budget_pct=%s status=ok registered=%lld correct=%lld "
-      "queries=%lld median_ms=%.2f full=%lld compressed=%lld map_bytes=%lld fixed_bytes=%lld "
-      "uncompressed_bytes=%lld compress_s=%.2f\n",
+      "queries=%lld median_ms=%.2f p90_ms=%.2f mean_ms=%.2f full=%lld compressed=%lld "
+      "map_bytes=%lld fixed_bytes=%lld uncompressed_bytes=%lld compress_s=%.2f\n",
       static_cast<long long>(points), row.method.c_str(), PercentText(row.budget).c_str(),
       static_cast<long long>(row.registered), static_cast<long long>(row.correct),
-      static_cast<long long>(run.results.size()), row.median_ms,
+      static_cast<long long>(run.results.size()), row.median_ms, row.p90_ms, row.mean_ms,
       static_cast<long long>(run.full_points), static_cast<long long>(run.compressed_points),
       static_cast<long long>(run.map_bytes), static_cast<long long>(run.fixed_bytes),
       static_cast<long long>(run.uncompressed_bytes), row.compress_s);
@@ -133,6 +134,8 @@ void RunB90(Scene subset, const SyntheticQueries& queries, const ScalePipelineOp
     std::vector<double> cpu;
     for (const QueryResult& r : run.results) cpu.push_back(r.cpu_ms_total);
     row.median_ms = Quantile(cpu, 0.5);
+    row.p90_ms = Quantile(cpu, 0.9);
+    row.mean_ms = cpu.empty() ? 0.0 : std::accumulate(cpu.begin(), cpu.end(), 0.0) / cpu.size();
     PrintSweepRow(points, row, run);
     return row;
   };
@@ -247,6 +250,9 @@ int Run(int argc, const char* const* argv) {
            "localization.ratio_test_cell_points of every localization (the workflow's default)");
   args.Add("max_num_matches", &po.localization.matching.max_num_matches,
            "localization.max_num_matches (N_t) of every localization (the workflow's default)");
+  args.Add("retry_without_limit", &po.localization.retry_without_limit,
+           "localization.retry_without_limit of every localization (the workflow's default; "
+           "--retry_without_limit=false: off)");
   std::string compressed_order = CompressedOrderName(po.compression.compressed_order);
   args.Add("compressed_order", &compressed_order,
            "compression.compressed_order of the hybrid maps (the workflow's default)");

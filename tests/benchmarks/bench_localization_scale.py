@@ -55,15 +55,17 @@ registers 99 of 100 at both sizes):
   1M points (3,181 images, fixed 175 KB of 152 MB), budgets 0.05-3% (-- --sizes
   1000000 --budgets 0.0005,...,0.03), 10.5 min: B90 hybrid 0.175%, kcover /
   kcd 0.25%, random none; ratio 0.700, point bytes 91,092 against 205,244
-  (0.444). Above 0.5% kcover and kcd register fewer queries as the budget
-  grows (kcover 98 at 0.5%, 94 / 77 / 55 at 1.5 / 3 / 5%, 99 again at 10%;
-  kcd 72 at 3%); hybrid stays at 98-100. The cause is VPS's stop after N_t
-  = 100 matched points (localization.max_num_matches): with
-  `-- --max_num_matches 0` kcover registers 99 at 1.5, 3 and 5% (at 3-9x
-  the time a query), while the exact test over the whole map instead of
-  cells (`-- --ratio_test_cell_points 0`) leaves it at 92 / 77 / 61. A map
-  of full points only has no multi-matches to add inliers to the first
-  100 matches; hybrid's default maps are not affected.
+  (0.444). Without localization.retry_without_limit (before 2026-12-18;
+  `-- --retry_without_limit=false`) kcover and kcd registered fewer queries
+  above 0.5% as the budget grew (kcover 94 / 77 / 55 at 1.5 / 3 / 5%, kcd
+  94 / 72 / 50) and random at most 2: VPS's stop after N_t = 100 matched
+  points, with no multi-matches to add inliers to a map of full points only.
+  With the retry (the default) they register 99 at 0.5-10%, random 33 / 90
+  / 98 at 1.5 / 3 / 5%, hybrid 99 at 0.25-5%. On budgets 0.25-10% the B90s
+  of hybrid, kcover and kcd stay at 0.25% and random's moves from none to 3%
+  (2026-12-18; below 0.25% not measured again). The sweep rows print median, p90
+  and mean CPU ms: a query that fails at N_t pays a second, whole matching
+  pass (kcover at 5%: mean 3.41 -> 21.04 ms).
 Forwarded tool arguments override the defaults (e.g. `-- --sizes 1000000`).
 
 Usage:

@@ -521,6 +521,8 @@ ActiveSearchResult ActiveSearchMatcher::Match(const uint8_t* descriptors,
       search_feature(item.index);
     }
   }
+  result.stopped_at_limit = num_matches >= limit && (!direct_queue.Empty() || !queue.Empty() ||
+                                                     (afterwards && !pending_done));
 
   CollectMatches(feat_point, feat_dist, feat_2d3d, options_.ransac_prefilter, visibility_, &result);
   return result;

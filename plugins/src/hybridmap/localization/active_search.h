@@ -166,6 +166,7 @@ struct ActiveSearchResult {
   int64_t num_filtered_candidates = 0;     // dropped by the point filter
   int64_t num_distance_computations = 0;
   int level = 0;
+  bool stopped_at_limit = false;  // N_t ended the search while the queues held items
 };
 
 class ActiveSearchMatcher {

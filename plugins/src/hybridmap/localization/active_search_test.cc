@@ -341,6 +341,27 @@ TEST(ActiveSearchLocalizer, NeedsTheTreeAndIsDeterministicAcrossThreads) {
   }
 }
 
+// N_t's retry in Active Search: with N_t = 5 the search stops below the 12
+// inliers a pose needs, so only the second pass, without N_t, registers.
+TEST(ActiveSearchLocalizer, RetriesWithoutNtWhenItsMatchesGiveNoPose) {
+  const World w = MakeWorld({0.0, 0.0});
+  LocalizationOptions as;
+  as.mode = "active_search";
+  as.query_assignment = "exact";  // the test tree has no centres to descend
+  as.matching.max_num_matches = 5;
+  as.retry_without_limit = false;
+  const auto once = Localizer(w.map, w.words, as, &w.tree).LocalizeAll(w.queries);
+  as.retry_without_limit = true;
+  const auto retried = Localizer(w.map, w.words, as, &w.tree).LocalizeAll(w.queries);
+  ASSERT_EQ(once.size(), 2u);
+  for (size_t q = 0; q < once.size(); ++q) {
+    EXPECT_FALSE(once[q].registered) << once[q].name;
+    EXPECT_LE(once[q].num_unique_matches, 5);
+    EXPECT_GT(retried[q].num_unique_matches, 50) << retried[q].name;
+  }
+  EXPECT_EQ(CountRegistered(retried, w.gt, "AS retry"), 2);
+}
+
 TEST(ActiveSearchPose, P6PDLTRegistersGuessedCamera) {
   std::mt19937 rng(5);
   auto problem = testing::MakePoseProblem(80, &rng, 1.0, 0.0, 0.35, 3.0, 12.0);

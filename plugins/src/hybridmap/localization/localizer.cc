@@ -31,6 +31,26 @@ void RecordPose(const AbsolutePoseResult& pose, int64_t min_num_inliers, QueryRe
   if (!r->registered) r->rejection = pose.rejection.empty() ? "ransac: no pose" : pose.rejection;
 }
 
+// A query's figures summed over its matching passes (Localizer's
+// retry_without_limit): Record() gives `r` the last pass's verdict and the
+// times and iterations of all passes.
+struct PassTotals {
+  double ms_matching = 0, ms_ransac = 0, ms_refinement = 0;
+  int64_t num_ransac_iterations = 0;
+
+  void Record(const AbsolutePoseResult& pose, int64_t min_num_inliers, QueryResult* r) {
+    r->rejection.clear();
+    RecordPose(pose, min_num_inliers, r);
+    ms_ransac += r->ms_ransac;
+    ms_refinement += r->ms_refinement;
+    num_ransac_iterations += r->num_ransac_iterations;
+    r->ms_matching = ms_matching;
+    r->ms_ransac = ms_ransac;
+    r->ms_refinement = ms_refinement;
+    r->num_ransac_iterations = num_ransac_iterations;
+  }
+};
+
 // The inlier features of the final pose and their matched world points (the
 // first inlier datum of every feature).
 void RecordInliers(const std::vector<char>& mask, const std::vector<int32_t>& feature,
@@ -211,8 +231,38 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q, int64_t seed
     r.cpu_ms_total = ThreadCpuMs() - cpu0;
     return r;
   }
-  // Matching.
-  const VPSResult matches = matcher_.Match(descriptors, words, options_.matching);
+  // Matching and pose. When N_t stopped the matching and its matches give no
+  // accepted pose, once more with every feature searched (retry_without_limit;
+  // the multi-matches do not depend on N_t and are kept).
+  AbsolutePoseOptions pose_options = options_.pose;
+  pose_options.ransac.random_seed = QuerySeed(options_.seed, seed_index);
+  VPSOptions matching = options_.matching;
+  VPSResult matches;
+  HybridMatches hm;
+  AbsolutePoseResult pose;
+  PassTotals totals;
+  for (int pass = 0; pass < 2; ++pass) {
+    const auto a = pass == 0 ? t2 : Clock::now();
+    VPSResult found = matcher_.Match(descriptors, words, matching);
+    if (pass > 0) found.multi = std::move(matches.multi);
+    matches = std::move(found);
+    hm = BuildHybridMatches(queries, q, matches);
+    totals.ms_matching += Ms(a, Clock::now());
+    pose = EstimateAbsolutePoseHybrid(pose_options, hm, camera, r.focal_known);
+    totals.Record(pose, options_.min_num_inliers, &r);
+    if (r.registered || !matches.stopped_at_limit || !options_.retry_without_limit) break;
+    matching.max_num_matches = 0;
+    matching.multi_matches = false;
+  }
+  r.num_unique_matches = static_cast<int64_t>(matches.unique.size());
+  r.num_multi_matches = static_cast<int64_t>(matches.multi.size());
+  RecordInliers(pose.inlier_mask, hm.feature_index, hm.points3D, &r);
+  return finish();
+}
+
+HybridMatches Localizer::BuildHybridMatches(const QuerySet& queries, int64_t q,
+                                            const VPSResult& matches) const {
+  const int64_t begin = queries.feature_offsets[q];
   HybridMatches hm;
   const size_t nu = matches.unique.size();
   const size_t nm = options_.pose.use_multi_matches ? matches.multi.size() : 0;
@@ -248,18 +298,7 @@ QueryResult Localizer::Localize(const QuerySet& queries, int64_t q, int64_t seed
     hm.points3D.push_back(compressed_xyz_by_word_[m.slot]);
     hm.feature_index.push_back(m.feature);
   }
-  const auto t3 = Clock::now();
-  r.ms_matching = Ms(t2, t3);
-  r.num_unique_matches = static_cast<int64_t>(nu);
-  r.num_multi_matches = static_cast<int64_t>(matches.multi.size());
-  // Pose.
-  AbsolutePoseOptions pose_options = options_.pose;
-  pose_options.ransac.random_seed = QuerySeed(options_.seed, seed_index);
-  const AbsolutePoseResult pose =
-      EstimateAbsolutePoseHybrid(pose_options, hm, camera, r.focal_known);
-  RecordPose(pose, options_.min_num_inliers, &r);
-  RecordInliers(pose.inlier_mask, hm.feature_index, hm.points3D, &r);
-  return finish();
+  return hm;
 }
 
 QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q,
@@ -268,30 +307,41 @@ QueryResult Localizer::LocalizeActiveSearch(const QuerySet& queries, int64_t q,
                                             Clock::time_point t2, QueryResult r) const {
   const int64_t begin = queries.feature_offsets[q];
   const uint8_t* descriptors = queries.descriptor.row(begin).data();
-  const ActiveSearchResult matches = active_search_->Match(descriptors, words, options_.matching);
-  std::vector<Eigen::Vector2d> x;
-  std::vector<Eigen::Vector3d> X;
-  x.reserve(matches.matches.size());
-  X.reserve(matches.matches.size());
-  int64_t num_3d2d = 0;
-  for (const ActiveSearchMatch& m : matches.matches) {
-    const auto row = queries.keypoint.row(begin + m.feature);
-    x.emplace_back(row(0), row(1));
-    X.push_back(map_.full_xyz.row(m.point).transpose());
-    num_3d2d += m.is_2d3d ? 0 : 1;
-  }
-  const auto t3 = Clock::now();
-  r.ms_matching = Ms(t2, t3);
-  r.num_unique_matches = static_cast<int64_t>(matches.matches.size());
-  r.num_multi_matches = num_3d2d;
-  r.num_2d3d_matches = matches.num_2d3d;
-  r.num_3d2d_matches = matches.num_3d2d;
-  r.num_prefiltered = matches.num_prefiltered;
   AbsolutePoseOptions pose_options = options_.pose;
   pose_options.ransac.random_seed = ransac_seed;
-  const AbsolutePoseResult pose =
-      EstimateAbsolutePoseActiveSearch(pose_options, x, X, camera, r.focal_known);
-  RecordPose(pose, options_.min_num_inliers, &r);
+  // As in Localize: once more without N_t when it stopped the search and the
+  // pose was not accepted (retry_without_limit).
+  VPSOptions matching = options_.matching;
+  ActiveSearchResult matches;
+  std::vector<Eigen::Vector2d> x;
+  std::vector<Eigen::Vector3d> X;
+  AbsolutePoseResult pose;
+  PassTotals totals;
+  for (int pass = 0; pass < 2; ++pass) {
+    const auto a = pass == 0 ? t2 : Clock::now();
+    matches = active_search_->Match(descriptors, words, matching);
+    x.clear();
+    X.clear();
+    x.reserve(matches.matches.size());
+    X.reserve(matches.matches.size());
+    int64_t num_3d2d = 0;
+    for (const ActiveSearchMatch& m : matches.matches) {
+      const auto row = queries.keypoint.row(begin + m.feature);
+      x.emplace_back(row(0), row(1));
+      X.push_back(map_.full_xyz.row(m.point).transpose());
+      num_3d2d += m.is_2d3d ? 0 : 1;
+    }
+    totals.ms_matching += Ms(a, Clock::now());
+    r.num_unique_matches = static_cast<int64_t>(matches.matches.size());
+    r.num_multi_matches = num_3d2d;
+    r.num_2d3d_matches = matches.num_2d3d;
+    r.num_3d2d_matches = matches.num_3d2d;
+    r.num_prefiltered = matches.num_prefiltered;
+    pose = EstimateAbsolutePoseActiveSearch(pose_options, x, X, camera, r.focal_known);
+    totals.Record(pose, options_.min_num_inliers, &r);
+    if (r.registered || !matches.stopped_at_limit || !options_.retry_without_limit) break;
+    matching.max_num_matches = 0;
+  }
   std::vector<int32_t> features;
   features.reserve(matches.matches.size());
   for (const ActiveSearchMatch& m : matches.matches) features.push_back(m.feature);

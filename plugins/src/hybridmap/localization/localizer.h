@@ -15,7 +15,9 @@
 //      U and W (MultiMatchSupportMeasurer): P3P when the camera is known
 //      (camera_source known / exif), P4Pf when it is guessed;
 //   4. refinement of the best pose on its inliers (pose_refinement.h) and a recount;
-//   5. registered if the number of inlier query features >= min_num_inliers.
+//   5. registered if the number of inlier query features >= min_num_inliers;
+//   6. if not, and N_t stopped the matching of step 2, steps 2-5 once more
+//      with every feature searched (retry_without_limit).
 // Mode "active_search" (Sattler et al. TPAMI 2017, active_search.h): VPS plus
 // 3D-to-2D matching of the 3D neighbours of every 2D-to-3D match against the
 // full points, visibility filtering, then RANSAC with P3P (known / EXIF
@@ -58,6 +60,13 @@ struct LocalizationOptions {
   VPSOptions matching;
   // RANSAC, sampling, scoring, refinement, P4Pf search range.
   AbsolutePoseOptions pose;
+  // When N_t (matching.max_num_matches) stopped the matching and the pose
+  // from those matches is not accepted, match again with every feature
+  // searched and estimate once more. Costs time only for such queries; maps
+  // of many full points need it (1M-point synthetic map, kcover at 1.5 / 3 /
+  // 5% of the map bytes: 99 / 99 / 99 of 100 registered instead of 94 / 77 /
+  // 55; schemas/config.schema.yaml, tests/benchmarks/bench_localization_scale.py).
+  bool retry_without_limit = true;
   // A query is registered with at least this many inlier features (the 12 of
   // Sattler et al.); also the 12 in RANSAC's max(R, 12 / |M|) bound.
   int min_num_inliers = 12;
@@ -139,6 +148,10 @@ class Localizer {
                                    std::chrono::steady_clock::time_point t2, QueryResult r) const;
 
   std::vector<int32_t> AssignWords(const uint8_t* descriptors, int64_t n) const;
+  // RANSAC's input from the VPS matches of query row `q`: unique matches
+  // with their co-visibility and sampling weights, then the multi-matches.
+  HybridMatches BuildHybridMatches(const QuerySet& queries, int64_t q,
+                                   const VPSResult& matches) const;
 
   const HybridMap& map_;
   LocalizationOptions options_;

@@ -216,6 +216,46 @@ TEST(Localizer, RegistersGoodQueriesAndReportsBadOnes) {
   EXPECT_LT(results[4].num_ransac_iterations, 400);  // R = 0.2 bound
 }
 
+// N_t's retry: in query 0 the matches of the cheapest words (full points of
+// words 20-39 hold 7 points, the others 8) get keypoints far from their
+// points' projections, so the first N_t = 40 unique matches are all wrong and
+// give no pose; the other 60 and the multi-matches are right. Query 1 is
+// left as it is and registers on its first 40.
+TEST(Localizer, RetriesWithoutNtWhenItsMatchesGiveNoPose) {
+  World w = MakeWorld();
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> ux(0.f, 640.f), uy(0.f, 480.f);
+  for (int i = 0; i < 120; ++i) {
+    if (i % kWords < kWords / 2) continue;
+    w.queries.keypoint(i, 0) = ux(rng);
+    w.queries.keypoint(i, 1) = uy(rng);
+  }
+  LocalizationOptions options;
+  options.matching.max_num_matches = 40;
+  options.retry_without_limit = false;
+  const auto once = Localizer(w.map, w.vocabulary, options).LocalizeAll(w.queries);
+  options.retry_without_limit = true;
+  const auto retried = Localizer(w.map, w.vocabulary, options).LocalizeAll(w.queries);
+  EXPECT_FALSE(once[0].registered);
+  EXPECT_EQ(once[0].num_unique_matches, 40);
+  ASSERT_TRUE(retried[0].registered) << retried[0].rejection;
+  EXPECT_GE(retried[0].num_unique_matches, 110);  // every feature searched
+  EXPECT_GT(retried[0].num_ransac_iterations, once[0].num_ransac_iterations);  // both passes
+  EXPECT_LT(RotationErrorRad(retried[0].cam_from_world.rotation, w.gt[0].rotation) * 180.0 / M_PI,
+            0.1);
+  EXPECT_LT((retried[0].cam_from_world.Center() - w.gt[0].Center()).norm(), 0.05);
+  // Registered at N_t: no second pass, the same result either way.
+  for (const auto* results : {&once, &retried}) {
+    EXPECT_TRUE((*results)[1].registered);
+    EXPECT_EQ((*results)[1].num_unique_matches, 40);
+  }
+  EXPECT_EQ(once[1].num_inliers, retried[1].num_inliers);
+  EXPECT_EQ(once[1].cam_from_world.translation, retried[1].cam_from_world.translation);
+  // Outliers only: both passes fail, the query stays unregistered.
+  EXPECT_FALSE(retried[4].registered);
+  EXPECT_TRUE(retried[4].error.empty());
+}
+
 TEST(Localizer, DeterministicAcrossThreads) {
   const World w = MakeWorld(3);
   LocalizationOptions options;

@@ -74,6 +74,10 @@ void ForEachLocalizationOption(Visitor&& visit) {
       "localization.max_num_matches", matching.max_num_matches,
       "N_t, stop VPS matching after this many matched points (<= 0: no limit)");
   HYBRIDMAP_LOCALIZATION_OPTION(
+      "localization.retry_without_limit", retry_without_limit,
+      "when N_t stopped the matching and the pose is not accepted, match every feature and "
+      "estimate again");
+  HYBRIDMAP_LOCALIZATION_OPTION(
       "localization.accept_single_candidate", matching.accept_single_candidate,
       "ratio_test_scope word: accept matches in words with a single full point (no ratio test "
       "possible)");

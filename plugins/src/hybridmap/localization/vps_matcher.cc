@@ -260,6 +260,8 @@ VPSResult VPSMatcher::MatchInWords(const uint8_t* descriptors,
     if (!PassesRatioTest(d1, d2, options)) continue;
     matches.Offer(f, best, d1, d2);
   }
+  result.stopped_at_limit = result.unique.size() >= limit &&
+                            result.num_features_searched < static_cast<int64_t>(order.size());
   return result;
 }
 
@@ -329,6 +331,8 @@ VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors,
       matches.Offer(order[begin + i], best[i], d1[i], d2[i]);
     }
   }
+  result.stopped_at_limit = result.unique.size() >= limit &&
+                            result.num_features_searched < static_cast<int64_t>(order.size());
   return result;
 }
 

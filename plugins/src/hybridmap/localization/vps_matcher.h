@@ -10,7 +10,8 @@
 // ||d - d2|| passes (tau = 0.7). A 3D point keeps only its best feature
 // (smallest descriptor distance): a later, closer feature replaces the
 // earlier one. The search stops once N_t distinct points are matched (N_t =
-// 100; <= 0 means no limit).
+// 100; <= 0 means no limit); the Localizer searches every feature when the
+// first N_t give no pose (LocalizationOptions::retry_without_limit).
 //
 // Where d1 and d2 come from (VPSOptions::ratio_test_scope):
 //   * "global" (default): the two nearest full points of the whole map, by an
@@ -134,6 +135,8 @@ struct VPSResult {
   std::vector<MultiMatch> multi;      // sorted by feature
   int64_t num_features_searched = 0;  // features whose word was searched
   int64_t num_distance_computations = 0;
+  // N_t ended the matching while features were left to search.
+  bool stopped_at_limit = false;
 };
 
 // Feature indices in VPS's priority order: ascending cost, ties by index;

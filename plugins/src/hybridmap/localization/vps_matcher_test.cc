@@ -134,14 +134,22 @@ TEST(VPSMatcher, EarlyTerminationAtNt) {
   EXPECT_EQ(r.unique[0].feature, 1);
   EXPECT_EQ(r.unique[1].feature, 2);
   EXPECT_EQ(r.num_features_searched, 2);  // the expensive feature never searched
+  EXPECT_TRUE(r.stopped_at_limit);
   for (int nt : {0, -1}) {
     options.max_num_matches = nt;  // infinity
     r = matcher.Match(q.data(), words, options);
     EXPECT_EQ(r.unique.size(), 3u);
+    EXPECT_FALSE(r.stopped_at_limit);
   }
   options.max_num_matches = 1;
   r = matcher.Match(q.data(), words, options);
   EXPECT_EQ(r.unique.size(), 1u);
+  EXPECT_TRUE(r.stopped_at_limit);
+  // N_t reached by the last feature: nothing was left to search.
+  options.max_num_matches = 3;
+  r = matcher.Match(q.data(), words, options);
+  EXPECT_EQ(r.unique.size(), 3u);
+  EXPECT_FALSE(r.stopped_at_limit);
 }
 
 TEST(VPSMatcher, PointKeepsOnlyItsBestFeature) {
@@ -345,6 +353,7 @@ TEST(VPSMatcher, GlobalScanIsExactAndKeepsPrioritisationAndEarlyStop) {
   options.max_num_matches = 10;
   const VPSResult r = matcher.Match(w.query.data(), w.query_words, options);
   ASSERT_EQ(r.unique.size(), 10u);
+  EXPECT_TRUE(r.stopped_at_limit);
   for (size_t k = 1; k < r.unique.size(); ++k)
     EXPECT_LT(r.unique[k - 1].feature, r.unique[k].feature);
   for (const UniqueMatch& m : r.unique)
