@@ -39,11 +39,11 @@ struct PassTotals {
   int64_t num_ransac_iterations = 0;
 
   void Record(const AbsolutePoseResult& pose, int64_t min_num_inliers, QueryResult* r) {
+    ms_ransac += pose.ransac_ms;
+    ms_refinement += pose.refinement_ms;
+    num_ransac_iterations += static_cast<int64_t>(pose.num_trials);
     r->rejection.clear();
     RecordPose(pose, min_num_inliers, r);
-    ms_ransac += r->ms_ransac;
-    ms_refinement += r->ms_refinement;
-    num_ransac_iterations += r->num_ransac_iterations;
     r->ms_matching = ms_matching;
     r->ms_ransac = ms_ransac;
     r->ms_refinement = ms_refinement;

@@ -60,6 +60,19 @@ class UniqueMatches {
   std::vector<std::pair<int32_t, int32_t>> slots_;  // (point, index into unique_), sorted
 };
 
+// N_t as a count of unique matches (max_num_matches <= 0: no limit).
+size_t MatchLimit(const VPSOptions& options) {
+  return options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
+                                     : std::numeric_limits<size_t>::max();
+}
+
+// Whether N_t ended a search that left some of its `num_candidates` features
+// (the priority order) unsearched.
+bool StoppedAtLimit(const VPSResult& result, size_t limit, size_t num_candidates) {
+  return result.unique.size() >= limit &&
+         result.num_features_searched < static_cast<int64_t>(num_candidates);
+}
+
 }  // namespace
 
 std::vector<int32_t> PriorityOrder(const std::vector<int64_t>& costs) {
@@ -245,8 +258,7 @@ VPSResult VPSMatcher::MatchInWords(const uint8_t* descriptors,
   }
   const std::vector<int32_t> order = PriorityOrder(costs);
 
-  const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
-                                                   : std::numeric_limits<size_t>::max();
+  const size_t limit = MatchLimit(options);
   UniqueMatches matches(&result.unique);
   for (const int32_t f : order) {
     if (result.unique.size() >= limit) break;
@@ -260,8 +272,7 @@ VPSResult VPSMatcher::MatchInWords(const uint8_t* descriptors,
     if (!PassesRatioTest(d1, d2, options)) continue;
     matches.Offer(f, best, d1, d2);
   }
-  result.stopped_at_limit = result.unique.size() >= limit &&
-                            result.num_features_searched < static_cast<int64_t>(order.size());
+  result.stopped_at_limit = StoppedAtLimit(result, limit, order.size());
   return result;
 }
 
@@ -281,8 +292,7 @@ VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors,
   }
   const std::vector<int32_t> order = PriorityOrder(costs);
 
-  const size_t limit = options.max_num_matches > 0 ? static_cast<size_t>(options.max_num_matches)
-                                                   : std::numeric_limits<size_t>::max();
+  const size_t limit = MatchLimit(options);
   UniqueMatches matches(&result.unique);
   constexpr int kGroup = ByteDescriptorScan::kGroup;
   // Features are scanned a chunk at a time, those of one cell together (8
@@ -331,8 +341,7 @@ VPSResult VPSMatcher::MatchGlobal(const uint8_t* descriptors,
       matches.Offer(order[begin + i], best[i], d1[i], d2[i]);
     }
   }
-  result.stopped_at_limit = result.unique.size() >= limit &&
-                            result.num_features_searched < static_cast<int64_t>(order.size());
+  result.stopped_at_limit = StoppedAtLimit(result, limit, order.size());
   return result;
 }
 
